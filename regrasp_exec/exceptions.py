@@ -1,0 +1,97 @@
+"""Every error regrasp-exec raises derives from :class:`RegraspError`.
+
+Errors carry their evidence as attributes (file, key path, phase, segment,
+joint, ...) so that the CLI and the report can say exactly what went wrong.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class RegraspError(Exception):
+    """Base class of every error raised by regrasp-exec."""
+
+
+class InputError(RegraspError):
+    """Bad user input (plan, robot file, cloud, demonstration): exit code 2.
+
+    Attributes:
+        file: The offending file.
+        key_path: Where in the file, e.g. ``motions[2].pivot.edge`` ("" for the whole file).
+        expected: What was expected there, naming the valid alternatives.
+        got: What was found (optional).
+    """
+
+    def __init__(self, file: str | Path, key_path: str, expected: str, got: object = None):
+        self.file = str(file)
+        self.key_path = key_path
+        self.expected = expected
+        self.got = got
+        where = f"{self.file}: {key_path}" if key_path else self.file
+        msg = f"{where}: {expected}"
+        if got is not None:
+            text = repr(got)
+            if len(text) > 80:
+                text = text[:77] + "..."
+            msg += f" (got {text})"
+        super().__init__(msg)
+
+
+class PlanError(InputError):
+    """A plan skeleton YAML file is invalid."""
+
+
+class RobotFileError(InputError):
+    """A robot description file (``robots/*.yaml``) is invalid."""
+
+
+class CloudError(InputError):
+    """A point cloud cannot be loaded or is unusable (empty, NaN, too wide)."""
+
+
+class DemoError(InputError):
+    """A demonstration CSV is invalid."""
+
+
+class MetricError(RegraspError):
+    """The grasp metric could not be evaluated (solver failure)."""
+
+
+class MotionFailure(RegraspError):
+    """A robot motion phase failed.
+
+    Attributes:
+        phase: Phase name (``transit``, ``approach``, ``carry``, ``retreat``, ...).
+        cause: One of ``joint_limit``, ``singularity``, ``unreachable``, ``collision``,
+            ``tracking``, ``no_grasp``.
+        segments: Segment indices involved (0-based).
+        joint: Name of the joint at its limit, if any.
+        detail: Free text evidence (distances, pair names, ...).
+    """
+
+    CAUSES = ("joint_limit", "singularity", "unreachable", "collision", "tracking", "no_grasp")
+
+    def __init__(
+        self,
+        phase: str,
+        cause: str,
+        segments: tuple[int, ...] = (),
+        joint: str | None = None,
+        detail: str = "",
+    ):
+        if cause not in self.CAUSES:
+            raise ValueError(f'cause "{cause}" not in {list(self.CAUSES)}')
+        self.phase = phase
+        self.cause = cause
+        self.segments = tuple(segments)
+        self.joint = joint
+        self.detail = detail
+        parts = [f"{phase}: {cause}"]
+        if self.segments:
+            parts.append(f"segments {list(self.segments)}")
+        if joint:
+            parts.append(f"joint {joint}")
+        if detail:
+            parts.append(detail)
+        super().__init__(", ".join(parts))

@@ -1,0 +1,23 @@
+# Franka Emika Panda, from example-robot-data (URDF + SRDF), with the limits
+# published by Franka ("Robot and interface specifications", FCI docs).
+name: panda
+urdf: example-robot-data/robots/panda_description/urdf/panda.urdf    # relative to example-robot-data's share/
+srdf: example-robot-data/robots/panda_description/srdf/panda.srdf
+tcp_frame: panda_hand_tcp        # z: approach (out of the hand), y: finger closing direction
+hand_frame: panda_hand
+arm_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
+finger_joints: [panda_finger_joint1, panda_finger_joint2]
+limits:
+  q_min: [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]   # rad
+  q_max: [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]         # rad
+  v_max: [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100]          # rad/s
+  a_max: [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]                          # rad/s^2
+  j_max: [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]         # rad/s^3
+q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]           # rad ("ready" pose)
+base: {xyz: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}                     # default base placement in the world
+gripper:
+  max_opening: 0.08     # m
+  e_r: 0.2              # m, soft-finger torsion length
+  sigma: 0.6            # m, torsional friction coefficient
+  f_max: 30.0           # N, per finger
+  finger_depth: 0.035   # m, deepest contact below the approach face the hand can reach

@@ -1,0 +1,37 @@
+"""Shared fixtures: the repository, ../shared data, the Panda description."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+CLOUDS = SHARED / "data" / "partial_point_cloud"
+
+
+@pytest.fixture(scope="session")
+def repo() -> Path:
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def clouds_dir() -> Path:
+    if not CLOUDS.is_dir():
+        pytest.fail(f"real scans expected in {CLOUDS} (../shared beside the repo)")
+    return CLOUDS
+
+
+@pytest.fixture(scope="session")
+def panda_spec():
+    from regrasp_exec.plan import load_robot_spec
+
+    return load_robot_spec(REPO / "robots" / "panda.yaml")
+
+
+@pytest.fixture(scope="session")
+def panda(panda_spec):
+    from regrasp_exec.robots import load_robot
+
+    return load_robot(panda_spec)
