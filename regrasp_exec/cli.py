@@ -1,0 +1,202 @@
+"""Command line: ``regrasp run | check | segment | sweep``.
+
+Only parses arguments and prints; the work is done by :mod:`regrasp_exec.executive`
+(and :mod:`regrasp_exec.segmentation`, :mod:`regrasp_exec.sweep`). Exit codes:
+0 feasible, 1 infeasible (report still written), 2 bad input (one clear line on
+stderr, never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_INFEASIBLE, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own errors: exit 2, one line
+        self.print_usage(sys.stderr)
+        print(f"regrasp: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="regrasp", description="Grasp/regrasp planner and executive for "
+                "constant-screw manipulation plans (Franka Panda).")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="plan grasps, regrasps and the robot motion of a plan skeleton")
+    r.add_argument("plan", type=Path, help="plan skeleton YAML")
+    r.add_argument("--out", type=Path, default=None, help="output folder (default out/<plan name>/)")
+    r.add_argument("--no-motion", action="store_true", help="stop after the grasp partition")
+    r.add_argument("--html", type=Path, default=None, help="write a self-contained 3-D HTML page")
+    r.add_argument("--view", action="store_true", help="serve the meshcat 3-D view on 127.0.0.1")
+    r.add_argument("--port", type=int, default=7000, help="meshcat port for --view (default 7000)")
+    r.add_argument("--dump-metric", type=Path, default=None, metavar="FILE.npz",
+                   help="write the metric's inputs and eta per segment")
+    r.add_argument("--metric-solver", default="fast", choices=["fast", "ipopt", "cvxpy"],
+                   help="grasp metric solver (default fast; ipopt is the CasADi reference)")
+
+    c = sub.add_parser("check", help="validate plan files (including their geometry)")
+    c.add_argument("plans", type=Path, nargs="+")
+
+    s = sub.add_parser("segment", help="split a demonstration (CSV of poses) into constant screws")
+    s.add_argument("demo", type=Path, help="CSV with header t,x,y,z,qw,qx,qy,qz")
+    s.add_argument("--object", type=Path, required=True, help="YAML with a plan's object: keys")
+    s.add_argument("-o", "--output", type=Path, required=True, help="plan YAML to write")
+    s.add_argument("--pos-tol", type=float, default=0.015, help="position tolerance (m)")
+    s.add_argument("--rot-tol", type=float, default=0.15, help="orientation tolerance (quaternion distance)")
+
+    w = sub.add_parser("sweep", help="run plans over many initial poses")
+    w.add_argument("plans", type=Path, nargs="+")
+    w.add_argument("--poses", type=int, default=4, help="initial poses per plan")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--workers", type=int, default=1)
+    w.add_argument("--backend", choices=["process", "ray"], default="process")
+    w.add_argument("--ray-address", default=None, help="address of an existing Ray cluster")
+    w.add_argument("--no-motion", action="store_true", help="grasp partition only")
+    w.add_argument("--out", type=Path, default=Path("out/sweep"))
+    return p
+
+
+def _fmt_gamma(g) -> str:
+    return "[" + ", ".join(f"{x:.2f}" for x in g) + "]"
+
+
+def _print_summary(result, paths: dict) -> None:
+    rep = result.report
+    print(f"plan {rep['plan']}: {len(rep['segments'])} segments, "
+          f"{rep['segments'][0]['candidates'] if rep['segments'] else 0} supported candidates, "
+          f"metric solver {rep['metric_solver']}")
+    if rep["alpha"] is None:
+        print(f"no grasp partition: {rep['reason']}")
+    else:
+        print(f"alpha = {rep['alpha']} ({rep['regrasps']} regrasp{'s' if rep['regrasps'] != 1 else ''})")
+        for k, (grp, gam) in enumerate(zip(rep["partition"], rep["gamma"])):
+            kinds = ", ".join(rep["segments"][i]["kind"] for i in grp)
+            grasp = rep["grasps"][k] if k < len(rep["grasps"]) else None
+            width = f", width {grasp['width'] * 100:.1f} cm" if grasp and grasp["width"] else ""
+            print(f"  grasp {k + 1}: segments {grp} ({kinds}), gamma {_fmt_gamma(gam)}{width}")
+        print(f"  {rep['partition_choice']}")
+    m = rep.get("motion")
+    if m is None:
+        if rep["alpha"] is not None:
+            print("motion: not planned (--no-motion)")
+    elif m["feasible"]:
+        worst = [p for p in m["phases"] if p.get("min_joint_margin") is not None]
+        margin = min(p["min_joint_margin"] for p in worst) if worst else float("nan")
+        clear = [p["min_clearance"] for p in m["phases"] if p.get("min_clearance") is not None]
+        perr = [p["max_path_error"] for p in m["phases"] if p.get("max_path_error") is not None
+                and p["name"] == "carry"]
+        print(f"motion: feasible, {m['duration_s']:.2f} s, {len(m['phases'])} phases, "
+              f"{m['regrasps_executed']} regrasps; min joint margin {margin:.3f} rad, "
+              f"min clearance {min(clear) * 1000 if clear else float('nan'):.1f} mm, "
+              f"carry path error {max(perr) * 1000 if perr else float('nan'):.2f} mm")
+        for sp in m["splits"]:
+            print(f"  split group {sp['group']} into {sp['into']}: {sp['reason']}")
+    else:
+        print(f"motion: INFEASIBLE: {m['reason']}")
+    t = rep["timings_s"]
+    print("timings: " + ", ".join(f"{k} {v:.3f} s" for k, v in t.items()))
+    for name in ("json", "md", "html"):
+        if name in paths:
+            print(f"report: {paths[name]}")
+            break
+    if "trajectory" in paths:
+        print(f"trajectory: {paths['trajectory']}")
+
+
+def _cmd_run(args) -> int:
+    from .executive import RunOptions, run_plan, write_outputs
+
+    result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
+                                            metric_solver=args.metric_solver))
+    out = args.out or Path("out") / result.plan.name
+    paths = write_outputs(result, out)
+    if args.dump_metric is not None:
+        from .executive import dump_metric
+
+        dump_metric(result, args.dump_metric)
+        paths["metric"] = args.dump_metric
+    if args.html is not None:
+        from .visualization import write_static_html
+
+        write_static_html(args.html, result.artifacts)
+        paths["view_html"] = args.html
+    _print_summary(result, paths)
+    if args.html is not None:
+        print(f"3-D page: {args.html}")
+    if args.view:
+        from .visualization import serve
+
+        _vis, url = serve(result.artifacts, port=args.port)
+        print(f"meshcat: {url} (Ctrl-C to stop)")
+        try:
+            import time
+
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return result.exit_code
+
+
+def _cmd_check(args) -> int:
+    from .executive import check_plan
+
+    for p in args.plans:
+        plan = check_plan(p)
+        print(f"{p}: ok ({plan.name}: {len(plan.motions)} motions, object {plan.object.shape})")
+    return EXIT_OK
+
+
+def _cmd_segment(args) -> int:
+    from .segmentation import segment_demo_to_plan
+
+    out = segment_demo_to_plan(args.demo, args.object, args.output,
+                               pos_tol=args.pos_tol, rot_tol=args.rot_tol)
+    print(f"{args.output}: {out.segments} constant-screw segments from {out.samples} poses")
+    return EXIT_OK
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import SweepOptions, run_sweep
+
+    summary = run_sweep(args.plans, SweepOptions(
+        poses=args.poses, seed=args.seed, workers=args.workers, backend=args.backend,
+        ray_address=args.ray_address, motion=not args.no_motion, out=args.out,
+    ), progress=sys.stderr)
+    print(summary.table)
+    print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "
+          f"{summary.feasible} feasible; {summary.trials_per_s:.2f} trials/s with "
+          f"{args.workers} worker(s)")
+    print(f"summary: {args.out / 'summary.md'}, {args.out / 'summary.csv'}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``regrasp`` console script."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    from .exceptions import InputError, RegraspError
+
+    commands = {"run": _cmd_run, "check": _cmd_check, "segment": _cmd_segment, "sweep": _cmd_sweep}
+    try:
+        return commands[args.command](args)
+    except InputError as e:
+        print(f"regrasp: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RegraspError as e:
+        print(f"regrasp: failed: {e}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,784 @@
+"""The executive: the only module that wires the pipeline stages together.
+
+``run_plan`` takes a plan skeleton through every stage of DESIGN.md section 2:
+plan -> screws -> point cloud -> grasp metric -> regions -> grasp poses ->
+(ScLERP + IK + collision + retiming) -> report. Heavy stages (the robot model,
+coal, ruckig, matplotlib, meshcat) are imported only when the run needs them.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import InputError
+from .plan import Plan, load_plan
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs", "dump_metric", "plan_motion"]
+
+METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What a run computes.
+
+    Attributes:
+        motion: Plan the robot motion (IK, collision, timing) after the partition.
+        metric_solver: ``fast`` (default), ``ipopt`` (CasADi reference) or ``cvxpy``.
+        max_grasp_tries: Grasp candidates tried per group before the group is split.
+    """
+
+    motion: bool = True
+    metric_solver: str = "fast"
+    max_grasp_tries: int = 16
+
+
+@dataclass(frozen=True, eq=False)
+class Stages:
+    """Intermediate results of the grasp stages (inputs of the report and the views)."""
+
+    plan: Plan
+    obj: object  # point_cloud.ObjectModel
+    segments: tuple
+    candidates: object  # grasp_metric.Candidates
+    metric: object  # grasp_metric.MetricResult
+    eta_n: np.ndarray
+    regions: np.ndarray
+    partition: object  # regions.Partition
+    grasps: tuple  # per group: list[grasp_poses.GraspCandidate]
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """Everything a run produced.
+
+    Attributes:
+        plan: The validated plan.
+        report: The ``report.json`` content (DESIGN.md section 7).
+        artifacts: Arrays for the human report and the 3-D views.
+        feasible: Whether the task can be done (partition, and motion when planned).
+        trajectory: ``trajectory.npz`` content, or None without a feasible motion.
+        stages: Intermediate results.
+    """
+
+    plan: Plan
+    report: dict
+    artifacts: object  # report.RunArtifacts
+    feasible: bool
+    trajectory: dict | None
+    stages: Stages
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.feasible else 1
+
+
+def _as_plan(plan: Plan | str | Path) -> Plan:
+    return plan if isinstance(plan, Plan) else load_plan(plan)
+
+
+def check_plan(plan: Plan | str | Path) -> Plan:
+    """Validate a plan, including what needs its geometry (object size, motions into the table).
+
+    Raises:
+        InputError: With the file, key path and what is expected.
+    """
+    plan = _as_plan(plan)
+    obj, segments = _geometry(plan)
+    from .grasp_metric import make_candidates
+
+    make_candidates(
+        obj.box.extents, obj.points_body, plan.robot.gripper.max_opening, plan.grid,
+        file=str(plan.path), key_path="object",
+    )
+    return plan
+
+
+def _geometry(plan: Plan):
+    from .point_cloud import build_object
+    from .screws import plan_segments
+
+    obj = build_object(plan.object, plan.environment.table_height)
+    segments = plan_segments(
+        plan.motions, obj.box.oMb, obj.box.extents, obj.table_height, file=str(plan.path)
+    )
+    return obj, segments
+
+
+def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
+    from .grasp_metric import MetricParams, evaluate_segments, make_candidates
+    from .grasp_poses import grasp_candidates
+    from .regions import grasping_regions, minimal_partition
+
+    t0 = time.perf_counter()
+    obj, segments = _geometry(plan)
+    grip = plan.robot.gripper
+    cands = make_candidates(
+        obj.box.extents, obj.points_body, grip.max_opening, plan.grid,
+        file=str(plan.path), key_path="object",
+    )
+    timings["geometry"] = time.perf_counter() - t0
+
+    params = MetricParams(
+        mass=plan.object.mass,
+        mu=plan.environment.friction.gripper,
+        e_r=grip.e_r,
+        sigma=grip.sigma,
+        f_max=grip.f_max,
+        mu_env=plan.environment.friction.table,
+    )
+    t0 = time.perf_counter()
+    metric = evaluate_segments(cands, obj, segments, params, solver=options.metric_solver)
+    timings["metric"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    eta_n, regions = grasping_regions(metric.eta, cands.supported, plan.thresholds.eta)
+    partition = minimal_partition(regions, plan.thresholds.gamma)
+    timings["partition"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    grasps = []
+    if partition.feasible:
+        for group, inter in zip(partition.groups, partition.intersections):
+            grasps.append(
+                grasp_candidates(
+                    cands, inter, eta_n[list(group)], obj.box.extents,
+                    segments[group[0]].start_pose, obj.table_height,
+                    grip.finger_depth, grip.max_opening,
+                )
+            )
+    timings["grasps"] = time.perf_counter() - t0
+    return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition, tuple(grasps))
+
+
+def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunResult:
+    """Run the whole pipeline on a plan.
+
+    Args:
+        plan: A :class:`Plan` or the path of a plan YAML file.
+        options: What to compute (default: everything, fast metric).
+
+    Returns:
+        The run's result; ``result.feasible`` says whether the task can be done.
+
+    Raises:
+        InputError: Bad input (exit code 2 at the CLI).
+    """
+    options = options or RunOptions()
+    if options.metric_solver not in METRIC_SOLVERS:
+        raise InputError("--metric-solver", "", f"one of {', '.join(METRIC_SOLVERS)}",
+                         options.metric_solver)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    plan = _as_plan(plan)
+    timings["load"] = time.perf_counter() - t0
+    stages = _grasp_stages(plan, options, timings)
+
+    motion = None
+    if options.motion and stages.partition.feasible:
+        t0 = time.perf_counter()
+        motion = plan_motion(stages, options)
+        timings["motion"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+
+    feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
+    report = _build_report(stages, motion, options, timings, feasible)
+    artifacts = _build_artifacts(stages, motion)
+    trajectory = motion.trajectory if motion is not None and motion.feasible else None
+    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings)
+
+
+def _r(x, nd: int = 6):
+    """Round floats (and nested lists) for the report; inf/nan become None."""
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    if isinstance(x, (list, tuple)):
+        return [_r(v, nd) for v in x]
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return round(x, nd) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _screw_dict(s) -> dict:
+    return {
+        "axis": _r(s.axis),
+        "point": _r(s.point),
+        "pitch": "inf" if np.isinf(s.pitch) else _r(s.pitch),
+        "angle": _r(s.angle),
+        "distance": _r(s.distance),
+    }
+
+
+def _build_report(stages: Stages, motion, options: RunOptions, timings: dict, feasible: bool) -> dict:
+    plan, part, segs, cands = stages.plan, stages.partition, stages.segments, stages.candidates
+    segments = []
+    for i, s in enumerate(segs):
+        eta = stages.metric.eta[i]
+        segments.append(
+            {
+                "kind": s.kind,
+                "key_path": s.key_path,
+                "screw": _screw_dict(s.screw),
+                "start_pose": _r(s.start_pose),
+                "end_pose": _r(s.end_pose),
+                "candidates": int(np.count_nonzero(cands.supported)),
+                "feasible_candidates": int(np.count_nonzero(np.isfinite(eta))),
+                "region_size": int(np.count_nonzero(stages.regions[i])),
+                "eta_range": _r([np.nanmax(np.where(np.isfinite(eta), eta, np.nan))
+                                 if np.isfinite(eta).any() else None,
+                                 np.nanmin(np.where(np.isfinite(eta), eta, np.nan))
+                                 if np.isfinite(eta).any() else None][::-1]),
+            }
+        )
+    grasps = []
+    for g, group in enumerate(part.groups if part.feasible else ()):
+        options_g = stages.grasps[g] if g < len(stages.grasps) else []
+        best = options_g[0] if options_g else None
+        if best is None:
+            grasps.append({"segments": list(group), "contacts": None, "ee_pose": None, "width": None,
+                           "options": 0})
+            continue
+        oMobj = segs[group[0]].start_pose
+        contacts = (oMobj[:3, :3] @ best.contacts_body.T).T + oMobj[:3, 3]
+        grasps.append(
+            {
+                "segments": list(group),
+                "contacts": _r(contacts),
+                "ee_pose": _r(oMobj @ best.objMtcp),
+                "width": _r(best.width),
+                "options": len(options_g),
+            }
+        )
+    report = {
+        "plan": plan.name,
+        "plan_file": str(plan.path),
+        "feasible": feasible,
+        "reason": None if part.feasible else part.reason,
+        "alpha": int(part.alpha) if part.feasible else None,
+        "regrasps": int(part.alpha) - 1 if part.feasible else None,
+        "table_height": _r(stages.obj.table_height),
+        "object": {
+            "source": stages.obj.source,
+            "points": int(len(stages.obj.points_world)),
+            "box_extents": _r(stages.obj.box.extents),
+            "box_pose": _r(stages.obj.box.oMb),
+            "mass": plan.object.mass,
+        },
+        "thresholds": {"eta": plan.thresholds.eta, "gamma": plan.thresholds.gamma},
+        "partition": [list(g) for g in part.groups] if part.feasible else [],
+        "gamma": [_r(list(g), 4) for g in part.gammas] if part.feasible else [],
+        "partition_choice": (
+            "max-min gamma among minimum-alpha partitions (differs from the greedy one "
+            f"{[list(g) for g in part.greedy_groups]})" if part.feasible and part.maxmin
+            else "greedy (Algorithm 1); it already maximizes the smallest gamma"
+        ),
+        "segments": segments,
+        "grasps": grasps,
+        "metric_solver": stages.metric.solver,
+        "motion": motion.to_report() if motion is not None else None,
+        "timings_s": {k: round(v, 4) for k, v in timings.items()},
+    }
+    if motion is not None and not motion.feasible and report["reason"] is None:
+        report["reason"] = motion.reason
+    return report
+
+
+def _build_artifacts(stages: Stages, motion):
+    from .report import RunArtifacts
+
+    cands, part, segs = stages.candidates, stages.partition, stages.segments
+    poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])
+    grasp_poses, widths = [], []
+    for g, group in enumerate(part.groups if part.feasible else ()):
+        opts = stages.grasps[g] if g < len(stages.grasps) else []
+        best = opts[0] if opts else None
+        grasp_poses.append(segs[group[0]].start_pose @ best.objMtcp if best is not None else None)
+        widths.append(best.width if best is not None else None)
+    traj = None
+    robot_spec = oMbase = None
+    if motion is not None:
+        robot_spec = stages.plan.robot
+        oMbase = stages.plan.robot_base.matrix()
+        if motion.trajectory is not None:
+            traj = dict(motion.trajectory)
+            traj["phase_names"] = [p.name for p in motion.phases]
+            traj["q_min"] = np.array(robot_spec.q_min)
+            traj["q_max"] = np.array(robot_spec.q_max)
+            traj["v_max"] = np.array(robot_spec.v_max)
+    n_inter = part.intersections if part.feasible else np.zeros((0, len(cands.supported)), bool)
+    return RunArtifacts(
+        plan_name=stages.plan.name,
+        points_body=stages.obj.points_body,
+        extents=np.asarray(stages.obj.box.extents),
+        object_poses=poses,
+        table_height=float(stages.obj.table_height),
+        segment_kinds=tuple(s.kind for s in segs),
+        contacts_body=cands.contacts_body,
+        axis=cands.axis,
+        cell=cands.cell,
+        grid_shape=dict(cands.shape),
+        supported=cands.supported,
+        eta=stages.metric.eta,
+        eta_n=stages.eta_n,
+        regions=stages.regions,
+        groups=tuple(tuple(g) for g in part.groups) if part.feasible else (),
+        intersections=np.asarray(n_inter),
+        grasp_poses=tuple(grasp_poses),
+        grasp_widths=tuple(widths),
+        trajectory=traj,
+        robot_spec=robot_spec,
+        oMbase=oMbase,
+    )
+
+
+def write_outputs(result: RunResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write report.json, the human report (Markdown, HTML, PNGs) and trajectory.npz into ``out_dir``."""
+    from .report import write_reports
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = write_reports(out, result.report, result.artifacts)
+    traj_path = out / "trajectory.npz"
+    if result.trajectory is not None:
+        keys = ("t", "q", "gripper", "phase", "object_pose")
+        np.savez_compressed(traj_path, **{k: result.trajectory[k] for k in keys})
+        paths["trajectory"] = traj_path
+    elif traj_path.exists():
+        traj_path.unlink()  # a stale trajectory of an earlier feasible run must not survive
+    return paths
+
+
+# ---------------------------------------------------------------------------
+# Motion: grasp -> approach -> close -> carry -> open -> retreat, per group.
+# ---------------------------------------------------------------------------
+
+GRIPPER_TIME_S = 0.5  # closing or opening the Panda gripper
+OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
+
+
+@dataclass(frozen=True, eq=False)
+class Phase:
+    """One phase of the robot motion, retimed.
+
+    Attributes:
+        name: ``transit``, ``approach``, ``close``, ``carry``, ``open`` or ``retreat``.
+        group: Index of the grasp group it belongs to (in execution order).
+        segments: Segment indices of that group.
+        ok: Whether the phase is feasible.
+        t: (T,) local time (s) at 1 kHz, q: (T,7) arm joints, gripper: (T,) opening (m),
+        object_pose: (T,4,4) object in the world.
+        min_joint_margin: Smallest distance to a joint limit (rad).
+        min_clearance: Smallest distance of a pair that is not allowed to touch (m).
+        max_path_error: Largest TCP deviation from the ScLERP path (m, rad), carry/approach/retreat.
+        failure: The evidence when not ok.
+    """
+
+    name: str
+    group: int
+    segments: tuple[int, ...]
+    ok: bool
+    t: np.ndarray
+    q: np.ndarray
+    gripper: np.ndarray
+    object_pose: np.ndarray
+    min_joint_margin: float | None = None
+    min_clearance: float | None = None
+    max_path_error: tuple[float, float] | None = None
+    failure: object = None
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    def to_report(self) -> dict:
+        d = {
+            "name": self.name,
+            "group": self.group,
+            "segments": list(self.segments),
+            "ok": self.ok,
+            "duration_s": round(self.duration, 4),
+            "min_joint_margin": _r(self.min_joint_margin, 5),
+            "min_clearance": _r(self.min_clearance, 5),
+            "max_path_error": _r(self.max_path_error[0], 7) if self.max_path_error else None,
+            "max_path_error_rad": _r(self.max_path_error[1], 7) if self.max_path_error else None,
+        }
+        if self.failure is not None:
+            d["failure"] = _failure_dict(self.failure)
+        return d
+
+
+def _failure_dict(f) -> dict:
+    return {"phase": f.phase, "cause": f.cause, "segments": list(f.segments), "joint": f.joint,
+            "detail": f.detail, "message": str(f)}
+
+
+@dataclass(frozen=True, eq=False)
+class MotionResult:
+    """The whole robot motion.
+
+    Attributes:
+        feasible: Every group got a grasp and every phase is feasible.
+        reason: Why not (names the phase, the cause, the segments and the joint).
+        phases: The phases in execution order (only those of executed groups).
+        groups: The groups as executed (after splits).
+        chosen_grasps: Per executed group, the grasp used.
+        splits: Groups that were split because no grasp worked, with the evidence.
+        attempts: Every failed grasp attempt with its failure (evidence).
+        trajectory: ``t, q, gripper, phase, object_pose`` at 1 kHz, or None.
+    """
+
+    feasible: bool
+    reason: str | None
+    phases: tuple[Phase, ...]
+    groups: tuple[tuple[int, ...], ...]
+    chosen_grasps: tuple
+    splits: tuple[dict, ...]
+    attempts: tuple[dict, ...]
+    trajectory: dict | None
+
+    def to_report(self) -> dict:
+        return {
+            "feasible": self.feasible,
+            "reason": self.reason,
+            "duration_s": round(float(self.trajectory["t"][-1]), 4) if self.trajectory else None,
+            "groups_executed": [list(g) for g in self.groups],
+            "regrasps_executed": max(len(self.groups) - 1, 0),
+            "splits": list(self.splits),
+            "failed_attempts": len(self.attempts),
+            "attempts": list(self.attempts[:20]),
+            "phases": [p.to_report() for p in self.phases],
+        }
+
+
+def _offset(M: np.ndarray, dz: float) -> np.ndarray:
+    """``M`` moved by ``dz`` along its own z axis."""
+    T = np.eye(4)
+    T[2, 3] = dz
+    return M @ T
+
+
+class _MotionPlanner:
+    """Plans the phases of every group; holds the robot, the collision scene and the limits."""
+
+    def __init__(self, stages: Stages, options: RunOptions):
+        from .collision import build_scene
+        from .robots import load_robot
+
+        self.stages = stages
+        self.options = options
+        plan = stages.plan
+        self.robot = load_robot(plan.robot, plan.robot_base.matrix())
+        ext = np.asarray(stages.obj.box.extents)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        self.scene = build_scene(self.robot, stages.obj.table_height, corners * ext / 2.0)
+        self.q_home = np.array(plan.robot.q_home)
+        self.grip = plan.robot.gripper
+        self.segs = stages.segments
+        self.attempts: list[dict] = []
+
+    # -- one attempt -------------------------------------------------------
+    def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray):
+        """Plan every phase of ``group`` with grasp ``cand``; returns (phases, q_end) or a failure."""
+        from .collision import check_path
+        from .ik import solve_pose, track_path
+        from .sclerp import sclerp_path
+
+        segs, robot = self.segs, self.robot
+        width = float(cand.width)
+        open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
+        oMobj0 = segs[group[0]].start_pose
+        oMpre, oMgrasp = oMobj0 @ cand.objMpre, oMobj0 @ cand.objMtcp
+
+        seeds = np.array([q_cur, self.q_home])
+        pre = solve_pose(robot, oMpre, seeds, opening=open_w, phase="transit", segments=group)
+        if not pre.ok:
+            return pre.failure
+        approach_path = sclerp_path(oMpre, oMgrasp)
+        appr = track_path(robot, pre.q, approach_path, "approach", group, opening=open_w)
+        if not appr.ok:
+            return appr.failure
+        carry_tcp, carry_obj, table_ok = [], [], []
+        for s in group:
+            seg = segs[s]
+            p = sclerp_path(seg.start_pose @ cand.objMtcp, seg.end_pose @ cand.objMtcp)
+            if carry_tcp:
+                p = p[1:]
+            carry_tcp.append(p)
+            carry_obj.append(p @ np.linalg.inv(cand.objMtcp))
+            table_ok.append(np.full(len(p), seg.kind in ("pivot", "slide", "pickup")))
+        carry_tcp = np.concatenate(carry_tcp)
+        carry_obj = np.concatenate(carry_obj)
+        table_ok = np.concatenate(table_ok)
+        carry = track_path(robot, appr.q[-1], carry_tcp, "carry", group, opening=width)
+        if not carry.ok:
+            return carry.failure
+        oMend = carry_tcp[-1]
+        retreat_path = sclerp_path(oMend, _offset(oMend, -float(np.linalg.norm(
+            cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))))
+        retr = track_path(robot, carry.q[-1], retreat_path, "retreat", group, opening=open_w)
+        if not retr.ok:
+            return retr.failure
+        oMobj_end = carry_obj[-1]
+
+        # Collision checks, cheapest information first.
+        transit_q = np.array([q_cur, pre.q])
+        tr = check_path(self.scene, transit_q, open_w, segs[group[0]].start_pose, held=False,
+                        object_table_allowed=True, phase="transit", segments=group)
+        if not tr.ok and not np.allclose(q_cur, self.q_home):
+            transit_q = np.array([q_cur, self.q_home, pre.q])
+            tr = check_path(self.scene, transit_q, open_w, oMobj0, held=False,
+                            object_table_allowed=True, phase="transit", segments=group)
+        if not tr.ok:
+            return tr.failure
+        ap = check_path(self.scene, appr.q, open_w, oMobj0, held=False, object_table_allowed=True,
+                        phase="approach", segments=group)
+        if not ap.ok:
+            return ap.failure
+        clear_carry = []
+        for allowed in (True, False):
+            idx = np.flatnonzero(table_ok == allowed)
+            if len(idx) == 0:
+                continue
+            # contiguous chunks of samples with the same object-table rule
+            for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
+                cr = check_path(self.scene, carry.q[lo:hi], width, carry_obj[lo:hi], held=True,
+                                object_table_allowed=allowed, phase="carry", segments=group)
+                if not cr.ok:
+                    return cr.failure
+                clear_carry.append(cr.min_clearance)
+        rt = check_path(self.scene, retr.q, open_w, oMobj_end, held=False, object_table_allowed=True,
+                        phase="retreat", segments=group)
+        if not rt.ok:
+            return rt.failure
+
+        # Timing.
+        phases = [
+            self._retimed_p2p("transit", gi, group, transit_q, open_w, oMobj0, tr.min_clearance),
+            self._retimed_path("approach", gi, group, appr.q, open_w, oMobj0, ap.min_clearance,
+                               approach_path, None),
+            self._static("close", gi, group, appr.q[-1], open_w, width, oMobj0),
+            self._retimed_path("carry", gi, group, carry.q, width, None,
+                               min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
+            self._static("open", gi, group, carry.q[-1], width, open_w, oMobj_end),
+            self._retimed_path("retreat", gi, group, retr.q, open_w, oMobj_end, rt.min_clearance,
+                               retreat_path, None),
+        ]
+        return phases, retr.q[-1], oMobj_end
+
+    # -- retiming helpers --------------------------------------------------
+    def _phase(self, name, gi, group, traj_t, q, gripper, obj, clearance, path_err=None):
+        r = self.robot
+        margin = float(np.min(np.minimum(q - r.q_min, r.q_max - q)))
+        return Phase(name, gi, tuple(group), True, traj_t, q, gripper, obj, margin, clearance,
+                     path_err)
+
+    def _retimed_p2p(self, name, gi, group, qs, opening, oMobj, clearance):
+        from .retiming import retime_point_to_point
+
+        r = self.robot
+        ts, qq = [], []
+        t_off = 0.0
+        for qa, qb in zip(qs[:-1], qs[1:]):
+            tr = retime_point_to_point(qa, qb, r.v_max, r.a_max, r.j_max)
+            ts.append(tr.t + t_off if not ts else (tr.t + t_off)[1:])
+            qq.append(tr.q if len(qq) == 0 else tr.q[1:])
+            t_off = float(ts[-1][-1])
+        t = np.concatenate(ts)
+        q = np.concatenate(qq)
+        return self._phase(name, gi, group, t, q, np.full(len(t), opening),
+                           np.broadcast_to(oMobj, (len(t), 4, 4)), clearance)
+
+    def _static(self, name, gi, group, q, w0, w1, oMobj):
+        n = int(round(GRIPPER_TIME_S / 0.001)) + 1
+        t = np.arange(n) * 0.001
+        s = t / t[-1]
+        s = s * s * (3 - 2 * s)  # smooth finger motion
+        return self._phase(name, gi, group, t, np.tile(q, (n, 1)), w0 + (w1 - w0) * s,
+                           np.broadcast_to(oMobj, (n, 4, 4)), None)
+
+    def _retimed_path(self, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp):
+        from .retiming import retime_path
+
+        r = self.robot
+        tr = retime_path(q_path, r.v_max, r.a_max, r.j_max)
+        tcp = _fk_tcp(r, tr.q)
+        err = _path_error(tcp, tcp_ref)
+        if objMtcp is None:
+            obj = np.broadcast_to(oMobj, (len(tr.t), 4, 4))
+        else:
+            obj = tcp @ np.linalg.inv(objMtcp)
+        return self._phase(name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
+                           clearance, err)
+
+    # -- the whole plan ----------------------------------------------------
+    def run(self) -> MotionResult:
+        from .exceptions import MotionFailure
+        from .grasp_poses import grasp_candidates
+        from .regions import group_gammas
+
+        st = self.stages
+        part = st.partition
+        queue = [tuple(g) for g in part.groups]
+        options_cache = {tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
+        q_cur = self.q_home.copy()
+        phases: list[Phase] = []
+        chosen, executed, splits = [], [], []
+        reason = None
+        gi = 0
+        while queue:
+            group = queue.pop(0)
+            if group not in options_cache:
+                inter = np.logical_and.reduce(st.regions[list(group)], axis=0)
+                options_cache[group] = grasp_candidates(
+                    st.candidates, inter, st.eta_n[list(group)], st.obj.box.extents,
+                    self.segs[group[0]].start_pose, st.obj.table_height,
+                    self.grip.finger_depth, self.grip.max_opening,
+                )
+            opts = options_cache[group]
+            result = None
+            failures = []
+            for cand in opts[: self.options.max_grasp_tries]:
+                out = self.try_grasp(gi, group, cand, q_cur)
+                if isinstance(out, MotionFailure):
+                    failures.append(out)
+                    self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
+                                          **_failure_dict(out)})
+                    continue
+                result = out
+                break
+            if result is not None:
+                ph, q_cur, _ = result
+                phases.extend(ph)
+                chosen.append(opts[[c.cand_index for c in opts].index(cand.cand_index)])
+                executed.append(group)
+                gi += 1
+                continue
+            evidence = _summarize(failures) if failures else "no grasp candidate in the intersection"
+            if len(group) > 1:
+                head, tail = group[:-1], group[-1:]
+                splits.append({"group": list(group), "into": [list(head), list(tail)],
+                               "reason": evidence,
+                               "gamma": [list(group_gammas(st.regions, head)),
+                                         list(group_gammas(st.regions, tail))]})
+                queue[:0] = [head, tail]
+                continue
+            reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
+                     f"({min(len(opts), self.options.max_grasp_tries)} tried): {evidence}"
+            break
+        feasible = reason is None
+        traj = _concat(phases) if feasible and phases else None
+        return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
+                            tuple(splits), tuple(self.attempts), traj)
+
+
+def _summarize(failures) -> str:
+    """The most frequent failure cause with its first evidence."""
+    from collections import Counter
+
+    counts = Counter((f.phase, f.cause) for f in failures)
+    (phase, cause), n = counts.most_common(1)[0]
+    first = next(f for f in failures if (f.phase, f.cause) == (phase, cause))
+    others = ", ".join(f"{c} in {p} x{k}" for (p, c), k in counts.items() if (p, c) != (phase, cause))
+    return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")
+
+
+def _fk_tcp(robot, q: np.ndarray) -> np.ndarray:
+    """TCP poses (T,4,4) for arm configurations (T,7)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    full = np.tile(pin.neutral(model), (len(q), 1))
+    full[:, robot.arm_q_idx] = q
+    out = np.empty((len(q), 4, 4))
+    fid = robot.tcp_frame_id
+    for k in range(len(q)):
+        pin.forwardKinematics(model, data, full[k])
+        out[k] = pin.updateFramePlacement(model, data, fid).homogeneous
+    return out
+
+
+def _path_error(tcp: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """Largest distance (m, rad) of the TCP poses from the reference polyline of poses."""
+    p = tcp[:, :3, 3]
+    a, b = ref[:-1, :3, 3], ref[1:, :3, 3]
+    if len(ref) == 1:
+        a, b = ref[:, :3, 3], ref[:, :3, 3]
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    # distance of every sample to every polyline segment (T x K); K is small (path samples)
+    ap = p[:, None, :] - a[None, :, :]
+    lam = np.clip(np.einsum("tkj,kj->tk", ap, ab) / L2, 0.0, 1.0)
+    proj = a[None] + lam[..., None] * ab[None]
+    d = np.linalg.norm(p[:, None, :] - proj, axis=2)
+    k = np.argmin(d, axis=1)
+    pos_err = float(np.max(d[np.arange(len(p)), k]))
+    # rotation error against the nearer end of the closest segment, interpolated on SO(3)
+    import pinocchio as pin
+
+    rot_err = 0.0
+    for t in range(0, len(p), max(1, len(p) // 400)):
+        kk, lm = k[t], lam[t, k[t]]
+        Ra = ref[kk, :3, :3]
+        Rb = ref[min(kk + 1, len(ref) - 1), :3, :3]
+        R = Ra @ pin.exp3(lm * pin.log3(Ra.T @ Rb))
+        rot_err = max(rot_err, float(np.linalg.norm(pin.log3(R.T @ tcp[t, :3, :3]))))
+    return pos_err, rot_err
+
+
+def _concat(phases: list[Phase]) -> dict:
+    """Concatenate the phases into one 1 kHz trajectory."""
+    ts, qs, gs, ph, obj = [], [], [], [], []
+    t_off = 0.0
+    for i, p in enumerate(phases):
+        sl = slice(1, None) if ts else slice(None)
+        ts.append(p.t[sl] + t_off)
+        qs.append(p.q[sl])
+        gs.append(p.gripper[sl])
+        ph.append(np.full(len(p.t[sl]), i, dtype=np.int32))
+        obj.append(np.asarray(p.object_pose)[sl])
+        t_off = float(ts[-1][-1]) if len(ts[-1]) else t_off
+    t = np.concatenate(ts)
+    # re-grid on exact 1 ms steps (phase durations are whole milliseconds already)
+    t = np.round(t, 6)
+    return {
+        "t": t,
+        "q": np.concatenate(qs),
+        "gripper": np.concatenate(gs),
+        "phase": np.concatenate(ph),
+        "object_pose": np.concatenate(obj),
+    }
+
+
+def plan_motion(stages: Stages, options: RunOptions) -> MotionResult:
+    """Plan the robot motion of every grasp group (DESIGN.md section 6)."""
+    return _MotionPlanner(stages, options).run()
+
+
+def dump_metric(result: RunResult, path: str | Path) -> Path:
+    """Write the metric's inputs and raw eta per segment (DESIGN.md section 7, ``--dump-metric``)."""
+    from .grasp_metric import MetricParams
+    from .grasp_metric import dump_metric as _dump
+
+    st = result.stages
+    plan = st.plan
+    grip = plan.robot.gripper
+    params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,
+                          e_r=grip.e_r, sigma=grip.sigma, f_max=grip.f_max,
+                          mu_env=plan.environment.friction.table)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _dump(path, st.candidates, st.obj, st.segments, params, st.metric)
+    return path
