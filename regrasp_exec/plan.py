@@ -10,12 +10,43 @@ degrees and are converted to radians here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import difflib
+import functools
+import logging
+import math
+import numbers
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
-from .exceptions import PlanError, RobotFileError  # noqa: F401  (used by the loaders)
+from .exceptions import PlanError, RobotFileError
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "CLOUD_EXTENSIONS",
+    "EDGES",
+    "MOTION_KINDS",
+    "ROBOTS_DIR",
+    "SHAPES",
+    "Environment",
+    "Friction",
+    "GripperSpec",
+    "Motion",
+    "ObjectSpec",
+    "Plan",
+    "PoseSpec",
+    "RobotSpec",
+    "ScanSpec",
+    "Thresholds",
+    "available_robots",
+    "load_plan",
+    "load_robot_spec",
+    "parse_plan",
+    "rpy_to_matrix",
+]
 
 MOTION_KINDS = ("pivot", "slide", "pickup", "screw", "translate", "pose")
 SHAPES = ("box", "cylinder", "cloud")
@@ -240,52 +271,648 @@ class Plan:
     motions: tuple[Motion, ...]
 
 
+# ----------------------------------------------------------------------------- validation
+
+_NUMBER_KINDS = {
+    "any": "a number",
+    "positive": "a positive number",
+    "nonneg": "a non-negative number",
+    "unit": "a number in [0, 1]",
+}
+
+
+def _join(key_path: str, key: str | int) -> str:
+    """``a.b`` + ``c`` -> ``a.b.c``; ``a`` + 2 -> ``a[2]``."""
+    if isinstance(key, int):
+        return f"{key_path}[{key}]"
+    return f"{key_path}.{key}" if key_path else key
+
+
+class _Checker:
+    """Turns loosely typed YAML nodes into checked Python values.
+
+    Every failure raises ``error(file, key_path, expected, got)``.
+    """
+
+    def __init__(self, file: Path, error: type[PlanError] | type[RobotFileError]):
+        self.file = file
+        self.error = error
+
+    def fail(self, key_path: str, expected: str, got: object = None) -> NoReturn:
+        raise self.error(self.file, key_path, expected, got)
+
+    # -- mappings and keys
+
+    def mapping(self, node: object, key_path: str, keys: tuple[str, ...], what: str) -> dict:
+        """Check that ``node`` is a mapping whose keys are all in ``keys``.
+
+        ``None`` (a key given without a value) counts as an empty mapping, so that
+        the missing keys are reported one by one.
+        """
+        if node is None:
+            node = {}
+        if not isinstance(node, dict):
+            self.fail(key_path, f"{what}: a mapping with the keys {', '.join(keys)}", node)
+        for k in node:
+            if not isinstance(k, str):
+                self.fail(_join(key_path, str(k)), f"a key among {', '.join(keys)}", k)
+            if k not in keys:
+                hint = _suggest(k, keys)
+                hint = f"{hint} " if hint else ""
+                self.fail(_join(key_path, k), f"unknown key; {hint}valid keys: {', '.join(keys)}")
+        return node
+
+    def required(self, node: dict, key_path: str, key: str, what: str) -> object:
+        if key not in node or node[key] is None:
+            self.fail(_join(key_path, key), f"required key missing: {what}")
+        return node[key]
+
+    # -- scalars
+
+    def number(self, v: object, key_path: str, kind: str = "any", unit: str = "") -> float:
+        """A finite real number (bools and numeric strings are refused)."""
+        what = _NUMBER_KINDS[kind] + (f" ({unit})" if unit else "")
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            if isinstance(v, str) and _parses_as_float(v):
+                what += "; write it with a decimal point, e.g. 1.0e-3: YAML reads 1e-3 as text"
+            self.fail(key_path, what, v)
+        x = float(v)
+        if not math.isfinite(x):
+            self.fail(key_path, what.replace("a ", "a finite ", 1), v)
+        if (
+            (kind == "positive" and not x > 0)
+            or (kind == "nonneg" and not x >= 0)
+            or (kind == "unit" and not 0 <= x <= 1)
+        ):
+            self.fail(key_path, what, v)
+        return x
+
+    def integer(self, v: object, key_path: str, minimum: int, maximum: int, what: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            self.fail(key_path, what, v)
+        if not minimum <= int(v) <= maximum:
+            self.fail(key_path, what, v)
+        return int(v)
+
+    def text(self, v: object, key_path: str, what: str) -> str:
+        if not isinstance(v, str) or not v.strip():
+            self.fail(key_path, what, v)
+        return v
+
+    def choice(self, v: object, key_path: str, options: tuple[str, ...]) -> str:
+        if not isinstance(v, str) or v not in options:
+            hint = ""
+            if isinstance(v, str):
+                hint = _suggest(v, options, cutoff=0.5)
+                hint = f" ({hint})" if hint else ""
+            self.fail(key_path, f"one of {', '.join(options)}{hint}", v)
+        return v
+
+    # -- vectors
+
+    def vector(
+        self, v: object, key_path: str, n: int, what: str, kind: str = "any", unit: str = ""
+    ) -> tuple[float, ...]:
+        """A list of ``n`` finite numbers; a bad element is reported as ``key_path[i]``."""
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            self.fail(key_path, what, v)
+        return tuple(self.number(x, _join(key_path, i), kind, unit) for i, x in enumerate(v))
+
+    def direction(self, v: object, key_path: str, horizontal: bool = False) -> tuple[float, ...]:
+        """A non-zero 3-vector, normalized to unit length (optionally with no z component)."""
+        what = "a direction [x, y, z]" + (" in the table plane (z = 0)" if horizontal else "")
+        d = np.array(self.vector(v, key_path, 3, what))
+        if horizontal and d[2] != 0.0:
+            self.fail(
+                _join(key_path, 2),
+                "z = 0: a slide is horizontal (use translate to move up or down)",
+                v[2],
+            )
+        norm = float(np.linalg.norm(d))
+        if norm < 1e-9:
+            self.fail(key_path, f"{what}, not the zero vector", v)
+        if abs(norm - 1.0) > 1e-9:
+            logger.debug("%s: %s: direction of length %.6g normalized", self.file, key_path, norm)
+        return tuple(float(x) for x in d / norm)
+
+    def pose(self, node: object, key_path: str, xyz_required: bool = True) -> PoseSpec:
+        """``{xyz: [x, y, z] (m), rpy_deg: [roll, pitch, yaw] (deg)}`` -> :class:`PoseSpec` (rad)."""
+        node = self.mapping(node, key_path, ("xyz", "rpy_deg"), "a pose")
+        if xyz_required:
+            self.required(node, key_path, "xyz", "a position [x, y, z] (m)")
+        xyz = node.get("xyz", (0.0, 0.0, 0.0))
+        rpy = node.get("rpy_deg", (0.0, 0.0, 0.0))
+        return PoseSpec(
+            xyz=self.vector(xyz, _join(key_path, "xyz"), 3, "a position [x, y, z] (m)", unit="m"),
+            rpy=tuple(
+                math.radians(a)
+                for a in self.vector(
+                    rpy,
+                    _join(key_path, "rpy_deg"),
+                    3,
+                    "angles [roll, pitch, yaw] (deg)",
+                    unit="deg",
+                )
+            ),
+        )
+
+
+def _suggest(word: str, options: tuple[str, ...], cutoff: float = 0.6) -> str:
+    """``did you mean 'x'?`` for the closest option(s) (difflib ratio), or ``""``."""
+    scored = sorted(
+        ((difflib.SequenceMatcher(None, word, o).ratio(), o) for o in options), reverse=True
+    )
+    best = [o for r, o in scored if r >= cutoff and r == scored[0][0]]
+    if not best:
+        return ""
+    return "did you mean " + " or ".join(f"'{o}'" for o in sorted(best)) + "?"
+
+
+def _parses_as_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_yaml(path: Path, error: type[PlanError] | type[RobotFileError], what: str) -> dict:
+    """Read a YAML file that must hold a mapping; duplicate keys are an error."""
+    import yaml
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(path, "", f"an existing {what}") from None
+    except IsADirectoryError:
+        raise error(path, "", f"a {what}, not a folder") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(path, "", f"a readable UTF-8 {what} ({type(e).__name__}: {e})") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # a yaml.SafeLoader: safe_load semantics
+    except _DuplicateKey as e:
+        raise error(path, "", f"each key once (duplicate key '{e.key}' on line {e.line})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        raise error(path, "", f"valid YAML ({where}{problem})") from None
+    if data is None:
+        raise error(path, "", f"a {what} with a mapping of keys (the file is empty)")
+    if not isinstance(data, dict):
+        raise error(path, "", f"a {what} with a mapping of keys at the top level", data)
+    return data
+
+
+def _make_strict_loader():
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        """``yaml.SafeLoader`` that refuses duplicate keys (the last would win silently)."""
+
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    dup = key in seen
+                except TypeError:  # unhashable key: let SafeLoader report it
+                    break
+                if dup:
+                    raise _DuplicateKey(key, key_node.start_mark.line + 1)
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    return StrictLoader
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: object, line: int):
+        super().__init__(f"duplicate key {key!r} on line {line}")
+        self.key = key
+        self.line = line
+
+
+_StrictLoader = _make_strict_loader()
+
+
+# ----------------------------------------------------------------------------- robot file
+
+ROBOT_KEYS = (
+    "name",
+    "urdf",
+    "srdf",
+    "tcp_frame",
+    "hand_frame",
+    "arm_joints",
+    "finger_joints",
+    "limits",
+    "q_home",
+    "base",
+    "gripper",
+)
+LIMIT_KEYS = ("q_min", "q_max", "v_max", "a_max", "j_max")
+GRIPPER_KEYS = tuple(f.name for f in fields(GripperSpec))
+
+#: Folder of the robot description files (``robots/<name>.yaml``), next to the package.
+ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+
+
 def load_robot_spec(path: str | Path) -> RobotSpec:
     """Load and validate a robot description file (``robots/<name>.yaml``).
+
+    Required keys: ``urdf``, ``srdf``, ``tcp_frame``, ``hand_frame``, ``arm_joints``,
+    ``finger_joints``, ``limits`` (``q_min``, ``q_max`` in rad, ``v_max`` rad/s,
+    ``a_max`` rad/s^2, ``j_max`` rad/s^3, one number per arm joint) and ``q_home``
+    (rad, within the limits). Optional: ``name`` (default: the file stem), ``base``
+    (``{xyz, rpy_deg}``, default the origin) and ``gripper`` (fields of
+    :class:`GripperSpec`, positive, in m / N; defaults as there).
+
+    Args:
+        path: The robot YAML file.
+
+    Returns:
+        The robot description as plain numbers (angles in rad).
 
     Raises:
         RobotFileError: With the file, key path and what is expected.
     """
-    import yaml
-
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise RobotFileError(path, "", "an existing robot file") from None
-    except yaml.YAMLError as e:
-        raise RobotFileError(path, "", f"valid YAML ({e})") from None
-    if not isinstance(data, dict):
-        raise RobotFileError(path, "", "a mapping at the top level", type(data).__name__)
-    lim = data.get("limits", {})
-    grip = data.get("gripper", {})
-    base = data.get("base", {})
-    deg = np.pi / 180.0
+    data = _read_yaml(path, RobotFileError, "robot file")
+    c = _Checker(path, RobotFileError)
+    c.mapping(data, "", ROBOT_KEYS, "a robot file")
 
-    def vec(d: dict, key: str, prefix: str) -> tuple[float, ...]:
-        v = d.get(key)
-        if not isinstance(v, list) or len(v) != len(data.get("arm_joints", [])):
-            raise RobotFileError(path, prefix + key, "a list with one number per arm joint", v)
-        return tuple(float(x) for x in v)
+    def names(key: str) -> tuple[str, ...]:
+        v = c.required(data, "", key, "a list of joint names")
+        if not isinstance(v, list) or not v:
+            c.fail(key, "a non-empty list of joint names", v)
+        for i, s in enumerate(v):
+            c.text(s, _join(key, i), "a joint name")
+        if len(set(v)) != len(v):
+            c.fail(key, "distinct joint names", v)
+        return tuple(v)
 
-    return RobotSpec(
-        name=str(data.get("name", path.stem)),
-        path=path.resolve(),
-        urdf=str(data["urdf"]),
-        srdf=str(data["srdf"]),
-        tcp_frame=str(data["tcp_frame"]),
-        hand_frame=str(data["hand_frame"]),
-        arm_joints=tuple(data["arm_joints"]),
-        finger_joints=tuple(data["finger_joints"]),
-        q_min=vec(lim, "q_min", "limits."),
-        q_max=vec(lim, "q_max", "limits."),
-        v_max=vec(lim, "v_max", "limits."),
-        a_max=vec(lim, "a_max", "limits."),
-        j_max=vec(lim, "j_max", "limits."),
-        q_home=vec(data, "q_home", ""),
-        base=PoseSpec(
-            xyz=tuple(float(x) for x in base.get("xyz", (0, 0, 0))),
-            rpy=tuple(float(x) * deg for x in base.get("rpy_deg", (0, 0, 0))),
-        ),
-        gripper=GripperSpec(**{k: float(v) for k, v in grip.items()}),
+    def strings(key: str, what: str) -> str:
+        return c.text(c.required(data, "", key, what), key, what)
+
+    name = c.text(data.get("name", path.stem), "name", "a robot name")
+    urdf = strings("urdf", "a URDF path relative to example-robot-data's share/ folder")
+    srdf = strings("srdf", "an SRDF path relative to example-robot-data's share/ folder")
+    tcp_frame = strings("tcp_frame", "a frame name")
+    hand_frame = strings("hand_frame", "a frame name")
+    arm = names("arm_joints")
+    fingers = names("finger_joints")
+    n = len(arm)
+    lim = c.mapping(
+        c.required(data, "", "limits", "the joint limits"), "limits", LIMIT_KEYS, "limits"
     )
+    units = {
+        "q_min": "rad",
+        "q_max": "rad",
+        "v_max": "rad/s",
+        "a_max": "rad/s^2",
+        "j_max": "rad/s^3",
+    }
+    vec = {}
+    for key in LIMIT_KEYS:
+        kp = _join("limits", key)
+        what = f"a list of {n} numbers ({units[key]}), one per arm joint"
+        kind = "any" if key.startswith("q_") else "positive"
+        vec[key] = c.vector(c.required(lim, "limits", key, what), kp, n, what, kind, units[key])
+    for i in range(n):
+        if not vec["q_min"][i] < vec["q_max"][i]:
+            c.fail(
+                _join("limits.q_max", i),
+                f"more than limits.q_min[{i}] = {vec['q_min'][i]}",
+                vec["q_max"][i],
+            )
+    what = f"a list of {n} joint angles (rad) within the limits"
+    q_home = c.vector(c.required(data, "", "q_home", what), "q_home", n, what, unit="rad")
+    for i, q in enumerate(q_home):
+        if not vec["q_min"][i] <= q <= vec["q_max"][i]:
+            c.fail(_join("q_home", i), f"within [{vec['q_min'][i]}, {vec['q_max'][i]}] (rad)", q)
+    base = c.pose(data.get("base"), "base", xyz_required=False)
+    grip = c.mapping(data.get("gripper"), "gripper", GRIPPER_KEYS, "the gripper")
+    gripper = GripperSpec(
+        **{
+            k: c.number(v, _join("gripper", k), "positive", "N" if k == "f_max" else "m")
+            for k, v in grip.items()
+        }
+    )
+    return RobotSpec(
+        name=name,
+        path=path.resolve(),
+        urdf=urdf,
+        srdf=srdf,
+        tcp_frame=tcp_frame,
+        hand_frame=hand_frame,
+        arm_joints=arm,
+        finger_joints=fingers,
+        q_min=vec["q_min"],
+        q_max=vec["q_max"],
+        v_max=vec["v_max"],
+        a_max=vec["a_max"],
+        j_max=vec["j_max"],
+        q_home=q_home,
+        base=base,
+        gripper=gripper,
+    )
+
+
+def available_robots(robots_dir: Path = ROBOTS_DIR) -> tuple[str, ...]:
+    """Names of the robot description files in ``robots_dir`` (file stems, sorted)."""
+    return tuple(sorted(p.stem for p in robots_dir.glob("*.yaml")))
+
+
+# ----------------------------------------------------------------------------- plan file
+
+PLAN_KEYS = (
+    "name",
+    "robot",
+    "robot_base",
+    "object",
+    "environment",
+    "thresholds",
+    "grid",
+    "motions",
+)
+OBJECT_KEYS = ("shape", "size", "cloud", "scan", "mass", "pose")
+SCAN_KEYS = ("camera", "resolution", "noise", "seed")
+ENVIRONMENT_KEYS = ("table_height", "friction")
+FRICTION_KEYS = ("gripper", "table")
+THRESHOLD_KEYS = ("eta", "gamma")
+CLOUD_EXTENSIONS = (".ply", ".pcd", ".xyz", ".npy")
+#: Parameter keys of each motion kind: (required, optional).
+MOTION_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "pivot": (("edge",), ("angle_deg",)),
+    "slide": (("direction", "distance"), ()),
+    "pickup": (("height",), ()),
+    "screw": (("axis", "point", "angle_deg"), ("pitch",)),
+    "translate": (("direction", "distance"), ()),
+    "pose": (("xyz",), ("rpy_deg",)),
+}
+DEFAULT_ROBOT = "panda"
+DEFAULT_GRID = 0.01  # m
+DEFAULT_PIVOT_ANGLE_DEG = 90.0
+MAX_RESOLUTION = 4096  # pixels per image side of a synthetic scan
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Load and validate a plan skeleton YAML file (DESIGN.md section 3).
+
+    See :func:`parse_plan` for what is checked and the defaults.
+
+    Args:
+        path: The plan file.
+
+    Returns:
+        The validated plan (SI units, angles in rad, unit directions).
+
+    Raises:
+        PlanError: The file is missing, not valid YAML, not a mapping, or any value is
+            bad; the message names the file, the key path and what is expected.
+        RobotFileError: The plan's robot file is invalid.
+    """
+    path = Path(path)
+    return parse_plan(_read_yaml(path, PlanError, "plan file"), path)
+
+
+def parse_plan(data: dict, path: Path) -> Plan:
+    """Validate the content of a plan file into a frozen :class:`Plan`.
+
+    Checks every key (unknown keys are errors, with the closest valid key suggested),
+    every type (a boolean is not a number), finiteness, signs and ranges. Keys ending in
+    ``_deg`` are degrees and are converted to radians. Directions and axes must be
+    non-zero; a non-unit one is normalized to unit length. A ``slide`` direction must
+    be horizontal (z = 0).
+
+    Defaults: ``name`` the file stem; ``robot`` ``panda``; ``robot_base`` the robot file's
+    ``base``; ``environment.table_height`` None (the bottom of the object's box, resolved
+    later); ``friction {gripper: 0.4, table: 0.3}``; ``thresholds {eta: 0.75, gamma: 0.25}``;
+    ``grid`` 0.01 m; a pivot's ``angle_deg`` 90; a screw's ``pitch`` 0 (m/rad); a pose's
+    ``rpy_deg`` [0, 0, 0]; ``scan`` ``resolution [160, 120]``, ``noise 0.001`` m, ``seed 0``.
+
+    Geometry-dependent checks (the object too wide for the gripper, a motion into the
+    table) are left to the later stages.
+
+    Args:
+        data: The YAML content (a mapping).
+        path: The plan file: used in messages, for the default name and to resolve a
+            relative ``object.cloud`` path.
+
+    Returns:
+        The validated plan.
+
+    Raises:
+        PlanError: On any bad value: ``file: key.path: expected (got value)``.
+        RobotFileError: The plan's robot file is invalid.
+    """
+    path = Path(path)
+    c = _Checker(path, PlanError)
+    data = c.mapping(data, "", PLAN_KEYS, "a plan")
+
+    name = c.text(data.get("name", path.stem), "name", "a plan name (text)")
+    robot = _robot(c, data.get("robot", DEFAULT_ROBOT))
+    robot_base = robot.base
+    if "robot_base" in data:
+        robot_base = c.pose(data["robot_base"], "robot_base", xyz_required=False)
+    obj = _object(
+        c, c.required(data, "", "object", "the object (shape, size or cloud, mass, pose)")
+    )
+    env = _environment(c, data.get("environment"))
+    th = c.mapping(data.get("thresholds"), "thresholds", THRESHOLD_KEYS, "the thresholds")
+    d = Thresholds()
+    thresholds = Thresholds(
+        eta=c.number(th.get("eta", d.eta), "thresholds.eta", "unit"),
+        gamma=c.number(th.get("gamma", d.gamma), "thresholds.gamma", "unit"),
+    )
+    grid = c.number(data.get("grid", DEFAULT_GRID), "grid", "positive", "m")
+    motions = _motions(c, c.required(data, "", "motions", "a non-empty list of motions"))
+    return Plan(
+        name=name,
+        path=path.resolve(),
+        robot=robot,
+        robot_base=robot_base,
+        object=obj,
+        environment=env,
+        thresholds=thresholds,
+        grid=grid,
+        motions=motions,
+    )
+
+
+def _robot(c: _Checker, v: object) -> RobotSpec:
+    names_ = available_robots()
+    what = f"a robot name, one of {', '.join(names_) or '(none found)'} (robots/<name>.yaml)"
+    if not isinstance(v, str) or not v or Path(v).name != v or v.startswith("."):
+        c.fail("robot", what, v)
+    f = ROBOTS_DIR / f"{v}.yaml"
+    if not f.is_file():
+        hint = _suggest(v, names_, cutoff=0.5)
+        c.fail("robot", what + (f"; {hint}" if hint else ""), v)
+    return load_robot_spec(f)
+
+
+def _object(c: _Checker, node: object) -> ObjectSpec:
+    kp = "object"
+    node = c.mapping(node, kp, OBJECT_KEYS, "the object")
+    shape = c.choice(
+        c.required(node, kp, "shape", f"one of {', '.join(SHAPES)}"), "object.shape", SHAPES
+    )
+    mass = c.number(
+        c.required(node, kp, "mass", "a positive number (kg)"), "object.mass", "positive", "kg"
+    )
+    if shape == "cloud":
+        for key, why in (
+            ("size", "the size comes from the cloud's bounding box"),
+            ("scan", "scan synthesizes a cloud of a box or cylinder"),
+            ("pose", "the pose comes from the cloud's bounding box"),
+        ):
+            if key in node:
+                c.fail(_join(kp, key), f"no '{key}' for shape cloud ({why})")
+        return ObjectSpec(shape=shape, mass=mass, cloud=_cloud_file(c, node))
+    if "cloud" in node:
+        c.fail("object.cloud", f"no 'cloud' for shape {shape} (only for shape cloud)")
+    if shape == "box":
+        what = "box extents [x, y, z] (m), all positive"
+        size = c.vector(c.required(node, kp, "size", what), "object.size", 3, what, "positive", "m")
+    else:
+        what = "[radius, height] (m), both positive"
+        size = c.vector(c.required(node, kp, "size", what), "object.size", 2, what, "positive", "m")
+    pose = c.pose(
+        c.required(node, kp, "pose", "the initial pose {xyz: [..], rpy_deg: [..]}"), "object.pose"
+    )
+    scan = _scan(c, node["scan"]) if "scan" in node else None
+    return ObjectSpec(shape=shape, mass=mass, size=size, scan=scan, pose=pose)
+
+
+def _cloud_file(c: _Checker, node: dict) -> Path:
+    what = f"a cloud file ({', '.join(CLOUD_EXTENSIONS)}), path relative to the plan file"
+    rel = c.text(c.required(node, "object", "cloud", what), "object.cloud", what)
+    f = Path(rel).expanduser()
+    if f.suffix.lower() not in CLOUD_EXTENSIONS:
+        c.fail(
+            "object.cloud", f"a cloud file with extension one of {', '.join(CLOUD_EXTENSIONS)}", rel
+        )
+    if not f.is_absolute():
+        f = c.file.resolve().parent / f
+    f = f.resolve()
+    if not f.is_file():
+        c.fail("object.cloud", f"an existing cloud file (looked for {f})", rel)
+    return f
+
+
+def _scan(c: _Checker, node: object) -> ScanSpec:
+    kp = "object.scan"
+    node = c.mapping(node, kp, SCAN_KEYS, "the synthetic scan")
+    d = ScanSpec(camera=(0.0, 0.0, 0.0))
+    what = "the camera position [x, y, z] (m) in the robot base frame"
+    camera = c.vector(c.required(node, kp, "camera", what), _join(kp, "camera"), 3, what, unit="m")
+    res = node.get("resolution", list(d.resolution))
+    what = f"two positive integers [width, height] (pixels, at most {MAX_RESOLUTION})"
+    if not isinstance(res, (list, tuple)) or len(res) != 2:
+        c.fail(_join(kp, "resolution"), what, res)
+    resolution = tuple(
+        c.integer(r, _join(_join(kp, "resolution"), i), 1, MAX_RESOLUTION, what)
+        for i, r in enumerate(res)
+    )
+    noise = c.number(node.get("noise", d.noise), _join(kp, "noise"), "nonneg", "m")
+    seed = c.integer(
+        node.get("seed", d.seed), _join(kp, "seed"), 0, 2**32 - 1, "a non-negative integer"
+    )
+    return ScanSpec(camera=camera, resolution=resolution, noise=noise, seed=seed)
+
+
+def _environment(c: _Checker, node: object) -> Environment:
+    kp = "environment"
+    node = c.mapping(node, kp, ENVIRONMENT_KEYS, "the environment")
+    table_height = None
+    if node.get("table_height") is not None:
+        table_height = c.number(node["table_height"], _join(kp, "table_height"), "any", "m")
+    fr = c.mapping(
+        node.get("friction"), _join(kp, "friction"), FRICTION_KEYS, "the friction coefficients"
+    )
+    d = Friction()
+    friction = Friction(
+        gripper=c.number(fr.get("gripper", d.gripper), "environment.friction.gripper", "positive"),
+        table=c.number(fr.get("table", d.table), "environment.friction.table", "nonneg"),
+    )
+    return Environment(table_height=table_height, friction=friction)
+
+
+def _motions(c: _Checker, node: object) -> tuple[Motion, ...]:
+    what = "a non-empty list of motions, e.g. [{pivot: {edge: +x}}, {pickup: {height: 0.1}}]"
+    if not isinstance(node, list) or not node:
+        c.fail("motions", what, node)
+    return tuple(_motion(c, entry, f"motions[{i}]") for i, entry in enumerate(node))
+
+
+def _motion(c: _Checker, entry: object, kp: str) -> Motion:
+    what = f"a one-key mapping {{kind: {{parameters}}}} with kind one of {', '.join(MOTION_KINDS)}"
+    if not isinstance(entry, dict) or len(entry) != 1:
+        if isinstance(entry, str) and entry in MOTION_KINDS:
+            what += f" (write '{entry}: {{...}}')"
+        c.fail(kp, what, entry)
+    (kind,) = entry
+    if not isinstance(kind, str) or kind not in MOTION_KINDS:
+        hint = _suggest(str(kind), MOTION_KINDS)
+        hint = f"; {hint}" if hint else ""
+        where = _join(kp, kind) if isinstance(kind, str) else kp
+        c.fail(where, f"unknown motion kind: one of {', '.join(MOTION_KINDS)}{hint}")
+    required, optional = MOTION_KEYS[kind]
+    mkp = _join(kp, kind)
+    p = c.mapping(entry[kind], mkp, required + optional, f"the {kind} parameters")
+    for key in required:
+        c.required(p, mkp, key, _MOTION_WHAT[key])
+    at = functools.partial(_join, mkp)
+    if kind == "pivot":
+        angle_deg = c.number(
+            p.get("angle_deg", DEFAULT_PIVOT_ANGLE_DEG), at("angle_deg"), "positive", "deg"
+        )
+        if angle_deg > 90.0:
+            c.fail(
+                at("angle_deg"),
+                "at most 90 (deg): past 90 the box would turn into the table",
+                angle_deg,
+            )
+        return Motion(
+            kind, mkp, edge=c.choice(p["edge"], at("edge"), EDGES), angle=math.radians(angle_deg)
+        )
+    if kind in ("slide", "translate"):
+        return Motion(
+            kind,
+            mkp,
+            direction=c.direction(p["direction"], at("direction"), horizontal=kind == "slide"),
+            distance=c.number(p["distance"], at("distance"), "positive", "m"),
+        )
+    if kind == "pickup":
+        return Motion(kind, mkp, height=c.number(p["height"], at("height"), "positive", "m"))
+    if kind == "screw":
+        angle_deg = c.number(p["angle_deg"], at("angle_deg"), "any", "deg")
+        if angle_deg == 0.0 or abs(angle_deg) > 360.0:
+            c.fail(
+                at("angle_deg"),
+                "a non-zero angle within [-360, 360] (deg); use translate for a pure translation",
+                angle_deg,
+            )
+        return Motion(
+            kind,
+            mkp,
+            axis=c.direction(p["axis"], at("axis")),
+            point=c.vector(p["point"], at("point"), 3, _MOTION_WHAT["point"], unit="m"),
+            pitch=c.number(p.get("pitch", 0.0), at("pitch"), "any", "m/rad"),
+            angle=math.radians(angle_deg),
+        )
+    return Motion(kind, mkp, pose=c.pose(p, mkp))  # pose
+
+
+_MOTION_WHAT = {
+    "edge": f"the pivot edge, one of {', '.join(EDGES)}",
+    "direction": "a direction [x, y, z]",
+    "distance": "a positive distance (m)",
+    "height": "a positive lift height (m)",
+    "axis": "the screw axis direction [x, y, z]",
+    "point": "a point [x, y, z] (m) on the screw axis",
+    "angle_deg": "the rotation angle (deg)",
+    "xyz": "the position [x, y, z] (m)",
+}
