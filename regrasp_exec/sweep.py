@@ -1,0 +1,387 @@
+"""Sweeps: every plan at N initial object poses, on local processes or a Ray cluster.
+
+Each trial moves a plan's object to a sampled pose on the table (position and
+yaw, seeded, within the Panda's reach) and runs the whole pipeline. The task
+moves with the object: slide/translate directions, screw axes and points and
+``pose`` motions are transformed by the same planar displacement (pivot edges
+are named by world direction; for yaw changes under 45 degrees that picks the
+same body edge). Results are appended to ``trials.jsonl`` as each trial ends, so
+an interrupted sweep loses nothing and a rerun skips the trials already done; a
+failing or crashing trial is recorded with its error. At the end
+``summary.md`` and ``summary.csv`` count, per object and skeleton, the trials,
+the feasible ones, min and max alpha and the failure reasons (like the paper's
+Table I).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import logging
+import math
+import os
+import time
+import zlib
+from collections import Counter, defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import InputError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["SweepOptions", "SweepSummary", "Trial", "make_trials", "run_trial", "run_sweep"]
+
+# Where sampled object centres may go (robot base frame, m) and the yaw change (rad).
+REACH_X = (0.42, 0.62)
+REACH_Y = (-0.15, 0.15)
+YAW = (-math.radians(40), math.radians(40))
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """How a sweep runs.
+
+    Attributes:
+        poses: Initial poses per plan.
+        seed: Seed of the pose sampling.
+        workers: Parallel workers (processes or Ray tasks at once).
+        backend: ``process`` or ``ray``.
+        ray_address: Address of an existing Ray cluster (None: a local instance).
+        motion: Plan the robot motion too (else the grasp partition only).
+        out: Output folder.
+    """
+
+    poses: int = 4
+    seed: int = 0
+    workers: int = 1
+    backend: str = "process"
+    ray_address: str | None = None
+    motion: bool = True
+    out: Path = Path("out/sweep")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial: a plan with its object moved to ``(x, y)`` and turned by ``dyaw`` (rad)."""
+
+    id: str
+    plan: str
+    pose_index: int
+    x: float
+    y: float
+    dyaw: float
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What a sweep did: counts, throughput and the summary table (Markdown)."""
+
+    total: int
+    done: int
+    skipped: int
+    feasible: int
+    elapsed_s: float
+    trials_per_s: float
+    table: str
+
+
+def _rng(seed: int, plan: Path, index: int) -> np.random.Generator:
+    return np.random.default_rng([seed, zlib.crc32(plan.name.encode()), index])
+
+
+def make_trials(plan_paths: list[Path], poses: int, seed: int) -> list[Trial]:
+    """The trials of a sweep, deterministic in (plans, poses, seed)."""
+    if poses < 1:
+        raise InputError("--poses", "", "a positive number of poses", poses)
+    trials = []
+    for p in plan_paths:
+        p = Path(p)
+        for k in range(poses):
+            rng = _rng(seed, p, k)
+            x, y = rng.uniform(*REACH_X), rng.uniform(*REACH_Y)
+            dyaw = rng.uniform(*YAW)
+            trials.append(Trial(f"{p.stem}#{k}", str(p), k, round(float(x), 4),
+                                round(float(y), 4), round(float(dyaw), 4)))
+    return trials
+
+
+def _matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    p = math.asin(-max(-1.0, min(1.0, float(R[2, 0]))))
+    if abs(math.cos(p)) > 1e-9:
+        return (math.atan2(R[2, 1], R[2, 2]), p, math.atan2(R[1, 0], R[0, 0]))
+    return (0.0, p, math.atan2(-R[0, 1], R[1, 1]))
+
+
+def _moved_plan(plan, trial: Trial, work_dir: Path):
+    """The plan with its object (and the task) displaced to the trial's pose."""
+    from .plan import PoseSpec
+    from .point_cloud import build_object
+
+    obj = build_object(plan.object, plan.environment.table_height)
+    c = obj.box.oMb[:3, 3]
+    cz, sz = math.cos(trial.dyaw), math.sin(trial.dyaw)
+    D = np.eye(4)
+    D[:3, :3] = [[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]]
+    D[:3, 3] = np.array([trial.x, trial.y, c[2]]) - D[:3, :3] @ c
+
+    def move_pose(ps: PoseSpec) -> PoseSpec:
+        M = D @ ps.matrix()
+        return PoseSpec(tuple(float(v) for v in M[:3, 3]), _matrix_to_rpy(M[:3, :3]))
+
+    def rot(v):
+        return None if v is None else tuple(float(a) for a in D[:3, :3] @ np.asarray(v, float))
+
+    def pt(v):
+        return None if v is None else tuple(float(a) for a in D[:3, :3] @ np.asarray(v, float) + D[:3, 3])
+
+    ospec = plan.object
+    if ospec.shape == "cloud":
+        work_dir.mkdir(parents=True, exist_ok=True)
+        path = work_dir / f"{trial.id.replace('#', '_')}.npy"
+        pts = obj.points_world @ D[:3, :3].T + D[:3, 3]
+        np.save(path, pts)
+        ospec = dataclasses.replace(ospec, cloud=path.resolve())
+    else:
+        ospec = dataclasses.replace(ospec, pose=move_pose(ospec.pose or PoseSpec()))
+    motions = []
+    for m in plan.motions:
+        motions.append(dataclasses.replace(
+            m, direction=rot(m.direction), axis=rot(m.axis), point=pt(m.point),
+            pose=move_pose(m.pose) if m.pose is not None else None,
+        ))
+    return dataclasses.replace(plan, object=ospec, motions=tuple(motions),
+                               name=f"{plan.name}#{trial.pose_index}")
+
+
+def _category(report: dict) -> str | None:
+    """A short failure reason for counting (None when feasible)."""
+    if report.get("feasible"):
+        return None
+    if report.get("alpha") is None:
+        return "no grasp partition: " + str(report.get("reason", ""))[:60]
+    m = report.get("motion") or {}
+    for p in m.get("phases", []):
+        if not p.get("ok", True) and p.get("failure"):
+            f = p["failure"]
+            return f"{f['cause']} in {f['phase']}"
+    reason = str(m.get("reason") or report.get("reason") or "infeasible")
+    for cause in ("joint_limit", "collision", "singularity", "unreachable", "tracking", "no_grasp"):
+        if cause in reason:
+            phase = next((ph for ph in ("transit", "approach", "carry", "retreat") if f"in {ph}" in reason
+                          or f"{ph}:" in reason), "motion")
+            return f"{cause} in {phase}"
+    return reason[:60]
+
+
+def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
+    """Run one trial; never raises (errors are recorded)."""
+    from .executive import RunOptions, run_plan
+    from .plan import load_plan
+
+    t0 = time.perf_counter()
+    rec = dataclasses.asdict(trial)
+    try:
+        plan = load_plan(trial.plan)
+        rec["object"] = plan.name.split("_")[0]
+        rec["skeleton"] = ",".join(m.kind for m in plan.motions)
+        moved = _moved_plan(plan, trial, Path(work_dir))
+        result = run_plan(moved, RunOptions(motion=motion))
+        rep = result.report
+        rec.update({
+            "feasible": bool(result.feasible),
+            "alpha": rep.get("alpha"),
+            "partition": rep.get("partition"),
+            "gamma": rep.get("gamma"),
+            "reason": rep.get("reason"),
+            "failure": _category(rep),
+            "duration_s": (rep.get("motion") or {}).get("duration_s"),
+            "regrasps_executed": (rep.get("motion") or {}).get("regrasps_executed"),
+            "error": None,
+        })
+    except Exception as e:  # a crashing trial must not stop the others
+        rec.update({"feasible": False, "alpha": None, "partition": None, "gamma": None,
+                    "reason": f"{type(e).__name__}: {e}", "failure": f"error: {type(e).__name__}",
+                    "error": f"{type(e).__name__}: {e}"})
+        rec.setdefault("object", Path(trial.plan).stem.split("_")[0])
+        rec.setdefault("skeleton", "?")
+    rec["elapsed_s"] = round(time.perf_counter() - t0, 3)
+    return rec
+
+
+def _load_done(path: Path) -> dict[str, dict]:
+    """Completed trial records; a line cut by an interruption is dropped (and the file mended)."""
+    done: dict[str, dict] = {}
+    if not path.exists():
+        return done
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        raw = raw[: raw.rfind(b"\n") + 1]
+        path.write_bytes(raw)
+    for line in raw.decode().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict) and "id" in rec:
+            done[rec["id"]] = rec
+    return done
+
+
+class _Progress:
+    def __init__(self, stream, total: int, already: int):
+        self.stream, self.total, self.n, self.feasible = stream, total, already, 0
+        self.t0 = time.perf_counter()
+        self.new = 0
+
+    def update(self, rec: dict) -> None:
+        self.n += 1
+        self.new += 1
+        self.feasible += bool(rec.get("feasible"))
+        if self.stream is None:
+            return
+        rate = self.new / max(time.perf_counter() - self.t0, 1e-9)
+        width = 30
+        fill = int(width * self.n / max(self.total, 1))
+        bar = "#" * fill + "." * (width - fill)
+        end = "\r" if getattr(self.stream, "isatty", lambda: False)() else "\n"
+        self.stream.write(f"[{bar}] {self.n}/{self.total} trials, {self.feasible} feasible (new), "
+                          f"{rate:.2f} trials/s  {rec['id']}{end}")
+        self.stream.flush()
+
+
+def _run_process(todo, options, work_dir, emit):
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    if options.workers <= 1:
+        for t in todo:
+            emit(run_trial(t, options.motion, work_dir))
+        return
+    with ProcessPoolExecutor(max_workers=options.workers, mp_context=get_context("spawn")) as ex:
+        futures = {ex.submit(run_trial, t, options.motion, work_dir): t for t in todo}
+        for f in as_completed(futures):
+            try:
+                rec = f.result()
+            except Exception as e:  # the worker process itself died
+                t = futures[f]
+                rec = {**dataclasses.asdict(t), "feasible": False, "alpha": None,
+                       "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
+                       "failure": f"error: {type(e).__name__}", "error": f"{type(e).__name__}: {e}"}
+            emit(rec)
+
+
+def _run_ray(todo, options, work_dir, emit):
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--backend", "", "ray installed (pip install 'regrasp-exec[ray]')", "ray") from None
+    started = False
+    if not ray.is_initialized():
+        if options.ray_address:
+            ray.init(address=options.ray_address, log_to_driver=False)
+        else:
+            # A local instance on the loopback interface only.
+            ray.init(num_cpus=max(options.workers, 1), include_dashboard=False, log_to_driver=False,
+                     _node_ip_address="127.0.0.1")
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_trial)
+        pending = [remote.remote(t, options.motion, work_dir) for t in todo]
+        index = {p: t for p, t in zip(pending, todo)}
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for r in ready:
+                try:
+                    rec = ray.get(r)
+                except Exception as e:
+                    t = index[r]
+                    rec = {**dataclasses.asdict(t), "feasible": False, "alpha": None,
+                           "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
+                           "failure": f"error: {type(e).__name__}", "error": str(e)[:300]}
+                emit(rec)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def summarize(records: list[dict]) -> tuple[str, list[list]]:
+    """Markdown table and CSV rows per (object, skeleton)."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for r in records:
+        groups[(r.get("object", "?"), r.get("skeleton", "?"))].append(r)
+    header = ["object", "skeleton", "trials", "feasible", "min alpha", "max alpha", "failures"]
+    rows = []
+    for (obj, skel), recs in sorted(groups.items()):
+        alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
+        fails = Counter(r["failure"] for r in recs if r.get("failure"))
+        rows.append([obj, skel, len(recs), sum(bool(r.get("feasible")) for r in recs),
+                     min(alphas) if alphas else "-", max(alphas) if alphas else "-",
+                     "; ".join(f"{k} x{v}" for k, v in fails.most_common()) or "-"])
+    total = ["all", "", sum(r[2] for r in rows), sum(r[3] for r in rows),
+             min((r[4] for r in rows if r[4] != "-"), default="-"),
+             max((r[5] for r in rows if r[5] != "-"), default="-"), ""]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows + [total]]
+    return "\n".join(lines), [header] + rows + [total]
+
+
+def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> SweepSummary:
+    """Run (or resume) a sweep and write trials.jsonl, summary.md and summary.csv.
+
+    Args:
+        plan_paths: Plan files.
+        options: Sweep settings.
+        progress: A text stream for the progress bar (None: silent).
+    """
+    from .plan import load_plan
+
+    if options.backend not in ("process", "ray"):
+        raise InputError("--backend", "", "one of process, ray", options.backend)
+    if options.workers < 1:
+        raise InputError("--workers", "", "at least 1 worker", options.workers)
+    for p in plan_paths:
+        load_plan(p)  # bad input stops the sweep before it starts, with its message
+    out = Path(options.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jsonl = out / "trials.jsonl"
+    trials = make_trials([Path(p) for p in plan_paths], options.poses, options.seed)
+    done = _load_done(jsonl)
+    wanted = {t.id for t in trials}
+    todo = [t for t in trials if t.id not in done]
+    skipped = len(trials) - len(todo)
+    bar = _Progress(progress, len(trials), skipped)
+    t0 = time.perf_counter()
+    fh = jsonl.open("a")
+
+    def emit(rec: dict) -> None:
+        fh.write(json.dumps(rec, default=str) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+        done[rec["id"]] = rec
+        bar.update(rec)
+
+    work_dir = str((out / "clouds").resolve())
+    try:
+        if todo:
+            (_run_ray if options.backend == "ray" else _run_process)(todo, options, work_dir, emit)
+    finally:
+        fh.close()
+    elapsed = time.perf_counter() - t0
+    records = [done[t.id] for t in trials if t.id in done and t.id in wanted]
+    table, rows = summarize(records)
+    (out / "summary.md").write_text(
+        f"# Sweep summary\n\n{len(records)} trials ({len(plan_paths)} plans x {options.poses} poses, "
+        f"seed {options.seed}, motion {'on' if options.motion else 'off'})\n\n{table}\n")
+    buf = io.StringIO()
+    csv.writer(buf).writerows(rows)
+    (out / "summary.csv").write_text(buf.getvalue())
+    return SweepSummary(
+        total=len(trials), done=len(todo), skipped=skipped,
+        feasible=sum(bool(r.get("feasible")) for r in records), elapsed_s=elapsed,
+        trials_per_s=len(todo) / elapsed if elapsed > 0 and todo else 0.0, table=table,
+    )
