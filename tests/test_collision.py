@@ -1,0 +1,214 @@
+"""Tests of collision.py: the Panda, the table and the object through coal."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from regrasp_exec.collision import (
+    MAX_STEP_JOINT,
+    MAX_STEP_M,
+    MAX_STEP_RAD,
+    build_scene,
+    check_path,
+    densify,
+)
+from regrasp_exec.exceptions import MotionFailure
+
+DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down, closing direction along world -y
+SEED = np.array([0.0, 0.3, 0.0, -2.2, 0.0, 2.5, 0.785])
+
+
+def box_corners(ext) -> np.ndarray:
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    return signs * np.asarray(ext) / 2
+
+
+def pose(p, R=DOWN) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = p
+    return M
+
+
+def ik(robot, oMt, q0, iters=100) -> np.ndarray:
+    """A small Gauss-Newton IK for the tests (ik.py is another stage)."""
+    q = np.array(q0, dtype=float)
+    data = robot.model.createData()
+    target = pin.SE3(oMt)
+    for _ in range(iters):
+        full = robot.full_q(q, 0.0)
+        pin.forwardKinematics(robot.model, data, full)
+        M = pin.updateFramePlacement(robot.model, data, robot.tcp_frame_id)
+        err = pin.log6(M.actInv(target)).vector
+        if np.linalg.norm(err) < 1e-10:
+            break
+        J = pin.computeFrameJacobian(robot.model, data, full, robot.tcp_frame_id, pin.LOCAL)
+        J = J[:, robot.arm_v_idx]
+        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-9 * np.eye(6), err)
+    assert np.allclose(robot.tcp_pose(q), oMt, atol=1e-6)
+    return q
+
+
+FAR = pose([0.0, 0.7, 0.05], np.eye(3))  # object parked out of the way
+
+
+@pytest.fixture(scope="module")
+def scene(panda):
+    return build_scene(panda, 0.0, box_corners([0.03, 0.06, 0.03]))
+
+
+def test_scene_does_not_touch_the_robot_model(panda, scene):
+    assert panda.collision_model.ngeoms == 17
+    assert all(isinstance(g.geometry, (coal.BVHModelBase, coal.Box))
+               for g in panda.collision_model.geometryObjects)
+    assert scene.geom_model.ngeoms == 19
+    assert scene.table_allowed_links == ("panda_link0",)
+    names = set(scene.pair_names)
+    assert ("panda_link0_0", "table") not in names
+    assert ("panda_link2_0", "table") in names
+    assert ("table", "object") in names
+    assert len(scene.held_pairs) == 9  # hand + 8 finger boxes
+
+
+def test_home_pose_is_free(panda, panda_spec, scene):
+    rep = check_path(scene, np.array(panda_spec.q_home), 0.08, FAR, held=False,
+                     object_table_allowed=True, phase="transit")
+    assert rep.ok and rep.failure is None and rep.first_collision is None
+    assert rep.min_clearance > 0.05
+    assert all(rep.closest_pair)
+    assert rep.checked == 1
+
+
+def test_hand_in_table_collides_and_names_the_pair(panda, scene):
+    q_free = ik(panda, pose([0.5, 0.0, 0.05]), SEED)
+    q_in = ik(panda, pose([0.5, 0.0, -0.005]), SEED)
+    rep = check_path(scene, q_free, 0.08, FAR, False, True)
+    assert rep.ok and 0.02 < rep.min_clearance < 0.05
+    assert "table" in rep.closest_pair
+    rep = check_path(scene, q_in, 0.08, FAR, False, True, phase="approach", segments=(2,))
+    assert not rep.ok
+    assert rep.first_collision == 0
+    assert rep.min_clearance < -0.005
+    a, b = rep.closest_pair
+    assert b == "table" and a.startswith(("panda_leftfinger", "panda_rightfinger", "panda_hand"))
+    assert isinstance(rep.failure, MotionFailure)
+    assert rep.failure.cause == "collision" and rep.failure.phase == "approach"
+    assert rep.failure.segments == (2,)
+    assert f"{a} vs table at sample 0" in rep.failure.detail and "mm" in rep.failure.detail
+
+
+def test_path_into_table_reports_first_colliding_sample(panda, scene):
+    zs = np.linspace(0.1, -0.01, 12)
+    path = np.array([ik(panda, pose([0.5, 0.0, z]), SEED) for z in zs])
+    rep = check_path(scene, path, 0.08, FAR, False, True)
+    assert not rep.ok
+    # finger boxes reach 9.5 mm below the TCP: the first sample with z < 0.0095
+    expected = int(np.argmax(zs < 0.0095))
+    assert rep.first_collision == expected
+    assert expected - 1 < rep.first_collision_at <= expected
+    before = check_path(scene, path[:expected], 0.08, FAR, False, True)
+    assert before.ok and before.min_clearance > 0.0
+
+
+def test_held_object_between_fingers_is_allowed_elbow_is_not(panda, scene):
+    q = ik(panda, pose([0.5, 0.0, 0.2]), SEED)
+    oMt = panda.tcp_pose(q)
+    oMo = oMt.copy()
+    oMo[:3, 3] -= 0.01 * oMt[:3, 2]  # 1 cm back from the TCP, between the pads
+    held = check_path(scene, q, 0.058, oMo, held=True, object_table_allowed=False)
+    assert held.ok and held.min_clearance > 0.0
+    assert "object" not in held.closest_pair or not held.closest_pair[0].startswith(
+        ("panda_hand", "panda_leftfinger", "panda_rightfinger"))
+    free = check_path(scene, q, 0.058, oMo, held=False, object_table_allowed=False)
+    assert not free.ok
+    assert free.closest_pair[1] == "object"
+    assert free.closest_pair[0].startswith(("panda_leftfinger", "panda_rightfinger"))
+    # The same object at the elbow, still "held": not allowed.
+    data = panda.model.createData()
+    pin.forwardKinematics(panda.model, data, panda.full_q(q, 0.058))
+    oMe = np.eye(4)
+    oMe[:3, 3] = data.oMi[4].translation
+    elbow = check_path(scene, q, 0.058, oMe, held=True, object_table_allowed=False)
+    assert not elbow.ok
+    assert elbow.closest_pair[0] in ("panda_link3_0", "panda_link4_0")
+    assert "vs object" in elbow.failure.detail
+
+
+def test_held_object_follows_the_hand_between_samples(panda, scene):
+    """Held: the object keeps its pose in the TCP frame on interpolated configurations."""
+    qa = ik(panda, pose([0.45, -0.1, 0.2]), SEED)
+    qb = ik(panda, pose([0.45, 0.1, 0.25]), SEED)
+    Ma, Mb = panda.tcp_pose(qa), panda.tcp_pose(qb)
+    off = np.eye(4)
+    off[2, 3] = -0.01
+    q, _, objs, _ = densify(panda, np.array([qa, qb]), np.full(2, 0.058),
+                            np.array([Ma @ off, Mb @ off]), held=True)
+    assert len(q) > 10
+    for qi, Mo in zip(q, objs):
+        np.testing.assert_allclose(np.linalg.inv(panda.tcp_pose(qi)) @ Mo, off, atol=1e-9)
+    rep = check_path(scene, np.array([qa, qb]), 0.058, np.array([Ma @ off, Mb @ off]), True, False)
+    assert rep.ok and rep.checked == len(q)
+
+
+def test_object_table_contact(panda, scene):
+    q = ik(panda, pose([0.5, 0.0, 0.2]), SEED)
+    resting = pose([0.5, 0.3, 0.015], np.eye(3))  # bottom face on the table
+    rep = check_path(scene, q, 0.08, resting, False, object_table_allowed=False)
+    assert rep.ok and abs(rep.min_clearance) < 1e-6  # touching within the tolerance
+    sunk = pose([0.5, 0.3, 0.005], np.eye(3))
+    rep = check_path(scene, q, 0.08, sunk, False, object_table_allowed=False)
+    assert not rep.ok and rep.closest_pair == ("table", "object")
+    assert rep.failure.detail.startswith("table vs object")
+    assert check_path(scene, q, 0.08, sunk, False, object_table_allowed=True).ok
+
+
+def test_high_table_allows_link1(panda, panda_spec):
+    sc = build_scene(panda, 0.25, box_corners([0.05, 0.05, 0.05]))
+    assert sc.table_allowed_links == ("panda_link0", "panda_link1")
+    rep = check_path(sc, np.array(panda_spec.q_home), 0.08, pose([0.5, 0.0, 0.3], np.eye(3)),
+                     False, True)
+    assert rep.ok
+
+
+def test_interpolation_density(panda):
+    qa = ik(panda, pose([0.5, -0.3, 0.3]), SEED)
+    qb = ik(panda, pose([0.4, 0.3, 0.1]), SEED)
+    qb[6] += 0.5
+    obj = np.array([pose([0.5, 0.3, 0.1], np.eye(3)), pose([0.6, 0.3, 0.1], np.eye(3))])
+    q, op, objs, at = densify(panda, np.array([qa, qb]), np.array([0.0, 0.08]), obj, held=False)
+    assert np.allclose(q[0], qa) and np.allclose(q[-1], qb)
+    assert np.all(np.diff(at) > 0) and at[0] == 0 and at[-1] == 1
+    assert np.abs(np.diff(q, axis=0)).max() <= MAX_STEP_JOINT + 1e-12
+    M = np.array([panda.tcp_pose(qi) for qi in q])
+    dp = np.linalg.norm(np.diff(M[:, :3, 3], axis=0), axis=1)
+    dr = [np.linalg.norm(pin.log3(a[:3, :3].T @ b[:3, :3])) for a, b in zip(M[:-1], M[1:])]
+    assert dp.max() <= MAX_STEP_M + 1e-9 and max(dr) <= MAX_STEP_RAD + 1e-9
+    assert np.linalg.norm(np.diff(objs[:, :3, 3], axis=0), axis=1).max() <= MAX_STEP_M + 1e-9
+    assert np.all(np.diff(op) >= 0) and op[-1] == 0.08
+    # The TCP path between the two samples is ~0.64 m long: at least 64 steps.
+    assert len(q) >= 65
+
+
+def test_collision_between_samples_is_found(panda, scene):
+    """Two free samples with the object in between: the interpolation finds the hit."""
+    qa = ik(panda, pose([0.5, -0.25, 0.1]), SEED)
+    qb = ik(panda, pose([0.5, 0.25, 0.1]), SEED)
+    # at the TCP of the joint-space midpoint: the fingers sweep through it
+    obstacle = pose(panda.tcp_pose(0.5 * (qa + qb))[:3, 3], np.eye(3))
+    assert check_path(scene, qa, 0.08, obstacle, False, True).ok
+    assert check_path(scene, qb, 0.08, obstacle, False, True).ok
+    rep = check_path(scene, np.array([qa, qb]), 0.08, obstacle, False, True, phase="transit")
+    assert not rep.ok and rep.first_collision == 1 and 0.0 < rep.first_collision_at < 1.0
+    assert "between samples 0 and 1" in rep.failure.detail
+
+
+def test_input_validation(scene, panda):
+    with pytest.raises(ValueError):
+        check_path(scene, np.zeros((3, 6)), 0.08, FAR, False, True)
+    with pytest.raises(ValueError):
+        check_path(scene, np.zeros((3, 7)), 0.08, np.tile(FAR, (2, 1, 1)), False, True)
+    with pytest.raises(ValueError):
+        build_scene(panda, 0.0, np.zeros((2, 3)))
