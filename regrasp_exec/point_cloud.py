@@ -9,16 +9,18 @@ world frame (the robot base frame unless the robot is moved), in metres:
 * or, for a primitive without a scan, its full surface on a regular lattice
   (:func:`lattice_surface`).
 
-Clouds (files and scans) are cleaned with a statistical outlier filter and get
-a z-up bounding box (:func:`fit_bounding_box`): the minimum-area rectangle of
-the points projected on the table plane (2-D convex hull + rotating calipers),
-extruded from the table to the highest point. The box centre and axes are the
-object's body frame at g1.
+Clouds (files and scans) are cleaned with a statistical outlier filter (two
+passes, :func:`remove_outliers`) and get a z-up bounding box
+(:func:`fit_bounding_box`): the minimum-area rectangle of the points projected
+on the table plane (2-D convex hull + rotating calipers), extruded from the
+table (given, or a robust lowest point: a low quantile of z) to the highest
+point. The box centre and axes are the object's body frame at g1.
 
 Axis convention of a fitted box: z is world up; x lies along the longer
-horizontal side and points away from the robot base (non-negative dot product
-with the horizontal position of the box centre; when the centre is above the
-origin, non-negative world x, then non-negative world y); y = z cross x.
+horizontal side and points away from the world origin (the robot base unless
+the plan moves it): non-negative dot product with the horizontal position of
+the box centre (for a centre right above the origin: non-negative world x,
+ties broken towards +y); y = z cross x.
 """
 
 from __future__ import annotations
