@@ -1,0 +1,11 @@
+# {slide, pivot, pickup} on the REAL partial scan of the Domino sugar box (see real_domino_pivot3.yaml).
+name: real-domino-slide-pivot-pickup
+robot: panda
+object:
+  shape: cloud
+  cloud: ../../../shared/data/partial_point_cloud/domino_sugar_box.ply
+  mass: 0.514                          # kg
+motions:
+  - slide: {direction: [0, 1, 0], distance: 0.05}
+  - pivot: {edge: +x}
+  - pickup: {height: 0.10}
