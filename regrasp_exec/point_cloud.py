@@ -44,6 +44,7 @@ __all__ = [
     "load_cloud",
     "synthesize_scan",
     "lattice_surface",
+    "primitive_extents",
     "remove_outliers",
     "convex_hull_2d",
     "min_area_rectangle",
