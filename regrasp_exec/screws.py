@@ -371,6 +371,11 @@ def _motion_screw(
             return screw, None, ends, still
         if kind == "slide":
             d = np.asarray(motion.direction, dtype=float)
+            if abs(d[2]) > 1e-9 * max(1.0, float(np.linalg.norm(d))):
+                raise PlanError(
+                    file, motion.key_path + ".direction", "a horizontal direction [x, y, 0]",
+                    [float(x) for x in d],
+                )
             screw = Screw.translation(d, float(motion.distance))
             _, centre = _bottom_face_points(oMc, extents)
             sliding = screw.axis.copy() if screw.distance > 0 else still

@@ -292,3 +292,10 @@ def test_intermediate_penetration_is_caught():
     )
     with pytest.raises(PlanError, match="of the motion"):
         plan_segments([m], oMg1, EXT, 0.0)
+
+
+def test_slide_must_be_horizontal():
+    m = Motion("slide", "motions[0].slide", direction=(0.0, 1.0, 0.1), distance=0.1)
+    with pytest.raises(PlanError) as e:
+        plan_segments([m], rest_pose(), EXT, 0.0, file="p.yaml")
+    assert e.value.key_path == "motions[0].slide.direction"
