@@ -1,0 +1,737 @@
+"""Feasibility reports: ``report.json``, ``report.md``, ``report.html`` and PNG plots.
+
+The executive assembles a plain ``report`` dict (keys of DESIGN.md section 7)
+and a :class:`RunArtifacts` (the arrays the pictures need); :func:`write_reports`
+turns them into files:
+
+* ``report.json``: the dict as is, made strictly JSON-safe by :func:`json_safe`
+  (numpy arrays and scalars become lists and numbers, tuples lists, paths strings,
+  NaN becomes ``null``, +inf and -inf become the strings ``"inf"`` and ``"-inf"``,
+  so that an infinite pitch (a translation) stays distinguishable from a missing value).
+* ``report.md``: summary, per-segment table, per-phase table, timings and the
+  figures, referenced by relative file name (the PNGs lie beside it).
+* ``report.html``: the same content in one self-contained page; the PNGs are
+  embedded as base64 ``data:`` URIs, so the file can be moved or mailed alone.
+* PNGs (matplotlib, Agg canvas, no pyplot state): ``metric_seg<i>.png`` (the
+  normalized metric on the grip faces with the grasping region outlined),
+  ``group<g>.png`` (the intersection of each grasp group with the chosen grasp)
+  and ``joints.png`` (joint positions and velocities against their limits).
+
+Segment and group numbers are 0-based everywhere, as in ``report.json``.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import html
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["GROUP_COLORS", "REGION_COLOR", "RunArtifacts", "json_safe", "plot_group",
+           "plot_joints", "plot_segment_metric", "write_reports"]
+
+AXES = "xyz"
+#: Colour of a segment's grasping region (the paper's figures: yellow).
+REGION_COLOR = "#f2c500"
+#: One colour per grasp group (the paper's figures: red, green, then more).
+GROUP_COLORS = ("#d62728", "#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
+                "#e377c2")
+
+
+@dataclass(frozen=True, eq=False)
+class RunArtifacts:
+    """Everything the report plots and the 3D scene need, as plain arrays.
+
+    Attributes:
+        plan_name: Name of the plan.
+        points_body: (P,3) object cloud in the object's body (box) frame (m).
+        extents: (3,) box extents (m); the box is centred at the body origin.
+        object_poses: (S+1,4,4) world poses g1..g_{S+1} of the body frame.
+        table_height: Height of the table plane (m).
+        segment_kinds: (S,) ``'pivot'``, ``'slide'``, ...
+        contacts_body: (N,2,3) candidate contact pairs, body frame (m).
+        axis: (N,) closing-axis index of each candidate (0, 1, 2).
+        cell: (N,2) int in-face cell indices along the two other axes (increasing axis order).
+        grid_shape: Closing axis -> (cells along the first in-face axis, along the second).
+        supported: (N,) bool, the cloud supports the candidate.
+        eta: (S,N) raw metric (nan unsupported, -inf infeasible).
+        eta_n: (S,N) normalized metric (nan where not feasible or not supported).
+        regions: (S,N) bool grasping regions.
+        groups: The partition, 0-based segment indices per grasp.
+        intersections: (G,N) bool, the intersection of each group's regions.
+        grasp_poses: Per group: world TCP pose (4x4) at the group's start pose, or None.
+        grasp_widths: Per group: finger opening at the grasp (m), or None.
+        trajectory: None without motion; else a dict with ``t`` (T,) s, ``q`` (T,7) rad,
+            ``gripper`` (T,) finger opening (m), ``phase`` (T,) int index into
+            ``phase_names``, ``object_pose`` (T,4,4), ``phase_names`` list[str],
+            ``q_min``/``q_max``/``v_max`` (7,).
+        robot_spec: The :class:`regrasp_exec.plan.RobotSpec` (to load the Panda meshes), None
+            without motion.
+        oMbase: (4,4) robot base placement in the world, None without motion.
+    """
+
+    plan_name: str
+    points_body: np.ndarray
+    extents: np.ndarray
+    object_poses: np.ndarray
+    table_height: float
+    segment_kinds: tuple[str, ...]
+    contacts_body: np.ndarray
+    axis: np.ndarray
+    cell: np.ndarray
+    grid_shape: dict[int, tuple[int, int]]
+    supported: np.ndarray
+    eta: np.ndarray
+    eta_n: np.ndarray
+    regions: np.ndarray
+    groups: tuple[tuple[int, ...], ...]
+    intersections: np.ndarray
+    grasp_poses: tuple[np.ndarray | None, ...]
+    grasp_widths: tuple[float | None, ...]
+    trajectory: dict | None = None
+    robot_spec: object | None = None
+    oMbase: np.ndarray | None = None
+
+    @property
+    def n_segments(self) -> int:
+        """Number of segments S."""
+        return len(self.segment_kinds)
+
+    def group_of(self, segment: int) -> int | None:
+        """Index of the group holding ``segment``, or None."""
+        for g, members in enumerate(self.groups):
+            if segment in members:
+                return g
+        return None
+
+    def face_axes(self, closing_axis: int) -> tuple[int, int]:
+        """The two in-face axes (increasing order) of the grip faces closing along ``closing_axis``."""
+        b, c = (a for a in range(3) if a != closing_axis)
+        return b, c
+
+    def cell_size(self, closing_axis: int) -> tuple[float, float]:
+        """Cell sizes (m) along the two in-face axes of the grip faces of ``closing_axis``."""
+        b, c = self.face_axes(closing_axis)
+        nb, nc = self.grid_shape[closing_axis]
+        return float(self.extents[b]) / nb, float(self.extents[c]) / nc
+
+    def grasp_cell(self, group: int) -> tuple[int, tuple[float, float]] | None:
+        """Closing axis and in-face body coordinates (m) of the chosen grasp of ``group``.
+
+        Derived from the TCP pose: its y axis is the closing direction, its origin
+        lies between the two contacts. None when the group has no grasp.
+        """
+        oMtcp = self.grasp_poses[group] if group < len(self.grasp_poses) else None
+        if oMtcp is None or not self.groups[group]:
+            return None
+        oMobj = self.object_poses[self.groups[group][0]]
+        objMtcp = np.linalg.solve(oMobj, np.asarray(oMtcp, dtype=float))
+        a = int(np.argmax(np.abs(objMtcp[:3, 1])))
+        b, c = self.face_axes(a)
+        return a, (float(objMtcp[b, 3]), float(objMtcp[c, 3]))
+
+
+# --------------------------------------------------------------------- JSON
+
+
+def json_safe(obj: Any) -> Any:
+    """A strictly JSON-serializable copy of ``obj``.
+
+    numpy arrays and scalars become lists and Python numbers, tuples and sets lists,
+    paths strings, dataclasses dicts, dict keys strings; NaN becomes ``None`` (``null``)
+    and +inf / -inf the strings ``"inf"`` / ``"-inf"``.
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if math.isnan(x):
+            return None
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return x
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [json_safe(v) for v in obj]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return json_safe({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    return str(obj)
+
+
+# -------------------------------------------------------------------- plots
+
+
+def _figure(width_in: float, height_in: float):
+    """A matplotlib Figure on an Agg canvas (no pyplot, no global backend change)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, format="png", metadata={"Software": None})
+    return path
+
+
+def _face_grid(art: RunArtifacts, a: int, values: np.ndarray, fill=np.nan) -> tuple[np.ndarray, np.ndarray]:
+    """Scatter per-candidate ``values`` (N,) of closing axis ``a`` onto the (rows=c, cols=b) cell grid.
+
+    Returns the grid and the (N,) mask of candidates with that closing axis.
+    """
+    nb, nc = art.grid_shape[a]
+    values = np.asarray(values)
+    dtype = float if isinstance(fill, float) and math.isnan(fill) else values.dtype
+    grid = np.full((nc, nb), fill, dtype=dtype)
+    sel = np.asarray(art.axis) == a
+    cells = np.asarray(art.cell)[sel]
+    grid[cells[:, 1], cells[:, 0]] = values[sel]
+    return grid, sel
+
+
+def _face_extent_cm(art: RunArtifacts, a: int) -> list[float]:
+    b, c = art.face_axes(a)
+    eb, ec = 100.0 * float(art.extents[b]), 100.0 * float(art.extents[c])
+    return [-eb / 2, eb / 2, -ec / 2, ec / 2]
+
+
+def _outline(ax, art: RunArtifacts, a: int, mask_grid: np.ndarray, color: str, lw: float = 2.0,
+             label: str | None = None) -> None:
+    """Draw the exact outline (cell edges) of the True cells of ``mask_grid`` (rows=c, cols=b)."""
+    from matplotlib.collections import LineCollection
+
+    x0, _, y0, _ = _face_extent_cm(art, a)
+    db, dc = (100.0 * s for s in art.cell_size(a))
+    m = np.pad(np.asarray(mask_grid, dtype=bool), 1)
+    segs = []
+    rows, cols = np.nonzero(m[1:-1, 1:-1])
+    for r, c in zip(rows + 1, cols + 1, strict=True):
+        xl, xr = x0 + (c - 1) * db, x0 + c * db
+        yb, yt = y0 + (r - 1) * dc, y0 + r * dc
+        if not m[r, c - 1]:
+            segs.append([(xl, yb), (xl, yt)])
+        if not m[r, c + 1]:
+            segs.append([(xr, yb), (xr, yt)])
+        if not m[r - 1, c]:
+            segs.append([(xl, yb), (xr, yb)])
+        if not m[r + 1, c]:
+            segs.append([(xl, yt), (xr, yt)])
+    if segs:
+        # a dark halo under the coloured line keeps the outline visible on any cell colour
+        ax.add_collection(LineCollection(segs, colors="black", linewidths=lw + 1.5))
+        ax.add_collection(LineCollection(segs, colors=color, linewidths=lw, label=label))
+
+
+def _background(ax, art: RunArtifacts, a: int, seg: int | None) -> None:
+    """Unsupported cells white, supported-but-infeasible cells (segment ``seg``) dark grey."""
+    from matplotlib.colors import ListedColormap
+
+    cat = np.zeros(len(art.axis))
+    cat[np.asarray(art.supported, dtype=bool)] = 1.0
+    if seg is not None:
+        infeasible = np.asarray(art.supported, dtype=bool) & ~np.isfinite(art.eta[seg])
+        cat[infeasible] = 2.0
+    grid, _ = _face_grid(art, a, cat, fill=0.0)
+    cmap = ListedColormap(["#ffffff", "#d9d9d9", "#4d4d4d"])
+    ext = _face_extent_cm(art, a)
+    ax.imshow(grid, origin="lower", extent=ext, cmap=cmap, vmin=-0.5, vmax=2.5,
+              interpolation="nearest", aspect="equal")
+    _hatch(ax, art, a, grid == 0.0)
+
+
+def _hatch(ax, art: RunArtifacts, a: int, mask_grid: np.ndarray) -> None:
+    """Hatch the cells of ``mask_grid`` (unsupported cells), so that they read as 'no data'."""
+    from matplotlib.patches import Rectangle
+
+    x0, _, y0, _ = _face_extent_cm(art, a)
+    db, dc = (100.0 * s for s in art.cell_size(a))
+    for r, c in zip(*np.nonzero(mask_grid), strict=True):
+        ax.add_patch(Rectangle((x0 + c * db, y0 + r * dc), db, dc, fill=False, hatch="///",
+                               edgecolor="0.6", linewidth=0.0))
+
+
+def _metric_cmap():
+    """Light to dark blue (no yellow, so that the yellow region outline stands out)."""
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap(colormaps["Blues"](np.linspace(0.2, 1.0, 256)), name="metric")
+
+
+def _closing_axes(art: RunArtifacts) -> list[int]:
+    return sorted(int(a) for a in art.grid_shape if np.any(np.asarray(art.axis) == a))
+
+
+def plot_segment_metric(art: RunArtifacts, seg: int, path: str | Path) -> Path:
+    """Heat map of the normalized metric of segment ``seg`` on each grip-face pair.
+
+    One panel per closing axis: eta_n on the cell grid (axes in cm along the face's
+    body axes, colour bar), the grasping region outlined in the region colour;
+    unsupported cells white, supported but infeasible cells dark grey.
+
+    Args:
+        art: The run.
+        seg: Segment index (0-based).
+        path: PNG file to write.
+
+    Returns:
+        The path written.
+    """
+    from matplotlib.patches import Patch
+
+    path = Path(path)
+    axes_list = _closing_axes(art)
+    n = max(1, len(axes_list))
+    fig = _figure(5.2 * n + 0.6, 6.2)
+    kind = art.segment_kinds[seg]
+    region = np.asarray(art.regions[seg], dtype=bool)
+    fig.suptitle(f"{art.plan_name}: segment {seg} ({kind}), normalized grasp metric "
+                 f"\u03b7\u2099 on the grip faces; region: {int(region.sum())} of "
+                 f"{int(np.sum(art.supported))} supported candidates", fontsize=11)
+    if not axes_list:
+        ax = fig.add_subplot(1, 1, 1)
+        ax.text(0.5, 0.5, "no grip-face pair fits the gripper", ha="center", va="center")
+        ax.set_axis_off()
+        return _save(fig, path)
+    im = None
+    for k, a in enumerate(axes_list):
+        ax = fig.add_subplot(1, n, k + 1)
+        b, c = art.face_axes(a)
+        _background(ax, art, a, seg)
+        grid, _ = _face_grid(art, a, art.eta_n[seg])
+        im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", extent=_face_extent_cm(art, a),
+                       cmap=_metric_cmap(), vmin=0.0, vmax=1.0, interpolation="nearest", aspect="equal")
+        rgrid, _ = _face_grid(art, a, region, fill=False)
+        _outline(ax, art, a, rgrid, REGION_COLOR, lw=2.5)
+        ax.set_xlabel(f"body {AXES[b]} (cm)")
+        ax.set_ylabel(f"body {AXES[c]} (cm)")
+        ax.set_title(f"grip faces \u00b1{AXES[a]} (closing along {AXES[a]}, "
+                     f"width {100 * float(art.extents[a]):.1f} cm)", fontsize=10)
+        fig.colorbar(im, ax=ax, shrink=0.85, label="normalized metric \u03b7\u2099 (1)")
+    fig.legend(handles=[Patch(facecolor="none", edgecolor=REGION_COLOR, linewidth=2.5,
+                              label="grasping region"),
+                        Patch(facecolor="#ffffff", edgecolor="0.6", hatch="///",
+                              label="unsupported (no cloud points)"),
+                        Patch(facecolor="#4d4d4d", label="infeasible (\u03b7 = -inf)")],
+               loc="lower center", ncol=3, fontsize=9, frameon=False)
+    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.14, top=0.86, wspace=0.3)
+    return _save(fig, path)
+
+
+def plot_group(art: RunArtifacts, group: int, path: str | Path, gammas=None) -> Path:
+    """The intersection of grasp group ``group``'s regions on each grip-face pair.
+
+    Cells in the intersection in the group's colour, cells in some member region
+    only in light yellow, other supported cells grey; the chosen grasp (from the
+    TCP pose) marked with a black cross.
+
+    Args:
+        art: The run.
+        group: Group index (0-based).
+        path: PNG file to write.
+        gammas: gamma_i of the members (defaults to |intersection| / |region_i|).
+
+    Returns:
+        The path written.
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    path = Path(path)
+    members = tuple(art.groups[group])
+    inter = np.asarray(art.intersections[group], dtype=bool)
+    union = np.any(np.asarray(art.regions, dtype=bool)[list(members)], axis=0) if members else inter
+    if gammas is None:
+        gammas = [float(inter.sum()) / max(1, int(np.sum(art.regions[i]))) for i in members]
+    color = GROUP_COLORS[group % len(GROUP_COLORS)]
+    axes_list = _closing_axes(art)
+    n = max(1, len(axes_list))
+    fig = _figure(5.2 * n + 0.6, 6.2)
+    gtxt = ", ".join(f"{float(g):.3f}" if g is not None else "n/a" for g in gammas)
+    fig.suptitle(f"{art.plan_name}: grasp {group} for segments {list(members)}: "
+                 f"|\u2229| = {int(inter.sum())} cells, \u03b3\u1d62 = [{gtxt}]", fontsize=11)
+    gc = art.grasp_cell(group)
+    cat = np.where(inter, 3.0, np.where(union, 2.0, np.where(art.supported, 1.0, 0.0)))
+    cmap = ListedColormap(["#ffffff", "#d9d9d9", "#f7e59a", color])
+    for k, a in enumerate(axes_list):
+        ax = fig.add_subplot(1, n, k + 1)
+        b, c = art.face_axes(a)
+        grid, _ = _face_grid(art, a, cat, fill=0.0)
+        ax.imshow(grid, origin="lower", extent=_face_extent_cm(art, a), cmap=cmap, vmin=-0.5,
+                  vmax=3.5, interpolation="nearest", aspect="equal")
+        _hatch(ax, art, a, grid == 0.0)
+        igrid, _ = _face_grid(art, a, inter, fill=False)
+        _outline(ax, art, a, igrid, color, lw=1.0)
+        if gc is not None and gc[0] == a:
+            ax.plot([100 * gc[1][0]], [100 * gc[1][1]], marker="x", color="black", markersize=14,
+                    markeredgewidth=3)
+        ax.set_xlabel(f"body {AXES[b]} (cm)")
+        ax.set_ylabel(f"body {AXES[c]} (cm)")
+        ax.set_title(f"grip faces \u00b1{AXES[a]} (closing along {AXES[a]})", fontsize=10)
+    if not axes_list:
+        ax = fig.add_subplot(1, 1, 1)
+        ax.text(0.5, 0.5, "no grip-face pair fits the gripper", ha="center", va="center")
+        ax.set_axis_off()
+    fig.legend(handles=[Patch(facecolor=color, label="intersection (grasp region)"),
+                        Patch(facecolor="#f7e59a", label="in a member region only"),
+                        Patch(facecolor="#d9d9d9", label="supported"),
+                        Patch(facecolor="#ffffff", edgecolor="0.6", hatch="///", label="unsupported"),
+                        Line2D([], [], marker="x", color="black", linestyle="none",
+                               markeredgewidth=3, label="chosen grasp")],
+               loc="lower center", ncol=5, fontsize=9, frameon=False)
+    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.14, top=0.86, wspace=0.3)
+    return _save(fig, path)
+
+
+def _phase_spans(phase: np.ndarray) -> list[tuple[int, int, int]]:
+    """(phase id, first index, last index + 1) of each run of equal phase ids."""
+    phase = np.asarray(phase).astype(int)
+    if phase.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(phase)) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [phase.size]])
+    return [(int(phase[s]), int(s), int(e)) for s, e in zip(starts, ends, strict=True)]
+
+
+def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None) -> Path:
+    """Joint positions and velocities over time against their limits.
+
+    Velocities are finite differences of the sampled positions. Phase changes are
+    drawn as vertical lines, with the phase names along the top.
+
+    Args:
+        art: The run (``art.trajectory`` must not be None).
+        path: PNG file to write.
+        joint_names: Optional names of the 7 joints.
+
+    Returns:
+        The path written.
+    """
+    traj = art.trajectory
+    if traj is None:
+        raise ValueError("plot_joints needs a trajectory")
+    path = Path(path)
+    t = np.asarray(traj["t"], dtype=float)
+    q = np.asarray(traj["q"], dtype=float)
+    qd = np.gradient(q, t, axis=0) if t.size > 1 else np.zeros_like(q)
+    q_min, q_max = np.asarray(traj["q_min"]), np.asarray(traj["q_max"])
+    v_max = np.asarray(traj["v_max"])
+    names = list(joint_names or [f"joint {j + 1}" for j in range(q.shape[1])])
+    nj = q.shape[1]
+    fig = _figure(13.0, 1.55 * nj + 1.2)
+    fig.suptitle(f"{art.plan_name}: joint positions and velocities against their limits "
+                 f"(dashed), duration {t[-1] - t[0]:.2f} s", fontsize=11)
+    spans = _phase_spans(traj["phase"])
+    pnames = list(traj.get("phase_names", []))
+    for j in range(nj):
+        for col, (y, lo, hi, unit) in enumerate(((q[:, j], q_min[j], q_max[j], "rad"),
+                                                 (qd[:, j], -v_max[j], v_max[j], "rad/s"))):
+            ax = fig.add_subplot(nj, 2, 2 * j + col + 1)
+            ax.plot(t, y, color="#1f77b4", linewidth=1.2)
+            ax.axhline(lo, color="#d62728", linestyle="--", linewidth=1.0)
+            ax.axhline(hi, color="#d62728", linestyle="--", linewidth=1.0)
+            for _, s, _e in spans[1:]:
+                ax.axvline(t[s], color="0.6", linewidth=0.6)
+            pad = 0.08 * (hi - lo)
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.set_xlim(t[0], t[-1])
+            ax.set_ylabel(f"{names[j]}\n({unit})", fontsize=8)
+            ax.tick_params(labelsize=7)
+            if j == 0:
+                ax.set_title("position q" if col == 0 else "velocity dq/dt", fontsize=10)
+                for pid, s, e in spans:
+                    label = pnames[pid] if 0 <= pid < len(pnames) else str(pid)
+                    ax.text(0.5 * (t[s] + t[e - 1]), hi + pad * 0.9, label, ha="center",
+                            va="top", fontsize=6, rotation=0, clip_on=True)
+            if j == nj - 1:
+                ax.set_xlabel("time (s)")
+            else:
+                ax.tick_params(labelbottom=False)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.93, hspace=0.25, wspace=0.18)
+    return _save(fig, path)
+
+
+# ------------------------------------------------------------ text report
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    """Human text for a number / list / None / 'inf' string."""
+    if x is None:
+        return "n/a"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        if math.isnan(x):
+            return "n/a"
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return f"{x:.{digits}g}" if abs(x) < 1e-3 and x != 0 else f"{x:.{digits}f}"
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_fmt(v, digits) for v in x) + "]"
+    return str(x)
+
+
+def _is_translation(screw: dict) -> bool:
+    pitch = screw.get("pitch")
+    return pitch in ("inf", "-inf") or (isinstance(pitch, (int, float)) and math.isinf(pitch))
+
+
+def _feasibility(report: dict) -> tuple[bool | None, str | None]:
+    """Overall feasibility and reason: the report's own keys first, then the motion's."""
+    feasible = report.get("feasible")
+    reason = report.get("reason")
+    motion = report.get("motion") or {}
+    if feasible is None and motion:
+        feasible = motion.get("feasible")
+    elif motion and motion.get("feasible") is False:
+        feasible = False
+    if reason is None and motion:
+        reason = motion.get("reason")
+    return feasible, reason
+
+
+def _phase_durations(report: dict, art: RunArtifacts) -> list[float | None]:
+    """Duration of each reported phase: its own ``duration_s``, else counted on the trajectory.
+
+    The trajectory's ``phase`` ids index ``phase_names``, assumed in the order of
+    ``report["motion"]["phases"]`` (used only when both have the same length).
+    """
+    phases = (report.get("motion") or {}).get("phases") or []
+    out: list[float | None] = [p.get("duration_s") for p in phases]
+    traj = art.trajectory
+    if traj is not None and len(traj.get("phase_names", [])) == len(phases):
+        t = np.asarray(traj["t"], dtype=float)
+        dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+        ids = np.asarray(traj["phase"]).astype(int)
+        for k in range(len(phases)):
+            if out[k] is None:
+                out[k] = float(np.count_nonzero(ids == k)) * dt
+    return out
+
+
+def _tcp_position(ee_pose) -> str:
+    """The translation column of a 4x4 pose given as nested lists, as text."""
+    if not ee_pose or len(ee_pose) < 3:
+        return "n/a"
+    return _fmt([row[3] for row in ee_pose[:3]])
+
+
+def _blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path]]) -> list[tuple]:
+    """Document model shared by the Markdown and HTML writers."""
+    b: list[tuple] = []
+    name = report.get("plan", art.plan_name)
+    b.append(("h1", f"Grasp plan report: {name}"))
+    feasible, reason = _feasibility(report)
+    alpha = report.get("alpha")
+    items = [f"Minimum number of grasps alpha = {_fmt(alpha)}, regrasps = "
+             f"{_fmt(report.get('regrasps', None if alpha is None else max(0, int(alpha) - 1)))}"]
+    partition = report.get("partition") or [list(g) for g in art.groups]
+    gammas = report.get("gamma") or []
+    for g, members in enumerate(partition):
+        gm = gammas[g] if g < len(gammas) else None
+        gmin = min((float(x) for x in gm if isinstance(x, (int, float))), default=None) if gm else None
+        items.append(f"Grasp {g}: segments {_fmt(list(members))}, gamma_i = {_fmt(gm)}"
+                     + (f" (gamma = {_fmt(gmin)})" if gmin is not None else ""))
+    verdict = "not evaluated" if feasible is None else ("FEASIBLE" if feasible else "INFEASIBLE")
+    items.append(f"Result: {verdict}" + (f": {reason}" if reason else ""))
+    if "table_height" in report:
+        items.append(f"Table height: {_fmt(report['table_height'])} m")
+    b.append(("h2", "Summary"))
+    b.append(("ul", items))
+
+    segs = report.get("segments") or []
+    if segs:
+        rows = []
+        for i, s in enumerate(segs):
+            sc = s.get("screw") or {}
+            trans = _is_translation(sc)
+            motion = (f"distance {_fmt(sc.get('distance'))} m" if trans
+                      else f"angle {_fmt(math.degrees(float(sc['angle'])), 1)} deg"
+                      if isinstance(sc.get("angle"), (int, float)) else "n/a")
+            g = art.group_of(i)
+            rows.append([str(i), str(s.get("kind", "")), _fmt(sc.get("axis")),
+                         "-" if trans else _fmt(sc.get("point")),
+                         "translation" if trans else _fmt(sc.get("pitch")), motion,
+                         _fmt(s.get("candidates")), _fmt(s.get("region_size")),
+                         "-" if g is None else str(g)])
+        b.append(("h2", "Segments"))
+        b.append(("table", ["segment", "kind", "screw axis", "point (m)", "pitch (m/rad)",
+                            "angle / distance", "candidates", "region size", "grasp"], rows))
+
+    grasps = report.get("grasps") or []
+    if grasps:
+        rows = [[str(k), _fmt(gr.get("segments")), _fmt(gr.get("width")),
+                 _fmt(gr.get("contacts")), _tcp_position(gr.get("ee_pose"))]
+                for k, gr in enumerate(grasps)]
+        b.append(("h2", "Grasps"))
+        b.append(("table", ["grasp", "segments", "width (m)", "contacts (m)", "TCP position (m)"],
+                  rows))
+
+    motion = report.get("motion")
+    if motion:
+        b.append(("h2", "Motion"))
+        b.append(("ul", [f"Feasible: {_fmt(motion.get('feasible'))}"
+                         + (f" ({motion['reason']})" if motion.get("reason") else ""),
+                         f"Duration: {_fmt(motion.get('duration_s'))} s"]))
+        phases = motion.get("phases") or []
+        if phases:
+            durs = _phase_durations(report, art)
+            rows = [[str(k), str(p.get("name", "")), _fmt(p.get("segments")), _fmt(p.get("ok")),
+                     _fmt(durs[k]), _fmt(p.get("min_joint_margin")), _fmt(p.get("min_clearance")),
+                     _fmt(p.get("max_path_error"), 4)] for k, p in enumerate(phases)]
+            b.append(("table", ["#", "phase", "segments", "ok", "duration (s)",
+                                "min joint margin (rad)", "min clearance (m)",
+                                "max path error (m)"], rows))
+    timings = report.get("timings_s") or {}
+    if timings:
+        b.append(("h2", "Timings"))
+        b.append(("table", ["stage", "time (s)"], [[k, _fmt(v)] for k, v in timings.items()]))
+    if figures:
+        b.append(("h2", "Figures"))
+        for caption, p in figures:
+            b.append(("img", caption, p))
+    return b
+
+
+def _md_cell(s: str) -> str:
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+def _render_md(blocks: list[tuple]) -> str:
+    out: list[str] = []
+    for blk in blocks:
+        kind = blk[0]
+        if kind == "h1":
+            out.append(f"# {blk[1]}\n")
+        elif kind == "h2":
+            out.append(f"## {blk[1]}\n")
+        elif kind == "ul":
+            out.extend(f"- {it}" for it in blk[1])
+            out.append("")
+        elif kind == "table":
+            heads, rows = blk[1], blk[2]
+            out.append("| " + " | ".join(_md_cell(h) for h in heads) + " |")
+            out.append("|" + "|".join("---" for _ in heads) + "|")
+            out.extend("| " + " | ".join(_md_cell(c) for c in r) + " |" for r in rows)
+            out.append("")
+        elif kind == "img":
+            out.append(f"![{blk[1]}]({blk[2].name})\n")
+            out.append(f"*{blk[1]}*\n")
+    return "\n".join(out)
+
+
+_CSS = """body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1200px;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.9em}
+th,td{border:1px solid #bbb;padding:0.25em 0.6em;text-align:left}th{background:#eee}
+figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#555}
+.bad{color:#b00020;font-weight:bold}.good{color:#1b5e20;font-weight:bold}"""
+
+
+def _render_html(blocks: list[tuple]) -> str:
+    e = html.escape
+    title = next((blk[1] for blk in blocks if blk[0] == "h1"), "report")
+    out = ["<!DOCTYPE html>", "<html><head><meta charset=\"utf-8\">",
+           f"<title>{e(title)}</title><style>{_CSS}</style></head><body>"]
+    for blk in blocks:
+        kind = blk[0]
+        if kind in ("h1", "h2"):
+            out.append(f"<{kind}>{e(blk[1])}</{kind}>")
+        elif kind == "ul":
+            items = []
+            for it in blk[1]:
+                cls = ' class="bad"' if "INFEASIBLE" in it else (' class="good"' if "FEASIBLE" in it
+                                                                  else "")
+                items.append(f"<li{cls}>{e(it)}</li>")
+            out.append("<ul>" + "".join(items) + "</ul>")
+        elif kind == "table":
+            heads, rows = blk[1], blk[2]
+            out.append("<table><tr>" + "".join(f"<th>{e(h)}</th>" for h in heads) + "</tr>")
+            out.extend("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows)
+            out.append("</table>")
+        elif kind == "img":
+            data = base64.b64encode(Path(blk[2]).read_bytes()).decode("ascii")
+            out.append(f'<figure><img alt="{e(blk[1])}" src="data:image/png;base64,{data}">'
+                       f"<figcaption>{e(blk[1])}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None) -> dict[str, Path]:
+    """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
+
+    Args:
+        out_dir: Output folder (created).
+        report: The report dict (DESIGN.md section 7 keys; more are kept as they are).
+        artifacts: The arrays for the plots; None writes the text reports only.
+
+    Returns:
+        Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
+        ``group_<g>`` per group, ``joints`` when a trajectory exists.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    safe = json_safe(report)
+    files["json"] = out / "report.json"
+    files["json"].write_text(json.dumps(safe, indent=2, allow_nan=False) + "\n")
+    figures: list[tuple[str, Path]] = []
+    if artifacts is not None:
+        art = artifacts
+        gam = report.get("gamma") or []
+        for g in range(len(art.groups)):
+            p = plot_group(art, g, out / f"group{g}.png", gam[g] if g < len(gam) else None)
+            files[f"group_{g}"] = p
+            figures.append((f"Grasp {g}: intersection of the regions of segments "
+                            f"{list(art.groups[g])}", p))
+        for s in range(art.n_segments):
+            p = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
+            files[f"metric_{s}"] = p
+            figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric and "
+                            "grasping region", p))
+        if art.trajectory is not None:
+            names = getattr(art.robot_spec, "arm_joints", None)
+            p = plot_joints(art, out / "joints.png", names)
+            files["joints"] = p
+            figures.append(("Joint positions and velocities against their limits", p))
+    blocks = _blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)
+    files["md"] = out / "report.md"
+    files["md"].write_text(_render_md(blocks))
+    files["html"] = out / "report.html"
+    files["html"].write_text(_render_html(blocks))
+    logger.info("wrote %d report files into %s", len(files), out)
+    return files
+
+
+_EMPTY = RunArtifacts(
+    plan_name="", points_body=np.zeros((0, 3)), extents=np.zeros(3), object_poses=np.zeros((0, 4, 4)),
+    table_height=0.0, segment_kinds=(), contacts_body=np.zeros((0, 2, 3)), axis=np.zeros(0, int),
+    cell=np.zeros((0, 2), int), grid_shape={}, supported=np.zeros(0, bool), eta=np.zeros((0, 0)),
+    eta_n=np.zeros((0, 0)), regions=np.zeros((0, 0), bool), groups=(),
+    intersections=np.zeros((0, 0), bool), grasp_poses=(), grasp_widths=())
