@@ -43,6 +43,7 @@ __all__ = [
     "plan_segments",
     "screw_displace",
     "screw_from_poses",
+    "screw_from_twist",
     "screw_twist",
 ]
 
