@@ -95,3 +95,7 @@ class MotionFailure(RegraspError):
         if detail:
             parts.append(detail)
         super().__init__(", ".join(parts))
+
+
+class ViewerError(RegraspError):
+    """The 3D viewer (meshcat server) could not be started or reached."""
