@@ -512,7 +512,7 @@ class _MotionPlanner:
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
             seg = segs[s]
-            p = sclerp_path(seg.start_pose @ cand.objMtcp, seg.end_pose @ cand.objMtcp)
+            p = _screw_tcp_path(seg, cand.objMtcp)
             if carry_tcp:
                 p = p[1:]
             carry_tcp.append(p)
@@ -693,6 +693,28 @@ def _summarize(failures) -> str:
     first = next(f for f in failures if (f.phase, f.cause) == (phase, cause))
     others = ", ".join(f"{c} in {p} x{k}" for (p, c), k in counts.items() if (p, c) != (phase, cause))
     return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")
+
+
+def _screw_tcp_path(seg, objMtcp: np.ndarray, max_step_m: float = 0.01,
+                    max_step_rad: float = 0.02) -> np.ndarray:
+    """TCP poses (T,4,4) of a held object following its segment's constant screw exactly.
+
+    Sampled so that the TCP moves at most ``max_step_m`` / ``max_step_rad`` between
+    samples; unlike a ScLERP between the end poses this is also right for angles > pi.
+    """
+    from .screws import screw_displace
+
+    sc = seg.screw
+    p = (seg.start_pose @ objMtcp)[:3, 3]
+    if sc.is_translation:
+        length, angle = abs(sc.distance), 0.0
+    else:
+        d = p - sc.point
+        radius = np.linalg.norm(d - np.dot(d, sc.axis) * sc.axis)
+        angle = abs(sc.angle)
+        length = angle * np.hypot(radius, sc.pitch if np.isfinite(sc.pitch) else 0.0)
+    n = max(1, int(np.ceil(max(length / max_step_m, angle / max_step_rad))))
+    return np.array([screw_displace(sc, seg.start_pose, k / n) @ objMtcp for k in range(n + 1)])
 
 
 def _fk_tcp(robot, q: np.ndarray) -> np.ndarray:

@@ -20,4 +20,4 @@ gripper:
   e_r: 0.2              # m, soft-finger torsion length
   sigma: 0.6            # m, torsional friction coefficient
   f_max: 30.0           # N, per finger
-  finger_depth: 0.035   # m, deepest contact below the approach face the hand can reach
+  finger_depth: 0.04    # m, deepest contact below the approach face (TCP 0.045 m beyond the finger base)
