@@ -359,13 +359,12 @@ class _Checker:
             self.fail(key_path, what, v)
         return v
 
-    def choice(self, v: object, key_path: str, options: tuple[str, ...]) -> str:
+    def choice(self, v: object, key_path: str, options: tuple[str, ...], note: str = "") -> str:
+        """One of ``options``; the message suggests the closest ones, plus ``note``."""
         if not isinstance(v, str) or v not in options:
-            hint = ""
-            if isinstance(v, str):
-                hint = _suggest(v, options, cutoff=0.5)
-                hint = f" ({hint})" if hint else ""
-            self.fail(key_path, f"one of {', '.join(options)}{hint}", v)
+            hint = _suggest(v, options, cutoff=0.5) if isinstance(v, str) else ""
+            hint = "; ".join(h for h in (hint, note) if h)
+            self.fail(key_path, f"one of {', '.join(options)}" + (f" ({hint})" if hint else ""), v)
         return v
 
     # -- vectors
@@ -619,9 +618,13 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
     )
 
 
-def available_robots(robots_dir: Path = ROBOTS_DIR) -> tuple[str, ...]:
-    """Names of the robot description files in ``robots_dir`` (file stems, sorted)."""
-    return tuple(sorted(p.stem for p in robots_dir.glob("*.yaml")))
+def available_robots(robots_dir: Path | None = None) -> tuple[str, ...]:
+    """Names of the robot description files (file stems, sorted).
+
+    Args:
+        robots_dir: Folder to list; default :data:`ROBOTS_DIR`.
+    """
+    return tuple(sorted(p.stem for p in (robots_dir or ROBOTS_DIR).glob("*.yaml")))
 
 
 # ----------------------------------------------------------------------------- plan file
@@ -876,7 +879,7 @@ def _motion(c: _Checker, entry: object, kp: str) -> Motion:
                 angle_deg,
             )
         return Motion(
-            kind, mkp, edge=c.choice(p["edge"], at("edge"), EDGES), angle=math.radians(angle_deg)
+            kind, mkp, edge=_edge(c, p["edge"], at("edge")), angle=math.radians(angle_deg)
         )
     if kind in ("slide", "translate"):
         return Motion(
@@ -905,6 +908,18 @@ def _motion(c: _Checker, entry: object, kp: str) -> Motion:
         )
     return Motion(kind, mkp, pose=c.pose(p, mkp))  # pose
 
+
+def _edge(c: _Checker, v: object, key_path: str) -> str:
+    """A pivot edge name (no closest-name guess: ``+z`` is not "nearly" ``+x``)."""
+    if isinstance(v, str) and v in EDGES:
+        return v
+    note = _EDGE_NOTE
+    if isinstance(v, str) and v.lower() in ("x", "y"):
+        note = f"a sign is needed: did you mean '+{v.lower()}' or '-{v.lower()}'?"
+    c.fail(key_path, f"one of {', '.join(EDGES)} ({note})", v)
+
+
+_EDGE_NOTE = "the horizontal world direction toward which the box tips"
 
 _MOTION_WHAT = {
     "edge": f"the pivot edge, one of {', '.join(EDGES)}",
