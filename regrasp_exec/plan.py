@@ -6,6 +6,13 @@ Pinocchio model itself is built later by :mod:`regrasp_exec.robots`.
 
 Units: SI everywhere (m, rad, kg, N, s). YAML keys ending in ``_deg`` are
 degrees and are converted to radians here.
+
+Every bad input raises :class:`~regrasp_exec.exceptions.PlanError` (or
+:class:`~regrasp_exec.exceptions.RobotFileError` for a robot file) with a
+one-line message ``file: key.path: what is expected (got value)``, e.g.
+``plan.yaml: motions[2].pivot.edge: one of +x, -x, +y, -y (...) (got 'x')``.
+Unknown keys are errors (with the closest valid key suggested), so a typo
+never silently falls back to a default.
 """
 
 from __future__ import annotations
@@ -869,18 +876,18 @@ def _motion(c: _Checker, entry: object, kp: str) -> Motion:
         c.required(p, mkp, key, _MOTION_WHAT[key])
     at = functools.partial(_join, mkp)
     if kind == "pivot":
+        edge = _edge(c, p["edge"], at("edge"))
         angle_deg = c.number(
-            p.get("angle_deg", DEFAULT_PIVOT_ANGLE_DEG), at("angle_deg"), "positive", "deg"
+            p.get("angle_deg", DEFAULT_PIVOT_ANGLE_DEG), at("angle_deg"), unit="deg"
         )
-        if angle_deg > 90.0:
+        if not 0.0 < angle_deg <= 90.0:
             c.fail(
                 at("angle_deg"),
-                "at most 90 (deg): past 90 the box would turn into the table",
+                "an angle in (0, 90] (deg): the top tips toward the named edge (name the "
+                "opposite edge to tip the other way) and past 90 the box would turn into the table",
                 angle_deg,
             )
-        return Motion(
-            kind, mkp, edge=_edge(c, p["edge"], at("edge")), angle=math.radians(angle_deg)
-        )
+        return Motion(kind, mkp, edge=edge, angle=math.radians(angle_deg))
     if kind in ("slide", "translate"):
         return Motion(
             kind,
