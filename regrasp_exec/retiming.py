@@ -1,0 +1,513 @@
+"""Time-parameterization with ruckig: jerk-limited, rest to rest, sampled at 1 kHz.
+
+``retime_path`` follows a given geometric joint path. The path is the
+polyline through the samples, parameterized by its arc length ``s`` (rad, in
+joint space); every interior vertex is rounded by a quartic blend
+
+    q(tau) = P_k + b (2 tau - 1) u_{k-1} + b (u_k - u_{k-1}) f(tau),
+    f(tau) = 2 tau^3 - tau^4,  tau in [0, 1],
+
+over ``s in [S_k - b, S_k + b]`` (``u`` the unit chord directions). The blend
+matches position, tangent and zero curvature of the two lines (C2 path), and
+its largest distance from the polyline is ``3/16 b |u_k - u_{k-1}|`` (at the
+vertex), so ``b`` is chosen to keep it within the tolerance (default 1e-4 rad).
+On a blend ``|q'| <= 1``, ``|q''| <= 3 |du| / (4 b)``, ``|q'''| <= 1.5 |du| / b^2``.
+
+The time scaling ``s(t)`` is a 1-DoF ruckig problem from 0 to the path length,
+with limits ``(V, A, J)`` on ``s`` chosen so that for every joint i
+
+    V d1_i <= v_i,   V^2 d2_i + A d1_i <= a_i,   V^3 d3_i + 3 V A d2_i + J d1_i <= j_i
+
+(``d1, d2, d3`` the largest ``|q_i'|, |q_i''|, |q_i'''|`` over the piece),
+which bounds ``qd = q' s_dot``, ``qdd = q'' s_dot^2 + q' s_ddot`` and
+``qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot``. The split of the
+budgets between V and A is picked by a small grid search on ruckig's duration.
+Sharp corners (a blend that would force the whole path much slower) are not
+blended: the path is cut there into pieces, each retimed from rest to rest, so
+the robot stops exactly at the corner.
+
+Ruckig's intermediate waypoints are never used (in the open-source build they
+are computed by a remote service).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import ruckig
+
+from .exceptions import MotionFailure
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "PathGeometry",
+    "Trajectory",
+    "polyline_distance",
+    "retime_path",
+    "retime_point_to_point",
+    "simplify",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A sampled joint trajectory.
+
+    Attributes:
+        t: Sample times (T,), s, ``t[k] = k * dt``.
+        q: Joint positions (T,n), rad.
+        qd: Joint velocities (T,n), rad/s.
+        qdd: Joint accelerations (T,n), rad/s^2.
+        qddd: Joint jerks (T,n), rad/s^3.
+        duration: Total duration (s), a multiple of ``dt``.
+        dt: Sample period (s).
+        stops: Input-sample indices where the path is cut and the robot stops
+            (sharp corners); empty when it moves in one piece.
+        time_s: Computation time (s).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    qddd: np.ndarray
+    duration: float
+    dt: float = 0.001
+    stops: tuple[int, ...] = ()
+    time_s: float = 0.0
+
+
+# Blend shape f(tau) = 2 tau^3 - tau^4 and its derivatives.
+def _f(t):
+    return t * t * t * (2.0 - t)
+
+
+def _f1(t):
+    return t * t * (6.0 - 4.0 * t)
+
+
+def _f2(t):
+    return 12.0 * t * (1.0 - t)
+
+
+def _f3(t):
+    return 12.0 - 24.0 * t
+
+
+_F_DEV = 3.0 / 16.0  # f(1/2) - 0: deviation of the blend at the vertex, per b |du|
+
+
+@dataclass(frozen=True, eq=False)
+class PathGeometry:
+    """A blended polyline ``q(s)``, ``s`` the polyline arc length (rad).
+
+    Attributes:
+        P: Vertices (K+1,n).
+        S: Arc length at each vertex (K+1,).
+        u: Unit chord directions (K,n).
+        b: Blend half-length at each vertex (K+1,), 0 at the ends and where straight.
+        du: Direction change ``u_k - u_{k-1}`` at each vertex (K+1,n), 0 at the ends.
+    """
+
+    P: np.ndarray
+    S: np.ndarray
+    u: np.ndarray
+    b: np.ndarray
+    du: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.S[-1])
+
+    @staticmethod
+    def build(P: np.ndarray, tol: float) -> PathGeometry:
+        """Blend the polyline through ``P`` (K+1,n) within ``tol`` (rad) of it."""
+        P = np.asarray(P, dtype=float)
+        L = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        u = np.diff(P, axis=0) / L[:, None]
+        S = np.concatenate([[0.0], np.cumsum(L)])
+        K = len(L)
+        du = np.zeros_like(P)
+        b = np.zeros(K + 1)
+        if K >= 2:
+            du[1:-1] = u[1:] - u[:-1]
+            ndu = np.linalg.norm(du[1:-1], axis=1)
+            with np.errstate(divide="ignore"):
+                b_tol = np.where(ndu > 1e-12, tol / (_F_DEV * ndu), np.inf)
+            b[1:-1] = np.minimum(b_tol, 0.5 * np.minimum(L[:-1], L[1:]))
+            b[1:-1][ndu <= 1e-12] = 0.0
+        return PathGeometry(P=P, S=S, u=u, b=b, du=du)
+
+    def derivative_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per joint: max |q'|, max |q''|, max |q'''| over the path."""
+        d1 = np.abs(self.u).max(axis=0)
+        blend = self.b > 0
+        if not np.any(blend):
+            z = np.zeros_like(d1)
+            return d1, z, z
+        adu = np.abs(self.du[blend])
+        bb = self.b[blend][:, None]
+        d2 = (0.75 * adu / bb).max(axis=0)
+        d3 = (1.5 * adu / bb**2).max(axis=0)
+        return d1, d2, d3
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``q(s), q'(s), q''(s), q'''(s)`` for arc lengths ``s`` (T,) -> (T,n) each."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        K = len(self.u)
+        j = np.clip(np.searchsorted(self.S, s, side="right") - 1, 0, K - 1)
+        q = self.P[j] + (s - self.S[j])[:, None] * self.u[j]
+        d1 = self.u[j].copy()
+        d2 = np.zeros_like(q)
+        d3 = np.zeros_like(q)
+        for k, m in (
+            (j, (s - self.S[j]) < self.b[j]),
+            (j + 1, (self.S[j + 1] - s) < self.b[j + 1]),
+        ):
+            if not np.any(m):
+                continue
+            k = k[m]
+            b = self.b[k][:, None]
+            du = self.du[k]
+            tau = ((s[m] - self.S[k]) / (2.0 * self.b[k]) + 0.5)[:, None]
+            uin = self.u[k - 1]
+            q[m] = self.P[k] + b * (2.0 * tau - 1.0) * uin + b * du * _f(tau)
+            d1[m] = uin + 0.5 * du * _f1(tau)
+            d2[m] = du * _f2(tau) / (4.0 * b)
+            d3[m] = du * _f3(tau) / (8.0 * b * b)
+        return q, d1, d2, d3
+
+
+def _sanitize(q_path: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Drop repeated samples; return the kept samples and their input indices."""
+    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
+    step = np.linalg.norm(np.diff(q_path, axis=0), axis=1)
+    idx = np.concatenate([[0], 1 + np.flatnonzero(step > eps)])
+    return q_path[idx], idx
+
+
+def simplify(P: np.ndarray, eps: float) -> tuple[np.ndarray, float]:
+    """Ramer-Douglas-Peucker: indices of the vertices of ``P`` (M,n) to keep.
+
+    Every dropped vertex is within ``eps`` of the simplified polyline, and every
+    point of the simplified polyline is within ``eps`` of the original one (the
+    original runs from one kept vertex to the next inside the eps-tube of the
+    segment between them, so it crosses every plane normal to that segment).
+    All open ranges are split at once per level (vectorized), which gives the
+    same result as the recursive algorithm.
+
+    Returns:
+        ``(indices, deviation)``: the kept vertices and the largest distance of
+        a dropped vertex from its segment (<= eps; 0 when nothing is dropped).
+    """
+    P = np.asarray(P, dtype=float)
+    M = len(P)
+    keep = np.zeros(M, dtype=bool)
+    keep[[0, M - 1]] = True
+    eps2 = eps * eps
+    idx = np.arange(M)
+    while True:
+        kept = np.flatnonzero(keep)
+        free = idx[~keep]
+        if len(free) == 0:
+            return kept, 0.0
+        pos = np.searchsorted(kept, free)
+        A, B = P[kept[pos - 1]], P[kept[pos]]
+        AB = B - A
+        L2 = np.einsum("ij,ij->i", AB, AB)
+        rel = P[free] - A
+        w = np.clip(np.einsum("ij,ij->i", rel, AB) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+        rel -= w[:, None] * AB
+        d2 = np.einsum("ij,ij->i", rel, rel)
+        # per range (consecutive free points share a left kept vertex): the farthest point
+        starts = np.flatnonzero(np.r_[True, pos[1:] != pos[:-1]])
+        rmax = np.maximum.reduceat(d2, starts)
+        split = rmax > eps2
+        if not np.any(split):
+            return kept, float(np.sqrt(rmax.max()))
+        ends = np.r_[starts[1:], len(free)]
+        for lo, hi in zip(starts[split], ends[split]):
+            keep[free[lo + int(np.argmax(d2[lo:hi]))]] = True
+
+
+def _check_limits(v_max, a_max, j_max, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out = []
+    for name, lim in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)):
+        arr = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
+        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ValueError(f"{name}: {n} positive finite limits expected, got {lim}")
+        out.append(arr)
+    return out[0], out[1], out[2]
+
+
+def _ruckig_1d(length: float, V: float, A: float, J: float, dt: float, discrete: bool):
+    """Rest-to-rest ruckig profile of ``s`` from 0 to ``length``."""
+    otg = ruckig.Ruckig(1, dt)
+    inp = ruckig.InputParameter(1)
+    inp.current_position = [0.0]
+    inp.target_position = [length]
+    inp.max_velocity = [V]
+    inp.max_acceleration = [A]
+    inp.max_jerk = [J]
+    if discrete:
+        inp.duration_discretization = ruckig.DurationDiscretization.Discrete
+    traj = ruckig.Trajectory(1)
+    res = otg.calculate(inp, traj)
+    if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise MotionFailure("retiming", "tracking", detail=f"ruckig failed ({res}) on a path of {length:.4f} rad")
+    return traj
+
+
+def _scaling_limits(
+    geom: PathGeometry, v: np.ndarray, a: np.ndarray, j: np.ndarray, dt: float
+) -> tuple[float, float, float]:
+    """Limits (V, A, J) on s that respect every joint's limits; shortest duration on a grid."""
+    d1, d2, d3 = geom.derivative_bounds()
+    with np.errstate(divide="ignore"):
+        v_cap = np.min(np.where(d1 > 0, v / d1, np.inf))
+        a_cap = np.min(np.where(d2 > 0, np.sqrt(a / np.where(d2 > 0, d2, 1.0)), np.inf))
+        j_cap = np.min(np.where(d3 > 0, np.cbrt(j / np.where(d3 > 0, d3, 1.0)), np.inf))
+    v_top = float(min(v_cap, a_cap, j_cap))
+    m1 = d1 > 0
+
+    def acc_cap(V: float) -> float:
+        return float(np.min((a[m1] - V * V * d2[m1]) / d1[m1]))
+
+    def jerk_cap(V: float, A: float) -> float:
+        return float(np.min((j[m1] - V**3 * d3[m1] - 3.0 * V * A * d2[m1]) / d1[m1]))
+
+    if not np.any(d2 > 0) and not np.any(d3 > 0):
+        V = v_top
+        return V, acc_cap(V), jerk_cap(V, 0.0)
+    best = None
+    for lam in (0.4, 0.55, 0.7, 0.8, 0.88, 0.94, 0.98):
+        V = lam * v_top
+        a_top = acc_cap(V)
+        if a_top <= 0:
+            continue
+        for mu in (0.3, 0.5, 0.7, 0.85, 0.95):
+            A = mu * a_top
+            J = jerk_cap(V, A)
+            if J <= 0:
+                continue
+            dur = _ruckig_1d(geom.length, V, A, J, dt, discrete=False).duration
+            if best is None or dur < best[0]:
+                best = (dur, V, A, J)
+    if best is None:  # pragma: no cover - lam < 1 always leaves a positive budget
+        raise MotionFailure("retiming", "tracking", detail="no feasible path-velocity limits")
+    return best[1], best[2], best[3]
+
+
+def _profile_state(prof, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Position, velocity, acceleration and jerk of one ruckig DoF profile at times t."""
+    dur = np.asarray(prof.t, dtype=float)
+    start = np.concatenate([[0.0], np.cumsum(dur)])
+    p0, v0, a0 = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a))
+    jk = np.asarray(prof.j, dtype=float)
+    k = np.clip(np.searchsorted(start, t, side="right") - 1, 0, len(dur) - 1)
+    tau = np.clip(t - start[k], 0.0, dur[k])
+    after = t >= start[-1]
+    j = np.where(after, 0.0, jk[k])
+    a = a0[k] + jk[k] * tau
+    v = v0[k] + a0[k] * tau + 0.5 * jk[k] * tau**2
+    p = p0[k] + v0[k] * tau + 0.5 * a0[k] * tau**2 + jk[k] * tau**3 / 6.0
+    p[after], v[after], a[after] = p0[-1], 0.0, 0.0
+    return p, v, a, j
+
+
+def _sample(traj, n_dof: int, dt: float) -> tuple[np.ndarray, ...]:
+    """Sample a rest-to-rest ruckig trajectory at ``k * dt``: t (T,), p, v, a, j (T,n).
+
+    Evaluated from the profiles' phases (seven constant-jerk phases per DoF);
+    ``at_time`` is used instead if a profile has a brake or acceleration pre-phase.
+    """
+    n = int(round(traj.duration / dt))
+    t = np.arange(n + 1) * dt
+    out = [np.empty((n + 1, n_dof)) for _ in range(4)]
+    profiles = traj.profiles[0]
+    simple = all(pr.brake.duration == 0.0 and pr.accel.duration == 0.0 for pr in profiles)
+    for d in range(n_dof):
+        if simple:
+            vals = _profile_state(profiles[d], t)
+        else:  # pragma: no cover - not reached from rest
+            vals = (*np.array([traj.at_time(float(ti)) for ti in t])[:, :, d].T,
+                    _profile_state(profiles[d], t)[3])
+        for o, x in zip(out, vals):
+            o[:, d] = x
+    p, v, a, j = out
+    v[-1] = 0.0  # exactly at rest (ruckig leaves ~1e-17 residues)
+    a[-1] = 0.0
+    return t, p, v, a, j
+
+
+def _rest(q: np.ndarray, dt: float, t0: float, stops=()) -> Trajectory:
+    q = np.atleast_2d(q)
+    z = np.zeros_like(q)
+    return Trajectory(t=np.zeros(1), q=q.copy(), qd=z, qdd=z.copy(), qddd=z.copy(), duration=0.0,
+                      dt=dt, stops=tuple(stops), time_s=time.perf_counter() - t0)
+
+
+def _split_vertices(P: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray, tol: float,
+                    ratio: float) -> list[int]:
+    """Interior vertices where blending would force the path below ``ratio`` of its line speed."""
+    if len(P) < 3:
+        return []
+    g = PathGeometry.build(P, tol)
+    v_line = float(np.min(v / np.maximum(np.abs(g.u), 1e-300)))
+    k = np.flatnonzero(g.b > 0)
+    if len(k) == 0:
+        return []
+    adu = np.abs(g.du[k])
+    bk = g.b[k][:, None]
+    v_acc = np.min(np.sqrt(a / np.maximum(0.75 * adu / bk, 1e-300)), axis=1)
+    v_jerk = np.min(np.cbrt(j / np.maximum(1.5 * adu / bk**2, 1e-300)), axis=1)
+    return [int(x) for x in k[np.minimum(v_acc, v_jerk) < ratio * v_line]]
+
+
+def retime_path(
+    q_path: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    j_max: np.ndarray,
+    dt: float = 0.001,
+    tol: float = 1e-4,
+    split_ratio: float = 0.3,
+) -> Trajectory:
+    """Time-parameterize a geometric joint path, from rest to rest.
+
+    Args:
+        q_path: Joint path (M,n), rad; the polyline through these samples is followed.
+        v_max: Joint velocity limits (n,), rad/s.
+        a_max: Joint acceleration limits (n,), rad/s^2.
+        j_max: Joint jerk limits (n,), rad/s^3.
+        dt: Sample period (s).
+        tol: Largest distance of the followed path from the polyline (rad, joint
+            space): up to half for simplifying the polyline (dense samples of a
+            smooth curve give longer, gentler chords), the rest for the blends.
+        split_ratio: Stop at a corner instead of blending it when the blend would
+            limit the path speed below this fraction of the speed on its lines.
+
+    Returns:
+        The trajectory (qd, qdd, qddd by the chain rule from ruckig's s, s_dot,
+        s_ddot and the jerk of its profile).
+
+    Raises:
+        ValueError: Bad shapes or limits.
+    """
+    t0 = time.perf_counter()
+    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
+    if q_path.ndim != 2 or not np.all(np.isfinite(q_path)):
+        raise ValueError(f"q_path: finite (M,n) array expected, got shape {q_path.shape}")
+    n = q_path.shape[1]
+    v, a, j = _check_limits(v_max, a_max, j_max, n)
+    P, idx = _sanitize(q_path)
+    if len(P) == 1:
+        return _rest(P, dt, t0)
+    keep, eps = simplify(P, 0.5 * tol)
+    P, idx = P[keep], idx[keep]
+    tol = 0.995 * (tol - eps)  # what the simplification used is left out of the blends
+    cuts = _split_vertices(P, v, a, j, tol, split_ratio)
+    ends = [0, *cuts, len(P) - 1]
+    parts: list[tuple[np.ndarray, ...]] = []
+    t_off = 0.0
+    for lo, hi in zip(ends[:-1], ends[1:]):
+        geom = PathGeometry.build(P[lo : hi + 1], tol)
+        V, A, J = _scaling_limits(geom, v, a, j, dt)
+        traj = _ruckig_1d(geom.length, V, A, J, dt, discrete=True)
+        ts, s, sd, sdd, sddd = (x[:, 0] if x.ndim == 2 else x for x in _sample(traj, 1, dt))
+        q, d1, d2, d3 = geom.evaluate(s)
+        sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
+        qd = d1 * sd_
+        qdd = d2 * sd_**2 + d1 * sdd_
+        qddd = d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_
+        q[-1] = P[hi]
+        first = 0 if not parts else 1  # the previous piece ends here, at rest
+        parts.append((ts[first:] + t_off, q[first:], qd[first:], qdd[first:], qddd[first:]))
+        t_off += traj.duration
+        logger.debug("piece %d-%d: %.4f rad, V=%.3f A=%.3f J=%.1f -> %.3f s",
+                     lo, hi, geom.length, V, A, J, traj.duration)
+    t, q, qd, qdd, qddd = (np.concatenate(x) for x in zip(*parts))
+    duration = round((len(t) - 1) * dt, 12)
+    t = np.arange(len(t)) * dt
+    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=duration, dt=dt,
+                      stops=tuple(int(idx[c]) for c in cuts), time_s=time.perf_counter() - t0)
+
+
+def retime_point_to_point(
+    qa: np.ndarray,
+    qb: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    j_max: np.ndarray,
+    dt: float = 0.001,
+) -> Trajectory:
+    """Rest-to-rest straight line in joint space: multi-DoF ruckig, phase-synchronized.
+
+    Args:
+        qa: Start configuration (n,), rad.
+        qb: Goal configuration (n,), rad.
+        v_max, a_max, j_max: Joint limits (n,), rad/s, rad/s^2, rad/s^3.
+        dt: Sample period (s).
+
+    Returns:
+        The trajectory; q, qd, qdd from ruckig, qddd from its profiles. When
+        ruckig cannot phase-synchronize it falls back to time synchronization
+        (not a straight line); then the 1-DoF path retiming is used instead.
+    """
+    t0 = time.perf_counter()
+    qa = np.asarray(qa, dtype=float).ravel()
+    qb = np.asarray(qb, dtype=float).ravel()
+    if qa.shape != qb.shape or not (np.all(np.isfinite(qa)) and np.all(np.isfinite(qb))):
+        raise ValueError(f"qa, qb: two finite (n,) vectors expected, got {qa.shape} and {qb.shape}")
+    n = len(qa)
+    v, a, j = _check_limits(v_max, a_max, j_max, n)
+    if np.linalg.norm(qb - qa) <= 1e-12:
+        return _rest(qa, dt, t0)
+    otg = ruckig.Ruckig(n, dt)
+    inp = ruckig.InputParameter(n)
+    inp.current_position = qa.tolist()
+    inp.target_position = qb.tolist()
+    inp.max_velocity = v.tolist()
+    inp.max_acceleration = a.tolist()
+    inp.max_jerk = j.tolist()
+    inp.synchronization = ruckig.Synchronization.Phase
+    inp.duration_discretization = ruckig.DurationDiscretization.Discrete
+    traj = ruckig.Trajectory(n)
+    res = otg.calculate(inp, traj)
+    if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise MotionFailure("retiming", "tracking", detail=f"ruckig failed ({res}) from {qa} to {qb}")
+    t, q, qd, qdd, qddd = _sample(traj, n, dt)
+    q[-1] = qb
+    # Straight line check: distance of every sample from the segment qa-qb.
+    u = (qb - qa) / np.linalg.norm(qb - qa)
+    rel = q - qa
+    off = rel - (rel @ u)[:, None] * u
+    dev = float(np.linalg.norm(off, axis=1).max())
+    if dev > 1e-6:
+        logger.debug("ruckig did not phase-synchronize (%.2e rad off the line): 1-DoF retiming", dev)
+        return retime_path(np.array([qa, qb]), v, a, j, dt)
+    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
+                      dt=dt, time_s=time.perf_counter() - t0)
+
+
+def polyline_distance(points: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Distance of each point (T,n) from the polyline through ``P`` (M,n)."""
+    points = np.atleast_2d(points)
+    P = np.atleast_2d(P)
+    if len(P) == 1:
+        return np.linalg.norm(points - P[0], axis=1)
+    A, B = P[:-1], P[1:]
+    AB = B - A
+    L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-300)
+    best = np.full(len(points), np.inf)
+    chunk = max(1, 2_000_000 // max(1, len(A) * points.shape[1]))
+    for lo in range(0, len(points), chunk):
+        X = points[lo : lo + chunk, None, :]
+        w = np.clip(np.einsum("tkn,kn->tk", X - A[None], AB) / L2, 0.0, 1.0)
+        d = np.linalg.norm(X - (A[None] + w[..., None] * AB[None]), axis=2)
+        best[lo : lo + chunk] = d.min(axis=1)
+    return best

@@ -1,0 +1,213 @@
+"""Tests of retiming.py: ruckig time scaling, checked by re-differentiating the samples."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+
+from regrasp_exec import retiming
+from regrasp_exec.retiming import (
+    PathGeometry,
+    polyline_distance,
+    retime_path,
+    retime_point_to_point,
+    simplify,
+)
+
+FD_SLACK = 1.01  # finite differences of the 1 kHz samples: 1 % allowance
+
+
+@pytest.fixture(scope="module")
+def limits(panda):
+    return panda.v_max, panda.a_max, panda.j_max
+
+
+def assert_within_limits(tr, v, a, j):
+    dt = tr.dt
+    np.testing.assert_allclose(np.diff(tr.t), dt, atol=1e-12)
+    assert tr.duration == pytest.approx((len(tr.t) - 1) * dt, abs=1e-9)
+    vel = np.diff(tr.q, axis=0) / dt
+    acc = np.diff(tr.q, 2, axis=0) / dt**2
+    jerk = np.diff(tr.q, 3, axis=0) / dt**3
+    assert np.all(np.abs(vel) <= v * FD_SLACK), (np.abs(vel) / v).max()
+    assert np.all(np.abs(acc) <= a * FD_SLACK), (np.abs(acc) / a).max()
+    assert np.all(np.abs(jerk) <= j * FD_SLACK), (np.abs(jerk) / j).max()
+    # ruckig's own derivatives (chain rule) agree with the samples and the limits
+    assert np.all(np.abs(tr.qd) <= v * (1 + 1e-9))
+    assert np.all(np.abs(tr.qdd) <= a * (1 + 1e-9))
+    assert np.all(np.abs(tr.qddd) <= j * (1 + 1e-9))
+    mid_v = 0.5 * (tr.qd[1:] + tr.qd[:-1])
+    assert np.abs(vel - mid_v).max() <= 0.25 * a.max() * dt + 1e-9
+    assert np.abs(acc - tr.qdd[1:-1]).max() <= j.max() * dt
+
+
+def assert_at_rest_at_ends(tr, qa, qb):
+    np.testing.assert_allclose(tr.q[0], qa, atol=1e-12)
+    np.testing.assert_allclose(tr.q[-1], qb, atol=1e-12)
+    for k in (0, -1):
+        assert np.abs(tr.qd[k]).max() < 1e-9 and np.abs(tr.qdd[k]).max() < 1e-9
+    # re-differentiated: the first and last steps are tiny (jerk-limited start)
+    assert np.abs(tr.q[1] - tr.q[0]).max() < 1e-5
+    assert np.abs(tr.q[-1] - tr.q[-2]).max() < 1e-5
+
+
+def smooth_path(q0, n=200) -> np.ndarray:
+    """A smooth joint path, like a dense IK solution of a carried screw motion."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return q0 + np.hstack([0.4 * np.sin(np.pi * s), 0.3 * s, -0.2 * s**2, 0.25 * np.sin(2 * s),
+                           0.3 * s**3, -0.2 * s, 0.5 * s])
+
+
+def test_point_to_point_joint1(panda, panda_spec, limits):
+    qa = np.array(panda_spec.q_home)
+    qb = qa.copy()
+    qb[0] += 0.3
+    tr = retime_point_to_point(qa, qb, *limits)
+    assert_within_limits(tr, *limits)
+    assert_at_rest_at_ends(tr, qa, qb)
+    # the other joints never move; 0.3 rad of joint 1 (2.175 rad/s, 15 rad/s^2)
+    assert np.abs(tr.q[:, 1:] - qa[1:]).max() < 1e-12
+    assert 0.2 < tr.duration < 0.4  # about 0.285 s
+
+
+def test_point_to_point_is_a_straight_line(panda_spec, limits):
+    qa = np.array(panda_spec.q_home)
+    qb = qa + np.array([0.8, 0.3, -0.4, 0.3, 0.5, -0.3, 0.6])
+    tr = retime_point_to_point(qa, qb, *limits)
+    assert_within_limits(tr, *limits)
+    assert_at_rest_at_ends(tr, qa, qb)
+    assert polyline_distance(tr.q, np.array([qa, qb])).max() < 1e-9
+    # phase synchronization: the path parameter is monotone
+    w = (tr.q - qa) @ (qb - qa) / np.dot(qb - qa, qb - qa)
+    assert np.all(np.diff(w) >= -1e-12)
+    # a 1-DoF retiming of the same line is as fast (within a few samples)
+    tr1 = retime_path(np.array([qa, qb]), *limits)
+    assert abs(tr1.duration - tr.duration) < 0.01
+
+
+def test_smooth_path_follows_the_polyline(panda_spec, limits):
+    P = smooth_path(np.array(panda_spec.q_home))
+    tr = retime_path(P, *limits)
+    assert_within_limits(tr, *limits)
+    assert_at_rest_at_ends(tr, P[0], P[-1])
+    assert polyline_distance(tr.q, P).max() <= 1e-4
+    assert tr.stops == ()
+    # progress along the path never reverses
+    s = np.cumsum(np.r_[0, np.linalg.norm(np.diff(tr.q, axis=0), axis=1)])
+    assert s[-1] == pytest.approx(np.linalg.norm(np.diff(P, axis=0), axis=1).sum(), rel=1e-3)
+    assert 0.5 < tr.duration < 3.0
+
+
+def test_sharp_corner_stops_exactly_at_the_corner(panda_spec, limits):
+    q0 = np.array(panda_spec.q_home)
+    corner = q0 + [0.3, 0, 0, 0, 0, 0, 0]
+    P = np.array([q0, q0 + [0.15, 0, 0, 0, 0, 0, 0], corner, corner + [0, 0.3, 0, 0, 0, 0, 0]])
+    tr = retime_path(P, *limits)
+    assert tr.stops == (2,)
+    assert_within_limits(tr, *limits)
+    assert_at_rest_at_ends(tr, P[0], P[-1])
+    k = int(np.argmin(np.linalg.norm(tr.q - corner, axis=1)))
+    assert np.linalg.norm(tr.q[k] - corner) < 1e-12
+    assert np.abs(tr.qd[k]).max() < 1e-9
+    assert polyline_distance(tr.q, P).max() < 1e-12  # straight pieces: exactly on it
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_random_polylines(panda_spec, limits, seed):
+    rng = np.random.default_rng(seed)
+    q0 = np.array(panda_spec.q_home)
+    # a gently bending random walk with a few kinks
+    steps = np.cumsum(rng.normal(0.0, 0.01, (60, 7)), axis=0) + rng.normal(0.0, 0.05, 7)
+    P = q0 + np.cumsum(steps * 0.2, axis=0)
+    tr = retime_path(P, *limits)
+    assert_within_limits(tr, *limits)
+    assert_at_rest_at_ends(tr, P[0], P[-1])
+    assert polyline_distance(tr.q, P).max() <= 1e-4
+
+
+def test_repeated_and_single_samples(panda_spec, limits):
+    q0 = np.array(panda_spec.q_home)
+    tr = retime_path(np.array([q0, q0, q0]), *limits)
+    assert tr.duration == 0.0 and tr.q.shape == (1, 7)
+    assert retime_point_to_point(q0, q0, *limits).duration == 0.0
+    q1 = q0 + 0.1
+    tr = retime_path(np.array([q0, q0, q1, q1]), *limits)
+    assert_at_rest_at_ends(tr, q0, q1)
+    assert tr.stops == ()
+
+
+def test_bad_input(panda_spec, limits):
+    q0 = np.array(panda_spec.q_home)
+    v, a, j = limits
+    with pytest.raises(ValueError):
+        retime_path(np.array([q0, q0 + 0.1]), -v, a, j)
+    with pytest.raises(ValueError):
+        retime_path(np.array([q0, q0 * np.nan]), v, a, j)
+    with pytest.raises(ValueError):
+        retime_point_to_point(q0, q0[:6], v, a, j)
+
+
+def test_blend_geometry_is_c2_and_within_tolerance():
+    P = np.array([[0.0, 0.0], [1.0, 0.0], [1.5, 0.8], [2.5, 0.9]])
+    tol = 1e-3
+    g = PathGeometry.build(P, tol)
+    s = np.linspace(0, g.length, 200001)
+    q, d1, d2, d3 = g.evaluate(s)
+    h = s[1] - s[0]
+    np.testing.assert_allclose(np.gradient(q, h, axis=0)[1:-1], d1[1:-1], atol=1e-5)
+    # q''' jumps at the blend ends: a central difference there is off by ~h |q'''|
+    np.testing.assert_allclose(np.gradient(d1, h, axis=0)[1:-1], d2[1:-1],
+                               atol=h * np.abs(d3).max())
+    # q'' is continuous: no jumps between neighbouring evaluations
+    assert np.abs(np.diff(d2, axis=0)).max() < 1e-2 * np.abs(d2).max()
+    assert polyline_distance(q, P).max() <= tol * (1 + 1e-9)
+    assert polyline_distance(q, P).max() >= 0.5 * tol  # the blends use the tolerance
+    b1, b2, b3 = g.derivative_bounds()
+    assert np.all(np.abs(d1) <= b1 + 1e-12)
+    assert np.all(np.abs(d2) <= b2 + 1e-9) and np.all(np.abs(d3) <= b3 + 1e-6)
+
+
+def test_simplify_keeps_within_eps():
+    rng = np.random.default_rng(5)
+    t = np.linspace(0, 1, 400)[:, None]
+    P = np.hstack([np.sin(3 * t), np.cos(2 * t), t**2]) + rng.normal(0, 1e-6, (400, 3))
+    keep, dev = simplify(P, 1e-4)
+    assert 0.0 < dev <= 1e-4
+    assert keep[0] == 0 and keep[-1] == 399 and len(keep) < 200
+    assert polyline_distance(P, P[keep]).max() <= 1e-4
+    dense = np.linspace(0, 1, 5)[:, None]
+    Q = np.concatenate([a + dense * (b - a) for a, b in zip(P[keep][:-1], P[keep][1:])])
+    assert polyline_distance(Q, P).max() <= 1e-4
+
+
+def test_no_intermediate_waypoints():
+    """Ruckig's intermediate waypoints call a remote service in the open-source build."""
+    src = inspect.getsource(retiming)
+    assert "intermediate_positions" not in src.split('"""', 2)[2]
+
+
+def test_sampling_matches_ruckig_at_time(panda_spec, limits):
+    """The vectorized evaluation of ruckig's profiles equals Trajectory.at_time."""
+    import ruckig
+
+    qa = np.array(panda_spec.q_home)
+    qb = qa + np.array([0.5, 0.0, -0.2, 0.1, 0.0, 0.3, -0.4])  # two joints stay put
+    n = len(qa)
+    otg = ruckig.Ruckig(n, 0.001)
+    inp = ruckig.InputParameter(n)
+    inp.current_position, inp.target_position = qa.tolist(), qb.tolist()
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (x.tolist() for x in limits)
+    inp.synchronization = ruckig.Synchronization.Phase
+    inp.duration_discretization = ruckig.DurationDiscretization.Discrete
+    traj = ruckig.Trajectory(n)
+    otg.calculate(inp, traj)
+    t, p, v, a, _ = retiming._sample(traj, n, 0.001)
+    for k in range(0, len(t), 37):
+        pk, vk, ak = traj.at_time(float(t[k]))
+        np.testing.assert_allclose(p[k], pk, atol=1e-12)
+        np.testing.assert_allclose(v[k], vk, atol=1e-9)
+        np.testing.assert_allclose(a[k], ak, atol=1e-7)
+    tr = retime_point_to_point(qa, qb, *limits)
+    np.testing.assert_allclose(tr.q, p[:-1].tolist() + [qb], atol=1e-12)
