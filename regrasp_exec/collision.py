@@ -78,20 +78,21 @@ def _vec3s(points: np.ndarray) -> coal.StdVec_Vec3s:
     return out
 
 
-_HULL_CACHE: dict[tuple[int, str], coal.ConvexBase] = {}
+# (id(collision model), geometry id) -> (collision model, hull); the model is
+# kept alive so that its id is never reused.
+_HULL_CACHE: dict[tuple[int, int], tuple[pin.GeometryModel, coal.CollisionGeometry]] = {}
 
 
-def _robot_hull(geom: pin.GeometryObject) -> coal.CollisionGeometry:
-    """The convex hull of a link mesh (cached); primitives are returned unchanged."""
-    g = geom.geometry
-    if not isinstance(g, coal.BVHModelBase):
-        return g
-    key = (id(g), geom.name)
-    hull = _HULL_CACHE.get(key)
-    if hull is None:
-        hull = coal.Convex.convexHull(_vec3s(np.asarray(g.vertices())), False, None)
-        _HULL_CACHE[key] = hull
-    return hull
+def _robot_hull(cm: pin.GeometryModel, gid: int) -> coal.CollisionGeometry:
+    """The convex hull of a link mesh of ``cm`` (cached); primitives are returned unchanged."""
+    key = (id(cm), gid)
+    hit = _HULL_CACHE.get(key)
+    if hit is None:
+        g = cm.geometryObjects[gid].geometry
+        if isinstance(g, coal.BVHModelBase):
+            g = coal.Convex.convexHull(_vec3s(np.asarray(g.vertices())), False, None)
+        hit = _HULL_CACHE[key] = (cm, g)
+    return hit[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,8 +205,7 @@ def build_scene(
     gm = pin.GeometryModel(robot.collision_model)
     robot_ids = tuple(range(gm.ngeoms))
     for gid in robot_ids:
-        go = gm.geometryObjects[gid]
-        go.geometry = _robot_hull(go)
+        gm.geometryObjects[gid].geometry = _robot_hull(robot.collision_model, gid)
 
     if table_center_xy is None:
         c = robot.oMbase[:3, :3] @ np.array([0.3, 0.0, 0.0]) + robot.oMbase[:3, 3]
