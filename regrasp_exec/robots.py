@@ -53,7 +53,6 @@ class Robot:
     Attributes:
         spec: The robot description it was built from.
         model: Pinocchio model (arm and finger joints), base already placed in the world.
-        visual_model: Visual geometry.
         collision_model: Collision geometry with the SRDF's disabled pairs removed.
         tcp_frame_id: Frame id of the TCP.
         hand_frame_id: Frame id of the hand.
@@ -66,7 +65,6 @@ class Robot:
 
     spec: RobotSpec
     model: pin.Model
-    visual_model: pin.GeometryModel
     collision_model: pin.GeometryModel
     tcp_frame_id: int
     hand_frame_id: int
@@ -79,6 +77,11 @@ class Robot:
     v_max: np.ndarray
     a_max: np.ndarray
     j_max: np.ndarray
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (meshes), loaded on first use: it costs about 1 s and only views need it."""
+        return _load_visual(self.spec, tuple(np.round(self.oMbase, 12).ravel().tolist()))
 
     @property
     def arm_joint_names(self) -> tuple[str, ...]:
@@ -122,10 +125,11 @@ def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
     for p, key in ((urdf, "urdf"), (srdf, "srdf")):
         if not p.is_file():
             raise RobotFileError(spec.path, key, f"a file inside {share}", str(p))
-    model, collision_model, visual_model = pin.buildModelsFromUrdf(
-        str(urdf), package_dirs=[str(share)]
+    model = pin.buildModelFromUrdf(str(urdf))
+    collision_model = pin.buildGeomFromUrdf(
+        model, str(urdf), pin.GeometryType.COLLISION, package_dirs=[str(share)]
     )
-    _place_base(model, [collision_model, visual_model], pin.SE3(oMbase))
+    _place_base(model, [collision_model], pin.SE3(oMbase))
     collision_model.addAllCollisionPairs()
     pin.removeCollisionPairs(model, collision_model, str(srdf))
     names = list(model.names)
@@ -148,7 +152,6 @@ def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
     return Robot(
         spec=spec,
         model=model,
-        visual_model=visual_model,
         collision_model=collision_model,
         tcp_frame_id=model.getFrameId(spec.tcp_frame),
         hand_frame_id=model.getFrameId(spec.hand_frame),
@@ -162,6 +165,16 @@ def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
         a_max=np.array(spec.a_max),
         j_max=np.array(spec.j_max),
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _load_visual(spec: RobotSpec, base_key: tuple[float, ...]) -> pin.GeometryModel:
+    share = share_dir()
+    urdf = str(share / spec.urdf)
+    model = pin.buildModelFromUrdf(urdf)
+    visual = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.VISUAL, package_dirs=[str(share)])
+    _place_base(model, [visual], pin.SE3(np.array(base_key, dtype=float).reshape(4, 4)))
+    return visual
 
 
 def load_robot(spec: RobotSpec, oMbase: np.ndarray | None = None) -> Robot:
