@@ -8,7 +8,7 @@ object:
   shape: box
   size: [0.158, 0.06, 0.21]   # m, the true box that is scanned
   mass: 0.411                 # kg
-  pose: {xyz: [0.48, -0.13, 0.105], rpy_deg: [0, 0, 90]}
+  pose: {xyz: [0.50, -0.15, 0.105], rpy_deg: [0, 0, 90]}
   scan:                       # optional, box/cylinder only
     camera: [0.25, 0.10, 0.60]  # camera position (m, robot base frame); it looks at the object
     resolution: [160, 120]      # image width, height (pixels); default [160, 120]
@@ -17,6 +17,6 @@ object:
 environment:
   table_height: 0.0
 motions:
-  - slide: {direction: [1, 0, 0], distance: 0.06}
-  - pivot: {edge: +y, angle_deg: 90}
+  - slide: {direction: [0, 1, 0], distance: 0.05}   # along the long side: y -0.15 -> -0.10
+  - pivot: {edge: +y, angle_deg: 90}                # onto its narrow end: y -> 0.084, z 0.079
   - pickup: {height: 0.10}

@@ -6,6 +6,6 @@ object:
   cloud: ../../../shared/data/partial_point_cloud/cheezit_cracker_box.ply
   mass: 0.411                          # kg
 motions:
-  - slide: {direction: [1, 0, 0], distance: 0.08}   # away from the robot
+  - slide: {direction: [0, 1, 0], distance: 0.05}   # along the long side, the way it tips
   - pivot: {edge: +y}
   - slide: {direction: [0, 1, 0], distance: 0.05}

@@ -6,6 +6,6 @@ object:
   cloud: ../../../shared/data/partial_point_cloud/domino_sugar_box.ply
   mass: 0.514                          # kg
 motions:
-  - slide: {direction: [0, 1, 0], distance: 0.05}
+  - slide: {direction: [1, 0, 0], distance: 0.05}
   - pivot: {edge: +x}
   - pickup: {height: 0.10}
