@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
+import yaml
 
 from .exceptions import PlanError, RobotFileError
 
@@ -444,8 +445,6 @@ def _parses_as_float(s: str) -> bool:
 
 def _read_yaml(path: Path, error: type[PlanError] | type[RobotFileError], what: str) -> dict:
     """Read a YAML file that must hold a mapping; duplicate keys are an error."""
-    import yaml
-
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -470,28 +469,6 @@ def _read_yaml(path: Path, error: type[PlanError] | type[RobotFileError], what: 
     return data
 
 
-def _make_strict_loader():
-    import yaml
-
-    class StrictLoader(yaml.SafeLoader):
-        """``yaml.SafeLoader`` that refuses duplicate keys (the last would win silently)."""
-
-        def construct_mapping(self, node, deep=False):
-            seen = set()
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=deep)
-                try:
-                    dup = key in seen
-                except TypeError:  # unhashable key: let SafeLoader report it
-                    break
-                if dup:
-                    raise _DuplicateKey(key, key_node.start_mark.line + 1)
-                seen.add(key)
-            return super().construct_mapping(node, deep=deep)
-
-    return StrictLoader
-
-
 class _DuplicateKey(Exception):
     def __init__(self, key: object, line: int):
         super().__init__(f"duplicate key {key!r} on line {line}")
@@ -499,7 +476,21 @@ class _DuplicateKey(Exception):
         self.line = line
 
 
-_StrictLoader = _make_strict_loader()
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses duplicate keys (the last one would win silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                dup = key in seen
+            except TypeError:  # unhashable key: SafeLoader reports it
+                break
+            if dup:
+                raise _DuplicateKey(key, key_node.start_mark.line + 1)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 # ----------------------------------------------------------------------------- robot file
