@@ -103,9 +103,9 @@ class IKSettings:
     track_iters: int = 8
     max_jump: float = 0.3
     pose_iters: int = 150
-    continuation_step: float = 0.05
-    stall_iters: int = 15
-    polish_iters: int = 60
+    continuation_step: float = 0.1
+    stall_iters: int = 8
+    polish_iters: int = 20
     n_random_seeds: int = 8
     random_seed: int = 0
 
@@ -645,6 +645,7 @@ def plan_path(
     settings: IKSettings = DEFAULT_SETTINGS,
     both_ends: bool = True,
     max_starts: int = 8,
+    good_margin: float | None = 0.3,
 ) -> PathTracking:
     """Track a path whose start configuration is free (e.g. a carry from a new grasp).
 
@@ -661,6 +662,8 @@ def plan_path(
         phase, segments, opening, settings: As :func:`track_path`.
         both_ends: Also track the reversed path from the last pose's solutions.
         max_starts: At most this many solutions per end (largest margin first).
+        good_margin: Stop at the first successful tracking whose minimum joint margin is
+            at least this (rad); ``None``: try every start and keep the best.
 
     Returns:
         The best tracking; ``q[0]`` is the start configuration to reach. When every
@@ -675,6 +678,8 @@ def plan_path(
     furthest: PathTracking | None = None
     start_fail: IKSolution | None = None
     for p, backward in ends:
+        if best is not None and good_margin is not None and best.min_joint_margin >= good_margin:
+            break
         sols = solve_pose_all(robot, p[0], seeds, opening, phase, segments, settings)
         if not sols[0].ok:
             start_fail = start_fail or sols[0]
@@ -686,6 +691,8 @@ def plan_path(
             if tr.ok:
                 if best is None or tr.min_joint_margin > best.min_joint_margin + 1e-9:
                     best = tr
+                if good_margin is not None and best.min_joint_margin >= good_margin:
+                    break
             elif not backward and (furthest is None or tr.failed_index > furthest.failed_index):
                 furthest = tr
     chosen = best or furthest

@@ -16,7 +16,8 @@ using the redundancy), and its ConfigurationLimit as inequality constraints.
 Rows ``ik.py`` and ``pink`` start from the same configuration (the largest-margin
 ``solve_pose`` solution of the first pose); ``ik.py*`` is ``ik.plan_path`` (every
 distinct start solution, tracked forward and backward from the last pose),
-``pink*`` pink from every forward start solution (``--pink-multistart``).
+``ik.py+`` / ``pink+`` each tracker from every distinct forward start solution, the
+best kept (``--pink-multistart``; slow).
 
 Usage: ``.venv/bin/python tools/compare_ik.py [--solver NAME] [--quick] [--pink-multistart]``
 """
@@ -42,6 +43,7 @@ from regrasp_exec.robots import Robot, load_robot  # noqa: E402
 EXTENTS = np.array([0.158, 0.06, 0.21])
 CENTRE = np.array([0.55, 0.0, 0.105])
 DEPTH = 0.02  # m, TCP below the approach face
+LIMIT_SLACK = 1e-4  # rad: pink's QP may end a hair outside a limit; not counted against it
 
 
 def _pose(R: np.ndarray, p) -> np.ndarray:
@@ -147,8 +149,8 @@ class PinkTracker:
             cMt = conf.get_transform_frame_to_world(self.frame).actInv(target)
             p, r = np.linalg.norm(cMt.translation), np.linalg.norm(pin.log3(cMt.rotation))
             q = conf.q.copy()
-            if p > self.s.pos_tol or r > self.s.rot_tol or np.any(q < self.robot.q_min - 1e-9) \
-                    or np.any(q > self.robot.q_max + 1e-9) or np.abs(q - q_prev).max() > self.s.max_jump:
+            if p > self.s.pos_tol or r > self.s.rot_tol or np.any(q < self.robot.q_min - LIMIT_SLACK) \
+                    or np.any(q > self.robot.q_max + LIMIT_SLACK) or np.abs(q - q_prev).max() > self.s.max_jump:
                 ok = False
             qs.append(q)
             pe.append(p)
@@ -162,6 +164,12 @@ class PinkTracker:
                 f"sample {len(qs) - 1}: {pe[-1] * 1e3:.2f} mm / {re[-1]:.4f} rad"}
 
 
+def _ik_row(res: ik.PathTracking) -> dict:
+    return {"ok": res.ok, "pos": res.max_pos_error, "rot": res.max_rot_error,
+            "margin": res.min_joint_margin, "time": res.time_s, "samples": len(res.q),
+            "fail": "" if res.ok else str(res.failure)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", default="osqp", help="qpsolvers backend for pink")
@@ -169,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-multistart", action="store_true",
                     help="skip ik.plan_path (ik.py*: every start solution, both ends)")
     ap.add_argument("--pink-multistart", action="store_true",
-                    help="also pink from every forward start solution (pink*; slow)")
+                    help="both trackers from every forward start solution (ik.py+, pink+; slow)")
     args = ap.parse_args(argv)
     import qpsolvers
 
@@ -188,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{'margin':>7} {'time ms':>8}  failure")
     print(header)
     print("-" * len(header))
-    totals = {m: [0, 0, 0.0, []] for m in ("ik.py", "pink", "ik.py*", "pink*")}
+    totals = {m: [0, 0, 0.0, []] for m in ("ik.py", "pink", "ik.py+", "pink+", "ik.py*")}
     for gname, objMtcp in gs.items():
         for mname, (oMobj, xi) in motions().items():
             path = tcp_path(oMobj, xi, objMtcp)
@@ -197,26 +205,23 @@ def main(argv: list[str] | None = None) -> int:
             if not start.ok:
                 print(f"{name:<22} start pose: {start.failure}")
                 continue
-            res = ik.track_path(robot, start.q, path, phase="carry", opening=0.06)
-            mine = {"ok": res.ok, "pos": res.max_pos_error, "rot": res.max_rot_error,
-                    "margin": res.min_joint_margin, "time": res.time_s,
-                    "samples": len(res.q), "fail": "" if res.ok else str(res.failure)}
+            mine = _ik_row(ik.track_path(robot, start.q, path, phase="carry", opening=0.06))
             theirs = pink_tracker.track(start.q, path)
             methods = [("ik.py", mine), ("pink", theirs)]
             if not args.no_multistart:
                 plan = ik.plan_path(robot, path, q_home, phase="carry", opening=0.06)
-                methods.append(("ik.py*", {
-                    "ok": plan.ok, "pos": plan.max_pos_error, "rot": plan.max_rot_error,
-                    "margin": plan.min_joint_margin, "time": plan.time_s, "samples": len(plan.q),
-                    "fail": "" if plan.ok else str(plan.failure)}))
+                methods.append(("ik.py*", _ik_row(plan)))
             if args.pink_multistart:
-                starts = ik.solve_pose_all(robot, path[0], q_home, opening=0.06)[:8]
-                runs = [pink_tracker.track(s_.q, path) for s_ in starts if s_.ok]
-                good = [r_ for r_ in runs if r_["ok"]]
-                pick = max(good, key=lambda r_: r_["margin"]) if good else \
-                    max(runs, key=lambda r_: r_["samples"])
-                pick = dict(pick, time=sum(r_["time"] for r_ in runs))
-                methods.append(("pink*", pick))
+                starts = [s_ for s_ in ik.solve_pose_all(robot, path[0], q_home, opening=0.06)[:8]
+                          if s_.ok]
+                for method in ("ik.py+", "pink+"):
+                    runs = [_ik_row(ik.track_path(robot, s_.q, path, phase="carry", opening=0.06))
+                            if method == "ik.py+" else pink_tracker.track(s_.q, path)
+                            for s_ in starts]
+                    good = [r_ for r_ in runs if r_["ok"]]
+                    pick = max(good, key=lambda r_: r_["margin"]) if good else \
+                        max(runs, key=lambda r_: r_["samples"])
+                    methods.append((method, dict(pick, time=sum(r_["time"] for r_ in runs))))
             for method, r in methods:
                 tot = totals[method]
                 tot[0] += int(r["ok"])
