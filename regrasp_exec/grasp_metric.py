@@ -462,6 +462,7 @@ _IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.acceptable_tol": 1e-7,
     "ipopt.max_iter": 150,
     "ipopt.mu_strategy": "monotone",
+    "ipopt.bound_relax_factor": 0.0,
     "print_time": False,
     "error_on_fail": False,
 }
@@ -481,6 +482,9 @@ _WARM_START = True
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _IPOPT_INFEASIBLE = ("Infeasible_Problem_Detected",)
 
+_APEX_TOL = 1e-9
+"""``mu f_max`` (N) or ``mu_env`` at or below this: the cone is its apex (see :func:`_ipopt_nlp`)."""
+
 _FEAS_TOL = 1e-6
 """Largest wrench residual (N, N m) of the phase-1 problem for which the SOCP counts as feasible."""
 
@@ -491,9 +495,18 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
     Decision vector ``x = [t, (fx, fy, fz, mz) x 2, (gx, gy, gz) x n_env, fn?]``;
     parameter vector ``p = [c_rel_k (3), R_k (9, column-major) for k = 1, 2,
     env_rel_j (3) x n_env, slide_rel (3), slide_dir (3) if sliding, w_g (6), v (6),
-    mu, 1/e_r, sigma, mu_env]``. Each cone ``||x|| <= y`` is written
-    ``y^2 - ||x||^2 >= 0`` with ``y >= 0`` from the variable bounds (smooth, no
-    square root at the apex).
+    mu, 1/e_r, sigma, mu_env, d_f, d_e]``.
+
+    Each cone ``||x|| <= y`` (``y = mu fz`` or ``mu_env gz``) is written in the
+    quadratic-over-linear form ``y - ||x||^2 / y >= 0``: concave for ``y > 0``
+    (the NLP is convex, so IPOPT's KKT points are the optimum) and with a
+    gradient that never vanishes (no degenerate apex, unlike ``y^2 - ||x||^2``).
+    IPOPT keeps ``fz`` and ``gz`` strictly inside their bounds (bound relaxation
+    is off), so ``y > 0`` at every iterate. A cone reduced to its apex
+    (``mu f_max = 0`` for the fingers, ``mu_env = 0`` for the table) would divide
+    by zero: there the variable bounds already pin the cone's ``x`` to 0 and the
+    flag ``d_f`` / ``d_e`` = 1 turns the constraint into ``(y + 1) - ||x||^2 /
+    (y + 1) >= 0``, always satisfied (the flags are 0 otherwise).
 
     ``eta``: minimize ``-t`` subject to the wrench balance ``r(x, p) = 0`` and the
     cones. ``feas`` (phase 1, always feasible): minimize ``||r(x, p)||^2``
@@ -505,13 +518,13 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
     import casadi as ca
 
     nx = 1 + 8 + 3 * n_env + (1 if sliding else 0)
-    np_ = 2 * 12 + 3 * n_env + (6 if sliding else 0) + 12 + 4
+    np_ = 2 * 12 + 3 * n_env + (6 if sliding else 0) + 12 + 6
     x = ca.SX.sym("x", nx)
     p = ca.SX.sym("p", np_)
 
     def soc(vec: Any, y: Any) -> Any:
-        # ||vec|| <= y as y^2 - ||vec||^2 >= 0; y >= 0 comes from the variable bounds.
-        return y**2 - ca.sumsqr(vec)
+        # ||vec|| <= y, with y > 0 inside the variable bounds
+        return y - ca.sumsqr(vec) / y
 
     ip = 0
     fingers = []
@@ -527,6 +540,7 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
         ip += 6
     w_g, v = p[ip : ip + 6], p[ip + 6 : ip + 12]
     mu, inv_er, sigma, mu_env = p[ip + 12], p[ip + 13], p[ip + 14], p[ip + 15]
+    d_f, d_e = p[ip + 16], p[ip + 17]
 
     t = x[0]
     force = ca.SX.zeros(3)
@@ -539,14 +553,14 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
         f = ca.mtimes(R, ca.vertcat(fx, fy, fz))
         force += f
         moment += ca.cross(c, f) + mz * R[:, 2]
-        cones.append(soc(ca.vertcat(fx, fy, mz * inv_er), mu * fz))
+        cones.append(soc(ca.vertcat(fx, fy, mz * inv_er), mu * fz + d_f))
         ineq += [sigma * fz - mz, sigma * fz + mz]
     for pe in env_rel:
         g = x[ix : ix + 3]
         ix += 3
         force += g
         moment += ca.cross(pe, g)
-        cones.append(soc(g[:2], mu_env * g[2]))
+        cones.append(soc(g[:2], mu_env * g[2] + d_e))
     if sliding:
         f = x[ix] * slide_dir
         force += f
@@ -555,15 +569,16 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
     g_cone = ca.vertcat(*cones, *ineq)
     n_in = len(cones) + len(ineq)
     eta_nlp = {"x": x, "p": p, "f": -t, "g": ca.vertcat(resid, g_cone)}
-    solver = ca.nlpsol(f"eta_ipopt_{n_env}_{int(sliding)}", "ipopt", eta_nlp, _IPOPT_OPTIONS)
+    tag = f"{n_env}_{int(sliding)}"
+    solver = ca.nlpsol(f"eta_ipopt_{tag}", "ipopt", eta_nlp, _IPOPT_OPTIONS)
     warm = ca.nlpsol(
-        f"eta_ipopt_warm_{n_env}_{int(sliding)}",
+        f"eta_ipopt_warm_{tag}",
         "ipopt",
         eta_nlp,
         {**_IPOPT_OPTIONS, **_IPOPT_WARM_OPTIONS},
     )
     feas = ca.nlpsol(
-        f"eta_feas_{n_env}_{int(sliding)}",
+        f"eta_feas_{tag}",
         "ipopt",
         {"x": x, "p": p, "f": ca.sumsqr(resid), "g": g_cone},
         _IPOPT_OPTIONS,
@@ -581,7 +596,7 @@ def _ipopt_nlp(n_env: int, sliding: bool) -> dict[str, Any]:
         "ubg_feas": np.full(n_in, np.inf),
     }
     _IPOPT_CACHE[key] = entry
-    log.debug("built IPOPT NLPs for %d static env contacts, sliding=%s", n_env, sliding)
+    log.debug("built IPOPT NLPs: %d static env contacts, sliding=%s", n_env, sliding)
     return entry
 
 
@@ -628,7 +643,16 @@ def _ipopt_params(prob: _Problem, params: MetricParams, i: int) -> np.ndarray:
     parts += [
         prob.w_g,
         prob.v,
-        np.array([params.mu, 1.0 / params.e_r, params.sigma, params.mu_env]),
+        np.array(
+            [
+                params.mu,
+                1.0 / params.e_r,
+                params.sigma,
+                params.mu_env,
+                float(params.mu * params.f_max <= _APEX_TOL),
+                float(params.mu_env <= _APEX_TOL),
+            ]
+        ),
     ]
     return np.concatenate(parts)
 

@@ -117,7 +117,7 @@ def _reference_eta(contacts, normals, seg: Segment, com, params: MetricParams) -
         else:
             for pe in seg.env_points:
                 g = cp.Variable(3)
-                cons += [cp.norm(g[:2]) <= params.mu_env * g[2]]
+                cons += [cp.norm(g[:2]) <= params.mu_env * g[2], g[2] >= 0]
                 force = force + g
                 moment = moment + _skew(pe - ref) @ g
         cons += [force == t * v[:3], moment == t * v[3:]]
@@ -295,6 +295,30 @@ def test_infeasible_is_minus_inf_in_both_solvers():
     assert _rel_err(e1, e2).max() <= REL_TOL
     off_centre = np.abs(cands.contacts_body[idx, 0, 0])
     assert off_centre[np.isneginf(e2)].min() > off_centre[np.isfinite(e2)].max() - 1e-9
+
+
+@pytest.mark.parametrize(
+    "kind, params",
+    [
+        ("pivot", MetricParams(mass=0.411, mu=0.0)),  # frictionless fingers
+        ("pivot", MetricParams(mass=0.411, mu_env=0.0)),  # frictionless table
+        ("slide", MetricParams(mass=0.411, sigma=0.0)),  # no torsion
+        ("pickup", MetricParams(mass=0.411, f_max=0.0)),  # no finger force at all
+    ],
+)
+def test_degenerate_parameters_match_the_reference(kind, params):
+    oMb = _resting_pose(0.2)
+    seg = _segment(kind, oMb)
+    cands = make_candidates(EXT, np.zeros((0, 3)), OPENING, 0.01)
+    idx = np.arange(5, len(cands), 61)
+    contacts, normals = _world(cands, oMb)
+    contacts, normals = contacts[idx], normals[idx]
+    args = (seg.screw, oMb[:3, 3], seg.env_points, seg.env_sliding, params)
+    eta = solve_eta(contacts, normals, *args, solver="ipopt")
+    ref = _reference_eta(contacts, normals, seg, oMb[:3, 3], params)
+    assert _rel_err(eta, ref).max() <= REL_TOL
+    if params.f_max == 0:  # nothing lifts the object: the net force is its weight
+        np.testing.assert_allclose(eta, -params.mass * 9.81, rtol=1e-6)
 
 
 def _centre_candidate(cands: Candidates) -> int:
