@@ -32,12 +32,15 @@ class RunOptions:
     Attributes:
         motion: Plan the robot motion (IK, collision, timing) after the partition.
         metric_solver: ``fast`` (default), ``ipopt`` (CasADi reference) or ``cvxpy``.
-        max_grasp_tries: Grasp candidates tried per group before the group is split.
+        max_grasp_tries: Grasps tried per group (each candidate and its flipped twin count
+            as two) before the group is split.
+        ik_starts: Inverse-kinematics branches tried at each end of a carry.
     """
 
     motion: bool = True
     metric_solver: str = "fast"
-    max_grasp_tries: int = 16
+    max_grasp_tries: int = 12
+    ik_starts: int = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -490,9 +493,16 @@ class _MotionPlanner:
 
     # -- one attempt -------------------------------------------------------
     def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray):
-        """Plan every phase of ``group`` with grasp ``cand``; returns (phases, q_end) or a failure."""
+        """Plan every phase of ``group`` with grasp ``cand``; returns (phases, q_end) or a failure.
+
+        The carry is planned first: it is the constrained part (the TCP must follow the
+        object's screws), and which inverse-kinematics branch it starts on decides most
+        joint-limit failures, so :func:`ik.plan_path` picks its start configuration. The
+        approach is then tracked backward from that grasp configuration to the pre-grasp,
+        and the transit is a straight joint-space move to the pre-grasp.
+        """
         from .collision import check_path
-        from .ik import solve_pose, track_path
+        from .ik import plan_path, track_path
         from .sclerp import sclerp_path
 
         segs, robot = self.segs, self.robot
@@ -501,14 +511,6 @@ class _MotionPlanner:
         oMobj0 = segs[group[0]].start_pose
         oMpre, oMgrasp = oMobj0 @ cand.objMpre, oMobj0 @ cand.objMtcp
 
-        seeds = np.array([q_cur, self.q_home])
-        pre = solve_pose(robot, oMpre, seeds, opening=open_w, phase="transit", segments=group)
-        if not pre.ok:
-            return pre.failure
-        approach_path = sclerp_path(oMpre, oMgrasp)
-        appr = track_path(robot, pre.q, approach_path, "approach", group, opening=open_w)
-        if not appr.ok:
-            return appr.failure
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
             seg = segs[s]
@@ -521,28 +523,36 @@ class _MotionPlanner:
         carry_tcp = np.concatenate(carry_tcp)
         carry_obj = np.concatenate(carry_obj)
         table_ok = np.concatenate(table_ok)
-        carry = track_path(robot, appr.q[-1], carry_tcp, "carry", group, opening=width)
+        seeds = np.array([q_cur, self.q_home])
+        carry = plan_path(robot, carry_tcp, seeds, phase="carry", segments=group, opening=width,
+                          max_starts=self.options.ik_starts)
         if not carry.ok:
             return carry.failure
+        approach_path = sclerp_path(oMpre, oMgrasp)
+        back = track_path(robot, carry.q[0], approach_path[::-1], "approach", group, opening=open_w)
+        if not back.ok:
+            return back.failure
+        appr_q = back.q[::-1]
+        pre_q = appr_q[0]
         oMend = carry_tcp[-1]
-        retreat_path = sclerp_path(oMend, _offset(oMend, -float(np.linalg.norm(
-            cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))))
+        back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        retreat_path = sclerp_path(oMend, _offset(oMend, -back_dist))
         retr = track_path(robot, carry.q[-1], retreat_path, "retreat", group, opening=open_w)
         if not retr.ok:
             return retr.failure
         oMobj_end = carry_obj[-1]
 
         # Collision checks, cheapest information first.
-        transit_q = np.array([q_cur, pre.q])
+        transit_q = np.array([q_cur, pre_q])
         tr = check_path(self.scene, transit_q, open_w, segs[group[0]].start_pose, held=False,
                         object_table_allowed=True, phase="transit", segments=group)
         if not tr.ok and not np.allclose(q_cur, self.q_home):
-            transit_q = np.array([q_cur, self.q_home, pre.q])
+            transit_q = np.array([q_cur, self.q_home, pre_q])
             tr = check_path(self.scene, transit_q, open_w, oMobj0, held=False,
                             object_table_allowed=True, phase="transit", segments=group)
         if not tr.ok:
             return tr.failure
-        ap = check_path(self.scene, appr.q, open_w, oMobj0, held=False, object_table_allowed=True,
+        ap = check_path(self.scene, appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
                         phase="approach", segments=group)
         if not ap.ok:
             return ap.failure
@@ -567,9 +577,9 @@ class _MotionPlanner:
         # Timing.
         phases = [
             self._retimed_p2p("transit", gi, group, transit_q, open_w, oMobj0, tr.min_clearance),
-            self._retimed_path("approach", gi, group, appr.q, open_w, oMobj0, ap.min_clearance,
+            self._retimed_path("approach", gi, group, appr_q, open_w, oMobj0, ap.min_clearance,
                                approach_path, None),
-            self._static("close", gi, group, appr.q[-1], open_w, width, oMobj0),
+            self._static("close", gi, group, appr_q[-1], open_w, width, oMobj0),
             self._retimed_path("carry", gi, group, carry.q, width, None,
                                min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
             self._static("open", gi, group, carry.q[-1], width, open_w, oMobj_end),
@@ -650,7 +660,7 @@ class _MotionPlanner:
             opts = options_cache[group]
             result = None
             failures = []
-            for cand in opts[: self.options.max_grasp_tries]:
+            for cand in _with_flips(opts)[: self.options.max_grasp_tries]:
                 out = self.try_grasp(gi, group, cand, q_cur)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
@@ -662,7 +672,7 @@ class _MotionPlanner:
             if result is not None:
                 ph, q_cur, _ = result
                 phases.extend(ph)
-                chosen.append(opts[[c.cand_index for c in opts].index(cand.cand_index)])
+                chosen.append(cand)
                 executed.append(group)
                 gi += 1
                 continue
@@ -682,6 +692,22 @@ class _MotionPlanner:
         traj = _concat(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj)
+
+
+def _with_flips(opts: list) -> list:
+    """Each grasp followed by its twin turned by pi about the approach axis.
+
+    The Panda's fingers are symmetric, so both are the same physical grasp, but
+    they put the wrist on different inverse-kinematics branches.
+    """
+    import dataclasses
+
+    Rz = np.diag([-1.0, -1.0, 1.0, 1.0])
+    out = []
+    for c in opts:
+        out.append(c)
+        out.append(dataclasses.replace(c, objMtcp=c.objMtcp @ Rz, objMpre=c.objMpre @ Rz))
+    return out
 
 
 def _summarize(failures) -> str:
