@@ -19,10 +19,19 @@ gravity can produce together (a second-order cone program):
 ``eta = max t`` (``t`` is free: a negative eta means the grasp cannot even hold
 the object against the task, e.g. a too-heavy pickup); infeasible: ``-inf``.
 
-Solvers: ``"ipopt"`` (CasADi + IPOPT; one NLP per contact structure, built once
-and reused with the geometry as a parameter vector), ``"cvxpy"`` (CVXPY +
-Clarabel, the paper's approach, the independent reference; a dev dependency),
-``"fast"`` (:func:`regrasp_exec.metric_fast.solve_eta_batch`).
+Solvers:
+
+* ``"ipopt"``: CasADi + IPOPT. One parametric NLP per contact structure
+  (number of static environment contacts, sliding or not), built once and
+  cached at module level, with all geometry in the parameter vector; every
+  candidate of every segment calls the same ``nlpsol``. The cones are written
+  ``y - ||x||^2 / y >= 0`` (convex and smooth inside the bounds, no degenerate
+  apex); each candidate is warm-started from the previous one; a phase-1
+  problem (least wrench residual) decides infeasibility when IPOPT does not
+  converge. Agrees with Clarabel to about 1e-8 relative.
+* ``"cvxpy"``: CVXPY + Clarabel (the paper's approach), the independent
+  reference; a dev dependency, imported lazily.
+* ``"fast"``: :func:`regrasp_exec.metric_fast.solve_eta_batch` (batched), imported lazily.
 
 Units: SI (m, N, N m, kg).
 """

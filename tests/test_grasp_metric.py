@@ -461,6 +461,17 @@ def test_evaluate_segments():
                           obj, segs, PARAMS, solver="ipopt")
 
 
+def test_fast_solver_dispatch_matches_ipopt():
+    pytest.importorskip("regrasp_exec.metric_fast")
+    obj, segs, cands = _small_setup()
+    fast = evaluate_segments(cands, obj, segs, PARAMS, solver="fast")
+    ipopt = evaluate_segments(cands, obj, segs, PARAMS, solver="ipopt")
+    assert fast.solver == "fast"
+    m = cands.supported
+    assert np.isnan(fast.eta[:, ~m]).all()
+    assert _rel_err(fast.eta[:, m].ravel(), ipopt.eta[:, m].ravel()).max() <= REL_TOL
+
+
 def test_dump_metric_round_trip(tmp_path):
     obj, segs, cands = _small_setup()
     res = evaluate_segments(cands, obj, segs, PARAMS, solver="ipopt")
