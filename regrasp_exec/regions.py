@@ -40,6 +40,9 @@ __all__ = [
 
 #: Scores closer than this are treated as equal (keeps the greedy partition on ties).
 GAMMA_TIE = 1e-12
+#: Relative spread of a segment's eta below which all candidates count as equal (eta_n = 1):
+#: a constant metric must not have solver noise (about 1e-9 relative) stretched into a region.
+EQUAL_RTOL = 1e-6
 
 
 def normalize(eta: np.ndarray, supported: np.ndarray) -> np.ndarray:
@@ -51,7 +54,8 @@ def normalize(eta: np.ndarray, supported: np.ndarray) -> np.ndarray:
 
     Returns:
         ``eta_n`` (S,N): ``(eta - min) / (max - min)`` over the segment's feasible
-        (finite) supported candidates, all 1 when ``max == min``; nan elsewhere.
+        (finite) supported candidates, all 1 when ``max == min`` (within a relative
+        :data:`EQUAL_RTOL`); nan elsewhere.
     """
     eta = np.atleast_2d(np.asarray(eta, dtype=float))
     supported = np.asarray(supported, dtype=bool).reshape(-1)
@@ -62,7 +66,7 @@ def normalize(eta: np.ndarray, supported: np.ndarray) -> np.ndarray:
             continue
         lo, hi = float(eta[s, ok].min()), float(eta[s, ok].max())
         span = hi - lo
-        if span <= 1e-12 * max(1.0, abs(hi)):
+        if span <= EQUAL_RTOL * max(1.0, abs(hi)):
             out[s, ok] = 1.0
         else:
             out[s, ok] = (eta[s, ok] - lo) / span
