@@ -212,13 +212,15 @@ def test_catches_the_arm_driven_into_the_table(base):
     world = build_world(report)
     k = _phase_samples(report, traj, "transit")
     mid = k[len(k) // 2]
-    q_low = traj["q"][mid].copy()
-    for _ in range(60):  # shoulder (joint 2) and elbow (joint 4) forward until the hand is in
-        if _tcp_poses(world, q_low[None])[0, 2, 3] < report["table_height"] - 0.03:
-            break
-        q_low[1] = min(q_low[1] + 0.05, world.q_max[1])
-        q_low[3] = min(q_low[3] + 0.05, world.q_max[3])
-    assert _tcp_poses(world, q_low[None])[0, 2, 3] < report["table_height"] - 0.03
+    # shoulder (joint 2) and elbow (joint 4) changed until the TCP is 5 cm in the table
+    grid = np.array([[a, b] for a in np.linspace(world.q_min[1], world.q_max[1], 15)
+                     for b in np.linspace(world.q_min[3], world.q_max[3], 15)])
+    cands = np.tile(traj["q"][mid], (len(grid), 1))
+    cands[:, [1, 3]] = grid
+    z = _tcp_poses(world, cands)[:, 2, 3] - report["table_height"]
+    inside = np.flatnonzero(z < -0.05)
+    assert len(inside), f"no configuration below the table (lowest TCP z {z.min():.3f} m)"
+    q_low = cands[inside[np.argmin(np.abs(cands[inside] - traj["q"][mid]).sum(axis=1))]]
     bad = _copy(traj)
     win = np.arange(mid - 400, mid + 400)
     w = _bump(len(win))[:, None]
@@ -226,7 +228,8 @@ def test_catches_the_arm_driven_into_the_table(base):
     r = check_trajectory(report, bad, parts=("collision",))
     assert any("with table" in f for f in r.failures), r.summary()
     assert r.min_clearance < -0.01
-    assert r.closest_pair[1] == "table"
+    assert any(f.startswith("collision: panda_") and "with table" in f and "(transit" in f
+               for f in r.failures)
 
 
 # ------------------------------------------------------------ the check's own parts
