@@ -502,7 +502,7 @@ class _MotionPlanner:
         and the transit is a straight joint-space move to the pre-grasp.
         """
         from .collision import check_path
-        from .ik import plan_path, track_path
+        from .ik import plan_path
         from .sclerp import sclerp_path
 
         segs, robot = self.segs, self.robot
@@ -523,23 +523,26 @@ class _MotionPlanner:
         carry_tcp = np.concatenate(carry_tcp)
         carry_obj = np.concatenate(carry_obj)
         table_ok = np.concatenate(table_ok)
-        seeds = np.array([q_cur, self.q_home])
-        carry = plan_path(robot, carry_tcp, seeds, phase="carry", segments=group, opening=width,
-                          max_starts=self.options.ik_starts)
-        if not carry.ok:
-            return carry.failure
         approach_path = sclerp_path(oMpre, oMgrasp)
-        back = track_path(robot, carry.q[0], approach_path[::-1], "approach", group, opening=open_w)
-        if not back.ok:
-            return back.failure
-        appr_q = back.q[::-1]
-        pre_q = appr_q[0]
         oMend = carry_tcp[-1]
         back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
         retreat_path = sclerp_path(oMend, _offset(oMend, -back_dist))
-        retr = track_path(robot, carry.q[-1], retreat_path, "retreat", group, opening=open_w)
-        if not retr.ok:
-            return retr.failure
+        # One tracked path: approach, carry, retreat, so that the branch chosen for the
+        # carry also leaves room to approach and to retreat.
+        whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
+        na, nc = len(approach_path), len(carry_tcp)
+        seeds = np.array([q_cur, self.q_home])
+        tracked = plan_path(robot, whole, seeds, phase="carry", segments=group, opening=width,
+                            max_starts=self.options.ik_starts)
+        if not tracked.ok:
+            f = tracked.failure
+            k = -1 if tracked.failed_index is None else int(tracked.failed_index)
+            phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
+            return _rephase(f, phase)
+        appr_q = tracked.q[:na]
+        carry_q = tracked.q[na - 1 : na - 1 + nc]
+        retr_q = tracked.q[na + nc - 2 :]
+        pre_q = appr_q[0]
         oMobj_end = carry_obj[-1]
 
         # Collision checks, cheapest information first.
@@ -564,12 +567,12 @@ class _MotionPlanner:
             # contiguous chunks of samples with the same object-table rule
             for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
                 lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
-                cr = check_path(self.scene, carry.q[lo:hi], width, carry_obj[lo:hi], held=True,
+                cr = check_path(self.scene, carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
                                 object_table_allowed=allowed, phase="carry", segments=group)
                 if not cr.ok:
                     return cr.failure
                 clear_carry.append(cr.min_clearance)
-        rt = check_path(self.scene, retr.q, open_w, oMobj_end, held=False, object_table_allowed=True,
+        rt = check_path(self.scene, retr_q, open_w, oMobj_end, held=False, object_table_allowed=True,
                         phase="retreat", segments=group)
         if not rt.ok:
             return rt.failure
@@ -580,13 +583,13 @@ class _MotionPlanner:
             self._retimed_path("approach", gi, group, appr_q, open_w, oMobj0, ap.min_clearance,
                                approach_path, None),
             self._static("close", gi, group, appr_q[-1], open_w, width, oMobj0),
-            self._retimed_path("carry", gi, group, carry.q, width, None,
+            self._retimed_path("carry", gi, group, carry_q, width, None,
                                min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
-            self._static("open", gi, group, carry.q[-1], width, open_w, oMobj_end),
-            self._retimed_path("retreat", gi, group, retr.q, open_w, oMobj_end, rt.min_clearance,
+            self._static("open", gi, group, carry_q[-1], width, open_w, oMobj_end),
+            self._retimed_path("retreat", gi, group, retr_q, open_w, oMobj_end, rt.min_clearance,
                                retreat_path, None),
         ]
-        return phases, retr.q[-1], oMobj_end
+        return phases, retr_q[-1], oMobj_end
 
     # -- retiming helpers --------------------------------------------------
     def _phase(self, name, gi, group, traj_t, q, gripper, obj, clearance, path_err=None):
@@ -660,7 +663,8 @@ class _MotionPlanner:
             opts = options_cache[group]
             result = None
             failures = []
-            for cand in _with_flips(opts)[: self.options.max_grasp_tries]:
+            ordered = _order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase)
+            for cand in _with_flips(ordered)[: self.options.max_grasp_tries]:
                 out = self.try_grasp(gi, group, cand, q_cur)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
@@ -692,6 +696,45 @@ class _MotionPlanner:
         traj = _concat(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj)
+
+
+def _rephase(f, phase: str):
+    """The same failure, attributed to the phase whose sample failed."""
+    from .exceptions import MotionFailure
+
+    if f is None or f.phase == phase:
+        return f
+    return MotionFailure(phase, f.cause, f.segments, f.joint, f.detail)
+
+
+def _order_for_robot(opts: list, oMobj: np.ndarray, oMbase: np.ndarray) -> list:
+    """Grasps reordered so the first tries cover different approach directions.
+
+    Neighbouring cells with the same approach direction fail for the same kinematic
+    reason, so the candidates are grouped by approach direction (in the world, at
+    the group's start pose), the groups ordered by how natural the approach is for
+    an arm standing at the base (from above first, then horizontal away from the
+    base, then the rest), and the groups interleaved best-first. Within a group the
+    grasp ranking (metric margin, distance from the region's border) is kept.
+    """
+    if not opts:
+        return []
+    radial = oMobj[:2, 3] - oMbase[:2, 3]
+    radial = radial / (np.linalg.norm(radial) or 1.0)
+    groups: dict[tuple, list] = {}
+    for c in opts:
+        a = oMobj[:3, :3] @ c.approach_body
+        groups.setdefault(tuple(np.round(a, 1)), []).append(c)
+
+    def natural(key: tuple) -> float:
+        a = np.array(key)
+        return 2.0 * max(-a[2], 0.0) + float(np.dot(a[:2], radial))
+
+    order = sorted(groups, key=lambda k: (-natural(k), k))
+    out = []
+    for rank in range(max(len(v) for v in groups.values())):
+        out.extend(groups[k][rank] for k in order if rank < len(groups[k]))
+    return out
 
 
 def _with_flips(opts: list) -> list:
