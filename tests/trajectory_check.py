@@ -425,7 +425,12 @@ def _pose_error(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _screw_fit(seg: dict, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Closest screw parameter (in [0, 1]) of each pose and the distance (m, rad) there."""
+    """Closest screw parameter (in [0, 1]) of each pose and the distance (m, rad) there.
+
+    "Closest" in the tolerance-normalized max norm ``max(dm / 1 mm, dr / 0.01 rad)``: a pose
+    is within both tolerances of some point of the screw when it is at its best fit (up to
+    the 1-D search in a window around the closed-form estimate).
+    """
     translation, u, r, h, angle, dist = _screw_of(seg)
     M0 = np.asarray(seg["start_pose"], float)
     n = len(poses)
@@ -442,7 +447,7 @@ def _screw_fit(seg: dict, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
     def cost(tau: np.ndarray) -> np.ndarray:
         em, er = _pose_error(_screw_poses(seg, tau), poses)
-        return (em / SCREW_TOL_M) ** 2 + (er / SCREW_TOL_RAD) ** 2
+        return np.maximum(em / SCREW_TOL_M, er / SCREW_TOL_RAD)
 
     lo = np.clip(tau0 - 0.02, 0.0, 1.0)
     hi = np.clip(tau0 + 0.02, 0.0, 1.0)
@@ -621,8 +626,7 @@ def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndar
         n_carry += len(k)
         group = list(ph["segments"])
         fits = [_screw_fit(segs[s], obj[k]) for s in group]
-        cost = np.stack([(em / SCREW_TOL_M) ** 2 + (er / SCREW_TOL_RAD) ** 2
-                         for _, em, er in fits])
+        cost = np.stack([np.maximum(em / SCREW_TOL_M, er / SCREW_TOL_RAD) for _, em, er in fits])
         which = np.argmin(cost, axis=0)
         em = np.array([fits[w][1][i] for i, w in enumerate(which)])
         er = np.array([fits[w][2][i] for i, w in enumerate(which)])
