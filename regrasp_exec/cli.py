@@ -96,6 +96,8 @@ def _print_summary(result, paths: dict) -> None:
               f"{m['regrasps_executed']} regrasps; min joint margin {margin:.3f} rad, "
               f"min clearance {min(clear) * 1000 if clear else float('nan'):.1f} mm, "
               f"carry path error {max(perr) * 1000 if perr else float('nan'):.2f} mm")
+        if m.get("holds_object_at_end"):
+            print("  the robot keeps holding the object at the end (it would not rest stably)")
         for sp in m["splits"]:
             print(f"  split group {sp['group']} into {sp['into']}: {sp['reason']}")
     else:

@@ -440,6 +440,9 @@ class MotionResult:
         splits: Groups that were split because no grasp worked, with the evidence.
         attempts: Every failed grasp attempt with its failure (evidence).
         trajectory: ``t, q, gripper, phase, object_pose`` at 1 kHz, or None.
+        failure: The evidence (phase, cause, segments, joint) when infeasible.
+        holds_at_end: The robot keeps holding the object at the end (it would not rest
+            stably on the table: in the air, or tilted on an edge).
     """
 
     feasible: bool
@@ -450,11 +453,15 @@ class MotionResult:
     splits: tuple[dict, ...]
     attempts: tuple[dict, ...]
     trajectory: dict | None
+    failure: object = None
+    holds_at_end: bool = False
 
     def to_report(self) -> dict:
         return {
             "feasible": self.feasible,
             "reason": self.reason,
+            "failure": _failure_dict(self.failure) if self.failure is not None else None,
+            "holds_object_at_end": self.holds_at_end,
             "duration_s": round(float(self.trajectory["t"][-1]), 4) if self.trajectory else None,
             "groups_executed": [list(g) for g in self.groups],
             "regrasps_executed": max(len(self.groups) - 1, 0),
@@ -490,9 +497,11 @@ class _MotionPlanner:
         self.grip = plan.robot.gripper
         self.segs = stages.segments
         self.attempts: list[dict] = []
+        self.failure = None  # the evidence of an infeasible motion
 
     # -- one attempt -------------------------------------------------------
-    def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray):
+    def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
+                  release: bool = True):
         """Plan every phase of ``group`` with grasp ``cand``; returns (phases, q_end) or a failure.
 
         The carry is planned first: it is the constrained part (the TCP must follow the
@@ -526,7 +535,7 @@ class _MotionPlanner:
         approach_path = sclerp_path(oMpre, oMgrasp)
         oMend = carry_tcp[-1]
         back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
-        retreat_path = sclerp_path(oMend, _offset(oMend, -back_dist))
+        retreat_path = sclerp_path(oMend, _offset(oMend, -back_dist)) if release else oMend[None]
         # One tracked path: approach, carry, retreat, so that the branch chosen for the
         # carry also leaves room to approach and to retreat.
         whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
@@ -572,10 +581,11 @@ class _MotionPlanner:
                 if not cr.ok:
                     return cr.failure
                 clear_carry.append(cr.min_clearance)
-        rt = check_path(self.scene, retr_q, open_w, oMobj_end, held=False, object_table_allowed=True,
-                        phase="retreat", segments=group)
-        if not rt.ok:
-            return rt.failure
+        if release:
+            rt = check_path(self.scene, retr_q, open_w, oMobj_end, held=False,
+                            object_table_allowed=True, phase="retreat", segments=group)
+            if not rt.ok:
+                return rt.failure
 
         # Timing.
         phases = [
@@ -585,9 +595,12 @@ class _MotionPlanner:
             self._static("close", gi, group, appr_q[-1], open_w, width, oMobj0),
             self._retimed_path("carry", gi, group, carry_q, width, None,
                                min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
-            self._static("open", gi, group, carry_q[-1], width, open_w, oMobj_end),
-            self._retimed_path("retreat", gi, group, retr_q, open_w, oMobj_end, rt.min_clearance,
-                               retreat_path, None),
+        ]
+        if release:
+            phases += [
+                self._static("open", gi, group, carry_q[-1], width, open_w, oMobj_end),
+                self._retimed_path("retreat", gi, group, retr_q, open_w, oMobj_end,
+                                   rt.min_clearance, retreat_path, None),
         ]
         return phases, retr_q[-1], oMobj_end
 
@@ -661,11 +674,22 @@ class _MotionPlanner:
                     self.grip.finger_depth, self.grip.max_opening,
                 )
             opts = options_cache[group]
+            if executed:
+                why = _resting(self.segs[group[0]].start_pose, st.obj.box.extents,
+                               st.obj.table_height)
+                if why is not None:
+                    reason = (f"regrasp before segment {group[0]} is impossible: the object must "
+                              f"rest on the table to be regrasped, but {why}")
+                    self.failure = MotionFailure("transit", "no_grasp", group, detail=reason)
+                    break
+            last = not queue
+            release = not last or _resting(self.segs[group[-1]].end_pose, st.obj.box.extents,
+                                           st.obj.table_height) is None
             result = None
             failures = []
             ordered = _order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase)
             for cand in _with_flips(ordered)[: self.options.max_grasp_tries]:
-                out = self.try_grasp(gi, group, cand, q_cur)
+                out = self.try_grasp(gi, group, cand, q_cur, release=release)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
                     self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
@@ -691,11 +715,28 @@ class _MotionPlanner:
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
                      f"({min(len(opts), self.options.max_grasp_tries)} tried): {evidence}"
+            self.failure = (_most_common(failures) if failures else
+                            MotionFailure("grasp", "no_grasp", group, detail=evidence))
             break
         feasible = reason is None
         traj = _concat(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
-                            tuple(splits), tuple(self.attempts), traj)
+                            tuple(splits), tuple(self.attempts), traj,
+                            None if feasible else self.failure, holds_at_end=not release)
+
+
+def _resting(oMobj: np.ndarray, extents, table_height: float, tol_m: float = 0.005,
+             tol_rad: float = np.radians(3.0)) -> str | None:
+    """None when the box rests stably on a face on the table, else why not."""
+    from .screws import box_vertices
+
+    z = box_vertices(oMobj, extents)[:, 2]
+    if z.min() > table_height + tol_m:
+        return f"it is in the air (lowest corner {100 * (z.min() - table_height):.1f} cm above the table)"
+    tilt = float(np.arccos(np.clip(np.max(np.abs(oMobj[2, :3])), -1.0, 1.0)))
+    if tilt > tol_rad:
+        return f"it is tilted by {np.degrees(tilt):.0f} deg (resting on an edge, it would fall)"
+    return None
 
 
 def _rephase(f, phase: str):
@@ -751,6 +792,14 @@ def _with_flips(opts: list) -> list:
         out.append(c)
         out.append(dataclasses.replace(c, objMtcp=c.objMtcp @ Rz, objMpre=c.objMpre @ Rz))
     return out
+
+
+def _most_common(failures):
+    """The first failure of the most frequent (phase, cause)."""
+    from collections import Counter
+
+    (phase, cause), _ = Counter((f.phase, f.cause) for f in failures).most_common(1)[0]
+    return next(f for f in failures if (f.phase, f.cause) == (phase, cause))
 
 
 def _summarize(failures) -> str:

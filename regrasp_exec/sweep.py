@@ -165,17 +165,10 @@ def _category(report: dict) -> str | None:
     if report.get("alpha") is None:
         return "no grasp partition: " + str(report.get("reason", ""))[:60]
     m = report.get("motion") or {}
-    for p in m.get("phases", []):
-        if not p.get("ok", True) and p.get("failure"):
-            f = p["failure"]
-            return f"{f['cause']} in {f['phase']}"
-    reason = str(m.get("reason") or report.get("reason") or "infeasible")
-    for cause in ("joint_limit", "collision", "singularity", "unreachable", "tracking", "no_grasp"):
-        if cause in reason:
-            phase = next((ph for ph in ("transit", "approach", "carry", "retreat") if f"in {ph}" in reason
-                          or f"{ph}:" in reason), "motion")
-            return f"{cause} in {phase}"
-    return reason[:60]
+    f = m.get("failure")
+    if f:
+        return f"{f['cause']} in {f['phase']}"
+    return str(m.get("reason") or report.get("reason") or "infeasible")[:60]
 
 
 def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
