@@ -3,11 +3,11 @@
 The metric of DESIGN.md section 4 is a small second-order cone program (SOCP) per
 candidate contact pair. The candidates of one segment share everything except
 the two contact points and normals, so every candidate's SOCP has the same cone
-structure; this module solves all of them in lockstep with a primal-dual
-interior-point method on the homogeneous self-dual embedding (HSDE), with
-Nesterov-Todd scaling and a Mehrotra predictor-corrector, on ``(N, k, k)`` numpy
-arrays (no per-candidate Python loop). The embedding detects infeasible
-candidates (``eta = -inf``) with a Farkas certificate instead of a phase I.
+structure; this module solves all of them in lockstep (numpy arrays with the
+candidates on the last axis, no per-candidate Python loop) with a primal-dual
+interior-point method on the homogeneous self-dual embedding (HSDE): Nesterov-Todd
+scaling, Mehrotra predictor-corrector, and Farkas certificates for infeasible
+(``eta = -inf``) and unbounded (``+inf``) candidates instead of a phase I.
 
 Exact reductions before the solve (they do not change the answer):
 
@@ -16,12 +16,22 @@ Exact reductions before the solve (they do not change the answer):
   ``Q (B x + w_g) = 0`` (5 equalities) and ``t = v . (B x + w_g)``;
 * every cone is written on its own variables: finger ``(mu fz, fx, fy, mz/e_r)``
   in a 4-dimensional Lorentz cone, static table contact ``(mu_env gz, gx, gy)``
-  in a 3-dimensional one, sliding ``fn >= 0``; what is left are the linear rows
+  in a 3-dimensional one (padded to 4 with a coordinate fixed at 0, so that all
+  cones form one group), sliding ``fn >= 0``; what is left are the linear rows
   ``fz <= f_max`` and, only when ``sigma < mu e_r`` (otherwise it is implied by
   the cone), ``|mz| <= sigma fz``;
+* the equalities are eliminated once per candidate (SVD): ``x = x_b + Z xi``
+  with ``Z`` a basis of the null space, so each Newton step is a k x k
+  positive-definite system (k = 3 for a pickup or a pour, 4 for a slide, 9 for a
+  pivot), factored by a batched Cholesky;
 * degenerate parameters shrink the cones (``mu = 0``: frictionless fingers,
   ``sigma = 0``: no torsion, ``f_max = 0``: no fingers, ``mu_env = 0``:
   frictionless table).
+
+Every step keeps the primal and dual residuals on their path exactly (the slack
+step is taken from the linearized primal row, the dual step corrected along
+``Z``), so the rounding of the ill-conditioned end game only affects
+complementarity; candidates that stall there keep their best iterate.
 
 Units: SI (m, N, N m, kg). Deterministic (no randomness at all).
 """
