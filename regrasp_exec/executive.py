@@ -704,7 +704,13 @@ class _MotionPlanner:
                 executed.append(group)
                 gi += 1
                 continue
-            evidence = _summarize(failures) if failures else "no grasp candidate in the intersection"
+            if failures:
+                evidence = _summarize(failures)
+            else:
+                n_cells = int(np.count_nonzero(np.logical_and.reduce(st.regions[list(group)], axis=0)))
+                evidence = (f"none of the {n_cells} cells of the group's intersection can be grasped "
+                            f"(contacts at most {self.grip.finger_depth * 100:.0f} cm below the face "
+                            "the fingers come from, no approach from below the table)")
             if len(group) > 1:
                 head, tail = group[:-1], group[-1:]
                 splits.append({"group": list(group), "into": [list(head), list(tail)],
