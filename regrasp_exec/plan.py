@@ -52,6 +52,7 @@ __all__ = [
     "available_robots",
     "load_plan",
     "load_robot_spec",
+    "matrix_to_rpy",
     "parse_plan",
     "rpy_to_matrix",
 ]
@@ -72,6 +73,17 @@ def rpy_to_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+def matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad) of a rotation matrix, the inverse of :func:`rpy_to_matrix`.
+
+    At pitch +-90 deg (gimbal lock) the roll is set to 0 and the rotation put in the yaw.
+    """
+    p = float(np.arcsin(-np.clip(R[2, 0], -1.0, 1.0)))
+    if abs(np.cos(p)) > 1e-9:
+        return (float(np.arctan2(R[2, 1], R[2, 2])), p, float(np.arctan2(R[1, 0], R[0, 0])))
+    return (0.0, p, float(np.arctan2(-R[0, 1], R[1, 1])))
 
 
 @dataclass(frozen=True)

@@ -236,15 +236,9 @@ def segment_poses(poses: np.ndarray, quats: np.ndarray, pos_tol: float = 0.015,
 
 
 def _rpy_deg(R: np.ndarray) -> list[float]:
-    """Roll, pitch, yaw (deg) with R = Rz(y) Ry(p) Rx(r)."""
-    p = math.asin(-max(-1.0, min(1.0, R[2, 0])))
-    if abs(math.cos(p)) > 1e-9:
-        r = math.atan2(R[2, 1], R[2, 2])
-        y = math.atan2(R[1, 0], R[0, 0])
-    else:  # gimbal lock: put everything in yaw
-        r = 0.0
-        y = math.atan2(-R[0, 1], R[1, 1])
-    return [round(math.degrees(a), 4) for a in (r, p, y)]
+    from .plan import matrix_to_rpy
+
+    return [round(math.degrees(a), 4) for a in matrix_to_rpy(R)]
 
 
 def _pose_yaml(M: np.ndarray) -> dict:

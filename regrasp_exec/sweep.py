@@ -110,16 +110,9 @@ def make_trials(plan_paths: list[Path], poses: int, seed: int) -> list[Trial]:
     return trials
 
 
-def _matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
-    p = math.asin(-max(-1.0, min(1.0, float(R[2, 0]))))
-    if abs(math.cos(p)) > 1e-9:
-        return (math.atan2(R[2, 1], R[2, 2]), p, math.atan2(R[1, 0], R[0, 0]))
-    return (0.0, p, math.atan2(-R[0, 1], R[1, 1]))
-
-
 def _moved_plan(plan, trial: Trial, work_dir: Path):
     """The plan with its object (and the task) displaced to the trial's pose."""
-    from .plan import PoseSpec
+    from .plan import PoseSpec, matrix_to_rpy
     from .point_cloud import build_object
 
     obj = build_object(plan.object, plan.environment.table_height)
@@ -131,7 +124,7 @@ def _moved_plan(plan, trial: Trial, work_dir: Path):
 
     def move_pose(ps: PoseSpec) -> PoseSpec:
         M = D @ ps.matrix()
-        return PoseSpec(tuple(float(v) for v in M[:3, 3]), _matrix_to_rpy(M[:3, :3]))
+        return PoseSpec(tuple(float(v) for v in M[:3, 3]), matrix_to_rpy(M[:3, :3]))
 
     def rot(v):
         return None if v is None else tuple(float(a) for a in D[:3, :3] @ np.asarray(v, float))
