@@ -74,8 +74,8 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 SOLVERS = ("fast", "ipopt", "cvxpy")
 """Valid values of the ``solver`` argument."""
 
-DEFAULT_SOLVER = "ipopt"
-"""Solver used when none is given (switched to ``"fast"`` once metric_fast lands)."""
+DEFAULT_SOLVER = "fast"
+"""Solver used when none is given: the batched interior-point path of metric_fast (IPOPT is the reference)."""
 
 FACE_TOLERANCE = 0.01
 """A cloud point supports a face cell when it is within this distance (m) of the face plane."""
