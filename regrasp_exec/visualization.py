@@ -1,0 +1,682 @@
+"""3D view of a run in meshcat: cloud, grasping regions, grasp groups, grippers, the Panda.
+
+The only module that imports meshcat. :func:`build_scene` fills any meshcat
+``Visualizer``; :func:`write_static_html` records the scene in memory (no
+server, no port) and writes one self-contained page that opens offline;
+:func:`serve` starts a live meshcat server bound to 127.0.0.1 only.
+
+What the scene shows (paths under ``/meshcat``):
+
+* ``table``: the table top; ``clouds/seg<i>``: the object's cloud (light grey)
+  at each segment's start pose, ``clouds/final`` at the last pose;
+* ``regions/seg<i>``: segment i's grasping region as small yellow squares on
+  the grip faces (the paper's figures), at the segment's start pose;
+* ``groups/grasp<g>``: the intersection of group g's regions (red, green, blue,
+  ...), the chosen TCP frame (triad) and a simple two-finger gripper at the
+  group's start pose;
+* ``object``: the carried object (box and cloud) and ``robot``: the Panda's
+  visual meshes (pinocchio's ``MeshcatVisualizer``), both animated along the
+  whole trajectory (meshcat Animation, 25 frames per second by default).
+
+Camera: meshcat 0.3 orbits the origin and has no command for the orbit centre
+(``set_cam_target`` exists only in later forks), so the whole scene is drawn
+shifted by ``-target`` (the centre of the robot and the object), with the grid
+and axes moved along, and the camera placed at a distance that frames it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import base64
+import contextlib
+import functools
+import logging
+import math
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import umsgpack
+import zmq
+from meshcat.animation import Animation
+from meshcat.servers.tree import SceneTree, find_node, walk
+
+from .exceptions import ViewerError
+from .report import GROUP_COLORS, REGION_COLOR, RunArtifacts
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["SceneRecorder", "build_scene", "camera_view", "serve", "static_html",
+           "write_static_html"]
+
+#: Frames per second of the animation (sampled from the 1 kHz trajectory).
+FPS = 25
+CLOUD_GREY = 0xBFBFBF
+OBJECT_COLOR = 0xD08C4A
+TABLE_COLOR = 0xC9B38F
+CAMERA_FOV_DEG = 75.0  # meshcat's default perspective camera
+VIEW_DIRECTION = (1.0, 0.45, 0.65)  # from the object/robot centre toward the camera (world)
+OBJECT_BIAS = 0.3
+FILL = 1.1
+FINGER = (0.02, 0.012, 0.05)  # finger box x, y (thickness), z (length) in the TCP frame (m)
+
+
+def _hex(color: str) -> int:
+    return int(color.lstrip("#"), 16)
+
+
+def _translation(p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def _transform_points(M: np.ndarray, P: np.ndarray) -> np.ndarray:
+    return P @ M[:3, :3].T + M[:3, 3]
+
+
+# ---------------------------------------------------------------- recording
+
+
+class SceneRecorder:
+    """A stand-in for meshcat's ``ViewerWindow`` that keeps the scene in memory.
+
+    It keeps the same scene tree as meshcat's server (last object, properties,
+    transform and animation of every path), so that
+    ``meshcat.Visualizer(window=SceneRecorder()).static_html()`` returns a page
+    without any server, port or subprocess.
+    """
+
+    zmq_url = None
+    web_url = None
+
+    def __init__(self, title: str = "regrasp-exec", legend_html: str = "") -> None:
+        self.tree = SceneTree()
+        self.n_commands = 0
+        self.title = title
+        self.legend_html = legend_html
+
+    def send(self, command) -> None:
+        """Record one meshcat command (anything with ``lower()``)."""
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        kind = data["type"]
+        path = [p for p in data.get("path", "").split("/") if p]
+        self.n_commands += 1
+        if kind == "set_object":
+            node = find_node(self.tree, path)
+            node.object = packed
+            node.properties = []
+        elif kind == "set_transform":
+            find_node(self.tree, path).transform = packed
+        elif kind == "set_property":
+            find_node(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find_node(self.tree, path).animation = packed
+        elif kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+        else:
+            raise ViewerError(f'meshcat command "{kind}" not in [set_object, set_transform, '
+                              "set_property, set_animation, delete]")
+
+    def commands(self) -> list[bytes]:
+        """The scene as a list of msgpack-encoded commands, in replay order."""
+        out: list[bytes] = []
+        anims: list[bytes] = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out.extend(node.properties)
+            if node.transform is not None:
+                out.append(node.transform)
+            if node.animation is not None:
+                anims.append(node.animation)
+        return out + anims  # animations last: their targets exist by then
+
+    def get_scene(self) -> str:
+        """The static HTML page (what ``Visualizer.static_html()`` returns)."""
+        return static_html(self.commands(), self.title, self.legend_html)
+
+    def get_image(self):  # pinocchio checks that the viewer can capture images
+        raise ViewerError("a recorded scene has no browser to capture an image from")
+
+    def close(self) -> None:
+        """Nothing to close (no server)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _viewer_js() -> str:
+    path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    text = path.read_text(encoding="utf-8")
+    return text.replace("</script", "<\\/script")
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#regrasp-legend {{ position: absolute; left: 10px; top: 10px; padding: 6px 10px;
+  background: rgba(255,255,255,0.85); font: 13px system-ui, sans-serif; border-radius: 4px;
+  pointer-events: none; max-width: 40vw; }}
+#regrasp-legend span.sw {{ display: inline-block; width: 12px; height: 12px; margin-right: 4px;
+  vertical-align: -1px; border: 1px solid #555; }}
+</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="regrasp-legend">{legend}</div>
+<script>
+{viewer_js}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var regraspCommands = [
+{commands}
+];
+(function () {{
+  var done = 0, failed = 0;
+  for (var k = 0; k < regraspCommands.length; k++) {{
+    try {{
+      var bin = atob(regraspCommands[k]);
+      var bytes = new Uint8Array(bin.length);
+      for (var i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+      viewer.handle_command_bytearray(bytes);
+      done++;
+    }} catch (e) {{ failed++; console.error("command " + k + ": " + e); }}
+  }}
+  var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
+  if (m && viewer.animator.actions.length) {{  // #t=<s>: show that moment, paused
+    viewer.animator.pause();
+    viewer.animator.seek(parseFloat(m[1]));
+    viewer.animator.display_progress(parseFloat(m[1]));
+  }}
+  var root = viewer.scene_tree.find(["meshcat"]);
+  if (root.children["object"]) {{  // where the animation put the carried object (world, m)
+    document.body.setAttribute("data-regrasp-object-position",
+                               JSON.stringify(root.children["object"].object.position.toArray()));
+  }}
+  document.body.setAttribute("data-regrasp-animation-s", String(viewer.animator.duration));
+  document.body.setAttribute("data-regrasp-commands", String(done));
+  document.body.setAttribute("data-regrasp-failed", String(failed));
+  document.body.setAttribute("data-regrasp-nodes", Object.keys(root.children).sort().join(","));
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def static_html(commands: list[bytes], title: str = "regrasp-exec", legend_html: str = "") -> str:
+    """A self-contained meshcat page replaying ``commands`` (msgpack bytes) in order.
+
+    The viewer's JavaScript is inlined; the commands are base64 strings decoded
+    synchronously at load. After loading, ``<body>`` carries
+    ``data-regrasp-commands`` (replayed), ``data-regrasp-failed`` and
+    ``data-regrasp-nodes`` (the top-level scene nodes), ``data-regrasp-animation-s``
+    (the animation's duration) and ``data-regrasp-object-position`` (the carried
+    object's position, world, m), for tests and debugging. Opened as ``page.html#t=2.5``
+    the page shows the animation paused at 2.5 s.
+    """
+    import html as _html
+
+    cmds = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in commands)
+    return _PAGE.format(title=_html.escape(title), legend=legend_html, viewer_js=_viewer_js(),
+                        commands=cmds)
+
+
+# -------------------------------------------------------------------- scene
+
+
+def _face_quads(art: RunArtifacts, mask: np.ndarray, offset: float, shrink: float = 0.9):
+    """Vertices (4K,3) and faces (2K,3) of small squares on the grip faces of the masked cells.
+
+    Each candidate gets a square on both of its faces, ``offset`` (m) outside the
+    box surface, ``shrink`` times the cell size, in the body frame.
+    """
+    verts, faces = [], []
+    idx = np.flatnonzero(mask)
+    for i in idx:
+        a = int(art.axis[i])
+        b, c = art.face_axes(a)
+        db, dc = art.cell_size(a)
+        hb, hc = 0.5 * shrink * db, 0.5 * shrink * dc
+        for k in range(2):
+            centre = np.array(art.contacts_body[i, k], dtype=float)
+            sgn = 1.0 if centre[a] >= 0 else -1.0
+            centre[a] = sgn * (0.5 * float(art.extents[a]) + offset)
+            n0 = len(verts)
+            for ub, uc in ((-hb, -hc), (hb, -hc), (hb, hc), (-hb, hc)):
+                v = centre.copy()
+                v[b] += ub
+                v[c] += uc
+                verts.append(v)
+            faces.extend([[n0, n0 + 1, n0 + 2], [n0, n0 + 2, n0 + 3]])
+    return np.array(verts, dtype=float).reshape(-1, 3), np.array(faces, dtype=np.uint32).reshape(-1, 3)
+
+
+def _set_patches(node, art: RunArtifacts, mask: np.ndarray, oMobj: np.ndarray, color: int,
+                 offset: float, shrink: float = 0.9) -> int:
+    verts, faces = _face_quads(art, mask, offset, shrink)
+    if len(faces) == 0:
+        return 0
+    node.set_object(mg.TriangularMeshGeometry(_transform_points(oMobj, verts), faces),
+                    mg.MeshLambertMaterial(color=color))
+    return int(np.count_nonzero(mask))
+
+
+def _cloud(points: np.ndarray, grey: float, size: float) -> mg.Points:
+    P = np.asarray(points, dtype=np.float32).T
+    C = np.full_like(P, grey)
+    return mg.PointCloud(P, C, size=size)
+
+
+def _gripper(node, width: float, color: int) -> None:
+    """Two finger boxes and a palm in the TCP frame (y closing, z approach)."""
+    fx, fy, fz = FINGER
+    mat = mg.MeshLambertMaterial(color=color, opacity=0.6)
+    for name, sgn in (("finger_left", 1.0), ("finger_right", -1.0)):
+        node[name].set_object(mg.Box([fx, fy, fz]), mat)
+        node[name].set_transform(_translation([0.0, sgn * (0.5 * width + 0.5 * fy), -0.5 * fz + 0.01]))
+    span = width + 2 * fy
+    node["palm"].set_object(mg.Box([fx, span + 0.01, 0.015]), mat)
+    node["palm"].set_transform(_translation([0.0, 0.0, -fz + 0.01 - 0.0075]))
+
+
+def camera_view(art: RunArtifacts, extra_points: np.ndarray | None = None,
+                direction=None, fov_deg: float | None = None, object_bias: float | None = None,
+                fill: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Orbit centre and camera position (world, m) framing the object, grasps and robot.
+
+    The centre is the middle of everything to show (object poses, grasps, robot
+    base and top, ``extra_points``), pulled by ``object_bias`` toward the object;
+    the distance makes that bounding sphere fill about ``fill`` of the view height.
+
+    Args:
+        art: The run.
+        extra_points: (K,3) more points to keep in view (e.g. the hand along the trajectory).
+        direction: World direction from the centre toward the camera (default
+            :data:`VIEW_DIRECTION`).
+        fov_deg: Vertical field of view of the camera (default meshcat's, 75 deg).
+        object_bias: 0: centre of everything, 1: centre of the object's poses
+            (default :data:`OBJECT_BIAS`).
+        fill: Bounding-sphere diameter over the view height (default :data:`FILL`).
+
+    Returns:
+        (target (3,), camera position (3,)).
+    """
+    direction = VIEW_DIRECTION if direction is None else direction
+    fov_deg = CAMERA_FOV_DEG if fov_deg is None else fov_deg
+    object_bias = OBJECT_BIAS if object_bias is None else object_bias
+    fill = FILL if fill is None else fill
+    pts = [np.asarray(art.object_poses)[:, :3, 3]]
+    h = 0.5 * float(np.linalg.norm(art.extents))
+    pts.append(pts[0] + h)
+    pts.append(pts[0] - h)
+    pts += [np.asarray(M)[None, :3, 3] for M in art.grasp_poses if M is not None]
+    if art.oMbase is not None:
+        base = np.asarray(art.oMbase)[:3, 3]
+        pts.append(np.array([base, base + [0.0, 0.0, 0.85]]))
+    if extra_points is not None and len(extra_points):
+        pts.append(np.asarray(extra_points))
+    P = np.concatenate(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    focus = np.asarray(art.object_poses)[:, :3, 3].mean(axis=0)
+    target = (1.0 - object_bias) * 0.5 * (lo + hi) + object_bias * focus
+    radius = max(0.15, 0.5 * float(np.linalg.norm(hi - lo)))
+    d = np.asarray(direction, dtype=float)
+    d /= np.linalg.norm(d)
+    dist = radius / (fill * math.sin(math.radians(fov_deg) / 2))
+    return target, target + dist * d
+
+
+def _legend_html(art: RunArtifacts) -> str:
+    import html as _html
+
+    rows = [f"<b>{_html.escape(art.plan_name)}</b>: {art.n_segments} segments "
+            f"({', '.join(art.segment_kinds)}), {len(art.groups)} grasp(s)",
+            '<span class="sw" style="background:#bfbfbf"></span>object cloud at each segment\'s start',
+            f'<span class="sw" style="background:{REGION_COLOR}"></span>grasping region of each segment']
+    for g, members in enumerate(art.groups):
+        col = GROUP_COLORS[g % len(GROUP_COLORS)]
+        rows.append(f'<span class="sw" style="background:{col}"></span>grasp {g}: segments '
+                    f"{list(members)} (intersection, gripper, TCP frame)")
+    if art.trajectory is not None:
+        dur = float(art.trajectory["t"][-1] - art.trajectory["t"][0])
+        rows.append(f"robot: the whole task, {dur:.1f} s (Open Controls / Animations to replay)")
+    return "<br>".join(rows)
+
+
+def _robot_points(robot, q: np.ndarray, step: int) -> np.ndarray:
+    """Joint origins and the TCP every ``step`` samples of ``q`` (world, m), for the framing."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pts = []
+    for qi in q[::step]:
+        pin.forwardKinematics(robot.model, data, robot.full_q(qi, 0.0))
+        pts.extend(data.oMi[j].translation.copy() for j in range(1, robot.model.njoints))
+        pts.append(pin.updateFramePlacement(robot.model, data, robot.tcp_frame_id).translation.copy())
+    return np.array(pts)
+
+
+def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
+                autoplay: bool = True) -> dict:
+    """Put the run into a meshcat ``Visualizer``.
+
+    Args:
+        vis: A ``meshcat.Visualizer`` (live, or on a :class:`SceneRecorder`).
+        art: The run.
+        fps: Animation frame rate (frames sampled from the trajectory).
+        animate: Add the robot and the animation when a trajectory exists.
+        autoplay: Start playing the animation when the page opens (else: paused at 0,
+            play it from Open Controls / Animations).
+
+    Returns:
+        What was drawn: ``paths`` (scene paths), ``region_cells`` per segment,
+        ``group_cells`` per group, ``frames`` (animation frames), ``target`` and
+        ``camera`` (world, m).
+    """
+    S = art.n_segments
+    poses = np.asarray(art.object_poses, dtype=float)
+    info: dict = {"paths": [], "region_cells": [], "group_cells": [], "frames": 0}
+
+    robot = None
+    hand = None
+    traj = art.trajectory if animate else None
+    if traj is not None and art.robot_spec is not None:
+        from .robots import load_robot
+
+        robot = load_robot(art.robot_spec, art.oMbase)
+        step = max(1, len(traj["q"]) // 100)
+        hand = _robot_points(robot, np.asarray(traj["q"]), step)
+    target, cam = camera_view(art, hand)
+    info["target"], info["camera"] = target, cam
+
+    # Camera, background, grid and axes first: a live page receives the scene tree in
+    # insertion order, so the view is right before the (large) robot meshes arrive.
+    d = cam - target  # meshcat's camera frame is y-up: world (x, y, z) is (x, z, -y) there
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(d[0]), float(d[2]), float(-d[1])])
+    # meshcat's Background takes RGB in 0..1 over the websocket/commands (it scales by 255)
+    vis["/Background"].set_property("top_color", [0.93, 0.95, 0.97])
+    vis["/Background"].set_property("bottom_color", [0.62, 0.66, 0.72])
+    # meshcat's 20 m grid only shows as a band at the horizon at this scale: the table is the floor
+    vis["/Grid"].set_property("visible", False)
+    # The scene is shifted so that meshcat's orbit centre (the origin) is the target.
+    vis["/Axes"].set_transform(_translation(-target))  # the world frame (robot base) stays marked
+    vis.set_transform(_translation(-target))
+
+    # table
+    xy = poses[:, :2, 3]
+    lo, hi = xy.min(axis=0) - 0.25, xy.max(axis=0) + 0.25
+    if art.oMbase is not None and abs(float(art.oMbase[2, 3]) - art.table_height) < 0.05:
+        lo = np.minimum(lo, np.asarray(art.oMbase)[:2, 3] - 0.2)
+        hi = np.maximum(hi, np.asarray(art.oMbase)[:2, 3] + 0.2)
+    thick = 0.02
+    vis["table"].set_object(mg.Box([hi[0] - lo[0], hi[1] - lo[1], thick]),
+                            mg.MeshLambertMaterial(color=TABLE_COLOR))
+    vis["table"].set_transform(_translation([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]),
+                                             art.table_height - 0.5 * thick - 0.0005]))
+    info["paths"].append("table")
+
+    # clouds at each segment's start pose and at the end
+    size = 0.004
+    for i in range(S + 1):
+        name = f"clouds/seg{i}" if i < S else "clouds/final"
+        vis[name].set_object(_cloud(art.points_body, 0.78 if i < S else 0.6, size))
+        vis[name].set_transform(poses[i])
+        info["paths"].append(name)
+
+    # grasping regions (yellow) at each segment's start pose
+    for i in range(S):
+        n = _set_patches(vis[f"regions/seg{i}"], art, np.asarray(art.regions[i], bool), poses[i],
+                         _hex(REGION_COLOR), 0.0015)
+        info["region_cells"].append(n)
+        if n:
+            info["paths"].append(f"regions/seg{i}")
+
+    # groups: intersection, TCP triad, gripper at the group's start pose
+    for g, members in enumerate(art.groups):
+        color = _hex(GROUP_COLORS[g % len(GROUP_COLORS)])
+        node = vis[f"groups/grasp{g}"]
+        start = poses[members[0]] if members else poses[0]
+        # smaller squares over the yellow ones: a region cell in the intersection shows both colours
+        n = _set_patches(node["intersection"], art, np.asarray(art.intersections[g], bool), start,
+                         color, 0.003, shrink=0.55)
+        info["group_cells"].append(n)
+        oMtcp = art.grasp_poses[g] if g < len(art.grasp_poses) else None
+        if oMtcp is not None:
+            width = art.grasp_widths[g] if g < len(art.grasp_widths) else None
+            node["tcp"].set_transform(np.asarray(oMtcp, dtype=float))
+            node["tcp/frame"].set_object(mg.triad(0.06))
+            _gripper(node["tcp/gripper"], float(width or 0.08), color)
+        info["paths"].append(f"groups/grasp{g}")
+
+    if traj is not None:
+        info["frames"] = _add_motion(vis, art, robot, traj, fps, autoplay)
+        info["paths"] += ["object", "robot"]
+    logger.debug("scene: %s, target %s, camera %s", info["paths"], target, cam)
+    return info
+
+
+def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: bool) -> int:
+    """The carried object and the Panda, animated over the whole trajectory."""
+    import pinocchio as pin
+    from pinocchio.visualize import MeshcatVisualizer
+
+    t = np.asarray(traj["t"], dtype=float)
+    q = np.asarray(traj["q"], dtype=float)
+    grip = np.asarray(traj["gripper"], dtype=float)
+    oMobj = np.asarray(traj["object_pose"], dtype=float)
+
+    # carried object: box (semi-transparent) and its cloud, in the body frame
+    vis["object/box"].set_object(mg.Box([float(e) for e in art.extents]),
+                                 mg.MeshLambertMaterial(color=OBJECT_COLOR, opacity=0.55))
+    vis["object/cloud"].set_object(_cloud(art.points_body, 0.35, 0.003))
+    vis["object"].set_transform(oMobj[0])
+
+    viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        viz.initViewer(viewer=vis)
+        viz.loadViewerModel(rootNodeName="robot")
+    viz.display(robot.full_q(q[0], grip[0]))
+
+    times = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
+    if times[-1] < t[-1] - 1e-9:
+        times = np.append(times, t[-1])
+    idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
+    anim = Animation(default_framerate=fps)
+    data = robot.model.createData()
+    gdata = pin.GeometryData(robot.visual_model)
+    geoms = list(robot.visual_model.geometryObjects)
+    names = [viz.getViewerNodeName(go, pin.GeometryType.VISUAL) for go in geoms]
+    scales = [np.asarray(go.meshScale, dtype=float) for go in geoms]
+    for k, i in enumerate(idx):
+        pin.forwardKinematics(robot.model, data, robot.full_q(q[i], grip[i]))
+        pin.updateGeometryPlacements(robot.model, data, robot.visual_model, gdata)
+        with anim.at_frame(vis, k) as frame:
+            for gid, name in enumerate(names):
+                T = gdata.oMg[gid].homogeneous.copy()
+                T[:3, :3] = T[:3, :3] * scales[gid]
+                frame[name].set_transform(T)
+            frame["object"].set_transform(oMobj[i])
+    vis.set_animation(anim, play=autoplay, repetitions=1)
+    return len(idx)
+
+
+# ----------------------------------------------------------- static / live
+
+
+def write_static_html(path: str | Path, artifacts: RunArtifacts, fps: int = FPS,
+                      autoplay: bool = True) -> Path:
+    """Write a self-contained page of the scene and its animation (opens offline).
+
+    The scene is recorded in memory (:class:`SceneRecorder`) and the page is
+    ``Visualizer.static_html()`` of that recording. ``page.html#t=2.5`` opens it
+    paused at 2.5 s of the task.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = SceneRecorder(title=f"{artifacts.plan_name} - regrasp-exec",
+                        legend_html=_legend_html(artifacts))
+    vis = meshcat.Visualizer(window=rec)
+    build_scene(vis, artifacts, fps=fps, autoplay=autoplay)
+    path.write_text(vis.static_html(), encoding="utf-8")
+    logger.info("wrote %s (%d commands, %.1f MB)", path, rec.n_commands, path.stat().st_size / 1e6)
+    return path
+
+
+class LoopbackWindow(meshcat.visualizer.ViewerWindow):
+    """Client side of a meshcat server subprocess bound to 127.0.0.1 only.
+
+    Attributes:
+        server_proc: The server process (``subprocess.Popen``).
+        zmq_url: ZMQ endpoint of the server (``tcp://127.0.0.1:<port>``).
+        web_url: The page to open (``http://127.0.0.1:<port>/static/``).
+    """
+
+    def __init__(self, server_proc: subprocess.Popen, zmq_url: str, web_url: str,
+                 timeout_ms: int = 60000) -> None:  # no super().__init__: it prints
+        self.server_proc = server_proc
+        self.zmq_url = zmq_url
+        self.web_url = web_url
+        self.timeout_ms = timeout_ms
+        self.connect_zmq()
+
+    def connect_zmq(self) -> None:
+        self.zmq_socket = self.context.socket(zmq.REQ)
+        self.zmq_socket.setsockopt(zmq.RCVTIMEO, self.timeout_ms)
+        self.zmq_socket.setsockopt(zmq.SNDTIMEO, self.timeout_ms)
+        self.zmq_socket.setsockopt(zmq.LINGER, 0)
+        self.zmq_socket.connect(self.zmq_url)
+
+    def send(self, command) -> None:
+        try:
+            super().send(command)
+        except zmq.ZMQError as e:
+            raise ViewerError(f"meshcat server at {self.zmq_url} does not answer ({e})") from None
+
+    def close(self) -> None:
+        """Stop the server process and close the socket (idempotent)."""
+        with contextlib.suppress(Exception):
+            self.zmq_socket.close(linger=0)
+        proc = self.server_proc
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5)
+        self.server_proc = None
+
+
+def _start_server(port: int, timeout_s: float) -> tuple[subprocess.Popen, str, str]:
+    cmd = [sys.executable, "-u", "-m", "regrasp_exec.visualization", "--serve-port", str(port)]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(Path(__file__).resolve().parents[1])] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
+                            start_new_session=True)
+    urls: dict[str, str] = {}
+    deadline = time.monotonic() + timeout_s
+    while len(urls) < 2:
+        line = proc.stdout.readline().decode("utf-8", "replace").strip()
+        if not line and proc.poll() is not None:
+            raise ViewerError(f"meshcat server exited with code {proc.returncode} before it "
+                              f"listened (port {port})")
+        if "=" in line:
+            key, _, value = line.partition("=")
+            if key in ("zmq_url", "web_url"):
+                urls[key] = value
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise ViewerError(f"meshcat server did not start within {timeout_s:.0f} s")
+    proc.stdout.close()
+    return proc, urls["zmq_url"], urls["web_url"]
+
+
+def serve(artifacts: RunArtifacts, port: int = 7000, fps: int = FPS, autoplay: bool = True,
+          timeout_s: float = 30.0) -> tuple[meshcat.Visualizer, str]:
+    """Start a live meshcat server on 127.0.0.1 and put the scene into it.
+
+    The server (a subprocess) serves HTTP and the websocket on 127.0.0.1 only
+    (meshcat 0.3 itself would listen on every interface) and ZMQ on
+    ``tcp://127.0.0.1``; when ``port`` is taken the next free port is used.
+    Stop it with ``vis.close()`` (also done at exit).
+
+    Args:
+        artifacts: The run.
+        port: First HTTP port to try.
+        fps: Animation frame rate.
+        autoplay: Play the animation when a page connects.
+        timeout_s: How long to wait for the server to start.
+
+    Returns:
+        (the Visualizer, the page URL ``http://127.0.0.1:<port>/static/``).
+
+    Raises:
+        ViewerError: When the server does not start or answer.
+    """
+    proc, zmq_url, web_url = _start_server(port, timeout_s)
+    window = LoopbackWindow(proc, zmq_url, web_url)
+    atexit.register(window.close)
+    vis = meshcat.Visualizer(window=window)
+    try:
+        build_scene(vis, artifacts, fps=fps, autoplay=autoplay)
+    except Exception:
+        window.close()
+        raise
+    logger.info("meshcat scene served at %s", web_url)
+    return vis, web_url
+
+
+# ------------------------------------------------- server subprocess entry
+
+
+def _serve_main(port: int) -> None:
+    """Run meshcat's ZMQ/websocket bridge with every socket on 127.0.0.1 (subprocess)."""
+    import meshcat.servers.zmqserver as zs
+
+    class _LoopbackBridge(zs.ZMQWebSocketBridge):
+        def make_app(self):
+            app = super().make_app()
+            listen = app.listen
+            app.listen = functools.partial(_listen_loopback, listen)  # host-only HTTP/websocket
+            return app
+
+    zs.DEFAULT_FILESERVER_PORT = port  # first port tried (this process only)
+    bridge = _LoopbackBridge(host="127.0.0.1")
+    out = sys.stdout
+    out.write(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}\n")
+    out.flush()
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the pipe is not read any more
+    with contextlib.suppress(KeyboardInterrupt):
+        bridge.run()
+
+
+def _listen_loopback(listen, port, address="", **kwargs):
+    return listen(port, address="127.0.0.1", **kwargs)
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description="meshcat server bound to 127.0.0.1 (internal)")
+    parser.add_argument("--serve-port", type=int, default=7000)
+    _serve_main(parser.parse_args().serve_port)
