@@ -121,17 +121,18 @@ def test_camera_frames_object_and_robot(run_motion):
     for p in list(art.object_poses[:, :3, 3]) + [art.oMbase[:3, 3]]:
         ang = math.acos(np.clip(np.dot((p - cam) / np.linalg.norm(p - cam), view), -1, 1))
         assert ang < 0.8 * half_fov
+
     def angle(p, q):
         u, v = p - cam, q - cam
         return math.acos(np.clip(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v), -1, 1))
 
     # not a speck: the robot (base to 0.85 m up) spans at least 40% of the view height,
-    # the object's diagonal (14 cm here) at least 2.5%
+    # the object's bounding sphere (14 cm across here) at least 5%
     base = art.oMbase[:3, 3]
     assert angle(base, base + [0, 0, 0.85]) > 0.4 * 2 * half_fov
-    g1 = art.object_poses[0]
-    assert angle(g1[:3, 3] - g1[:3, :3] @ art.extents / 2, g1[:3, 3] + g1[:3, :3] @ art.extents / 2) \
-        > 0.025 * 2 * half_fov
+    g1 = art.object_poses[0][:3, 3]
+    size = 2 * math.asin(0.5 * np.linalg.norm(art.extents) / np.linalg.norm(g1 - cam))
+    assert size > 0.05 * 2 * half_fov
 
 
 def test_recorder_keeps_the_server_semantics():
