@@ -302,11 +302,11 @@ def plot_segment_metric(art: RunArtifacts, seg: int, path: str | Path) -> Path:
     path = Path(path)
     axes_list = _closing_axes(art)
     n = max(1, len(axes_list))
-    fig = _figure(5.2 * n + 0.6, 6.2)
+    fig = _figure(max(8.5, 5.2 * n + 0.6), 6.4)
     kind = art.segment_kinds[seg]
     region = np.asarray(art.regions[seg], dtype=bool)
     fig.suptitle(f"{art.plan_name}: segment {seg} ({kind}), normalized grasp metric "
-                 f"\u03b7\u2099 on the grip faces; region: {int(region.sum())} of "
+                 f"\u03b7\u2099 on the grip faces\ngrasping region: {int(region.sum())} of "
                  f"{int(np.sum(art.supported))} supported candidates", fontsize=11)
     if not axes_list:
         ax = fig.add_subplot(1, 1, 1)
@@ -334,7 +334,7 @@ def plot_segment_metric(art: RunArtifacts, seg: int, path: str | Path) -> Path:
                               label="unsupported (no cloud points)"),
                         Patch(facecolor="#4d4d4d", label="infeasible (\u03b7 = -inf)")],
                loc="lower center", ncol=3, fontsize=9, frameon=False)
-    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.14, top=0.86, wspace=0.3)
+    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.14, top=0.85, wspace=0.3)
     return _save(fig, path)
 
 
@@ -367,10 +367,11 @@ def plot_group(art: RunArtifacts, group: int, path: str | Path, gammas=None) -> 
     color = GROUP_COLORS[group % len(GROUP_COLORS)]
     axes_list = _closing_axes(art)
     n = max(1, len(axes_list))
-    fig = _figure(5.2 * n + 0.6, 6.2)
+    fig = _figure(max(8.5, 5.2 * n + 0.6), 6.4)
     gtxt = ", ".join(f"{float(g):.3f}" if g is not None else "n/a" for g in gammas)
-    fig.suptitle(f"{art.plan_name}: grasp {group} for segments {list(members)}: "
-                 f"|\u2229| = {int(inter.sum())} cells, \u03b3\u1d62 = [{gtxt}]", fontsize=11)
+    fig.suptitle(f"{art.plan_name}: grasp {group} for segments {list(members)}\n"
+                 f"intersection of their regions: {int(inter.sum())} cells, "
+                 f"\u03b3\u1d62 = [{gtxt}]", fontsize=11)
     gc = art.grasp_cell(group)
     cat = np.where(inter, 3.0, np.where(union, 2.0, np.where(art.supported, 1.0, 0.0)))
     cmap = ListedColormap(["#ffffff", "#d9d9d9", "#f7e59a", color])
@@ -399,8 +400,9 @@ def plot_group(art: RunArtifacts, group: int, path: str | Path, gammas=None) -> 
                         Patch(facecolor="#ffffff", edgecolor="0.6", hatch="///", label="unsupported"),
                         Line2D([], [], marker="x", color="black", linestyle="none",
                                markeredgewidth=3, label="chosen grasp")],
-               loc="lower center", ncol=5, fontsize=9, frameon=False)
-    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.14, top=0.86, wspace=0.3)
+               loc="lower center", ncol=3 if n == 1 else 5, fontsize=9, frameon=False)
+    fig.subplots_adjust(left=0.08, right=0.95, bottom=0.17 if n == 1 else 0.14, top=0.85,
+                        wspace=0.3)
     return _save(fig, path)
 
 

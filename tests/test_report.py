@@ -393,3 +393,44 @@ def test_reports_are_deterministic(tmp_path, run_nomotion):
     f2 = write_reports(tmp_path / "b", report, art)
     for key in f1:
         assert f1[key].read_bytes() == f2[key].read_bytes(), key
+
+
+# ------------------------------------------------------------ real runs
+
+REAL_PLANS = ("cheezit_pivot3", "domino_slide_pivot_slide")
+
+
+@pytest.fixture(scope="module")
+def real_runs(tmp_path_factory, repo):
+    from regrasp_exec.executive import RunOptions, run_plan
+
+    out = {}
+    for name in REAL_PLANS:
+        res = run_plan(repo / "plans" / f"{name}.yaml", RunOptions(motion=False))
+        out[name] = (res, write_reports(tmp_path_factory.mktemp(name), res.report, res.artifacts))
+    return out
+
+
+def test_real_runs_write_every_plot(real_runs):
+    for name, (res, files) in real_runs.items():
+        art = res.artifacts
+        assert sum(k.startswith("metric_") for k in files) == art.n_segments, name
+        assert sum(k.startswith("group_") for k in files) == len(art.groups) == res.report["alpha"]
+        assert "joints" not in files  # motion=False
+        for key, path in files.items():
+            if path.suffix == ".png":
+                assert 15_000 < path.stat().st_size < 2_000_000, (name, key)
+                img = _png(path)
+                assert img.shape[0] >= 500 and img.shape[1] >= 800 and img[..., :3].std() > 0.05
+        md = files["md"].read_text()
+        assert res.report["plan"] in md and f"alpha = {res.report['alpha']}" in md
+        assert md.count("| pivot |") + md.count("| slide |") == art.n_segments
+        json.loads(files["json"].read_text())  # strict JSON
+
+
+def test_real_runs_differ(real_runs):
+    (_, fa), (_, fb) = (real_runs[n] for n in REAL_PLANS)
+    for key in ("metric_0", "metric_1", "group_0"):
+        a, b = _png(fa[key]), _png(fb[key])
+        assert a.shape != b.shape or np.abs(a - b).mean() > 0.005, key
+    assert fa["json"].read_text() != fb["json"].read_text()

@@ -275,3 +275,19 @@ def test_live_server_loopback_only_and_renders(tmp_path, run_motion):
         vis.close()
     assert proc.poll() is not None  # the server is gone
     assert _listening(proc.pid) == []
+
+
+def test_static_page_of_a_real_run(tmp_path, repo):
+    from regrasp_exec.executive import RunOptions, run_plan
+
+    res = run_plan(repo / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False))
+    art = res.artifacts
+    page = V.write_static_html(tmp_path / "scene.html", art)
+    cmds = _page_commands(page.read_text())
+    paths = {c["path"] for c in cmds if c["type"] == "set_object"}
+    assert {f"/meshcat/regions/seg{i}" for i in range(art.n_segments)} <= paths
+    assert {f"/meshcat/groups/grasp{g}/intersection" for g in range(len(art.groups))} <= paths
+    assert not any("/robot/" in p for p in paths)  # no motion, no robot
+    cloud = next(c for c in cmds if c["path"] == "/meshcat/clouds/seg0")
+    n_pts = len(cloud["object"]["geometries"][0]["data"]["attributes"]["position"]["array"].data) // 12
+    assert n_pts == len(art.points_body)
