@@ -113,12 +113,20 @@ def _print_summary(result, paths: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from .executive import RunOptions, run_plan, write_outputs
+    from .report import PlotPool
 
-    result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
-                                            metric_solver=args.metric_solver))
-    out = args.out or Path("out") / result.plan.name
-    paths = write_outputs(result, out)
+    # Started first: the plot workers import matplotlib while the plan is computed.
+    with PlotPool(2) as pool:
+        from .executive import RunOptions, run_plan, write_outputs
+
+        result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
+                                                metric_solver=args.metric_solver), pool=pool)
+        out = args.out or Path("out") / result.plan.name
+        paths = write_outputs(result, out, pool=pool)
+    return _after_run(args, result, paths)
+
+
+def _after_run(args, result, paths: dict) -> int:
     if args.dump_metric is not None:
         from .executive import dump_metric
 

@@ -8,6 +8,7 @@ coal, ruckig, matplotlib, meshcat) are imported only when the run needs them.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from dataclasses import dataclass, field
@@ -78,6 +79,7 @@ class RunResult:
     trajectory: dict | None
     stages: Stages
     timings: dict = field(default_factory=dict)
+    early_plots: tuple | None = None  # (PlotPool ticket, segments) of plots drawn during the run
 
     @property
     def exit_code(self) -> int:
@@ -162,12 +164,14 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition, tuple(grasps))
 
 
-def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunResult:
+def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=None) -> RunResult:
     """Run the whole pipeline on a plan.
 
     Args:
         plan: A :class:`Plan` or the path of a plan YAML file.
         options: What to compute (default: everything, fast metric).
+        pool: A :class:`report.PlotPool`: the per-segment metric plots are drawn on it
+            while the robot motion is planned (:func:`write_outputs` collects them).
 
     Returns:
         The run's result; ``result.feasible`` says whether the task can be done.
@@ -185,6 +189,12 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunR
     plan = _as_plan(plan)
     timings["load"] = time.perf_counter() - t0
     stages = _grasp_stages(plan, options, timings)
+    early = None
+    if pool is not None:
+        from .report import segment_plot_calls
+
+        early_art = _build_artifacts(stages, None)
+        early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
 
     motion = None
     if options.motion and stages.partition.feasible:
@@ -197,7 +207,7 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunR
     report = _build_report(stages, motion, options, timings, feasible)
     artifacts = _build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
-    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings)
+    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
 
 
 def _r(x, nd: int = 6):
@@ -346,13 +356,23 @@ def _build_artifacts(stages: Stages, motion):
     )
 
 
-def write_outputs(result: RunResult, out_dir: str | Path) -> dict[str, Path]:
-    """Write report.json, the human report (Markdown, HTML, PNGs) and trajectory.npz into ``out_dir``."""
+def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str, Path]:
+    """Write report.json, the human report (Markdown, HTML, PNGs) and trajectory.npz into ``out_dir``.
+
+    Args:
+        result: The run.
+        out_dir: Output folder (created).
+        pool: A :class:`report.PlotPool` to draw the plots in parallel (optional).
+    """
     from .report import write_reports
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = write_reports(out, result.report, result.artifacts)
+    pre = None
+    if pool is not None and result.early_plots is not None:
+        ticket, n = result.early_plots
+        pre = {f"metric_seg{s}.png": png for s, png in zip(range(n), pool.collect(ticket))}
+    paths = write_reports(out, result.report, result.artifacts, pool=pool, prerendered=pre)
     traj_path = out / "trajectory.npz"
     if result.trajectory is not None:
         keys = ("t", "q", "gripper", "phase", "object_pose")
@@ -368,6 +388,7 @@ def write_outputs(result: RunResult, out_dir: str | Path) -> dict[str, Path]:
 # ---------------------------------------------------------------------------
 
 GRIPPER_TIME_S = 0.5  # closing or opening the Panda gripper
+GOOD_MARGIN_RAD = 0.3  # a tracked path this far from every joint limit is not searched further
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
 
 
@@ -479,6 +500,14 @@ def _offset(M: np.ndarray, dz: float) -> np.ndarray:
     return M @ T
 
 
+@functools.lru_cache(maxsize=1)
+def _seeds_only_settings():
+    """IK settings without the random restarts (ik is imported lazily, so built on first use)."""
+    from .ik import IKSettings
+
+    return IKSettings(n_random_seeds=0)
+
+
 class _MotionPlanner:
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
@@ -541,8 +570,17 @@ class _MotionPlanner:
         whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
         na, nc = len(approach_path), len(carry_tcp)
         seeds = np.array([q_cur, self.q_home])
+        # First from the current and home configurations only (cheap, and usually enough),
+        # then with the seeded random restarts too.
         tracked = plan_path(robot, whole, seeds, phase="carry", segments=group, opening=width,
-                            max_starts=self.options.ik_starts)
+                            max_starts=self.options.ik_starts, settings=_seeds_only_settings())
+        if not tracked.ok or tracked.min_joint_margin < GOOD_MARGIN_RAD:
+            full = plan_path(robot, whole, seeds, phase="carry", segments=group, opening=width,
+                             max_starts=self.options.ik_starts)
+            if full.ok and (not tracked.ok or full.min_joint_margin > tracked.min_joint_margin):
+                tracked = full
+            elif not tracked.ok:
+                tracked = full
         if not tracked.ok:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)

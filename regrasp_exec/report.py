@@ -189,7 +189,14 @@ def _figure(width_in: float, height_in: float):
     return fig
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path | None) -> Path | bytes:
+    """Write the PNG to ``path``; with ``path=None`` return the PNG's bytes instead."""
+    if path is None:
+        import io
+
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", metadata={"Software": None})
+        return buf.getvalue()
     fig.savefig(path, format="png", metadata={"Software": None})
     return path
 
@@ -299,7 +306,7 @@ def plot_segment_metric(art: RunArtifacts, seg: int, path: str | Path) -> Path:
     """
     from matplotlib.patches import Patch
 
-    path = Path(path)
+    path = None if path is None else Path(path)
     axes_list = _closing_axes(art)
     n = max(1, len(axes_list))
     fig = _figure(max(8.5, 5.2 * n + 0.6), 6.4)
@@ -417,8 +424,25 @@ def _phase_spans(phase: np.ndarray) -> list[tuple[int, int, int]]:
     return [(int(phase[s]), int(s), int(e)) for s, e in zip(starts, ends, strict=True)]
 
 
-def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None) -> Path:
-    """Joint positions and velocities over time against their limits.
+def _envelope(t: np.ndarray, y: np.ndarray, bins: int = 800, values: bool = False) -> np.ndarray:
+    """Min/max envelope of samples in ``bins`` equal index bins (times, or the (2*bins, J) values)."""
+    n = len(t)
+    if n <= 2 * bins:
+        return y if values else t
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    if not values:
+        mid = t[(edges[:-1] + edges[1:]) // 2]
+        return np.repeat(mid, 2)
+    lo = np.minimum.reduceat(y, edges[:-1], axis=0)
+    hi = np.maximum.reduceat(y, edges[:-1], axis=0)
+    out = np.empty((2 * bins,) + y.shape[1:])
+    out[0::2], out[1::2] = lo, hi
+    return out
+
+
+def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None,
+                quantity: str = "both") -> Path:
+    """Joint positions and/or velocities over time against their limits.
 
     Velocities are finite differences of the sampled positions. Phase changes are
     drawn as vertical lines, with the phase names along the top.
@@ -427,10 +451,13 @@ def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None) -> Path:
         art: The run (``art.trajectory`` must not be None).
         path: PNG file to write.
         joint_names: Optional names of the 7 joints.
+        quantity: ``both`` (two columns), ``position`` or ``velocity``.
 
     Returns:
         The path written.
     """
+    from matplotlib.ticker import MaxNLocator
+
     traj = art.trajectory
     if traj is None:
         raise ValueError("plot_joints needs a trajectory")
@@ -438,25 +465,38 @@ def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None) -> Path:
     t = np.asarray(traj["t"], dtype=float)
     q = np.asarray(traj["q"], dtype=float)
     qd = np.gradient(q, t, axis=0) if t.size > 1 else np.zeros_like(q)
+    # Drawn from a min/max envelope of at most ~2 x 800 points per curve: the same picture
+    # as every 1 kHz sample (extremes kept), at a fraction of the drawing time.
+    t_plot = _envelope(t, q)
+    q_plot = _envelope(t, q, values=True)
+    qd_plot = _envelope(t, qd, values=True)
     q_min, q_max = np.asarray(traj["q_min"]), np.asarray(traj["q_max"])
     v_max = np.asarray(traj["v_max"])
     names = list(joint_names or [f"joint {j + 1}" for j in range(q.shape[1])])
     nj = q.shape[1]
-    fig = _figure(13.0, 1.55 * nj + 1.2)
-    fig.suptitle(f"{art.plan_name}: joint positions and velocities against their limits "
+    columns = {"position": [0], "velocity": [1], "both": [0, 1]}.get(quantity)
+    if columns is None:
+        raise ValueError(f'quantity "{quantity}" not in [both, position, velocity]')
+    what = {"position": "positions", "velocity": "velocities"}.get(quantity,
+                                                                    "positions and velocities")
+    fig = _figure(13.0 if len(columns) == 2 else 8.0, 1.55 * nj + 1.2)
+    fig.suptitle(f"{art.plan_name}: joint {what} against their limits "
                  f"(dashed), duration {t[-1] - t[0]:.2f} s", fontsize=11)
     spans = _phase_spans(traj["phase"])
     pnames = list(traj.get("phase_names", []))
     for j in range(nj):
-        for col, (y, lo, hi, unit) in enumerate(((q[:, j], q_min[j], q_max[j], "rad"),
-                                                 (qd[:, j], -v_max[j], v_max[j], "rad/s"))):
-            ax = fig.add_subplot(nj, 2, 2 * j + col + 1)
-            ax.plot(t, y, color="#1f77b4", linewidth=1.2)
-            ax.axhline(lo, color="#d62728", linestyle="--", linewidth=1.0)
-            ax.axhline(hi, color="#d62728", linestyle="--", linewidth=1.0)
-            for _, s, _e in spans[1:]:
-                ax.axvline(t[s], color="0.6", linewidth=0.6)
+        curves = ((q_plot[:, j], q_min[j], q_max[j], "rad"),
+                  (qd_plot[:, j], -v_max[j], v_max[j], "rad/s"))
+        for k, col in enumerate(columns):
+            y, lo, hi, unit = curves[col]
+            ax = fig.add_subplot(nj, len(columns), len(columns) * j + k + 1)
+            ax.plot(t_plot, y, color="#1f77b4", linewidth=1.2)
             pad = 0.08 * (hi - lo)
+            # one collection each for the limits and the phase boundaries (cheap to draw)
+            ax.hlines([lo, hi], t[0], t[-1], colors="#d62728", linestyles="--", linewidth=1.0)
+            if len(spans) > 1:
+                ax.vlines([t[s] for _, s, _e in spans[1:]], lo - pad, hi + pad, colors="0.6",
+                          linewidth=0.6)
             ax.set_ylim(lo - pad, hi + pad)
             ax.set_xlim(t[0], t[-1])
             ax.set_ylabel(f"{names[j]}\n({unit})", fontsize=8)
@@ -467,12 +507,157 @@ def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None) -> Path:
                     label = pnames[pid] if 0 <= pid < len(pnames) else str(pid)
                     ax.text(0.5 * (t[s] + t[e - 1]), hi + pad * 0.9, label, ha="center",
                             va="top", fontsize=6, rotation=0, clip_on=True)
+            # few ticks: Tick objects dominate the drawing time of 14 small panels
+            ax.yaxis.set_major_locator(MaxNLocator(3))
             if j == nj - 1:
                 ax.set_xlabel("time (s)")
+                ax.xaxis.set_major_locator(MaxNLocator(8))
             else:
-                ax.tick_params(labelbottom=False)
+                ax.set_xticks([])
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.93, hspace=0.25, wspace=0.18)
     return _save(fig, path)
+
+
+_PLOTS = {"plot_group": plot_group, "plot_segment_metric": plot_segment_metric,
+          "plot_joints": plot_joints}
+
+
+def _draw(art: RunArtifacts, calls: list) -> tuple:
+    try:
+        return ("ok", [_call(art, c) for c in calls])
+    except Exception as e:  # sent back and re-raised in the parent, with the worker's trace
+        import traceback
+
+        return ("error", (e, traceback.format_exc()))
+
+
+def _plot_helper(conn) -> None:
+    """A second drawing process, forked by :func:`_plot_worker` once matplotlib is imported."""
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        if msg is None:
+            return
+        conn.send(_draw(*msg))
+
+
+def _plot_worker(conn, helpers: int) -> None:
+    """Body of a :class:`PlotPool` process.
+
+    Imports matplotlib (the slow part, done while the plan runs), then forks
+    ``helpers`` more drawing processes that inherit the imported modules, so that
+    only one import competes with the planner for the CPU. Each batch of calls is
+    split over itself and its helpers.
+    """
+    import multiprocessing as mp
+
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    except Exception:  # the draw call will raise the real error
+        pass
+    ctx = mp.get_context("fork")
+    subs = []
+    for _ in range(helpers):
+        a, b = ctx.Pipe()
+        proc = ctx.Process(target=_plot_helper, args=(b,), daemon=True)
+        proc.start()
+        b.close()
+        subs.append((proc, a))
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except EOFError:  # the parent is gone
+                return
+            if msg is None:
+                return
+            art, calls = msg
+            n = len(subs) + 1
+            for k, (_, sub) in enumerate(subs, start=1):
+                if calls[k::n]:
+                    sub.send((art, calls[k::n]))
+            status, mine = _draw(art, calls[0::n])
+            results = [None] * len(calls)
+            if status == "ok":
+                results[0::n] = mine
+            for k, (_, sub) in enumerate(subs, start=1):
+                if calls[k::n]:
+                    st, value = sub.recv()
+                    if st == "error" and status == "ok":
+                        status, mine = st, value
+                    elif st == "ok":
+                        results[k::n] = value
+            conn.send((status, mine) if status == "error" else ("ok", results))
+    finally:
+        for proc, sub in subs:
+            try:
+                sub.send(None)
+            except OSError:
+                pass
+            proc.join(timeout=5)
+
+
+class PlotPool:
+    """Processes that import matplotlib ahead of time and draw the report's plots in parallel.
+
+    Importing matplotlib and drawing the figures costs more than planning a plan;
+    started before the pipeline runs, the pool imports it on the other core while
+    the plan is computed, then draws the figures on ``workers`` processes. The
+    files are the same as drawn in-process. Use as a context manager, or call
+    :meth:`close`.
+    """
+
+    def __init__(self, workers: int = 2):
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        # not a daemon: it forks its helpers once matplotlib is imported
+        self._proc = ctx.Process(target=_plot_worker, args=(child, max(0, workers - 1)))
+        self._proc.start()
+        child.close()
+        self._tickets = 0
+
+    def submit(self, art: RunArtifacts, calls: list[tuple[str, tuple]]) -> int:
+        """Start drawing ``calls`` (plot function name, arguments); returns a ticket.
+
+        The pool draws while the caller goes on; :meth:`collect` waits for the results.
+        Tickets must be collected in the order they were submitted.
+        """
+        self._conn.send((art, list(calls)))
+        self._tickets += 1
+        return self._tickets
+
+    def collect(self, ticket: int) -> list:
+        """The results of a :meth:`submit` (paths, or PNG bytes for calls without a path), in order."""
+        status, value = self._conn.recv()
+        if status == "error":
+            err, trace = value
+            raise RuntimeError(f"a plot worker failed:\n{trace}") from err
+        return value
+
+    def render(self, art: RunArtifacts, calls: list[tuple[str, tuple]]) -> list:
+        """Draw ``calls`` and wait for them."""
+        return self.collect(self.submit(art, calls))
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+            self._conn.close()
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(timeout=10)
+        if self._proc.is_alive():
+            self._proc.kill()
+
+    def __enter__(self) -> PlotPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 # ------------------------------------------------------------ text report
@@ -685,13 +870,33 @@ def _render_html(blocks: list[tuple]) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None) -> dict[str, Path]:
+def _target(call: tuple[str, tuple]) -> Path:
+    """The PNG file of a plot call (``plot_joints`` takes it first, the others second)."""
+    name, args = call
+    return Path(args[0] if name == "plot_joints" else args[1])
+
+
+def _call(art: RunArtifacts, call: tuple[str, tuple]) -> Path:
+    name, args = call
+    return _PLOTS[name](art, *args)
+
+
+def segment_plot_calls(art: RunArtifacts) -> list[tuple[str, tuple]]:
+    """The per-segment metric plots, as PNG bytes: they need only the grasp stages, so a
+    :class:`PlotPool` can draw them while the robot motion is planned."""
+    return [("plot_segment_metric", (s, None)) for s in range(art.n_segments)]
+
+
+def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None,
+                  pool: PlotPool | None = None, prerendered: dict | None = None) -> dict[str, Path]:
     """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
 
     Args:
         out_dir: Output folder (created).
         report: The report dict (DESIGN.md section 7 keys; more are kept as they are).
         artifacts: The arrays for the plots; None writes the text reports only.
+        pool: Worker processes that draw the plots in parallel (same files as without).
+        prerendered: PNG bytes by file name (e.g. from :func:`segment_plot_calls` drawn early).
 
     Returns:
         Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
@@ -707,21 +912,35 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     if artifacts is not None:
         art = artifacts
         gam = report.get("gamma") or []
+        jobs: list[tuple[str, str, tuple]] = []  # (file key, caption, (plot function, args))
         for g in range(len(art.groups)):
-            p = plot_group(art, g, out / f"group{g}.png", gam[g] if g < len(gam) else None)
-            files[f"group_{g}"] = p
-            figures.append((f"Grasp {g}: intersection of the regions of segments "
-                            f"{list(art.groups[g])}", p))
+            jobs.append((f"group_{g}", f"Grasp {g}: intersection of the regions of segments "
+                         f"{list(art.groups[g])}",
+                         ("plot_group", (g, out / f"group{g}.png", gam[g] if g < len(gam) else None))))
         for s in range(art.n_segments):
-            p = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
-            files[f"metric_{s}"] = p
-            figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric and "
-                            "grasping region", p))
+            jobs.append((f"metric_{s}", f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
+                         "and grasping region",
+                         ("plot_segment_metric", (s, out / f"metric_seg{s}.png"))))
         if art.trajectory is not None:
+            # two figures, so that two plot workers draw them at the same time
             names = getattr(art.robot_spec, "arm_joints", None)
-            p = plot_joints(art, out / "joints.png", names)
-            files["joints"] = p
-            figures.append(("Joint positions and velocities against their limits", p))
+            jobs.append(("joints", "Joint positions against their limits",
+                         ("plot_joints", (out / "joints.png", names, "position"))))
+            jobs.append(("joints_velocity", "Joint velocities against their limits",
+                         ("plot_joints", (out / "joints_velocity.png", names, "velocity"))))
+        pre = prerendered or {}
+        todo = [call for _, _, call in jobs if _target(call).name not in pre]
+        if pool is not None:
+            pool.render(art, todo)
+        else:
+            for call in todo:
+                _call(art, call)
+        for key, caption, call in jobs:
+            target = _target(call)
+            if target.name in pre:
+                target.write_bytes(pre[target.name])
+            files[key] = target
+            figures.append((caption, target))
     blocks = _blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)
     files["md"] = out / "report.md"
     files["md"].write_text(_render_md(blocks))

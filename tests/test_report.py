@@ -302,7 +302,8 @@ def test_json_safe_conversions():
 def test_write_reports_files_and_json(tmp_path, run_motion):
     report, art = run_motion
     files = write_reports(tmp_path / "out", report, art)
-    for key in ("json", "md", "html", "metric_0", "metric_1", "group_0", "group_1", "joints"):
+    for key in ("json", "md", "html", "metric_0", "metric_1", "group_0", "group_1", "joints",
+                "joints_velocity"):
         assert files[key].is_file() and files[key].stat().st_size > 0, key
     back = json.loads(files["json"].read_text())
     assert back["alpha"] == 2 and back["partition"] == [[0], [1]]
@@ -328,7 +329,7 @@ def test_html_is_self_contained(tmp_path, run_motion):
     report, art = run_motion
     files = write_reports(tmp_path, report, art)
     text = files["html"].read_text()
-    n_png = sum(1 for k in files if k.startswith(("metric_", "group_")) or k == "joints")
+    n_png = sum(1 for k in files if k.startswith(("metric_", "group_", "joints")))
     assert text.count("data:image/png;base64,") == n_png
     assert "src=\"metric_seg0.png\"" not in text and "<table>" in text
     assert "INFEASIBLE" not in text
