@@ -1,0 +1,98 @@
+"""The executive end to end: every shipped plan, the paper's results, feasibility reasons."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from regrasp_exec.exceptions import MotionFailure
+from regrasp_exec.executive import RunOptions, run_plan
+
+from .conftest import REPO
+
+PLANS = sorted((REPO / "plans").glob("*.yaml"))
+REAL = sorted((REPO / "tests" / "plans").glob("*.yaml"))
+PIVOT3 = [p for p in PLANS + REAL if p.stem.endswith("pivot3") and "cloud" not in p.stem]
+
+
+@pytest.mark.parametrize("path", PLANS + REAL, ids=[p.stem for p in PLANS + REAL])
+def test_every_plan_gives_a_partition(path):
+    r = run_plan(path, RunOptions(motion=False))
+    rep = r.report
+    assert r.feasible and rep["alpha"] == len(rep["partition"]) >= 1
+    covered = sorted(i for g in rep["partition"] for i in g)
+    assert covered == list(range(len(rep["segments"])))
+    for group, gammas in zip(rep["partition"], rep["gamma"]):
+        assert group == list(range(group[0], group[-1] + 1))  # contiguous
+        assert min(gammas) >= 0.25
+    for g in rep["grasps"]:  # a grasp pose, or none because no cell of it can be reached
+        assert (g["ee_pose"] is None) == (g["options"] == 0)
+
+
+@pytest.mark.parametrize("path", PIVOT3, ids=[p.stem for p in PIVOT3])
+def test_pivot3_needs_two_grasps_as_in_the_paper(path):
+    """Paper VI-A: {pivot, pivot, pivot} gives alpha = 2, Z = {{1,2},{3}} or {{1},{2,3}}."""
+    rep = run_plan(path, RunOptions(motion=False)).report
+    assert rep["alpha"] == 2
+    assert rep["partition"] in ([[0, 1], [2]], [[0], [1, 2]])
+
+
+def test_cheezit_slide_skeletons_as_in_the_paper():
+    """Paper VI-A: {slide, pivot, slide} alpha 2; {slide, pivot, pickup} alpha 1 or 2 (CheezIt)."""
+    sps = run_plan(REPO / "plans" / "cheezit_slide_pivot_slide.yaml", RunOptions(motion=False))
+    spp = run_plan(REPO / "plans" / "cheezit_slide_pivot_pickup.yaml", RunOptions(motion=False))
+    assert sps.report["alpha"] == 2
+    assert spp.report["alpha"] in (1, 2)
+
+
+def test_alpha_is_minimal_and_threshold_matters():
+    from regrasp_exec.regions import minimal_partition
+
+    r = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False))
+    regions = r.stages.regions
+    assert minimal_partition(regions, 0.0).alpha <= r.report["alpha"]
+    assert minimal_partition(regions, 1.0).alpha >= r.report["alpha"]
+
+
+@pytest.mark.parametrize("path", PLANS, ids=[p.stem for p in PLANS])
+def test_every_shipped_plan_moves_or_says_why(path):
+    r = run_plan(path, RunOptions(motion=True))
+    m = r.report["motion"]
+    assert m is not None
+    if m["feasible"]:
+        t = r.trajectory
+        assert t is not None and t["q"].shape == (len(t["t"]), 7)
+        assert np.allclose(np.diff(t["t"]), 0.001)
+        names = {p["name"] for p in m["phases"]}
+        assert {"transit", "approach", "close", "carry"} <= names
+        carried = sorted({s for p in m["phases"] if p["name"] == "carry" for s in p["segments"]})
+        assert carried == list(range(len(r.report["segments"])))
+        for p in m["phases"]:
+            assert p["ok"] and p["min_joint_margin"] >= 0.0
+            if p["name"] == "carry":
+                assert p["max_path_error"] <= 1e-3 and p["max_path_error_rad"] <= 0.01
+    else:
+        f = m["failure"]
+        assert f["cause"] in MotionFailure.CAUSES and f["phase"]
+        assert f["cause"] in m["reason"] and r.exit_code == 1
+
+
+def test_infeasible_motion_names_phase_cause_and_joint(tmp_path):
+    """A pour far out of reach: the report says which phase failed and why."""
+    text = (REPO / "plans" / "spam_pour.yaml").read_text()
+    import yaml
+
+    plan = yaml.safe_load(text)
+    plan["object"]["pose"]["xyz"] = [1.05, 0.0, plan["object"]["pose"]["xyz"][2]]
+    point = plan["motions"][1]["screw"]["point"]
+    plan["motions"][1]["screw"]["point"] = [point[0] + 0.55, point[1], point[2]]
+    p = tmp_path / "far.yaml"
+    p.write_text(yaml.safe_dump(plan))
+    r = run_plan(p, RunOptions(motion=True))
+    m = r.report["motion"]
+    assert not r.feasible and r.exit_code == 1 and r.trajectory is None
+    assert m["failure"]["cause"] in ("unreachable", "joint_limit", "singularity")
+    assert m["failure"]["phase"] in m["reason"] and "group [0]" in m["reason"]
+    # the group [0, 1] was split before giving up, and the report says so
+    assert m["splits"] and m["splits"][0]["group"] == [0, 1]
+    assert m["attempts"] and all("cause" in a for a in m["attempts"])

@@ -1,0 +1,82 @@
+"""The package's shape: public names resolve, stages import only earlier stages (DESIGN.md 2, 8)."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+
+import pytest
+
+from .conftest import REPO
+
+PKG = REPO / "regrasp_exec"
+# The pipeline order (DESIGN.md section 2); a module may import only modules before it.
+ORDER = [
+    "exceptions", "plan", "screws", "point_cloud", "metric_fast", "grasp_metric", "regions",
+    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "report", "visualization",
+    "executive", "segmentation", "sweep", "cli",
+]
+MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
+
+
+def _package_imports(module: str) -> set[str]:
+    tree = ast.parse((PKG / f"{module}.py").read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            if node.module:
+                out.add(node.module.split(".")[0])
+            else:
+                out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("regrasp_exec"):
+            parts = node.module.split(".")
+            out.update([parts[1]] if len(parts) > 1 else [a.name for a in node.names])
+    return out
+
+
+def test_every_module_is_in_the_pipeline_order():
+    assert sorted(ORDER) == MODULES
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_stage_imports_only_earlier_stages(module):
+    earlier = set(ORDER[: ORDER.index(module)])
+    later = _package_imports(module) - earlier - {module}
+    assert not later, f"{module} imports later stages {sorted(later)}"
+
+
+def test_only_the_executive_wires_the_motion_stages():
+    wiring = {"ik", "collision", "retiming", "grasp_poses"}
+    users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
+    assert users <= {"executive", "visualization"}, users
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_public_names_resolve(module):
+    mod = importlib.import_module(f"regrasp_exec.{module}")
+    for name in getattr(mod, "__all__", []):
+        assert hasattr(mod, name), f"regrasp_exec.{module}.__all__ names missing {name}"
+
+
+def test_library_code_never_prints():
+    for module in MODULES:
+        if module == "cli":
+            continue
+        tree = ast.parse((PKG / f"{module}.py").read_text())
+        prints = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
+                  and isinstance(n.func, ast.Name) and n.func.id == "print"]
+        assert not prints, f"{module} prints at lines {prints}"
+
+
+def test_yaml_is_loaded_safely():
+    """safe_load everywhere; plan.py's one yaml.load uses a SafeLoader subclass (duplicate keys)."""
+    import yaml
+
+    from regrasp_exec import plan
+
+    assert issubclass(plan._StrictLoader, yaml.SafeLoader)
+    for path in list(PKG.glob("*.py")) + list((REPO / "tools").glob("*.py")):
+        text = path.read_text()
+        if path.name == "plan.py":
+            text = text.replace("yaml.load(text, Loader=_StrictLoader)", "")
+        assert "yaml.load(" not in text and "unsafe_load" not in text, path
