@@ -389,6 +389,8 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
 
 GRIPPER_TIME_S = 0.5  # closing or opening the Panda gripper
 GOOD_MARGIN_RAD = 0.3  # a tracked path this far from every joint limit is not searched further
+TRANSIT_LIFT_M = 0.15  # height of the via points of a transit that must go around
+TRANSIT_CLEAR_M = 0.10  # ... and at least this far above the top of the object
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
 
 
@@ -592,14 +594,8 @@ class _MotionPlanner:
         pre_q = appr_q[0]
         oMobj_end = carry_obj[-1]
 
-        # Collision checks, cheapest information first.
-        transit_q = np.array([q_cur, pre_q])
-        tr = check_path(self.scene, transit_q, open_w, segs[group[0]].start_pose, held=False,
-                        object_table_allowed=True, phase="transit", segments=group)
-        if not tr.ok and not np.allclose(q_cur, self.q_home):
-            transit_q = np.array([q_cur, self.q_home, pre_q])
-            tr = check_path(self.scene, transit_q, open_w, oMobj0, held=False,
-                            object_table_allowed=True, phase="transit", segments=group)
+        # Collision checks.
+        transit_q, tr = self._transit(q_cur, pre_q, open_w, oMobj0, group)
         if not tr.ok:
             return tr.failure
         ap = check_path(self.scene, appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
@@ -641,6 +637,62 @@ class _MotionPlanner:
                                    rt.min_clearance, retreat_path, None),
         ]
         return phases, retr_q[-1], oMobj_end
+
+    def _transit(self, q_cur, pre_q, opening, oMobj, group):
+        """A collision-free joint-space transit to the pre-grasp, with via points if needed.
+
+        Tries, in order: the straight joint-space line; via the home configuration; via a
+        hover configuration 0.15 m above the pre-grasp (and 0.1 m above the object's top);
+        and lifting the hand the same way first, then the hover. Returns the waypoints and the collision report of the first that
+        is free (or of the direct line when none is).
+        """
+        from .collision import check_path
+        from .ik import solve_pose
+
+        def check(qs):
+            return check_path(self.scene, np.array(qs), opening, oMobj, held=False,
+                              object_table_allowed=True, phase="transit", segments=group)
+
+        first = check([q_cur, pre_q])
+        if first.ok:
+            return np.array([q_cur, pre_q]), first
+        candidates = []
+        if not np.allclose(q_cur, self.q_home):
+            candidates.append(lambda: [q_cur, self.q_home, pre_q])
+
+        from .screws import box_vertices
+
+        top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
+
+        def lifted(q):
+            M = self.robot.tcp_pose(q)
+            M[2, 3] = max(M[2, 3] + TRANSIT_LIFT_M, top + TRANSIT_CLEAR_M)
+            sol = solve_pose(self.robot, M, np.array([q]), opening=opening, phase="transit",
+                             segments=group, settings=_seeds_only_settings())
+            return sol.q if sol.ok else None
+
+        hover = {}
+
+        def via_hover():
+            hover.setdefault("q", lifted(pre_q))
+            return None if hover["q"] is None else [q_cur, hover["q"], pre_q]
+
+        def via_lift_and_hover():
+            up = lifted(q_cur)
+            hover.setdefault("q", lifted(pre_q))
+            if up is None or hover["q"] is None:
+                return None
+            return [q_cur, up, hover["q"], pre_q]
+
+        candidates += [via_hover, via_lift_and_hover]
+        for make in candidates:
+            qs = make()
+            if qs is None:
+                continue
+            rep = check(qs)
+            if rep.ok:
+                return np.array(qs), rep
+        return np.array([q_cur, pre_q]), first
 
     # -- retiming helpers --------------------------------------------------
     def _phase(self, name, gi, group, traj_t, q, gripper, obj, clearance, path_err=None):
