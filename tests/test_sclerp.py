@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regrasp_exec.plan import rpy_to_matrix
 from regrasp_exec.sclerp import (
     from_dual_quaternion,
     sclerp,
@@ -17,24 +16,15 @@ from regrasp_exec.sclerp import (
 )
 from regrasp_exec.screws import Screw, exp_se3, screw_displace, screw_from_poses
 
+from . import strategies
+
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True)
 
-vec = st.tuples(*[st.floats(-0.5, 0.5) for _ in range(3)])
-unit = st.tuples(*[st.floats(-1, 1) for _ in range(3)]).filter(lambda v: np.linalg.norm(v) > 0.1)
+vec = strategies.vectors(0.5)
+unit = strategies.unit
 
 
-def pose(rpy, xyz) -> np.ndarray:
-    M = np.eye(4)
-    M[:3, :3] = rpy_to_matrix(rpy)
-    M[:3, 3] = xyz
-    return M
-
-
-poses = st.builds(
-    pose,
-    st.tuples(st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi)),
-    vec,
-)
+poses = strategies.poses(0.5)
 
 
 def rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:

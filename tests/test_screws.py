@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_exec.exceptions import PlanError, RegraspError
-from regrasp_exec.plan import Motion, PoseSpec, rpy_to_matrix
+from regrasp_exec.plan import Motion, PoseSpec
 from regrasp_exec.screws import (
     Screw,
     box_vertices,
@@ -20,25 +20,20 @@ from regrasp_exec.screws import (
     screw_twist,
 )
 
+from . import strategies
+
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)
 EXT = np.array([0.16, 0.06, 0.21])
 
-unit = st.tuples(*[st.floats(-1, 1) for _ in range(3)]).filter(lambda v: np.linalg.norm(v) > 0.1)
-vec = st.tuples(*[st.floats(-1.0, 1.0) for _ in range(3)])
+unit = strategies.unit
+vec = strategies.vectors(1.0)
+
+
+poses = strategies.poses(1.0)
 
 
 def pose(rpy, xyz) -> np.ndarray:
-    M = np.eye(4)
-    M[:3, :3] = rpy_to_matrix(rpy)
-    M[:3, 3] = xyz
-    return M
-
-
-poses = st.builds(
-    pose,
-    st.tuples(st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi)),
-    vec,
-)
+    return PoseSpec(tuple(xyz), tuple(rpy)).matrix()
 
 
 def twist(axis, theta, v) -> np.ndarray:
@@ -188,6 +183,7 @@ def test_pivot_geometry(edge, yaw, angle):
     top1 = seg.end_pose[:3, 3] + seg.end_pose[:3, 2] * EXT[2] / 2
     assert np.dot(top1 - top0, n) > 0
     assert np.min(box_vertices(seg.end_pose, EXT)[:, 2]) > -1e-9
+
 
 
 @pytest.mark.parametrize("edge", ["+x", "-x", "+y", "-y"])
