@@ -240,25 +240,39 @@ class _Progress:
         self.stream.flush()
 
 
-def _run_process(todo, options, work_dir, emit):
+def _crash_record(t: Trial, e: BaseException) -> dict:
+    return {**dataclasses.asdict(t), "feasible": False, "alpha": None,
+            "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
+            "failure": f"error: {type(e).__name__}",
+            "error": f"{type(e).__name__}: {e or 'the worker process died'}"}
+
+
+def _run_process(todo, options, work_dir, emit, trial_fn=None):
+    """Trials in worker processes (also for one worker: a crash in native code then
+    takes down only its worker). When a worker dies, the trials it left unfinished are
+    rerun one per fresh process, so the one that crashes is recorded and the others run."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
     from multiprocessing import get_context
 
-    if options.workers <= 1:
-        for t in todo:
-            emit(run_trial(t, options.motion, work_dir))
-        return
-    with ProcessPoolExecutor(max_workers=options.workers, mp_context=get_context("spawn")) as ex:
-        futures = {ex.submit(run_trial, t, options.motion, work_dir): t for t in todo}
+    trial_fn = trial_fn or run_trial
+    ctx = get_context("spawn")
+    broken: list[Trial] = []
+    with ProcessPoolExecutor(max_workers=options.workers, mp_context=ctx) as ex:
+        futures = {ex.submit(trial_fn, t, options.motion, work_dir): t for t in todo}
         for f in as_completed(futures):
             try:
-                rec = f.result()
-            except Exception as e:  # the worker process itself died
-                t = futures[f]
-                rec = {**dataclasses.asdict(t), "feasible": False, "alpha": None,
-                       "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
-                       "failure": f"error: {type(e).__name__}", "error": f"{type(e).__name__}: {e}"}
-            emit(rec)
+                emit(f.result())
+            except BrokenProcessPool:
+                broken.append(futures[f])
+            except Exception as e:  # e.g. the result could not be sent back
+                emit(_crash_record(futures[f], e))
+    for t in sorted(broken, key=todo.index):
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
+            try:
+                emit(ex.submit(trial_fn, t, options.motion, work_dir).result())
+            except Exception as e:
+                emit(_crash_record(t, e))
 
 
 def _run_ray(todo, options, work_dir, emit):
@@ -285,10 +299,7 @@ def _run_ray(todo, options, work_dir, emit):
                 try:
                     rec = ray.get(r)
                 except Exception as e:
-                    t = index[r]
-                    rec = {**dataclasses.asdict(t), "feasible": False, "alpha": None,
-                           "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
-                           "failure": f"error: {type(e).__name__}", "error": str(e)[:300]}
+                    rec = _crash_record(index[r], e)
                 emit(rec)
     finally:
         if started:

@@ -101,3 +101,24 @@ def test_ray_backend_matches_process_backend(tmp_path):
     assert ra == rb
     assert (tmp_path / "r" / "summary.md").read_text().split("\n", 3)[3] == \
         (tmp_path / "p" / "summary.md").read_text().split("\n", 3)[3]
+
+
+def crashing_trial(trial, motion, work_dir):
+    """A trial function whose second trial kills its process (as a segfault would)."""
+    if trial.pose_index == 1:
+        os._exit(11)
+    return {"id": trial.id, "feasible": True, "alpha": 1}
+
+
+def test_a_crashing_worker_loses_only_its_trial(tmp_path):
+    from regrasp_exec.sweep import _run_process
+
+    trials = make_trials(PLANS[:1], 3, seed=0)
+    got = []
+    _run_process(trials, SweepOptions(workers=1, motion=False), str(tmp_path), got.append,
+                 trial_fn=crashing_trial)
+    by_id = {r["id"]: r for r in got}
+    assert sorted(by_id) == sorted(t.id for t in trials) and len(got) == 3
+    crashed = by_id[trials[1].id]
+    assert crashed["feasible"] is False and crashed["failure"].startswith("error:")
+    assert by_id[trials[0].id]["feasible"] and by_id[trials[2].id]["feasible"]
