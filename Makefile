@@ -22,11 +22,15 @@ system-deps:
 	  echo "installing libusb-1.0-0 (needed by open3d)"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; }
 
-# The browser tests use Debian's chromium (never a test tool's own download).
+# The browser tests use Debian's chromium (never a test tool's own download); the
+# loopback-only checks use ss (iproute2) and the offline test unshare (util-linux).
 browser:
 	@command -v chromium >/dev/null 2>&1 || { \
 	  echo "installing chromium (browser tests)"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+	@command -v ss >/dev/null 2>&1 && command -v unshare >/dev/null 2>&1 || { \
+	  echo "installing iproute2 and util-linux (network tests)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 util-linux; }
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)

@@ -143,8 +143,8 @@ def _after_run(args, result, paths: dict) -> int:
     if args.view:
         from .visualization import serve
 
-        _vis, url = serve(result.artifacts, port=args.port)
-        print(f"meshcat: {url} (Ctrl-C to stop)")
+        vis, url = serve(result.artifacts, port=args.port)
+        print(f"meshcat: {url} (Ctrl-C to stop)", flush=True)
         try:
             import time
 
@@ -152,6 +152,8 @@ def _after_run(args, result, paths: dict) -> int:
                 time.sleep(1.0)
         except KeyboardInterrupt:
             pass
+        finally:
+            vis.close()
     return result.exit_code
 
 
