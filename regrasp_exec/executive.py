@@ -255,25 +255,9 @@ def _build_report(stages: Stages, motion, options: RunOptions, timings: dict, fe
                                  if np.isfinite(eta).any() else None][::-1]),
             }
         )
-    grasps = []
-    for g, group in enumerate(part.groups if part.feasible else ()):
-        options_g = stages.grasps[g] if g < len(stages.grasps) else []
-        best = options_g[0] if options_g else None
-        if best is None:
-            grasps.append({"segments": list(group), "contacts": None, "ee_pose": None, "width": None,
-                           "options": 0})
-            continue
-        oMobj = segs[group[0]].start_pose
-        contacts = (oMobj[:3, :3] @ best.contacts_body.T).T + oMobj[:3, 3]
-        grasps.append(
-            {
-                "segments": list(group),
-                "contacts": _r(contacts),
-                "ee_pose": _r(oMobj @ best.objMtcp),
-                "width": _r(best.width),
-                "options": len(options_g),
-            }
-        )
+    groups, chosen, executed = _grasp_choice(stages, motion)
+    grasps = [_grasp_entry(segs, group, cand, len(opts), executed)
+              for group, cand, opts in zip(groups, chosen, stages.grasps)]
     report = {
         "plan": plan.name,
         "plan_file": str(plan.path),
@@ -308,17 +292,41 @@ def _build_report(stages: Stages, motion, options: RunOptions, timings: dict, fe
     return report
 
 
+def _grasp_choice(stages: Stages, motion):
+    """Per partition group, the grasp to report: the one the robot used when the motion
+    executed the partition as it is, else the best-ranked candidate (and False)."""
+    part = stages.partition
+    groups = [tuple(g) for g in part.groups] if part.feasible else []
+    if motion is not None and motion.feasible and tuple(motion.groups) == tuple(groups):
+        return groups, list(motion.chosen_grasps), True
+    return groups, [opts[0] if opts else None for opts in stages.grasps], False
+
+
+def _grasp_entry(segs, group, cand, n_options: int, executed: bool) -> dict:
+    if cand is None:
+        return {"segments": list(group), "contacts": None, "ee_pose": None, "width": None,
+                "options": n_options, "executed": False}
+    oMobj = segs[group[0]].start_pose
+    contacts = (oMobj[:3, :3] @ cand.contacts_body.T).T + oMobj[:3, 3]
+    return {
+        "segments": list(group),
+        "contacts": _r(contacts),
+        "ee_pose": _r(oMobj @ cand.objMtcp),
+        "width": _r(cand.width),
+        "options": n_options,
+        "executed": executed,
+    }
+
+
 def _build_artifacts(stages: Stages, motion):
     from .report import RunArtifacts
 
     cands, part, segs = stages.candidates, stages.partition, stages.segments
     poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])
-    grasp_poses, widths = [], []
-    for g, group in enumerate(part.groups if part.feasible else ()):
-        opts = stages.grasps[g] if g < len(stages.grasps) else []
-        best = opts[0] if opts else None
-        grasp_poses.append(segs[group[0]].start_pose @ best.objMtcp if best is not None else None)
-        widths.append(best.width if best is not None else None)
+    groups, chosen, _ = _grasp_choice(stages, motion)
+    grasp_poses = [segs[g[0]].start_pose @ c.objMtcp if c is not None else None
+                   for g, c in zip(groups, chosen)]
+    widths = [c.width if c is not None else None for g, c in zip(groups, chosen)]
     traj = None
     robot_spec = oMbase = None
     if motion is not None:
@@ -492,6 +500,10 @@ class MotionResult:
             "failed_attempts": len(self.attempts),
             "attempts": list(self.attempts[:20]),
             "phases": [p.to_report() for p in self.phases],
+            "grasps_executed": [
+                {"segments": list(g), "cand_index": int(c.cand_index), "width": _r(c.width)}
+                for g, c in zip(self.groups, self.chosen_grasps)
+            ],
         }
 
 
