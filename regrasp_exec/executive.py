@@ -533,9 +533,10 @@ class _MotionPlanner:
         self.options = options
         plan = stages.plan
         self.robot = load_robot(plan.robot, plan.robot_base.matrix())
-        ext = np.asarray(stages.obj.box.extents)
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        self.scene = build_scene(self.robot, stages.obj.table_height, corners * ext / 2.0)
+        from .screws import box_vertices
+
+        corners_body = box_vertices(np.eye(4), stages.obj.box.extents)
+        self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)
         self.q_home = np.array(plan.robot.q_home)
         self.grip = plan.robot.gripper
         self.segs = stages.segments
@@ -545,13 +546,18 @@ class _MotionPlanner:
     # -- one attempt -------------------------------------------------------
     def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
                   release: bool = True):
-        """Plan every phase of ``group`` with grasp ``cand``; returns (phases, q_end) or a failure.
+        """Plan every phase of ``group`` with grasp ``cand``.
 
-        The carry is planned first: it is the constrained part (the TCP must follow the
-        object's screws), and which inverse-kinematics branch it starts on decides most
-        joint-limit failures, so :func:`ik.plan_path` picks its start configuration. The
-        approach is then tracked backward from that grasp configuration to the pre-grasp,
-        and the transit is a straight joint-space move to the pre-grasp.
+        The carry is the constrained part (the TCP must follow the object's screws), and
+        the inverse-kinematics branch it starts on decides most joint-limit failures, so
+        approach, carry and retreat are tracked as one path whose start configuration
+        :func:`ik.plan_path` chooses; the transit to the pre-grasp is a joint-space move
+        (with via points when the straight line collides). Then every phase is
+        collision-checked and retimed. With ``release=False`` the robot keeps holding the
+        object at the end (no open, no retreat).
+
+        Returns:
+            ``(phases, q_end, oMobj_end)``, or the :class:`MotionFailure` of the attempt.
         """
         from .collision import check_path
         from .ik import plan_path
