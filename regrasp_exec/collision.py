@@ -420,6 +420,7 @@ def check_path(
     segments: tuple[int, ...] = (),
     object_table_tolerance: float = 0.002,
     stop_at_first: bool = True,
+    margin: float = 0.0,
 ) -> CollisionReport:
     """Check a joint path against self collision, the table and the object.
 
@@ -478,6 +479,9 @@ def check_path(
     table_tf = coal.Transform3s(tMt.rotation, tMt.translation)
     ot_req, ot_res = coal.DistanceRequest(), coal.DistanceResult()
 
+    # (pair, margin) of the active pairs the safety margin applies to
+    margin_of = [(int(j), margin) for j in active if oid not in (
+        gm.collisionPairs[int(j)].first, gm.collisionPairs[int(j)].second)] if margin > 0 else []
     best = math.inf
     best_pair = -1
     hit: tuple[int, int, float] | None = None  # (config index, pair, distance)
@@ -499,10 +503,18 @@ def check_path(
                 best, best_pair = d_ot, ot
             if d_ot < -object_table_tolerance and d_ot < d:
                 k, d = ot, d_ot
-        if d < 0.0 and hit is None:
+        if hit is None and d < 0.0:
             hit = (i, k, d)
-            if stop_at_first:
-                break
+        elif hit is None and d < margin:
+            # the margin covers the table and the robot itself, not the fingers closing
+            # on the object: look for a covered pair inside it
+            for j, mj in margin_of:
+                dj = results[j].min_distance
+                if dj < mj:
+                    hit = (i, j, dj)
+                    break
+        if hit is not None and stop_at_first:
+            break
 
     closest = scene.pair_names[best_pair] if best_pair >= 0 else ("", "")
     if not math.isfinite(best):
@@ -516,7 +528,9 @@ def check_path(
         first = int(math.ceil(first_at - 1e-9))
         a, b = scene.pair_names[k]
         where = f"sample {first}" if abs(first_at - first) < 1e-9 else f"between samples {first - 1} and {first}"
-        detail = f"{a} vs {b} at {where}, depth {-dk * 1000:.1f} mm"
+        detail = (f"{a} vs {b} at {where}, depth {-dk * 1000:.1f} mm" if dk < 0 else
+                  f"{a} vs {b} at {where}, {dk * 1000:.1f} mm apart (safety margin "
+                  f"{margin * 1000:.1f} mm)")
         failure = MotionFailure(phase, "collision", tuple(segments), detail=detail)
     dt = time.perf_counter() - t0
     logger.debug(

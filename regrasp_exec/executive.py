@@ -543,6 +543,13 @@ class _MotionPlanner:
         self.attempts: list[dict] = []
         self.failure = None  # the evidence of an infeasible motion
 
+    def _check(self, q_path, opening, oMobj, **kwargs):
+        """:func:`collision.check_path` in this scene, with the robot's safety margin."""
+        from .collision import check_path
+
+        return check_path(self.scene, q_path, opening, oMobj,
+                          margin=self.stages.plan.robot.clearance_margin, **kwargs)
+
     # -- one attempt -------------------------------------------------------
     def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
                   release: bool = True):
@@ -559,7 +566,6 @@ class _MotionPlanner:
         Returns:
             ``(phases, q_end, oMobj_end)``, or the :class:`MotionFailure` of the attempt.
         """
-        from .collision import check_path
         from .ik import plan_path
         from .sclerp import sclerp_path
 
@@ -616,8 +622,8 @@ class _MotionPlanner:
         transit_q, tr = self._transit(q_cur, pre_q, open_w, oMobj0, group)
         if not tr.ok:
             return tr.failure
-        ap = check_path(self.scene, appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
-                        phase="approach", segments=group)
+        ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
+                         phase="approach", segments=group)
         if not ap.ok:
             return ap.failure
         clear_carry = []
@@ -628,14 +634,14 @@ class _MotionPlanner:
             # contiguous chunks of samples with the same object-table rule
             for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
                 lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
-                cr = check_path(self.scene, carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
-                                object_table_allowed=allowed, phase="carry", segments=group)
+                cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
+                                 object_table_allowed=allowed, phase="carry", segments=group)
                 if not cr.ok:
                     return cr.failure
                 clear_carry.append(cr.min_clearance)
         if release:
-            rt = check_path(self.scene, retr_q, open_w, oMobj_end, held=False,
-                            object_table_allowed=True, phase="retreat", segments=group)
+            rt = self._check(retr_q, open_w, oMobj_end, held=False,
+                             object_table_allowed=True, phase="retreat", segments=group)
             if not rt.ok:
                 return rt.failure
 
@@ -664,12 +670,11 @@ class _MotionPlanner:
         and lifting the hand the same way first, then the hover. Returns the waypoints and the collision report of the first that
         is free (or of the direct line when none is).
         """
-        from .collision import check_path
         from .ik import solve_pose
 
         def check(qs):
-            return check_path(self.scene, np.array(qs), opening, oMobj, held=False,
-                              object_table_allowed=True, phase="transit", segments=group)
+            return self._check(np.array(qs), opening, oMobj, held=False,
+                               object_table_allowed=True, phase="transit", segments=group)
 
         first = check([q_cur, pre_q])
         if first.ok:

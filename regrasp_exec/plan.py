@@ -244,6 +244,8 @@ class RobotSpec:
         q_home: A comfortable configuration (rad), used as the first IK seed.
         base: Default placement of the robot base in the world.
         gripper: Gripper and contact parameters.
+        clearance_margin: Safety distance (m): robot links closer than this to the table, the
+            object (when not held) or each other count as a collision.
     """
 
     name: str
@@ -262,6 +264,7 @@ class RobotSpec:
     q_home: tuple[float, ...]
     base: PoseSpec
     gripper: GripperSpec
+    clearance_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -519,6 +522,7 @@ ROBOT_KEYS = (
     "q_home",
     "base",
     "gripper",
+    "clearance_margin",
 )
 LIMIT_KEYS = ("q_min", "q_max", "v_max", "a_max", "j_max")
 GRIPPER_KEYS = tuple(f.name for f in fields(GripperSpec))
@@ -534,8 +538,9 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
     ``finger_joints``, ``limits`` (``q_min``, ``q_max`` in rad, ``v_max`` rad/s,
     ``a_max`` rad/s^2, ``j_max`` rad/s^3, one number per arm joint) and ``q_home``
     (rad, within the limits). Optional: ``name`` (default: the file stem), ``base``
-    (``{xyz, rpy_deg}``, default the origin) and ``gripper`` (fields of
-    :class:`GripperSpec`, positive, in m / N; defaults as there).
+    (``{xyz, rpy_deg}``, default the origin), ``gripper`` (fields of
+    :class:`GripperSpec`, positive, in m / N; defaults as there) and
+    ``clearance_margin`` (m, >= 0, default 0).
 
     Args:
         path: The robot YAML file.
@@ -625,6 +630,8 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
         q_home=q_home,
         base=base,
         gripper=gripper,
+        clearance_margin=c.number(data.get("clearance_margin", 0.0), "clearance_margin", "nonneg",
+                                  "m"),
     )
 
 

@@ -21,3 +21,4 @@ gripper:
   sigma: 0.6            # m, torsional friction coefficient
   f_max: 30.0           # N, per finger
   finger_depth: 0.04    # m, deepest contact below the approach face (TCP 0.045 m beyond the finger base)
+clearance_margin: 0.003   # m: robot links keep this far from the table, the object (when not held) and each other

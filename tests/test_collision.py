@@ -212,3 +212,36 @@ def test_input_validation(scene, panda):
         check_path(scene, np.zeros((3, 7)), 0.08, np.tile(FAR, (2, 1, 1)), False, True)
     with pytest.raises(ValueError):
         build_scene(panda, 0.0, np.zeros((2, 3)))
+
+
+def test_safety_margin_covers_the_table_not_the_object(panda, scene):
+    """A hand 2 mm above the table fails a 3 mm margin; fingers 2 mm from the object do not."""
+    hand_low = ik(panda, pose([0.5, 0.0, 0.0]), SEED)  # TCP at the table top
+    rep0 = check_path(scene, hand_low, 0.08, FAR, held=False, object_table_allowed=True)
+    lowest = rep0.min_clearance
+    assert rep0.closest_pair[1] == "table" or rep0.closest_pair[0] == "table"
+    # raise the hand until its lowest point is 2 mm above the table
+    q = ik(panda, pose([0.5, 0.0, 0.002 - min(lowest, 0.0)]), hand_low)
+    rep = check_path(scene, q, 0.08, FAR, held=False, object_table_allowed=True)
+    assert 0.0 < rep.min_clearance < 0.003
+    assert not check_path(scene, q, 0.08, FAR, held=False, object_table_allowed=True,
+                          margin=0.003).ok
+    assert check_path(scene, q, 0.08, FAR, held=False, object_table_allowed=True, margin=0.001).ok
+
+
+def test_margin_does_not_stop_the_check_early(panda, scene):
+    """A path (fingers closed) that starts 1.5 mm above the object (inside the margin, allowed for the
+    object), lifts away, then drives the hand into the table is still caught."""
+    q_near = ik(panda, pose([0.5, 0.0, 0.30]), SEED)
+    obj = pose([0.5, 0.0, 0.20], np.eye(3))
+    for _ in range(6):  # raise the object under the fingers until they are 1.5 mm apart
+        d = check_path(scene, q_near, 0.0, obj, held=False, object_table_allowed=True).min_clearance
+        obj[2, 3] += 0.8 * (d - 0.0015)
+    near = check_path(scene, q_near, 0.0, obj, held=False, object_table_allowed=True)
+    assert near.ok and near.closest_pair[1] == "object" and 0.001 < near.min_clearance < 0.002
+    q_up = ik(panda, pose([0.5, 0.0, 0.45]), q_near)
+    q_table = ik(panda, pose([0.45, 0.3, -0.01]), q_up)  # far from the object, into the table
+    for margin in (0.0, 0.003):
+        rep = check_path(scene, np.array([q_near, q_up, q_table]), 0.0, obj, held=False,
+                         object_table_allowed=True, margin=margin)
+        assert not rep.ok and "table" in rep.failure.detail, margin
