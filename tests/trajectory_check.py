@@ -608,6 +608,38 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
     out["max_table_penetration"] = max_pen
 
 
+def _in_order(cost: np.ndarray, taus: np.ndarray, eps: float = 1e-3) -> np.ndarray:
+    """Which segment of a carry each sample belongs to, segments taken in order.
+
+    Time orders the samples: the segment index never decreases and, within a segment,
+    the screw parameter never goes back (a segment that retraces the previous one, e.g.
+    a pivot back up about the same edge, fits both screws). Among such assignments the
+    one with the least total misfit (Viterbi over the segments); argmin when none fits.
+    """
+    G, N = cost.shape
+    acc = np.full((G, N), np.inf)
+    back = np.zeros((G, N), dtype=int)
+    acc[0, 0] = cost[0, 0]
+    for i in range(1, N):
+        for w in range(G):
+            best, arg = np.inf, -1
+            if np.isfinite(acc[w, i - 1]) and taus[w, i] >= taus[w, i - 1] - eps:
+                best, arg = acc[w, i - 1], w
+            if w > 0 and acc[w - 1, i - 1] < best:
+                best, arg = acc[w - 1, i - 1], w - 1
+            if arg >= 0:
+                acc[w, i] = best + cost[w, i]
+                back[w, i] = arg
+    if not np.isfinite(acc[G - 1, N - 1]):
+        return np.argmin(cost, axis=0)
+    which = np.empty(N, dtype=int)
+    w = G - 1
+    for i in range(N - 1, -1, -1):
+        which[i] = w
+        w = back[w, i]
+    return which
+
+
 def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndarray:
     """Check (c); returns per sample the kind of the segment being carried ('' outside carry)."""
     segs, phases = report["segments"], report["motion"]["phases"]
@@ -627,7 +659,8 @@ def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndar
         group = list(ph["segments"])
         fits = [_screw_fit(segs[s], obj[k]) for s in group]
         cost = np.stack([np.maximum(em / SCREW_TOL_M, er / SCREW_TOL_RAD) for _, em, er in fits])
-        which = np.argmin(cost, axis=0)
+        taus = np.stack([tau for tau, _, _ in fits])
+        which = _in_order(cost, taus)
         em = np.array([fits[w][1][i] for i, w in enumerate(which)])
         er = np.array([fits[w][2][i] for i, w in enumerate(which)])
         em_max, er_max = max(em_max, float(em.max())), max(er_max, float(er.max()))
