@@ -15,6 +15,9 @@ test: setup browser
 	$(BIN)/python -m pytest -q
 
 setup: system-deps $(STAMP)
+	@# byte-compile the package once (some environments set PYTHONDONTWRITEBYTECODE,
+	@# and every run would compile it again: about 0.1 s of start-up)
+	@$(BIN)/python -m compileall -q regrasp_exec
 
 # open3d needs libusb-1.0 at import time.
 system-deps:
