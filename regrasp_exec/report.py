@@ -784,9 +784,16 @@ def _blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path]]) ->
     motion = report.get("motion")
     if motion:
         b.append(("h2", "Motion"))
-        b.append(("ul", [f"Feasible: {_fmt(motion.get('feasible'))}"
-                         + (f" ({motion['reason']})" if motion.get("reason") else ""),
-                         f"Duration: {_fmt(motion.get('duration_s'))} s"]))
+        items = [f"Feasible: {_fmt(motion.get('feasible'))}"
+                 + (f" ({motion['reason']})" if motion.get("reason") else ""),
+                 f"Duration: {_fmt(motion.get('duration_s'))} s"]
+        for sp in motion.get("splits") or []:
+            items.append(f"Group {sp['group']} was split into {sp['into']} (one more regrasp): "
+                         f"{sp['reason']}")
+        if motion.get("holds_object_at_end"):
+            items.append("The robot keeps holding the object at the end: released, it would "
+                         "not rest stably (in the air, or tilted on an edge)")
+        b.append(("ul", items))
         phases = motion.get("phases") or []
         if phases:
             durs = _phase_durations(report, art)
