@@ -509,6 +509,15 @@ def _make_scan_module():
 
 
 def test_make_scan_reproduces_the_shipped_file(tmp_path):
+    # Ray casting (open3d/Embree) may differ in the last bits from one CPU to
+    # another, so the points are compared, not the bytes: same header, same
+    # count, same order, each point within 1 micrometre.
     out = tmp_path / "ritz.ply"
     assert _make_scan_module().main(["--out", str(out)]) == 0
-    assert out.read_bytes() == RITZ.read_bytes()
+    made, shipped = out.read_bytes(), RITZ.read_bytes()
+    end = b"end_header\n"
+    assert made[: made.index(end)] == shipped[: shipped.index(end)]
+    a = pc.load_cloud(out)
+    b = pc.load_cloud(RITZ)
+    assert a.shape == b.shape
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
