@@ -177,6 +177,7 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
         n = len(contacts)
         sub = np.sort(rng.choice(n, size=min(subset, n), replace=False))
         args = (seg.screw, com, seg.env_points, seg.env_sliding, params)
+        cvxpy_paper(contacts[:1], normals[:1], *args)  # import cvxpy and Clarabel outside the timing
         ref, t_paper = timed(cvxpy_paper, contacts[sub], normals[sub], *args)
         solve_eta(contacts[:1], normals[:1], *args, solver="cvxpy")  # compile the DPP problem once
         dpp, t_dpp = timed(solve_eta, contacts[sub], normals[sub], *args, solver="cvxpy")
