@@ -855,7 +855,9 @@ class MetricResult:
             infeasible, ``nan`` for unsupported candidates (not solved).
         solver: The solver used (``fast``, ``ipopt`` or ``cvxpy``).
         time_s: Total wall time (s).
-        per_segment_time_s: (S,) wall time per segment (s).
+        per_segment_time_s: (S,) wall time per segment (s); with the fast solver, which
+            solves segments of the same structure in one batch, each segment's share
+            of its batch by candidates.
         n_solved: (S,) number of SOCPs solved per segment (the supported candidates).
         n_infeasible: (S,) number of infeasible supported candidates per segment.
     """
@@ -921,9 +923,12 @@ def evaluate_segments(
     seg_time = np.zeros(len(segments))
     n_inf = np.zeros(len(segments), dtype=int)
     t_all = time.perf_counter()
+    if solver == "fast" and idx.size:
+        # All segments in one call: those of the same SOCP structure share a batch.
+        eta, seg_time = _evaluate_fast(candidates, idx, segments, params, eta)
     for s, seg in enumerate(segments):
-        t0 = time.perf_counter()
-        if idx.size:
+        if solver != "fast" and idx.size:
+            t0 = time.perf_counter()
             oMb = np.asarray(seg.start_pose, dtype=float)
             contacts, normals = _world_geometry(candidates, oMb)
             eta[s, idx] = solve_eta(
@@ -936,7 +941,7 @@ def evaluate_segments(
                 params,
                 solver=solver,
             )
-        seg_time[s] = time.perf_counter() - t0
+            seg_time[s] = time.perf_counter() - t0
         n_inf[s] = int(np.sum(np.isneginf(eta[s, idx])))
         log.info(
             "metric segment %d (%s): %d candidates solved (%d infeasible) in %.3f s with %s",
@@ -955,6 +960,44 @@ def evaluate_segments(
         n_solved=np.full(len(segments), idx.size, dtype=int),
         n_infeasible=n_inf,
     )
+
+
+def _evaluate_fast(
+    candidates: Candidates, idx: np.ndarray, segments: tuple, params: MetricParams, eta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fast path of :func:`evaluate_segments`: every segment through one call of
+    :func:`regrasp_exec.metric_fast.solve_batches` (segments of the same SOCP
+    structure share a batch). Returns (eta filled in, per-segment share of the time)."""
+    from .metric_fast import STATUS, solve_batches
+
+    problems = []
+    for seg in segments:
+        oMb = np.asarray(seg.start_pose, dtype=float)
+        contacts, normals = _world_geometry(candidates, oMb)
+        axis, point, translation = _screw_parts(seg.screw)
+        problems.append(
+            dict(
+                contacts=contacts[idx],
+                normals=normals[idx],
+                screw_axis=axis,
+                screw_point=point,
+                translation=translation,
+                com=oMb[:3, 3],
+                env_points=seg.env_points,
+                env_sliding=seg.env_sliding,
+                params=params,
+            )
+        )
+    sols = solve_batches(problems)
+    for s, sol in enumerate(sols):
+        failed = np.flatnonzero(sol.status == STATUS.index("failed"))
+        if failed.size:
+            raise MetricError(
+                f"fast metric failed on {failed.size} of {sol.eta.size} candidates of segment "
+                f"{s} (first: {failed[:5].tolist()})"
+            )
+        eta[s, idx] = sol.eta
+    return eta, np.array([sol.time_s for sol in sols])
 
 
 def dump_metric(

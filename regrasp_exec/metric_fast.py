@@ -20,10 +20,14 @@ Exact reductions before the solve (they do not change the answer):
   cones form one group), sliding ``fn >= 0``; what is left are the linear rows
   ``fz <= f_max`` and, only when ``sigma < mu e_r`` (otherwise it is implied by
   the cone), ``|mz| <= sigma fz``;
-* the equalities are eliminated once per candidate (SVD): ``x = x_b + Z xi``
+* the equalities are eliminated once per candidate (a batched QR of ``A^T``,
+  an SVD where ``A`` is rank deficient or nearly so): ``x = x_b + Z xi``
   with ``Z`` a basis of the null space, so each Newton step is a k x k
   positive-definite system (k = 3 for a pickup or a pour, 4 for a slide, 9 for a
   pivot), factored by a batched Cholesky;
+* segments of the same structure (e.g. the pivots of a plan) are solved as one
+  batch (:func:`solve_batches`): an iteration has about a millisecond of fixed
+  cost whatever the batch size;
 * degenerate parameters shrink the cones (``mu = 0``: frictionless fingers,
   ``sigma = 0``: no torsion, ``f_max = 0``: no fingers, ``mu_env = 0``:
   frictionless table).
@@ -40,6 +44,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,7 +54,7 @@ from .exceptions import MetricError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BatchSolution", "solve_batch", "solve_eta_batch"]
+__all__ = ["BatchSolution", "solve_batch", "solve_batches", "solve_eta_batch", "solve_eta_batches"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Gravitational acceleration in the world frame (m/s^2), as in grasp_metric."""
@@ -95,7 +100,8 @@ class BatchSolution:
         iterations: (N,) interior-point iterations used per candidate.
         merit: (N,) ``max(primal residual, dual residual, relative gap)`` of the
             returned iterate (nan for certificates of infeasibility).
-        time_s: Wall time of the whole batch (s).
+        time_s: Wall time of the whole batch (s), or its share of a batch of
+            several segments (:func:`solve_batches`).
     """
 
     eta: np.ndarray
@@ -144,8 +150,10 @@ class _Conic:
     variables first, then Lorentz blocks); ``F x <= g`` are ``q`` further linear
     rows. In the standard form ``G x + s = h, s in K`` this is ``G = [F; -I]``,
     ``h = [g; 0]``, ``s = [g - F x; x]`` (so ``cones`` has ``q + n_lin_var``
-    nonnegative entries first). ``c`` (N, n) and ``A`` (N, p, n) vary per
-    candidate; ``b``, ``F``, ``g`` and the cones are shared. ``eta = -c.x + offset``.
+    nonnegative entries first). ``c`` (N, n), ``A`` (N, p, n), ``b`` (N, p) and
+    ``offset`` (N,) vary per candidate (``b`` and ``offset`` per segment, so that
+    the candidates of several segments of the same structure form one batch);
+    ``F``, ``g`` and the cones are shared. ``eta = -c.x + offset``.
     """
 
     c: np.ndarray
@@ -154,7 +162,12 @@ class _Conic:
     F: np.ndarray
     g: np.ndarray
     cones: _Cones
-    offset: float
+    offset: np.ndarray
+
+    def structure(self) -> tuple:
+        """What candidates must share to be solved in one batch."""
+        cones = (self.cones.n_lin, self.cones.groups)
+        return (self.c.shape[1], self.A.shape[1], cones, self.F.tobytes(), self.g.tobytes())
 
     @property
     def G(self) -> np.ndarray:
@@ -353,11 +366,27 @@ def _build(
     return _Conic(
         c=-np.einsum("k,nkj->nj", v, B),
         A=A,
-        b=b,
+        b=np.broadcast_to(b, (n_cand, b.size)),
         F=F,
         g=np.array(rhs, dtype=float),
         cones=cones,
-        offset=float(v @ w_g),
+        offset=np.full(n_cand, float(v @ w_g)),
+    )
+
+
+def _stack(conics: list[_Conic]) -> _Conic:
+    """One batch of the candidates of several batches of the same :meth:`_Conic.structure`."""
+    if len(conics) == 1:
+        return conics[0]
+    first = conics[0]
+    return _Conic(
+        c=np.concatenate([P.c for P in conics]),
+        A=np.concatenate([P.A for P in conics]),
+        b=np.concatenate([P.b for P in conics]),
+        F=first.F,
+        g=first.g,
+        cones=first.cones,
+        offset=np.concatenate([P.offset for P in conics]),
     )
 
 
@@ -594,41 +623,69 @@ class _Reduced:
         )
 
 
-def _reduce(P: _Conic, tol: float = 1e-10) -> tuple[list[tuple[np.ndarray, _Reduced]], np.ndarray]:
-    """Eliminate ``A x = b`` with an SVD of each candidate's ``A`` (once per batch).
+def _reduced(P: _Conic, idx: np.ndarray, xb: np.ndarray, Z: np.ndarray) -> _Reduced:
+    """The reduced batch of candidates ``idx`` from ``x_b`` (M, n) and ``Z`` (n, k, M)."""
+    return _Reduced(
+        Z=Z,
+        FZ=np.einsum("qi,ikn->qkn", P.F, Z),
+        cz=np.einsum("ikn,ni->kn", Z, P.c[idx]),
+        hh=np.concatenate([P.g[:, None] - P.F @ xb.T, xb.T], axis=0),
+        c0=np.einsum("ni,ni->n", P.c[idx], xb),
+        cones=P.cones,
+    )
 
-    Candidates are grouped by the numerical rank of ``A``; those whose
+
+_QR_TOL = 1e-8
+"""A candidate whose ``A^T = Q R`` has ``min |R_ii| <= _QR_TOL max(1, max |R_ii|)`` is
+reduced by the SVD instead (rank-revealing)."""
+
+
+def _reduce(P: _Conic, tol: float = 1e-10) -> tuple[list[tuple[np.ndarray, _Reduced]], np.ndarray]:
+    """Eliminate ``A x = b`` once per batch.
+
+    A batched QR of ``A^T`` serves every candidate whose ``A`` has clearly full
+    row rank (``x_b = Q_1 R_1^-T b``, ``Z = Q_2``); the others (rank deficient or
+    nearly so) go through an SVD, grouped by numerical rank, and those whose
     equalities are inconsistent are infeasible outright.
 
     Returns:
         (list of (candidate indices, reduced batch), indices of inconsistent candidates).
     """
-    c, A, b, F, g = P.c, P.A, P.b, P.F, P.g
-    U, sv, Vh = np.linalg.svd(A, full_matrices=True)
-    rank = np.sum(sv > tol * np.maximum(1.0, sv[:, :1]), axis=1)
+    A, b = P.A, P.b
+    N, p, n = A.shape
     groups = []
     inconsistent = [np.zeros(0, dtype=int)]
+    rest = np.arange(N)
+    if 0 < p < n:
+        Q, Rm = np.linalg.qr(A.transpose(0, 2, 1), mode="complete")  # (N, n, n), (N, n, p)
+        diag = np.abs(np.diagonal(Rm[:, :p, :p], axis1=1, axis2=2))
+        full = diag.min(axis=1) > _QR_TOL * np.maximum(1.0, diag.max(axis=1))
+        idx = np.flatnonzero(full)
+        if idx.size:
+            R1 = Rm[idx, :p, :p]
+            y = np.linalg.solve(R1.transpose(0, 2, 1), b[idx][:, :, None])[:, :, 0]
+            xb = np.einsum("nip,np->ni", Q[idx, :, :p], y)
+            Z = np.ascontiguousarray(Q[idx, :, p:].transpose(1, 2, 0))  # (n, k, M)
+            groups.append((idx, _reduced(P, idx, xb, Z)))
+        rest = np.flatnonzero(~full)
+    if rest.size == 0:
+        return groups, np.concatenate(inconsistent)
+    U, sv, Vh = np.linalg.svd(A[rest], full_matrices=True)
+    rank = np.sum(sv > tol * np.maximum(1.0, sv[:, :1]), axis=1)
     for r in np.unique(rank):
-        idx = np.flatnonzero(rank == r)
-        Ur = U[idx, :, :r]
-        ub = Ur.transpose(0, 2, 1) @ b
-        resid = np.linalg.norm(b - np.einsum("npr,nr->np", Ur, ub), axis=1)
-        bad = resid > 1e-9 * max(1.0, float(np.linalg.norm(b)))
+        sel = np.flatnonzero(rank == r)
+        idx = rest[sel]
+        Ur, bi = U[sel, :, :r], b[idx]
+        ub = np.einsum("npr,np->nr", Ur, bi)
+        resid = np.linalg.norm(bi - np.einsum("npr,nr->np", Ur, ub), axis=1)
+        bad = resid > 1e-9 * np.maximum(1.0, np.linalg.norm(bi, axis=1))
         inconsistent.append(idx[bad])
-        idx, ub = idx[~bad], ub[~bad]
+        sel, idx, ub = sel[~bad], idx[~bad], ub[~bad]
         if idx.size == 0:
             continue
-        xb = np.einsum("nri,nr->ni", Vh[idx, :r], ub / sv[idx, :r])  # (M, n)
-        Z = np.ascontiguousarray(Vh[idx, r:].transpose(2, 1, 0))  # (n, k, M)
-        R = _Reduced(
-            Z=Z,
-            FZ=np.einsum("qi,ikn->qkn", F, Z),
-            cz=np.einsum("ikn,ni->kn", Z, c[idx]),
-            hh=np.concatenate([g[:, None] - F @ xb.T, xb.T], axis=0),
-            c0=np.einsum("ni,ni->n", c[idx], xb),
-            cones=P.cones,
-        )
-        groups.append((idx, R))
+        xb = np.einsum("nri,nr->ni", Vh[sel, :r], ub / sv[sel, :r])  # (M, n)
+        Z = np.ascontiguousarray(Vh[sel, r:].transpose(2, 1, 0))  # (n, k, M)
+        groups.append((idx, _reduced(P, idx, xb, Z)))
     return groups, np.concatenate(inconsistent)
 
 
@@ -646,7 +703,8 @@ class _Newton:
     def __init__(self, R: _Reduced, sc: _Scaling, q: int):
         self.R, self.sc, self.q = R, sc, q
         self.B = B = _apply(sc, R.Z, R.cones, inverse=True, start=q)  # (n, k, N)
-        H = np.einsum("ian,ibn->abn", B, B)
+        Bt = B.transpose(2, 0, 1)  # (N, n, k) view: one batched matmul beats einsum here
+        H = np.ascontiguousarray(np.matmul(Bt.transpose(0, 2, 1), Bt).transpose(1, 2, 0))
         if q:
             self.D = 1.0 / sc.d[:q] ** 2  # (q, N)
             H += np.einsum("qan,qbn->abn", R.FZ, self.D[:, None] * R.FZ)
@@ -943,12 +1001,17 @@ def solve_batch(
         env_sliding,
         params,
     )
+    return _solve_built(P, t0)
+
+
+def _solve_built(P: _Conic, t0: float) -> BatchSolution:
+    """Solve a built batch; ``t0`` is when its building began (``time.perf_counter``)."""
     N, n = P.c.shape
     if N == 0 or n == 0:
         # No variables: only gravity, feasible iff it has no component off the task direction.
-        ok = float(np.linalg.norm(P.b)) <= 1e-9 * max(1.0, abs(P.offset))
-        eta = np.full(N, P.offset if ok else -np.inf)
-        status = np.full(N, _OPTIMAL if ok else _INFEASIBLE)
+        ok = np.linalg.norm(P.b, axis=1) <= 1e-9 * np.maximum(1.0, np.abs(P.offset))
+        eta = np.where(ok, P.offset, -np.inf)
+        status = np.where(ok, _OPTIMAL, _INFEASIBLE)
         return BatchSolution(eta, status, np.zeros(N, int), np.zeros(N), time.perf_counter() - t0)
     with np.errstate(all="ignore"):  # non-finite iterates are detected and stopped
         obj, status, iters, merit = _solve_conic(P)
@@ -960,6 +1023,71 @@ def solve_batch(
     if n_bad or n_inacc:
         log.warning("fast metric: %d inaccurate, %d failed of %d candidates", n_inacc, n_bad, N)
     return BatchSolution(eta, status, iters, merit, time.perf_counter() - t0)
+
+
+def solve_batches(problems: Sequence[Mapping[str, Any]]) -> list[BatchSolution]:
+    """:func:`solve_batch` on several segments, those of the same structure in one batch.
+
+    Segments whose SOCPs have the same variables, cones and linear rows (e.g. the
+    pivots of one plan: same fingers, same number of table contacts) are solved
+    together: an interior-point iteration costs about a millisecond of fixed
+    overhead whatever the batch size, so one batch of 3N candidates is cheaper
+    than three of N. Every candidate's answer is the one :func:`solve_batch` gives
+    it (the method is the same per candidate; only rounding may differ).
+
+    Args:
+        problems: One mapping per segment with the keyword arguments of
+            :func:`solve_batch` (``contacts, normals, screw_axis, screw_point,
+            translation, com, env_points, env_sliding, params``).
+
+    Returns:
+        One :class:`BatchSolution` per segment, in order; its ``time_s`` is its
+        share (by candidates) of the wall time of the batch it was solved in,
+        building included.
+    """
+    t0 = time.perf_counter()
+    built = [_build(**prob) for prob in problems]
+    t_build = time.perf_counter() - t0
+    by_structure: dict[tuple, list[int]] = {}
+    for i, P in enumerate(built):
+        by_structure.setdefault(P.structure(), []).append(i)
+    n_total = max(1, sum(P.c.shape[0] for P in built))
+    out: list[BatchSolution | None] = [None] * len(built)
+    for members in by_structure.values():
+        t1 = time.perf_counter()
+        sol = _solve_built(_stack([built[i] for i in members]), t1)
+        sizes = [built[i].c.shape[0] for i in members]
+        n_group = max(1, sum(sizes))
+        lo = 0
+        for i, size in zip(members, sizes):
+            sl = slice(lo, lo + size)
+            share = sol.time_s * size / n_group + t_build * size / n_total
+            out[i] = BatchSolution(
+                sol.eta[sl], sol.status[sl], sol.iterations[sl], sol.merit[sl], share
+            )
+            lo += size
+    return out  # type: ignore[return-value]
+
+
+def _raise_failed(sol: BatchSolution, what: str = "") -> None:
+    failed = np.flatnonzero(sol.status == _FAILED)
+    if failed.size:
+        raise MetricError(
+            f"fast metric failed on {failed.size} of {sol.eta.size} candidates{what} "
+            f"(first: {failed[:5].tolist()})"
+        )
+
+
+def solve_eta_batches(problems: Sequence[Mapping[str, Any]]) -> list[np.ndarray]:
+    """eta of each segment's candidates, as :func:`solve_eta_batch`, through :func:`solve_batches`.
+
+    Raises:
+        MetricError: Bad input, or a candidate on which the solver failed.
+    """
+    sols = solve_batches(problems)
+    for s, sol in enumerate(sols):
+        _raise_failed(sol, f" of segment {s}")
+    return [sol.eta for sol in sols]
 
 
 def solve_eta_batch(
@@ -989,10 +1117,5 @@ def solve_eta_batch(
         env_sliding,
         params,
     )
-    failed = np.flatnonzero(sol.status == _FAILED)
-    if failed.size:
-        raise MetricError(
-            f"fast metric failed on {failed.size} of {sol.eta.size} candidates "
-            f"(first: {failed[:5].tolist()})"
-        )
+    _raise_failed(sol)
     return sol.eta

@@ -287,6 +287,52 @@ def test_batch_independence_and_determinism():
     np.testing.assert_allclose(mf.solve_eta_batch(**tiled), np.tile(full, 3), rtol=1e-9, atol=1e-9)
 
 
+def test_segments_of_one_structure_share_a_batch():
+    """solve_batches gives every segment what solve_batch gives it, whether the
+    segments share a batch (three pivots of different boxes) or not (a slide, a
+    pickup), and each segment's time is its share of its batch."""
+    rng = np.random.default_rng(17)
+    segs = [scene("pivot", rng, 12), scene("slide", rng, 7), scene("pivot", rng, 9),
+            scene("pickup", rng, 5), scene("pivot", rng, 1)]
+    built = [mf._build(**kw) for kw in segs]
+    assert len({P.structure() for P in built}) == 3  # the pivots share a structure
+    sols = mf.solve_batches(segs)
+    etas = mf.solve_eta_batches(segs)
+    assert [len(s.eta) for s in sols] == [12, 7, 9, 5, 1]
+    for kw, sol, eta in zip(segs, sols, etas):
+        alone = mf.solve_batch(**kw)
+        np.testing.assert_allclose(sol.eta, alone.eta, rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(sol.status, alone.status)
+        np.testing.assert_array_equal(eta, sol.eta)
+        assert sol.time_s > 0
+    assert_same(sols[2].eta, reference_eta(segs[2]))
+    assert mf.solve_batches([]) == []
+
+
+def test_rank_deficient_equalities_take_the_svd():
+    """A candidate whose equality rows are dependent (here: two equal rows) is
+    reduced by the SVD, grouped by its rank; the others by the QR; both give a
+    particular solution and an orthonormal null-space basis of A x = b."""
+    rng = np.random.default_rng(18)
+    kw = scene("pivot", rng, 4)
+    P = mf._build(**kw)
+    A = P.A.copy()
+    A[1, -1] = A[1, -2]  # two equal rows: rank deficient, consistent (b is 0 there)
+    P2 = mf._Conic(P.c, A, P.b, P.F, P.g, P.cones, P.offset)
+    groups, inconsistent = mf._reduce(P2)
+    assert inconsistent.size == 0
+    by_rank = {R.Z.shape[1]: idx.tolist() for idx, R in groups}
+    k_full = P.A.shape[2] - P.A.shape[1]
+    assert by_rank == {k_full: [0, 2, 3], k_full + 1: [1]}
+    # The QR and the SVD reductions describe the same affine set {x : A x = b}.
+    for idx, R in groups:
+        xb = R.hh[P.F.shape[0]:].T
+        for j, i in enumerate(idx):
+            np.testing.assert_allclose(A[i] @ xb[j], P.b[i], atol=1e-10)
+            np.testing.assert_allclose(A[i] @ R.Z[:, :, j], 0.0, atol=1e-10)
+            np.testing.assert_allclose(R.Z[:, :, j].T @ R.Z[:, :, j], np.eye(R.Z.shape[1]), atol=1e-10)
+
+
 def test_solution_evidence():
     rng = np.random.default_rng(8)
     sol = mf.solve_batch(**scene("slide", rng, 5))

@@ -8,8 +8,11 @@ candidate pairs in the world frame at the segment's start pose), in one run:
 * ``cvxpy-dpp``: ``grasp_metric.solve_eta(..., solver="cvxpy")`` (the same SOCP as
   one parametric CVXPY problem compiled once, Clarabel per candidate);
 * ``ipopt``: ``grasp_metric.solve_eta(..., solver="ipopt")`` (CasADi + IPOPT);
-* ``fast``: ``grasp_metric.solve_eta(..., solver="fast")`` (the default path,
-  :mod:`regrasp_exec.metric_fast`), on all candidates.
+* ``fast``: the default path as ``regrasp run`` takes it
+  (``grasp_metric.evaluate_segments`` -> ``metric_fast.solve_batches``: all
+  segments in one call, those of the same SOCP structure in one batch), on all
+  candidates; per segment its share of that call, and (``alone``) the segment
+  solved by itself (``solve_eta(..., solver="fast")``).
 
 The per-candidate solvers run on a seeded random subset (``--subset`` per
 segment) and their time is extrapolated per candidate; eta agreement (largest
@@ -44,6 +47,7 @@ from regrasp_exec.grasp_metric import (  # noqa: E402
     make_candidates,
     solve_eta,
 )
+from regrasp_exec.metric_fast import solve_batches  # noqa: E402
 from regrasp_exec.plan import load_plan  # noqa: E402
 from regrasp_exec.point_cloud import build_object  # noqa: E402
 from regrasp_exec.regions import grasping_regions  # noqa: E402
@@ -131,6 +135,37 @@ def cvxpy_paper(contacts, normals, screw, com, env_points, env_sliding, params) 
     return eta
 
 
+def batch_problems(probs, params) -> list[dict]:
+    """The keyword arguments of ``metric_fast.solve_batches`` for ``segment_problems``."""
+    return [
+        dict(
+            contacts=contacts,
+            normals=normals,
+            screw_axis=seg.screw.axis,
+            screw_point=seg.screw.point,
+            translation=seg.screw.is_translation,
+            com=com,
+            env_points=seg.env_points,
+            env_sliding=seg.env_sliding,
+            params=params,
+        )
+        for seg, contacts, normals, com in probs
+    ]
+
+
+def fast_plan(probs, params, repeat: int):
+    """(per-segment BatchSolutions, wall time) of the best of ``repeat`` calls of the default path."""
+    problems = batch_problems(probs, params)
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sols = solve_batches(problems)
+        t = time.perf_counter() - t0
+        if t < best:
+            best, out = t, sols
+    return out, best
+
+
 def timed(fn, *args, repeat: int = 1, **kwargs):
     """(fn(*args, **kwargs), best wall time of ``repeat`` calls in s)."""
     best, out = np.inf, None
@@ -167,13 +202,16 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
     )
     head = (
         f"{'seg':>3} {'kind':<7} {'cands':>5} {'sub':>4} | {'paper ms/c':>10} {'dpp ms/c':>9} "
-        f"{'ipopt ms/c':>10} {'fast ms':>8} {'fast us/c':>9} | {'x paper':>7} {'x dpp':>6} "
+        f"{'ipopt ms/c':>10} {'alone ms':>8} {'fast ms':>8} {'fast us/c':>9} | {'x paper':>7} "
+        f"{'x dpp':>6} "
         f"| {'d/range':>8} {'region':>6} {'inf=':>4} | {'ipopt d/r':>9} {'ipopt rg':>8}"
     )
     print(head)
     tot = dict(n=0, paper=0.0, dpp=0.0, ipopt=0.0, fast=0.0)
     worst = dict(rel=0.0, region=1.0, inf=True)
-    for seg, contacts, normals, com in segment_problems(plan, plan.grid):
+    probs = segment_problems(plan, plan.grid)
+    sols, t_plan = fast_plan(probs, params, repeat)
+    for (seg, contacts, normals, com), sol in zip(probs, sols):
         n = len(contacts)
         sub = np.sort(rng.choice(n, size=min(subset, n), replace=False))
         args = (seg.screw, com, seg.env_points, seg.env_sliding, params)
@@ -190,14 +228,16 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
                 print(f"    ipopt failed: {e}")
         else:
             ip, t_ip = None, np.nan
-        fast, t_fast = timed(solve_eta, contacts, normals, *args, solver="fast", repeat=repeat)
+        _, t_alone = timed(solve_eta, contacts, normals, *args, solver="fast", repeat=repeat)
+        fast, t_fast = sol.eta, sol.time_s
         m = len(sub)
         per = dict(paper=t_paper / m, dpp=t_dpp / m, ipopt=t_ip / m, fast=t_fast / n)
         rel, reg, same_inf = agreement(fast[sub], ref, th)
         rel_i, reg_i, _ = agreement(ip, ref, th) if ip is not None else (np.nan, np.nan, True)
         print(
             f"{seg.index:>3} {seg.kind:<7} {n:>5} {m:>4} | {1e3 * per['paper']:>10.2f} "
-            f"{1e3 * per['dpp']:>9.2f} {1e3 * per['ipopt']:>10.2f} {1e3 * t_fast:>8.1f} "
+            f"{1e3 * per['dpp']:>9.2f} {1e3 * per['ipopt']:>10.2f} {1e3 * t_alone:>8.1f} "
+            f"{1e3 * t_fast:>8.1f} "
             f"{1e6 * per['fast']:>9.1f} | {per['paper'] / per['fast']:>7.0f} "
             f"{per['dpp'] / per['fast']:>6.0f} | {rel:>8.1e} {100 * reg:>5.1f}% "
             f"{'yes' if same_inf else 'NO':>4} | {rel_i:>9.1e} {100 * reg_i:>7.1f}%"
@@ -205,10 +245,10 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
         tot["n"] += n
         for k in ("paper", "dpp", "ipopt"):
             tot[k] += per[k] * n
-        tot["fast"] += t_fast
         worst["rel"] = max(worst["rel"], rel)
         worst["region"] = min(worst["region"], reg)
         worst["inf"] &= same_inf
+    tot["fast"] = t_plan
     print(
         f"plan: {tot['n']} candidates; cvxpy-paper {tot['paper']:.1f} s, cvxpy-dpp {tot['dpp']:.1f} s, "
         f"ipopt {tot['ipopt']:.1f} s (extrapolated per candidate), fast {1e3 * tot['fast']:.0f} ms "
@@ -225,12 +265,8 @@ def grid_scaling(plan, grids, repeat: int) -> None:
     print(f"{'grid m':>7} {'cands':>6} {'time ms':>8} {'us/cand':>8}")
     for grid in grids:
         probs = segment_problems(plan, grid)
-        total, n = 0.0, 0
-        for seg, contacts, normals, com in probs:
-            args = (seg.screw, com, seg.env_points, seg.env_sliding, params)
-            _, t = timed(solve_eta, contacts, normals, *args, solver="fast", repeat=repeat)
-            total += t
-            n += len(contacts)
+        _, total = fast_plan(probs, params, repeat)
+        n = sum(len(contacts) for _, contacts, _, _ in probs)
         print(f"{grid:>7.3f} {n:>6} {1e3 * total:>8.1f} {1e6 * total / max(n, 1):>8.1f}")
 
 
