@@ -968,7 +968,7 @@ def _evaluate_fast(
     """The fast path of :func:`evaluate_segments`: every segment through one call of
     :func:`regrasp_exec.metric_fast.solve_batches` (segments of the same SOCP
     structure share a batch). Returns (eta filled in, per-segment share of the time)."""
-    from .metric_fast import STATUS, solve_batches
+    from .metric_fast import raise_on_failure, solve_batches
 
     problems = []
     for seg in segments:
@@ -990,12 +990,7 @@ def _evaluate_fast(
         )
     sols = solve_batches(problems)
     for s, sol in enumerate(sols):
-        failed = np.flatnonzero(sol.status == STATUS.index("failed"))
-        if failed.size:
-            raise MetricError(
-                f"fast metric failed on {failed.size} of {sol.eta.size} candidates of segment "
-                f"{s} (first: {failed[:5].tolist()})"
-            )
+        raise_on_failure(sol, f" of segment {s}")
         eta[s, idx] = sol.eta
     return eta, np.array([sol.time_s for sol in sols])
 

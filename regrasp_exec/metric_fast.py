@@ -54,7 +54,14 @@ from .exceptions import MetricError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BatchSolution", "solve_batch", "solve_batches", "solve_eta_batch", "solve_eta_batches"]
+__all__ = [
+    "BatchSolution",
+    "raise_on_failure",
+    "solve_batch",
+    "solve_batches",
+    "solve_eta_batch",
+    "solve_eta_batches",
+]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Gravitational acceleration in the world frame (m/s^2), as in grasp_metric."""
@@ -1069,7 +1076,9 @@ def solve_batches(problems: Sequence[Mapping[str, Any]]) -> list[BatchSolution]:
     return out  # type: ignore[return-value]
 
 
-def _raise_failed(sol: BatchSolution, what: str = "") -> None:
+def raise_on_failure(sol: BatchSolution, what: str = "") -> None:
+    """Raise :class:`MetricError` if the solver failed on a candidate of ``sol``
+    (``what`` names the batch in the message, e.g. ``" of segment 2"``)."""
     failed = np.flatnonzero(sol.status == _FAILED)
     if failed.size:
         raise MetricError(
@@ -1086,7 +1095,7 @@ def solve_eta_batches(problems: Sequence[Mapping[str, Any]]) -> list[np.ndarray]
     """
     sols = solve_batches(problems)
     for s, sol in enumerate(sols):
-        _raise_failed(sol, f" of segment {s}")
+        raise_on_failure(sol, f" of segment {s}")
     return [sol.eta for sol in sols]
 
 
@@ -1117,5 +1126,5 @@ def solve_eta_batch(
         env_sliding,
         params,
     )
-    _raise_failed(sol)
+    raise_on_failure(sol)
     return sol.eta

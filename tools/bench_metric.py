@@ -44,10 +44,10 @@ from regrasp_exec.grasp_metric import (  # noqa: E402
     GRAVITY,
     MetricParams,
     contact_frames,
+    evaluate_segments,
     make_candidates,
     solve_eta,
 )
-from regrasp_exec.metric_fast import solve_batches  # noqa: E402
 from regrasp_exec.plan import load_plan  # noqa: E402
 from regrasp_exec.point_cloud import build_object  # noqa: E402
 from regrasp_exec.regions import grasping_regions  # noqa: E402
@@ -57,7 +57,9 @@ DEFAULT_PLANS = ("plans/cheezit_pivot3.yaml", "plans/cheezit_slide_pivot_pickup.
 
 
 def segment_problems(plan, grid: float):
-    """(segment, contacts (N,2,3), normals (N,2,3), com) per segment, supported candidates only."""
+    """(list of (segment, contacts (N,2,3), normals (N,2,3), com) per segment, supported
+    candidates only; the default path on them as ``regrasp run`` takes it, a callable
+    ``params -> (eta (S, N), per-segment time s)``)."""
     obj = build_object(plan.object, plan.environment.table_height)
     segments = plan_segments(
         plan.motions, obj.box.oMb, obj.box.extents, obj.table_height, file=str(plan.path)
@@ -78,7 +80,12 @@ def segment_problems(plan, grid: float):
         out.append(
             (seg, cands.contacts_body[idx] @ R.T + p, cands.normals_body[idx] @ R.T, p.copy())
         )
-    return out
+
+    def default(params):
+        res = evaluate_segments(cands, obj, segments, params)
+        return res.eta[:, idx], res.per_segment_time_s
+
+    return out, default
 
 
 def cvxpy_paper(contacts, normals, screw, com, env_points, env_sliding, params) -> np.ndarray:
@@ -135,44 +142,15 @@ def cvxpy_paper(contacts, normals, screw, com, env_points, env_sliding, params) 
     return eta
 
 
-def batch_problems(probs, params) -> list[dict]:
-    """The keyword arguments of ``metric_fast.solve_batches`` for ``segment_problems``."""
-    return [
-        dict(
-            contacts=contacts,
-            normals=normals,
-            screw_axis=seg.screw.axis,
-            screw_point=seg.screw.point,
-            translation=seg.screw.is_translation,
-            com=com,
-            env_points=seg.env_points,
-            env_sliding=seg.env_sliding,
-            params=params,
-        )
-        for seg, contacts, normals, com in probs
-    ]
-
-
-def fast_plan(probs, params, repeat: int):
-    """(per-segment BatchSolutions, wall time) of the best of ``repeat`` calls of the default path."""
-    problems = batch_problems(probs, params)
+def timed(fn, *args, repeat: int = 1, **kwargs):
+    """(output of the fastest of ``repeat`` calls of fn(*args, **kwargs), its wall time in s)."""
     best, out = np.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        sols = solve_batches(problems)
+        res = fn(*args, **kwargs)
         t = time.perf_counter() - t0
         if t < best:
-            best, out = t, sols
-    return out, best
-
-
-def timed(fn, *args, repeat: int = 1, **kwargs):
-    """(fn(*args, **kwargs), best wall time of ``repeat`` calls in s)."""
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn(*args, **kwargs)
-        best = min(best, time.perf_counter() - t0)
+            best, out = t, res
     return out, best
 
 
@@ -209,9 +187,9 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
     print(head)
     tot = dict(n=0, paper=0.0, dpp=0.0, ipopt=0.0, fast=0.0)
     worst = dict(rel=0.0, region=1.0, inf=True)
-    probs = segment_problems(plan, plan.grid)
-    sols, t_plan = fast_plan(probs, params, repeat)
-    for (seg, contacts, normals, com), sol in zip(probs, sols):
+    probs, default = segment_problems(plan, plan.grid)
+    (eta_plan, seg_times), t_plan = timed(default, params, repeat=repeat)
+    for (seg, contacts, normals, com), eta_seg, t_seg in zip(probs, eta_plan, seg_times):
         n = len(contacts)
         sub = np.sort(rng.choice(n, size=min(subset, n), replace=False))
         args = (seg.screw, com, seg.env_points, seg.env_sliding, params)
@@ -229,7 +207,7 @@ def bench_plan(path: Path, subset: int, seed: int, repeat: int, ipopt: bool) -> 
         else:
             ip, t_ip = None, np.nan
         _, t_alone = timed(solve_eta, contacts, normals, *args, solver="fast", repeat=repeat)
-        fast, t_fast = sol.eta, sol.time_s
+        fast, t_fast = eta_seg, t_seg
         m = len(sub)
         per = dict(paper=t_paper / m, dpp=t_dpp / m, ipopt=t_ip / m, fast=t_fast / n)
         rel, reg, same_inf = agreement(fast[sub], ref, th)
@@ -264,8 +242,8 @@ def grid_scaling(plan, grids, repeat: int) -> None:
     print(f"\nfast path vs grid, {plan.name} (all segments, best of {repeat}):")
     print(f"{'grid m':>7} {'cands':>6} {'time ms':>8} {'us/cand':>8}")
     for grid in grids:
-        probs = segment_problems(plan, grid)
-        _, total = fast_plan(probs, params, repeat)
+        probs, default = segment_problems(plan, grid)
+        _, total = timed(default, params, repeat=repeat)
         n = sum(len(contacts) for _, contacts, _, _ in probs)
         print(f"{grid:>7.3f} {n:>6} {1e3 * total:>8.1f} {1e6 * total / max(n, 1):>8.1f}")
 
