@@ -1,4 +1,4 @@
-"""Shared fixtures: the repository, ../shared data, the Panda description."""
+"""Common fixtures: the repository, its real partial scans, the Panda description."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-CLOUDS = SHARED / "data" / "partial_point_cloud"
+CLOUDS = REPO / "plans" / "data" / "partial_point_cloud"  # the real scans, in the repository
 
 
 @pytest.fixture(scope="session")
@@ -19,7 +18,7 @@ def repo() -> Path:
 @pytest.fixture(scope="session")
 def clouds_dir() -> Path:
     if not CLOUDS.is_dir():
-        pytest.fail(f"real scans expected in {CLOUDS} (../shared beside the repo)")
+        pytest.fail(f"real scans expected in {CLOUDS} (part of the repository)")
     return CLOUDS
 
 

@@ -3,7 +3,7 @@ name: real-cheezit-slide-pivot-pickup
 robot: panda
 object:
   shape: cloud
-  cloud: ../../../shared/data/partial_point_cloud/cheezit_cracker_box.ply
+  cloud: ../../plans/data/partial_point_cloud/cheezit_cracker_box.ply
   mass: 0.411                          # kg
 motions:
   - slide: {direction: [0, 1, 0], distance: 0.05}

@@ -3,7 +3,7 @@ name: real-domino-slide-pivot-slide
 robot: panda
 object:
   shape: cloud
-  cloud: ../../../shared/data/partial_point_cloud/domino_sugar_box.ply
+  cloud: ../../plans/data/partial_point_cloud/domino_sugar_box.ply
   mass: 0.514                          # kg
 motions:
   - slide: {direction: [1, 0, 0], distance: 0.05}
