@@ -49,6 +49,7 @@ __all__ = [
     "MAX_STEP_RAD",
     "build_scene",
     "check_path",
+    "config_checker",
     "densify",
 ]
 
@@ -547,3 +548,69 @@ def check_path(
         first_collision_at=first_at,
         time_s=dt,
     )
+
+
+def config_checker(
+    scene: CollisionScene,
+    opening: float,
+    oMobj: np.ndarray,
+    held: bool,
+    object_table_allowed: bool,
+    object_table_tolerance: float = 0.002,
+    margin: float = 0.0,
+):
+    """A fast test of single configurations, with the rules of :func:`check_path`.
+
+    For samplers (the transit's RRT-Connect) that test thousands of isolated
+    configurations: the Pinocchio data are made once, the pairs activated once, and
+    each call is a boolean coal collision query that stops at the first colliding
+    pair (``security_margin`` = ``margin`` on the pairs the margin covers, 0 on the
+    object pairs), about 10 times cheaper than ``check_path`` on one configuration.
+    A path is still to be checked with :func:`check_path`.
+
+    Args:
+        scene, held, object_table_allowed, object_table_tolerance, margin: As
+            :func:`check_path`.
+        opening: Finger opening (m).
+        oMobj: Object pose in the world (4x4), fixed.
+
+    Returns:
+        ``valid(q_arm (7,)) -> bool``: True when nothing forbidden touches (or comes
+        within the margin) at that configuration. Not thread-safe (shared data).
+    """
+    robot = scene.robot
+    model, gm = robot.model, scene.geom_model
+    data = model.createData()
+    gd = pin.GeometryData(gm)
+    oid = scene.object_id
+    gd.deactivateAllCollisionPairs()
+    for k in scene.active_pairs(held, True):
+        k = int(k)
+        gd.activateCollisionPair(k)
+        pair = gm.collisionPairs[k]
+        req = gd.collisionRequests[k]
+        req.security_margin = 0.0 if oid in (pair.first, pair.second) else float(margin)
+        req.enable_contact = False
+    q = robot.full_q(np.asarray(robot.spec.q_home, dtype=float), opening)
+    oMo = pin.SE3(np.asarray(oMobj, dtype=float))
+    ot_free = True
+    if not object_table_allowed:  # the object does not move: one distance, once
+        tid = scene.table_id
+        tMt = gm.geometryObjects[tid].placement
+        d_ot = coal.distance(
+            gm.geometryObjects[oid].geometry, coal.Transform3s(oMo.rotation, oMo.translation),
+            gm.geometryObjects[tid].geometry, coal.Transform3s(tMt.rotation, tMt.translation),
+            coal.DistanceRequest(), coal.DistanceResult(),
+        )
+        ot_free = d_ot >= -object_table_tolerance
+    arm = robot.arm_q_idx
+
+    def valid(q_arm: np.ndarray) -> bool:
+        if not ot_free:
+            return False
+        q[arm] = q_arm
+        pin.updateGeometryPlacements(model, data, gm, gd, q)
+        gd.oMg[oid] = oMo
+        return not pin.computeCollisions(gm, gd, True)
+
+    return valid

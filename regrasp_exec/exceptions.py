@@ -64,13 +64,15 @@ class MotionFailure(RegraspError):
     Attributes:
         phase: Phase name (``transit``, ``approach``, ``carry``, ``retreat``, ...).
         cause: One of ``joint_limit``, ``singularity``, ``unreachable``, ``collision``,
-            ``tracking``, ``no_grasp``.
+            ``tracking``, ``no_grasp``, ``planner`` (a sampling motion planner found no
+            path within its budget: not a proof that none exists).
         segments: Segment indices involved (0-based).
         joint: Name of the joint at its limit, if any.
         detail: Free text evidence (distances, pair names, ...).
     """
 
-    CAUSES = ("joint_limit", "singularity", "unreachable", "collision", "tracking", "no_grasp")
+    CAUSES = ("joint_limit", "singularity", "unreachable", "collision", "tracking", "no_grasp",
+              "planner")
 
     def __init__(
         self,
