@@ -207,7 +207,7 @@ def test_shipped_plan_loads(path):
     assert len(plan.motions) >= 2
     if plan.object.shape == "cloud":
         assert plan.object.cloud.is_file()
-        assert plan.object.cloud.is_relative_to(REPO / "plans")  # shipped: no ../shared
+        assert plan.object.cloud.is_relative_to(REPO / "plans")  # shipped: inside the repository
     else:
         # on the table (z = 0), upright, within the Panda's comfortable reach
         pose = plan.object.pose
