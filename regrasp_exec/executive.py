@@ -8,7 +8,6 @@ coal, ruckig, matplotlib, meshcat) are imported only when the run needs them.
 
 from __future__ import annotations
 
-import functools
 import logging
 import time
 from dataclasses import dataclass, field
@@ -192,8 +191,9 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     early = None
     if pool is not None:
         from .report import segment_plot_calls
+        from .report_data import build_artifacts
 
-        early_art = _build_artifacts(stages, None)
+        early_art = build_artifacts(stages, None)
         early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
 
     motion = None
@@ -203,165 +203,13 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         timings["motion"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 
+    from .report_data import build_artifacts, build_report
+
     feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
-    report = _build_report(stages, motion, options, timings, feasible)
-    artifacts = _build_artifacts(stages, motion)
+    report = build_report(stages, motion, options, timings, feasible)
+    artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
     return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
-
-
-def _r(x, nd: int = 6):
-    """Round floats (and nested lists) for the report; inf/nan become None."""
-    if isinstance(x, np.ndarray):
-        x = x.tolist()
-    if isinstance(x, (list, tuple)):
-        return [_r(v, nd) for v in x]
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return round(x, nd) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
-def _screw_dict(s) -> dict:
-    return {
-        "axis": _r(s.axis),
-        "point": _r(s.point),
-        "pitch": "inf" if np.isinf(s.pitch) else _r(s.pitch),
-        "angle": _r(s.angle),
-        "distance": _r(s.distance),
-    }
-
-
-def _build_report(stages: Stages, motion, options: RunOptions, timings: dict, feasible: bool) -> dict:
-    plan, part, segs, cands = stages.plan, stages.partition, stages.segments, stages.candidates
-    segments = []
-    for i, s in enumerate(segs):
-        eta = stages.metric.eta[i]
-        segments.append(
-            {
-                "kind": s.kind,
-                "key_path": s.key_path,
-                "screw": _screw_dict(s.screw),
-                "start_pose": _r(s.start_pose),
-                "end_pose": _r(s.end_pose),
-                "candidates": int(np.count_nonzero(cands.supported)),
-                "feasible_candidates": int(np.count_nonzero(np.isfinite(eta))),
-                "region_size": int(np.count_nonzero(stages.regions[i])),
-                "eta_range": _r([np.nanmax(np.where(np.isfinite(eta), eta, np.nan))
-                                 if np.isfinite(eta).any() else None,
-                                 np.nanmin(np.where(np.isfinite(eta), eta, np.nan))
-                                 if np.isfinite(eta).any() else None][::-1]),
-            }
-        )
-    groups, chosen, executed = _grasp_choice(stages, motion)
-    grasps = [_grasp_entry(segs, group, cand, len(opts), executed)
-              for group, cand, opts in zip(groups, chosen, stages.grasps)]
-    report = {
-        "plan": plan.name,
-        "plan_file": str(plan.path),
-        "feasible": feasible,
-        "reason": None if part.feasible else part.reason,
-        "alpha": int(part.alpha) if part.feasible else None,
-        "regrasps": int(part.alpha) - 1 if part.feasible else None,
-        "table_height": _r(stages.obj.table_height),
-        "object": {
-            "source": stages.obj.source,
-            "points": int(len(stages.obj.points_world)),
-            "box_extents": _r(stages.obj.box.extents),
-            "box_pose": _r(stages.obj.box.oMb),
-            "mass": plan.object.mass,
-        },
-        "thresholds": {"eta": plan.thresholds.eta, "gamma": plan.thresholds.gamma},
-        "partition": [list(g) for g in part.groups] if part.feasible else [],
-        "gamma": [_r(list(g), 4) for g in part.gammas] if part.feasible else [],
-        "partition_choice": (
-            "max-min gamma among minimum-alpha partitions (differs from the greedy one "
-            f"{[list(g) for g in part.greedy_groups]})" if part.feasible and part.maxmin
-            else "greedy (Algorithm 1); it already maximizes the smallest gamma"
-        ),
-        "segments": segments,
-        "grasps": grasps,
-        "metric_solver": stages.metric.solver,
-        "motion": motion.to_report() if motion is not None else None,
-        "timings_s": {k: round(v, 4) for k, v in timings.items()},
-    }
-    if motion is not None and not motion.feasible and report["reason"] is None:
-        report["reason"] = motion.reason
-    return report
-
-
-def _grasp_choice(stages: Stages, motion):
-    """Per partition group, the grasp to report: the one the robot used when the motion
-    executed the partition as it is, else the best-ranked candidate (and False)."""
-    part = stages.partition
-    groups = [tuple(g) for g in part.groups] if part.feasible else []
-    if motion is not None and motion.feasible and tuple(motion.groups) == tuple(groups):
-        return groups, list(motion.chosen_grasps), True
-    return groups, [opts[0] if opts else None for opts in stages.grasps], False
-
-
-def _grasp_entry(segs, group, cand, n_options: int, executed: bool) -> dict:
-    if cand is None:
-        return {"segments": list(group), "contacts": None, "ee_pose": None, "width": None,
-                "options": n_options, "executed": False}
-    oMobj = segs[group[0]].start_pose
-    contacts = (oMobj[:3, :3] @ cand.contacts_body.T).T + oMobj[:3, 3]
-    return {
-        "segments": list(group),
-        "contacts": _r(contacts),
-        "ee_pose": _r(oMobj @ cand.objMtcp),
-        "width": _r(cand.width),
-        "options": n_options,
-        "executed": executed,
-    }
-
-
-def _build_artifacts(stages: Stages, motion):
-    from .report import RunArtifacts
-
-    cands, part, segs = stages.candidates, stages.partition, stages.segments
-    poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])
-    groups, chosen, _ = _grasp_choice(stages, motion)
-    grasp_poses = [segs[g[0]].start_pose @ c.objMtcp if c is not None else None
-                   for g, c in zip(groups, chosen)]
-    widths = [c.width if c is not None else None for g, c in zip(groups, chosen)]
-    traj = None
-    robot_spec = oMbase = None
-    if motion is not None:
-        robot_spec = stages.plan.robot
-        oMbase = stages.plan.robot_base.matrix()
-        if motion.trajectory is not None:
-            traj = dict(motion.trajectory)
-            traj["phase_names"] = [p.name for p in motion.phases]
-            traj["q_min"] = np.array(robot_spec.q_min)
-            traj["q_max"] = np.array(robot_spec.q_max)
-            traj["v_max"] = np.array(robot_spec.v_max)
-    n_inter = part.intersections if part.feasible else np.zeros((0, len(cands.supported)), bool)
-    return RunArtifacts(
-        plan_name=stages.plan.name,
-        points_body=stages.obj.points_body,
-        extents=np.asarray(stages.obj.box.extents),
-        object_poses=poses,
-        table_height=float(stages.obj.table_height),
-        segment_kinds=tuple(s.kind for s in segs),
-        contacts_body=cands.contacts_body,
-        axis=cands.axis,
-        cell=cands.cell,
-        grid_shape=dict(cands.shape),
-        supported=cands.supported,
-        eta=stages.metric.eta,
-        eta_n=stages.eta_n,
-        regions=stages.regions,
-        groups=tuple(tuple(g) for g in part.groups) if part.feasible else (),
-        intersections=np.asarray(n_inter),
-        grasp_poses=tuple(grasp_poses),
-        grasp_widths=tuple(widths),
-        trajectory=traj,
-        robot_spec=robot_spec,
-        oMbase=oMbase,
-    )
 
 
 def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str, Path]:
@@ -395,131 +243,11 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
 # Motion: grasp -> approach -> close -> carry -> open -> retreat, per group.
 # ---------------------------------------------------------------------------
 
-GRIPPER_TIME_S = 0.5  # closing or opening the Panda gripper
-GOOD_MARGIN_RAD = 0.3  # a tracked path this far from every joint limit is not searched further
-TRANSIT_LIFT_M = 0.15  # height of the via points of a transit that must go around
-TRANSIT_CLEAR_M = 0.10  # ... and at least this far above the top of the object
-OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
-
-
-@dataclass(frozen=True, eq=False)
-class Phase:
-    """One phase of the robot motion, retimed.
-
-    Attributes:
-        name: ``transit``, ``approach``, ``close``, ``carry``, ``open`` or ``retreat``.
-        group: Index of the grasp group it belongs to (in execution order).
-        segments: Segment indices of that group.
-        ok: Whether the phase is feasible.
-        t: (T,) local time (s) at 1 kHz, q: (T,7) arm joints, gripper: (T,) opening (m),
-        object_pose: (T,4,4) object in the world.
-        min_joint_margin: Smallest distance to a joint limit (rad).
-        min_clearance: Smallest distance of a pair that is not allowed to touch (m).
-        max_path_error: Largest TCP deviation from the ScLERP path (m, rad), carry/approach/retreat.
-        failure: The evidence when not ok.
-    """
-
-    name: str
-    group: int
-    segments: tuple[int, ...]
-    ok: bool
-    t: np.ndarray
-    q: np.ndarray
-    gripper: np.ndarray
-    object_pose: np.ndarray
-    min_joint_margin: float | None = None
-    min_clearance: float | None = None
-    max_path_error: tuple[float, float] | None = None
-    failure: object = None
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1]) if len(self.t) else 0.0
-
-    def to_report(self) -> dict:
-        d = {
-            "name": self.name,
-            "group": self.group,
-            "segments": list(self.segments),
-            "ok": self.ok,
-            "duration_s": round(self.duration, 4),
-            "min_joint_margin": _r(self.min_joint_margin, 5),
-            "min_clearance": _r(self.min_clearance, 5),
-            "max_path_error": _r(self.max_path_error[0], 7) if self.max_path_error else None,
-            "max_path_error_rad": _r(self.max_path_error[1], 7) if self.max_path_error else None,
-        }
-        if self.failure is not None:
-            d["failure"] = _failure_dict(self.failure)
-        return d
-
-
-def _failure_dict(f) -> dict:
-    return {"phase": f.phase, "cause": f.cause, "segments": list(f.segments), "joint": f.joint,
-            "detail": f.detail, "message": str(f)}
-
-
-@dataclass(frozen=True, eq=False)
-class MotionResult:
-    """The whole robot motion.
-
-    Attributes:
-        feasible: Every group got a grasp and every phase is feasible.
-        reason: Why not (names the phase, the cause, the segments and the joint).
-        phases: The phases in execution order (only those of executed groups).
-        groups: The groups as executed (after splits).
-        chosen_grasps: Per executed group, the grasp used.
-        splits: Groups that were split because no grasp worked, with the evidence.
-        attempts: Every failed grasp attempt with its failure (evidence).
-        trajectory: ``t, q, gripper, phase, object_pose`` at 1 kHz, or None.
-        failure: The evidence (phase, cause, segments, joint) when infeasible.
-        holds_at_end: The robot keeps holding the object at the end (it would not rest
-            stably on the table: in the air, or tilted on an edge).
-    """
-
-    feasible: bool
-    reason: str | None
-    phases: tuple[Phase, ...]
-    groups: tuple[tuple[int, ...], ...]
-    chosen_grasps: tuple
-    splits: tuple[dict, ...]
-    attempts: tuple[dict, ...]
-    trajectory: dict | None
-    failure: object = None
-    holds_at_end: bool = False
-
-    def to_report(self) -> dict:
-        return {
-            "feasible": self.feasible,
-            "reason": self.reason,
-            "failure": _failure_dict(self.failure) if self.failure is not None else None,
-            "holds_object_at_end": self.holds_at_end,
-            "duration_s": round(float(self.trajectory["t"][-1]), 4) if self.trajectory else None,
-            "groups_executed": [list(g) for g in self.groups],
-            "regrasps_executed": max(len(self.groups) - 1, 0),
-            "splits": list(self.splits),
-            "failed_attempts": len(self.attempts),
-            "attempts": list(self.attempts[:20]),
-            "phases": [p.to_report() for p in self.phases],
-            "grasps_executed": [
-                {"segments": list(g), "cand_index": int(c.cand_index), "width": _r(c.width)}
-                for g, c in zip(self.groups, self.chosen_grasps)
-            ],
-        }
-
-
 def _offset(M: np.ndarray, dz: float) -> np.ndarray:
     """``M`` moved by ``dz`` along its own z axis."""
     T = np.eye(4)
     T[2, 3] = dz
     return M @ T
-
-
-@functools.lru_cache(maxsize=1)
-def _seeds_only_settings():
-    """IK settings without the random restarts (ik is imported lazily, so built on first use)."""
-    from .ik import IKSettings
-
-    return IKSettings(n_random_seeds=0)
 
 
 class _MotionPlanner:
@@ -541,6 +269,7 @@ class _MotionPlanner:
         self.grip = plan.robot.gripper
         self.segs = stages.segments
         self.attempts: list[dict] = []
+        self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
 
     def _check(self, q_path, opening, oMobj, **kwargs):
@@ -566,7 +295,9 @@ class _MotionPlanner:
         Returns:
             ``(phases, q_end, oMobj_end)``, or the :class:`MotionFailure` of the attempt.
         """
-        from .ik import plan_path
+        from .carry import plan_carry
+        from .grasp_order import screw_tcp_path
+        from .phases import OPEN_MARGIN_M, retimed_p2p, retimed_path, static_phase
         from .sclerp import sclerp_path
 
         segs, robot = self.segs, self.robot
@@ -578,7 +309,7 @@ class _MotionPlanner:
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
             seg = segs[s]
-            p = _screw_tcp_path(seg, cand.objMtcp)
+            p = screw_tcp_path(seg, cand.objMtcp)
             if carry_tcp:
                 p = p[1:]
             carry_tcp.append(p)
@@ -596,17 +327,7 @@ class _MotionPlanner:
         whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
         na, nc = len(approach_path), len(carry_tcp)
         seeds = np.array([q_cur, self.q_home])
-        # First from the current and home configurations only (cheap, and usually enough),
-        # then with the seeded random restarts too.
-        tracked = plan_path(robot, whole, seeds, phase="carry", segments=group, opening=width,
-                            max_starts=self.options.ik_starts, settings=_seeds_only_settings())
-        if not tracked.ok or tracked.min_joint_margin < GOOD_MARGIN_RAD:
-            full = plan_path(robot, whole, seeds, phase="carry", segments=group, opening=width,
-                             max_starts=self.options.ik_starts)
-            if full.ok and (not tracked.ok or full.min_joint_margin > tracked.min_joint_margin):
-                tracked = full
-            elif not tracked.ok:
-                tracked = full
+        tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width)
         if not tracked.ok:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
@@ -619,9 +340,10 @@ class _MotionPlanner:
         oMobj_end = carry_obj[-1]
 
         # Collision checks.
-        transit_q, tr = self._transit(q_cur, pre_q, open_w, oMobj0, group)
-        if not tr.ok:
-            return tr.failure
+        tres = self._transit(q_cur, pre_q, open_w, oMobj0, group)
+        if not tres.ok:
+            return tres.failure
+        transit_q, tr = tres.q, tres.report
         ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
                          phase="approach", segments=group)
         if not ap.ok:
@@ -647,166 +369,107 @@ class _MotionPlanner:
 
         # Timing.
         phases = [
-            self._retimed_p2p("transit", gi, group, transit_q, open_w, oMobj0, tr.min_clearance),
-            self._retimed_path("approach", gi, group, appr_q, open_w, oMobj0, ap.min_clearance,
+            retimed_p2p(robot, "transit", gi, group, transit_q, open_w, oMobj0, tr.min_clearance),
+            retimed_path(robot, "approach", gi, group, appr_q, open_w, oMobj0, ap.min_clearance,
                                approach_path, None),
-            self._static("close", gi, group, appr_q[-1], open_w, width, oMobj0),
-            self._retimed_path("carry", gi, group, carry_q, width, None,
+            static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0),
+            retimed_path(robot, "carry", gi, group, carry_q, width, None,
                                min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
         ]
         if release:
             phases += [
-                self._static("open", gi, group, carry_q[-1], width, open_w, oMobj_end),
-                self._retimed_path("retreat", gi, group, retr_q, open_w, oMobj_end,
+                static_phase(robot, "open", gi, group, carry_q[-1], width, open_w, oMobj_end),
+                retimed_path(robot, "retreat", gi, group, retr_q, open_w, oMobj_end,
                                    rt.min_clearance, retreat_path, None),
         ]
         return phases, retr_q[-1], oMobj_end
 
     def _transit(self, q_cur, pre_q, opening, oMobj, group):
-        """A collision-free joint-space transit to the pre-grasp, with via points if needed.
+        """A collision-free joint-space transit to the pre-grasp (:func:`transit.plan_transit`).
 
-        Tries, in order: the straight joint-space line; via the home configuration; via a
-        hover configuration 0.15 m above the pre-grasp (and 0.1 m above the object's top);
-        and lifting the hand the same way first, then the hover. Returns the waypoints and the collision report of the first that
-        is free (or of the direct line when none is).
+        Returns:
+            ``(waypoints (K,7), collision report)``; the report is not ok when nothing
+            was found (its failure says why).
         """
-        from .ik import solve_pose
+        from .collision import config_checker
+        from .screws import box_vertices
+        from .transit import plan_transit
+
+        margin = self.stages.plan.robot.clearance_margin
 
         def check(qs):
-            return self._check(np.array(qs), opening, oMobj, held=False,
+            return self._check(np.asarray(qs), opening, oMobj, held=False,
                                object_table_allowed=True, phase="transit", segments=group)
 
-        first = check([q_cur, pre_q])
-        if first.ok:
-            return np.array([q_cur, pre_q]), first
-        candidates = []
-        if not np.allclose(q_cur, self.q_home):
-            candidates.append(lambda: [q_cur, self.q_home, pre_q])
-
-        from .screws import box_vertices
-
+        valid = config_checker(self.scene, opening, oMobj, held=False,
+                               object_table_allowed=True, margin=margin)
         top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
-
-        def lifted(q):
-            M = self.robot.tcp_pose(q)
-            M[2, 3] = max(M[2, 3] + TRANSIT_LIFT_M, top + TRANSIT_CLEAR_M)
-            sol = solve_pose(self.robot, M, np.array([q]), opening=opening, phase="transit",
-                             segments=group, settings=_seeds_only_settings())
-            return sol.q if sol.ok else None
-
-        hover = {}
-
-        def via_hover():
-            hover.setdefault("q", lifted(pre_q))
-            return None if hover["q"] is None else [q_cur, hover["q"], pre_q]
-
-        def via_lift_and_hover():
-            up = lifted(q_cur)
-            hover.setdefault("q", lifted(pre_q))
-            if up is None or hover["q"] is None:
-                return None
-            return [q_cur, up, hover["q"], pre_q]
-
-        candidates += [via_hover, via_lift_and_hover]
-        for make in candidates:
-            qs = make()
-            if qs is None:
-                continue
-            rep = check(qs)
-            if rep.ok:
-                return np.array(qs), rep
-        return np.array([q_cur, pre_q]), first
-
-    # -- retiming helpers --------------------------------------------------
-    def _phase(self, name, gi, group, traj_t, q, gripper, obj, clearance, path_err=None):
-        r = self.robot
-        margin = float(np.min(np.minimum(q - r.q_min, r.q_max - q)))
-        return Phase(name, gi, tuple(group), True, traj_t, q, gripper, obj, margin, clearance,
-                     path_err)
-
-    def _retimed_p2p(self, name, gi, group, qs, opening, oMobj, clearance):
-        from .retiming import retime_point_to_point
-
-        r = self.robot
-        ts, qq = [], []
-        t_off = 0.0
-        for qa, qb in zip(qs[:-1], qs[1:]):
-            tr = retime_point_to_point(qa, qb, r.v_max, r.a_max, r.j_max)
-            ts.append(tr.t + t_off if not ts else (tr.t + t_off)[1:])
-            qq.append(tr.q if len(qq) == 0 else tr.q[1:])
-            t_off = float(ts[-1][-1])
-        t = np.concatenate(ts)
-        q = np.concatenate(qq)
-        return self._phase(name, gi, group, t, q, np.full(len(t), opening),
-                           np.broadcast_to(oMobj, (len(t), 4, 4)), clearance)
-
-    def _static(self, name, gi, group, q, w0, w1, oMobj):
-        n = int(round(GRIPPER_TIME_S / 0.001)) + 1
-        t = np.arange(n) * 0.001
-        s = t / t[-1]
-        s = s * s * (3 - 2 * s)  # smooth finger motion
-        return self._phase(name, gi, group, t, np.tile(q, (n, 1)), w0 + (w1 - w0) * s,
-                           np.broadcast_to(oMobj, (n, 4, 4)), None)
-
-    def _retimed_path(self, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp):
-        from .retiming import retime_path
-
-        r = self.robot
-        tr = retime_path(q_path, r.v_max, r.a_max, r.j_max)
-        tcp = _fk_tcp(r, tr.q)
-        err = _path_error(tcp, tcp_ref)
-        if objMtcp is None:
-            obj = np.broadcast_to(oMobj, (len(tr.t), 4, 4))
-        else:
-            obj = tcp @ np.linalg.inv(objMtcp)
-        return self._phase(name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
-                           clearance, err)
+        res = plan_transit(self.robot, check, q_cur, pre_q, q_home=self.q_home, top_z=top,
+                           opening=opening, seed=len(self.attempts), check_config=valid,
+                           segments=group)
+        self.transit_methods.append(res.method)
+        return res
 
     # -- the whole plan ----------------------------------------------------
-    def run(self) -> MotionResult:
+    def run(self):
         from .exceptions import MotionFailure
+        from .grasp_order import order_for_robot, with_flips
         from .grasp_poses import grasp_candidates
+        from .phases import MotionResult, concat_phases, failure_dict
         from .regions import group_gammas
+        from .screws import screw_displace
 
         st = self.stages
         part = st.partition
         queue = [tuple(g) for g in part.groups]
         options_cache = {tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
         q_cur = self.q_home.copy()
-        phases: list[Phase] = []
-        chosen, executed, splits = [], [], []
+        phases: list = []
+        chosen, executed, splits, merges = [], [], [], []
         reason = None
         gi = 0
+        ext, table = st.obj.box.extents, st.obj.table_height
+
+        def unrest(seg_index: int) -> str | None:
+            """Why the object cannot be let go after segment ``seg_index`` (None: it can)."""
+            return _resting(self.segs[seg_index].end_pose, ext, table)
+
         while queue:
             group = queue.pop(0)
+            # A regrasp needs the object at rest on the table: where it is not (in the
+            # air, or tilted on an edge), the next group is merged in, so that one
+            # common grasp serves both (with a lower gamma).
+            while queue and unrest(group[-1]) is not None:
+                nxt = queue.pop(0)
+                merged = group + nxt
+                merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
+                               "reason": f"no regrasp after segment {group[-1]}: "
+                                         f"{unrest(group[-1])}",
+                               "gamma": [round(g, 4) for g in group_gammas(st.regions, merged)]})
+                group = merged
             if group not in options_cache:
                 inter = np.logical_and.reduce(st.regions[list(group)], axis=0)
                 options_cache[group] = grasp_candidates(
-                    st.candidates, inter, st.eta_n[list(group)], st.obj.box.extents,
-                    self.segs[group[0]].start_pose, st.obj.table_height,
+                    st.candidates, inter, st.eta_n[list(group)], ext,
+                    self.segs[group[0]].start_pose, table,
                     self.grip.finger_depth, self.grip.max_opening,
                 )
             opts = options_cache[group]
-            if executed:
-                why = _resting(self.segs[group[0]].start_pose, st.obj.box.extents,
-                               st.obj.table_height)
-                if why is not None:
-                    reason = (f"regrasp before segment {group[0]} is impossible: the object must "
-                              f"rest on the table to be regrasped, but {why}")
-                    self.failure = MotionFailure("transit", "no_grasp", group, detail=reason)
-                    break
             last = not queue
-            release = not last or _resting(self.segs[group[-1]].end_pose, st.obj.box.extents,
-                                           st.obj.table_height) is None
+            release = not last or unrest(group[-1]) is None
             result = None
             failures = []
-            ordered = _order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase)
-            for cand in _with_flips(ordered)[: self.options.max_grasp_tries]:
+            carry_poses = [self.segs[group[0]].start_pose] + [
+                screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
+                for s in group for f in (0.5, 1.0)]
+            ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
+                                       carry_poses)
+            for cand in with_flips(ordered)[: self.options.max_grasp_tries]:
                 out = self.try_grasp(gi, group, cand, q_cur, release=release)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
                     self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
-                                          **_failure_dict(out)})
+                                          **failure_dict(out)})
                     continue
                 result = out
                 break
@@ -824,8 +487,11 @@ class _MotionPlanner:
                 evidence = (f"none of the {n_cells} cells of the group's intersection can be grasped "
                             f"(contacts at most {self.grip.finger_depth * 100:.0f} cm below the face "
                             "the fingers come from, no approach from below the table)")
-            if len(group) > 1:
-                head, tail = group[:-1], group[-1:]
+            # Split where the object can be let go: the last such boundary inside the group.
+            cut = [k for k in range(len(group) - 1) if unrest(group[k]) is None]
+            if cut:
+                k = cut[-1] + 1
+                head, tail = group[:k], group[k:]
                 splits.append({"group": list(group), "into": [list(head), list(tail)],
                                "reason": evidence,
                                "gamma": [list(group_gammas(st.regions, head)),
@@ -834,14 +500,18 @@ class _MotionPlanner:
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
                      f"({min(len(opts), self.options.max_grasp_tries)} tried): {evidence}"
+            if any(m["into"] == list(group) for m in merges):
+                reason += ("; the object cannot be let go inside this group, so one grasp must "
+                           "serve all of it")
             self.failure = (_most_common(failures) if failures else
                             MotionFailure("grasp", "no_grasp", group, detail=evidence))
             break
         feasible = reason is None
-        traj = _concat(phases) if feasible and phases else None
+        traj = concat_phases(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj,
-                            None if feasible else self.failure, holds_at_end=not release)
+                            None if feasible else self.failure, holds_at_end=not release,
+                            merges=tuple(merges))
 
 
 def _resting(oMobj: np.ndarray, extents, table_height: float, tol_m: float = 0.005,
@@ -867,52 +537,6 @@ def _rephase(f, phase: str):
     return MotionFailure(phase, f.cause, f.segments, f.joint, f.detail)
 
 
-def _order_for_robot(opts: list, oMobj: np.ndarray, oMbase: np.ndarray) -> list:
-    """Grasps reordered so the first tries cover different approach directions.
-
-    Neighbouring cells with the same approach direction fail for the same kinematic
-    reason, so the candidates are grouped by approach direction (in the world, at
-    the group's start pose), the groups ordered by how natural the approach is for
-    an arm standing at the base (from above first, then horizontal away from the
-    base, then the rest), and the groups interleaved best-first. Within a group the
-    grasp ranking (metric margin, distance from the region's border) is kept.
-    """
-    if not opts:
-        return []
-    radial = oMobj[:2, 3] - oMbase[:2, 3]
-    radial = radial / (np.linalg.norm(radial) or 1.0)
-    groups: dict[tuple, list] = {}
-    for c in opts:
-        a = oMobj[:3, :3] @ c.approach_body
-        groups.setdefault(tuple(np.round(a, 1)), []).append(c)
-
-    def natural(key: tuple) -> float:
-        a = np.array(key)
-        return 2.0 * max(-a[2], 0.0) + float(np.dot(a[:2], radial))
-
-    order = sorted(groups, key=lambda k: (-natural(k), k))
-    out = []
-    for rank in range(max(len(v) for v in groups.values())):
-        out.extend(groups[k][rank] for k in order if rank < len(groups[k]))
-    return out
-
-
-def _with_flips(opts: list) -> list:
-    """Each grasp followed by its twin turned by pi about the approach axis.
-
-    The Panda's fingers are symmetric, so both are the same physical grasp, but
-    they put the wrist on different inverse-kinematics branches.
-    """
-    import dataclasses
-
-    Rz = np.diag([-1.0, -1.0, 1.0, 1.0])
-    out = []
-    for c in opts:
-        out.append(c)
-        out.append(dataclasses.replace(c, objMtcp=c.objMtcp @ Rz, objMpre=c.objMpre @ Rz))
-    return out
-
-
 def _most_common(failures):
     """The first failure of the most frequent (phase, cause)."""
     from collections import Counter
@@ -932,96 +556,7 @@ def _summarize(failures) -> str:
     return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")
 
 
-def _screw_tcp_path(seg, objMtcp: np.ndarray, max_step_m: float = 0.01,
-                    max_step_rad: float = 0.02) -> np.ndarray:
-    """TCP poses (T,4,4) of a held object following its segment's constant screw exactly.
-
-    Sampled so that the TCP moves at most ``max_step_m`` / ``max_step_rad`` between
-    samples; unlike a ScLERP between the end poses this is also right for angles > pi.
-    """
-    from .screws import screw_displace
-
-    sc = seg.screw
-    p = (seg.start_pose @ objMtcp)[:3, 3]
-    if sc.is_translation:
-        length, angle = abs(sc.distance), 0.0
-    else:
-        d = p - sc.point
-        radius = np.linalg.norm(d - np.dot(d, sc.axis) * sc.axis)
-        angle = abs(sc.angle)
-        length = angle * np.hypot(radius, sc.pitch if np.isfinite(sc.pitch) else 0.0)
-    n = max(1, int(np.ceil(max(length / max_step_m, angle / max_step_rad))))
-    return np.array([screw_displace(sc, seg.start_pose, k / n) @ objMtcp for k in range(n + 1)])
-
-
-def _fk_tcp(robot, q: np.ndarray) -> np.ndarray:
-    """TCP poses (T,4,4) for arm configurations (T,7)."""
-    import pinocchio as pin
-
-    model, data = robot.model, robot.model.createData()
-    full = np.tile(pin.neutral(model), (len(q), 1))
-    full[:, robot.arm_q_idx] = q
-    out = np.empty((len(q), 4, 4))
-    fid = robot.tcp_frame_id
-    for k in range(len(q)):
-        pin.forwardKinematics(model, data, full[k])
-        out[k] = pin.updateFramePlacement(model, data, fid).homogeneous
-    return out
-
-
-def _path_error(tcp: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    """Largest distance (m, rad) of the TCP poses from the reference polyline of poses."""
-    p = tcp[:, :3, 3]
-    a, b = ref[:-1, :3, 3], ref[1:, :3, 3]
-    if len(ref) == 1:
-        a, b = ref[:, :3, 3], ref[:, :3, 3]
-    ab = b - a
-    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-    # distance of every sample to every polyline segment (T x K); K is small (path samples)
-    ap = p[:, None, :] - a[None, :, :]
-    lam = np.clip(np.einsum("tkj,kj->tk", ap, ab) / L2, 0.0, 1.0)
-    proj = a[None] + lam[..., None] * ab[None]
-    d = np.linalg.norm(p[:, None, :] - proj, axis=2)
-    k = np.argmin(d, axis=1)
-    pos_err = float(np.max(d[np.arange(len(p)), k]))
-    # rotation error against the nearer end of the closest segment, interpolated on SO(3)
-    import pinocchio as pin
-
-    rot_err = 0.0
-    for t in range(0, len(p), max(1, len(p) // 400)):
-        kk, lm = k[t], lam[t, k[t]]
-        Ra = ref[kk, :3, :3]
-        Rb = ref[min(kk + 1, len(ref) - 1), :3, :3]
-        R = Ra @ pin.exp3(lm * pin.log3(Ra.T @ Rb))
-        rot_err = max(rot_err, float(np.linalg.norm(pin.log3(R.T @ tcp[t, :3, :3]))))
-    return pos_err, rot_err
-
-
-def _concat(phases: list[Phase]) -> dict:
-    """Concatenate the phases into one 1 kHz trajectory."""
-    ts, qs, gs, ph, obj = [], [], [], [], []
-    t_off = 0.0
-    for i, p in enumerate(phases):
-        sl = slice(1, None) if ts else slice(None)
-        ts.append(p.t[sl] + t_off)
-        qs.append(p.q[sl])
-        gs.append(p.gripper[sl])
-        ph.append(np.full(len(p.t[sl]), i, dtype=np.int32))
-        obj.append(np.asarray(p.object_pose)[sl])
-        t_off = float(ts[-1][-1]) if len(ts[-1]) else t_off
-    t = np.concatenate(ts)
-    # re-grid on exact 1 ms steps (phase durations are whole milliseconds already)
-    t = np.round(t, 6)
-    return {
-        "t": t,
-        "q": np.concatenate(qs),
-        "gripper": np.concatenate(gs),
-        "phase": np.concatenate(ph),
-        "object_pose": np.concatenate(obj),
-    }
-
-
-def plan_motion(stages: Stages, options: RunOptions) -> MotionResult:
+def plan_motion(stages: Stages, options: RunOptions):
     """Plan the robot motion of every grasp group (DESIGN.md section 6)."""
     return _MotionPlanner(stages, options).run()
 

@@ -13,8 +13,9 @@ PKG = REPO / "regrasp_exec"
 # The pipeline order (DESIGN.md section 2); a module may import only modules before it.
 ORDER = [
     "exceptions", "plan", "screws", "point_cloud", "metric_fast", "grasp_metric", "regions",
-    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "report", "visualization",
-    "executive", "segmentation", "sweep", "cli",
+    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "carry", "transit",
+    "certify", "grasp_order", "phases", "report", "report_data", "visualization",
+    "executive", "segmentation", "tasks", "sweep", "cli",
 ]
 MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 
@@ -46,9 +47,14 @@ def test_stage_imports_only_earlier_stages(module):
 
 
 def test_only_the_executive_wires_the_motion_stages():
+    """The planners (carry, transit, certify) and the phase builder use the motion stages;
+    only the executive puts the planners together."""
     wiring = {"ik", "collision", "retiming", "grasp_poses"}
+    planners = {"carry", "transit", "certify", "phases"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
-    assert users <= {"executive", "visualization"}, users
+    assert users <= {"executive", "visualization"} | planners, users
+    searches = {"carry", "transit", "certify"}
+    assert {m for m in MODULES if searches & _package_imports(m)} - planners <= {"executive"}
 
 
 @pytest.mark.parametrize("module", MODULES)
