@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_exec.regions import (
+    explain_partition_difference,
     grasping_regions,
     greedy_partition,
     group_gamma,
@@ -157,3 +158,174 @@ def test_gamma_monotone_when_adding_a_segment(data, draw):
             for i, gi in zip(grp, g0, strict=True):
                 assert g1[i] <= gi + 1e-15
             assert group_gamma(regions, bigger) <= group_gamma(regions, grp) + 1e-15
+
+
+# --- graspable partitions: a group [a..b] uses only the cells graspable at segment a's start ---
+
+
+def valid_masked(regions, mask, g, th) -> bool:
+    """Brute-force validity on graspable cells: gamma_i = |cells| / |I_i & G_a| (the docstring's)."""
+    cells = np.logical_and.reduce(regions[g], axis=0) & mask[g[0]]
+    if not cells.any():
+        return False
+    return min(cells.sum() / (regions[i] & mask[g[0]]).sum() for i in g) >= th
+
+
+def gamma_masked(regions, mask, g) -> float:
+    cells = np.logical_and.reduce(regions[g], axis=0) & mask[g[0]]
+    return min(cells.sum() / max((regions[i] & mask[g[0]]).sum(), 1) for i in g)
+
+
+def same_partition(p, q) -> bool:
+    return (p.groups == q.groups and p.gammas == q.gammas and p.alpha == q.alpha
+            and np.array_equal(p.intersections, q.intersections) and p.greedy_groups == q.greedy_groups
+            and p.maxmin == q.maxmin and p.feasible == q.feasible and p.reason == q.reason)
+
+
+@SETTINGS
+@given(region_sets(), st.booleans(), st.floats(0.0, 1.5))
+def test_all_graspable_is_the_paper(data, empty_one, th2):
+    regions, th = data
+    if empty_one:  # also the infeasible paths: an empty region, a threshold above 1
+        regions = regions.copy()
+        regions[regions.shape[0] // 2] = False
+        th = th2
+    paper = minimal_partition(regions, th)
+    p = minimal_partition(regions, th, start_mask=np.ones_like(regions))
+    assert same_partition(paper, p), (paper, p)
+    assert p.graspable and not paper.graspable and p.gamma_th == paper.gamma_th == th
+    assert explain_partition_difference(paper, p, regions, np.ones_like(regions)) is None
+    for a in range(regions.shape[0]):
+        for b in range(a + 1, regions.shape[0] + 1):
+            g = list(range(a, b))
+            assert group_gammas(regions, g, np.ones_like(regions)) == group_gammas(regions, g)
+
+
+@st.composite
+def masked_sets(draw):
+    regions, th = draw(region_sets())
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    mask = rng.random(regions.shape) < draw(st.floats(0.2, 1.0))
+    return regions, mask, th
+
+
+@SETTINGS
+@given(masked_sets())
+def test_graspable_alpha_and_maxmin_match_brute_force(data):
+    regions, mask, th = data
+    S = regions.shape[0]
+    p = minimal_partition(regions, th, start_mask=mask)
+    parts = [g for g in contiguous_partitions(S) if all(valid_masked(regions, mask, grp, th) for grp in g)]
+    assert p.feasible == bool(parts)
+    assert [i for g in p.groups for i in g] == list(range(S))
+    if not parts:
+        assert "segment" in p.reason
+        return
+    alpha = min(len(g) for g in parts)
+    assert p.alpha == alpha
+    best = max(min(gamma_masked(regions, mask, grp) for grp in g) for g in parts if len(g) == alpha)
+    assert p.min_gamma == pytest.approx(best, abs=1e-12)
+    for u, g in enumerate(p.groups):
+        assert valid_masked(regions, mask, list(g), th)
+        cells = np.logical_and.reduce(regions[list(g)], axis=0) & mask[g[0]]
+        np.testing.assert_array_equal(p.intersections[u], cells)
+        assert p.gammas[u] == pytest.approx([cells.sum() / (regions[i] & mask[g[0]]).sum() for i in g])
+
+
+@SETTINGS
+@given(masked_sets(), st.data())
+def test_graspable_gamma_monotone_when_adding_a_segment_at_the_end(data, draw):
+    """For a fixed grasp pose (the first segment) the paper's argument still holds to the right."""
+    regions, mask, _ = data
+    S = regions.shape[0]
+    a = draw.draw(st.integers(0, S - 1))
+    b = draw.draw(st.integers(a + 1, S))
+    grp = list(range(a, b))
+    if b < S:
+        g0, g1 = group_gammas(regions, grp, mask), group_gammas(regions, grp + [b], mask)
+        assert all(x1 <= x0 + 1e-15 for x0, x1 in zip(g0, g1))
+
+
+def test_ungraspable_intersection_forces_a_bigger_alpha():
+    """Two pivots share 8 cells (paper: one grasp), but at the first start pose only cells outside
+    the intersection are graspable: two grasps, and the explanation says why."""
+    r = np.zeros((2, 16), dtype=bool)
+    r[0, 0:12] = True
+    r[1, 4:16] = True  # intersection 4..11: gamma 8/12 >= 0.25
+    mask = np.zeros_like(r)
+    mask[0, 0:4] = True  # at segment 0's start only cells 0..3 (outside the intersection)
+    mask[1, 10:16] = True
+    paper = minimal_partition(r, 0.25)
+    assert paper.groups == ((0, 1),) and paper.alpha == 1
+    p = minimal_partition(r, 0.25, start_mask=mask)
+    assert p.feasible and p.alpha == 2 and p.groups == ((0,), (1,))
+    assert p.gammas == ((1.0,), (1.0,))
+    assert p.intersections[0].tolist() == mask[0].tolist()
+    text = explain_partition_difference(paper, p, r, mask)
+    assert text == "group [0, 1]'s intersection has 8 cells, none graspable at segment 0's start pose, so it is split"
+    why = explain_partition_difference(paper, p, r, mask, why=lambda s, cells: f"{int(cells.sum())} too deep at {s}")
+    assert why == ("group [0, 1]'s intersection has 8 cells, none graspable at segment 0's start pose: "
+                   "8 too deep at 0, so it is split")
+    # a few graspable common cells, too few for the threshold
+    mask[0, 4] = True
+    p = minimal_partition(r, 0.25, start_mask=mask)
+    assert p.groups == ((0,), (1,))
+    assert group_gammas(r, [0, 1], mask) == pytest.approx((1 / 5, 1 / 1))  # of I_i & G_0
+    assert explain_partition_difference(paper, p, r, mask) == (
+        "group [0, 1]: 1 of its intersection's 8 cells are graspable at segment 0's start pose, "
+        "gamma 0.20 on graspable cells is below 0.25, so it is split")
+
+
+def test_a_segment_ungraspable_at_its_start_is_carried_from_an_earlier_grasp():
+    """Segment 2 cannot be grasped where it starts, but the grasp taken at segment 1 carries it;
+    the greedy grouping ({0,1},{2}) would leave it alone, the dynamic program does not."""
+    r = np.zeros((3, 12), dtype=bool)
+    r[0, 0:6] = True
+    r[1, 0:9] = True
+    r[2, 6:12] = True
+    mask = np.ones_like(r)
+    mask[2] = False
+    p = minimal_partition(r, 0.25, start_mask=mask)
+    assert p.greedy_groups == ((0, 1), (2,))
+    assert p.feasible and p.groups == ((0,), (1, 2)) and p.alpha == 2
+    paper = minimal_partition(r, 0.25)
+    assert paper.groups == ((0, 1), (2,))
+    assert explain_partition_difference(paper, p, r, mask) == (
+        "segment 2's region has 6 cells, none graspable at its start pose, so it is carried by "
+        "group [1, 2], grasped at segment 1's start pose")
+
+
+def test_no_grasp_reaches_a_segment():
+    r = np.zeros((3, 12), dtype=bool)
+    r[0, 0:6] = True
+    r[1, 6:12] = True
+    r[2, 6:12] = True
+    mask = np.ones_like(r)
+    mask[1] = False  # nothing graspable at segment 1's start, and segment 0 shares no cell with it
+    p = minimal_partition(r, 0.25, start_mask=mask)
+    assert not p.feasible
+    assert p.reason.startswith("segment 1: none of its region's 6 cells is graspable at its start pose")
+    paper = minimal_partition(r, 0.25)
+    text = explain_partition_difference(paper, p, r, mask, why=lambda s, c: "contacts too deep")
+    assert text.startswith("segment 1's region has 6 cells, none graspable at its start pose: contacts too deep")
+
+
+def test_graspable_cells_can_merge_what_the_paper_splits():
+    """The paper's gamma counts cells no grasp at the first start pose can use: on graspable
+    cells the two segments share everything they can grasp, one grasp suffices."""
+    r = np.zeros((2, 20), dtype=bool)
+    r[0, 0:20] = True
+    r[1, 0:4] = True  # paper gamma_0 = 4/20 < 0.25
+    mask = np.zeros_like(r)
+    mask[:, 0:6] = True
+    paper = minimal_partition(r, 0.25)
+    p = minimal_partition(r, 0.25, start_mask=mask)
+    assert paper.alpha == 2 and p.alpha == 1 and p.gammas == ((4 / 6, 1.0),)
+    text = explain_partition_difference(paper, p, r, mask)
+    assert text.startswith("group [0, 1] is valid on graspable cells (gamma 0.67 >= 0.25)")
+    assert text.endswith("so 1 grasps instead of 2")
+
+
+def test_start_mask_shape_is_checked():
+    with pytest.raises(ValueError, match="start_mask"):
+        minimal_partition(np.ones((2, 5), bool), 0.25, start_mask=np.ones((2, 4), bool))
