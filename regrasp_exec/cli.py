@@ -1,7 +1,8 @@
-"""Command line: ``regrasp run | check | segment | sweep``.
+"""Command line: ``regrasp run | check | segment | sweep | tasks``.
 
 Only parses arguments and prints; the work is done by :mod:`regrasp_exec.executive`
-(and :mod:`regrasp_exec.segmentation`, :mod:`regrasp_exec.sweep`). Exit codes:
+(and :mod:`regrasp_exec.segmentation`, :mod:`regrasp_exec.sweep`,
+:mod:`regrasp_exec.tasks`). Exit codes:
 0 feasible, 1 infeasible (report still written), 2 bad input (one clear line on
 stderr, never a traceback).
 """
@@ -51,15 +52,23 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--pos-tol", type=float, default=0.015, help="position tolerance (m)")
     s.add_argument("--rot-tol", type=float, default=0.15, help="orientation tolerance (quaternion distance)")
 
-    w = sub.add_parser("sweep", help="run plans over many initial poses")
-    w.add_argument("plans", type=Path, nargs="+")
-    w.add_argument("--poses", type=int, default=4, help="initial poses per plan")
-    w.add_argument("--seed", type=int, default=0)
+    w = sub.add_parser("sweep", help="run plans over many initial poses, or a random task suite")
+    w.add_argument("plans", type=Path, nargs="*", help="plan files (none with --random-tasks)")
+    w.add_argument("--poses", type=int, default=None,
+                   help="initial poses per plan (default 4; not with --random-tasks)")
+    w.add_argument("--random-tasks", type=int, default=None, metavar="N",
+                   help="run N generated tasks (written to OUT/tasks/) once each instead of plans")
+    w.add_argument("--seed", type=int, default=0, help="seed of the poses or of the task suite")
     w.add_argument("--workers", type=int, default=1)
     w.add_argument("--backend", choices=["process", "ray"], default="process")
     w.add_argument("--ray-address", default=None, help="address of an existing Ray cluster")
     w.add_argument("--no-motion", action="store_true", help="grasp partition only")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
+
+    t = sub.add_parser("tasks", help="write a random task suite (plan files)")
+    t.add_argument("n", type=int, metavar="N", help="number of tasks")
+    t.add_argument("--seed", type=int, default=0, help="suite seed (same seed, same files)")
+    t.add_argument("-o", "--output", type=Path, required=True, help="folder to write the plans to")
     return p
 
 
@@ -176,17 +185,33 @@ def _cmd_segment(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    from .exceptions import InputError
     from .sweep import SweepOptions, run_sweep
 
+    if args.random_tasks is not None and args.poses is not None:
+        raise InputError("--poses", "", "no --poses with --random-tasks (each task runs once, "
+                         "where the generator placed its object)", args.poses)
     summary = run_sweep(args.plans, SweepOptions(
-        poses=args.poses, seed=args.seed, workers=args.workers, backend=args.backend,
-        ray_address=args.ray_address, motion=not args.no_motion, out=args.out,
+        poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
+        backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
+        out=args.out, random_tasks=args.random_tasks,
     ), progress=sys.stderr)
     print(summary.table)
     print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "
-          f"{summary.feasible} feasible; {summary.trials_per_s:.2f} trials/s with "
-          f"{args.workers} worker(s)")
+          f"{summary.feasible} feasible, {summary.certified} certified infeasible; "
+          f"{summary.trials_per_s:.2f} trials/s with {args.workers} worker(s)")
     print(f"summary: {args.out / 'summary.md'}, {args.out / 'summary.csv'}")
+    return EXIT_OK
+
+
+def _cmd_tasks(args) -> int:
+    from .exceptions import InputError
+    from .tasks import write_tasks
+
+    if args.n < 1:
+        raise InputError("N", "", "a positive number of tasks", args.n)
+    paths = write_tasks(args.n, args.seed, args.output)
+    print(f"{len(paths)} tasks (seed {args.seed}) in {args.output}/")
     return EXIT_OK
 
 
@@ -197,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     from .exceptions import InputError, RegraspError
 
-    commands = {"run": _cmd_run, "check": _cmd_check, "segment": _cmd_segment, "sweep": _cmd_sweep}
+    commands = {"run": _cmd_run, "check": _cmd_check, "segment": _cmd_segment, "sweep": _cmd_sweep,
+                "tasks": _cmd_tasks}
     try:
         return commands[args.command](args)
     except InputError as e:

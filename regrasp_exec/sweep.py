@@ -1,6 +1,7 @@
-"""Sweeps: every plan at N initial object poses, on local processes or a Ray cluster.
+"""Sweeps: every plan at N initial object poses, or a random task suite, on local
+processes or a Ray cluster.
 
-Each trial moves a plan's object to a sampled pose on the table (position and
+Plan sweeps (:func:`run_sweep` with plan files): each trial moves a plan's object to a sampled pose on the table (position and
 yaw, seeded, within the Panda's reach) and runs the whole pipeline. The task
 moves with the object: slide/translate directions, screw axes and points and
 ``pose`` motions are transformed by the same planar displacement (pivot edges
@@ -34,7 +35,8 @@ from .exceptions import InputError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SweepOptions", "SweepSummary", "Trial", "make_trials", "run_trial", "run_sweep"]
+__all__ = ["SweepOptions", "SweepSummary", "Trial", "describe_object", "make_task_trials",
+           "make_trials", "run_sweep", "run_trial", "summarize", "summary_tables"]
 
 # Where sampled object centres may go (robot base frame, m) and the yaw change (rad).
 REACH_X = (0.42, 0.62)
@@ -54,6 +56,8 @@ class SweepOptions:
         ray_address: Address of an existing Ray cluster (None: a local instance).
         motion: Plan the robot motion too (else the grasp partition only).
         out: Output folder.
+        random_tasks: Run this many generated tasks (:mod:`regrasp_exec.tasks`, suite
+            ``seed``) instead of plan files; ``poses`` is then not used.
     """
 
     poses: int = 4
@@ -63,11 +67,16 @@ class SweepOptions:
     ray_address: str | None = None
     motion: bool = True
     out: Path = Path("out/sweep")
+    random_tasks: int | None = None
 
 
 @dataclass(frozen=True)
 class Trial:
-    """One trial: a plan with its object moved to ``(x, y)`` and turned by ``dyaw`` (rad)."""
+    """One trial: a plan with its object moved to ``(x, y)`` and turned by ``dyaw`` (rad).
+
+    A trial with ``perturb`` False runs the plan as written (``x``, ``y`` then say where
+    its object is); ``kind`` and ``skeleton`` are set for generated tasks.
+    """
 
     id: str
     plan: str
@@ -75,6 +84,9 @@ class Trial:
     x: float
     y: float
     dyaw: float
+    perturb: bool = True
+    kind: str | None = None
+    skeleton: str | None = None
 
 
 @dataclass(frozen=True)
@@ -88,6 +100,7 @@ class SweepSummary:
     elapsed_s: float
     trials_per_s: float
     table: str
+    certified: int = 0
 
 
 def _rng(seed: int, plan: Path, index: int) -> np.random.Generator:
@@ -108,6 +121,36 @@ def make_trials(plan_paths: list[Path], poses: int, seed: int) -> list[Trial]:
             trials.append(Trial(f"{p.stem}#{k}", str(p), k, round(float(x), 4),
                                 round(float(y), 4), round(float(dyaw), 4)))
     return trials
+
+
+def make_task_trials(tasks, paths: list[Path], seed: int) -> list[Trial]:
+    """One unperturbed trial per generated task (:class:`regrasp_exec.tasks.Task`) and its file."""
+    return [Trial(f"{p.stem}#s{seed}", str(p), 0, t.x, t.y, 0.0, perturb=False, kind=t.kind,
+                  skeleton=t.skeleton) for t, p in zip(tasks, paths)]
+
+
+def describe_object(spec) -> str:
+    """The object of a plan (:class:`regrasp_exec.plan.ObjectSpec`) in a few words:
+    ``box 0.158x0.060x0.210``, ``cylinder r0.0375 h0.250``, ``scan of box ...``, ``cloud f.ply``."""
+    if spec.shape == "cloud":
+        return f"cloud {Path(spec.cloud).name}"
+    if spec.shape == "cylinder":
+        text = f"cylinder r{spec.size[0]:.4f} h{spec.size[1]:.3f}"
+    else:
+        text = f"{spec.shape} " + "x".join(f"{v:.3f}" for v in spec.size)
+    return f"scan of {text}" if spec.scan is not None else text
+
+
+def _certified(report: dict) -> tuple[bool | None, str | None]:
+    """(certified, certificate) of a report: None when feasible; absent counts as not certified.
+
+    Read from the report's top level, else from ``motion.failure``."""
+    if report.get("feasible"):
+        return None, None
+    failure = (report.get("motion") or {}).get("failure") or {}
+    certified = report.get("certified", failure.get("certified"))
+    certificate = report.get("certificate") or failure.get("certificate")
+    return bool(certified), certificate
 
 
 def _moved_plan(plan, trial: Trial, work_dir: Path):
@@ -173,11 +216,14 @@ def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
     rec = dataclasses.asdict(trial)
     try:
         plan = load_plan(trial.plan)
-        rec["object"] = plan.name.split("_")[0]
-        rec["skeleton"] = ",".join(m.kind for m in plan.motions)
-        moved = _moved_plan(plan, trial, Path(work_dir))
-        result = run_plan(moved, RunOptions(motion=motion))
+        rec["object"] = describe_object(plan.object)
+        rec["kind"] = trial.kind or rec["object"]
+        rec["motions"] = ",".join(m.kind for m in plan.motions)
+        rec["skeleton"] = trial.skeleton or rec["motions"]
+        run = _moved_plan(plan, trial, Path(work_dir)) if trial.perturb else plan
+        result = run_plan(run, RunOptions(motion=motion))
         rep = result.report
+        certified, certificate = _certified(rep)
         rec.update({
             "feasible": bool(result.feasible),
             "alpha": rep.get("alpha"),
@@ -185,16 +231,15 @@ def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
             "gamma": rep.get("gamma"),
             "reason": rep.get("reason"),
             "failure": _category(rep),
+            "certified": certified,
+            "certificate": certificate,
             "duration_s": (rep.get("motion") or {}).get("duration_s"),
             "regrasps_executed": (rep.get("motion") or {}).get("regrasps_executed"),
             "error": None,
         })
     except Exception as e:  # a crashing trial must not stop the others
-        rec.update({"feasible": False, "alpha": None, "partition": None, "gamma": None,
-                    "reason": f"{type(e).__name__}: {e}", "failure": f"error: {type(e).__name__}",
-                    "error": f"{type(e).__name__}: {e}"})
-        rec.setdefault("object", Path(trial.plan).stem.split("_")[0])
-        rec.setdefault("skeleton", "?")
+        known = {k: rec[k] for k in ("object", "kind", "skeleton") if rec.get(k)}
+        rec.update({**_crash_record(trial, e), **known})
     rec["elapsed_s"] = round(time.perf_counter() - t0, 3)
     return rec
 
@@ -241,9 +286,10 @@ class _Progress:
 
 
 def _crash_record(t: Trial, e: BaseException) -> dict:
-    return {**dataclasses.asdict(t), "feasible": False, "alpha": None,
-            "object": Path(t.plan).stem.split("_")[0], "skeleton": "?",
-            "failure": f"error: {type(e).__name__}",
+    return {**dataclasses.asdict(t), "feasible": False, "alpha": None, "partition": None,
+            "gamma": None, "object": "?", "kind": t.kind or "?", "skeleton": t.skeleton or "?",
+            "failure": f"error: {type(e).__name__}", "certified": False, "certificate": None,
+            "reason": f"{type(e).__name__}: {e or 'the worker process died'}",
             "error": f"{type(e).__name__}: {e or 'the worker process died'}"}
 
 
@@ -306,32 +352,84 @@ def _run_ray(todo, options, work_dir, emit):
             ray.shutdown()
 
 
-def summarize(records: list[dict]) -> tuple[str, list[list]]:
-    """Markdown table and CSV rows per (object, skeleton)."""
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+SUMMARY_COLUMNS = ["trials", "feasible", "certified infeasible", "planner failures", "alpha",
+                   "failure causes"]
+
+
+def _row(recs: list[dict]) -> list:
+    """The summary columns of a group of trial records."""
+    feasible = sum(bool(r.get("feasible")) for r in recs)
+    certified = sum(r.get("certified") is True for r in recs if not r.get("feasible"))
+    alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
+    alpha = "-" if not alphas else (f"{min(alphas)}" if min(alphas) == max(alphas)
+                                     else f"{min(alphas)}-{max(alphas)}")
+    causes = Counter(r["failure"] for r in recs if r.get("failure"))
+    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha,
+            "; ".join(f"{k} x{v}" for k, v in causes.most_common()) or "-"]
+
+
+def _group(records: list[dict], key) -> list[list]:
+    groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
-        groups[(r.get("object", "?"), r.get("skeleton", "?"))].append(r)
-    header = ["object", "skeleton", "trials", "feasible", "min alpha", "max alpha", "failures"]
-    rows = []
-    for (obj, skel), recs in sorted(groups.items()):
-        alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
-        fails = Counter(r["failure"] for r in recs if r.get("failure"))
-        rows.append([obj, skel, len(recs), sum(bool(r.get("feasible")) for r in recs),
-                     min(alphas) if alphas else "-", max(alphas) if alphas else "-",
-                     "; ".join(f"{k} x{v}" for k, v in fails.most_common()) or "-"])
-    total = ["all", "", sum(r[2] for r in rows), sum(r[3] for r in rows),
-             min((r[4] for r in rows if r[4] != "-"), default="-"),
-             max((r[5] for r in rows if r[5] != "-"), default="-"), ""]
+        groups[key(r)].append(r)
+    return [list(k) + _row(v) for k, v in sorted(groups.items())]
+
+
+def _markdown(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows + [total]]
-    return "\n".join(lines), [header] + rows + [total]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _kind(r: dict) -> str:
+    return str(r.get("kind") or r.get("object") or "?")
+
+
+def summarize(records: list[dict]) -> tuple[str, list[list]]:
+    """Markdown table and CSV rows per (object, skeleton), with a total row.
+
+    The object is the record's ``kind`` (the object itself for plan sweeps)."""
+    header = ["object", "skeleton"] + SUMMARY_COLUMNS
+    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))))
+    total = ["all", ""] + _row(records)[:-1] + [""]
+    return _markdown(header, rows + [total]), [header] + rows + [total]
+
+
+def summary_tables(records: list[dict]) -> str:
+    """summary.md's tables: per (object, skeleton), per skeleton, per object, per failure cause."""
+    total = ["all"] + _row(records)[:-1] + [""]
+    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),))
+    by_kind = _group(records, lambda r: (_kind(r),))
+    causes: dict[str, list[dict]] = defaultdict(list)
+    for r in records:
+        if not r.get("feasible"):
+            causes[str(r.get("failure") or "infeasible")].append(r)
+    cause_rows = sorted(([k, len(v), sum(r.get("certified") is True for r in v)]
+                         for k, v in causes.items()), key=lambda row: (-row[1], row[0]))
+    return "\n\n".join([
+        "## By object and skeleton\n\n" + summarize(records)[0],
+        "## By skeleton\n\n" + _markdown(["skeleton"] + SUMMARY_COLUMNS, by_skeleton + [total]),
+        "## By object\n\n" + _markdown(["object"] + SUMMARY_COLUMNS, by_kind + [total]),
+        "## Failure causes\n\n" + _markdown(["cause", "trials", "certified"], cause_rows
+                                               or [["-", 0, 0]]),
+    ])
+
+
+def _failure_lines(records: list[dict]) -> str:
+    """failures.txt: plan file, cause, certified, reason (tab-separated), one infeasible trial a line."""
+    lines = ["# plan\tcause\tcertified\treason"]
+    for r in records:
+        if not r.get("feasible"):
+            reason = " ".join(str(r.get("reason") or "").split())
+            lines.append(f"{r.get('plan')}\t{r.get('failure')}\t{r.get('certified')}\t{reason}")
+    return "\n".join(lines) + "\n"
 
 
 def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> SweepSummary:
-    """Run (or resume) a sweep and write trials.jsonl, summary.md and summary.csv.
+    """Run (or resume) a sweep and write trials.jsonl, summary.md, summary.csv and failures.txt.
 
     Args:
-        plan_paths: Plan files.
+        plan_paths: Plan files (none with ``options.random_tasks``).
         options: Sweep settings.
         progress: A text stream for the progress bar (None: silent).
     """
@@ -341,12 +439,30 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
         raise InputError("--backend", "", "one of process, ray", options.backend)
     if options.workers < 1:
         raise InputError("--workers", "", "at least 1 worker", options.workers)
-    for p in plan_paths:
-        load_plan(p)  # bad input stops the sweep before it starts, with its message
     out = Path(options.out)
+    if options.random_tasks is not None:
+        if plan_paths:
+            raise InputError("--random-tasks", "", "either plan files or --random-tasks, not both",
+                             [str(p) for p in plan_paths])
+        if options.random_tasks < 1:
+            raise InputError("--random-tasks", "", "a positive number of tasks",
+                             options.random_tasks)
+        from .tasks import make_tasks, save_tasks
+
+        tasks = make_tasks(options.random_tasks, options.seed)
+        trials = make_task_trials(tasks, save_tasks(tasks, out / "tasks", options.seed),
+                                  options.seed)
+        what = (f"{len(trials)} random tasks (seed {options.seed}, plans in "
+                f"{out / 'tasks'}), one trial each")
+    else:
+        if not plan_paths:
+            raise InputError("plans", "", "at least one plan file (or --random-tasks N)")
+        for p in plan_paths:
+            load_plan(p)  # bad input stops the sweep before it starts, with its message
+        trials = make_trials([Path(p) for p in plan_paths], options.poses, options.seed)
+        what = f"{len(plan_paths)} plans x {options.poses} poses, seed {options.seed}"
     out.mkdir(parents=True, exist_ok=True)
     jsonl = out / "trials.jsonl"
-    trials = make_trials([Path(p) for p in plan_paths], options.poses, options.seed)
     done = _load_done(jsonl)
     wanted = {t.id for t in trials}
     todo = [t for t in trials if t.id not in done]
@@ -372,13 +488,15 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
     records = [done[t.id] for t in trials if t.id in done and t.id in wanted]
     table, rows = summarize(records)
     (out / "summary.md").write_text(
-        f"# Sweep summary\n\n{len(records)} trials ({len(plan_paths)} plans x {options.poses} poses, "
-        f"seed {options.seed}, motion {'on' if options.motion else 'off'})\n\n{table}\n")
+        f"# Sweep summary\n\n{len(records)} trials ({what}, motion "
+        f"{'on' if options.motion else 'off'})\n\n{summary_tables(records)}\n")
     buf = io.StringIO()
     csv.writer(buf).writerows(rows)
     (out / "summary.csv").write_text(buf.getvalue())
+    (out / "failures.txt").write_text(_failure_lines(records))
     return SweepSummary(
         total=len(trials), done=len(todo), skipped=skipped,
         feasible=sum(bool(r.get("feasible")) for r in records), elapsed_s=elapsed,
         trials_per_s=len(todo) / elapsed if elapsed > 0 and todo else 0.0, table=table,
+        certified=sum(r.get("certified") is True for r in records),
     )

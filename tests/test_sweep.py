@@ -1,4 +1,5 @@
-"""Sweeps (regrasp_exec.sweep): trials, resumption after a kill, process vs Ray backends."""
+"""Sweeps (regrasp_exec.sweep): trials, resumption after a kill, process vs Ray backends,
+random task suites, the summary's columns and certified failures."""
 
 from __future__ import annotations
 
@@ -12,7 +13,15 @@ import time
 import numpy as np
 import pytest
 
-from regrasp_exec.sweep import SweepOptions, make_trials, run_sweep, run_trial
+from regrasp_exec.sweep import (
+    SweepOptions,
+    _certified,
+    describe_object,
+    make_trials,
+    run_sweep,
+    run_trial,
+    summary_tables,
+)
 
 from .conftest import REPO
 
@@ -38,6 +47,7 @@ def test_trial_moves_object_and_task(tmp_path):
     rec = run_trial(t, motion=False, work_dir=str(tmp_path))
     assert rec["error"] is None, rec
     assert rec["alpha"] >= 1 and rec["skeleton"] == "slide,pivot,pickup"
+    assert rec["object"] == "box 0.158x0.060x0.210" and rec["kind"] == rec["object"]
 
 
 def test_crashing_trial_is_recorded(tmp_path):
@@ -57,8 +67,10 @@ def test_sweep_summary_and_rerun_skips(tmp_path):
     assert s2.done == 0 and s2.skipped == 4
     assert len(_records(tmp_path / "trials.jsonl")) == 4
     md = (tmp_path / "summary.md").read_text()
-    assert "| cheezit-slide-pivot-pickup |" in md or "cheezit" in md
-    assert (tmp_path / "summary.csv").read_text().startswith("object,skeleton,trials,feasible")
+    assert "| box 0.158x0.060x0.210 | slide,pivot,pickup | 2 |" in md
+    assert "| box 0.097x0.050x0.082 | pickup,screw | 2 |" in md
+    assert (tmp_path / "summary.csv").read_text().startswith(
+        "object,skeleton,trials,feasible,certified infeasible,planner failures,alpha,failure causes")
 
 
 def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path):
@@ -122,3 +134,85 @@ def test_a_crashing_worker_loses_only_its_trial(tmp_path):
     crashed = by_id[trials[1].id]
     assert crashed["feasible"] is False and crashed["failure"].startswith("error:")
     assert by_id[trials[0].id]["feasible"] and by_id[trials[2].id]["feasible"]
+
+
+def test_object_descriptions():
+    from regrasp_exec.plan import load_plan
+
+    plans = REPO / "plans"
+    assert describe_object(load_plan(plans / "pringles_pour.yaml").object) == \
+        "cylinder r0.0375 h0.250"
+    assert describe_object(load_plan(plans / "ritz_pivot3.yaml").object) == \
+        "scan of box 0.190x0.050x0.140"
+    assert describe_object(load_plan(plans / "ritz_cloud_pivot3.yaml").object) == \
+        "cloud ritz_scan.ply"
+
+
+def test_certified_is_read_from_the_report():
+    assert _certified({"feasible": True, "certified": False}) == (None, None)
+    assert _certified({"feasible": False}) == (False, None)  # not (yet) in the report
+    assert _certified({"feasible": False, "certified": True, "certificate": "no IK"}) == \
+        (True, "no IK")
+    nested = {"feasible": False, "motion": {"failure": {"certified": True, "certificate": "c"}}}
+    assert _certified(nested) == (True, "c")
+
+
+def _rec(kind, skeleton, feasible, certified=None, alpha=1, failure=None):
+    return {"kind": kind, "object": kind, "skeleton": skeleton, "feasible": feasible,
+            "certified": None if feasible else certified, "alpha": alpha,
+            "failure": None if feasible else failure}
+
+
+def test_summary_counts_certified_and_planner_failures_apart():
+    recs = [_rec("cheezit box", "pivot3", True),
+            _rec("cheezit box", "pivot3", False, True, 2, "no_ik in carry"),
+            _rec("cheezit box", "pivot3", False, False, 3, "singularity in carry"),
+            _rec("spam box", "pickup-pour", False, False, None, "no grasp partition: x"),
+            _rec("spam box", "pivot3", True)]
+    md = summary_tables(recs)
+    header = ("trials | feasible | certified infeasible | planner failures | alpha | "
+              "failure causes |")
+    for title in ("By object and skeleton", "By skeleton", "By object", "Failure causes"):
+        assert f"## {title}" in md
+    assert md.count(header) == 3
+    assert "| cheezit box | pivot3 | 3 | 1 | 1 | 1 | 1-3 | no_ik in carry x1; " \
+           "singularity in carry x1 |" in md
+    assert "| pivot3 | 4 | 2 | 1 | 1 | 1-3 |" in md  # by skeleton
+    assert "| spam box | 2 | 1 | 0 | 1 | 1 |" in md  # by object
+    assert "| all | 5 | 2 | 1 | 2 | 1-3 |" in md
+    assert "| singularity in carry | 1 | 0 |" in md and "| no_ik in carry | 1 | 1 |" in md
+
+
+def test_random_task_sweep_writes_and_runs_the_tasks(tmp_path):
+    from regrasp_exec.tasks import make_tasks
+
+    opts = SweepOptions(seed=4, workers=1, motion=False, out=tmp_path, random_tasks=2)
+    s = run_sweep([], opts)
+    assert s.done == 2 and s.total == 2
+    written = sorted(p.name for p in (tmp_path / "tasks").glob("*.yaml"))
+    tasks = make_tasks(2, 4)
+    assert written == sorted(t.file_name for t in tasks)
+    recs = {r["id"]: r for r in _records(tmp_path / "trials.jsonl")}
+    for t in tasks:
+        r = recs[f"{t.file_name[:-5]}#s4"]
+        assert r["kind"] == t.kind and r["skeleton"] == t.skeleton and r["perturb"] is False
+        assert r["object"] != t.kind.split()[0] and r["error"] is None, r
+        assert r["certified"] in (None, False, True)
+        assert (r["certified"] is None) == r["feasible"]
+    md = (tmp_path / "summary.md").read_text()
+    assert "2 random tasks (seed 4" in md and "## By skeleton" in md
+    assert (tmp_path / "failures.txt").read_text().startswith("# plan\tcause")
+    assert run_sweep([], opts).skipped == 2  # a rerun regenerates the same tasks and skips them
+    with pytest.raises(Exception, match="not both"):
+        run_sweep(PLANS, opts)
+
+
+def test_cli_random_tasks_take_no_poses_and_no_plans(tmp_path, capsys):
+    from regrasp_exec.cli import main
+
+    out = str(tmp_path / "o")
+    assert main(["sweep", "--random-tasks", "2", "--poses", "3", "--out", out]) == 2
+    assert "no --poses with --random-tasks" in capsys.readouterr().err
+    assert main(["sweep", *map(str, PLANS), "--random-tasks", "2", "--out", out]) == 2
+    assert main(["sweep", "--out", out]) == 2
+    assert "at least one plan file" in capsys.readouterr().err

@@ -177,3 +177,13 @@ def test_without_the_real_scans_the_other_tasks_stay(monkeypatch, tmp_path, suit
     assert all(t.plan["object"]["shape"] != "cloud" for t in alone)
     same = [a.plan == b.plan for a, b in zip(alone, suite60) if "real" not in b.kind]
     assert same and all(same)
+
+
+def test_cli_writes_the_suite(tmp_path, capsys):
+    from regrasp_exec.cli import main
+
+    assert main(["tasks", "3", "--seed", "5", "-o", str(tmp_path / "s")]) == 0
+    assert "3 tasks (seed 5)" in capsys.readouterr().out
+    T.write_tasks(3, 5, tmp_path / "api")
+    assert _files(tmp_path / "s") == _files(tmp_path / "api")
+    assert main(["tasks", "0", "-o", str(tmp_path / "none")]) == 2
