@@ -177,7 +177,8 @@ def approach_angles(approach_step_deg: float = APPROACH_STEP_DEG) -> np.ndarray:
     """
     step = float(approach_step_deg)
     per_quarter = 90.0 / step if step > 0 else 0.0
-    if not (np.isfinite(per_quarter) and per_quarter >= 1 and abs(per_quarter - round(per_quarter)) < 1e-9):
+    whole = np.isfinite(per_quarter) and abs(per_quarter - round(per_quarter)) < 1e-9
+    if not (whole and per_quarter >= 1):
         raise ValueError(f"approach_step_deg must divide 90 degrees (got {approach_step_deg!r})")
     K = 4 * round(per_quarter)
     return np.arange(K) * (2.0 * np.pi / K)
@@ -419,7 +420,9 @@ def graspable_mask(
     return _ok(_checks(geo, poses, table_height, finger_depth, max_opening)).any(axis=-1)
 
 
-def reachable_by_fingers(candidates, extents, finger_depth: float, max_opening: float) -> np.ndarray:
+def reachable_by_fingers(
+    candidates, extents, finger_depth: float, max_opening: float
+) -> np.ndarray:
     """Cells the fingers can hold from some approach, whatever the object's pose.
 
     Some approach angle has ``depth <= finger_depth`` and the width fits the opening.
@@ -458,7 +461,8 @@ def explain_ungraspable(
     """
     K = approach_angles(approach_step_deg).size
     idx = np.flatnonzero(np.asarray(mask, dtype=bool).reshape(-1))
-    ch = _checks(_geometry(candidates, idx, extents, K), oMobj, table_height, finger_depth, max_opening)
+    geo = _geometry(candidates, idx, extents, K)
+    ch = _checks(geo, oMobj, table_height, finger_depth, max_opening)
     wide = ~ch["width"].any(axis=1)
     deep = ~wide & ~ch["depth"].any(axis=1)
     below = ~wide & ~deep & ~(ch["depth"] & ch["from_above"]).any(axis=1)
