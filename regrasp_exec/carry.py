@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -81,10 +81,10 @@ class CarrySettings:
     """
 
     layer_every: int = 4
-    fresh_every: int = 3
-    fresh_seeds: int = 6
-    end_seeds: int = 8
-    max_nodes: int = 16
+    fresh_every: int = 5
+    fresh_seeds: int = 3
+    end_seeds: int = 6
+    max_nodes: int = 8
     distinct: float = 0.1
     max_layer_jump: float = 0.6
     margin_good: float = 0.25
@@ -120,6 +120,9 @@ class _Layers:
                  cs: CarrySettings):
         self.robot, self.cs, self.ik = robot, cs, ik
         self.kin = _Kinematics(robot, opening, ik)
+        # fresh solves: fewer iterations than a single-pose IK (many seeds, most fail)
+        self.kin_fresh = _Kinematics(robot, opening, replace(ik, pose_iters=60, polish_iters=5,
+                                                              stall_iters=5))
         self.path = path
         self.idx = _layer_indices(len(path), cs.layer_every)
         self.targets = [_as_se3(path[i]) for i in self.idx]
@@ -160,7 +163,7 @@ class _Layers:
     def _fresh(self, lay: int, seeds: np.ndarray) -> list[np.ndarray]:
         out = []
         for q0 in seeds:
-            q, ok, pos, rot, _, blocked, sigma = _solve_one(self.kin, q0, self.targets[lay])
+            q, ok, pos, rot, _, blocked, sigma = _solve_one(self.kin_fresh, q0, self.targets[lay])
             self.solves += 1
             if ok:
                 out.append(q)

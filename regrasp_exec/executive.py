@@ -54,8 +54,11 @@ class Stages:
     metric: object  # grasp_metric.MetricResult
     eta_n: np.ndarray
     regions: np.ndarray
-    partition: object  # regions.Partition
-    grasps: tuple  # per group: list[grasp_poses.GraspCandidate]
+    partition: object  # regions.Partition (the paper's: every candidate of the regions)
+    grasps: tuple  # per group of ``executed``: list[grasp_poses.GraspCandidate]
+    graspable: np.ndarray  # (S,N) cell graspable at segment s's start pose
+    executed: object  # regions.Partition over the graspable cells (what the robot executes)
+    partition_difference: str | None = None  # why ``executed`` differs from ``partition``
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,8 +122,8 @@ def _geometry(plan: Plan):
 
 def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from .grasp_metric import MetricParams, evaluate_segments, make_candidates
-    from .grasp_poses import grasp_candidates
-    from .regions import grasping_regions, minimal_partition
+    from .grasp_poses import explain_ungraspable, grasp_candidates, graspable_mask
+    from .regions import explain_partition_difference, grasping_regions, minimal_partition
 
     t0 = time.perf_counter()
     obj, segments = _geometry(plan)
@@ -146,21 +149,33 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     t0 = time.perf_counter()
     eta_n, regions = grasping_regions(metric.eta, cands.supported, plan.thresholds.eta)
     partition = minimal_partition(regions, plan.thresholds.gamma)
+    # The same partition over the cells the fingers can grasp at each group's start.
+    ext, table = obj.box.extents, obj.table_height
+    graspable = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext, table,
+                               grip.finger_depth, grip.max_opening)
+    executed = minimal_partition(regions, plan.thresholds.gamma, start_mask=graspable)
+
+    def why(s, cells):
+        return explain_ungraspable(cands, cells, segments[s].start_pose, ext, table,
+                                   grip.finger_depth, grip.max_opening)
+
+    difference = explain_partition_difference(partition, executed, regions, graspable, why=why)
     timings["partition"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     grasps = []
-    if partition.feasible:
-        for group, inter in zip(partition.groups, partition.intersections):
+    if executed.feasible:
+        for group, inter in zip(executed.groups, executed.intersections):
             grasps.append(
                 grasp_candidates(
-                    cands, inter, eta_n[list(group)], obj.box.extents,
-                    segments[group[0]].start_pose, obj.table_height,
+                    cands, inter, eta_n[list(group)], ext,
+                    segments[group[0]].start_pose, table,
                     grip.finger_depth, grip.max_opening,
                 )
             )
     timings["grasps"] = time.perf_counter() - t0
-    return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition, tuple(grasps))
+    return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
+                  tuple(grasps), graspable, executed, difference)
 
 
 def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=None) -> RunResult:
@@ -201,12 +216,17 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         t0 = time.perf_counter()
         motion = plan_motion(stages, options)
         timings["motion"] = time.perf_counter() - t0
+    certificate = None
+    if options.motion and (not stages.partition.feasible or not motion.feasible):
+        t0 = time.perf_counter()
+        certificate = _certify(stages, motion)
+        timings["certify"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 
     from .report_data import build_artifacts, build_report
 
     feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
-    report = build_report(stages, motion, options, timings, feasible)
+    report = build_report(stages, motion, options, timings, feasible, certificate)
     artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
     return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
@@ -416,13 +436,15 @@ class _MotionPlanner:
         from .grasp_order import order_for_robot, with_flips
         from .grasp_poses import grasp_candidates
         from .phases import MotionResult, concat_phases, failure_dict
-        from .regions import group_gammas
+        from .regions import group_cells, group_gammas
         from .screws import screw_displace
 
         st = self.stages
-        part = st.partition
+        part = st.executed if st.executed.feasible else st.partition
         queue = [tuple(g) for g in part.groups]
-        options_cache = {tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
+        options_cache = ({tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
+                         if st.executed.feasible else {})
+        mask = st.graspable
         q_cur = self.q_home.copy()
         phases: list = []
         chosen, executed, splits, merges = [], [], [], []
@@ -445,10 +467,10 @@ class _MotionPlanner:
                 merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
                                "reason": f"no regrasp after segment {group[-1]}: "
                                          f"{unrest(group[-1])}",
-                               "gamma": [round(g, 4) for g in group_gammas(st.regions, merged)]})
+                               "gamma": [round(g, 4) for g in group_gammas(st.regions, merged, mask)]})
                 group = merged
             if group not in options_cache:
-                inter = np.logical_and.reduce(st.regions[list(group)], axis=0)
+                inter = group_cells(st.regions, group, mask)
                 options_cache[group] = grasp_candidates(
                     st.candidates, inter, st.eta_n[list(group)], ext,
                     self.segs[group[0]].start_pose, table,
@@ -483,7 +505,7 @@ class _MotionPlanner:
             if failures:
                 evidence = _summarize(failures)
             else:
-                n_cells = int(np.count_nonzero(np.logical_and.reduce(st.regions[list(group)], axis=0)))
+                n_cells = int(np.count_nonzero(group_cells(st.regions, group)))
                 evidence = (f"none of the {n_cells} cells of the group's intersection can be grasped "
                             f"(contacts at most {self.grip.finger_depth * 100:.0f} cm below the face "
                             "the fingers come from, no approach from below the table)")
@@ -494,8 +516,8 @@ class _MotionPlanner:
                 head, tail = group[:k], group[k:]
                 splits.append({"group": list(group), "into": [list(head), list(tail)],
                                "reason": evidence,
-                               "gamma": [list(group_gammas(st.regions, head)),
-                                         list(group_gammas(st.regions, tail))]})
+                               "gamma": [list(group_gammas(st.regions, head, mask)),
+                                         list(group_gammas(st.regions, tail, mask))]})
                 queue[:0] = [head, tail]
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
@@ -554,6 +576,28 @@ def _summarize(failures) -> str:
     first = next(f for f in failures if (f.phase, f.cause) == (phase, cause))
     others = ", ".join(f"{c} in {p} x{k}" for (p, c), k in counts.items() if (p, c) != (phase, cause))
     return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")
+
+
+def _certify(stages: Stages, motion) -> str | None:
+    """The certificate that the task itself is infeasible, or None (the planner gave up).
+
+    A partition that does not exist is the grasp metric's verdict on the task (some
+    segment has no grasp in its region): certified by the partition's reason. Else
+    :func:`certify.certify_task` checks, to its stated resolution, whether some segment
+    has a sample where no cell of its region can be reached within the joint limits.
+    """
+    if not stages.partition.feasible:
+        return f"the grasp metric finds no partition: {stages.partition.reason}"
+    from .certify import certify_task
+    from .robots import load_robot
+
+    plan = stages.plan
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    grip = plan.robot.gripper
+    cert = certify_task(robot, stages.segments, stages.candidates, stages.regions,
+                        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
+                        max_opening=grip.max_opening)
+    return None if cert is None else cert.text
 
 
 def plan_motion(stages: Stages, options: RunOptions):

@@ -24,9 +24,16 @@ def _screw_dict(s) -> dict:
     }
 
 
-def build_report(stages, motion, options, timings: dict, feasible: bool) -> dict:
-    """The ``report.json`` content of a run (DESIGN.md, outputs)."""
+def build_report(stages, motion, options, timings: dict, feasible: bool,
+                 certificate: str | None = None) -> dict:
+    """The ``report.json`` content of a run (DESIGN.md, outputs).
+
+    ``certificate``: for an infeasible run, the text of the check that shows the task
+    itself cannot be done (``certified: true``); None when the planner gave up without
+    such evidence (``certified: false``). Feasible runs have ``certified: null``.
+    """
     plan, part, segs, cands = stages.plan, stages.partition, stages.segments, stages.candidates
+    ex = stages.executed
     segments = []
     for i, s in enumerate(segs):
         eta = stages.metric.eta[i]
@@ -72,21 +79,31 @@ def build_report(stages, motion, options, timings: dict, feasible: bool) -> dict
             f"{[list(g) for g in part.greedy_groups]})" if part.feasible and part.maxmin
             else "greedy (Algorithm 1); it already maximizes the smallest gamma"
         ),
+        "alpha_executed": int(ex.alpha) if ex.feasible else None,
+        "partition_executed": [list(g) for g in ex.groups] if ex.feasible else [],
+        "gamma_executed": [r_(list(g), 4) for g in ex.gammas] if ex.feasible else [],
+        "partition_difference": stages.partition_difference,
         "segments": segments,
         "grasps": grasps,
         "metric_solver": stages.metric.solver,
+        "certified": None if feasible else certificate is not None,
+        "certificate": None if feasible else certificate,
         "motion": motion.to_report() if motion is not None else None,
         "timings_s": {k: round(v, 4) for k, v in timings.items()},
     }
-    if motion is not None and not motion.feasible and report["reason"] is None:
-        report["reason"] = motion.reason
+    if motion is not None and not motion.feasible:
+        if report["reason"] is None:
+            report["reason"] = motion.reason
+        if report["motion"]["failure"] is not None:
+            report["motion"]["failure"]["certified"] = certificate is not None
+            report["motion"]["failure"]["certificate"] = certificate
     return report
 
 
 def grasp_choice(stages, motion):
     """Per partition group, the grasp to report: the one the robot used when the motion
     executed the partition as it is, else the best-ranked candidate (and False)."""
-    part = stages.partition
+    part = stages.executed if stages.executed.feasible else stages.partition
     groups = [tuple(g) for g in part.groups] if part.feasible else []
     if motion is not None and motion.feasible and tuple(motion.groups) == tuple(groups):
         return groups, list(motion.chosen_grasps), True
@@ -113,7 +130,8 @@ def build_artifacts(stages, motion):
     """The arrays the human report and the 3-D views draw (:class:`report.RunArtifacts`)."""
     from .report import RunArtifacts
 
-    cands, part, segs = stages.candidates, stages.partition, stages.segments
+    cands, segs = stages.candidates, stages.segments
+    part = stages.executed if stages.executed.feasible else stages.partition
     poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])
     groups, chosen, _ = grasp_choice(stages, motion)
     grasp_poses = [segs[g[0]].start_pose @ c.objMtcp if c is not None else None

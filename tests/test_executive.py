@@ -92,7 +92,8 @@ def test_infeasible_motion_names_phase_cause_and_joint(tmp_path):
     m = r.report["motion"]
     assert not r.feasible and r.exit_code == 1 and r.trajectory is None
     assert m["failure"]["cause"] in ("unreachable", "joint_limit", "singularity")
-    assert m["failure"]["phase"] in m["reason"] and "group [0]" in m["reason"]
-    # the group [0, 1] was split before giving up, and the report says so
-    assert m["splits"] and m["splits"][0]["group"] == [0, 1]
+    assert m["failure"]["phase"] in m["reason"] and "group [0, 1]" in m["reason"]
+    # the object is in the air after the pickup: the group is not split there (a regrasp
+    # would let it fall), so one grasp must serve both segments
+    assert not m["splits"]
     assert m["attempts"] and all("cause" in a for a in m["attempts"])
