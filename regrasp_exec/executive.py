@@ -23,6 +23,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs", "dump_metric", "plan_motion"]
 
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
+GAMMA_ANY = 1e-9  # a gamma threshold that only asks a group's regions to share a cell
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,16 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
                                    grip.finger_depth, grip.max_opening)
 
     difference = explain_partition_difference(partition, executed, regions, graspable, why=why)
+    if not executed.feasible:
+        # No graspable partition at the plan's gamma: one whose groups share any graspable
+        # cell (gamma > 0) is still a way to do the task, with less margin.
+        low = minimal_partition(regions, GAMMA_ANY, start_mask=graspable)
+        if low.feasible:
+            executed = low
+            difference = (f"{difference}; executing instead the graspable partition "
+                          f"{[list(g) for g in low.groups]} whose groups share fewer cells "
+                          f"(gamma {min(min(g) for g in low.gammas):.2f} < "
+                          f"{plan.thresholds.gamma})")
     timings["partition"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -588,6 +599,9 @@ def _certify(stages: Stages, motion) -> str | None:
     """
     if not stages.partition.feasible:
         return f"the grasp metric finds no partition: {stages.partition.reason}"
+    text = _graspability_certificate(stages)
+    if text is not None:
+        return text
     from .certify import certify_task
     from .robots import load_robot
 
@@ -598,6 +612,45 @@ def _certify(stages: Stages, motion) -> str | None:
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
                         max_opening=grip.max_opening)
     return None if cert is None else cert.text
+
+
+def _graspability_certificate(stages: Stages) -> str | None:
+    """A segment none of whose region's cells can be held where a grasp could begin.
+
+    The grasp that serves segment i is one of its region's cells, closed at the start
+    of some segment j <= i (where its group begins). A cell that at every such start
+    pose is wider than the opening, deeper than the fingers reach along every approach
+    about its closing line (sampled every 15 deg), or puts a finger tip into the table
+    at every such approach, cannot serve segment i. When that holds for every cell of
+    some segment's region, no grasp can do the task.
+    """
+    from .grasp_poses import APPROACH_STEP_DEG, graspable_mask
+    from .regions import minimal_partition
+
+    grip = stages.plan.robot.gripper
+    starts = np.stack([s.start_pose for s in stages.segments])
+    ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
+                        stages.obj.table_height, grip.finger_depth, grip.max_opening,
+                        physical_only=True)
+    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
+    for i, seg in enumerate(stages.segments):
+        region = stages.regions[i] & stages.candidates.supported
+        if region.any() and not (region & ever[i]).any():
+            return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells of its "
+                    f"grasping region can be held at the start pose of any segment 0..{i}: "
+                    f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
+                    f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
+                    f"into the table, at every approach about its closing line (sampled every "
+                    f"{APPROACH_STEP_DEG:.0f} deg)")
+    # Every partition into groups, each closing its grasp at its first segment's start on
+    # a cell common to all its regions that can be held there (any gamma > 0).
+    phys = minimal_partition(stages.regions, GAMMA_ANY, start_mask=ok)
+    if not phys.feasible:
+        return (f"no partition of the segments into groups whose regions share a cell that "
+                f"the fingers can hold at the group's first start pose (finger depth "
+                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table, approaches "
+                f"every {APPROACH_STEP_DEG:.0f} deg, any gamma > 0): {phys.reason}")
+    return None
 
 
 def plan_motion(stages: Stages, options: RunOptions):

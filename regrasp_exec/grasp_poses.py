@@ -395,6 +395,7 @@ def graspable_mask(
     finger_depth: float,
     max_opening: float,
     approach_step_deg: float = APPROACH_STEP_DEG,
+    physical_only: bool = False,
 ) -> np.ndarray:
     """Which cells can be grasped at each segment's start pose.
 
@@ -410,6 +411,9 @@ def graspable_mask(
         finger_depth: Deepest contact along the approach the fingers reach (m).
         max_opening: Largest gripper opening (m).
         approach_step_deg: Sampling of the approach about the closing line (degrees).
+        physical_only: Drop the not-from-below preference (:data:`MAX_APPROACH_UP`) and keep
+            only the physical limits (width, finger depth, finger tips above the table):
+            a cell that fails these cannot be held at that pose at all (used to certify).
 
     Returns:
         (S,N) bool.
@@ -417,7 +421,10 @@ def graspable_mask(
     K = approach_angles(approach_step_deg).size
     poses = np.asarray(start_poses, dtype=float).reshape(-1, 4, 4)
     geo = _geometry(candidates, np.arange(len(candidates.axis)), extents, K)
-    return _ok(_checks(geo, poses, table_height, finger_depth, max_opening)).any(axis=-1)
+    checks = _checks(geo, poses, table_height, finger_depth, max_opening)
+    if physical_only:
+        return (checks["width"] & checks["depth"] & checks["table"]).any(axis=-1)
+    return _ok(checks).any(axis=-1)
 
 
 def reachable_by_fingers(
