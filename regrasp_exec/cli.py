@@ -84,13 +84,18 @@ def _print_summary(result, paths: dict) -> None:
     if rep["alpha"] is None:
         print(f"no grasp partition: {rep['reason']}")
     else:
-        print(f"alpha = {rep['alpha']} ({rep['regrasps']} regrasp{'s' if rep['regrasps'] != 1 else ''})")
-        for k, (grp, gam) in enumerate(zip(rep["partition"], rep["gamma"])):
-            kinds = ", ".join(rep["segments"][i]["kind"] for i in grp)
-            grasp = rep["grasps"][k] if k < len(rep["grasps"]) else None
-            width = f", width {grasp['width'] * 100:.1f} cm" if grasp and grasp["width"] else ""
-            print(f"  grasp {k + 1}: segments {grp} ({kinds}), gamma {_fmt_gamma(gam)}{width}")
-        print(f"  {rep['partition_choice']}")
+        print(f"alpha = {rep['alpha']} ({rep['regrasps']} regrasp{'s' if rep['regrasps'] != 1 else ''})"
+              f", partition {rep['partition']} ({rep['partition_choice']})")
+        if rep.get("alpha_executed") is not None:
+            print(f"on graspable cells: alpha = {rep['alpha_executed']}")
+            for k, (grp, gam) in enumerate(zip(rep["partition_executed"],
+                                               rep["gamma_executed"])):
+                kinds = ", ".join(rep["segments"][i]["kind"] for i in grp)
+                grasp = rep["grasps"][k] if k < len(rep["grasps"]) else None
+                width = f", width {grasp['width'] * 100:.1f} cm" if grasp and grasp["width"] else ""
+                print(f"  grasp {k + 1}: segments {grp} ({kinds}), gamma {_fmt_gamma(gam)}{width}")
+        if rep.get("partition_difference"):
+            print(f"  {rep['partition_difference']}")
     m = rep.get("motion")
     if m is None:
         if rep["alpha"] is not None:
@@ -109,8 +114,13 @@ def _print_summary(result, paths: dict) -> None:
             print("  the robot keeps holding the object at the end (it would not rest stably)")
         for sp in m["splits"]:
             print(f"  split group {sp['group']} into {sp['into']}: {sp['reason']}")
+        for mg in m.get("merges", ()):
+            print(f"  merged groups {mg['groups']} into {mg['into']}: {mg['reason']}")
     else:
         print(f"motion: INFEASIBLE: {m['reason']}")
+    if rep.get("certified") is not None:
+        print(f"certified infeasible: {rep['certificate']}" if rep["certified"] else
+              "not certified: the planner gave up; no check shows the task itself impossible")
     t = rep["timings_s"]
     print("timings: " + ", ".join(f"{k} {v:.3f} s" for k, v in t.items()))
     for name in ("json", "md", "html"):
