@@ -77,6 +77,8 @@ class CarrySettings:
             the offset per correction).
         retries: Times an edge whose dense tracking failed is removed and the branch
             chosen again.
+        node_tolerance: Largest joint difference (rad) between the tracked configuration
+            and the chosen node at each layer (more means the tracking left the branch).
         seed: Seed of the random restarts.
     """
 
@@ -84,9 +86,9 @@ class CarrySettings:
     fresh_every: int = 5
     fresh_seeds: int = 3
     end_seeds: int = 6
-    max_nodes: int = 8
+    max_nodes: int = 12
     distinct: float = 0.1
-    max_layer_jump: float = 0.6
+    max_layer_jump: float = 0.45
     margin_good: float = 0.25
     sigma_good: float = 0.05
     w_margin: float = 4.0
@@ -94,6 +96,7 @@ class CarrySettings:
     continuation_iters: int = 25
     pull_gain: float = 0.5
     retries: int = 4
+    node_tolerance: float = 0.25
     seed: int = 0
 
 
@@ -294,6 +297,9 @@ def _track_between(layers: _Layers, chosen: list[int], ik: IKSettings, cs: Carry
             if not kin.within(pos, rot) or np.abs(q - q_prev).max() > ik.max_jump:
                 return q_out[:i], pos_e[:i], rot_e[:i], (lay, i)
             q_out[i], pos_e[i], rot_e[i] = q, pos, rot
+        if np.abs(q - qb).max() > cs.node_tolerance:
+            # the tracking slid onto another branch: this edge is not followed as chosen
+            return q_out[:i1], pos_e[:i1], rot_e[:i1], (lay, i1)
     return q_out, pos_e, rot_e, None
 
 

@@ -517,9 +517,14 @@ class _MotionPlanner:
                 evidence = _summarize(failures)
             else:
                 n_cells = int(np.count_nonzero(group_cells(st.regions, group)))
-                evidence = (f"none of the {n_cells} cells of the group's intersection can be grasped "
-                            f"(contacts at most {self.grip.finger_depth * 100:.0f} cm below the face "
-                            "the fingers come from, no approach from below the table)")
+                if n_cells == 0:
+                    evidence = ("the regions of the group's segments share no cell: no single "
+                                "grasp serves all of them")
+                else:
+                    evidence = (f"none of the {n_cells} cells of the group's intersection can "
+                                f"be grasped (contacts at most {self.grip.finger_depth * 100:.0f}"
+                                " cm below the face the fingers come from, no approach from "
+                                "below the table)")
             # Split where the object can be let go: the last such boundary inside the group.
             cut = [k for k in range(len(group) - 1) if unrest(group[k]) is None]
             if cut:

@@ -130,11 +130,6 @@ def test_chooses_the_branch_a_single_tracker_misses(panda, q_home):
     assert abs(res.q[0, 6] - first.q[6]) > 3.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "carry._Layers._add keeps the max_nodes cheapest nodes of a layer whatever they connect "
-    "to: near the start the curve's branch has a joint-7 margin < margin_good (penalty > 0) "
-    "and its backward continuation is dropped from layers already full of penalty-free "
-    "forward nodes that do not reach the end; the layers then disconnect"))
 def test_same_sweep_sampled_more_densely(panda, q_home):
     """The same feasible sweep at 509 samples instead of 441."""
     _, P = sweep_path(panda, 509)
@@ -142,11 +137,6 @@ def test_same_sweep_sampled_more_densely(panda, q_home):
     assert_follows(panda, res, P)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "carry._track_between does not check that the dense tracking arrives at the chosen node "
-    "of each layer: an edge that moves 0.59 rad along the self-motion (layers 20 -> 21, under "
-    "max_layer_jump 0.6) is not followed, the tracker stays on its own branch, fails at "
-    "sample 497 on joint 7's limit, and the retries ban edges near 497, not the one it left at"))
 def test_same_sweep_with_more_nodes_per_layer(panda, q_home):
     """The same feasible sweep at 509 samples with 16 nodes per layer instead of 8."""
     _, P = sweep_path(panda, 509)
