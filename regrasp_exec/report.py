@@ -746,8 +746,17 @@ def _blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path]]) ->
         gmin = min((float(x) for x in gm if isinstance(x, (int, float))), default=None) if gm else None
         items.append(f"Grasp {g}: segments {_fmt(list(members))}, gamma_i = {_fmt(gm)}"
                      + (f" (gamma = {_fmt(gmin)})" if gmin is not None else ""))
+    if report.get("alpha_executed") is not None:
+        items.append(f"On the cells the fingers can grasp: alpha = {report['alpha_executed']}, "
+                     f"groups {_fmt(report.get('partition_executed'))}, gamma_i = "
+                     f"{_fmt(report.get('gamma_executed'))} (the group pictures show these)")
+    if report.get("partition_difference"):
+        items.append(f"Why the two differ: {report['partition_difference']}")
     verdict = "not evaluated" if feasible is None else ("FEASIBLE" if feasible else "INFEASIBLE")
     items.append(f"Result: {verdict}" + (f": {reason}" if reason else ""))
+    if report.get("certified") is not None:
+        items.append(f"Certified infeasible: {report['certificate']}" if report["certified"] else
+                     "Not certified: the planner gave up; no check shows the task impossible")
     if "table_height" in report:
         items.append(f"Table height: {_fmt(report['table_height'])} m")
     b.append(("h2", "Summary"))
@@ -790,6 +799,9 @@ def _blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path]]) ->
         for sp in motion.get("splits") or []:
             items.append(f"Group {sp['group']} was split into {sp['into']} (one more regrasp): "
                          f"{sp['reason']}")
+        for mg in motion.get("merges") or []:
+            items.append(f"Groups {mg['groups']} were merged into {mg['into']} (one grasp for "
+                         f"both, gamma {_fmt(mg.get('gamma'))}): {mg['reason']}")
         if motion.get("holds_object_at_end"):
             items.append("The robot keeps holding the object at the end: released, it would "
                          "not rest stably (in the air, or tilted on an edge)")

@@ -416,7 +416,9 @@ def test_real_runs_write_every_plot(real_runs):
     for name, (res, files) in real_runs.items():
         art = res.artifacts
         assert sum(k.startswith("metric_") for k in files) == art.n_segments, name
-        assert sum(k.startswith("group_") for k in files) == len(art.groups) == res.report["alpha"]
+        # the group pictures are the groups the robot executes (the graspable partition)
+        assert (sum(k.startswith("group_") for k in files) == len(art.groups)
+                == res.report["alpha_executed"])
         assert "joints" not in files  # motion=False
         for key, path in files.items():
             if path.suffix == ".png":
@@ -425,6 +427,7 @@ def test_real_runs_write_every_plot(real_runs):
                 assert img.shape[0] >= 500 and img.shape[1] >= 800 and img[..., :3].std() > 0.05
         md = files["md"].read_text()
         assert res.report["plan"] in md and f"alpha = {res.report['alpha']}" in md
+        assert f"alpha = {res.report['alpha_executed']}, groups" in md
         assert md.count("| pivot |") + md.count("| slide |") == art.n_segments
         json.loads(files["json"].read_text())  # strict JSON
 
