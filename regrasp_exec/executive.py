@@ -298,7 +298,14 @@ class _MotionPlanner:
         self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)
         self.q_home = np.array(plan.robot.q_home)
         self.grip = plan.robot.gripper
-        self.segs = stages.segments
+        # Segments, regions, eta_n and the graspable mask as the motion uses them: the plan's,
+        # followed by the steps the executive inserts (a put-down and a re-lift, see
+        # :meth:`_insert_put_down`), whose indices come after the plan's.
+        self.segs = list(stages.segments)
+        self.regions = np.asarray(stages.regions, dtype=bool)
+        self.eta_n = np.asarray(stages.eta_n, dtype=float)
+        self.mask = np.asarray(stages.graspable, dtype=bool)
+        self.inserted: list[dict] = []
         self.attempts: list[dict] = []
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
@@ -345,7 +352,7 @@ class _MotionPlanner:
                 p = p[1:]
             carry_tcp.append(p)
             carry_obj.append(p @ np.linalg.inv(cand.objMtcp))
-            table_ok.append(np.full(len(p), seg.kind in ("pivot", "slide", "pickup")))
+            table_ok.append(np.full(len(p), seg.kind in ("pivot", "slide", "pickup", "place")))
         carry_tcp = np.concatenate(carry_tcp)
         carry_obj = np.concatenate(carry_obj)
         table_ok = np.concatenate(table_ok)
@@ -441,6 +448,68 @@ class _MotionPlanner:
         self.transit_methods.append(res.method)
         return res
 
+    # -- regrasp by putting the object down ---------------------------------
+    def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
+        """Steps that put the object down after segment ``after`` and lift it back.
+
+        For an object held in the air with a face level (e.g. after a pickup): ``place``
+        lowers it straight down onto the table (held by the grasp before), ``lift``
+        raises it back (held by the grasp after), so the regrasp happens with the object
+        at rest. Both are evaluated with the grasp metric like the plan's segments; a
+        cell serves them when its metric is feasible and positive (the object is held).
+
+        Returns:
+            The indices of the two inserted segments, or None when the object cannot be
+            put down this way (tilted: it would not rest on a face).
+        """
+        from .grasp_metric import MetricParams, evaluate_segments
+        from .grasp_poses import graspable_mask
+        from .plan import Motion
+        from .regions import normalize
+        from .screws import box_vertices, plan_segments
+
+        st = self.stages
+        ext, table = st.obj.box.extents, st.obj.table_height
+        oMp = self.segs[after].end_pose
+        tilt = float(np.arccos(np.clip(np.max(np.abs(oMp[2, :3])), -1.0, 1.0)))
+        drop = float(box_vertices(oMp, ext)[:, 2].min() - table)
+        if tilt > np.radians(3.0) or drop <= 0.005:
+            return None
+        place, lift = plan_segments(
+            [Motion("translate", f"inserted.place_after_{after}", direction=(0.0, 0.0, -1.0),
+                    distance=drop),
+             Motion("pickup", f"inserted.lift_after_{after}", height=drop)],
+            oMp, ext, table)
+        import dataclasses
+
+        place = dataclasses.replace(place, kind="place")
+        plan = st.plan
+        grip = plan.robot.gripper
+        params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,
+                              e_r=grip.e_r, sigma=grip.sigma, f_max=grip.f_max,
+                              mu_env=plan.environment.friction.table)
+        eta = evaluate_segments(st.candidates, st.obj, [place, lift], params,
+                                solver=self.options.metric_solver).eta
+        held = np.isfinite(eta) & (eta > 0) & np.asarray(st.candidates.supported)[None]
+        eta_n = normalize(np.where(held, eta, -np.inf), st.candidates.supported)
+        k = len(self.segs)
+        for i, seg in enumerate((place, lift)):
+            seg = dataclasses.replace(seg, index=k + i)
+            self.segs.append(seg)
+        self.regions = np.vstack([self.regions, held])
+        self.eta_n = np.vstack([self.eta_n, np.where(held, np.nan_to_num(eta_n, nan=0.0), np.nan)])
+        starts = np.stack([place.start_pose, lift.start_pose])
+        self.mask = np.vstack([self.mask, graspable_mask(
+            st.candidates, starts, ext, table, grip.finger_depth, grip.max_opening)])
+        from .report_data import segment_entry
+
+        for i, seg in enumerate(self.segs[k:]):
+            self.inserted.append({"index": k + i, "after": after,
+                                  "reason": f"no common grasp for the segments before and after "
+                                            f"the regrasp, and {why}",
+                                  **segment_entry(seg)})
+        return k, k + 1
+
     # -- the whole plan ----------------------------------------------------
     def run(self):
         from .exceptions import MotionFailure
@@ -455,7 +524,6 @@ class _MotionPlanner:
         queue = [tuple(g) for g in part.groups]
         options_cache = ({tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
                          if st.executed.feasible else {})
-        mask = st.graspable
         q_cur = self.q_home.copy()
         phases: list = []
         chosen, executed, splits, merges = [], [], [], []
@@ -475,15 +543,24 @@ class _MotionPlanner:
             while queue and unrest(group[-1]) is not None:
                 nxt = queue.pop(0)
                 merged = group + nxt
+                why = unrest(group[-1])
+                if not group_cells(self.regions, merged, self.mask).any():
+                    # No common grasp: put the object down, regrasp it there, lift it again.
+                    down = self._insert_put_down(group[-1], why)
+                    if down is not None:
+                        place, lift = down
+                        group, nxt = group + (place,), (lift,) + nxt
+                        queue.insert(0, nxt)
+                        continue
                 merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
-                               "reason": f"no regrasp after segment {group[-1]}: "
-                                         f"{unrest(group[-1])}",
-                               "gamma": [round(g, 4) for g in group_gammas(st.regions, merged, mask)]})
+                               "reason": f"no regrasp after segment {group[-1]}: {why}",
+                               "gamma": [round(g, 4) for g in
+                                         group_gammas(self.regions, merged, self.mask)]})
                 group = merged
             if group not in options_cache:
-                inter = group_cells(st.regions, group, mask)
+                inter = group_cells(self.regions, group, self.mask)
                 options_cache[group] = grasp_candidates(
-                    st.candidates, inter, st.eta_n[list(group)], ext,
+                    st.candidates, inter, self.eta_n[list(group)], ext,
                     self.segs[group[0]].start_pose, table,
                     self.grip.finger_depth, self.grip.max_opening,
                 )
@@ -516,7 +593,7 @@ class _MotionPlanner:
             if failures:
                 evidence = _summarize(failures)
             else:
-                n_cells = int(np.count_nonzero(group_cells(st.regions, group)))
+                n_cells = int(np.count_nonzero(group_cells(self.regions, group)))
                 if n_cells == 0:
                     evidence = ("the regions of the group's segments share no cell: no single "
                                 "grasp serves all of them")
@@ -532,8 +609,8 @@ class _MotionPlanner:
                 head, tail = group[:k], group[k:]
                 splits.append({"group": list(group), "into": [list(head), list(tail)],
                                "reason": evidence,
-                               "gamma": [list(group_gammas(st.regions, head, mask)),
-                                         list(group_gammas(st.regions, tail, mask))]})
+                               "gamma": [list(group_gammas(self.regions, head, self.mask)),
+                                         list(group_gammas(self.regions, tail, self.mask))]})
                 queue[:0] = [head, tail]
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
@@ -549,7 +626,7 @@ class _MotionPlanner:
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj,
                             None if feasible else self.failure, holds_at_end=not release,
-                            merges=tuple(merges))
+                            merges=tuple(merges), inserted=tuple(self.inserted))
 
 
 def _resting(oMobj: np.ndarray, extents, table_height: float, tol_m: float = 0.005,

@@ -132,10 +132,12 @@ class MotionResult:
     failure: object = None
     holds_at_end: bool = False
     merges: tuple[dict, ...] = ()
+    inserted: tuple[dict, ...] = ()
 
     def to_report(self) -> dict:
         return {
             "merges": list(self.merges),
+            "inserted_segments": list(self.inserted),
             "feasible": self.feasible,
             "reason": self.reason,
             "failure": failure_dict(self.failure) if self.failure is not None else None,

@@ -11,7 +11,7 @@ import numpy as np
 
 from .phases import r_
 
-__all__ = ["build_artifacts", "build_report", "grasp_choice"]
+__all__ = ["build_artifacts", "build_report", "grasp_choice", "segment_entry"]
 
 
 def _screw_dict(s) -> dict:
@@ -22,6 +22,12 @@ def _screw_dict(s) -> dict:
         "angle": r_(s.angle),
         "distance": r_(s.distance),
     }
+
+
+def segment_entry(s) -> dict:
+    """A segment's kind, key path, screw and end poses as report.json gives them."""
+    return {"kind": s.kind, "key_path": s.key_path, "screw": _screw_dict(s.screw),
+            "start_pose": r_(s.start_pose), "end_pose": r_(s.end_pose)}
 
 
 def build_report(stages, motion, options, timings: dict, feasible: bool,
@@ -39,11 +45,7 @@ def build_report(stages, motion, options, timings: dict, feasible: bool,
         eta = stages.metric.eta[i]
         segments.append(
             {
-                "kind": s.kind,
-                "key_path": s.key_path,
-                "screw": _screw_dict(s.screw),
-                "start_pose": r_(s.start_pose),
-                "end_pose": r_(s.end_pose),
+                **segment_entry(s),
                 "candidates": int(np.count_nonzero(cands.supported)),
                 "feasible_candidates": int(np.count_nonzero(np.isfinite(eta))),
                 "region_size": int(np.count_nonzero(stages.regions[i])),

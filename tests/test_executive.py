@@ -97,3 +97,38 @@ def test_infeasible_motion_names_phase_cause_and_joint(tmp_path):
     # would let it fall), so one grasp must serve both segments
     assert not m["splits"]
     assert m["attempts"] and all("cause" in a for a in m["attempts"])
+
+
+def test_regrasp_in_the_air_puts_the_object_down(tmp_path):
+    """Pick up, then turn about a horizontal axis: the two regions share no cell, so the
+    robot cannot regrasp in the air. It lowers the object onto the table (the reverse of
+    the pickup), regrasps it there and lifts it back; the report lists the inserted steps
+    and the trajectory passes the independent check."""
+    import sys
+
+    import yaml
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from trajectory_check import check_trajectory
+
+    plan = {"name": "pick-and-turn", "object": {
+        "shape": "box", "size": [0.1, 0.06, 0.2], "mass": 0.3,
+        "pose": {"xyz": [0.5, 0.0, 0.1], "rpy_deg": [0, 0, 0]}},
+        "motions": [{"pickup": {"height": 0.08}},
+                    {"screw": {"axis": [0, 1, 0], "point": [0.55, 0.0, 0.28], "pitch": 0.0,
+                               "angle_deg": 90}}]}
+    p = tmp_path / "pick_and_turn.yaml"
+    p.write_text(yaml.safe_dump(plan))
+    r = run_plan(p, RunOptions(motion=True))
+    rep, m = r.report, r.report["motion"]
+    assert rep["alpha_executed"] == 2
+    assert r.feasible, rep["reason"]
+    ins = m["inserted_segments"]
+    assert [s["kind"] for s in ins] == ["place", "pickup"] and [s["index"] for s in ins] == [2, 3]
+    # the put-down ends on the table where the lift starts, under the pickup's end pose
+    place_end, lift_start = np.array(ins[0]["end_pose"]), np.array(ins[1]["start_pose"])
+    assert np.allclose(place_end, lift_start, atol=1e-6)
+    assert abs(place_end[2, 3] - 0.1) < 1e-3
+    assert m["groups_executed"] == [[0, 2], [3, 1]]
+    res = check_trajectory(rep, r.trajectory)
+    assert res.ok, res.summary()

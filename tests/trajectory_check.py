@@ -640,9 +640,20 @@ def _in_order(cost: np.ndarray, taus: np.ndarray, eps: float = 1e-3) -> np.ndarr
     return which
 
 
+def _all_segments(report: dict) -> list[dict]:
+    """The plan's segments followed by those the executive inserted (put down, lift again),
+    whose indices in ``motion.inserted_segments`` come after the plan's."""
+    segs = list(report["segments"])
+    for ins in report["motion"].get("inserted_segments") or []:
+        assert ins["index"] == len(segs), "inserted segments must be numbered after the plan's"
+        segs.append(ins)
+    return segs
+
+
 def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndarray:
     """Check (c); returns per sample the kind of the segment being carried ('' outside carry)."""
-    segs, phases = report["segments"], report["motion"]["phases"]
+    segs, phases = _all_segments(report), report["motion"]["phases"]
+    n_plan = len(report["segments"])
     obj, phase, t = traj["object_pose"], traj["phase"], traj["t"]
     kind = np.full(len(phase), "", dtype=object)
     done: list[int] = []
@@ -684,9 +695,10 @@ def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndar
                              f"{name} pose")
         kind[k] = [segs[group[w]]["kind"] for w in which]
         done += group
-    if done != list(range(len(segs))):
-        fails.append(f"screw: the carry phases perform segments {done}, expected "
-                     f"{list(range(len(segs)))}")
+    plan_done = [s for s in done if s < n_plan]
+    if plan_done != list(range(n_plan)) or sorted(done) != list(range(len(segs))):
+        fails.append(f"screw: the carry phases perform segments {done}, expected the plan's "
+                     f"{list(range(n_plan))} in order and every inserted one once")
     out["carry_samples"] = n_carry
     out["max_screw_error_m"], out["max_screw_error_rad"] = em_max, er_max
     return kind
@@ -694,7 +706,7 @@ def _carry_segments(report: dict, traj: dict, out: dict, fails: list) -> np.ndar
 
 def _check_rigid(world: World, report: dict, traj: dict, tcp: np.ndarray, out: dict,
                  fails: list) -> None:
-    phases, segs = report["motion"]["phases"], report["segments"]
+    phases, segs = report["motion"]["phases"], _all_segments(report)
     obj, phase, grip, t = traj["object_pose"], traj["phase"], traj["gripper"], traj["t"]
     is_carry = np.array([phases[int(p)]["name"] == "carry" for p in phase])
     rm = rr = gm = 0.0
