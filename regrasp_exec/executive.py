@@ -306,6 +306,7 @@ class _MotionPlanner:
         self.eta_n = np.asarray(stages.eta_n, dtype=float)
         self.mask = np.asarray(stages.graspable, dtype=bool)
         self.inserted: list[dict] = []
+        self.screened: list[dict] = []
         self.attempts: list[dict] = []
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
@@ -448,6 +449,40 @@ class _MotionPlanner:
         self.transit_methods.append(res.method)
         return res
 
+    # -- which grasps to try first -----------------------------------------
+    def _screen(self, group: tuple[int, ...], grasps: list, limit: int = 240) -> list:
+        """The grasps reordered: first those whose key poses are all reachable.
+
+        Key poses of a grasp: pre-grasp, grasp, half-way and end of each segment of the
+        group, and the retreat's end. :func:`reach.reachable_poses` checks them all in one
+        batched solve; the grasps that pass keep their order and come first, the others
+        follow (the screen's seeds are few, so a fail is only a hint).
+        """
+        from .reach import reachable_poses
+        from .screws import screw_displace
+
+        grasps = list(grasps)
+        head, rest = grasps[:limit], grasps[limit:]
+        if not head:
+            return grasps
+        segs = self.segs
+        oMobj0 = segs[group[0]].start_pose
+        objs = [oMobj0] + [screw_displace(segs[i].screw, segs[i].start_pose, f)
+                           for i in group for f in (0.5, 1.0)]
+        poses = []
+        for c in head:
+            back = np.eye(4)
+            back[2, 3] = -float(np.linalg.norm(c.objMpre[:3, 3] - c.objMtcp[:3, 3]))
+            poses.append([oMobj0 @ c.objMpre] + [M @ c.objMtcp for M in objs]
+                         + [objs[-1] @ c.objMtcp @ back])
+        poses = np.array(poses)
+        ok = reachable_poses(self.robot, poses.reshape(-1, 4, 4)).reshape(len(head), -1)
+        passed = ok.all(axis=1)
+        self.screened.append({"group": list(group), "grasps": len(head),
+                              "reachable": int(passed.sum())})
+        return ([g for g, k in zip(head, passed) if k] + [g for g, k in zip(head, passed) if not k]
+                + rest)
+
     # -- regrasp by putting the object down ---------------------------------
     def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
         """Steps that put the object down after segment ``after`` and lift it back.
@@ -505,7 +540,7 @@ class _MotionPlanner:
 
         for i, seg in enumerate(self.segs[k:]):
             self.inserted.append({"index": k + i, "after": after,
-                                  "reason": f"no common grasp for the segments before and after "
+                                  "reason": f"no common grasp the robot can use for the segments before and after "
                                             f"the regrasp, and {why}",
                                   **segment_entry(seg)})
         return k, k + 1
@@ -527,6 +562,7 @@ class _MotionPlanner:
         q_cur = self.q_home.copy()
         phases: list = []
         chosen, executed, splits, merges = [], [], [], []
+        merged_from: dict = {}  # merged group -> (head, tail, why the object can't be let go)
         reason = None
         gi = 0
         ext, table = st.obj.box.extents, st.obj.table_height
@@ -556,6 +592,7 @@ class _MotionPlanner:
                                "reason": f"no regrasp after segment {group[-1]}: {why}",
                                "gamma": [round(g, 4) for g in
                                          group_gammas(self.regions, merged, self.mask)]})
+                merged_from[merged] = (group, nxt, why)
                 group = merged
             if group not in options_cache:
                 inter = group_cells(self.regions, group, self.mask)
@@ -574,7 +611,7 @@ class _MotionPlanner:
                 for s in group for f in (0.5, 1.0)]
             ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
                                        carry_poses)
-            for cand in with_flips(ordered)[: self.options.max_grasp_tries]:
+            for cand in self._screen(group, with_flips(ordered))[: self.options.max_grasp_tries]:
                 out = self.try_grasp(gi, group, cand, q_cur, release=release)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
@@ -602,6 +639,18 @@ class _MotionPlanner:
                                 f"be grasped (contacts at most {self.grip.finger_depth * 100:.0f}"
                                 " cm below the face the fingers come from, no approach from "
                                 "below the table)")
+            # A merged group that no grasp can do: put the object down between its parts.
+            if group in merged_from:
+                head, tail, why = merged_from.pop(group)
+                down = self._insert_put_down(head[-1], why)
+                if down is not None:
+                    splits.append({"group": list(group), "into": [list(head) + [down[0]],
+                                                                  [down[1]] + list(tail)],
+                                   "reason": f"{evidence}; the object is put down between "
+                                             f"segments {head[-1]} and {tail[0]} instead",
+                                   "gamma": []})
+                    queue[:0] = [head + (down[0],), (down[1],) + tail]
+                    continue
             # Split where the object can be let go: the last such boundary inside the group.
             cut = [k for k in range(len(group) - 1) if unrest(group[k]) is None]
             if cut:
@@ -724,6 +773,24 @@ def _graspability_certificate(stages: Stages) -> str | None:
                     f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
                     f"into the table, at every approach about its closing line (sampled every "
                     f"{APPROACH_STEP_DEG:.0f} deg)")
+    # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
+    # the air), one grasp must hold it across the boundary: the segments on both sides
+    # form a chain that one grasp serves, so their regions must share a cell.
+    from .regions import group_cells
+
+    ext, table = stages.obj.box.extents, stages.obj.table_height
+    chain = [0]
+    for b in range(len(stages.segments) - 1):
+        M = stages.segments[b].end_pose
+        tilted = float(np.arccos(np.clip(np.max(np.abs(M[2, :3])), -1.0, 1.0))) > np.radians(3.0)
+        if _resting(M, ext, table) is not None and tilted:
+            chain.append(b + 1)
+            if not group_cells(stages.regions, tuple(chain)).any():
+                return (f"after segment {b} the object is tilted ({_resting(M, ext, table)}): it "
+                        f"can be neither let go nor put down on a face, so one grasp must hold it "
+                        f"through segments {chain}, but their grasping regions share no cell")
+        else:
+            chain = [b + 1]
     # Every partition into groups, each closing its grasp at its first segment's start on
     # a cell common to all its regions that can be held there (any gamma > 0).
     phys = minimal_partition(stages.regions, GAMMA_ANY, start_mask=ok)

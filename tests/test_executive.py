@@ -132,3 +132,28 @@ def test_regrasp_in_the_air_puts_the_object_down(tmp_path):
     assert m["groups_executed"] == [[0, 2], [3, 1]]
     res = check_trajectory(rep, r.trajectory)
     assert res.ok, res.summary()
+
+
+def test_tilted_on_an_edge_with_no_common_cell_is_certified(tmp_path):
+    """A box pivoted 49 deg rests on an edge: it can be neither let go nor put down, so one
+    grasp must serve the pivot and the pickup after it; their regions share no cell. The
+    report certifies the task infeasible and says why."""
+    import yaml
+
+    plan = {"name": "edge-then-pickup", "object": {
+        "shape": "box", "size": [0.1007, 0.0508, 0.0815], "mass": 0.388,
+        "pose": {"xyz": [0.65, 0.159, 0.04075], "rpy_deg": [0, 0, 198.5]}},
+        "motions": [{"slide": {"direction": [-0.4578, -0.8891, 0.0], "distance": 0.073}},
+                    {"pivot": {"edge": "-y", "angle_deg": 49.0}},
+                    {"pickup": {"height": 0.1}}]}
+    p = tmp_path / "edge_then_pickup.yaml"
+    p.write_text(yaml.safe_dump(plan))
+    r = run_plan(p, RunOptions(motion=True))
+    rep = r.report
+    assert not r.feasible and r.exit_code == 1
+    assert rep["certified"] is True and rep["motion"]["failure"]["certified"] is True
+    assert "neither let go nor put down" in rep["certificate"] and "[1, 2]" in rep["certificate"]
+    # true: the two regions really share no cell
+    from regrasp_exec.regions import group_cells
+
+    assert not group_cells(r.stages.regions, (1, 2)).any()

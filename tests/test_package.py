@@ -13,8 +13,8 @@ PKG = REPO / "regrasp_exec"
 # The pipeline order (DESIGN.md section 2); a module may import only modules before it.
 ORDER = [
     "exceptions", "plan", "screws", "point_cloud", "metric_fast", "grasp_metric", "regions",
-    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "carry", "transit",
-    "certify", "grasp_order", "phases", "report", "report_data", "visualization",
+    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "certify", "reach", "carry",
+    "transit", "grasp_order", "phases", "report", "report_data", "visualization",
     "executive", "segmentation", "tasks", "sweep", "cli",
 ]
 MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
@@ -50,10 +50,10 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "collision", "retiming", "grasp_poses"}
-    planners = {"carry", "transit", "certify", "phases"}
+    planners = {"carry", "transit", "certify", "reach", "phases"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
-    searches = {"carry", "transit", "certify"}
+    searches = {"carry", "transit", "certify", "reach"}
     assert {m for m in MODULES if searches & _package_imports(m)} - planners <= {"executive"}
 
 
