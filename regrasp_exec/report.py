@@ -975,3 +975,41 @@ _EMPTY = RunArtifacts(
     cell=np.zeros((0, 2), int), grid_shape={}, supported=np.zeros(0, bool), eta=np.zeros((0, 0)),
     eta_n=np.zeros((0, 0)), regions=np.zeros((0, 0), bool), groups=(),
     intersections=np.zeros((0, 0), bool), grasp_poses=(), grasp_widths=())
+
+
+# ------------------------------------------------------------ simulation
+
+_SIM_MARKS = {"html": ("<!-- simulation -->", "<!-- /simulation -->"),
+              "md": ("<!-- simulation -->", "<!-- /simulation -->")}
+
+
+def add_simulation_section(out_dir: str | Path, items: list[str], heads: list[str],
+                           rows: list[list[str]], figure: str | Path) -> dict[str, Path]:
+    """Add (or replace) the physics-simulation section of ``report.html`` and ``report.md``
+    in ``out_dir`` (:mod:`regrasp_exec.simulate` writes it after the run's reports):
+    a list of facts, a table and the figure, between marker comments."""
+    out = Path(out_dir)
+    blocks = [("h2", "Physics simulation (MuJoCo)"), ("ul", items), ("table", heads, rows),
+              ("img", "Object pose error against the plan and slip in the hand",
+               Path(figure))]
+    page = _render_html(blocks)
+    fragments = {"html": page[page.index("<body>") + len("<body>"):page.rindex("</body>")],
+                 "md": _render_md(blocks)}
+    files = {}
+    for key, fragment in fragments.items():
+        path = out / f"report.{key}"
+        if not path.is_file():
+            continue
+        begin, end = _SIM_MARKS[key]
+        text = path.read_text()
+        if begin in text and end in text:
+            text = text[:text.index(begin)] + text[text.index(end) + len(end):].lstrip("\n")
+        section = f"{begin}\n{fragment.strip()}\n{end}\n"
+        if key == "html" and "</body>" in text:
+            i = text.rindex("</body>")
+            text = text[:i] + section + text[i:]
+        else:
+            text = text.rstrip("\n") + "\n\n" + section
+        path.write_text(text)
+        files[key] = path
+    return files
