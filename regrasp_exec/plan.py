@@ -35,6 +35,8 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "CLOUD_EXTENSIONS",
+    "CropSpec",
+    "DepthImageSpec",
     "EDGES",
     "MOTION_KINDS",
     "ROBOTS_DIR",
@@ -124,6 +126,35 @@ class ScanSpec:
 
 
 @dataclass(frozen=True)
+class CropSpec:
+    """An axis-aligned crop box in the world (``object.crop``): corners ``min``, ``max`` (m)."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class DepthImageSpec:
+    """A depth image and its pinhole intrinsics (``object.depth_image``).
+
+    Attributes:
+        path: Absolute path of the 16-bit single-channel PNG (0 = no depth).
+        fx, fy: Focal lengths (pixels).
+        cx, cy: Principal point (pixels; the first pixel's centre is 0).
+        depth_scale: Raw depth units per metre (1000: millimetres), as open3d.
+        rgb: Absolute path of an 8-bit RGB PNG of the same size (colours only), or None.
+    """
+
+    path: Path
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    depth_scale: float = 1000.0
+    rgb: Path | None = None
+
+
+@dataclass(frozen=True)
 class ObjectSpec:
     """The manipulated object (``object``).
 
@@ -135,6 +166,18 @@ class ObjectSpec:
         mass: Mass (kg).
         pose: Initial pose g1 of the object's frame (box/cylinder centre); None for a cloud
             (derived from its bounding box).
+        depth_image: Shape ``cloud`` only: the points come from this depth image instead
+            of a cloud file.
+        camera_pose: Shape ``cloud`` only: the camera in the world (robot base frame): the
+            cloud or depth image is in the camera frame (x right, y down, z forward).
+            None: the cloud is in the world already.
+        near: Shape ``cloud`` only: a world point (m) near the object: the cluster nearest
+            to it is the object.
+        crop: Shape ``cloud`` only: keep only the points in this box (world).
+        voxel: Shape ``cloud`` only: voxel size (m) of the downsampling; 0 none; None the
+            default (:data:`scene.VOXEL_DEFAULT` on clouds over :data:`scene.VOXEL_AUTO_POINTS`).
+        gripper_opening: The plan robot's largest opening (m), so that a raw scene whose
+            chosen cluster does not fit the gripper names that cluster; None: not checked.
     """
 
     shape: str
@@ -143,6 +186,12 @@ class ObjectSpec:
     cloud: Path | None = None
     scan: ScanSpec | None = None
     pose: PoseSpec | None = None
+    depth_image: DepthImageSpec | None = None
+    camera_pose: PoseSpec | None = None
+    near: tuple[float, float, float] | None = None
+    crop: CropSpec | None = None
+    voxel: float | None = None
+    gripper_opening: float | None = None
 
 
 @dataclass(frozen=True)
@@ -656,8 +705,13 @@ PLAN_KEYS = (
     "grid",
     "motions",
 )
-OBJECT_KEYS = ("shape", "size", "cloud", "scan", "mass", "pose")
+OBJECT_KEYS = ("shape", "size", "cloud", "scan", "mass", "pose",
+               "depth_image", "camera_pose", "near", "crop", "voxel")
+#: Keys of a shape-cloud object about the camera and the raw scene (DESIGN.md section 3).
+SCENE_KEYS = ("depth_image", "camera_pose", "near", "crop", "voxel")
 SCAN_KEYS = ("camera", "resolution", "noise", "seed")
+DEPTH_IMAGE_KEYS = ("path", "fx", "fy", "cx", "cy", "depth_scale", "rgb")
+MAX_VOXEL = 0.05  # m: a coarser voxel would erase the object
 ENVIRONMENT_KEYS = ("table_height", "friction")
 FRICTION_KEYS = ("gripper", "table")
 THRESHOLD_KEYS = ("eta", "gamma")
@@ -737,7 +791,8 @@ def parse_plan(data: dict, path: Path) -> Plan:
     if "robot_base" in data:
         robot_base = c.pose(data["robot_base"], "robot_base", xyz_required=False)
     obj = _object(
-        c, c.required(data, "", "object", "the object (shape, size or cloud, mass, pose)")
+        c, c.required(data, "", "object", "the object (shape, size or cloud, mass, pose)"),
+        robot.gripper.max_opening,
     )
     env = _environment(c, data.get("environment"))
     th = c.mapping(data.get("thresholds"), "thresholds", THRESHOLD_KEYS, "the thresholds")
@@ -773,7 +828,7 @@ def _robot(c: _Checker, v: object) -> RobotSpec:
     return load_robot_spec(f)
 
 
-def _object(c: _Checker, node: object) -> ObjectSpec:
+def _object(c: _Checker, node: object, gripper_opening: float | None = None) -> ObjectSpec:
     kp = "object"
     node = c.mapping(node, kp, OBJECT_KEYS, "the object")
     shape = c.choice(
@@ -790,9 +845,10 @@ def _object(c: _Checker, node: object) -> ObjectSpec:
         ):
             if key in node:
                 c.fail(_join(kp, key), f"no '{key}' for shape cloud ({why})")
-        return ObjectSpec(shape=shape, mass=mass, cloud=_cloud_file(c, node))
-    if "cloud" in node:
-        c.fail("object.cloud", f"no 'cloud' for shape {shape} (only for shape cloud)")
+        return _cloud_object(c, node, mass, gripper_opening)
+    for key in ("cloud", *SCENE_KEYS):
+        if key in node:
+            c.fail(_join(kp, key), f"no '{key}' for shape {shape} (only for shape cloud)")
     if shape == "box":
         what = "box extents [x, y, z] (m), all positive"
         size = c.vector(c.required(node, kp, "size", what), "object.size", 3, what, "positive", "m")
@@ -806,20 +862,89 @@ def _object(c: _Checker, node: object) -> ObjectSpec:
     return ObjectSpec(shape=shape, mass=mass, size=size, scan=scan, pose=pose)
 
 
+def _cloud_object(c: _Checker, node: dict, mass: float, gripper_opening) -> ObjectSpec:
+    """A shape-cloud object: a cloud file or a depth image, and the raw-scene keys."""
+    if "cloud" in node and "depth_image" in node:
+        c.fail("object.depth_image", "either cloud or depth_image, not both (one source of points)")
+    depth = cloud = None
+    if "depth_image" in node:
+        depth = _depth_image(c, node["depth_image"])
+        if node.get("camera_pose") is None:
+            c.fail("object.camera_pose", "required key missing with depth_image: the camera in "
+                   "the robot base frame {xyz: [..], rpy_deg: [..]} (a depth image is in the "
+                   "camera frame)")
+    else:
+        cloud = _cloud_file(c, node)
+    camera_pose = near = crop = voxel = None
+    if "camera_pose" in node:
+        camera_pose = c.pose(node["camera_pose"], "object.camera_pose")
+    if "near" in node:
+        what = "a point [x, y, z] (m, robot base frame) near the object"
+        near = c.vector(node["near"], "object.near", 3, what, unit="m")
+    if "crop" in node:
+        crop = _crop(c, node["crop"])
+    if "voxel" in node:
+        voxel = c.number(node["voxel"], "object.voxel", "nonneg", "m; 0: no downsampling")
+        if voxel > MAX_VOXEL:
+            c.fail("object.voxel", f"a voxel size in [0, {MAX_VOXEL}] m (0: no downsampling)",
+                   node["voxel"])
+    return ObjectSpec(shape="cloud", mass=mass, cloud=cloud, depth_image=depth,
+                      camera_pose=camera_pose, near=near, crop=crop, voxel=voxel,
+                      gripper_opening=gripper_opening)
+
+
+def _crop(c: _Checker, node: object) -> CropSpec:
+    kp = "object.crop"
+    node = c.mapping(node, kp, ("min", "max"), "the crop box (robot base frame)")
+    what = "a corner [x, y, z] (m) of the crop box (robot base frame)"
+    lo = c.vector(c.required(node, kp, "min", what), f"{kp}.min", 3, what, unit="m")
+    hi = c.vector(c.required(node, kp, "max", what), f"{kp}.max", 3, what, unit="m")
+    for i in range(3):
+        if not hi[i] > lo[i]:
+            c.fail(f"{kp}.max[{i}]", f"greater than object.crop.min[{i}] = {lo[i]:g}", hi[i])
+    return CropSpec(min=lo, max=hi)
+
+
 def _cloud_file(c: _Checker, node: dict) -> Path:
-    what = f"a cloud file ({', '.join(CLOUD_EXTENSIONS)}), path relative to the plan file"
-    rel = c.text(c.required(node, "object", "cloud", what), "object.cloud", what)
+    what = (f"a cloud file ({', '.join(CLOUD_EXTENSIONS)}), path relative to the plan file "
+            "(or a depth_image)")
+    return _existing_file(c, c.required(node, "object", "cloud", what), "object.cloud", what,
+                          CLOUD_EXTENSIONS, "cloud file")
+
+
+def _existing_file(c: _Checker, v: object, key_path: str, what: str, suffixes,
+                   kind: str = "file") -> Path:
+    """An existing file with one of ``suffixes``; a relative path is relative to the plan."""
+    rel = c.text(v, key_path, what)
     f = Path(rel).expanduser()
-    if f.suffix.lower() not in CLOUD_EXTENSIONS:
-        c.fail(
-            "object.cloud", f"a cloud file with extension one of {', '.join(CLOUD_EXTENSIONS)}", rel
-        )
+    if f.suffix.lower() not in suffixes:
+        c.fail(key_path, f"a {kind} with extension one of {', '.join(suffixes)}", rel)
     if not f.is_absolute():
         f = c.file.resolve().parent / f
     f = f.resolve()
     if not f.is_file():
-        c.fail("object.cloud", f"an existing cloud file (looked for {f})", rel)
+        c.fail(key_path, f"an existing {kind} (looked for {f})", rel)
     return f
+
+
+def _depth_image(c: _Checker, node: object) -> DepthImageSpec:
+    kp = "object.depth_image"
+    node = c.mapping(node, kp, DEPTH_IMAGE_KEYS, "the depth image and its intrinsics")
+    what = "a 16-bit PNG depth image, path relative to the plan file"
+    path = _existing_file(c, c.required(node, kp, "path", what), f"{kp}.path", what, (".png",),
+                          "PNG image")
+    vals = {}
+    for key, kind, what in (("fx", "positive", "focal length"), ("fy", "positive", "focal length"),
+                            ("cx", "any", "principal point"), ("cy", "any", "principal point")):
+        vals[key] = c.number(c.required(node, kp, key, f"the {what} {key} (pixels)"),
+                             f"{kp}.{key}", kind, "pixels")
+    scale = c.number(node.get("depth_scale", 1000.0), f"{kp}.depth_scale", "positive",
+                     "raw depth units per metre, e.g. 1000 for millimetres")
+    rgb = None
+    if node.get("rgb") is not None:
+        what = "an 8-bit RGB PNG of the depth image's size, path relative to the plan file"
+        rgb = _existing_file(c, node["rgb"], f"{kp}.rgb", what, (".png",), "PNG image")
+    return DepthImageSpec(path=path, depth_scale=scale, rgb=rgb, **vals)
 
 
 def _scan(c: _Checker, node: object) -> ScanSpec:

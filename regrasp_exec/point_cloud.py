@@ -3,24 +3,20 @@
 Stage 3 of the pipeline. The object is described by a cloud of points in the
 world frame (the robot base frame unless the robot is moved), in metres:
 
-* a file (``.ply``, ``.pcd`` through open3d; ``.xyz``, ``.npy`` through numpy),
+* a file (``.ply``, ``.pcd`` through open3d; ``.xyz``, ``.npy`` through numpy) or a
+  16-bit depth image (:func:`camera.depth_image_points`), either possibly a raw
+  camera scene in the camera frame: :mod:`scene` drops its invalid points, moves it
+  to the base frame, crops, downsamples, and cuts the object out of the table and
+  the clutter;
 * a synthetic partial scan of a box or cylinder, ray cast from a pinhole camera
   (:func:`synthesize_scan`),
 * or, for a primitive without a scan, its full surface on a regular lattice
   (:func:`lattice_surface`).
 
-Clouds (files and scans) are cleaned with a statistical outlier filter (two
-passes, :func:`remove_outliers`) and get a z-up bounding box
-(:func:`fit_bounding_box`): the minimum-area rectangle of the points projected
-on the table plane (2-D convex hull + rotating calipers), extruded from the
-table (given, or a robust lowest point: a low quantile of z) to the highest
-point. The box centre and axes are the object's body frame at g1.
-
-Axis convention of a fitted box: z is world up; x lies along the longer
-horizontal side and points away from the world origin (the robot base unless
-the plan moves it): non-negative dot product with the horizontal position of
-the box centre (for a centre right above the origin: non-negative world x,
-ties broken towards +y); y = z cross x.
+Clouds (files, depth images and scans) are cleaned with a statistical outlier
+filter (two passes, :func:`remove_outliers`) and get a z-up bounding box
+(:func:`bounding_box.fit_bounding_box`, re-exported here with the other box
+helpers): its centre and axes are the object's body frame at g1.
 """
 
 from __future__ import annotations
@@ -33,19 +29,35 @@ from pathlib import Path
 
 import numpy as np
 
+from . import camera as camera_mod
+from .bounding_box import (
+    BOTTOM_QUANTILE,
+    TABLE_MARGIN,
+    BoundingBox,
+    convex_hull_2d,
+    fit_bounding_box,
+    min_area_rectangle,
+    transform_points,
+)
 from .exceptions import CloudError
 from .plan import ObjectSpec
+from .scene import check_fits_gripper, cut_scene, drop_non_finite
 
 __all__ = [
+    "BOTTOM_QUANTILE",
+    "TABLE_MARGIN",
     "BoundingBox",
     "ObjectModel",
     "CLOUD_SUFFIXES",
     "MIN_POINTS",
+    "read_cloud",
     "load_cloud",
     "synthesize_scan",
     "lattice_surface",
     "primitive_extents",
+    "primitive_mesh",
     "remove_outliers",
+    "outlier_index",
     "convex_hull_2d",
     "min_area_rectangle",
     "fit_bounding_box",
@@ -57,44 +69,14 @@ log = logging.getLogger(__name__)
 
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
 MIN_POINTS = 50
-"""Fewest points an object model may keep after outlier removal."""
+"""Fewest points an object model may keep (after outlier removal), and fewest finite points
+a cloud must hold."""
 
-FOV_DEG = 60.0
+FOV_DEG = camera_mod.FOV_DEG
 """Horizontal field of view of the synthetic pinhole camera (deg)."""
-
-BOTTOM_QUANTILE = 0.002
-"""Without a table height, the box bottom is this quantile of the points' z (robust lowest point)."""
 
 PRIMITIVE = "<primitive>"
 """The ``file`` of errors about a primitive's arguments."""
-
-TABLE_MARGIN = 0.005
-"""With a table height, points less than this (m) above the table are left out of the footprint."""
-
-
-@dataclass(frozen=True, eq=False)
-class BoundingBox:
-    """An oriented box.
-
-    Attributes:
-        oMb: 4x4 world pose of the box centre; for a fitted box z is world up and x
-            lies along the longer horizontal side.
-        extents: (3,) side lengths along the box's x, y, z (m).
-    """
-
-    oMb: np.ndarray
-    extents: np.ndarray
-
-    @property
-    def corners(self) -> np.ndarray:
-        """(8, 3) world coordinates of the corners (m), x slowest, z fastest."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        return transform_points(0.5 * signs * self.extents, self.oMb)
-
-    @property
-    def bottom(self) -> float:
-        """Lowest world z of the box (m)."""
-        return float(self.corners[:, 2].min())
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,9 +87,15 @@ class ObjectModel:
         points_world: (N, 3) points in the world at g1 (m), after outlier removal.
         box: The object's bounding box; its centre and axes are the body frame.
         table_height: World z of the table plane (m).
-        source: ``"lattice:<shape>"``, ``"scan:<shape>"`` or ``"file:<path>"``.
+        source: ``"lattice:<shape>"``, ``"scan:<shape>"``, ``"file:<path>"`` or
+            ``"depth:<path>"``.
         n_raw: Number of points before outlier removal.
         time_s: Time taken to build the model (s).
+        segmentation: For a cloud file or a depth image, the counts of each step from
+            the points read to the points kept (``report.json`` ``object.segmentation``,
+            DESIGN.md section 7); None for a primitive.
+        colors: (N, 3) RGB of ``points_world`` in [0, 1] (a depth image with ``rgb``),
+            else None.
     """
 
     points_world: np.ndarray
@@ -116,25 +104,13 @@ class ObjectModel:
     source: str
     n_raw: int = 0
     time_s: float = 0.0
+    segmentation: dict | None = None
+    colors: np.ndarray | None = None
 
     @property
     def points_body(self) -> np.ndarray:
         """(N, 3) points in the box (body) frame (m)."""
         return transform_points(self.points_world, np.linalg.inv(self.box.oMb))
-
-
-def transform_points(points: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """Apply a homogeneous transform to points.
-
-    Args:
-        points: (N, 3) points in frame b (m).
-        M: 4x4 pose ``aMb``.
-
-    Returns:
-        (N, 3) the same points in frame a.
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    return points @ M[:3, :3].T + M[:3, 3]
 
 
 def _o3d():
@@ -150,15 +126,11 @@ def _o3d():
 def _check_points(arr: np.ndarray, path: Path, key_path: str) -> np.ndarray:
     if arr.size == 0:
         raise CloudError(path, key_path, "a non-empty point cloud", "0 points")
+    if arr.ndim == 3 and arr.shape[2] >= 3:  # organized (H, W, 3+): row by row
+        arr = arr.reshape(-1, arr.shape[2])
     if arr.ndim != 2 or arr.shape[1] < 3:
         raise CloudError(path, key_path, "an (N, 3) array of points (x, y, z columns)", arr.shape)
-    pts = np.ascontiguousarray(arr[:, :3], dtype=float)
-    bad = ~np.isfinite(pts).all(axis=1)
-    if bad.any():
-        raise CloudError(
-            path, key_path, "finite coordinates (no NaN or inf)", f"{int(bad.sum())} bad points"
-        )
-    return pts
+    return np.ascontiguousarray(arr[:, :3], dtype=float)
 
 
 def _magic(path: Path, n: int) -> bytes:
@@ -166,24 +138,23 @@ def _magic(path: Path, n: int) -> bytes:
         return fh.read(n)
 
 
-def load_cloud(path: str | Path, key_path: str = "object.cloud") -> np.ndarray:
-    """Load a point cloud file.
+def read_cloud(path: str | Path, key_path: str = "object.cloud") -> np.ndarray:
+    """Read a point cloud file as it is, invalid (NaN / inf) points included.
 
     ``.ply`` and ``.pcd`` are read by open3d (vertices only; colours and normals
     are ignored); ``.xyz`` is whitespace-separated text and ``.npy`` a numpy
     array, both with one point a row, the first three columns x, y, z (further
-    columns are ignored).
+    columns are ignored); an organized ``.npy`` of shape (H, W, 3) is read row by row.
 
     Args:
         path: The cloud file.
         key_path: Where the file was named (for error messages).
 
     Returns:
-        (N, 3) float points (m), in the file's frame.
+        (N, 3) float points (m), in the file's frame; rows may hold NaN or inf.
 
     Raises:
-        CloudError: Missing file, unknown suffix, unreadable, empty, NaN/inf
-            coordinates or a wrong array shape.
+        CloudError: Missing file, unknown suffix, unreadable, empty or a wrong array shape.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -221,7 +192,23 @@ def load_cloud(path: str | Path, key_path: str = "object.cloud") -> np.ndarray:
         if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
             raise CloudError(path, key_path, "a real numeric array", str(arr.dtype))
     pts = _check_points(np.asarray(arr), path, key_path)
-    log.debug("loaded %d points from %s", len(pts), path)
+    log.debug("read %d points from %s", len(pts), path)
+    return pts
+
+
+def load_cloud(path: str | Path, key_path: str = "object.cloud") -> np.ndarray:
+    """:func:`read_cloud` without its non-finite points (NaN or inf in any coordinate).
+
+    Raises:
+        CloudError: As :func:`read_cloud`, and when no point is finite.
+    """
+    raw = read_cloud(path, key_path)
+    pts, _, dropped = drop_non_finite(raw)
+    if len(pts) == 0:
+        raise CloudError(path, key_path, "finite coordinates (some points without NaN or inf)",
+                         f"{dropped} of {dropped} points non-finite")
+    if dropped:
+        log.info("%s: dropped %d non-finite points of %d", path, dropped, len(raw))
     return pts
 
 
@@ -248,8 +235,11 @@ def primitive_extents(shape: str, size) -> np.ndarray:
     return np.array([2 * size[0], 2 * size[0], size[1]])
 
 
-def _primitive_mesh(shape: str, size: tuple[float, ...], oMo: np.ndarray):
+def primitive_mesh(shape: str, size, oMo: np.ndarray):
+    """The open3d triangle mesh of a box or cylinder (size as :func:`lattice_surface`)
+    centred at the pose ``oMo`` (ray-cast by the scans and the synthetic scenes)."""
     o3d = _o3d()
+    size = _check_shape(shape, size)
     if shape == "box":
         mesh = o3d.geometry.TriangleMesh.create_box(*size)
         mesh.translate(-0.5 * np.asarray(size))
@@ -273,8 +263,8 @@ def synthesize_scan(
     """A synthetic partial scan of a box or cylinder seen by a depth camera.
 
     A pinhole camera at ``camera`` looks at the object centre (world z is up in
-    the image; 60 deg horizontal field of view, square pixels). One ray per
-    pixel is cast against the primitive's triangle mesh with open3d's
+    the image; 60 deg horizontal field of view, square pixels: :mod:`camera`). One
+    ray per pixel is cast against the primitive's triangle mesh with open3d's
     ``RaycastingScene``; each hit is moved along its ray by N(0, noise). The
     table is not in the scene, so only the object is returned.
 
@@ -290,34 +280,16 @@ def synthesize_scan(
     Returns:
         (N, 3) world points (m); N may be 0 when the camera misses the object.
     """
-    o3d = _o3d()
     size = _check_shape(shape, size)
     oMo = np.asarray(oMo, dtype=float)
-    eye = np.asarray(camera, dtype=float).reshape(3)
-    target = oMo[:3, 3]
-    width, height = (int(v) for v in resolution)
-    fwd = target - eye
-    dist = np.linalg.norm(fwd)
-    if dist < 1e-9:
-        raise CloudError(PRIMITIVE, "object.scan.camera", "a camera away from the object centre")
-    fwd /= dist
-    up = np.array([0.0, 0.0, 1.0])
-    if abs(fwd @ up) > 0.999:  # looking straight down/up: image up along world x
-        up = np.array([1.0, 0.0, 0.0])
-    right = np.cross(fwd, up)
-    right /= np.linalg.norm(right)
-    down = np.cross(fwd, right)
-    f = 0.5 * width / np.tan(np.radians(FOV_DEG) / 2)  # focal length (pixels)
-    u = (np.arange(width) + 0.5 - 0.5 * width) / f
-    v = (np.arange(height) + 0.5 - 0.5 * height) / f
-    uu, vv = np.meshgrid(u, v)
-    dirs = fwd + uu.reshape(-1, 1) * right + vv.reshape(-1, 1) * down
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(_primitive_mesh(shape, size, oMo)))
-    rays = np.hstack([np.broadcast_to(eye, dirs.shape), dirs]).astype(np.float32)
-    t_hit = scene.cast_rays(o3d.core.Tensor(rays), nthreads=1)["t_hit"].numpy().astype(float)
+    try:
+        oMcam = camera_mod.look_at(camera, oMo[:3, 3])
+    except ValueError:
+        raise CloudError(
+            PRIMITIVE, "object.scan.camera", "a camera away from the object centre"
+        ) from None
+    eye, dirs = camera_mod.camera_rays(oMcam, camera_mod.Intrinsics.from_fov(*resolution))
+    t_hit = camera_mod.raycast([primitive_mesh(shape, size, oMo)], eye, dirs)
     hit = np.isfinite(t_hit)
     rng = np.random.default_rng(seed)
     t = t_hit[hit] + rng.normal(0.0, noise, hit.sum()) if noise > 0 else t_hit[hit]
@@ -384,6 +356,25 @@ def lattice_surface(shape: str, size, oMo: np.ndarray, step: float = 0.002) -> n
 # ------------------------------------------------------------------------------ cleaning
 
 
+def outlier_index(
+    points: np.ndarray, nb_neighbors: int = 20, std_ratio: float = 2.0, passes: int = 2
+) -> np.ndarray:
+    """Indices (increasing) of the points :func:`remove_outliers` keeps."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    o3d = _o3d()
+    kept = np.arange(len(points))
+    for _ in range(passes):
+        if len(kept) <= nb_neighbors:
+            break
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[kept]))
+        _, index = pcd.remove_statistical_outlier(nb_neighbors=nb_neighbors, std_ratio=std_ratio)
+        if len(index) == len(kept):
+            break
+        kept = kept[np.sort(np.asarray(index, dtype=int))]
+    log.debug("outlier removal kept %d of %d points", len(kept), len(points))
+    return kept
+
+
 def remove_outliers(
     points: np.ndarray, nb_neighbors: int = 20, std_ratio: float = 2.0, passes: int = 2
 ) -> np.ndarray:
@@ -403,168 +394,54 @@ def remove_outliers(
         passes: Number of passes (stops early when a pass removes nothing).
 
     Returns:
-        (M, 3) the kept points, in their original order.
+        (M, 3) the kept points, in their original order (a copy).
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    o3d = _o3d()
-    kept = points
-    for _ in range(passes):
-        if len(kept) <= nb_neighbors:
-            break
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept))
-        _, index = pcd.remove_statistical_outlier(nb_neighbors=nb_neighbors, std_ratio=std_ratio)
-        if len(index) == len(kept):
-            break
-        kept = kept[np.sort(np.asarray(index, dtype=int))]
-    log.debug("outlier removal kept %d of %d points", len(kept), len(points))
-    return kept.copy() if kept is points else kept
-
-
-# ------------------------------------------------------------------- 2-D hull and calipers
-
-
-def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
-    """Convex hull of planar points (Andrew's monotone chain).
-
-    Args:
-        xy: (N, 2) points.
-
-    Returns:
-        (H, 2) hull vertices in counter-clockwise order, without collinear
-        points; fewer than 3 rows when the points are all on a line (or one point).
-    """
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    pts = np.unique(xy, axis=0)  # sorted by x, then y
-    if len(pts) < 3:
-        return pts
-
-    def half(seq: np.ndarray) -> list:
-        chain: list = []
-        for p in seq:
-            while len(chain) >= 2:
-                (ax, ay), (bx, by) = chain[-2], chain[-1]
-                if (bx - ax) * (p[1] - ay) - (by - ay) * (p[0] - ax) <= 0.0:
-                    chain.pop()
-                else:
-                    break
-            chain.append((p[0], p[1]))
-        return chain
-
-    lower = half(pts)
-    upper = half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
-
-
-def min_area_rectangle(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Minimum-area enclosing rectangle of planar points (rotating calipers).
-
-    One side of the optimal rectangle is collinear with a hull edge (Freeman &
-    Shapira 1975). For each hull edge in turn the calipers keep three pointers
-    (farthest vertex along the edge's inward normal, extreme vertices along and
-    against the edge direction) that only ever move forward, so the sweep is
-    linear in the number of hull vertices.
-
-    Args:
-        xy: (N, 2) points.
-
-    Returns:
-        ``(centre (2,), axis (2,) unit direction of the first side, sides (2,)
-        lengths along axis and its left normal, area)``. Degenerate input (all
-        points on a line) gives a zero-width rectangle along that line.
-    """
-    hull = convex_hull_2d(xy)
-    h = len(hull)
-    if h == 0:
-        raise CloudError("<points>", "", "at least one point", "0 points")
-    if h < 3:
-        if h == 1:
-            return hull[0].copy(), np.array([1.0, 0.0]), np.zeros(2), 0.0
-        d = hull[1] - hull[0]
-        length = float(np.linalg.norm(d))
-        return 0.5 * (hull[0] + hull[1]), d / length, np.array([length, 0.0]), 0.0
-
-    best = None
-    top = right = left = -1
-    for i in range(h):
-        e = hull[(i + 1) % h] - hull[i]
-        u = e / np.linalg.norm(e)
-        n = np.array([-u[1], u[0]])  # inward for a counter-clockwise hull
-        if i == 0:
-            top = int(np.argmax(hull @ n))
-            right = int(np.argmax(hull @ u))
-            left = int(np.argmin(hull @ u))
-        else:
-            while hull[(top + 1) % h] @ n > hull[top] @ n:
-                top = (top + 1) % h
-            while hull[(right + 1) % h] @ u > hull[right] @ u:
-                right = (right + 1) % h
-            while hull[(left + 1) % h] @ u < hull[left] @ u:
-                left = (left + 1) % h
-        u_min, u_max = hull[left] @ u, hull[right] @ u
-        n_min, n_max = hull[i] @ n, hull[top] @ n
-        area = (u_max - u_min) * (n_max - n_min)
-        if best is None or area < best[0]:
-            best = (area, u, n, u_min, u_max, n_min, n_max)
-    area, u, n, u_min, u_max, n_min, n_max = best
-    centre = 0.5 * (u_min + u_max) * u + 0.5 * (n_min + n_max) * n
-    return centre, u, np.array([u_max - u_min, n_max - n_min]), float(area)
-
-
-# --------------------------------------------------------------------------- bounding box
-
-
-def fit_bounding_box(points: np.ndarray, table_height: float | None = None) -> BoundingBox:
-    """The z-up bounding box of an object resting on the table (DESIGN.md section 4).
-
-    The footprint is the minimum-area rectangle of the points projected on the
-    table plane; the box goes from the table (``table_height``, or the robust
-    lowest point: the :data:`BOTTOM_QUANTILE` quantile of z) up to the highest
-    point. With a table height, points less than :data:`TABLE_MARGIN` above the
-    table (the table itself, in an uncropped scan) are left out of the footprint
-    when enough remain. Axes: see the module docstring.
-
-    Args:
-        points: (N, 3) world points (m), outliers already removed.
-        table_height: World z of the table (m), or None.
-
-    Returns:
-        The box; ``extents`` = (longer horizontal side, shorter one, height).
-
-    Raises:
-        CloudError: No points, or the points do not rise above the table.
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    if len(points) == 0:
-        raise CloudError("<points>", "", "at least one point to fit a box to", "0 points")
-    z = points[:, 2]
-    top = float(z.max())
-    if table_height is None:
-        bottom = float(np.quantile(z, BOTTOM_QUANTILE))
-        footprint = points
-    else:
-        bottom = float(table_height)
-        above = points[z > bottom + TABLE_MARGIN]
-        footprint = above if len(above) >= 3 else points
-    if top <= bottom:
-        raise CloudError(
-            "<points>", "", "points above the table", f"highest z {top:.4f} <= table {bottom:.4f}"
-        )
-    centre, u, sides, _ = min_area_rectangle(footprint[:, :2])
-    if sides[1] > sides[0]:
-        u = np.array([-u[1], u[0]])
-        sides = sides[::-1]
-    ref = centre if np.linalg.norm(centre) > 1e-9 else np.array([1.0, 1e-3])
-    if u @ ref < 0:
-        u = -u
-    x = np.array([u[0], u[1], 0.0])
-    zax = np.array([0.0, 0.0, 1.0])
-    oMb = np.eye(4)
-    oMb[:3, :3] = np.column_stack([x, np.cross(zax, x), zax])
-    oMb[:3, 3] = [centre[0], centre[1], 0.5 * (top + bottom)]
-    return BoundingBox(oMb=oMb, extents=np.array([sides[0], sides[1], top - bottom]))
+    return points[outlier_index(points, nb_neighbors, std_ratio, passes)]
 
 
 # ----------------------------------------------------------------------------- the object
+
+
+def _cloud_source(spec: ObjectSpec, key_path: str):
+    """``(points, colors, n_in, file, where, source)`` of a cloud or depth-image object:
+    finite points in the frame they were given in."""
+    if spec.depth_image is not None:
+        where, file = f"{key_path}.depth_image", spec.depth_image.path
+        pts, colors, n_in = camera_mod.depth_image_points(spec.depth_image, where)
+        return pts, colors, n_in, file, where, f"depth:{file}"
+    where, file = f"{key_path}.cloud", spec.cloud
+    raw = read_cloud(spec.cloud, where)
+    pts, _, _ = drop_non_finite(raw)
+    return pts, None, len(raw), file, where, f"file:{file}"
+
+
+def _cloud_object(spec: ObjectSpec, table_height: float | None, key_path: str, t0: float):
+    pts, colors, n_in, file, where, source = _cloud_source(spec, key_path)
+    rep = {"points_in": int(n_in), "non_finite": int(n_in - len(pts))}
+    if len(pts) < MIN_POINTS:
+        raise CloudError(file, where, f"at least {MIN_POINTS} finite points (NaN, inf and "
+                         "pixels without depth are dropped)", f"{len(pts)} of {n_in}")
+    cut = cut_scene(pts, colors, spec, table_height, str(file), where, MIN_POINTS)
+    rep.update(cut.report)
+    keep = outlier_index(cut.points)
+    kept = cut.points[keep]
+    rep["outliers"] = int(len(cut.points) - len(kept))
+    rep["points_kept"] = int(len(kept))
+    if len(kept) < MIN_POINTS:
+        raise CloudError(file, where, f"at least {MIN_POINTS} points after outlier removal",
+                         f"{len(kept)} points")
+    th = cut.table_height if table_height is None else float(table_height)
+    try:
+        box = fit_bounding_box(kept, th)
+    except CloudError as e:
+        raise CloudError(file, where, e.expected, e.got) from None
+    check_fits_gripper(box, cut, spec.gripper_opening, str(file), where)
+    th = box.bottom if th is None else th
+    log.info("object %s: %d of %d points kept, box extents %s m", source, len(kept), n_in,
+             np.round(box.extents, 4).tolist())
+    cols = None if cut.colors is None else cut.colors[keep]
+    return ObjectModel(kept, box, th, source, n_in, time.perf_counter() - t0, rep, cols)
 
 
 def build_object(
@@ -576,42 +453,42 @@ def build_object(
       ``spec.pose``; the box keeps the primitive's own frame (extents = size,
       or ``(2r, 2r, h)`` for a cylinder);
     * box/cylinder with ``scan``: the synthetic partial scan, then as a cloud;
-    * ``cloud``: the file, loaded.
+    * ``cloud`` (a file or a depth image): the points read, through
+      :func:`scene.cut_scene` (non-finite points dropped, camera frame, crop, voxel,
+      and for a raw scene the table and the clusters); the counts of each step go to
+      ``ObjectModel.segmentation``.
 
     Clouds lose their outliers (:func:`remove_outliers`) and get a fitted box
     (:func:`fit_bounding_box`).
 
     Args:
         spec: The object section.
-        table_height: World z of the table (m); None: the bottom of the object's box.
+        table_height: World z of the table (m); None: the table plane of a raw scene,
+            else the bottom of the object's box.
         key_path: Key path of the object section (for error messages).
 
     Returns:
         The object model at g1.
 
     Raises:
-        CloudError: The cloud cannot be loaded, or fewer than :data:`MIN_POINTS`
-            points remain after outlier removal.
+        CloudError: The cloud cannot be loaded, a raw scene cannot be segmented
+            (:func:`scene.cut_scene`), or fewer than :data:`MIN_POINTS` points remain.
     """
     t0 = time.perf_counter()
     if spec.shape == "cloud":
-        where, file = f"{key_path}.cloud", spec.cloud
-        raw = load_cloud(spec.cloud, where)
-        source = f"file:{spec.cloud}"
-    elif spec.scan is None:
-        oMo = spec.pose.matrix() if spec.pose is not None else np.eye(4)
+        return _cloud_object(spec, table_height, key_path, t0)
+    oMo = spec.pose.matrix() if spec.pose is not None else np.eye(4)
+    if spec.scan is None:
         pts = lattice_surface(spec.shape, spec.size, oMo)
         box = BoundingBox(oMb=oMo, extents=primitive_extents(spec.shape, spec.size))
         th = box.bottom if table_height is None else float(table_height)
         return ObjectModel(
             pts, box, th, f"lattice:{spec.shape}", len(pts), time.perf_counter() - t0
         )
-    else:
-        where, file = f"{key_path}.scan", "<synthetic scan>"
-        oMo = spec.pose.matrix() if spec.pose is not None else np.eye(4)
-        s = spec.scan
-        raw = synthesize_scan(spec.shape, spec.size, oMo, s.camera, s.resolution, s.noise, s.seed)
-        source = f"scan:{spec.shape}"
+    where, file = f"{key_path}.scan", "<synthetic scan>"
+    s = spec.scan
+    raw = synthesize_scan(spec.shape, spec.size, oMo, s.camera, s.resolution, s.noise, s.seed)
+    source = f"scan:{spec.shape}"
     pts = remove_outliers(raw)
     if len(pts) < MIN_POINTS:
         raise CloudError(

@@ -95,16 +95,16 @@ PLY_HEADER = "ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\nprope
         ("garbage.ply", b"\x00\x01garbage", "readable .ply"),
         ("garbage.pcd", b"\x00\x01garbage", "readable, non-empty .pcd"),
         ("empty.ply", PLY_HEADER.format(n=0), "non-empty"),
-        ("nan.ply", PLY_HEADER.format(n=2) + "1 2 3\nnan 1 2\n", "finite"),
+        ("nan.ply", PLY_HEADER.format(n=2) + "nan 2 3\nnan 1 2\n", "finite"),
         ("empty.xyz", "", "non-empty"),
         ("text.xyz", "1 2 3\na b c\n", "rows of numbers"),
         ("ragged.xyz", "1 2 3\n4 5\n", "rows of numbers"),
-        ("inf.xyz", "1 2 3\ninf 0 0\n", "finite"),
+        ("inf.xyz", "1 2 inf\ninf 0 0\n", "finite"),
         ("two.xyz", "1 2\n3 4\n", "(N, 3)"),
         ("flat.npy", np.arange(6.0), "(N, 3)"),
         ("two.npy", np.zeros((5, 2)), "(N, 3)"),
         ("empty.npy", np.zeros((0, 3)), "non-empty"),
-        ("nan.npy", np.array([[0.0, 0, 0], [np.nan, 0, 0]]), "finite"),
+        ("nan.npy", np.array([[np.nan, 0, 0], [np.nan, 0, 0]]), "finite"),
         ("str.npy", np.array([["a", "b", "c"]]), "numeric"),
         ("notnpy.npy", b"not an npy file", "readable .npy"),
     ],
@@ -118,6 +118,25 @@ def test_load_errors(tmp_path, name, content, expected):
     assert err.file == str(path) and err.key_path == "object.cloud"
     assert expected in err.expected
     assert str(err).startswith(f"{path}: object.cloud: ")
+
+
+@pytest.mark.parametrize("name", ["c.ply", "c.npy", "c.xyz", "organized.npy"])
+def test_load_drops_non_finite_points(tmp_path, name):
+    pts = rng_points(12)
+    pts[[1, 5], 0] = np.nan
+    pts[7, 2] = np.inf
+    path = tmp_path / name
+    if name == "c.ply":  # binary, as open3d writes it
+        import open3d as o3d
+
+        o3d.io.write_point_cloud(str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+    elif name == "c.xyz":
+        np.savetxt(path, pts, fmt="%.17g")
+    else:
+        np.save(path, pts.reshape(3, 4, 3) if name.startswith("organized") else pts)
+    assert len(pc.read_cloud(path)) == 12
+    good = np.delete(pts, [1, 5, 7], axis=0)
+    np.testing.assert_allclose(pc.load_cloud(path), good, atol=1e-6)
 
 
 def test_load_error_names_the_given_key_path(tmp_path):
@@ -452,7 +471,7 @@ def test_build_object_cloud_errors(tmp_path):
         pc.build_object(ObjectSpec(shape="cloud", mass=0.1, cloud=tmp_path / "none.ply"), None)
     assert info.value.key_path == "object.cloud"
     np.save(tmp_path / "few.npy", rng_points(30))
-    with pytest.raises(CloudError, match="at least 50 points"):
+    with pytest.raises(CloudError, match="at least 50 finite points"):
         pc.build_object(ObjectSpec(shape="cloud", mass=0.1, cloud=tmp_path / "few.npy"), None)
 
 
