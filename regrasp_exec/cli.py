@@ -1,10 +1,11 @@
-"""Command line: ``regrasp run | check | segment | sweep | tasks``.
+"""Command line: ``regrasp run | check | segment | sweep | tasks | simulate | export``.
 
 Only parses arguments and prints; the work is done by :mod:`regrasp_exec.executive`
 (and :mod:`regrasp_exec.segmentation`, :mod:`regrasp_exec.sweep`,
-:mod:`regrasp_exec.tasks`). Exit codes:
-0 feasible, 1 infeasible (report still written), 2 bad input (one clear line on
-stderr, never a traceback).
+:mod:`regrasp_exec.tasks`, :mod:`regrasp_exec.simulate`, :mod:`regrasp_exec.export`).
+Exit codes: 0 feasible, 1 infeasible (report still written; with ``--simulate``, or for
+``simulate``, also when the physics check fails), 2 bad input (one clear line on stderr,
+never a traceback).
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the metric's inputs and eta per segment")
     r.add_argument("--metric-solver", default="fast", choices=["fast", "ipopt", "cvxpy"],
                    help="grasp metric solver (default fast; ipopt is the CasADi reference)")
+    r.add_argument("--simulate", action="store_true",
+                   help="check the motion's physics in MuJoCo (report.json simulation, simulation.png)")
+    r.add_argument("--sim-friction", type=float, default=None, metavar="MU",
+                   help="gripper friction in the simulation only (default: the plan's)")
 
     c = sub.add_parser("check", help="validate plan files (including their geometry)")
     c.add_argument("plans", type=Path, nargs="+")
@@ -63,12 +68,27 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--backend", choices=["process", "ray"], default="process")
     w.add_argument("--ray-address", default=None, help="address of an existing Ray cluster")
     w.add_argument("--no-motion", action="store_true", help="grasp partition only")
+    w.add_argument("--simulate", action="store_true",
+                   help="check every feasible motion in MuJoCo (a physics column in the summary)")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
 
     t = sub.add_parser("tasks", help="write a random task suite (plan files)")
     t.add_argument("n", type=int, metavar="N", help="number of tasks")
     t.add_argument("--seed", type=int, default=0, help="suite seed (same seed, same files)")
     t.add_argument("-o", "--output", type=Path, required=True, help="folder to write the plans to")
+
+    m = sub.add_parser("simulate", help="check a run's motion in MuJoCo physics (OUT_DIR of regrasp run)")
+    m.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
+    m.add_argument("--sim-friction", type=float, default=None, metavar="MU",
+                   help="gripper friction in the simulation only (default: the plan's)")
+
+    e = sub.add_parser("export", help="write a run's motion for a real robot (ROS 2 YAML or 1 kHz CSV)")
+    e.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
+    e.add_argument("--format", required=True, choices=["ros2", "csv"], dest="fmt")
+    e.add_argument("-o", "--output", type=Path, default=None,
+                   help="file to write (default OUT_DIR/trajectory_ros2.yaml or trajectory.csv)")
+    e.add_argument("--stride", type=int, default=10,
+                   help="ros2: a trajectory point every STRIDE 1 kHz samples (default 10)")
     return p
 
 
@@ -134,6 +154,13 @@ def _print_summary(result, paths: dict) -> None:
 def _cmd_run(args) -> int:
     from .report import PlotPool
 
+    if args.sim_friction is not None:
+        if not args.simulate:
+            from .exceptions import InputError
+
+            raise InputError("--sim-friction", "", "only with --simulate", args.sim_friction)
+        _sim_params(args)  # bad input stops the run before it is planned
+
     # Started first: the plot workers import matplotlib while the plan is computed.
     with PlotPool(2) as pool:
         from .executive import RunOptions, run_plan, write_outputs
@@ -142,10 +169,45 @@ def _cmd_run(args) -> int:
                                                 metric_solver=args.metric_solver), pool=pool)
         out = args.out or Path("out") / result.plan.name
         paths = write_outputs(result, out, pool=pool)
-    return _after_run(args, result, paths)
+    sim = None
+    if args.simulate:
+        sim = _simulate_run(args, result, out)
+    code = _after_run(args, result, paths, sim)
+    return EXIT_INFEASIBLE if code == EXIT_OK and sim is not None and not sim.ok else code
 
 
-def _after_run(args, result, paths: dict) -> int:
+def _sim_params(args):
+    from .exceptions import InputError
+    from .simulate import SimParams
+
+    if args.sim_friction is not None and not args.sim_friction > 0:
+        raise InputError("--sim-friction", "", "a friction coefficient > 0", args.sim_friction)
+    return SimParams(gripper_friction=args.sim_friction)
+
+
+def _print_simulation(sim) -> None:
+    status = "ok" if sim.ok else f"FAILED ({sim.cause})"
+    print(f"physics (MuJoCo): {status}: {sim.detail}")
+    print(f"  max slip in the hand {sim.max_slip_m * 1000:.1f} mm / "
+          f"{sim.max_slip_rad * 57.29577951308232:.1f} deg, dropped {sim.dropped}, TCP tracking "
+          f"{sim.tracking_error_m * 1000:.2f} mm; {sim.t[-1]:.2f} s simulated in "
+          f"{sim.wall_time_s:.2f} s ({sim.realtime_factor:.0f}x real time)")
+
+
+def _simulate_run(args, result, out: Path):
+    """``run --simulate``: the physics check of the run just written to ``out``."""
+    params = _sim_params(args)
+    if result.trajectory is None:
+        print("physics (MuJoCo): not simulated (no feasible motion)")
+        return None
+    from .simulate import simulate, write_simulation
+
+    sim = simulate(result.report, result.trajectory, plan=result.plan, params=params)
+    write_simulation(out, sim, result.trajectory)
+    return sim
+
+
+def _after_run(args, result, paths: dict, sim=None) -> int:
     if args.dump_metric is not None:
         from .executive import dump_metric
 
@@ -154,9 +216,12 @@ def _after_run(args, result, paths: dict) -> int:
     if args.html is not None:
         from .visualization import write_static_html
 
-        write_static_html(args.html, result.artifacts)
+        write_static_html(args.html, result.artifacts,
+                          simulated=None if sim is None else sim.object_pose)
         paths["view_html"] = args.html
     _print_summary(result, paths)
+    if sim is not None:
+        _print_simulation(sim)
     if args.html is not None:
         print(f"3-D page: {args.html}")
     if args.view:
@@ -204,7 +269,7 @@ def _cmd_sweep(args) -> int:
     summary = run_sweep(args.plans, SweepOptions(
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
-        out=args.out, random_tasks=args.random_tasks,
+        out=args.out, random_tasks=args.random_tasks, simulate=args.simulate,
     ), progress=sys.stderr)
     print(summary.table)
     print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "
@@ -225,6 +290,23 @@ def _cmd_tasks(args) -> int:
     return EXIT_OK
 
 
+def _cmd_simulate(args) -> int:
+    from .simulate import simulate_dir
+
+    sim = simulate_dir(args.out_dir, _sim_params(args))
+    _print_simulation(sim)
+    print(f"report: {args.out_dir / 'report.json'} (simulation), {args.out_dir / 'simulation.png'}")
+    return EXIT_OK if sim.ok else EXIT_INFEASIBLE
+
+
+def _cmd_export(args) -> int:
+    from .export import export_dir
+
+    path = export_dir(args.out_dir, args.fmt, args.output, stride=args.stride)
+    print(f"{args.fmt} export: {path}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``regrasp`` console script."""
     args = _parser().parse_args(argv)
@@ -233,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     from .exceptions import InputError, RegraspError
 
     commands = {"run": _cmd_run, "check": _cmd_check, "segment": _cmd_segment, "sweep": _cmd_sweep,
-                "tasks": _cmd_tasks}
+                "tasks": _cmd_tasks, "simulate": _cmd_simulate, "export": _cmd_export}
     try:
         return commands[args.command](args)
     except InputError as e:

@@ -300,8 +300,8 @@ def _evaluate(report, trajectory, params, S, tcp, contacts, tracking, tau_ratio,
         k = idx[np.flatnonzero(dist <= dist.min() + 1e-6)[0]]
         ends.append((pos_err[k], rot_err[k]))
         samples.append(k)
-    ends = np.array(ends, float).reshape(-1, 2)
-    bad_end = np.flatnonzero(~((ends[:, 0] <= tol_m) & (ends[:, 1] <= tol_r)))
+    ends = np.array(ends, float).reshape(-1, 2)  # nan: a segment the trajectory does not carry
+    bad_end = np.flatnonzero((ends[:, 0] > tol_m) | (ends[:, 1] > tol_r))
     if bad_end.size and not events:
         i = int(bad_end[0])
         events.append((t[samples[i]], "table", f"segment {i} ended {ends[i, 0] * 1e3:.1f} mm / "
@@ -309,9 +309,12 @@ def _evaluate(report, trajectory, params, S, tcp, contacts, tracking, tau_ratio,
     events.sort(key=lambda e: (e[0], CAUSES.index(e[1])))
     ok = not events
     if ok:
+        worst = np.nan_to_num(ends, nan=0.0).max(axis=0, initial=0.0)
         detail = (f"every segment ended within {tol_m * 1e3:.0f} mm / {np.degrees(tol_r):.0f} deg "
-                  f"(at most {np.nanmax(ends[:, 0]) * 1e3:.1f} mm / "
-                  f"{np.degrees(np.nanmax(ends[:, 1])):.1f} deg), nothing slipped or fell")
+                  f"(at most {worst[0] * 1e3:.1f} mm / {np.degrees(worst[1]):.1f} deg), nothing "
+                  "slipped or fell")
+        if np.isnan(ends).any():
+            detail += f"; segments {np.flatnonzero(np.isnan(ends[:, 0])).tolist()} not carried"
     else:
         detail = events[0][2]
     return SimulationResult(

@@ -58,6 +58,8 @@ class SweepOptions:
         out: Output folder.
         random_tasks: Run this many generated tasks (:mod:`regrasp_exec.tasks`, suite
             ``seed``) instead of plan files; ``poses`` is then not used.
+        simulate: Check every feasible motion in MuJoCo (:mod:`regrasp_exec.simulate`):
+            a ``physics`` record per trial, a physics column and section in the summary.
     """
 
     poses: int = 4
@@ -68,6 +70,7 @@ class SweepOptions:
     motion: bool = True
     out: Path = Path("out/sweep")
     random_tasks: int | None = None
+    simulate: bool = False
 
 
 @dataclass(frozen=True)
@@ -207,8 +210,28 @@ def _category(report: dict) -> str | None:
     return str(m.get("reason") or report.get("reason") or "infeasible")[:60]
 
 
-def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
-    """Run one trial; never raises (errors are recorded)."""
+def _physics(result, plan) -> dict | None:
+    """The MuJoCo check of a feasible trial (None without a trajectory), with the metric of
+    the grasps it used (smallest eta_n and raw eta over each group's segments)."""
+    if result.trajectory is None:
+        return None
+    from .simulate import simulate
+
+    sim = simulate(result.report, result.trajectory, plan=plan)
+    eta, eta_n = result.stages.metric.eta, result.stages.eta_n
+    used = (result.report.get("motion") or {}).get("grasps_executed") or []
+    return {**sim.to_report(), "detail": sim.detail,
+            "grasp_eta_n": [round(float(min(eta_n[s, g["cand_index"]] for s in g["segments"])), 4)
+                            for g in used],
+            "grasp_eta": [round(float(min(eta[s, g["cand_index"]] for s in g["segments"])), 4)
+                          for g in used],
+            "tracking_error_m": round(sim.tracking_error_m, 6),
+            "wall_time_s": round(sim.wall_time_s, 3)}
+
+
+def run_trial(trial: Trial, motion: bool, work_dir: str, simulate: bool = False) -> dict:
+    """Run one trial (and its physics check with ``simulate``); never raises (errors are
+    recorded)."""
     from .executive import RunOptions, run_plan
     from .plan import load_plan
 
@@ -237,6 +260,8 @@ def run_trial(trial: Trial, motion: bool, work_dir: str) -> dict:
             "regrasps_executed": (rep.get("motion") or {}).get("regrasps_executed"),
             "error": None,
         })
+        if simulate:
+            rec["physics"] = _physics(result, run)
     except Exception as e:  # a crashing trial must not stop the others
         known = {k: rec[k] for k in ("object", "kind", "skeleton") if rec.get(k)}
         rec.update({**_crash_record(trial, e), **known})
@@ -301,7 +326,10 @@ def _run_process(todo, options, work_dir, emit, trial_fn=None):
     from concurrent.futures.process import BrokenProcessPool
     from multiprocessing import get_context
 
-    trial_fn = trial_fn or run_trial
+    if trial_fn is None:
+        import functools
+
+        trial_fn = functools.partial(run_trial, simulate=True) if options.simulate else run_trial
     ctx = get_context("spawn")
     broken: list[Trial] = []
     with ProcessPoolExecutor(max_workers=options.workers, mp_context=ctx) as ex:
@@ -337,7 +365,7 @@ def _run_ray(todo, options, work_dir, emit):
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_trial)
-        pending = [remote.remote(t, options.motion, work_dir) for t in todo]
+        pending = [remote.remote(t, options.motion, work_dir, options.simulate) for t in todo]
         index = {p: t for p, t in zip(pending, todo)}
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -356,23 +384,43 @@ SUMMARY_COLUMNS = ["trials", "feasible", "certified infeasible", "planner failur
                    "failure causes"]
 
 
-def _row(recs: list[dict]) -> list:
-    """The summary columns of a group of trial records."""
+def _simulated(records: list[dict]) -> bool:
+    return any("physics" in r for r in records)
+
+
+def _columns(records: list[dict]) -> list[str]:
+    """SUMMARY_COLUMNS, with ``physics`` before the failure causes when trials were simulated."""
+    if _simulated(records):
+        return SUMMARY_COLUMNS[:-1] + ["physics"] + SUMMARY_COLUMNS[-1:]
+    return SUMMARY_COLUMNS
+
+
+def _physics_cell(recs: list[dict]) -> str:
+    """``passed/simulated pass``, and the physics failure causes."""
+    sims = [r["physics"] for r in recs if r.get("physics")]
+    causes = Counter(p["cause"] for p in sims if not p["ok"])
+    text = f"{sum(p['ok'] for p in sims)}/{len(sims)} pass"
+    return text + "".join(f"; {k} x{v}" for k, v in causes.most_common())
+
+
+def _row(recs: list[dict], physics: bool = False) -> list:
+    """The summary columns of a group of trial records (with ``physics``, its column too)."""
     feasible = sum(bool(r.get("feasible")) for r in recs)
     certified = sum(r.get("certified") is True for r in recs if not r.get("feasible"))
     alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
     alpha = "-" if not alphas else (f"{min(alphas)}" if min(alphas) == max(alphas)
                                      else f"{min(alphas)}-{max(alphas)}")
     causes = Counter(r["failure"] for r in recs if r.get("failure"))
-    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha,
+    physics = [_physics_cell(recs)] if physics else []
+    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha, *physics,
             "; ".join(f"{k} x{v}" for k, v in causes.most_common()) or "-"]
 
 
-def _group(records: list[dict], key) -> list[list]:
+def _group(records: list[dict], key, physics: bool = False) -> list[list]:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
         groups[key(r)].append(r)
-    return [list(k) + _row(v) for k, v in sorted(groups.items())]
+    return [list(k) + _row(v, physics) for k, v in sorted(groups.items())]
 
 
 def _markdown(header: list[str], rows: list[list]) -> str:
@@ -389,30 +437,55 @@ def summarize(records: list[dict]) -> tuple[str, list[list]]:
     """Markdown table and CSV rows per (object, skeleton), with a total row.
 
     The object is the record's ``kind`` (the object itself for plan sweeps)."""
-    header = ["object", "skeleton"] + SUMMARY_COLUMNS
-    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))))
-    total = ["all", ""] + _row(records)[:-1] + [""]
+    header = ["object", "skeleton"] + _columns(records)
+    sim = _simulated(records)
+    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))), sim)
+    total = ["all", ""] + _row(records, sim)[:-1] + [""]
     return _markdown(header, rows + [total]), [header] + rows + [total]
 
 
 def summary_tables(records: list[dict]) -> str:
     """summary.md's tables: per (object, skeleton), per skeleton, per object, per failure cause."""
-    total = ["all"] + _row(records)[:-1] + [""]
-    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),))
-    by_kind = _group(records, lambda r: (_kind(r),))
+    sim = _simulated(records)
+    total = ["all"] + _row(records, sim)[:-1] + [""]
+    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),), sim)
+    by_kind = _group(records, lambda r: (_kind(r),), sim)
     causes: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         if not r.get("feasible"):
             causes[str(r.get("failure") or "infeasible")].append(r)
     cause_rows = sorted(([k, len(v), sum(r.get("certified") is True for r in v)]
                          for k, v in causes.items()), key=lambda row: (-row[1], row[0]))
+    columns = _columns(records)
     return "\n\n".join([
         "## By object and skeleton\n\n" + summarize(records)[0],
-        "## By skeleton\n\n" + _markdown(["skeleton"] + SUMMARY_COLUMNS, by_skeleton + [total]),
-        "## By object\n\n" + _markdown(["object"] + SUMMARY_COLUMNS, by_kind + [total]),
+        "## By skeleton\n\n" + _markdown(["skeleton"] + columns, by_skeleton + [total]),
+        "## By object\n\n" + _markdown(["object"] + columns, by_kind + [total]),
         "## Failure causes\n\n" + _markdown(["cause", "trials", "certified"], cause_rows
                                                or [["-", 0, 0]]),
-    ])
+    ] + _physics_failures(records))
+
+
+def _physics_failures(records: list[dict]) -> list[str]:
+    """summary.md's physics section: every simulated trial that failed, with its numbers."""
+    sims = [r for r in records if r.get("physics")]
+    if not _simulated(records):
+        return []
+    rows = [[r["id"], r["physics"]["cause"], f"{1e3 * r['physics']['max_slip_m']:.1f} / "
+             f"{math.degrees(r['physics']['max_slip_rad']):.1f}",
+             f"{1e3 * max(e['end_error_m'] or 0.0 for e in r['physics']['segments']):.1f} / "
+             f"{math.degrees(max(e['end_error_rad'] or 0.0 for e in r['physics']['segments'])):.1f}",
+             ", ".join(f"{v:.2f}" for v in r["physics"].get("grasp_eta_n", [])),
+             ", ".join(f"{v:.1f}" for v in r["physics"].get("grasp_eta", [])),
+             r["physics"].get("detail", "")]
+            for r in sims if not r["physics"]["ok"]]
+    head = (f"## Physics (MuJoCo)\n\n{sum(r['physics']['ok'] for r in sims)} of {len(sims)} "
+            "feasible motions pass (every segment ends within 1 cm and 5 deg of its planned "
+            "pose, nothing slips more, nothing falls).")
+    return [head + ("\n\n" + _markdown(
+        ["trial", "cause", "max slip (mm / deg)", "worst end error (mm / deg)",
+         "grasp eta_n (min per grasp)", "grasp eta (min per grasp)", "what happened"], rows)
+        if rows else "")]
 
 
 def _failure_lines(records: list[dict]) -> str:

@@ -60,6 +60,8 @@ FPS = 25
 CLOUD_GREY = 0xBFBFBF
 OBJECT_COLOR = 0xD08C4A
 TABLE_COLOR = 0xC9B38F
+#: The object as simulated in MuJoCo (a wire box beside the planned one).
+SIMULATED_COLOR = 0xD62728
 CAMERA_FOV_DEG = 75.0  # meshcat's default perspective camera
 VIEW_DIRECTION = (1.0, 0.45, 0.65)  # from the object/robot centre toward the camera (world)
 OBJECT_BIAS = 0.3
@@ -371,7 +373,7 @@ def _robot_points(robot, q: np.ndarray, step: int) -> np.ndarray:
 
 
 def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
-                autoplay: bool = True) -> dict:
+                autoplay: bool = True, simulated: np.ndarray | None = None) -> dict:
     """Put the run into a meshcat ``Visualizer``.
 
     Args:
@@ -381,6 +383,9 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
         animate: Add the robot and the animation when a trajectory exists.
         autoplay: Start playing the animation when the page opens (else: paused at 0,
             play it from Open Controls / Animations).
+        simulated: (T,4,4) the object as MuJoCo simulated it, one pose per trajectory
+            sample (:mod:`regrasp_exec.simulate`): replayed as a red wire box
+            (``object_simulated``) beside the planned one.
 
     Returns:
         What was drawn: ``paths`` (scene paths), ``region_cells`` per segment,
@@ -464,14 +469,17 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
         info["paths"].append(f"groups/grasp{g}")
 
     if traj is not None:
-        info["frames"] = _add_motion(vis, art, robot, traj, fps, autoplay)
-        info["paths"] += ["object", "robot"]
+        info["frames"] = _add_motion(vis, art, robot, traj, fps, autoplay, simulated)
+        info["paths"] += ["object", "robot"] + (["object_simulated"] if simulated is not None
+                                                else [])
     logger.debug("scene: %s, target %s, camera %s", info["paths"], target, cam)
     return info
 
 
-def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: bool) -> int:
-    """The carried object and the Panda, animated over the whole trajectory."""
+def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: bool,
+                simulated: np.ndarray | None = None) -> int:
+    """The carried object and the Panda, animated over the whole trajectory (and the
+    simulated object, when given)."""
     import pinocchio as pin
     from pinocchio.visualize import MeshcatVisualizer
 
@@ -485,6 +493,12 @@ def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: b
                                  mg.MeshLambertMaterial(color=OBJECT_COLOR, opacity=0.55))
     vis["object/cloud"].set_object(_cloud(art.points_body, 0.35, 0.003))
     vis["object"].set_transform(oMobj[0])
+    if simulated is not None:
+        simulated = np.asarray(simulated, dtype=float)
+        vis["object_simulated"].set_object(
+            mg.Box([float(e) for e in art.extents]),
+            mg.MeshBasicMaterial(color=SIMULATED_COLOR, wireframe=True))
+        vis["object_simulated"].set_transform(simulated[0])
 
     viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
     with warnings.catch_warnings():
@@ -512,6 +526,8 @@ def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: b
                 T[:3, :3] = T[:3, :3] * scales[gid]
                 frame[name].set_transform(T)
             frame["object"].set_transform(oMobj[i])
+            if simulated is not None:
+                frame["object_simulated"].set_transform(simulated[min(i, len(simulated) - 1)])
     vis.set_animation(anim, play=autoplay, repetitions=1)
     return len(idx)
 
@@ -520,12 +536,13 @@ def _add_motion(vis, art: RunArtifacts, robot, traj: dict, fps: int, autoplay: b
 
 
 def write_static_html(path: str | Path, artifacts: RunArtifacts, fps: int = FPS,
-                      autoplay: bool = True) -> Path:
+                      autoplay: bool = True, simulated: np.ndarray | None = None) -> Path:
     """Write a self-contained page of the scene and its animation (opens offline).
 
     The scene is recorded in memory (:class:`SceneRecorder`) and the page is
     ``Visualizer.static_html()`` of that recording. ``page.html#t=2.5`` opens it
-    paused at 2.5 s of the task.
+    paused at 2.5 s of the task. ``simulated`` (T,4,4): the object as simulated, replayed
+    beside the planned one (:func:`build_scene`).
 
     Returns:
         The path written.
@@ -535,7 +552,7 @@ def write_static_html(path: str | Path, artifacts: RunArtifacts, fps: int = FPS,
     rec = SceneRecorder(title=f"{artifacts.plan_name} - regrasp-exec",
                         legend_html=_legend_html(artifacts))
     vis = meshcat.Visualizer(window=rec)
-    build_scene(vis, artifacts, fps=fps, autoplay=autoplay)
+    build_scene(vis, artifacts, fps=fps, autoplay=autoplay, simulated=simulated)
     path.write_text(vis.static_html(), encoding="utf-8")
     logger.info("wrote %s (%d commands, %.1f MB)", path, rec.n_commands, path.stat().st_size / 1e6)
     return path

@@ -15,7 +15,7 @@ ORDER = [
     "exceptions", "plan", "screws", "bounding_box", "camera", "scene", "point_cloud", "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "certify", "reach", "carry",
     "transit", "grasp_order", "phases", "report", "report_data", "visualization",
-    "executive", "sim_model", "simulate", "segmentation", "tasks", "sweep", "cli",
+    "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
 MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 
