@@ -194,6 +194,16 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     spec.add_pair(geomname1="table", geomname2="object", condim=3,
                   friction=[mu_t, mu_t, 0.0, 0.0, 0.0])
 
+    # what the run records at every step, computed by MuJoCo: the TCP pose, and how many
+    # contacts each finger has with the object
+    spec.add_sensor(name="tcp_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname="tcp")
+    spec.add_sensor(name="tcp_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname="tcp")
+    for finger in FINGER_BODIES:  # data "found", reduce "none", one value
+        spec.add_sensor(name=f"{finger}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
+                        reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])
     for j in robot_spec.arm_joints:
         act = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()

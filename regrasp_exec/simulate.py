@@ -135,6 +135,25 @@ def grasp_commands(report: dict, trajectory: dict) -> tuple[np.ndarray, np.ndarr
     return width, np.isfinite(wg) & (width <= wg + GRASP_WIDTH_TOL)
 
 
+def _poses(xyz_wxyz: np.ndarray) -> np.ndarray:
+    """(T,4,4) poses from (T,7) positions and unit quaternions (w, x, y, z)."""
+    p, (w, x, y, z) = xyz_wxyz[:, :3], xyz_wxyz[:, 3:].T
+    M = np.tile(np.eye(4), (len(p), 1, 1))
+    M[:, :3, 3] = p
+    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    M[:, 1, 0], M[:, 1, 1], M[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    M[:, 2, 0], M[:, 2, 1], M[:, 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return M
+
+
+def _slice(idx: np.ndarray):
+    """``idx`` as a slice when it is a run of consecutive indices (cheaper to index with)."""
+    idx = np.asarray(idx)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 def _runs(mask: np.ndarray, n: int) -> int | None:
     """Index where the first run of at least ``n`` True samples starts."""
     k = 0
@@ -184,43 +203,30 @@ def simulate(report: dict, trajectory: dict, plan=None, params: SimParams | None
     d.qpos[oq:oq + 3] = P[0, :3, 3]
     mujoco.mju_mat2Quat(d.qpos[oq + 3:oq + 7], P[0, :3, :3].ravel())
     mujoco.mj_forward(m, d)
-    side = np.full(m.ngeom, -1)
-    side[list(sim.finger_geoms[0])], side[list(sim.finger_geoms[1])] = 0, 1
     wn = params.joint_bandwidth
     kp, kd = wn * wn, 2.0 * wn
     acc, Macc = np.zeros(m.nv), np.zeros(m.nv)
     grip_act = m.actuator("gripper").id
     arm_act = np.array([m.actuator(j).id for j in plan.robot.arm_joints])
+    rec = np.zeros((T, m.nsensordata))  # tcp xyz, tcp wxyz, left and right finger contacts
     obj = np.zeros((T, 7))
-    tcp = np.tile(np.eye(4), (T, 1, 1))
-    contacts = np.zeros((T, 2), bool)
-    tau_ratio = 0.0
+    taus = np.zeros((T, len(aq)))
+    aq, ad, arm_act = _slice(aq), _slice(ad), _slice(arm_act)  # views, not copies, per step
     t0 = time.perf_counter()
     for k in range(T):
-        mujoco.mj_step1(m, d)
+        mujoco.mj_step1(m, d)  # positions and velocities, contacts, sensors of this sample
+        rec[k] = d.sensordata
         obj[k] = d.qpos[oq:oq + 7]
-        tcp[k, :3, :3] = d.site_xmat[sim.tcp_site].reshape(3, 3)
-        tcp[k, :3, 3] = d.site_xpos[sim.tcp_site]
-        if d.ncon:
-            g = d.contact.geom[: d.ncon]
-            other = np.where(g[:, 0] == sim.object_geom, g[:, 1],
-                             np.where(g[:, 1] == sim.object_geom, g[:, 0], -1))
-            s = side[other[other >= 0]]
-            contacts[k] = (0 in s), (1 in s)
         acc[ad] = qdd[k] + kp * (q[k] - d.qpos[aq]) + kd * (qd[k] - d.qvel[ad])
         mujoco.mj_mulM(m, d, Macc, acc)
-        tau = Macc[ad] + d.qfrc_bias[ad] - d.qfrc_passive[ad]
-        tau_ratio = max(tau_ratio, float(np.max(np.abs(tau) / sim.torque_limit)))
+        taus[k] = tau = Macc[ad] + d.qfrc_bias[ad] - d.qfrc_passive[ad]
         d.ctrl[arm_act] = tau
         d.ctrl[grip_act] = target[k]
         mujoco.mj_step2(m, d)
     wall = time.perf_counter() - t0
-    S = np.tile(np.eye(4), (T, 1, 1))
-    S[:, :3, 3] = obj[:, :3]
-    R = np.zeros(9)
-    for k in range(T):
-        mujoco.mju_quat2Mat(R, obj[k, 3:])
-        S[k, :3, :3] = R.reshape(3, 3)
+    S, tcp = _poses(obj), _poses(rec[:, :7])
+    contacts = rec[:, 7:9] > 0
+    tau_ratio = float(np.max(np.abs(taus) / sim.torque_limit, initial=0.0))
     # the planned TCP, by the same model's kinematics at the planned joints
     dk = mujoco.MjData(m)
     step = 10
