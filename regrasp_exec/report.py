@@ -37,7 +37,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = ["GROUP_COLORS", "REGION_COLOR", "RunArtifacts", "json_safe", "plot_group",
-           "plot_joints", "plot_segment_metric", "write_reports"]
+           "plot_joints", "plot_segment_metric", "plot_segmentation", "write_reports"]
 
 AXES = "xyz"
 #: Colour of a segment's grasping region (the paper's figures: yellow).
@@ -518,8 +518,67 @@ def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None,
     return _save(fig, path)
 
 
+def plot_segmentation(art: RunArtifacts, seg: dict, path: str | Path) -> Path:
+    """The raw scene's segmentation (``report.json`` ``object.segmentation``), seen from
+    above and from the side: the object's kept points (red dots) and its fitted box
+    against the table's footprint, the other clusters' footprints (grey, numbered as in
+    the report) and the crop box.
+
+    Args:
+        art: The run (the kept points and the box at g1).
+        seg: The ``object.segmentation`` dict of a raw scene (``table`` and ``clusters`` set).
+        path: PNG file to write.
+    """
+    from matplotlib.patches import Polygon, Rectangle
+
+    pts = art.points_body @ art.object_poses[0][:3, :3].T + art.object_poses[0][:3, 3]
+    box = np.array([[sx, sy] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]) * art.extents[:2] / 2
+    box = box @ art.object_poses[0][:2, :2].T + art.object_poses[0][:2, 3]
+    cl, table = seg.get("clusters") or {}, seg.get("table") or {}
+    fig = _figure(11.0, 5.6)
+    fig.suptitle(f"{art.plan_name}: the object cut out of the scene\n{seg.get('points_in')} points "
+                 f"in, {seg.get('non_finite')} without depth, table {table.get('inliers')} inliers, "
+                 f"{cl.get('count')} clusters, object = cluster {cl.get('chosen')} "
+                 f"({cl.get('chosen_by')}), {seg.get('points_kept')} points kept", fontsize=11)
+    top, side = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    if len(table.get("footprint") or []) >= 3:
+        top.add_patch(Polygon(table["footprint"], closed=True, facecolor="#efe6d8",
+                              edgecolor="#b59b7a", label="table inliers"))
+    th = float(table.get("height") or art.table_height)
+    side.axhline(th, color="#b59b7a", lw=2, label="table plane")
+    label = "other clusters"
+    for i, c in enumerate(cl.get("list") or []):
+        foot = np.asarray(c["footprint"])
+        if i == cl.get("chosen") or len(foot) < 3:
+            continue
+        top.add_patch(Polygon(foot, closed=True, facecolor="#bbbbbb", edgecolor="#666666",
+                              label=label))
+        label = None
+        top.text(*foot.mean(axis=0), f"{i}: {c['points']}", ha="center", va="center", fontsize=8)
+        side.add_patch(Rectangle((foot[:, 0].min(), c["z"][0]), np.ptp(foot[:, 0]),
+                                 c["z"][1] - c["z"][0], facecolor="#bbbbbb", edgecolor="#666666"))
+    crop = seg.get("crop")
+    if crop:
+        lo, hi = crop["min"], crop["max"]
+        top.add_patch(Rectangle(lo[:2], hi[0] - lo[0], hi[1] - lo[1], fill=False, ls="--",
+                                edgecolor="0.3", label="crop box"))
+    top.scatter(pts[:, 0], pts[:, 1], s=1, color="#d62728", label="object points kept")
+    top.add_patch(Polygon(box, closed=True, fill=False, edgecolor="black", lw=1.2,
+                          label="fitted box"))
+    side.scatter(pts[:, 0], pts[:, 2], s=1, color="#d62728")
+    for ax, ylab, title in ((top, "world y (m)", "from above"), (side, "world z (m)", "from the side")):
+        ax.autoscale_view()
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("world x (m)")
+        ax.set_ylabel(ylab)
+        ax.set_title(title, fontsize=10)
+    top.legend(loc="best", fontsize=8, markerscale=6)
+    fig.subplots_adjust(left=0.07, right=0.97, bottom=0.1, top=0.84, wspace=0.25)
+    return _save(fig, Path(path))
+
+
 _PLOTS = {"plot_group": plot_group, "plot_segment_metric": plot_segment_metric,
-          "plot_joints": plot_joints}
+          "plot_joints": plot_joints, "plot_segmentation": plot_segmentation}
 
 
 def _draw(art: RunArtifacts, calls: list) -> tuple:
@@ -940,6 +999,11 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
             jobs.append((f"metric_{s}", f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
                          "and grasping region",
                          ("plot_segment_metric", (s, out / f"metric_seg{s}.png"))))
+        seg = (report.get("object") or {}).get("segmentation") or {}
+        if seg.get("clusters"):
+            jobs.append(("segmentation", "The object cut out of the raw scene: its points "
+                         "against the table and the other clusters (object.segmentation)",
+                         ("plot_segmentation", (seg, out / "segmentation.png"))))
         if art.trajectory is not None:
             # two figures, so that two plot workers draw them at the same time
             names = getattr(art.robot_spec, "arm_joints", None)

@@ -72,6 +72,7 @@ def build_report(stages, motion, options, timings: dict, feasible: bool,
             "box_extents": r_(stages.obj.box.extents),
             "box_pose": r_(stages.obj.box.oMb),
             "mass": plan.object.mass,
+            "segmentation": stages.obj.segmentation,  # point_cloud / scene counts, or None
         },
         "thresholds": {"eta": plan.thresholds.eta, "gamma": plan.thresholds.gamma},
         "partition": [list(g) for g in part.groups] if part.feasible else [],

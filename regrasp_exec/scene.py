@@ -213,6 +213,20 @@ def _footprint(points: np.ndarray) -> list:
     return np.round(convex_hull_2d(cells), 4).tolist()
 
 
+def _in_footprint(xy: np.ndarray, object_xy: np.ndarray, margin: float) -> np.ndarray:
+    """(M,) True for the ``xy`` within ``margin`` (m) of the convex hull of ``object_xy``."""
+    hull = convex_hull_2d(object_xy)
+    inside = np.ones(len(xy), dtype=bool)
+    if len(hull) < 3:
+        return ~inside
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        e = b - a
+        # left of each counter-clockwise edge, or at most margin to its right
+        cross = e[0] * (xy[:, 1] - a[1]) - e[1] * (xy[:, 0] - a[0])
+        inside &= cross >= -margin * np.linalg.norm(e)
+    return inside
+
+
 def _cluster_entry(points: np.ndarray, near) -> dict:
     entry = {
         "points": int(len(points)),
@@ -343,7 +357,12 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     else:
         chosen = 0
     pick = labels == big[chosen][1]
-    pts = obj_pts[pick]
+    # the object's lowest few mm went with the table: give back the points of the table band
+    # over its footprint (the table itself is hidden there, under the object)
+    band = np.flatnonzero(np.abs(h) <= TABLE_CLEARANCE)
+    base = band[_in_footprint(points[band, :2], obj_pts[pick, :2], 0.0)]
+    pts = np.vstack([obj_pts[pick], points[base]])
+    cols = None if colors is None else np.vstack([obj_col[pick], colors[base]])
     th = plane.z_at(pts[:, :2].mean(axis=0))
     if table_height is not None and abs(th - table_height) > TABLE_MISMATCH:
         raise CloudError(file, cam_key if oMcam is not None else "environment.table_height",
@@ -351,6 +370,7 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
                          f"environment.table_height {table_height:g} m (check the camera pose)",
                          f"plane at z = {th:.4f} m")
     rep["table"]["height"] = round(th, 5)
+    rep["table"]["base_points"] = int(len(base))
     rep["clusters"] = {
         "count": len(big), "small": int(len(ids) - len(big)), "noise": int((labels < 0).sum()),
         "chosen": chosen, "chosen_by": "near" if near is not None else "largest",
@@ -358,8 +378,7 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     }
     log.info("scene: table at z %.4f (%d inliers), %d clusters, chose %d (%s, %d points)",
              th, len(plane.inliers), len(big), chosen, rep["clusters"]["chosen_by"], len(pts))
-    return SceneCut(pts, None if obj_col is None else obj_col[pick],
-                    th if table_height is None else float(table_height), rep)
+    return SceneCut(pts, cols, th if table_height is None else float(table_height), rep)
 
 
 def check_fits_gripper(box: BoundingBox, cut: SceneCut, max_width: float | None,

@@ -12,7 +12,8 @@ from .conftest import REPO
 PKG = REPO / "regrasp_exec"
 # The pipeline order (DESIGN.md section 2); a module may import only modules before it.
 ORDER = [
-    "exceptions", "plan", "screws", "bounding_box", "camera", "scene", "point_cloud", "metric_fast", "grasp_metric", "regions",
+    "exceptions", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
+    "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "certify", "reach", "carry",
     "transit", "grasp_order", "phases", "report", "report_data", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
