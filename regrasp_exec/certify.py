@@ -1,0 +1,517 @@
+"""Certified infeasibility: is the task itself impossible for this robot, to a stated resolution?
+
+When the motion planner gives up, that may be the planner's fault (a branch, a
+singularity, a limit it could have gone around) or the task's. This module answers
+the second question with a *relaxation*: a set of conditions that every grasp the
+executive could use must satisfy, each of which only makes a grasp easier to find.
+If even the relaxation has no solution, the task is infeasible, and the
+:class:`Certificate` says where and to what resolution it was checked.
+
+The relaxation, for a segment ``i`` and a sample ``f`` of it (the object at
+``oMobj(f) = screw_displace(seg.screw, seg.start_pose, f)``):
+
+* the grasp serving segment ``i`` puts its contacts on a cell of ``regions[i]`` and
+  holds it during the whole segment (the grasp metric's definition of a region);
+* the TCP is at the midpoint of the two contacts with ``y_tcp`` along the contact line,
+  either sign (the TCP convention of :mod:`grasp_poses`); the rotation about ``y_tcp``
+  (the approach direction) is free; no collision, table or finger-depth-per-approach
+  constraint is asked. So each cell and sign is a 5-D target (3 position, 2 axis);
+* the seven joints stay within ``[q_min, q_max]``;
+* the cell is reachable by the fingers at *some* approach perpendicular to the
+  contact line and is not wider than the gripper opens
+  (:func:`grasp_poses.reachable_by_fingers`, pose independent: the palm-clearance depth
+  ``h(-z) + z . mid`` below the bounding box, ``h`` its support function, is
+  non-negative and a sum of sinusoids of the approach angle between the angles where
+  a component of ``z`` changes sign, so concave there: its minimum over the continuum
+  of approaches is at one of those angles, the face normals for the axis-aligned
+  contact lines of :func:`grasp_metric.make_candidates`).
+
+A sample is *certified* when no cell passes: every cell is either farther from the
+shoulder than a true bound of the arm's reach (:func:`arm_chain`, the triangle
+inequality over the joint offsets) or, from ``restarts`` deterministic random
+configurations per cell and sign (plus the home configuration), damped least squares
+with the joint limits never converges to 1 mm / 0.01 rad (:func:`solve_axis`). One
+converged cell ends the sample (it certifies nothing). Also certified, without any
+kinematics: a segment whose region is empty, and one whose cells are all beyond the
+fingers' depth.
+
+The forward kinematics is a batched numpy product over the arm's revolute chain
+taken from the Pinocchio model (checked against Pinocchio in the tests), so that
+thousands of restarts cost a few milliseconds per iteration. Deterministic.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grasp_poses import reachable_by_fingers
+from .screws import screw_displace
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "AXIS_TOL",
+    "POS_TOL",
+    "ArmChain",
+    "AxisSolution",
+    "Certificate",
+    "arm_chain",
+    "certify_task",
+    "chain_fk",
+    "solve_axis",
+    "solve_axis_batch",
+]
+
+#: Largest TCP position error of a converged 5-D solution (m).
+POS_TOL = 1e-3
+#: Largest angle between ``y_tcp`` and the target axis of a converged solution (rad).
+AXIS_TOL = 0.01
+#: Length (m) that weighs an axis error (rad) against a position error in the least squares.
+AXIS_WEIGHT = 0.1
+#: Gauss-Newton iterations of every restart, and of the cheap first probe of a sample.
+ITERATIONS = 120
+PROBE_ITERATIONS = 60
+#: Largest joint step of one iteration (rad, infinity norm).
+MAX_STEP = 0.5
+#: Damping: ``lambda^2 = DAMP_MIN + DAMP_GAIN * |e|^2`` (Levenberg-Marquardt-like).
+DAMP_MIN = 1e-6
+DAMP_GAIN = 0.05
+#: Largest TCP displacement (m) and axis turn (rad) one iteration aims at (keeps the linearization valid).
+MAX_POS_STEP = 0.1
+MAX_AXIS_STEP = 0.5
+#: Null-space pull of every joint toward mid-range (fraction of its offset per iteration).
+NULL_GAIN = 0.1
+#: An element whose error has not decreased by 1 % in this many iterations is dropped.
+STALL_ITERATIONS = 25
+#: A restart that ends this close (m, rad) without converging leaves the sample undecided
+#: (not certified): near the boundary of the workspace convergence is slow, not impossible.
+NEAR_POS = 5e-3
+NEAR_AXIS = 0.05
+#: Restarts solved in one batch (bounds the memory and allows stopping early).
+CHUNK = 1024
+_AXIS_INDEX = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Evidence that the task is infeasible for the robot.
+
+    Attributes:
+        segment: 0-based segment index where it is infeasible.
+        fraction: Fraction of that segment (0 at its start, 1 at its end).
+        kind: ``unreachable`` (no joint configuration), ``no_region`` (the metric finds no
+            grasp), ``fingers`` (no cell of the region within the fingers' depth).
+        cells: Cells of the region that were checked.
+        restarts: Random restarts per cell and sign (0 when no kinematics was needed).
+        text: The certificate in words (what was checked, to which resolution).
+    """
+
+    segment: int
+    fraction: float
+    kind: str
+    cells: int
+    restarts: int
+    text: str
+
+
+@dataclass(frozen=True, eq=False)
+class ArmChain:
+    """The arm as a serial chain of revolute joints (world frame, base already placed).
+
+    Attributes:
+        placements: (7,4,4) placement of each joint in its parent joint's frame
+            (the first one in the world).
+        axes: (7,) index of each joint's rotation axis in its own frame (0 x, 1 y, 2 z).
+        tcp: (4,4) placement of the TCP in the last joint's frame.
+        q_min, q_max: (7,) joint limits (rad).
+        q_home: (7,) the home configuration (rad).
+        shoulder: (3,) origin of the first joint in the world; no joint moves it.
+        reach: Upper bound of the TCP's distance from ``shoulder`` (m): the sum of the
+            lengths of the offsets after the first joint (triangle inequality).
+    """
+
+    placements: np.ndarray
+    axes: np.ndarray
+    tcp: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    q_home: np.ndarray
+    shoulder: np.ndarray
+    reach: float
+
+
+@dataclass(frozen=True, eq=False)
+class AxisSolution:
+    """Result of :func:`solve_axis`.
+
+    Attributes:
+        ok: Some restart converged (position error < :data:`POS_TOL`, axis error < :data:`AXIS_TOL`).
+        q: (7,) the converged configuration, else the restart with the smallest error.
+        pos_error: Its TCP position error (m).
+        axis_error: Its angle between ``y_tcp`` and the target axis (rad).
+        restarts: Starting configurations tried.
+    """
+
+    ok: bool
+    q: np.ndarray
+    pos_error: float
+    axis_error: float
+    restarts: int
+
+
+def arm_chain(robot) -> ArmChain:
+    """The batched-kinematics description of ``robot``'s arm (a :class:`robots.Robot`).
+
+    Raises:
+        ValueError: When the arm is not a chain of x/y/z revolute joints ending at the TCP
+            frame (the evidence names the joint).
+    """
+    model = robot.model
+    jids = [model.getJointId(n) for n in robot.arm_joint_names]
+    for k, j in enumerate(jids):
+        kind = model.joints[j].shortname()
+        if kind not in _AXIS_INDEX:
+            raise ValueError(f"{model.names[j]} is a {kind}, not an x/y/z revolute joint")
+        parent = jids[k - 1] if k else 0
+        if model.parents[j] != parent:
+            raise ValueError(f"{model.names[j]}'s parent is joint {model.parents[j]}, not {parent}")
+    frame = model.frames[robot.tcp_frame_id]
+    if frame.parentJoint != jids[-1]:
+        raise ValueError(f"TCP frame {frame.name} is not attached to {model.names[jids[-1]]}")
+    placements = np.array([model.jointPlacements[j].homogeneous for j in jids])
+    tcp = np.array(frame.placement.homogeneous)
+    reach = float(sum(np.linalg.norm(placements[k, :3, 3]) for k in range(1, len(jids))))
+    reach += float(np.linalg.norm(tcp[:3, 3]))
+    return ArmChain(
+        placements=placements,
+        axes=np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids]),
+        tcp=tcp,
+        q_min=np.asarray(robot.q_min, dtype=float).copy(),
+        q_max=np.asarray(robot.q_max, dtype=float).copy(),
+        q_home=np.asarray(robot.spec.q_home, dtype=float).copy(),
+        shoulder=placements[0, :3, 3].copy(),
+        reach=reach,
+    )
+
+
+def chain_fk(chain: ArmChain, q: np.ndarray):
+    """Batched forward kinematics of the TCP.
+
+    Args:
+        chain: The arm.
+        q: (B,7) configurations (rad).
+
+    Returns:
+        ``(R (B,3,3), p (B,3), origins (B,7,3), axes (B,7,3))``: the TCP's world rotation
+        and position, and each joint's world origin and unit rotation axis.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    B, n = q.shape
+    R = np.broadcast_to(np.eye(3), (B, 3, 3)).copy()
+    p = np.zeros((B, 3))
+    origins = np.empty((B, n, 3))
+    axes = np.empty((B, n, 3))
+    c, s = np.cos(q), np.sin(q)
+    for k in range(n):
+        M = chain.placements[k]
+        # R @ M for every element as one (3B,3) x (3,3) product
+        p = p + (R.reshape(-1, 3) @ M[:3, 3]).reshape(B, 3)
+        R = (R.reshape(-1, 3) @ M[:3, :3]).reshape(B, 3, 3)
+        a = int(chain.axes[k])
+        i, j = (a + 1) % 3, (a + 2) % 3
+        origins[:, k] = p
+        axes[:, k] = R[:, :, a]
+        ci, cj = R[:, :, i].copy(), R[:, :, j].copy()
+        ck, sk = c[:, k, None], s[:, k, None]
+        R[:, :, i] = ck * ci + sk * cj
+        R[:, :, j] = ck * cj - sk * ci
+    p = p + (R.reshape(-1, 3) @ chain.tcp[:3, 3]).reshape(B, 3)
+    R = (R.reshape(-1, 3) @ chain.tcp[:3, :3]).reshape(B, 3, 3)
+    return R, p, origins, axes
+
+
+def _errors(chain, q, p_t, u_t):
+    """Position error (B,3), axis rotation vector (B,3), their norms, and the FK."""
+    R, p, origins, axes = chain_fk(chain, q)
+    y = R[:, :, 1]
+    e_p = p_t - p
+    cr = np.cross(y, u_t)
+    sn = np.linalg.norm(cr, axis=1)
+    ang = np.arctan2(sn, np.einsum("bi,bi->b", y, u_t))
+    # y antiparallel to u (sn = 0, ang = pi): turn about any axis perpendicular to y.
+    perp = np.cross(y, np.where(np.abs(y[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    axis = np.where((sn > 1e-12)[:, None], cr, perp)
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    e_a = axis * ang[:, None]
+    return e_p, e_a, np.linalg.norm(e_p, axis=1), ang, (y, p, origins, axes)
+
+
+def _dls(J, e, z=None):
+    """Damped least squares ``J^+ e + (I - J^+ J) z`` with ``J^+ = J^T (J J^T + lambda^2 I)^-1``."""
+    lam2 = DAMP_MIN + DAMP_GAIN * np.einsum("bi,bi->b", e, e)
+    A = J @ J.transpose(0, 2, 1) + lam2[:, None, None] * np.eye(J.shape[1])
+    if z is None:
+        return np.einsum("bji,bj->bi", J, np.linalg.solve(A, e[:, :, None])[:, :, 0])
+    r = e - np.einsum("bij,bj->bi", J, z)
+    return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
+
+
+def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray,
+                     q0: np.ndarray, iterations: int = ITERATIONS, stop_at_first: bool = True):
+    """5-D inverse kinematics for a batch: TCP at ``p_target``, ``y_tcp`` along ``u_target``.
+
+    Gauss-Newton with Levenberg-Marquardt-like damping on the stacked error
+    ``[p_t - p; w * theta * (y x u)/|y x u|]`` (``w`` = :data:`AXIS_WEIGHT`, each part
+    capped at :data:`MAX_POS_STEP` / :data:`MAX_AXIS_STEP` per iteration) with the Jacobian
+    ``[J_v; w (I - y y^T) J_w]`` (a rotation about ``y`` does not move ``y``), plus a weak
+    pull to mid-range in the null space. Joints on a limit that the step pushes further
+    out are removed from the step; every configuration stays within the limits. An
+    element whose error has not decreased by 1 % in :data:`STALL_ITERATIONS` iterations
+    sits in a local minimum (almost always against a joint limit) and is dropped.
+
+    Args:
+        chain: The arm.
+        p_target: (B,3) TCP positions (world, m).
+        u_target: (B,3) unit target directions of ``y_tcp`` (world).
+        q0: (B,7) starting configurations (clipped to the limits).
+        iterations: Largest number of iterations per element.
+        stop_at_first: Return as soon as one element has converged.
+
+    Returns:
+        ``(q (B,7), pos_error (B,), axis_error (B,), converged (B,) bool)``, each element
+        as it was when it converged, stalled or ran out of iterations.
+    """
+    lo, hi = chain.q_min, chain.q_max
+    mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    q_all = np.clip(np.array(q0, dtype=float, ndmin=2), lo, hi)
+    P_all = np.broadcast_to(np.asarray(p_target, dtype=float), q_all[:, :3].shape)
+    U_all = np.broadcast_to(np.asarray(u_target, dtype=float), q_all[:, :3].shape)
+    B = q_all.shape[0]
+    pos_all = np.full(B, np.inf)
+    ang_all = np.full(B, np.inf)
+    conv_all = np.zeros(B, dtype=bool)
+    alive = np.arange(B)
+    best = np.full(B, np.inf)
+    since = np.zeros(B, dtype=int)
+    q = q_all
+    for it in range(iterations + 1):
+        p_t, u_t = P_all[alive], U_all[alive]
+        e_p, e_a, pos, ang, (y, p, origins, axes) = _errors(chain, q, p_t, u_t)
+        conv = (pos < POS_TOL) & (ang < AXIS_TOL)
+        q_all[alive], pos_all[alive], ang_all[alive] = q, pos, ang
+        conv_all[alive] = conv
+        if it == iterations or (stop_at_first and conv.any()):
+            break
+        cost = pos + AXIS_WEIGHT * ang
+        better = cost < 0.99 * best[alive]
+        best[alive] = np.where(better, cost, best[alive])
+        since[alive] = np.where(better, 0, since[alive] + 1)
+        keep = ~conv & (since[alive] < STALL_ITERATIONS)
+        if not keep.all():
+            alive, q = alive[keep], q[keep]
+            if alive.size == 0:
+                break
+            e_p, e_a, pos, ang = e_p[keep], e_a[keep], pos[keep], ang[keep]
+            y, p, origins, axes = y[keep], p[keep], origins[keep], axes[keep]
+        Jv = np.cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
+        Jw = axes.transpose(0, 2, 1)
+        Jw = Jw - y[:, :, None] * np.einsum("bi,bij->bj", y, Jw)[:, None, :]
+        J = np.concatenate([Jv, AXIS_WEIGHT * Jw], axis=1)
+        e_p = e_p * np.minimum(1.0, MAX_POS_STEP / np.maximum(pos, 1e-300))[:, None]
+        e_a = e_a * np.minimum(1.0, MAX_AXIS_STEP / np.maximum(ang, 1e-300))[:, None]
+        e = np.concatenate([e_p, AXIS_WEIGHT * e_a], axis=1)
+        z = NULL_GAIN * (mid - q) / half
+        dq = _dls(J, e, z)
+        blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
+        if blocked.any():
+            rows = blocked.any(axis=1)
+            Jb = J[rows] * (~blocked[rows])[:, None, :]
+            dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, z[rows]))
+        big = np.abs(dq).max(axis=1, keepdims=True)
+        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
+        q = np.clip(q + dq, lo, hi)
+    return q_all, pos_all, ang_all, conv_all
+
+
+def _random_starts(chain: ArmChain, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    span = chain.q_max - chain.q_min
+    return chain.q_min + 0.02 * span + rng.random((n, span.shape[0])) * 0.96 * span
+
+
+def _starts(chain: ArmChain, restarts: int, seed: int, warm=()) -> np.ndarray:
+    """Warm starts, then the home configuration, then ``restarts`` seeded random ones."""
+    return np.vstack([np.asarray(w, dtype=float).reshape(1, -1) for w in warm]
+                     + [chain.q_home[None, :], _random_starts(chain, restarts, seed)])
+
+
+def solve_axis(chain: ArmChain, p: np.ndarray, u: np.ndarray, restarts: int = 16,
+               seed: int = 0, both_signs: bool = False) -> AxisSolution:
+    """Is ``y_tcp`` along ``u`` (or ``-u`` with ``both_signs``) at TCP position ``p`` reachable?
+
+    From the home configuration and ``restarts`` seeded random configurations.
+    """
+    starts = _starts(chain, restarts, seed)
+    us = [np.asarray(u, dtype=float) / np.linalg.norm(u)]
+    if both_signs:
+        us.append(-us[0])
+    U = np.repeat(np.array(us), len(starts), axis=0)
+    Q0 = np.tile(starts, (len(us), 1))
+    P = np.broadcast_to(np.asarray(p, dtype=float), U.shape)
+    q, pos, ang, conv = solve_axis_batch(chain, P, U, Q0)
+    k = int(np.argmax(conv)) if conv.any() else int(np.argmin(pos + AXIS_WEIGHT * ang))
+    return AxisSolution(bool(conv.any()), q[k].copy(), float(pos[k]), float(ang[k]), len(Q0))
+
+
+def _percent(f: float) -> str:
+    return f"{100.0 * f:.0f}%" if abs(100.0 * f - round(100.0 * f)) < 1e-6 else f"{100.0 * f:.1f}%"
+
+
+class _Checker:
+    """The samples of one task; remembers the last solution found (a warm start for the next)."""
+
+    def __init__(self, robot, segments, candidates, regions, extents, finger_depth, max_opening,
+                 restarts, seed):
+        self.chain = arm_chain(robot)
+        self.segments = tuple(segments)
+        self.regions = np.atleast_2d(np.asarray(regions, dtype=bool))
+        supported = np.asarray(candidates.supported, dtype=bool)
+        self.fingers = reachable_by_fingers(candidates, extents, finger_depth, max_opening)
+        self.region = self.regions & supported
+        self.cells = self.region & self.fingers
+        c = np.asarray(candidates.contacts_body, dtype=float)
+        self.mid = 0.5 * (c[:, 0] + c[:, 1])
+        u = c[:, 0] - c[:, 1]
+        self.line = u / np.linalg.norm(u, axis=1, keepdims=True)
+        self.finger_depth, self.max_opening = finger_depth, max_opening
+        self.restarts = int(restarts)
+        self.random = _random_starts(self.chain, self.restarts, seed)
+        self.warm: np.ndarray | None = None
+
+    def trivial(self, i: int) -> Certificate | None:
+        """A region that is empty, or whose cells the fingers cannot reach."""
+        seg = self.segments[i]
+        n_region = int(self.region[i].sum())
+        if n_region == 0:
+            return Certificate(i, 0.0, "no_region", 0, 0, (
+                f"segment {i} ({seg.kind}): empty grasping region (no supported candidate reaches "
+                "the eta threshold), so no grasp holds the object through this motion"))
+        if not self.cells[i].any():
+            return Certificate(i, 0.0, "fingers", n_region, 0, (
+                f"segment {i} ({seg.kind}): none of the {n_region} cells of its grasping region "
+                f"is within the fingers' depth ({self.finger_depth * 1e3:.0f} mm below the "
+                "bounding box, from any approach perpendicular to the contact line) and the "
+                f"gripper's opening ({self.max_opening * 1e3:.0f} mm)"))
+        return None
+
+    def sample(self, i: int, f: float) -> Certificate | None:
+        """Certificate for segment ``i`` at fraction ``f``, or None when some cell is reachable."""
+        seg = self.segments[i]
+        idx = np.flatnonzero(self.cells[i])
+        oMobj = screw_displace(seg.screw, seg.start_pose, float(f))
+        P = self.mid[idx] @ oMobj[:3, :3].T + oMobj[:3, 3]
+        U = self.line[idx] @ oMobj[:3, :3].T
+        ch = self.chain
+        dist = np.linalg.norm(P - ch.shoulder, axis=1)
+        inside = dist <= ch.reach
+        order = np.argsort(dist[inside], kind="stable")
+        P, U = P[inside][order], U[inside][order]
+        C = len(P)
+        if C and self._reachable(P, U):
+            return None
+        n_far = len(idx) - C
+        n_region = int(self.region[i].sum())
+        which = (f"any of the {len(idx)} contact lines of the segment's grasping region"
+                 if len(idx) == n_region else
+                 f"any of the {len(idx)} contact lines of the segment's grasping region that the "
+                 f"fingers reach (of {n_region})")
+        far = (f"{n_far} of them farther from the shoulder than the arm's reach {ch.reach:.3f} m"
+               if n_far else "")
+        ik = (f"{self.restarts} restarts per cell and sign and the home configuration, 5-D IK "
+              f"to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad" if C else "")
+        how = "; ".join(x for x in (far, ik) if x)
+        text = (f"at {_percent(f)} of segment {i} ({seg.kind}) no TCP pose with its closing axis "
+                f"along {which}, at any rotation about that line, is reachable within the joint "
+                f"limits ({how})")
+        return Certificate(i, float(f), "unreachable", len(idx), self.restarts if C else 0, text)
+
+    def _run(self, P, U, starts, iterations) -> bool:
+        """Cells (C,3) x both signs x ``starts``; True (and a warm start kept) at the first success."""
+        C, K = len(P), len(starts)
+        per_cell = 2 * K
+        step = max(1, CHUNK // per_cell)
+        for a in range(0, C, step):
+            p = np.repeat(P[a:a + step], per_cell, axis=0)
+            u = np.repeat(np.stack([U[a:a + step], -U[a:a + step]], axis=1).reshape(-1, 3), K, axis=0)
+            q0 = np.tile(starts, (len(p) // K, 1))
+            q, pos, ang, conv = solve_axis_batch(self.chain, p, u, q0, iterations, stop_at_first=True)
+            if conv.any():
+                self.warm = q[int(np.argmax(conv))].copy()
+                return True
+            near = (pos < NEAR_POS) & (ang < NEAR_AXIS)
+            if near.any():
+                k = int(np.argmax(near))
+                logger.debug("near miss (%.2f mm, %.4f rad): not certified", pos[k] * 1e3, ang[k])
+                return True
+        return False
+
+    def _reachable(self, P, U) -> bool:
+        warm = [self.warm] if self.warm is not None else []
+        probe = np.vstack(warm + [self.chain.q_home[None, :]])
+        if self._run(P, U, probe, PROBE_ITERATIONS):
+            return True
+        return self._run(P, U, self.random, ITERATIONS)
+
+
+def certify_task(robot, segments, candidates, regions, *, extents, finger_depth: float,
+                 max_opening: float, samples_per_segment: int = 5, restarts: int = 16,
+                 hint: tuple[int, float] | None = None, seed: int = 0) -> Certificate | None:
+    """An exhaustive check, to a stated resolution, that the task is infeasible for the robot.
+
+    Every segment is checked (a failed carry of a group does not say which of its segments
+    is impossible): first without kinematics (an empty region, cells beyond the fingers),
+    then at the ``hint`` and at ``samples_per_segment`` evenly spaced fractions of each
+    segment, whether some cell of its region is reachable (see the module docstring).
+
+    Args:
+        robot: The :class:`robots.Robot` (its base placed in the world).
+        segments: The plan's :class:`screws.Segment` s.
+        candidates: The :class:`grasp_metric.Candidates` (body frame).
+        regions: (S,N) bool grasping regions (:func:`regions.grasping_regions`).
+        extents: (3,) the object's bounding-box extents (m).
+        finger_depth: Deepest contact below the approach face the fingers reach (m).
+        max_opening: Largest gripper opening (m).
+        samples_per_segment: Fractions ``linspace(0, 1, n)`` checked per segment.
+        restarts: Seeded random restarts per cell and sign (the home configuration and the
+            last solution found are tried first).
+        hint: ``(segment, fraction)`` where the planner failed, checked first.
+        seed: Seed of the random restarts.
+
+    Returns:
+        The first :class:`Certificate` found, or None when every sample has a reachable cell
+        (the task may still be infeasible for reasons the relaxation leaves out).
+    """
+    t0 = time.perf_counter()
+    chk = _Checker(robot, segments, candidates, regions, extents, finger_depth, max_opening,
+                   restarts, seed)
+    S = len(chk.segments)
+    for i in range(S):
+        cert = chk.trivial(i)
+        if cert is not None:
+            logger.debug("certified in %.3f s: %s", time.perf_counter() - t0, cert.text)
+            return cert
+    fractions = np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))
+    todo = [(i, float(f)) for i in range(S) for f in fractions]
+    if hint is not None:
+        todo.insert(0, (int(hint[0]), float(hint[1])))
+    for i, f in todo:
+        cert = chk.sample(i, f)
+        if cert is not None:
+            logger.debug("certified in %.3f s: %s", time.perf_counter() - t0, cert.text)
+            return cert
+    logger.debug("no certificate (%d samples, %.3f s)", len(todo), time.perf_counter() - t0)
+    return None
