@@ -23,6 +23,21 @@ A path is checked at every sample and interpolated in joint space so that
 consecutive checked configurations are at most 0.01 m / 0.02 rad apart in TCP
 motion, at most 0.05 rad apart in any joint, and the object moves at most
 0.01 m / 0.02 rad between them.
+
+**Swept bound** (the motion between checked configurations). Along the straight
+joint-space line from ``q_a`` to ``q_b`` no point of a body attached after joint ``i``
+moves more than ``sum_i R_ig |q_b,i - q_a,i|``, where ``R_ig`` bounds the distance from
+joint ``i``'s origin to any point of geometry ``g`` (the chain's joint offsets plus the
+geometry's own radius; a held object counts as part of the hand, the fingers add their
+travel). With ``D`` that bound summed over the two bodies of a pair, the pair's distance
+anywhere on the line is at least ``(d_a + d_b - D) / 2``. Every pair must keep that above
+its requirement (the margin, 0, or minus the lift-off tolerance); an interval where it does
+not is bisected (at most ``SWEEP_DEPTH`` times) until it does, or the path fails. A path
+that passes is thus free of contact everywhere between its samples, not only at them
+(``CollisionReport.coverage == "swept-bound"``; ``swept_slack`` is the smallest guaranteed
+excess over the requirement). ``deviation`` says how far (rad per joint) the motion that
+is executed may stray from the checked line (a smooth time law's spline): it is added to
+every requirement through the same bound.
 """
 
 from __future__ import annotations
@@ -59,6 +74,10 @@ MAX_STEP_RAD = 0.02
 """Largest TCP (and object) rotation between two checked configurations (rad)."""
 MAX_STEP_JOINT = 0.05
 """Largest change of any joint between two checked configurations (rad)."""
+SWEEP_DEPTH = 10
+"""Bisections of an interval the swept bound may take before the path fails there."""
+COVERAGE = "swept-bound"
+"""What :func:`check_path` guarantees between samples (see the module doc)."""
 
 TABLE_NAME = "table"
 OBJECT_NAME = "object"
@@ -161,6 +180,13 @@ class CollisionReport:
         first_collision_at: Fractional sample index of the first collision
             (``k + fraction`` between samples k and k+1), None when ok.
         time_s: Wall time of the check (s).
+        coverage: What is guaranteed between checked configurations (``swept-bound``).
+        swept_slack: Smallest guaranteed excess over the requirement of any pair anywhere
+            on the path (m; the requirement includes ``deviation``); nan when not ok.
+        reach: Per joint, the largest ``R_ig`` summed over a pair's two bodies (7,): a
+            further deviation ``delta`` (rad per joint) moves a pair by at most
+            ``reach @ delta`` (see :meth:`covers`).
+        bisections: Configurations added by the swept bound.
     """
 
     ok: bool
@@ -171,6 +197,16 @@ class CollisionReport:
     checked: int = 0
     first_collision_at: float | None = None
     time_s: float = 0.0
+    coverage: str = COVERAGE
+    swept_slack: float = math.nan
+    reach: np.ndarray | None = None
+    bisections: int = 0
+
+    def covers(self, deviation) -> bool:
+        """Whether a motion within ``deviation`` (rad per joint) of the checked path is still free."""
+        if not self.ok or self.reach is None:
+            return False
+        return bool(self.swept_slack >= float(self.reach @ np.abs(np.asarray(deviation, float))))
 
 
 def build_scene(
@@ -335,6 +371,90 @@ def _interp_poses(M: np.ndarray, seg: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
+# id(geometry model) -> (geometry model, reach (G,7), finger (G,)): see _reach
+_REACH_CACHE: dict[int, tuple[pin.GeometryModel, np.ndarray, np.ndarray]] = {}
+
+
+def _radius(geometry, placement: pin.SE3) -> float:
+    """Largest distance of the geometry's points from its parent joint's origin (m)."""
+    if isinstance(geometry, coal.ConvexBase):
+        V = np.asarray(geometry.points())
+    elif isinstance(geometry, coal.BVHModelBase):
+        V = np.asarray(geometry.vertices())
+    elif isinstance(geometry, coal.Box):
+        h = np.asarray(geometry.halfSide)
+        V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+    elif isinstance(geometry, coal.Sphere):
+        return float(np.linalg.norm(placement.translation) + geometry.radius)
+    else:  # pragma: no cover - the Panda has meshes and boxes only
+        raise TypeError(f"no radius for {type(geometry).__name__}")
+    return float(np.linalg.norm(V @ placement.rotation.T + placement.translation, axis=1).max())
+
+
+def _reach(scene: CollisionScene) -> tuple[np.ndarray, np.ndarray]:
+    """Per geometry g and arm joint i, ``R_ig`` (G,7); and each geometry's finger travel factor (G,).
+
+    ``R_ig`` bounds the distance from joint i's origin to any point of g, for every
+    configuration: the offsets of the joints between them plus g's radius about its own
+    joint (a finger's offset includes its full travel). 0 when g does not move with joint i
+    (the base link, the table, the object). A finger moves by half the opening change
+    (factor 0.5).
+    """
+    gm = scene.geom_model
+    hit = _REACH_CACHE.get(id(gm))
+    if hit is not None:
+        return hit[1], hit[2]
+    robot = scene.robot
+    model = robot.model
+    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
+    finger_ids = {j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.finger_q_idx.tolist())}
+    travel = 0.5 * robot.spec.gripper.max_opening
+    G = gm.ngeoms
+    R = np.zeros((G, len(arm_ids)))
+    finger = np.zeros(G)
+    for g in scene._robot_geom_ids:
+        obj = gm.geometryObjects[g]
+        j = obj.parentJoint
+        if j == 0:
+            continue
+        r = _radius(obj.geometry, obj.placement)
+        chain = [j]
+        while model.parents[chain[-1]] != 0:
+            chain.append(model.parents[chain[-1]])
+        if j in finger_ids:
+            finger[g] = 0.5
+        dist = r
+        for k in chain:  # from g's own joint back to the base
+            if k in arm_ids:
+                R[g, arm_ids.index(k)] = dist
+            dist += float(np.linalg.norm(model.jointPlacements[k].translation))
+            if k in finger_ids:
+                dist += travel
+    _REACH_CACHE[id(gm)] = (gm, R, finger)
+    return R, finger
+
+
+def _held_reach(scene: CollisionScene, q_full: np.ndarray, oMobj: np.ndarray) -> np.ndarray:
+    """``R_i`` (7,) of the held object: its farthest vertex from the last arm joint, then the chain."""
+    robot = scene.robot
+    model = robot.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, q_full)
+    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
+    last = arm_ids[-1]
+    V = scene.object_vertices_body @ oMobj[:3, :3].T + oMobj[:3, 3]
+    r = float(np.linalg.norm(V - data.oMi[last].translation, axis=1).max())
+    out = np.zeros(len(arm_ids))
+    dist = r
+    k = last
+    while k != 0:
+        if k in arm_ids:
+            out[arm_ids.index(k)] = dist
+        dist += float(np.linalg.norm(model.jointPlacements[k].translation))
+        k = model.parents[k]
+    return out
+
+
 def densify(
     robot: Robot,
     q_path: np.ndarray,
@@ -422,6 +542,7 @@ def check_path(
     object_table_tolerance: float = 0.002,
     stop_at_first: bool = True,
     margin: float = 0.0,
+    deviation: np.ndarray | float = 0.0,
 ) -> CollisionReport:
     """Check a joint path against self collision, the table and the object.
 
@@ -438,9 +559,13 @@ def check_path(
             to this depth (m) is contact, not collision (the object leaves the
             table at the start of a pickup; its hull may dip slightly below).
         stop_at_first: Stop at the first colliding configuration.
+        margin: Clearance the table and self pairs must keep (m); the object pairs need > 0.
+        deviation: How far (rad, per joint or one number) the executed motion may stray from
+            the checked joint-space line; every requirement grows by the swept bound of it.
 
     Returns:
-        The report; ``min_clearance`` over the non-allowed pairs (m).
+        The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
+        configurations, ``swept_slack`` the guaranteed excess between them.
     """
     t0 = time.perf_counter()
     robot = scene.robot
@@ -471,7 +596,6 @@ def check_path(
     gd.deactivateAllCollisionPairs()
     for k in active:
         gd.activateCollisionPair(int(k))
-    n_pairs = len(gm.collisionPairs)
     oid, tid = scene.object_id, scene.table_id
     results = gd.distanceResults
     table_geom = gm.geometryObjects[tid].geometry
@@ -480,42 +604,122 @@ def check_path(
     table_tf = coal.Transform3s(tMt.rotation, tMt.translation)
     ot_req, ot_res = coal.DistanceRequest(), coal.DistanceResult()
 
-    # (pair, margin) of the active pairs the safety margin applies to
-    margin_of = [(int(j), margin) for j in active if oid not in (
-        gm.collisionPairs[int(j)].first, gm.collisionPairs[int(j)].second)] if margin > 0 else []
-    best = math.inf
-    best_pair = -1
-    hit: tuple[int, int, float] | None = None  # (config index, pair, distance)
-    for i in range(N):
-        pin.updateGeometryPlacements(model, data, gm, gd, Q[i])
-        oMo = objs[i]
+    # The pairs checked, their requirement (margin, 0 for the object, -tolerance for the
+    # object on the table), plus what the deviation may add through the swept bound.
+    pairs = [int(j) for j in active] + ([ot] if ot_active else [])
+    P = len(pairs)
+    first_g = np.array([gm.collisionPairs[j].first for j in pairs], dtype=int)
+    second_g = np.array([gm.collisionPairs[j].second for j in pairs], dtype=int)
+    obj_pair = (first_g == oid) | (second_g == oid)
+    req = np.where(obj_pair, 0.0, margin)
+    if ot_active:
+        req[-1] = -object_table_tolerance
+    R, finger = _reach(scene)
+    if held:
+        R = R.copy()
+        R[oid] = _held_reach(scene, Q[0], objs[0])
+    Rp = R[first_g] + R[second_g]  # (P, 7)
+    Fp = finger[first_g] + finger[second_g]
+    dev = np.broadcast_to(np.abs(np.asarray(deviation, dtype=float)), (Rp.shape[1],))
+    req = req + Rp @ dev
+    reach = Rp.max(axis=0) if P else np.zeros(Rp.shape[1])
+    n_act = len(active)
+    q0_full = pin.neutral(model)
+
+    def distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
+        pin.updateGeometryPlacements(model, data, gm, gd, qf)
         gd.oMg[oid] = pin.SE3(oMo)
-        k = pin.computeDistances(gm, gd)
-        d = results[k].min_distance if k < n_pairs else math.inf
-        if d < best:
-            best, best_pair = d, k
+        pin.computeDistances(gm, gd)
+        out = np.empty(P)
+        for n, j in enumerate(pairs[:n_act]):
+            out[n] = results[j].min_distance
         if ot_active:
             ot_res.clear()
-            d_ot = coal.distance(
-                object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]), table_geom, table_tf,
-                ot_req, ot_res,
-            )
-            if d_ot < best:
-                best, best_pair = d_ot, ot
-            if d_ot < -object_table_tolerance and d_ot < d:
-                k, d = ot, d_ot
-        if hit is None and d < 0.0:
-            hit = (i, k, d)
-        elif hit is None and d < margin:
-            # the margin covers the table and the robot itself, not the fingers closing
-            # on the object: look for a covered pair inside it
-            for j, mj in margin_of:
-                dj = results[j].min_distance
-                if dj < mj:
-                    hit = (i, j, dj)
+            out[-1] = coal.distance(object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]),
+                                    table_geom, table_tf, ot_req, ot_res)
+        return out
+
+    def violation(dv: np.ndarray) -> int | None:
+        """The pair (index in ``pairs``) that breaks its requirement most deeply, or None."""
+        bad = np.flatnonzero(dv < req)
+        return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
+
+    best = math.inf
+    best_pair = -1
+    hit: tuple[float, int, float] | None = None  # (fractional sample index, pair, distance)
+    rows = []
+    for i in range(N):
+        dv = distances(Q[i], objs[i])
+        rows.append(dv)
+        if P:
+            m = int(np.argmin(dv))
+            if dv[m] < best:
+                best, best_pair = float(dv[m]), pairs[m]
+        if hit is None:
+            v = violation(dv)
+            if v is not None:
+                hit = (float(ats[i]), pairs[v], float(dv[v]))
+                if stop_at_first:
                     break
-        if hit is not None and stop_at_first:
-            break
+    checked = len(rows)
+    slack = math.nan
+    added = 0
+    if hit is None and P:
+        # The swept bound between consecutive configurations; bisect where it is too weak.
+        D = np.array(rows)
+        A, OP, OB, AT = Qa, ops, objs, ats
+        tcpMobj = None
+        if held:
+            oMt0 = _tcp_poses(robot, data, q0_full, Qa[:1])[0]
+            tcpMobj = np.linalg.inv(oMt0) @ objs[0]
+        rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
+        for depth in range(SWEEP_DEPTH + 1):
+            move = np.abs(np.diff(A, axis=0)) @ Rp.T + np.abs(np.diff(OP))[:, None] * Fp
+            if not held:
+                dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
+                dr = _rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
+                move = move + ((dp + rho * dr)[:, None] * obj_pair)
+            low = 0.5 * (D[:-1] + D[1:] - move) - req
+            bad = np.flatnonzero((low < 0).any(axis=1)) if len(low) else np.zeros(0, int)
+            if len(bad) == 0:
+                slack = float(low.min()) if len(low) else float((D - req).min())
+                break
+            if depth == SWEEP_DEPTH:
+                k = int(bad[0])
+                v = int(np.argmin(low[k]))
+                hit = (float(0.5 * (AT[k] + AT[k + 1])), pairs[v],
+                       float(low[k, v] + req[v]))
+                break
+            qm = 0.5 * (A[bad] + A[bad + 1])
+            om = 0.5 * (OP[bad] + OP[bad + 1])
+            am = 0.5 * (AT[bad] + AT[bad + 1])
+            if held:
+                obm = _tcp_poses(robot, data, q0_full, qm) @ tcpMobj
+            else:
+                obm = np.array([(pin.SE3(OB[k]) * pin.exp6(0.5 * pin.log6(
+                    pin.SE3(OB[k]).actInv(pin.SE3(OB[k + 1]))))).homogeneous for k in bad])
+            Dm = np.empty((len(bad), P))
+            for n in range(len(bad)):
+                qf = q0_full.copy()
+                qf[robot.arm_q_idx] = qm[n]
+                qf[robot.finger_q_idx] = 0.5 * np.clip(om[n], 0.0, robot.spec.gripper.max_opening)
+                Dm[n] = distances(qf, obm[n])
+                mm = int(np.argmin(Dm[n]))
+                if Dm[n, mm] < best:
+                    best, best_pair = float(Dm[n, mm]), pairs[mm]
+            added += len(bad)
+            v_at = [violation(Dm[n]) for n in range(len(bad))]
+            viol = [n for n, v in enumerate(v_at) if v is not None]
+            if viol:
+                n = viol[0]
+                hit = (float(am[n]), pairs[v_at[n]], float(Dm[n, v_at[n]]))
+                break
+            order = np.argsort(np.concatenate([AT, am]), kind="stable")
+            A = np.concatenate([A, qm])[order]
+            OP = np.concatenate([OP, om])[order]
+            OB = np.concatenate([OB, obm])[order]
+            AT = np.concatenate([AT, am])[order]
+            D = np.concatenate([D, Dm])[order]
 
     closest = scene.pair_names[best_pair] if best_pair >= 0 else ("", "")
     if not math.isfinite(best):
@@ -524,14 +728,17 @@ def check_path(
     first = None
     first_at = None
     if hit is not None:
-        i, k, dk = hit
-        first_at = float(ats[i])
+        first_at, k, dk = hit
         first = int(math.ceil(first_at - 1e-9))
         a, b = scene.pair_names[k]
         where = f"sample {first}" if abs(first_at - first) < 1e-9 else f"between samples {first - 1} and {first}"
+        j = pairs.index(k)
+        need = float(req[j])
         detail = (f"{a} vs {b} at {where}, depth {-dk * 1000:.1f} mm" if dk < 0 else
-                  f"{a} vs {b} at {where}, {dk * 1000:.1f} mm apart (safety margin "
-                  f"{margin * 1000:.1f} mm)")
+                  f"{a} vs {b} at {where}, {dk * 1000:.1f} mm apart (required "
+                  f"{need * 1000:.1f} mm: safety margin {margin * 1000:.1f} mm"
+                  + (", plus the deviation of the executed path" if np.any(dev > 0) else "")
+                  + ")")
         failure = MotionFailure(phase, "collision", tuple(segments), detail=detail)
     dt = time.perf_counter() - t0
     logger.debug(
@@ -544,9 +751,12 @@ def check_path(
         closest_pair=closest,
         first_collision=first,
         failure=failure,
-        checked=N if hit is None or not stop_at_first else hit[0] + 1,
+        checked=checked + added,
         first_collision_at=first_at,
         time_s=dt,
+        swept_slack=slack,
+        reach=reach,
+        bisections=added,
     )
 
 
