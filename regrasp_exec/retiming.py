@@ -1,33 +1,23 @@
-"""Time-parameterization with ruckig: jerk-limited, rest to rest, sampled at 1 kHz.
+"""Time laws: jerk-limited, rest to rest, sampled at 1 kHz.
 
-``retime_path`` follows a given geometric joint path. The path is the
-polyline through the samples, parameterized by its arc length ``s`` (rad, in
-joint space); every interior vertex is rounded by a quartic blend
+``retime_path`` follows a given geometric joint path time-optimally (:mod:`topp`): the
+path between two stops is the natural cubic spline through its samples (C2, so the
+acceleration is continuous wherever the robot moves), and its time law respects every
+joint's velocity, acceleration and jerk limit. The robot stops only at the ``breaks`` the
+caller names (where the task needs it: a contact change, a corner of the path) and at
+the ends. ``method="ruckig"`` is the earlier law, kept for comparison (``tools/
+bench_retiming.py``): the polyline through the samples, every interior vertex rounded by
+a quartic blend
 
     q(tau) = P_k + b (2 tau - 1) u_{k-1} + b (u_k - u_{k-1}) f(tau),
     f(tau) = 2 tau^3 - tau^4,  tau in [0, 1],
 
-over ``s in [S_k - b, S_k + b]`` (``u`` the unit chord directions). The blend
-matches position, tangent and zero curvature of the two lines (C2 path), and
-its largest distance from the polyline is ``3/16 b |u_k - u_{k-1}|`` (at the
-vertex), so ``b`` is chosen to keep it within the tolerance (default 1e-4 rad).
-On a blend ``|q'| <= 1``, ``|q''| <= 3 |du| / (4 b)``, ``|q'''| <= 1.5 |du| / b^2``.
-
-The time scaling ``s(t)`` is a 1-DoF ruckig problem from 0 to the path length,
-with limits ``(V, A, J)`` on ``s`` chosen so that for every joint i
-
-    V d1_i <= v_i,   V^2 d2_i + A d1_i <= a_i,   V^3 d3_i + 3 V A d2_i + J d1_i <= j_i
-
-(``d1, d2, d3`` the largest ``|q_i'|, |q_i''|, |q_i'''|`` over the piece),
-which bounds ``qd = q' s_dot``, ``qdd = q'' s_dot^2 + q' s_ddot`` and
-``qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot``. The split of the
-budgets between V and A is picked by a small grid search on ruckig's duration.
-Sharp corners (a blend that would force the whole path much slower) are not
-blended: the path is cut there into pieces, each retimed from rest to rest, so
-the robot stops exactly at the corner.
+over ``s in [S_k - b, S_k + b]`` (``u`` the unit chord directions; C2, at most
+``3/16 b |u_k - u_{k-1}|`` from the polyline), and one ruckig profile of the arc length
+per piece, with limits ``(V, A, J)`` on ``s`` that hold for the worst point of the piece.
 
 Ruckig's intermediate waypoints are never used (in the open-source build they
-are computed by a remote service).
+are computed by a remote service); ruckig times the point-to-point moves.
 """
 
 from __future__ import annotations
@@ -40,13 +30,16 @@ import numpy as np
 import ruckig
 
 from .exceptions import MotionFailure
+from .topp import CubicPath, time_optimal
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "CORNER_RAD",
     "PathGeometry",
     "Trajectory",
     "polyline_distance",
+    "corners",
     "retime_path",
     "retime_point_to_point",
     "simplify",
@@ -68,6 +61,13 @@ class Trajectory:
         stops: Input-sample indices where the path is cut and the robot stops
             (sharp corners); empty when it moves in one piece.
         time_s: Computation time (s).
+        s: Arc length along the input polyline's parameter at each sample (T,), rad
+            (``knots`` maps input samples to it); None for point-to-point moves.
+        knots: Arc length of each input sample (M,) (repeated samples share one).
+        ratios: Peak fraction of the velocity, acceleration and jerk limits (3,).
+        deviation: Largest distance per joint of the followed path from the input
+            polyline (n,), rad.
+        method: ``topp`` or ``ruckig``.
     """
 
     t: np.ndarray
@@ -79,6 +79,20 @@ class Trajectory:
     dt: float = 0.001
     stops: tuple[int, ...] = ()
     time_s: float = 0.0
+    s: np.ndarray | None = None
+    knots: np.ndarray | None = None
+    ratios: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    deviation: np.ndarray | None = None
+    method: str = "ruckig"
+
+
+CORNER_RAD = 0.5
+"""A turn of the polyline's direction by more than this at one vertex is a corner (a stop)."""
+SPLINE_TOL = 1e-3
+"""A piece whose spline strays farther (rad) from its polyline, or leaves the joint limits,
+follows the polyline instead (blended within ``POLYLINE_TOL``): a kink of the samples."""
+POLYLINE_TOL = 1e-4
+"""How far (rad) the blended polyline of such a piece strays from the polyline."""
 
 
 # Blend shape f(tau) = 2 tau^3 - tau^4 and its derivatives.
@@ -141,6 +155,13 @@ class PathGeometry:
             b[1:-1] = np.minimum(b_tol, 0.5 * np.minimum(L[:-1], L[1:]))
             b[1:-1][ndu <= 1e-12] = 0.0
         return PathGeometry(P=P, S=S, u=u, b=b, du=du)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Where ``q''`` is not smooth, and 5 points across each blend (for a time-law grid)."""
+        k = np.flatnonzero(self.b > 0)
+        f = np.linspace(-1.0, 1.0, 7)
+        return np.concatenate([self.S, (self.S[k, None] + self.b[k, None] * f).ravel()])
 
     def derivative_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per joint: max |q'|, max |q''|, max |q'''| over the path."""
@@ -368,7 +389,7 @@ def _split_vertices(P: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray, 
     return [int(x) for x in k[np.minimum(v_acc, v_jerk) < ratio * v_line]]
 
 
-def retime_path(
+def _retime_path_ruckig(
     q_path: np.ndarray,
     v_max: np.ndarray,
     a_max: np.ndarray,
@@ -434,7 +455,124 @@ def retime_path(
     duration = round((len(t) - 1) * dt, 12)
     t = np.arange(len(t)) * dt
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=duration, dt=dt,
-                      stops=tuple(int(idx[c]) for c in cuts), time_s=time.perf_counter() - t0)
+                      stops=tuple(int(idx[c]) for c in cuts), time_s=time.perf_counter() - t0,
+                      ratios=_ratios(qd, qdd, qddd, v, a, j), method="ruckig")
+
+
+def _ratios(qd, qdd, qddd, v, a, j) -> tuple[float, float, float]:
+    """Peak fractions of the velocity, acceleration and jerk limits."""
+    return (float((np.abs(qd) / v).max()), float((np.abs(qdd) / a).max()),
+            float((np.abs(qddd) / j).max()))
+
+
+def _within(path, q_min, q_max, per_interval: int = 8) -> bool:
+    """Whether the spline stays within the joint limits (sampled per knot interval)."""
+    f = np.arange(per_interval + 1) / per_interval
+    s = (path.S[:-1, None] + f * np.diff(path.S)[:, None]).ravel()
+    q = path.evaluate(s)[0]
+    return bool(np.all(q >= q_min) and np.all(q <= q_max))
+
+
+def _blended(P: np.ndarray, tol: float):
+    """The polyline through ``P`` simplified and blended within ``tol``, and that bound (n,)."""
+    keep, eps = simplify(P, 0.5 * tol)
+    geom = PathGeometry.build(P[keep], 0.995 * (tol - eps))
+    return geom, np.full(P.shape[1], tol)
+
+
+def corners(P: np.ndarray, angle: float = CORNER_RAD) -> list[int]:
+    """Interior vertices of the polyline ``P`` (M,n) where its direction turns by more than ``angle``."""
+    if len(P) < 3:
+        return []
+    d = np.diff(P, axis=0)
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    turn = np.arccos(np.clip(np.einsum("ij,ij->i", u[1:], u[:-1]), -1.0, 1.0))
+    return [int(k) + 1 for k in np.flatnonzero(turn > angle)]
+
+
+def retime_path(
+    q_path: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    j_max: np.ndarray,
+    dt: float = 0.001,
+    breaks=(),
+    corner: float | None = CORNER_RAD,
+    method: str = "topp",
+    tol: float = 1e-4,
+    split_ratio: float = 0.3,
+    q_limits: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Trajectory:
+    """Time-parameterize a geometric joint path, from rest to rest, time-optimally.
+
+    Args:
+        q_path: Joint path (M,n), rad.
+        v_max: Joint velocity limits (n,), rad/s.
+        a_max: Joint acceleration limits (n,), rad/s^2.
+        j_max: Joint jerk limits (n,), rad/s^3.
+        dt: Sample period (s).
+        breaks: Input-sample indices where the robot must stop (contact changes).
+        corner: Also stop where the polyline turns by more than this (rad); None: never.
+        method: ``topp`` (the spline through the samples, :func:`topp.time_optimal` per
+            piece) or ``ruckig`` (the earlier blended polyline with one ruckig profile per
+            piece; ``tol`` and ``split_ratio`` are its options).
+        q_limits: ``(q_min, q_max)``: a piece whose spline leaves them (or strays more
+            than ``SPLINE_TOL`` from its polyline) follows its polyline, blended within
+            ``POLYLINE_TOL``, instead.
+
+    Returns:
+        The trajectory; ``stops`` are the input indices where it stops, ``deviation`` how
+        far the spline strays from the polyline through the samples.
+
+    Raises:
+        ValueError: Bad shapes, limits or method.
+    """
+    if method == "ruckig":
+        return _retime_path_ruckig(q_path, v_max, a_max, j_max, dt, tol, split_ratio)
+    if method != "topp":
+        raise ValueError(f"method: 'topp' or 'ruckig' expected, got {method!r}")
+    t0 = time.perf_counter()
+    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
+    if q_path.ndim != 2 or not np.all(np.isfinite(q_path)):
+        raise ValueError(f"q_path: finite (M,n) array expected, got shape {q_path.shape}")
+    n = q_path.shape[1]
+    v, a, j = _check_limits(v_max, a_max, j_max, n)
+    P, idx = _sanitize(q_path)
+    S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    knots = S[np.searchsorted(idx, np.arange(len(q_path)), side="right") - 1]
+    if len(P) == 1:
+        tr = _rest(P, dt, t0)
+        return Trajectory(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, qddd=tr.qddd, duration=0.0,
+                          dt=dt, s=np.zeros(1), knots=knots, deviation=np.zeros(n),
+                          method="topp", time_s=time.perf_counter() - t0)
+    cut = {int(np.searchsorted(idx, b, side="right")) - 1 for b in breaks}
+    if corner is not None:
+        cut |= set(corners(P, corner))
+    cut = sorted(c for c in cut if 0 < c < len(P) - 1)
+    ends = [0, *cut, len(P) - 1]
+    parts = []
+    dev = np.zeros(n)
+    for lo, hi in zip(ends[:-1], ends[1:]):
+        path = CubicPath.through(P[lo : hi + 1])
+        d = path.chord_deviation()
+        if d.max() > SPLINE_TOL or (q_limits is not None and not _within(path, *q_limits)):
+            path, d = _blended(P[lo : hi + 1], POLYLINE_TOL)
+        dev = np.maximum(dev, d)
+        law = time_optimal(path, v, a, j, dt)
+        q, d1, d2, d3 = path.evaluate(law.s)
+        sd, sdd, sddd = law.sd[:, None], law.sdd[:, None], law.sddd[:, None]
+        qd = d1 * sd
+        qdd = d2 * sd**2 + d1 * sdd
+        qddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
+        q[-1] = P[hi]
+        k = 0 if not parts else 1  # the previous piece ends here, at rest
+        parts.append((q[k:], qd[k:], qdd[k:], qddd[k:], S[lo] + law.s[k:]))
+    q, qd, qdd, qddd, s = (np.concatenate(x) for x in zip(*parts))
+    t = np.arange(len(q)) * dt
+    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
+                      dt=dt, stops=tuple(int(idx[c]) for c in cut), time_s=time.perf_counter() - t0,
+                      s=s, knots=knots, ratios=_ratios(qd, qdd, qddd, v, a, j), deviation=dev,
+                      method="topp")
 
 
 def retime_point_to_point(
@@ -491,7 +629,8 @@ def retime_point_to_point(
         logger.debug("ruckig did not phase-synchronize (%.2e rad off the line): 1-DoF retiming", dev)
         return retime_path(np.array([qa, qb]), v, a, j, dt)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
-                      dt=dt, time_s=time.perf_counter() - t0)
+                      dt=dt, time_s=time.perf_counter() - t0, ratios=_ratios(qd, qdd, qddd, v, a, j),
+                      deviation=np.zeros(n), method="ruckig")
 
 
 def polyline_distance(points: np.ndarray, P: np.ndarray) -> np.ndarray:

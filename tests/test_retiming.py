@@ -1,4 +1,5 @@
-"""Tests of retiming.py: ruckig time scaling, checked by re-differentiating the samples."""
+"""Tests of retiming.py and topp.py: time-optimal, jerk-limited time laws, checked by
+re-differentiating the 1 kHz samples (and against closed-form optima)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 from regrasp_exec import retiming
+from regrasp_exec.phases import screw_breaks
 from regrasp_exec.retiming import (
     PathGeometry,
     polyline_distance,
@@ -15,6 +17,7 @@ from regrasp_exec.retiming import (
     retime_point_to_point,
     simplify,
 )
+from regrasp_exec.topp import CubicPath, Profile, time_optimal, topp_grid
 
 FD_SLACK = 1.01  # finite differences of the 1 kHz samples: 1 % allowance
 
@@ -87,17 +90,55 @@ def test_point_to_point_is_a_straight_line(panda_spec, limits):
     assert abs(tr1.duration - tr.duration) < 0.01
 
 
-def test_smooth_path_follows_the_polyline(panda_spec, limits):
+def test_smooth_path_is_the_spline_through_the_samples(panda_spec, limits):
     P = smooth_path(np.array(panda_spec.q_home))
     tr = retime_path(P, *limits)
     assert_within_limits(tr, *limits)
     assert_at_rest_at_ends(tr, P[0], P[-1])
-    assert polyline_distance(tr.q, P).max() <= 1e-4
-    assert tr.stops == ()
+    assert tr.stops == () and tr.method == "topp"
+    # the spline passes through every sample (the robot comes within one step of each)
+    step = np.abs(np.diff(tr.q, axis=0)).max()
+    assert np.linalg.norm(tr.q[:, None, :] - P[None], axis=2).min(axis=0).max() <= step
+    # and stays within its reported deviation of the polyline (dense samples: tiny)
+    dist = polyline_distance(tr.q, P).max()
+    assert dist <= 1.05 * np.linalg.norm(tr.deviation) + 1e-9
+    assert tr.deviation.max() < 1e-4
     # progress along the path never reverses
-    s = np.cumsum(np.r_[0, np.linalg.norm(np.diff(tr.q, axis=0), axis=1)])
-    assert s[-1] == pytest.approx(np.linalg.norm(np.diff(P, axis=0), axis=1).sum(), rel=1e-3)
-    assert 0.5 < tr.duration < 3.0
+    assert np.all(np.diff(tr.s) >= -1e-12)
+    assert tr.s[-1] == pytest.approx(tr.knots[-1], abs=1e-12)
+    # faster than the earlier law (one ruckig profile per piece, for the worst point)
+    old = retime_path(P, *limits, method="ruckig")
+    assert tr.duration < old.duration
+    assert max(tr.ratios) >= 0.95  # some limit is reached: nothing left on the table
+
+
+def test_straight_line_is_time_optimal(panda_spec, limits):
+    """On a line the velocity/acceleration optimum is the trapezoid; jerk adds a few ms."""
+    v, a, j = limits
+    q0 = np.array(panda_spec.q_home)
+    u = np.array([0.6, -0.3, 0.5, 0.2, -0.4, 0.1, 0.3])
+    u /= np.linalg.norm(u)
+    for L in (0.05, 0.4, 2.0):
+        tr = retime_path(np.array([q0, q0 + L * u]), *limits)
+        assert_within_limits(tr, *limits)
+        V, A = np.min(v / np.abs(u)), np.min(a / np.abs(u))
+        best = L / V + V / A if L > V * V / A else 2.0 * np.sqrt(L / A)
+        assert best <= tr.duration <= best * 1.03 + 0.012, (L, tr.duration, best)
+        # ruckig's jerk-limited optimum for the same line
+        p2p = retime_point_to_point(q0, q0 + L * u, *limits)
+        assert tr.duration <= p2p.duration + 0.012
+
+
+def test_breaks_stop_exactly_there(panda_spec, limits):
+    P = smooth_path(np.array(panda_spec.q_home), n=60)
+    tr = retime_path(P, *limits, breaks=(20, 41))
+    assert tr.stops == (20, 41)
+    assert_within_limits(tr, *limits)
+    for b in (20, 41):
+        k = int(np.argmin(np.linalg.norm(tr.q - P[b], axis=1)))
+        assert np.linalg.norm(tr.q[k] - P[b]) < 1e-12
+        assert np.abs(tr.qd[k]).max() < 1e-9 and np.abs(tr.qdd[k]).max() < 1e-9
+    assert tr.duration > retime_path(P, *limits).duration  # stopping costs time
 
 
 def test_sharp_corner_stops_exactly_at_the_corner(panda_spec, limits):
@@ -124,7 +165,10 @@ def test_random_polylines(panda_spec, limits, seed):
     tr = retime_path(P, *limits)
     assert_within_limits(tr, *limits)
     assert_at_rest_at_ends(tr, P[0], P[-1])
-    assert polyline_distance(tr.q, P).max() <= 1e-4
+    assert polyline_distance(tr.q, P).max() <= 1.05 * np.linalg.norm(tr.deviation) + 1e-9
+    old = retime_path(P, *limits, method="ruckig")
+    assert_within_limits(old, *limits)
+    assert tr.duration <= old.duration
 
 
 def test_repeated_and_single_samples(panda_spec, limits):
@@ -147,6 +191,8 @@ def test_bad_input(panda_spec, limits):
         retime_path(np.array([q0, q0 * np.nan]), v, a, j)
     with pytest.raises(ValueError):
         retime_point_to_point(q0, q0[:6], v, a, j)
+    with pytest.raises(ValueError):
+        retime_path(np.array([q0, q0 + 0.1]), v, a, j, method="toppra")
 
 
 def test_blend_geometry_is_c2_and_within_tolerance():
@@ -211,3 +257,68 @@ def test_sampling_matches_ruckig_at_time(panda_spec, limits):
         np.testing.assert_allclose(a[k], ak, atol=1e-7)
     tr = retime_point_to_point(qa, qb, *limits)
     np.testing.assert_allclose(tr.q, p[:-1].tolist() + [qb], atol=1e-12)
+
+
+def test_cubic_path_is_c2_through_its_samples():
+    rng = np.random.default_rng(3)
+    P = np.cumsum(rng.normal(0.0, 0.05, (12, 3)), axis=0)
+    g = CubicPath.through(P)
+    q, d1, d2, d3 = g.evaluate(g.S)
+    np.testing.assert_allclose(q, P, atol=1e-12)
+    assert np.abs(d2[[0, -1]]).max() < 1e-12  # natural ends
+    s = np.linspace(0.0, g.length, 200001)
+    q, d1, d2, d3 = g.evaluate(s)
+    h = s[1] - s[0]
+    np.testing.assert_allclose(np.gradient(q, h, axis=0)[1:-1], d1[1:-1], atol=1e-6)
+    # the third derivative jumps at the knots: a central difference there is off by h q'''
+    np.testing.assert_allclose(np.gradient(d1, h, axis=0)[1:-1], d2[1:-1],
+                               atol=h * np.abs(d3).max())
+    assert np.abs(np.diff(d2, axis=0)).max() < 1e-3 * np.abs(d2).max()  # q'' continuous
+    dev = g.chord_deviation()
+    assert dev.max() > 0
+    assert polyline_distance(q[::50], P).max() <= np.linalg.norm(dev) * 1.05
+
+
+def test_topp_grid_matches_the_closed_form_on_a_line():
+    """|q'| constant, no curvature: x = sd^2 = min(V^2, 2 A s, 2 A (L - s))."""
+    L, N = 1.0, 400
+    s = np.linspace(0.0, L, N + 1)
+    u = np.array([0.8, 0.6])
+    d1 = np.tile(u, (N + 1, 1))
+    z = np.zeros_like(d1)
+    v, a, j = np.array([1.0, 2.0]), np.array([4.0, 9.0]), np.array([1e4, 1e4])
+    x = topp_grid(d1, z, z, np.diff(s), v, a, j)
+    V, A = np.min(v / u), np.min(a / u)
+    np.testing.assert_allclose(x, np.minimum.reduce([np.full_like(s, V * V), 2 * A * s,
+                                                     2 * A * (L - s)]), atol=1e-9)
+    prof = Profile.from_grid(s, x, 0.0)
+    assert prof.duration == pytest.approx(L / V + V / A, rel=1e-3)
+
+
+def test_averaging_window_bounds_the_path_jerk(limits):
+    """sddd of the averaged profile is the spread of sdd over the window divided by it."""
+    g = CubicPath.through(np.array([[0.0] * 7, [0.5] * 7]))
+    v, a, j = limits
+    law = time_optimal(g, v, a, j)
+    assert law.s[0] == 0.0 and law.s[-1] == pytest.approx(g.length)
+    assert np.all(np.diff(law.s) >= -1e-15)
+    assert max(law.ratios) <= 0.995 + 1e-9
+    dq = np.diff(law.s, 3) / 1e-9
+    assert np.abs(dq).max() <= np.abs(law.sddd).max() * 1.01
+
+
+def test_screw_breaks_find_where_the_screw_changes():
+    from regrasp_exec.screws import Screw, screw_displace
+
+    M0 = np.eye(4)
+    M0[:3, 3] = [0.5, 0.0, 0.2]
+    pivot = Screw(axis=np.array([1.0, 0.0, 0.0]), point=np.array([0.5, 0.1, 0.0]), pitch=0.0,
+                  angle=1.0, distance=0.0)
+    slide = Screw(axis=np.array([0.0, 1.0, 0.0]), point=np.zeros(3), pitch=np.inf, angle=0.0,
+                  distance=0.1)
+    a = np.array([screw_displace(pivot, M0, f) for f in np.linspace(0, 1, 20)])
+    b = np.array([screw_displace(slide, a[-1], f) for f in np.linspace(0, 1, 11)])
+    assert screw_breaks(a) == ()
+    assert screw_breaks(np.concatenate([a, b[1:]])) == (19,)
+    again = np.array([screw_displace(slide, b[-1], f) for f in np.linspace(0, 1, 5)])
+    assert screw_breaks(np.concatenate([b, again[1:]])) == ()  # the same screw goes on

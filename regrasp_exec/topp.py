@@ -1,0 +1,367 @@
+"""Time-optimal, jerk-limited time laws along a geometric joint path ``q(s)``.
+
+The path parameter ``s`` moves from 0 to the path length ``L`` from rest to rest. Joint
+velocity, acceleration and jerk follow from the chain rule:
+
+    qd   = q' sd
+    qdd  = q'' sd^2 + q' sdd
+    qddd = q''' sd^3 + 3 q'' sd sdd + q' sddd
+
+Three steps:
+
+1. **Velocity and acceleration, time-optimal** (the reachability analysis of TOPP-RA,
+   H. Pham and Q.-C. Pham, IEEE T-RO 2018; written from the paper). On a grid
+   ``s_0 < ... < s_N`` the state is ``x = sd^2`` and the control ``u = sdd``, constant on
+   each interval (``x_{i+1} = x_i + 2 ds_i u_i``). At each grid point the constraints are
+   ``|q' sd| <= v``, ``|q' u + q'' x| <= a`` and ``|q'''| sd^3 <= share * j`` (the part of
+   the jerk budget that the path's own third derivative may use at cruise). They are linear
+   in ``u`` for a given ``x``, so the set of ``x`` from which the robot can still stop at
+   ``s_N`` is an interval ``[0, k_i]``, computed backward in closed form; a forward pass
+   then takes the largest ``u`` that keeps ``x_{i+1} <= k_{i+1}``. That is the
+   time-optimal profile for these constraints (bang-bang, riding the velocity limit).
+2. **Jerk.** The profile is averaged over a sliding window ``w``:
+   ``s_w(t) = (1/w) int_{t-w}^{t} s``. Then ``sdd_w(t) = (sd(t) - sd(t - w)) / w`` and
+   ``sddd_w(t) = (sdd(t) - sdd(t - w)) / w``: the path jerk is bounded by the spread of
+   ``sdd`` over the window, so ``w`` follows from the jerk limits (about 10 ms for the
+   Panda). Everything stays an exact piecewise polynomial of ``t``; the duration grows by
+   ``w``.
+3. **Exact limits.** The joint derivatives are evaluated on a time grid twice as fine as
+   the samples. Where a limit is exceeded (the grid and the averaging are approximations),
+   the velocity bound of the grid points around it is lowered and steps 1-2 are run again;
+   what remains is removed by a uniform time dilation (``t -> t / lambda`` scales the
+   velocity, acceleration and jerk by ``lambda``, ``lambda^2``, ``lambda^3``), which also
+   makes the duration a whole number of samples.
+
+Paths: :class:`CubicPath`, the natural cubic spline through samples, parameterized by
+the chord length (C2: continuous acceleration wherever the robot moves).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["CubicPath", "Profile", "TimeLaw", "time_optimal", "topp_grid"]
+
+JERK_SHARE = 0.3
+"""Share of each joint's jerk limit that ``q''' sd^3`` may use in the velocity bound."""
+WINDOW_SHARE = 1.0
+"""Share of each joint's jerk limit that ``q' sddd`` may use when sizing the window."""
+TARGET = 0.995
+"""Largest fraction of a limit the final time law uses (the rest absorbs rounding)."""
+
+
+@dataclass(frozen=True, eq=False)
+class CubicPath:
+    """Natural cubic spline ``q(s)`` through samples; ``s`` the cumulative chord length (rad).
+
+    Attributes:
+        S: Knots (M,), ``S[0] = 0``, strictly increasing.
+        P: Samples (M,n) (the spline passes through them).
+        M2: Second derivatives at the knots (M,n); 0 at both ends (natural spline).
+    """
+
+    S: np.ndarray
+    P: np.ndarray
+    M2: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.S[-1])
+
+    @staticmethod
+    def through(P: np.ndarray) -> CubicPath:
+        """The spline through the rows of ``P`` (M,n); consecutive rows must differ."""
+        P = np.asarray(P, dtype=float)
+        h = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        if np.any(h <= 0):
+            raise ValueError("CubicPath.through: repeated consecutive samples")
+        S = np.concatenate([[0.0], np.cumsum(h)])
+        M = len(P)
+        M2 = np.zeros_like(P)
+        if M > 2:
+            # tridiagonal system for the interior second derivatives (Thomas algorithm)
+            slope = np.diff(P, axis=0) / h[:, None]
+            rhs = 6.0 * (slope[1:] - slope[:-1])
+            lo, di, up = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+            m = M - 2
+            cp = np.empty(m)
+            dp = np.empty((m, P.shape[1]))
+            cp[0] = up[0] / di[0]
+            dp[0] = rhs[0] / di[0]
+            for i in range(1, m):
+                den = di[i] - lo[i] * cp[i - 1]
+                cp[i] = up[i] / den
+                dp[i] = (rhs[i] - lo[i] * dp[i - 1]) / den
+            X = np.empty((m, P.shape[1]))
+            X[-1] = dp[-1]
+            for i in range(m - 2, -1, -1):
+                X[i] = dp[i] - cp[i] * X[i + 1]
+            M2[1:-1] = X
+        return CubicPath(S=S, P=P, M2=M2)
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``q, q', q'', q'''`` at arc lengths ``s`` (T,) -> (T,n) each (clipped to the path)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        k = np.clip(np.searchsorted(self.S, s, side="right") - 1, 0, len(self.S) - 2)
+        h = (self.S[k + 1] - self.S[k])[:, None]
+        t = (s - self.S[k])[:, None]
+        m0, m1 = self.M2[k], self.M2[k + 1]
+        b = (self.P[k + 1] - self.P[k]) / h - h * (2.0 * m0 + m1) / 6.0
+        d3 = (m1 - m0) / h
+        q = self.P[k] + t * (b + t * (0.5 * m0 + t * d3 / 6.0))
+        d1 = b + t * (m0 + 0.5 * t * d3)
+        d2 = m0 + t * d3
+        return q, d1, d2, d3
+
+    def chord_deviation(self, per_interval: int = 8) -> np.ndarray:
+        """Largest distance per joint (n,) of the spline from the chords between its knots."""
+        f = (np.arange(1, per_interval) / per_interval)[None, :]
+        h = np.diff(self.S)[:, None]
+        s = (self.S[:-1, None] + f * h).ravel()
+        q = self.evaluate(s)[0].reshape(len(h), f.shape[1], -1)
+        lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
+        return np.abs(q - lin).max(axis=(0, 1)) if len(h) else np.zeros(self.P.shape[1])
+
+
+def _lines(e, f, a):
+    """Constraints ``-a <= e u + f x <= a`` as ``u in [max(alo + beta x), min(ahi + beta x)]``.
+
+    ``e, f`` (N,m) per interval and constraint row; ``a`` (m,). Rows with ``e = 0`` only
+    bound ``x`` (returned as ``xmax`` (N,), with the bound that keeps the interval non-empty).
+    """
+    ae = np.abs(e)
+    small = ae < 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        beta = np.where(small, 0.0, -f / np.where(small, 1.0, e))
+        ahi = np.where(small, np.inf, a / np.where(small, 1.0, ae))
+        af = np.abs(f)
+        x0 = np.where(small & (af > 1e-12), a / np.where(af > 1e-12, af, 1.0), np.inf).min(axis=1)
+        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows (alo = -ahi)
+        db = beta[:, :, None] - beta[:, None, :]
+        rhs = ahi[:, None, :] + ahi[:, :, None]
+        xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
+    return -ahi, ahi, beta, np.minimum(x0, xp)
+
+
+def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None) -> np.ndarray:
+    """Time-optimal ``x = sd^2`` (N+1,) on a grid, from rest to rest (step 1 of the module doc).
+
+    Args:
+        d1, d2, d3: ``q', q'', q'''`` at the grid points (N+1,n).
+        ds: Interval lengths (N,).
+        v, a, j: Joint limits (n,).
+        share: Share of ``j`` for ``|q'''| sd^3``.
+        xcap: Optional extra upper bound on ``x`` per grid point (N+1,).
+    """
+    ad1, ad3 = np.abs(d1), np.abs(d3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xv = np.where(ad1 > 1e-12, (v / np.where(ad1 > 1e-12, ad1, 1.0)) ** 2, np.inf).min(axis=1)
+        xj = np.where(ad3 > 1e-12, (share * j / np.where(ad3 > 1e-12, ad3, 1.0)) ** (2.0 / 3.0),
+                      np.inf).min(axis=1)
+    # the acceleration of interval i at both of its ends (x_{i+1} = x_i + 2 ds_i u_i)
+    two = 2.0 * ds
+    e = np.concatenate([d1[:-1], d1[1:] + two[:, None] * d2[1:]], axis=1)
+    f = np.concatenate([d2[:-1], d2[1:]], axis=1)
+    alo, ahi, beta, xa = _lines(e, f, np.concatenate([a, a]))
+    xmax = np.minimum(np.minimum(xv, xj), np.append(xa, np.inf))
+    if xcap is not None:
+        xmax = np.minimum(xmax, xcap)
+    xmax = np.maximum(xmax, 0.0)
+    N = len(ds)
+    # Python floats: these loops are sequential and the rows few (2 n per interval)
+    c = 1.0 + two[:, None] * beta
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pa = np.where(c > 0, two[:, None] * ahi / c, np.inf)  # x <= k_{i+1} / c + pa
+        ia = np.where(c > 0, 1.0 / c, 0.0)
+        cb = np.where(c < 0, two[:, None] * ahi / -c, np.inf).min(axis=1)
+    cap = np.minimum(xmax[:-1], cb).tolist()
+    rows = [list(zip(r1, r2)) for r1, r2 in zip(ia.tolist(), pa.tolist())]
+    k = [0.0] * (N + 1)
+    kn = 0.0
+    for i in range(N - 1, -1, -1):
+        kn = max(0.0, min(cap[i], min(kn * w + p for w, p in rows[i])))
+        k[i] = kn
+    x = [0.0] * (N + 1)
+    lines = [list(zip(r1, r2)) for r1, r2 in zip(ahi.tolist(), beta.tolist())]
+    twol = two.tolist()
+    xi = 0.0
+    for i in range(N):
+        u = min(min(h + b * xi for h, b in lines[i]), (k[i + 1] - xi) / twol[i])
+        xi = min(max(xi + twol[i] * u, 0.0), k[i + 1])
+        x[i + 1] = xi
+    return np.array(x)
+
+
+@dataclass(frozen=True, eq=False)
+class Profile:
+    """``s(t)`` piecewise quadratic (constant ``sdd`` per grid interval), averaged over ``w``.
+
+    Attributes:
+        T: Times of the grid points (N+1,), s.
+        s0, v0: ``s`` and ``sd`` at the grid points (N+1,).
+        u: ``sdd`` on each interval (N,).
+        I0: ``int_0^{T_i} s dt`` (N+1,).
+        w: Averaging window (s); 0: none.
+    """
+
+    T: np.ndarray
+    s0: np.ndarray
+    v0: np.ndarray
+    u: np.ndarray
+    I0: np.ndarray
+    w: float
+
+    @property
+    def length(self) -> float:
+        return float(self.s0[-1])
+
+    @property
+    def duration(self) -> float:
+        return float(self.T[-1]) + self.w
+
+    @staticmethod
+    def from_grid(s_grid: np.ndarray, x: np.ndarray, w: float) -> Profile:
+        sd = np.sqrt(np.maximum(x, 0.0))
+        ds = np.diff(s_grid)
+        dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-300)
+        u = (sd[1:] - sd[:-1]) / dt
+        T = np.concatenate([[0.0], np.cumsum(dt)])
+        inc = s_grid[:-1] * dt + 0.5 * sd[:-1] * dt**2 + u * dt**3 / 6.0
+        I0 = np.concatenate([[0.0], np.cumsum(inc)])
+        return Profile(T=T, s0=np.asarray(s_grid, float) - s_grid[0], v0=sd, u=u, I0=I0, w=float(w))
+
+    def _raw(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``s, sd, sdd, int s`` of the un-averaged profile at times ``t`` (rest outside)."""
+        T, N = self.T, len(self.u)
+        tc = np.clip(t, 0.0, T[-1])
+        i = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, N - 1)
+        tau = tc - T[i]
+        u = self.u[i]
+        s = self.s0[i] + tau * (self.v0[i] + 0.5 * u * tau)
+        sd = self.v0[i] + u * tau
+        sdd = u.copy()
+        integ = self.I0[i] + tau * (self.s0[i] + tau * (0.5 * self.v0[i] + u * tau / 6.0))
+        after = t > T[-1]
+        before = t < 0.0
+        integ = np.where(after, self.I0[-1] + self.length * (t - T[-1]), integ)
+        integ = np.where(before, 0.0, integ)
+        s = np.where(before, 0.0, s)
+        for arr in (sd, sdd):
+            arr[before | after] = 0.0
+        return s, sd, sdd, integ
+
+    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``s, sd, sdd, sddd`` of the averaged profile at times ``t`` (T,)."""
+        t = np.asarray(t, dtype=float)
+        s, sd, sdd, integ = self._raw(t)
+        if self.w <= 0.0:
+            return s, sd, sdd, np.zeros_like(s)
+        s1, sd1, sdd1, integ1 = self._raw(t - self.w)
+        w = self.w
+        return (integ - integ1) / w, (s - s1) / w, (sd - sd1) / w, (sdd - sdd1) / w
+
+
+@dataclass(frozen=True, eq=False)
+class TimeLaw:
+    """A time law ``s(t)`` sampled at ``dt`` (from :func:`time_optimal`).
+
+    Attributes:
+        t: Sample times (K,), ``k dt``.
+        s, sd, sdd, sddd: The path parameter and its derivatives at the samples (K,).
+        ratios: Peak fraction of the velocity, acceleration and jerk limits (3,).
+        scale: The final time dilation ``lambda`` (<= 1).
+        iterations: Rounds of step 3 that lowered the velocity bound.
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    sd: np.ndarray
+    sdd: np.ndarray
+    sddd: np.ndarray
+    ratios: tuple[float, float, float]
+    scale: float
+    iterations: int
+
+
+def _joint_ratios(path, prof: Profile, t, v, a, j):
+    """Per time sample: the largest velocity, acceleration and jerk ratios over the joints."""
+    s, sd, sdd, sddd = prof.state(t)
+    _, d1, d2, d3 = path.evaluate(s)
+    sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
+    rv = np.abs(d1 * sd_) / v
+    ra = np.abs(d2 * sd_**2 + d1 * sdd_) / a
+    rj = np.abs(d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_) / j
+    return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1)
+
+
+def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
+                 max_rounds: int = 1) -> TimeLaw:
+    """The time-optimal jerk-limited time law along ``path``, rest to rest, sampled at ``dt``.
+
+    Args:
+        path: Anything with ``length`` and ``evaluate(s) -> q, q', q'', q'''`` (e.g. :class:`CubicPath`).
+        v, a, j: Joint limits (n,).
+        dt: Sample period (s).
+        grid_step: Largest grid interval in ``s`` (rad); at least 20 and at most 2000 intervals.
+        max_rounds: Rounds of local slow-down before the uniform dilation.
+    """
+    L = path.length
+    n_uni = int(min(2000, max(20, math.ceil(L / grid_step))))
+    # the path's own knots too: between grid points its q'' is then linear
+    knots = getattr(path, "breakpoints", getattr(path, "S", np.zeros(0)))
+    knots = np.asarray(knots, dtype=float)
+    knots = knots[(knots > 0.0) & (knots < L)]
+    sg = np.unique(np.concatenate([np.linspace(0.0, L, n_uni + 1), knots]))
+    sg = sg[np.concatenate([[True], np.diff(sg) > 1e-9 * max(L, 1.0)])]
+    sg[-1] = L
+    N = len(sg) - 1
+    _, d1, d2, d3 = path.evaluate(sg)
+    ds = np.diff(sg)
+    xcap = None
+    share = WINDOW_SHARE
+    for rounds in range(max_rounds + 1):
+        x = topp_grid(d1, d2, d3, ds, v, a, j, xcap=xcap)
+        prof0 = Profile.from_grid(sg, x, 0.0)
+        spread = float(prof0.u.max() - prof0.u.min()) if len(prof0.u) else 0.0
+        w = float(np.max(np.abs(d1).max(axis=0) * spread / (share * j)))
+        w = max(w, 2.0 * dt)
+        prof = Profile.from_grid(sg, x, w)
+        tf = np.linspace(0.0, prof.duration, int(math.ceil(prof.duration / (0.5 * dt))) + 1)
+        s, rv, ra, rj = _joint_ratios(path, prof, tf, v, a, j)
+        worst = np.maximum.reduce([rv, np.sqrt(ra), np.cbrt(rj)])
+        over = worst > TARGET
+        if not np.any(over) or rounds == max_rounds:
+            break
+        # lower the velocity bound around each excess, by the excess (x ~ sd^2 ~ 1/lambda^2)
+        cap = np.full(N + 1, np.inf)
+        idx = np.clip(np.searchsorted(sg, s[over]), 0, N)
+        f = (TARGET / worst[over]) ** 2
+        for lo in (-2, -1, 0, 1, 2):
+            np.minimum.at(cap, np.clip(idx + lo, 0, N), f * x[np.clip(idx + lo, 0, N)])
+        xcap = cap if xcap is None else np.minimum(xcap, cap)
+    lam = float(min(1.0, TARGET / max(float(worst.max()), 1e-300)))
+    for _ in range(4):  # the samples themselves must keep the limits too
+        n = max(int(math.ceil(prof.duration / (lam * dt) - 1e-9)), 1)
+        lam = prof.duration / (n * dt)
+        t = np.arange(n + 1) * dt
+        _, sv, sa, sj = _joint_ratios(path, prof, t * lam, v, a, j)
+        peak = max(float(sv.max()) * lam, float(sa.max()) * lam**2, float(sj.max()) * lam**3)
+        if peak <= TARGET:
+            break
+        lam *= (TARGET / peak) ** (1.0 / 3.0) * (1.0 - 1e-6)
+    s, sd, sdd, sddd = prof.state(t * lam)
+    s[-1], sd[-1], sdd[-1], sddd[-1] = L, 0.0, 0.0, 0.0
+    ratios = (max(float(rv.max()), float(sv.max())) * lam,
+              max(float(ra.max()), float(sa.max())) * lam**2,
+              max(float(rj.max()), float(sj.max())) * lam**3)
+    logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "
+                 "lambda %.4f, %.3f s, peak %.3f", L, N + 1, w * 1e3, rounds, lam, n * dt,
+                 max(ratios))
+    return TimeLaw(t=t, s=s, sd=sd * lam, sdd=sdd * lam**2, sddd=sddd * lam**3,
+                   ratios=ratios, scale=lam, iterations=rounds)
