@@ -336,7 +336,7 @@ class _MotionPlanner:
         """
         from .carry import plan_carry
         from .grasp_order import screw_tcp_path
-        from .phases import OPEN_MARGIN_M, retimed_p2p, retimed_path, static_phase
+        from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, static_phase
         from .sclerp import sclerp_path
 
         segs, robot = self.segs, self.robot
@@ -399,7 +399,7 @@ class _MotionPlanner:
                                  object_table_allowed=allowed, phase="carry", segments=group)
                 if not cr.ok:
                     return cr.failure
-                clear_carry.append(cr.min_clearance)
+                clear_carry.append(cr)
         if release:
             rt = self._check(retr_q, open_w, oMobj_end, held=False,
                              object_table_allowed=True, phase="retreat", segments=group)
@@ -408,18 +408,20 @@ class _MotionPlanner:
 
         # Timing.
         phases = [
-            retimed_p2p(robot, "transit", gi, group, transit_q, open_w, oMobj0, tr.min_clearance),
-            retimed_path(robot, "approach", gi, group, appr_q, open_w, oMobj0, ap.min_clearance,
-                               approach_path, None),
+            *retimed_transit(robot, gi, group, transit_q, open_w, oMobj0,
+                             lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
+                                                          object_table_allowed=True,
+                                                          phase="transit", segments=group, **kw),
+                             tr, appr_q, approach_path, ap),
             static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0),
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
-                               min(clear_carry) if clear_carry else None, carry_tcp, cand.objMtcp),
+                               clear_carry or None, carry_tcp, cand.objMtcp),
         ]
         if release:
             phases += [
                 static_phase(robot, "open", gi, group, carry_q[-1], width, open_w, oMobj_end),
                 retimed_path(robot, "retreat", gi, group, retr_q, open_w, oMobj_end,
-                                   rt.min_clearance, retreat_path, None),
+                                   rt, retreat_path, None),
         ]
         return phases, retr_q[-1], oMobj_end
 
