@@ -7,7 +7,8 @@ its own coal world from the URDF/SRDF of example-robot-data, adds a table box
 and the object box, and checks ``trajectory.npz`` against ``report.json``:
 
 (a) ``limits``: joint positions within ``[q_min, q_max]``; velocity, acceleration
-    and jerk by finite differences of ``q`` (1 ms steps) within the robot file's
+    and jerk (the third difference, the robot at rest before the first and after the
+    last sample) by finite differences of ``q`` (1 ms steps) within the robot file's
     limits times ``1 + DERIVATIVE_SLACK``. The k-th finite difference divided by
     ``dt**k`` is a weighted mean of the k-th derivative, so a profile that keeps
     its limits keeps them sample-wise too; the slack only covers rounding.
@@ -31,6 +32,14 @@ and the object box, and checks ``trajectory.npz`` against ``report.json``:
     own forward kinematics) is constant and the finger opening equals the
     object's extent along the closing direction; outside carry the object does
     not move, and it starts at the first segment's start pose.
+(e) ``phases``: the report's per-phase time-law figures agree with the trajectory: its
+    ``stops`` (how often the arm comes to rest in the phase, its end included: a run of
+    samples whose central-difference velocity is below ``REST_VELOCITY``) and its peak fractions
+    of the velocity, acceleration and jerk limits (the report may not understate the
+    finite-difference peaks by more than ``FRACTION_SLACK``).
+
+``check_trajectory(..., resolution=DENSE)`` re-checks collisions at 1 mm / 0.005 rad
+(TCP and object), 0.005 rad per joint and 1 mm of the fingers.
 
 The Panda's collision meshes are convex (their convex hulls keep every vertex
 and have the mesh's volume); a link whose mesh is not convex within 1 % keeps
@@ -69,7 +78,7 @@ __all__ = [
     "load_run",
 ]
 
-PARTS = ("limits", "collision", "screw", "rigid")
+PARTS = ("limits", "collision", "screw", "rigid", "phases")
 DT = 0.001
 """Sample period of ``trajectory.npz`` (s)."""
 DERIVATIVE_SLACK = 0.02
@@ -90,6 +99,14 @@ PENETRATION_TOL_M = 1e-3
 """Largest depth of the object's lowest corner below the table plane (m)."""
 STEP_M, STEP_RAD, STEP_JOINT, STEP_GRIPPER = 0.01, 0.02, 0.02, 0.005
 """Largest TCP/object translation, rotation, joint change and opening change between checks."""
+DEFAULT = (STEP_M, STEP_RAD, STEP_JOINT, STEP_GRIPPER)
+DENSE = (0.001, 0.005, 0.005, 0.001)
+"""The dense re-check's steps (m, rad, rad, m)."""
+REST_VELOCITY = 5e-3
+"""A sample is at rest when every joint's central-difference velocity is below this (rad/s): a
+jerk-limited arm is this slow only within about a millisecond of a stop."""
+FRACTION_SLACK = 0.02
+"""How far a reported peak limit fraction may fall below the finite-difference one."""
 HELD_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 BASE_LINKS = ("panda_link0",)
 HELD_PHASES = ("carry", "close", "open")
@@ -132,6 +149,7 @@ class TrajectoryCheck:
         max_release_jump_m: Largest object displacement from the last carry sample to the
             next one (m): the planned end pose versus the tracked one.
         max_release_jump_rad: Same, rotation (rad).
+        phase_stops: Per phase, how often the arm comes to rest (its end included).
         time_s: Time the check took (s).
     """
 
@@ -161,6 +179,7 @@ class TrajectoryCheck:
     max_static_motion_rad: float = 0.0
     max_release_jump_m: float = 0.0
     max_release_jump_rad: float = 0.0
+    phase_stops: tuple[int, ...] = ()
     time_s: float = 0.0
 
     @property
@@ -505,7 +524,7 @@ def _check_limits(world: World, q: np.ndarray, t: np.ndarray, out: dict, fails: 
 
 
 def _check_indices(tcp: np.ndarray, q: np.ndarray, grip: np.ndarray, obj: np.ndarray,
-                   phase: np.ndarray) -> np.ndarray:
+                   phase: np.ndarray, resolution: tuple = DEFAULT) -> np.ndarray:
     """Samples to check: every phase's ends, and enough in between to bound the motion.
 
     The motion from sample to sample is measured against the step bounds (the largest
@@ -518,13 +537,14 @@ def _check_indices(tcp: np.ndarray, q: np.ndarray, grip: np.ndarray, obj: np.nda
     T = len(q)
     if T == 1:
         return np.zeros(1, dtype=int)
+    step_m, step_rad, step_joint, step_gripper = resolution
     inc = np.max(np.stack([
-        np.linalg.norm(np.diff(tcp[:, :3, 3], axis=0), axis=1) / STEP_M,
-        _rot_angle(tcp[:-1, :3, :3], tcp[1:, :3, :3]) / STEP_RAD,
-        np.max(np.abs(np.diff(q, axis=0)), axis=1) / STEP_JOINT,
-        np.abs(np.diff(grip)) / STEP_GRIPPER,
-        np.linalg.norm(np.diff(obj[:, :3, 3], axis=0), axis=1) / STEP_M,
-        _rot_angle(obj[:-1, :3, :3], obj[1:, :3, :3]) / STEP_RAD,
+        np.linalg.norm(np.diff(tcp[:, :3, 3], axis=0), axis=1) / step_m,
+        _rot_angle(tcp[:-1, :3, :3], tcp[1:, :3, :3]) / step_rad,
+        np.max(np.abs(np.diff(q, axis=0)), axis=1) / step_joint,
+        np.abs(np.diff(grip)) / step_gripper,
+        np.linalg.norm(np.diff(obj[:, :3, 3], axis=0), axis=1) / step_m,
+        _rot_angle(obj[:-1, :3, :3], obj[1:, :3, :3]) / step_rad,
     ]), axis=0)
     C = np.concatenate([[0.0], np.cumsum(inc)])
     ends = np.flatnonzero(np.diff(phase) != 0)
@@ -545,10 +565,11 @@ def _tf(M: np.ndarray) -> coal.Transform3s:
 
 
 def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
-                      carry_kind: np.ndarray, out: dict, fails: list) -> None:
+                      carry_kind: np.ndarray, out: dict, fails: list,
+                      resolution: tuple = DEFAULT) -> None:
     q, grip, obj, phase, t = traj["q"], traj["gripper"], traj["object_pose"], traj["phase"], traj["t"]
     names_ph = [p["name"] for p in report["motion"]["phases"]]
-    idx = _check_indices(tcp, q, grip, obj, phase)
+    idx = _check_indices(tcp, q, grip, obj, phase, resolution)
     steps = np.linalg.norm(np.diff(tcp[idx, :3, 3], axis=0), axis=1)
     out["collision_checks"] = len(idx)
     out["max_check_step_m"] = float(steps.max()) if len(steps) else 0.0
@@ -790,8 +811,44 @@ def _check_shapes(report: dict, traj: dict, fails: list) -> bool:
     return True
 
 
+def _check_phases(world: World, report: dict, traj: dict, out: dict, fails: list) -> None:
+    """Check (e): the report's ``stops`` and peak limit fractions per phase."""
+    q, phase = traj["q"], traj["phase"]
+    phases = report["motion"]["phases"]
+    qp = np.concatenate([np.repeat(q[:1], 3, axis=0), q, np.repeat(q[-1:], 3, axis=0)])
+    speed = np.abs(qp[2:] - qp[:-2]).max(axis=1) / (2 * DT)  # at each padded sample 1..
+    rest = (speed < REST_VELOCITY)[2:-2]  # back to the trajectory's samples
+    found = []
+    for p, ph in enumerate(phases):
+        k = np.flatnonzero(phase == p)
+        if len(k) == 0:
+            found.append(0)
+            continue
+        k = np.concatenate([[k[0] - 1], k]) if k[0] > 0 else k  # the phase starts where the last ended
+        moving = np.ptp(q[k], axis=0).max() > 1e-9
+        r = rest[k]
+        runs = np.flatnonzero(np.diff(np.r_[0, r.astype(int)]) == 1)
+        n = int(len(runs) - (1 if r[0] else 0)) if moving else 0
+        found.append(n)
+        want = ph.get("stops")
+        if want is not None and want != n:
+            fails.append(f"phases: phase {p} ({ph['name']}) reports {want} stops, the trajectory "
+                         f"comes to rest {n} times")
+        for order, key, lim in ((1, "velocity", world.v_max), (2, "acceleration", world.a_max),
+                                (3, "jerk", world.j_max)):
+            rep = ph.get(f"peak_{key}_fraction")
+            if rep is None or len(k) <= order:
+                continue
+            fd = float((np.abs(np.diff(q[k], n=order, axis=0)) / DT**order / lim).max())
+            if rep < fd - FRACTION_SLACK:
+                fails.append(f"phases: phase {p} ({ph['name']}) reports a peak {key} fraction of "
+                             f"{rep:.3f}, its samples reach {fd:.3f}")
+    out["phase_stops"] = tuple(found)
+
+
 def check_trajectory(report: dict, traj: dict[str, np.ndarray], world: World | None = None,
-                     parts: tuple[str, ...] = PARTS) -> TrajectoryCheck:
+                     parts: tuple[str, ...] = PARTS,
+                     resolution: tuple = DEFAULT) -> TrajectoryCheck:
     """Check a run's trajectory independently of the planner.
 
     Args:
@@ -799,6 +856,8 @@ def check_trajectory(report: dict, traj: dict[str, np.ndarray], world: World | N
         traj: ``trajectory.npz`` arrays (``t, q, gripper, phase, object_pose``).
         world: The robot/collision world (default: :func:`build_world` of the report).
         parts: Which checks to run (subset of :data:`PARTS`).
+        resolution: Largest TCP/object translation, rotation, joint and opening change
+            between two collision checks (:data:`DEFAULT`, or :data:`DENSE`).
 
     Returns:
         The worst numbers and every failure found.
@@ -825,9 +884,11 @@ def check_trajectory(report: dict, traj: dict[str, np.ndarray], world: World | N
             else:
                 out = {k: v for k, v in out.items() if not k.startswith(("carry", "max_screw"))}
         if "collision" in parts:
-            _check_collisions(world, report, traj, tcp, kind, out, fails)
+            _check_collisions(world, report, traj, tcp, kind, out, fails, resolution)
         if "rigid" in parts:
             _check_rigid(world, report, traj, tcp, out, fails)
+        if "phases" in parts:
+            _check_phases(world, report, traj, out, fails)
     result = TrajectoryCheck(failures=tuple(fails), parts=tuple(parts), samples=T, duration_s=dur,
                              time_s=time.perf_counter() - t0, **out)
     logger.debug("trajectory check:\n%s", result.summary())
