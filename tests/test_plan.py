@@ -206,8 +206,9 @@ def test_shipped_plan_loads(path):
     assert plan.robot.name == "panda"
     assert len(plan.motions) >= 2
     if plan.object.shape == "cloud":
-        assert plan.object.cloud.is_file()
-        assert plan.object.cloud.is_relative_to(REPO / "plans")  # shipped: inside the repository
+        src = plan.object.cloud or plan.object.depth_image.path  # a cloud file or a depth image
+        assert src.is_file()
+        assert src.is_relative_to(REPO / "plans")  # shipped: inside the repository
     else:
         # on the table (z = 0), upright, within the Panda's comfortable reach
         pose = plan.object.pose
