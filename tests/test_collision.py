@@ -245,3 +245,34 @@ def test_margin_does_not_stop_the_check_early(panda, scene):
         rep = check_path(scene, np.array([q_near, q_up, q_table]), 0.0, obj, held=False,
                          object_table_allowed=True, margin=margin)
         assert not rep.ok and "table" in rep.failure.detail, margin
+
+
+def test_swept_bound_finds_a_hit_the_samples_step_over(panda, scene, monkeypatch):
+    """With samples far apart (coarse steps), the swept bound still finds the obstacle between."""
+    from regrasp_exec import collision
+
+    qa = ik(panda, pose([0.5, -0.25, 0.1]), SEED)
+    qb = ik(panda, pose([0.5, 0.25, 0.1]), SEED)
+    obstacle = pose(panda.tcp_pose(0.5 * (qa + qb))[:3, 3], np.eye(3))
+    for name in ("MAX_STEP_M", "MAX_STEP_RAD", "MAX_STEP_JOINT"):
+        monkeypatch.setattr(collision, name, 10.0)  # densify adds nothing
+    rep = check_path(scene, np.array([qa, qb]), 0.08, obstacle, False, True)
+    assert not rep.ok and rep.bisections > 0
+    assert "between samples 0 and 1" in rep.failure.detail
+    free = check_path(scene, np.array([qa, qb]), 0.08, FAR, False, True)
+    assert free.ok and free.bisections > 0 and free.swept_slack >= 0.0
+    assert free.coverage == "swept-bound"
+
+
+def test_swept_slack_and_deviation(panda, scene):
+    q_free = ik(panda, pose([0.5, 0.0, 0.05]), SEED)  # hand 2-5 cm above the table
+    q_up = ik(panda, pose([0.5, 0.0, 0.25]), q_free)
+    rep = check_path(scene, np.array([q_free, q_up]), 0.08, FAR, False, True, margin=0.003)
+    assert rep.ok and 0.0 <= rep.swept_slack <= rep.min_clearance - 0.003
+    assert rep.reach.shape == (7,) and np.all(rep.reach >= 0) and rep.reach[0] > 0.5
+    assert rep.covers(np.zeros(7)) and not rep.covers(np.full(7, 0.05))
+    # a deviation the clearance cannot absorb makes the same path fail
+    dev = (rep.min_clearance - 0.003) / rep.reach.sum() * 2.0
+    worse = check_path(scene, np.array([q_free, q_up]), 0.08, FAR, False, True, margin=0.003,
+                       deviation=dev)
+    assert not worse.ok and "deviation" in worse.failure.detail
