@@ -65,6 +65,7 @@ class CarrySettings:
         fresh_every: Every this many layers, fresh multi-start solves add new branches.
         fresh_seeds: Random seeds of a fresh solve at an inner layer.
         end_seeds: Random seeds of a fresh solve at the path's two ends.
+        strong_seeds: Random seeds of the last fresh solve at a layer left empty.
         max_nodes: Most IK solutions kept per layer (largest joint margin first).
         distinct: Solutions closer than this on every joint are one node (rad).
         max_layer_jump: Largest change of any joint between neighbouring layers (rad).
@@ -86,6 +87,7 @@ class CarrySettings:
     fresh_every: int = 5
     fresh_seeds: int = 3
     end_seeds: int = 6
+    strong_seeds: int = 12
     max_nodes: int = 12
     distinct: float = 0.1
     max_layer_jump: float = 0.45
@@ -194,18 +196,25 @@ class _Layers:
         return new
 
     # -- building ------------------------------------------------------------
-    def build(self, seeds: np.ndarray) -> int | None:
+    def build(self, seeds: np.ndarray, hints: np.ndarray | None = None) -> int | None:
         """Fill the layers; returns the first layer left without any solution (or None).
 
         Forward: fresh multi-start solves at the first layer, then continuation of every
         node to the next layer, with fresh solves added every ``fresh_every`` layers and
-        wherever continuation leaves a layer empty (an empty layer ends the build: the
-        path cannot be followed). Backward: fresh solves at the last layer and
-        continuation toward the first, which adds the branches that only exist there.
+        wherever continuation leaves a layer empty; a layer still empty gets a strong
+        fresh solve (every hint, more random seeds), and only a layer empty after that
+        ends the build (the path cannot be followed). Backward: continuation from the
+        last layer toward the first, which adds the branches that only exist there.
+
+        Args:
+            seeds: (K,7) seeds of the first layer (and the first seed of every fresh solve).
+            hints: (H,7) configurations known to reach poses near the path (e.g. the reach
+                screen's solutions at the path's key poses), tried in every fresh solve.
         """
         cs = self.cs
         L = len(self.idx)
-        end_seeds = np.vstack([seeds, _random_seeds(self.robot, cs.end_seeds, cs.seed)])
+        hints = np.zeros((0, 7)) if hints is None else np.atleast_2d(hints)
+        end_seeds = np.vstack([seeds, hints, _random_seeds(self.robot, cs.end_seeds, cs.seed)])
         for lay in range(L):
             if not self._reachable(lay):
                 return lay
@@ -216,7 +225,10 @@ class _Layers:
                 self._add(lay, [q for q in qs if q is not None])
                 if lay % cs.fresh_every == 0 or not self.nodes[lay] or lay == L - 1:
                     fresh = _random_seeds(self.robot, cs.fresh_seeds, cs.seed + 1000 + lay)
-                    self._add(lay, self._fresh(lay, np.vstack([seeds[:1], fresh])))
+                    self._add(lay, self._fresh(lay, np.vstack([seeds[:1], hints, fresh])))
+            if not self.nodes[lay]:
+                strong = _random_seeds(self.robot, cs.strong_seeds, cs.seed + 5000 + lay)
+                self._add(lay, self._fresh(lay, strong))
             if not self.nodes[lay]:
                 return lay
         for lay in range(L - 2, -1, -1):
@@ -312,6 +324,7 @@ def plan_carry(
     opening: float = 0.08,
     settings: CarrySettings = DEFAULT_CARRY,
     ik_settings: IKSettings = DEFAULT_SETTINGS,
+    hints: np.ndarray | None = None,
 ) -> PathTracking:
     """Joint path along a dense TCP path whose start configuration is free.
 
@@ -324,6 +337,8 @@ def plan_carry(
         opening: Finger opening (m).
         settings: Layer and branch constants.
         ik_settings: Tolerances of the IK (those of :mod:`ik`).
+        hints: (H,7) configurations that reach poses near the path (seeds of every fresh
+            solve), e.g. the reach screen's solutions.
 
     Returns:
         A :class:`ik.PathTracking`: ``q`` (T,7) on success; on failure ``failure`` names
@@ -334,7 +349,7 @@ def plan_carry(
     T = len(path)
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
     layers = _Layers(robot, path, opening, ik_settings, settings)
-    empty = layers.build(seeds)
+    empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
     if empty is not None:

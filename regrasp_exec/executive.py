@@ -24,6 +24,8 @@ __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs",
 
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
 GAMMA_ANY = 1e-9  # a gamma threshold that only asks a group's regions to share a cell
+SCREEN_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # key poses of a segment in the reach screen
+UNSCREENED_TRIES = 4  # grasps tried that failed the reach screen (a group that cannot be split)
 
 
 @dataclass(frozen=True)
@@ -274,6 +276,28 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
 # Motion: grasp -> approach -> close -> carry -> open -> retreat, per group.
 # ---------------------------------------------------------------------------
 
+EXIT_WAYS = ("back along the approach", "along +x_tcp", "along -x_tcp", "straight up")
+
+
+def _exit_pose(M: np.ndarray, d: float, way: int) -> np.ndarray:
+    """Where the hand is ``d`` away from TCP pose ``M`` on way ``way`` of :data:`EXIT_WAYS`.
+
+    The open fingers leave (or reach) a grasp by sliding out along the approach, along
+    the grip faces (x_tcp, across the closing direction), or straight up; which one
+    collides is left to the collision checks.
+    """
+    T = np.eye(4)
+    if way == 0:
+        T[2, 3] = -d
+    elif way in (1, 2):
+        T[0, 3] = d if way == 1 else -d
+    else:
+        out = M.copy()
+        out[2, 3] += d
+        return out
+    return M @ T
+
+
 def _offset(M: np.ndarray, dz: float) -> np.ndarray:
     """``M`` moved by ``dz`` along its own z axis."""
     T = np.eye(4)
@@ -307,6 +331,8 @@ class _MotionPlanner:
         self.mask = np.asarray(stages.graspable, dtype=bool)
         self.inserted: list[dict] = []
         self.screened: list[dict] = []
+        self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
+        self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
         self.attempts: list[dict] = []
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
@@ -343,7 +369,10 @@ class _MotionPlanner:
         width = float(cand.width)
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
         oMobj0 = segs[group[0]].start_pose
-        oMpre, oMgrasp = oMobj0 @ cand.objMpre, oMobj0 @ cand.objMtcp
+        back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        pre_way, exit_way = self.exits.get(id(cand), (0, 0))
+        oMgrasp = oMobj0 @ cand.objMtcp
+        oMpre = _exit_pose(oMgrasp, back_dist, pre_way)
 
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
@@ -359,14 +388,15 @@ class _MotionPlanner:
         table_ok = np.concatenate(table_ok)
         approach_path = sclerp_path(oMpre, oMgrasp)
         oMend = carry_tcp[-1]
-        back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
-        retreat_path = sclerp_path(oMend, _offset(oMend, -back_dist)) if release else oMend[None]
+        retreat_path = (sclerp_path(oMend, _exit_pose(oMend, back_dist, exit_way)) if release
+                        else oMend[None])
         # One tracked path: approach, carry, retreat, so that the branch chosen for the
         # carry also leaves room to approach and to retreat.
         whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
         na, nc = len(approach_path), len(carry_tcp)
         seeds = np.array([q_cur, self.q_home])
-        tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width)
+        tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width,
+                             hints=self.hints.get(id(cand)))
         if not tracked.ok:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
@@ -452,38 +482,65 @@ class _MotionPlanner:
         return res
 
     # -- which grasps to try first -----------------------------------------
-    def _screen(self, group: tuple[int, ...], grasps: list, limit: int = 240) -> list:
+    def _screen(self, group: tuple[int, ...], grasps: list) -> list:
         """The grasps reordered: first those whose key poses are all reachable.
 
-        Key poses of a grasp: pre-grasp, grasp, half-way and end of each segment of the
-        group, and the retreat's end. :func:`reach.reachable_poses` checks them all in one
-        batched solve; the grasps that pass keep their order and come first, the others
-        follow (the screen's seeds are few, so a fail is only a hint).
+        Key poses of a grasp, in this order: the grasp, every fifth of each segment of the
+        group, the pre-grasp and the retreat's end. :func:`reach.reachable_poses` checks
+        one key pose of every grasp still in the race per batched solve, seeded with the
+        grasp's solution at the key pose before; a grasp out at one pose is not solved
+        further. The grasps that pass keep their order and come first, the others follow
+        (the screen's seeds are few, so a fail is only a hint).
         """
         from .reach import reachable_poses
         from .screws import screw_displace
 
         grasps = list(grasps)
-        head, rest = grasps[:limit], grasps[limit:]
-        if not head:
+        if not grasps:
             return grasps
         segs = self.segs
         oMobj0 = segs[group[0]].start_pose
         objs = [oMobj0] + [screw_displace(segs[i].screw, segs[i].start_pose, f)
-                           for i in group for f in (0.5, 1.0)]
-        poses = []
-        for c in head:
-            back = np.eye(4)
-            back[2, 3] = -float(np.linalg.norm(c.objMpre[:3, 3] - c.objMtcp[:3, 3]))
-            poses.append([oMobj0 @ c.objMpre] + [M @ c.objMtcp for M in objs]
-                         + [objs[-1] @ c.objMtcp @ back])
-        poses = np.array(poses)
-        ok = reachable_poses(self.robot, poses.reshape(-1, 4, 4)).reshape(len(head), -1)
-        passed = ok.all(axis=1)
-        self.screened.append({"group": list(group), "grasps": len(head),
-                              "reachable": int(passed.sum())})
-        return ([g for g, k in zip(head, passed) if k] + [g for g, k in zip(head, passed) if not k]
-                + rest)
+                           for i in group for f in SCREEN_FRACTIONS]
+        tcp = np.array([c.objMtcp for c in grasps])
+        pre = np.array([c.objMpre for c in grasps])
+        dist = np.linalg.norm(pre[:, :3, 3] - tcp[:, :3, 3], axis=1)
+        keys = [M[None] @ tcp for M in objs]
+        alive = np.ones(len(grasps), dtype=bool)
+        q_prev = np.full((len(grasps), 7), np.nan)
+        hints = np.full((len(grasps), len(keys) + 2, 7), np.nan)
+        for k, poses in enumerate(keys):
+            a = np.flatnonzero(alive)
+            if not len(a):
+                break
+            sols = np.full((len(a), 7), np.nan)
+            ok = reachable_poses(self.robot, poses[a], solutions=sols, pose_seeds=q_prev[a])
+            alive[a[~ok]] = False
+            q_prev[a[ok]] = sols[ok]
+            hints[a[ok], k] = sols[ok]
+        # the way in (to the grasp at the start) and the way out (from the grasp at the end):
+        # the first of the exit directions whose end is reachable
+        ways = np.zeros((len(grasps), 2), dtype=int)
+        for w, (M, qk) in enumerate(((objs[0], 0), (objs[-1], len(keys) - 1))):
+            found = ~alive.copy()
+            for way in range(len(EXIT_WAYS)):
+                a = np.flatnonzero(~found)
+                if not len(a):
+                    break
+                poses = np.array([_exit_pose(M @ tcp[g], dist[g], way) for g in a])
+                sols = np.full((len(a), 7), np.nan)
+                ok = reachable_poses(self.robot, poses, solutions=sols, pose_seeds=hints[a, qk])
+                ways[a[ok], w] = way
+                hints[a[ok], len(keys) + w] = sols[ok]
+                found[a[ok]] = True
+            alive &= found
+        for g, k, q, way in zip(grasps, alive, hints, ways):
+            if k:
+                self.hints[id(g)] = q
+                self.exits[id(g)] = (int(way[0]), int(way[1]))
+        self.screened.append({"group": list(group), "grasps": len(grasps),
+                              "reachable": int(alive.sum())})
+        return [g for g, k in zip(grasps, alive) if k] + [g for g, k in zip(grasps, alive) if not k]
 
     # -- regrasp by putting the object down ---------------------------------
     def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
@@ -613,7 +670,14 @@ class _MotionPlanner:
                 for s in group for f in (0.5, 1.0)]
             ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
                                        carry_poses)
-            for cand in self._screen(group, with_flips(ordered))[: self.options.max_grasp_tries]:
+            tries = self._screen(group, with_flips(ordered))
+            n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
+            # Grasps the screen failed are tried only a few times (its seeds are few), and
+            # not at all in a group that can still be split (the parts are easier).
+            can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
+            budget = min(self.options.max_grasp_tries,
+                         n_pass + (0 if can_split else UNSCREENED_TRIES))
+            for cand in tries[:budget]:
                 out = self.try_grasp(gi, group, cand, q_cur, release=release)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
@@ -736,11 +800,21 @@ def _certify(stages: Stages, motion) -> str | None:
     if text is not None:
         return text
     from .certify import certify_task
+    from .reach import unreachable_certificate
     from .robots import load_robot
 
     plan = stages.plan
     robot = load_robot(plan.robot, plan.robot_base.matrix())
     grip = plan.robot.gripper
+    failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
+              if i < len(stages.segments)]
+    text = unreachable_certificate(
+        robot, stages.segments, stages.candidates, stages.regions,
+        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
+        max_opening=grip.max_opening, table_height=stages.obj.table_height,
+        segment_indices=failed or None)
+    if text is not None:
+        return text
     cert = certify_task(robot, stages.segments, stages.candidates, stages.regions,
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
                         max_opening=grip.max_opening)

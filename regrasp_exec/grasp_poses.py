@@ -75,6 +75,7 @@ __all__ = [
     "GraspCandidate",
     "approach_angles",
     "approach_depth",
+    "body_grasps",
     "explain_ungraspable",
     "grasp_candidates",
     "graspable_mask",
@@ -273,6 +274,43 @@ def _closing_sign(R_obj: np.ndarray, x_plus: np.ndarray, y0: np.ndarray) -> np.n
     for j in (2, 1, 0):  # the last one written wins: x first
         first = np.where(np.abs(y_world[:, j]) > TIE, np.sign(y_world[:, j]), first)
     return np.where(np.abs(d) > TIE, np.sign(d), np.where(first < 0, -1.0, 1.0))
+
+
+def body_grasps(candidates, mask: np.ndarray, extents, finger_depth: float, max_opening: float,
+                approach_step_deg: float = APPROACH_STEP_DEG, start_poses=None,
+                table_height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every TCP pose in the body frame that holds a cell of ``mask``.
+
+    For each cell no wider than the opening: the TCP at the contacts' midpoint, y along
+    the contact line, every sampled approach about it whose palm clears the object
+    (depth <= ``finger_depth``), and each of those turned by pi about the approach (the
+    other closing sign). With ``start_poses`` (J,4,4) and ``table_height``, only the
+    approaches whose finger tips stay above the table at one of those poses (where the
+    grasp may close) are kept. No approach-from-below or collision condition: a superset
+    of the grasps :func:`grasp_candidates` can give at those poses.
+
+    Returns:
+        ``(objMtcp (G,4,4), cell index (G,))``.
+    """
+    K = approach_angles(approach_step_deg).size
+    idx = np.flatnonzero(np.asarray(mask, dtype=bool))
+    if not len(idx):
+        return np.zeros((0, 4, 4)), np.zeros(0, dtype=int)
+    geo = _geometry(candidates, idx, extents, K)
+    ok = (geo.depth <= finger_depth + 1e-12) & (geo.width <= max_opening + 1e-12)[:, None]
+    if start_poses is not None:
+        poses = np.asarray(start_poses, dtype=float).reshape(-1, 4, 4)
+        table = _checks(geo, poses, table_height, finger_depth, max_opening)["table"]
+        ok &= table.any(axis=0)
+    m, k = np.nonzero(ok)
+    out = np.zeros((2 * len(m), 4, 4))
+    for sign, sl in ((1.0, slice(0, len(m))), (-1.0, slice(len(m), None))):
+        out[sl, :3, 0] = sign * geo.x[m, k]
+        out[sl, :3, 1] = sign * geo.y0[m]
+        out[sl, :3, 2] = geo.z[m, k]
+        out[sl, :3, 3] = geo.mid[m]
+        out[sl, 3, 3] = 1.0
+    return out, np.concatenate([idx[m], idx[m]])
 
 
 def approach_depth(candidates, extents, approach_step_deg: float = APPROACH_STEP_DEG) -> np.ndarray:

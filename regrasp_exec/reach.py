@@ -10,8 +10,14 @@ few seeds each. The executive tries first the grasps whose key poses (pre-grasp,
 grasp, points along the carry, retreat) all pass.
 
 A pass is necessary, not sufficient, for a carry (the branches between the key poses
-may not connect); a fail is a strong hint, not a proof (the seeds are few). Nothing
-is certified from here. Deterministic.
+may not connect); a fail of the screen is a hint, not a proof (the seeds are few).
+
+:func:`unreachable_certificate` is the same solve made exhaustive to a stated
+resolution, for certified failures: at a sample of a segment, every grasp that could
+serve it (every cell of its region, every approach about the closing line every 15
+deg whose palm clears the object, both closing signs; no table, collision or
+pre-grasp condition, so a superset of what the executive may use) is tried from many
+seeds; when none reaches, no grasp can follow that segment. Deterministic.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 
 from .certify import arm_chain, chain_fk
 
-__all__ = ["reachable_poses", "screen_seeds"]
+__all__ = ["reachable_poses", "screen_seeds", "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -46,7 +52,9 @@ def _rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
 
 
 def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
-                    iterations: int = ITERATIONS) -> np.ndarray:
+                    iterations: int = ITERATIONS, stop_at_first: bool = False,
+                    solutions: np.ndarray | None = None,
+                    pose_seeds: np.ndarray | None = None) -> np.ndarray:
     """Which TCP poses have an IK solution within the joint limits (from one of the seeds).
 
     Args:
@@ -54,6 +62,11 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         oMtcp: (P,4,4) TCP poses in the world.
         seeds: (S,7) start configurations (default :func:`screen_seeds`).
         iterations: Damped least-squares iterations.
+        stop_at_first: Return as soon as one pose is reached (the others stay False).
+        solutions: Optional (P,7) array filled with the configuration that reached each
+            reached pose (rows of the others are left as they are).
+        pose_seeds: Optional (P,7) one more seed per pose (e.g. its solution at the previous
+            sample of a path), tried with the common ones.
 
     Returns:
         (P,) bool: some seed converged to 1 mm / 0.01 rad.
@@ -74,6 +87,13 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
     p_t = np.repeat(poses[idx, :3, 3], S, axis=0)
     q = np.tile(np.clip(seeds, chain.q_min, chain.q_max), (len(idx), 1))
     owner = np.repeat(idx, S)
+    if pose_seeds is not None:
+        own = np.asarray(pose_seeds, dtype=float)[idx]
+        have = np.isfinite(own).all(axis=1)
+        R_t = np.concatenate([poses[idx[have], :3, :3], R_t])
+        p_t = np.concatenate([poses[idx[have], :3, 3], p_t])
+        q = np.concatenate([np.clip(own[have], chain.q_min, chain.q_max), q])
+        owner = np.concatenate([idx[have], owner])
     active = np.ones(len(q), dtype=bool)
     for _ in range(iterations):
         a = np.flatnonzero(active)
@@ -85,6 +105,10 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         done = (np.linalg.norm(e_p, axis=1) < POS_TOL) & (np.linalg.norm(e_r, axis=1) < ROT_TOL)
         if done.any():
             out[owner[a[done]]] = True
+            if solutions is not None:
+                solutions[owner[a[done]]] = q[a[done]]
+            if stop_at_first:
+                return out
         # every other seed of a pose already reached can stop too
         keep = ~done & ~out[owner[a]]
         active[a[~keep]] = False
@@ -111,3 +135,88 @@ def _chain(robot):
     if key not in _CHAINS:
         _CHAINS[key] = arm_chain(robot)
     return _CHAINS[key]
+
+
+CERT_SEEDS = 16
+CERT_ITERATIONS = 60
+VERIFY_SEEDS = 48
+VERIFY_ITERATIONS = 100
+CERT_FRACTIONS = tuple(np.linspace(0.0, 1.0, 11))
+
+
+def unreachable_certificate(robot, segments, candidates, regions, *, extents,
+                            finger_depth: float, max_opening: float, table_height: float,
+                            segment_indices=None, fractions=CERT_FRACTIONS) -> str | None:
+    """A segment that no grasp of its region can follow within the joint limits, or None.
+
+    Every grasp that could serve segment ``i`` (:func:`grasp_poses.body_grasps`: every
+    cell of its region, every approach about the closing line every 15 deg that clears
+    the palm and keeps the finger tips above the table at one of the start poses of
+    segments 0..i, where the grasp may close, both closing signs; no collision or
+    pre-grasp condition) must keep
+    its TCP pose reachable at every sample of the segment. The grasps are followed
+    along the samples (each seeded with its own solution at the previous sample and
+    :data:`CERT_SEEDS` common seeds); one that fails a sample is checked again from
+    :data:`VERIFY_SEEDS` seeds and :data:`VERIFY_ITERATIONS` iterations before it is
+    dropped. When none is left, no grasp can do the segment.
+
+    Args:
+        robot: The :class:`robots.Robot`.
+        segments: The segments (:class:`screws.Segment`), indexable by segment index.
+        candidates: The :class:`grasp_metric.Candidates`.
+        regions: (S,N) bool grasping regions.
+        extents, finger_depth, max_opening: The object's box and the gripper.
+        table_height: Height of the table top (m).
+        segment_indices: Which segments to check (default all).
+        fractions: Where along each segment (both ends included).
+
+    Returns:
+        The certificate's text, or None when some grasp of every checked segment stays
+        reachable at every sample.
+    """
+    from .grasp_poses import APPROACH_STEP_DEG, body_grasps
+    from .screws import screw_displace
+
+    seeds = screen_seeds(robot, n_random=CERT_SEEDS - 2, seed=1)
+    strong = screen_seeds(robot, n_random=VERIFY_SEEDS - 2, seed=2)
+    supported = np.asarray(candidates.supported, dtype=bool)
+    todo = range(len(regions)) if segment_indices is None else segment_indices
+    for i in todo:
+        starts = np.stack([segments[j].start_pose for j in range(i + 1)])
+        objMtcp, cells = body_grasps(candidates, regions[i] & supported, extents, finger_depth,
+                                     max_opening, start_poses=starts, table_height=table_height)
+        if not len(objMtcp):
+            continue
+        seg = segments[i]
+        alive = np.ones(len(objMtcp), dtype=bool)
+        q_prev = np.full((len(objMtcp), 7), np.nan)
+        last = None
+        for f in fractions:
+            a = np.flatnonzero(alive)
+            oMobj = screw_displace(seg.screw, seg.start_pose, f)
+            poses = oMobj[None] @ objMtcp[a]
+            sols = np.full((len(a), 7), np.nan)
+            ok = reachable_poses(robot, poses, seeds, CERT_ITERATIONS, solutions=sols,
+                                 pose_seeds=q_prev[a])
+            if not ok.all():  # a second, stronger look before a grasp is dropped
+                b = np.flatnonzero(~ok)
+                sols_b = np.full((len(b), 7), np.nan)
+                ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
+                                        solutions=sols_b, pose_seeds=q_prev[a[b]])
+                sols[b] = sols_b
+            alive[a[~ok]] = False
+            q_prev[a[ok]] = sols[ok]
+            last = f
+            if not alive.any():
+                break
+        if not alive.any():
+            return (f"no grasp can follow segment {i} ({seg.kind}): each of the "
+                    f"{len(objMtcp)} grasps of its region's {len(np.unique(cells))} cells "
+                    f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
+                    f"that clears the palm with the finger tips above the table where the "
+                    f"grasp can close, both closing signs) has no inverse kinematics "
+                    f"within the joint limits at some sample of the segment (all gone at "
+                    f"{100 * last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
+                    f"{len(seeds)} seeds and the previous sample's solution, then "
+                    f"{len(strong)} seeds; {POS_TOL * 1e3:.0f} mm / {ROT_TOL} rad)")
+    return None
