@@ -50,7 +50,8 @@ def transform_points(points: np.ndarray, M: np.ndarray) -> np.ndarray:
         (N, 3) the same points in frame a.
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    return points @ M[:3, :3].T + M[:3, 3]
+    # einsum, not BLAS: a threaded (N, 3) @ (3, 3) product can take 10x longer on busy cores
+    return np.einsum("ij,nj->ni", M[:3, :3], points) + M[:3, 3]
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,20 +83,8 @@ class BoundingBox:
 # ------------------------------------------------------------------- 2-D hull and calipers
 
 
-def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
-    """Convex hull of planar points (Andrew's monotone chain).
-
-    Args:
-        xy: (N, 2) points.
-
-    Returns:
-        (H, 2) hull vertices in counter-clockwise order, without collinear
-        points; fewer than 3 rows when the points are all on a line (or one point).
-    """
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    pts = np.unique(xy, axis=0)  # sorted by x, then y
-    if len(pts) < 3:
-        return pts
+def _monotone_chain(pts: np.ndarray) -> np.ndarray:
+    """Andrew's monotone chain on unique points sorted by x, then y (counter-clockwise hull)."""
 
     def half(seq: np.ndarray) -> list:
         chain: list = []
@@ -112,6 +101,41 @@ def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
     lower = half(pts)
     upper = half(pts[::-1])
     return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def _drop_interior(pts: np.ndarray) -> np.ndarray:
+    """``pts`` (sorted, unique) without those strictly inside the polygon of the extreme points
+    along x, y, x + y and x - y (Akl-Toussaint): none of them can be a hull vertex, and
+    the Python chain then sees only the few near the boundary."""
+    keys = (pts[:, 0], pts[:, 1], pts[:, 0] + pts[:, 1], pts[:, 0] - pts[:, 1])
+    idx = sorted({int(f(k)) for k in keys for f in (np.argmin, np.argmax)})
+    poly = _monotone_chain(pts[idx])  # idx sorted: pts[idx] stays sorted
+    if len(poly) < 3:
+        return pts
+    inside = np.ones(len(pts), dtype=bool)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        inside &= (b[0] - a[0]) * (pts[:, 1] - a[1]) - (b[1] - a[1]) * (pts[:, 0] - a[0]) > 0.0
+    return pts[~inside]
+
+
+def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
+    """Convex hull of planar points (Andrew's monotone chain, after dropping the points inside
+    the polygon of the extreme points).
+
+    Args:
+        xy: (N, 2) points.
+
+    Returns:
+        (H, 2) hull vertices in counter-clockwise order, without collinear
+        points; fewer than 3 rows when the points are all on a line (or one point).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    pts = np.unique(xy, axis=0)  # sorted by x, then y
+    if len(pts) < 3:
+        return pts
+    if len(pts) > 64:
+        pts = _drop_interior(pts)
+    return _monotone_chain(pts)
 
 
 def min_area_rectangle(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:

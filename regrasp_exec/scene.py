@@ -208,9 +208,19 @@ def cluster_labels(points: np.ndarray, eps: float | None = None) -> np.ndarray:
 
 
 def _footprint(points: np.ndarray) -> list:
-    """Convex hull of the points' (x, y), on a :data:`FOOTPRINT_GRID` grid (m), as a list."""
-    cells = np.unique(np.round(points[:, :2] / FOOTPRINT_GRID), axis=0) * FOOTPRINT_GRID
-    return np.round(convex_hull_2d(cells), 4).tolist()
+    """Convex hull of the points' (x, y), on a :data:`FOOTPRINT_GRID` grid (m), as a list.
+
+    Only the lowest and highest cell of each grid column can be a hull vertex, so the hull
+    is taken of those.
+    """
+    ix, iy = np.round(points[:, :2] / FOOTPRINT_GRID).astype(np.int64).T
+    cols, inv = np.unique(ix, return_inverse=True)
+    lo = np.full(len(cols), np.iinfo(np.int64).max)
+    hi = np.full(len(cols), np.iinfo(np.int64).min)
+    np.minimum.at(lo, inv, iy)
+    np.maximum.at(hi, inv, iy)
+    ends = np.vstack([np.column_stack([cols, lo]), np.column_stack([cols, hi])])
+    return np.round(convex_hull_2d(ends * FOOTPRINT_GRID), 4).tolist()
 
 
 def _in_footprint(xy: np.ndarray, object_xy: np.ndarray, margin: float) -> np.ndarray:

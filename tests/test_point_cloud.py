@@ -540,3 +540,20 @@ def test_make_scan_reproduces_the_shipped_file(tmp_path):
     b = pc.load_cloud(RITZ)
     assert a.shape == b.shape
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", ["disc", "square", "gauss", "grid"])
+def test_convex_hull_2d_interior_filter_changes_nothing(shape):
+    from regrasp_exec.bounding_box import _monotone_chain
+
+    rng = np.random.default_rng(5)
+    if shape == "disc":
+        r, t = np.sqrt(rng.uniform(0, 1, 5000)), rng.uniform(0, 2 * np.pi, 5000)
+        xy = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    elif shape == "square":
+        xy = rng.uniform(0, 1, (5000, 2))
+    elif shape == "gauss":
+        xy = rng.normal(0, 1, (5000, 2))
+    else:  # collinear points on the boundary of a grid
+        xy = np.stack(np.meshgrid(np.arange(30.0), np.arange(20.0)), axis=-1).reshape(-1, 2)
+    np.testing.assert_array_equal(pc.convex_hull_2d(xy), _monotone_chain(np.unique(xy, axis=0)))
