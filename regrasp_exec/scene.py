@@ -70,7 +70,7 @@ CLUSTER_EPS_MAX = 0.03
 CLUSTER_DENSITY = 5
 """DBSCAN core points need this many neighbours within the radius."""
 TABLE_MISMATCH = 0.01
-"""A table plane farther than this (m) from ``environment.table_height`` is an error."""
+"""With ``environment.table_height``, the table plane is within this (m) of it."""
 CLUSTERS_REPORTED = 12
 FOOTPRINT_GRID = 0.005
 """Cell (m) the footprints in the report are drawn on (their hulls' vertices are rounded to it)."""
@@ -154,17 +154,19 @@ def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
     return n, float(-n @ c)
 
 
-def find_table(points: np.ndarray, min_points: int = 100, seed: int = 0):
+def find_table(points: np.ndarray, min_points: int = 100, seed: int = 0,
+               height: float | None = None):
     """The table: the largest near-horizontal plane of the cloud (RANSAC, open3d).
 
     Up to :data:`PLANES_TRIED` planes are extracted in turn, largest first; the first
-    whose normal is within :data:`MAX_TILT_DEG` of world z and that holds at least
-    ``min_points`` inliers (and 5 % of the cloud) is the table, refitted by least
-    squares to its inliers.
+    whose normal is within :data:`MAX_TILT_DEG` of world z, that holds at least
+    ``min_points`` inliers (and 5 % of the cloud) and, when ``height`` (the plan's table
+    height) is given, lies within :data:`TABLE_MISMATCH` of it (not the top of a box) is
+    the table, refitted by least squares to its inliers.
 
     Returns:
         ``(plane, tried)``: the :class:`TablePlane` or None, and one line per plane
-        tried (its inliers and tilt), the evidence of an error.
+        tried (its inliers, tilt and height), the evidence of an error.
     """
     o3d = _o3d()
     points = np.asarray(points, dtype=float)
@@ -175,14 +177,16 @@ def find_table(points: np.ndarray, min_points: int = 100, seed: int = 0):
         if len(left) < max(need, 3):
             break
         o3d.utility.random.seed(seed)
-        model, idx = _cloud(points[left]).segment_plane(TABLE_DISTANCE, 3, RANSAC_ITERATIONS)
+        _, idx = _cloud(points[left]).segment_plane(TABLE_DISTANCE, 3, RANSAC_ITERATIONS)
         idx = left[np.asarray(idx, dtype=int)]
         if len(idx) < 3:
             break
         n, d = _refit(points[idx])
         tilt = float(np.degrees(np.arccos(np.clip(abs(n[2]), 0.0, 1.0))))
-        tried.append(f"{len(idx)} points at {tilt:.0f} deg from horizontal")
-        if tilt <= MAX_TILT_DEG and len(idx) >= need:
+        z = float(points[idx, 2].mean())
+        tried.append(f"{len(idx)} points at {tilt:.0f} deg from horizontal, z {z:.3f} m")
+        if (tilt <= MAX_TILT_DEG and len(idx) >= need
+                and (height is None or abs(z - height) <= TABLE_MISMATCH)):
             inl = np.flatnonzero(np.abs(points @ n + d) <= TABLE_DISTANCE)
             return TablePlane(n, d, inl, tilt), tried
         left = np.setdiff1d(left, idx, assume_unique=True)
@@ -292,8 +296,8 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
 
     Raises:
         CloudError: No horizontal plane (and no table height given), a camera pose that
-            puts the scene under the table or a table plane away from the given height,
-            no cluster of ``min_points`` points above the table.
+            puts the scene under the table (or below the given table height), no cluster
+            of ``min_points`` points above the table.
     """
     rep: dict = {}
     oMcam = spec.camera_pose.matrix() if spec.camera_pose is not None else None
@@ -322,25 +326,30 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     if not is_raw_scene(spec):
         return SceneCut(points, colors, None, rep)
 
-    plane, tried = find_table(points)
+    plane, tried = find_table(points, height=table_height)
     if plane is None and table_height is None:
+        found = "; ".join(tried) or "none"
         raise CloudError(file, key_path, "a scene with the table in view: a plane within "
-                         f"{MAX_TILT_DEG:g} deg of horizontal (RANSAC, {TABLE_DISTANCE * 1e3:g} mm); "
-                         "check object.camera_pose, or give environment.table_height",
-                         "; ".join(tried) or f"{len(points)} points")
-    if plane is None:
+                         f"{MAX_TILT_DEG:g} deg of horizontal (RANSAC, {TABLE_DISTANCE * 1e3:g} mm; "
+                         f"planes found: {found}); check object.camera_pose, or give "
+                         "environment.table_height", f"{len(points)} points")
+    note = ""
+    if plane is None:  # the plan's table height, where RANSAC found no plane
+        z = points[:, 2]
         plane = TablePlane(np.array([0.0, 0.0, 1.0]), -float(table_height),
-                           np.zeros(0, dtype=int), 0.0)
+                           np.flatnonzero(np.abs(z - table_height) <= TABLE_DISTANCE), 0.0)
+        note = (f"; no horizontal plane within {TABLE_MISMATCH * 100:g} cm of "
+                f"environment.table_height {table_height:g} m: {'; '.join(tried) or 'none'}")
     h = plane.height(points)
     above, below = h > TABLE_CLEARANCE, h < -TABLE_CLEARANCE
     where = cam_key if oMcam is not None else key_path
     if oMcam is not None and plane.height(oMcam[:3, 3])[0] < 0:
         raise CloudError(file, cam_key, "a camera pose above the table (the table plane found "
-                         "lies above the camera: check rpy_deg)",
+                         f"lies above the camera: check rpy_deg{note})",
                          f"camera {plane.height(oMcam[:3, 3])[0]:.3f} m below the plane")
     if below.sum() > above.sum():
         raise CloudError(file, where, "a camera pose that puts the scene on the table, not "
-                         "under it (check rpy_deg and xyz)",
+                         f"under it (check rpy_deg and xyz{note})",
                          f"{below.sum()} of {above.sum() + below.sum()} points off the table "
                          f"plane lie below it")
     keep = h > TABLE_CLEARANCE
@@ -374,11 +383,6 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     pts = np.vstack([obj_pts[pick], points[base]])
     cols = None if colors is None else np.vstack([obj_col[pick], colors[base]])
     th = plane.z_at(pts[:, :2].mean(axis=0))
-    if table_height is not None and abs(th - table_height) > TABLE_MISMATCH:
-        raise CloudError(file, cam_key if oMcam is not None else "environment.table_height",
-                         f"a table plane within {TABLE_MISMATCH * 100:g} cm of "
-                         f"environment.table_height {table_height:g} m (check the camera pose)",
-                         f"plane at z = {th:.4f} m")
     rep["table"]["height"] = round(th, 5)
     rep["table"]["base_points"] = int(len(base))
     rep["clusters"] = {

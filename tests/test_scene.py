@@ -263,6 +263,16 @@ def test_find_table_takes_a_tilted_table_not_a_wall():
     assert plane.z_at([0.0, 0.0]) == pytest.approx(0.0, abs=1e-3)
 
 
+def test_find_table_at_the_plan_height_not_a_larger_box_top():
+    table = _plane_points([0, 0, 1.0], n=3000)
+    top = _plane_points([0, 0, 1.0], n=8000, seed=2) * [0.3, 0.3, 1] + [0, 0, 0.2]
+    pts = np.vstack([top, table])
+    plane, _ = scene.find_table(pts)
+    assert plane.z_at([0, 0]) == pytest.approx(0.2, abs=1e-3)  # the largest one
+    plane, tried = scene.find_table(pts, height=0.0)
+    assert plane.z_at([0, 0]) == pytest.approx(0.0, abs=1e-3) and "z 0.200 m" in tried[0]
+
+
 def test_find_table_none_when_steep():
     plane, tried = scene.find_table(_plane_points([np.sin(0.5), 0, np.cos(0.5)]))
     assert plane is None and "29 deg" in tried[0]
