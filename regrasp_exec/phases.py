@@ -214,6 +214,18 @@ def _coverage(reports, deviation) -> str:
     return f"{reports[0].coverage}, deviation not covered"
 
 
+def _fractions(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float, float, float]:
+    """Peak fractions of the joint limits: the larger of the exact derivatives at the samples
+    and the samples' finite differences (which average the derivative between samples)."""
+    out = []
+    for order, d, lim in ((1, qd, r.v_max), (2, qdd, r.a_max), (3, qddd, r.j_max)):
+        peak = float((np.abs(d) / lim).max()) if len(d) else 0.0
+        if len(q) > order:
+            peak = max(peak, float((np.abs(np.diff(q, n=order, axis=0)) / dt**order / lim).max()))
+        out.append(peak)
+    return tuple(out)
+
+
 def _stops(tr) -> int:
     return (len(tr.stops) + 1) if tr.duration > 0 else 0
 
@@ -309,7 +321,8 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
         obj = tcp @ np.linalg.inv(objMtcp)
     c, reps = _reports(clearance)
     return make_phase(robot, name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
-                      c, err, stops=_stops(tr), limit_fractions=tr.ratios,
+                      c, err, stops=_stops(tr),
+                      limit_fractions=_fractions(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=_coverage(reps, tr.deviation),
                       path_deviation=float(tr.deviation.max()))
 
@@ -320,9 +333,11 @@ ENTRY_RAD = 0.15
 """The transit enters the approach along the approach's tangent over at most this (rad)."""
 
 
-def _rounded(W: np.ndarray, tangent: np.ndarray | None, tol: float, step: float = 0.02):
+def _rounded(W: np.ndarray, tangent: np.ndarray | None, tol: float, q_min, q_max,
+             step: float = 0.02):
     """Samples of the polyline ``W`` with its corners rounded within ``tol`` (rad), entering
-    its last point along ``tangent`` (an extra vertex behind it), every ``step`` rad or closer."""
+    its last point along ``tangent`` (an extra vertex behind it, within the joint limits),
+    every ``step`` rad or closer."""
     from .retiming import PathGeometry
 
     W = np.asarray(W, dtype=float)
@@ -330,7 +345,11 @@ def _rounded(W: np.ndarray, tangent: np.ndarray | None, tol: float, step: float 
         last = np.linalg.norm(W[-1] - W[-2])
         d = W[-1] - W[-2]
         if last > 1e-9 and np.dot(d, tangent) < last * np.cos(0.01):
-            delta = min(ENTRY_RAD, 0.5 * last)
+            # how far back along the tangent before a joint limit (the extra vertex stays inside)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(tangent > 0, (W[-1] - q_min) / tangent,
+                                np.where(tangent < 0, (W[-1] - q_max) / tangent, np.inf))
+            delta = max(0.0, min(ENTRY_RAD, 0.5 * last, 0.9 * float(np.min(room))))
             W = np.vstack([W[:-1], W[-1] - delta * tangent, W[-1:]])
     keep = np.concatenate([[True], np.linalg.norm(np.diff(W, axis=0), axis=1) > 1e-9])
     W = W[keep]
@@ -374,10 +393,13 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
         tangent = d1 / np.linalg.norm(d1)
     attempts = []
     for tol in BLEND_TOLERANCES if len(W) >= 2 and np.linalg.norm(W[-1] - W[0]) > 1e-9 else ():
-        pts = _rounded(W, tangent, tol)
+        pts = _rounded(W, tangent, tol, r.q_min, r.q_max)
         path = np.vstack([pts, A[1:]])
         tr = retime_path(path, r.v_max, r.a_max, r.j_max, corner=None,
                          q_limits=(r.q_min, r.q_max))
+        if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
+            attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
+            continue
         rep = check(path, deviation=tr.deviation)
         attempts.append(f"rounded {tol:.3g} rad: {'free' if rep.ok else rep.failure.detail}")
         if rep.ok:
@@ -412,8 +434,7 @@ def _split_transit(r, gi, group, tr, k_pre, opening, oMobj, rep_t, rep_a, approa
         q = tr.q[sl]
         c, reps = _reports(rep)
         err = path_error(fk_tcp(r, q), approach_ref) if name == "approach" else None
-        lf = (float((np.abs(tr.qd[sl]) / r.v_max).max()), float((np.abs(tr.qdd[sl]) / r.a_max).max()),
-              float((np.abs(tr.qddd[sl]) / r.j_max).max()))
+        lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
         out.append(make_phase(r, name, gi, group, t, q, grip[sl], obj[sl], c, err, stops=stops,
                               limit_fractions=lf, coverage=_coverage(reps, uncovered),
                               path_deviation=float(np.max(deviation))))
