@@ -85,7 +85,7 @@ class CarrySettings:
 
     layer_every: int = 4
     fresh_every: int = 5
-    fresh_seeds: int = 3
+    fresh_seeds: int = 2
     end_seeds: int = 6
     strong_seeds: int = 12
     max_nodes: int = 12
@@ -214,7 +214,17 @@ class _Layers:
         cs = self.cs
         L = len(self.idx)
         hints = np.zeros((0, 7)) if hints is None else np.atleast_2d(hints)
-        end_seeds = np.vstack([seeds, hints, _random_seeds(self.robot, cs.end_seeds, cs.seed)])
+        hints = hints[np.isfinite(hints).all(axis=1)]
+        hint_p = np.array([self.robot.tcp_pose(h)[:3, 3] for h in hints]).reshape(-1, 3)
+
+        def near(lay: int, k: int = 2) -> np.ndarray:
+            """The ``k`` hints whose TCP is nearest to layer ``lay``'s target."""
+            if not len(hints):
+                return hints
+            d = np.linalg.norm(hint_p - self.targets[lay].translation, axis=1)
+            return hints[np.argsort(d, kind="stable")[:k]]
+
+        end_seeds = np.vstack([seeds, near(0), _random_seeds(self.robot, cs.end_seeds, cs.seed)])
         for lay in range(L):
             if not self._reachable(lay):
                 return lay
@@ -225,7 +235,7 @@ class _Layers:
                 self._add(lay, [q for q in qs if q is not None])
                 if lay % cs.fresh_every == 0 or not self.nodes[lay] or lay == L - 1:
                     fresh = _random_seeds(self.robot, cs.fresh_seeds, cs.seed + 1000 + lay)
-                    self._add(lay, self._fresh(lay, np.vstack([seeds[:1], hints, fresh])))
+                    self._add(lay, self._fresh(lay, np.vstack([seeds[:1], near(lay), fresh])))
             if not self.nodes[lay]:
                 strong = _random_seeds(self.robot, cs.strong_seeds, cs.seed + 5000 + lay)
                 self._add(lay, self._fresh(lay, strong))

@@ -25,7 +25,7 @@ __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs",
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
 GAMMA_ANY = 1e-9  # a gamma threshold that only asks a group's regions to share a cell
 SCREEN_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # key poses of a segment in the reach screen
-UNSCREENED_TRIES = 4  # grasps tried that failed the reach screen (a group that cannot be split)
+UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class RunOptions:
 
     motion: bool = True
     metric_solver: str = "fast"
-    max_grasp_tries: int = 12
+    max_grasp_tries: int = 8
     ik_starts: int = 4
 
 

@@ -33,6 +33,7 @@ ROT_TOL = 0.01  # rad
 ITERATIONS = 40
 DAMPING = 1e-3
 MAX_STEP = 0.3  # rad, per iteration and joint
+STALL = 8  # iterations without a 1 % decrease of the error before a seed is dropped
 
 
 def screen_seeds(robot, n_random: int = 5, seed: int = 0) -> np.ndarray:
@@ -95,6 +96,8 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         q = np.concatenate([np.clip(own[have], chain.q_min, chain.q_max), q])
         owner = np.concatenate([idx[have], owner])
     active = np.ones(len(q), dtype=bool)
+    best = np.full(len(q), np.inf)
+    since = np.zeros(len(q), dtype=int)
     for _ in range(iterations):
         a = np.flatnonzero(active)
         if not len(a):
@@ -102,6 +105,11 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         R, p, origins, axes = chain_fk(chain, q[a])
         e_p = p_t[a] - p
         e_r = _rotation_error(R, R_t[a])
+        err = np.linalg.norm(e_p, axis=1) + 0.1 * np.linalg.norm(e_r, axis=1)
+        better = err < 0.99 * best[a]
+        best[a] = np.where(better, err, best[a])
+        since[a] = np.where(better, 0, since[a] + 1)
+        stalled = since[a] >= STALL
         done = (np.linalg.norm(e_p, axis=1) < POS_TOL) & (np.linalg.norm(e_r, axis=1) < ROT_TOL)
         if done.any():
             out[owner[a[done]]] = True
@@ -109,8 +117,10 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
                 solutions[owner[a[done]]] = q[a[done]]
             if stop_at_first:
                 return out
-        # every other seed of a pose already reached can stop too
-        keep = ~done & ~out[owner[a]]
+        # every other seed of a pose already reached can stop too, and so can a seed
+        # whose error has not fallen by 1 % in STALL iterations (a local minimum, almost
+        # always against a joint limit)
+        keep = ~done & ~out[owner[a]] & ~stalled
         active[a[~keep]] = False
         a, e_p, e_r = a[keep], e_p[keep], e_r[keep]
         if not len(a):
@@ -139,7 +149,7 @@ def _chain(robot):
 
 CERT_SEEDS = 16
 CERT_ITERATIONS = 60
-VERIFY_SEEDS = 48
+VERIFY_SEEDS = 32
 VERIFY_ITERATIONS = 100
 CERT_FRACTIONS = tuple(np.linspace(0.0, 1.0, 11))
 
