@@ -14,8 +14,9 @@ The relaxation, for a segment ``i`` and a sample ``f`` of it (the object at
   holds it during the whole segment (the grasp metric's definition of a region);
 * the TCP is at the midpoint of the two contacts with ``y_tcp`` along the contact line,
   either sign (the TCP convention of :mod:`grasp_poses`); the rotation about ``y_tcp``
-  (the approach direction) is free; no collision, table or finger-depth-per-approach
-  constraint is asked. So each cell and sign is a 5-D target (3 position, 2 axis);
+  (which turns the approach about the closing line) is free; no collision, table or
+  finger-depth-per-approach constraint is asked. So each cell and sign is a 5-D target
+  (3 position, 2 axis);
 * the seven joints stay within ``[q_min, q_max]``;
 * the cell is reachable by the fingers at *some* approach perpendicular to the
   contact line and is not wider than the gripper opens
@@ -408,22 +409,29 @@ class _Checker:
                 f"gripper's opening ({self.max_opening * 1e3:.0f} mm)"))
         return None
 
-    def sample(self, i: int, f: float) -> Certificate | None:
-        """Certificate for segment ``i`` at fraction ``f``, or None when some cell is reachable."""
+    def targets(self, i: int, f: float) -> tuple[np.ndarray, np.ndarray, int]:
+        """World TCP points (C,3) and closing lines (C,3) of the cells of segment ``i`` at
+        fraction ``f`` within the reach bound (nearest to the shoulder first), and how many
+        cells the bound dismissed."""
         seg = self.segments[i]
         idx = np.flatnonzero(self.cells[i])
         oMobj = screw_displace(seg.screw, seg.start_pose, float(f))
         P = self.mid[idx] @ oMobj[:3, :3].T + oMobj[:3, 3]
         U = self.line[idx] @ oMobj[:3, :3].T
-        ch = self.chain
-        dist = np.linalg.norm(P - ch.shoulder, axis=1)
-        inside = dist <= ch.reach
+        dist = np.linalg.norm(P - self.chain.shoulder, axis=1)
+        inside = dist <= self.chain.reach
         order = np.argsort(dist[inside], kind="stable")
-        P, U = P[inside][order], U[inside][order]
+        return P[inside][order], U[inside][order], len(idx) - int(inside.sum())
+
+    def sample(self, i: int, f: float) -> Certificate | None:
+        """Certificate for segment ``i`` at fraction ``f``, or None when some cell is reachable."""
+        seg = self.segments[i]
+        idx = np.flatnonzero(self.cells[i])
+        ch = self.chain
+        P, U, n_far = self.targets(i, f)
         C = len(P)
         if C and self._reachable(P, U):
             return None
-        n_far = len(idx) - C
         n_region = int(self.region[i].sum())
         which = (f"any of the {len(idx)} contact lines of the segment's grasping region"
                  if len(idx) == n_region else
@@ -494,6 +502,9 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
     Returns:
         The first :class:`Certificate` found, or None when every sample has a reachable cell
         (the task may still be infeasible for reasons the relaxation leaves out).
+
+    Raises:
+        ValueError: A ``hint`` outside the segments or outside [0, 1].
     """
     t0 = time.perf_counter()
     chk = _Checker(robot, segments, candidates, regions, extents, finger_depth, max_opening,
@@ -507,6 +518,8 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
     fractions = np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))
     todo = [(i, float(f)) for i in range(S) for f in fractions]
     if hint is not None:
+        if not (0 <= int(hint[0]) < S and 0.0 <= float(hint[1]) <= 1.0):
+            raise ValueError(f"hint {hint}: a segment in 0..{S - 1} and a fraction in [0, 1]")
         todo.insert(0, (int(hint[0]), float(hint[1])))
     for i, f in todo:
         cert = chk.sample(i, f)

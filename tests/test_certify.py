@@ -267,6 +267,9 @@ def test_pivot_that_tips_the_grasp_out_of_reach_is_certified_and_has_no_motion()
     assert cert.segment == 0 and 0.0 < cert.fraction
     assert f"at {cert.fraction * 100:.0f}% of segment 0 (pivot)" in cert.text
     assert certify_stages(st, robot, hint=(0, 0.0), samples_per_segment=2).fraction == 1.0
+    assert certify_stages(st, robot, hint=(0, 0.9)).fraction == 0.9  # the hint is checked first
+    with pytest.raises(ValueError, match="hint"):
+        certify_stages(st, robot, hint=(1, 0.5))
     # the start is reachable: the certificate is about the pivot, not about the place
     chk = certify._Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
                            st.plan.robot.gripper.finger_depth, st.plan.robot.gripper.max_opening, 16, 0)
