@@ -135,6 +135,8 @@ class _Layers:
         self.best_fail: list[tuple | None] = [None] * len(self.idx)
         self.point, self.radius = reach_bound(robot)
         self.solves = 0
+        self.valid = None
+        self.rejected = [0] * len(self.idx)
 
     # -- single solves -------------------------------------------------------
     def _penalty(self, q: np.ndarray, sigma: float) -> float:
@@ -187,6 +189,9 @@ class _Layers:
         new = 0
         for q in qs:
             if any(np.abs(q - n.q).max() < self.cs.distinct for n in layer):
+                continue
+            if self.valid is not None and not self.valid(q):
+                self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
                 continue
             layer.append(_Node(q, self._penalty(q, self._sigma(q, lay))))
             new += 1
@@ -335,6 +340,7 @@ def plan_carry(
     settings: CarrySettings = DEFAULT_CARRY,
     ik_settings: IKSettings = DEFAULT_SETTINGS,
     hints: np.ndarray | None = None,
+    valid=None,
 ) -> PathTracking:
     """Joint path along a dense TCP path whose start configuration is free.
 
@@ -349,6 +355,9 @@ def plan_carry(
         ik_settings: Tolerances of the IK (those of :mod:`ik`).
         hints: (H,7) configurations that reach poses near the path (seeds of every fresh
             solve), e.g. the reach screen's solutions.
+        valid: ``valid(q (7,)) -> bool``: layer configurations it rejects are not used
+            (e.g. the arm against itself or the table; the path is collision-checked
+            densely afterwards anyway).
 
     Returns:
         A :class:`ik.PathTracking`: ``q`` (T,7) on success; on failure ``failure`` names
@@ -359,6 +368,7 @@ def plan_carry(
     T = len(path)
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
     layers = _Layers(robot, path, opening, ik_settings, settings)
+    layers.valid = valid
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
@@ -393,6 +403,12 @@ def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):
     """The failure of a path whose layers do not connect: an empty layer, or a gap."""
     idx = layers.idx
     empty = [lay for lay, nodes in enumerate(layers.nodes[: last + 1]) if not nodes]
+    if empty and layers.rejected[empty[0]]:
+        lay = empty[0]
+        return MotionFailure(phase, "collision", segments, None,
+                             f"sample {idx[lay]} of {T}: every inverse-kinematics solution "
+                             f"found ({layers.rejected[lay]}) puts the arm into itself or the "
+                             "table"), int(idx[lay])
     if empty:
         lay = empty[0]
         bf = layers.best_fail[lay]

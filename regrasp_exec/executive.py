@@ -42,7 +42,7 @@ class RunOptions:
 
     motion: bool = True
     metric_solver: str = "fast"
-    max_grasp_tries: int = 8
+    max_grasp_tries: int = 12
     ik_starts: int = 4
 
 
@@ -333,6 +333,7 @@ class _MotionPlanner:
         self.screened: list[dict] = []
         self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
         self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
+        self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
@@ -396,7 +397,7 @@ class _MotionPlanner:
         na, nc = len(approach_path), len(carry_tcp)
         seeds = np.array([q_cur, self.q_home])
         tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width,
-                             hints=self.hints.get(id(cand)))
+                             hints=self.hints.get(id(cand)), valid=self._arm_free(width))
         if not tracked.ok:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
@@ -480,6 +481,19 @@ class _MotionPlanner:
                            segments=group)
         self.transit_methods.append(res.method)
         return res
+
+    def _arm_free(self, opening: float):
+        """``valid(q)``: the arm clears itself and the table (the object is left out)."""
+        from .collision import config_checker
+
+        key = round(float(opening), 4)
+        if key not in self._arm_checkers:
+            away = np.eye(4)
+            away[2, 3] = -100.0  # the object far below: only the arm's own pairs count
+            self._arm_checkers[key] = config_checker(
+                self.scene, opening, away, held=False, object_table_allowed=True,
+                margin=self.stages.plan.robot.clearance_margin)
+        return self._arm_checkers[key]
 
     # -- which grasps to try first -----------------------------------------
     def _screen(self, group: tuple[int, ...], grasps: list) -> list:
