@@ -465,6 +465,37 @@ def _ratios(qd, qdd, qddd, v, a, j) -> tuple[float, float, float]:
             float((np.abs(qddd) / j).max()))
 
 
+def _spline_ok(path, q_limits) -> bool:
+    return bool(path.chord_deviation().max() <= SPLINE_TOL
+                and (q_limits is None or _within(path, *q_limits)))
+
+
+def _piece_paths(P, lo, hi, q_limits, v, a, j, dt) -> list[tuple]:
+    """The geometry of the piece ``P[lo..hi]``: ``[(lo, hi, path, deviation)]``.
+
+    The spline through the samples, unless it strays more than ``SPLINE_TOL`` from them or
+    leaves the joint limits (a kink of the samples). Then the faster of: the piece cut at its
+    corners (sharper than ``CORNER_RAD``; a stop at each) with a spline per part where that
+    part's spline is fine, and the whole piece on its polyline blended within ``POLYLINE_TOL``.
+    """
+    spline = CubicPath.through(P[lo : hi + 1])
+    if _spline_ok(spline, q_limits):
+        return [(lo, hi, spline, spline.chord_deviation())]
+    whole = _blended(P[lo : hi + 1], POLYLINE_TOL)
+    best = [(lo, hi, *whole)]
+    inner = [lo + c for c in corners(P[lo : hi + 1])]
+    if not inner:
+        return best
+    cutp = []
+    for a0, b0 in zip([lo, *inner], [*inner, hi]):
+        sp = CubicPath.through(P[a0 : b0 + 1])
+        cutp.append((a0, b0, sp, sp.chord_deviation()) if _spline_ok(sp, q_limits)
+                    else (a0, b0, *_blended(P[a0 : b0 + 1], POLYLINE_TOL)))
+    t_whole = time_optimal(whole[0], v, a, j, dt).t[-1]
+    t_cut = sum(time_optimal(g, v, a, j, dt).t[-1] for _, _, g, _ in cutp)
+    return cutp if t_cut < t_whole else best
+
+
 def _within(path, q_min, q_max, per_interval: int = 8) -> bool:
     """Whether the spline stays within the joint limits (sampled per knot interval)."""
     f = np.arange(per_interval + 1) / per_interval
@@ -550,13 +581,13 @@ def retime_path(
         cut |= set(corners(P, corner))
     cut = sorted(c for c in cut if 0 < c < len(P) - 1)
     ends = [0, *cut, len(P) - 1]
+    pieces = []  # (lo, hi, path, deviation)
+    for lo, hi in zip(ends[:-1], ends[1:]):
+        pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt)
+    cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
     parts = []
     dev = np.zeros(n)
-    for lo, hi in zip(ends[:-1], ends[1:]):
-        path = CubicPath.through(P[lo : hi + 1])
-        d = path.chord_deviation()
-        if d.max() > SPLINE_TOL or (q_limits is not None and not _within(path, *q_limits)):
-            path, d = _blended(P[lo : hi + 1], POLYLINE_TOL)
+    for lo, hi, path, d in pieces:
         dev = np.maximum(dev, d)
         law = time_optimal(path, v, a, j, dt)
         q, d1, d2, d3 = path.evaluate(law.s)
