@@ -45,3 +45,47 @@ def test_deterministic(panda):
     poses = np.repeat(M[None], 20, axis=0)
     poses[:, :3, 3] = rng.uniform([0.3, -0.4, 0.0], [0.8, 0.4, 0.5], (20, 3))
     assert np.array_equal(reachable_poses(panda, poses), reachable_poses(panda, poses))
+
+
+def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
+    """A box pivoted away from the robot lies at x = 0.77 m: the certificate says no grasp of
+    segment 1's region stays reachable over the segment. An independent solver (ik.solve_pose,
+    Gauss-Newton with continuation, 48 random seeds), on grasps with approaches every 7.5 deg
+    (twice as fine), confirms: none of them is reachable at both samples where the certificate
+    drops every grasp (0 % and 10 % of the segment)."""
+    import yaml
+
+    from regrasp_exec.executive import RunOptions, run_plan
+    from regrasp_exec.grasp_poses import body_grasps
+    from regrasp_exec.robots import load_robot
+    from regrasp_exec.screws import screw_displace
+
+    plan = {"name": "far-pivot", "object": {
+        "shape": "box", "size": [0.1525, 0.0648, 0.1908], "mass": 0.389,
+        "pose": {"xyz": [0.601, -0.078, 0.0954], "rpy_deg": [0, 0, 190.2]}},
+        "motions": [{"pivot": {"edge": "+x", "angle_deg": 90.0}},
+                    {"pivot": {"edge": "-x", "angle_deg": 90.0}},
+                    {"pivot": {"edge": "-y", "angle_deg": 55.0}}]}
+    p = tmp_path / "far_pivot.yaml"
+    p.write_text(yaml.safe_dump(plan))
+    r = run_plan(p, RunOptions(motion=True))
+    rep = r.report
+    assert not r.feasible and rep["certified"] is True
+    assert rep["certificate"].startswith("no grasp can follow segment 1"), rep["certificate"]
+    st = r.stages
+    robot = load_robot(st.plan.robot, st.plan.robot_base.matrix())
+    grip = st.plan.robot.gripper
+    seg = st.segments[1]
+    starts = np.stack([st.segments[j].start_pose for j in range(2)])
+    G, _ = body_grasps(st.candidates, st.regions[1] & st.candidates.supported,
+                       st.obj.box.extents, grip.finger_depth, grip.max_opening,
+                       approach_step_deg=7.5, start_poses=starts,
+                       table_height=st.obj.table_height)
+    assert len(G) > 100
+    settings = IKSettings(n_random_seeds=48)
+    picks = np.linspace(0, len(G) - 1, 16).astype(int)  # spread over cells and angles
+    for g in picks:
+        both = all(solve_pose(robot, screw_displace(seg.screw, seg.start_pose, f) @ G[g],
+                              np.array([robot.spec.q_home]), settings=settings).ok
+                   for f in (0.0, 0.1))
+        assert not both, g
