@@ -81,7 +81,8 @@ MAX_STEP = 0.5
 #: Damping: ``lambda^2 = DAMP_MIN + DAMP_GAIN * |e|^2`` (Levenberg-Marquardt-like).
 DAMP_MIN = 1e-6
 DAMP_GAIN = 0.05
-#: Largest TCP displacement (m) and axis turn (rad) one iteration aims at (keeps the linearization valid).
+#: Largest TCP displacement (m) and axis turn (rad) one iteration aims at (keeps the
+#: linearization valid).
 MAX_POS_STEP = 0.1
 MAX_AXIS_STEP = 0.5
 #: Null-space pull of every joint toward mid-range (fraction of its offset per iteration).
@@ -150,7 +151,8 @@ class AxisSolution:
     """Result of :func:`solve_axis`.
 
     Attributes:
-        ok: Some restart converged (position error < :data:`POS_TOL`, axis error < :data:`AXIS_TOL`).
+        ok: Some restart converged (position error < :data:`POS_TOL`, axis error
+            < :data:`AXIS_TOL`).
         q: (7,) the converged configuration, else the restart with the smallest error.
         pos_error: Its TCP position error (m).
         axis_error: Its angle between ``y_tcp`` and the target axis (rad).
@@ -262,7 +264,8 @@ def _dls(J, e, z=None):
 
 
 def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray,
-                     q0: np.ndarray, iterations: int = ITERATIONS, stop_at_first: bool = True):
+                     q0: np.ndarray, iterations: int = ITERATIONS, stop_at_first: bool = True,
+                     groups: np.ndarray | None = None):
     """5-D inverse kinematics for a batch: TCP at ``p_target``, ``y_tcp`` along ``u_target``.
 
     Gauss-Newton with Levenberg-Marquardt-like damping on the stacked error
@@ -281,6 +284,8 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
         q0: (B,7) starting configurations (clipped to the limits).
         iterations: Largest number of iterations per element.
         stop_at_first: Return as soon as one element has converged.
+        groups: (B,) non-negative ints: the restarts of one target share a group, and the
+            other restarts of a group stop when one of them converges.
 
     Returns:
         ``(q (B,7), pos_error (B,), axis_error (B,), converged (B,) bool)``, each element
@@ -296,6 +301,8 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
     ang_all = np.full(B, np.inf)
     conv_all = np.zeros(B, dtype=bool)
     alive = np.arange(B)
+    group = None if groups is None else np.asarray(groups, dtype=int)
+    settled = None if group is None else np.zeros(int(group.max(initial=-1)) + 1, dtype=bool)
     best = np.full(B, np.inf)
     since = np.zeros(B, dtype=int)
     q = q_all
@@ -312,6 +319,9 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
         best[alive] = np.where(better, cost, best[alive])
         since[alive] = np.where(better, 0, since[alive] + 1)
         keep = ~conv & (since[alive] < STALL_ITERATIONS)
+        if group is not None:
+            settled[group[alive[conv]]] = True
+            keep &= ~settled[group[alive]]
         if not keep.all():
             alive, q = alive[keep], q[keep]
             if alive.size == 0:
@@ -372,8 +382,17 @@ def _percent(f: float) -> str:
     return f"{100.0 * f:.0f}%" if abs(100.0 * f - round(100.0 * f)) < 1e-6 else f"{100.0 * f:.1f}%"
 
 
+@dataclass(frozen=True, eq=False)
+class _Hit:
+    """A reachable cell of a sample: the cell, the sign of its closing line, a configuration."""
+
+    cell: int
+    sign: float
+    q: np.ndarray
+
+
 class _Checker:
-    """The samples of one task; remembers the last solution found (a warm start for the next)."""
+    """The samples of one task; remembers what it found (warm starts, candidates to track)."""
 
     def __init__(self, robot, segments, candidates, regions, extents, finger_depth, max_opening,
                  restarts, seed):
@@ -392,6 +411,7 @@ class _Checker:
         self.restarts = int(restarts)
         self.random = _random_starts(self.chain, self.restarts, seed)
         self.warm: np.ndarray | None = None
+        self.hits: dict[int, list[_Hit]] = {}
 
     def trivial(self, i: int) -> Certificate | None:
         """A region that is empty, or whose cells the fingers cannot reach."""
@@ -409,70 +429,138 @@ class _Checker:
                 f"gripper's opening ({self.max_opening * 1e3:.0f} mm)"))
         return None
 
-    def targets(self, i: int, f: float) -> tuple[np.ndarray, np.ndarray, int]:
-        """World TCP points (C,3) and closing lines (C,3) of the cells of segment ``i`` at
-        fraction ``f`` within the reach bound (nearest to the shoulder first), and how many
-        cells the bound dismissed."""
+    def _world(self, i: int, f: float, cells: np.ndarray):
+        """TCP points (C,3), closing lines (C,3) and whether each is within the reach bound."""
         seg = self.segments[i]
-        idx = np.flatnonzero(self.cells[i])
         oMobj = screw_displace(seg.screw, seg.start_pose, float(f))
-        P = self.mid[idx] @ oMobj[:3, :3].T + oMobj[:3, 3]
-        U = self.line[idx] @ oMobj[:3, :3].T
-        dist = np.linalg.norm(P - self.chain.shoulder, axis=1)
-        inside = dist <= self.chain.reach
-        order = np.argsort(dist[inside], kind="stable")
-        return P[inside][order], U[inside][order], len(idx) - int(inside.sum())
+        P = self.mid[cells] @ oMobj[:3, :3].T + oMobj[:3, 3]
+        U = self.line[cells] @ oMobj[:3, :3].T
+        return P, U, np.linalg.norm(P - self.chain.shoulder, axis=1) <= self.chain.reach
+
+    def targets(self, i: int, f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """World TCP points (C,3), closing lines (C,3) and ids (C,) of the cells of segment ``i``
+        at fraction ``f`` within the reach bound (nearest to the shoulder first), and how many
+        cells the bound dismissed."""
+        idx = np.flatnonzero(self.cells[i])
+        P, U, inside = self._world(i, f, idx)
+        order = np.argsort(np.linalg.norm(P[inside] - self.chain.shoulder, axis=1), kind="stable")
+        return P[inside][order], U[inside][order], idx[inside][order], len(idx) - int(inside.sum())
+
+    def _text_how(self, n_far: int, with_ik: bool, per: str = "cell and sign") -> str:
+        far = (f"{n_far} of them farther from the shoulder than the arm's reach "
+               f"{self.chain.reach:.3f} m" if n_far else "")
+        ik = (f"{self.restarts} restarts per {per} and the home configuration, 5-D IK "
+              f"to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad" if with_ik else "")
+        return "; ".join(x for x in (far, ik) if x)
+
+    def _which(self, i: int) -> str:
+        n, n_region = int(self.cells[i].sum()), int(self.region[i].sum())
+        if n == n_region:
+            return f"the {n} contact lines of the segment's grasping region"
+        return (f"the {n} contact lines of the segment's grasping region that the fingers reach "
+                f"(of {n_region})")
 
     def sample(self, i: int, f: float) -> Certificate | None:
         """Certificate for segment ``i`` at fraction ``f``, or None when some cell is reachable."""
-        seg = self.segments[i]
-        idx = np.flatnonzero(self.cells[i])
-        ch = self.chain
-        P, U, n_far = self.targets(i, f)
-        C = len(P)
-        if C and self._reachable(P, U):
+        P, U, cells, n_far = self.targets(i, f)
+        if len(P) and self._search(i, P, U, cells):
             return None
-        n_region = int(self.region[i].sum())
-        which = (f"any of the {len(idx)} contact lines of the segment's grasping region"
-                 if len(idx) == n_region else
-                 f"any of the {len(idx)} contact lines of the segment's grasping region that the "
-                 f"fingers reach (of {n_region})")
-        far = (f"{n_far} of them farther from the shoulder than the arm's reach {ch.reach:.3f} m"
-               if n_far else "")
-        ik = (f"{self.restarts} restarts per cell and sign and the home configuration, 5-D IK "
-              f"to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad" if C else "")
-        how = "; ".join(x for x in (far, ik) if x)
-        text = (f"at {_percent(f)} of segment {i} ({seg.kind}) no TCP pose with its closing axis "
-                f"along {which}, at any rotation about that line, is reachable within the joint "
-                f"limits ({how})")
-        return Certificate(i, float(f), "unreachable", len(idx), self.restarts if C else 0, text)
+        text = (f"at {_percent(f)} of segment {i} ({self.segments[i].kind}) no TCP pose with its "
+                f"closing axis along any of {self._which(i)}, at any rotation about that line, is "
+                f"reachable within the joint limits ({self._text_how(n_far, bool(len(P)))})")
+        return Certificate(i, float(f), "unreachable", int(self.cells[i].sum()),
+                           self.restarts if len(P) else 0, text)
 
-    def _run(self, P, U, starts, iterations) -> bool:
-        """Cells (C,3) x both signs x ``starts``; True (and a warm start kept) at the first success."""
-        C, K = len(P), len(starts)
-        per_cell = 2 * K
-        step = max(1, CHUNK // per_cell)
-        for a in range(0, C, step):
-            p = np.repeat(P[a:a + step], per_cell, axis=0)
-            u = np.repeat(np.stack([U[a:a + step], -U[a:a + step]], axis=1).reshape(-1, 3), K, axis=0)
-            q0 = np.tile(starts, (len(p) // K, 1))
-            q, pos, ang, conv = solve_axis_batch(self.chain, p, u, q0, iterations, stop_at_first=True)
-            if conv.any():
-                self.warm = q[int(np.argmax(conv))].copy()
-                return True
-            near = (pos < NEAR_POS) & (ang < NEAR_AXIS)
-            if near.any():
-                k = int(np.argmax(near))
-                logger.debug("near miss (%.2f mm, %.4f rad): not certified", pos[k] * 1e3, ang[k])
-                return True
+    def _search(self, i, P, U, cells) -> bool:
+        """Some cell (both signs) reachable, or a near miss; a reached cell is remembered."""
+        probe = np.vstack(([self.warm] if self.warm is not None else []) + [self.chain.q_home])
+        for starts, iterations in ((probe, PROBE_ITERATIONS), (self.random, ITERATIONS)):
+            K = len(starts)
+            step = max(1, CHUNK // (2 * K))
+            for a in range(0, len(P), step):
+                n = len(P[a:a + step])
+                p = np.repeat(P[a:a + step], 2 * K, axis=0)
+                sign = np.tile(np.repeat([1.0, -1.0], K), n)
+                u = np.repeat(U[a:a + step], 2 * K, axis=0) * sign[:, None]
+                q, pos, ang, conv = solve_axis_batch(self.chain, p, u, np.tile(starts, (2 * n, 1)),
+                                                     iterations, stop_at_first=True)
+                if conv.any():
+                    k = int(np.argmax(conv))
+                    self.warm = q[k].copy()
+                    hit = _Hit(int(cells[a + k // (2 * K)]), float(sign[k]), q[k].copy())
+                    self.hits.setdefault(i, []).append(hit)
+                    return True
+                near = (pos < NEAR_POS) & (ang < NEAR_AXIS)
+                if near.any():
+                    k = int(np.argmax(near))
+                    logger.debug("near miss (%.2f mm, %.4f rad): not certified",
+                                 pos[k] * 1e3, ang[k])
+                    return True
         return False
 
-    def _reachable(self, P, U) -> bool:
-        warm = [self.warm] if self.warm is not None else []
-        probe = np.vstack(warm + [self.chain.q_home[None, :]])
-        if self._run(P, U, probe, PROBE_ITERATIONS):
-            return True
-        return self._run(P, U, self.random, ITERATIONS)
+    def _reached(self, P, U, signs, warm) -> tuple[np.ndarray, np.ndarray]:
+        """Per target (C,) whether it is reached (or nearly: conservative), and a configuration.
+
+        Each target starts from its own warm start (nan rows: none), home and the random starts."""
+        C = len(P)
+        starts = np.vstack([self.chain.q_home[None, :], self.random])
+        K = len(starts) + 1
+        ok = np.zeros(C, dtype=bool)
+        q_ok = np.array(warm, dtype=float)
+        step = max(1, CHUNK // K)
+        for a in range(0, C, step):
+            b = min(C, a + step)
+            w = np.where(np.isnan(warm[a:b]), self.chain.q_home, warm[a:b])
+            q0 = np.concatenate([w[:, None, :], np.broadcast_to(starts, (b - a,) + starts.shape)],
+                                axis=1).reshape(-1, 7)
+            u = np.repeat(U[a:b] * signs[a:b, None], K, axis=0)
+            q, pos, ang, conv = solve_axis_batch(
+                self.chain, np.repeat(P[a:b], K, axis=0), u, q0, ITERATIONS, stop_at_first=False,
+                groups=np.repeat(np.arange(b - a), K))
+            conv, near = conv.reshape(-1, K), ((pos < NEAR_POS) & (ang < NEAR_AXIS)).reshape(-1, K)
+            ok[a:b] = conv.any(axis=1) | near.any(axis=1)
+            got = conv.any(axis=1)
+            q_ok[a:b][got] = q.reshape(-1, K, 7)[got, np.argmax(conv[got], axis=1)]
+        return ok, q_ok
+
+    def throughout(self, i: int, fractions) -> Certificate | None:
+        """Certificate that no single cell (and closing sign) of segment ``i``'s region is reachable
+        at every sample of the segment: the grasp holding the object through the segment keeps
+        one cell and one closing sign (only the rotation about the line is left free per sample).
+
+        First the cells found reachable at the samples are followed through the segment (cheap
+        when one of them holds); else every cell and sign is checked at every sample."""
+        for hit in self.hits.get(i, [])[:len(fractions)]:
+            cell, sign, q = np.array([hit.cell]), np.array([hit.sign]), hit.q[None, :]
+            for f in fractions:
+                P, U, inside = self._world(i, f, cell)
+                if not inside[0]:
+                    break
+                ok, q = self._reached(P, U, sign, q)
+                if not ok[0]:
+                    break
+            else:
+                return None
+        idx = np.flatnonzero(self.cells[i])
+        cells, signs = np.repeat(idx, 2), np.tile([1.0, -1.0], len(idx))
+        alive = np.ones(len(cells), dtype=bool)
+        warm = np.full((len(cells), 7), np.nan)
+        for f in fractions:
+            P, U, inside = self._world(i, f, cells)
+            alive &= inside
+            sel = np.flatnonzero(alive)
+            ok, q = self._reached(P[sel], U[sel], signs[sel], warm[sel])
+            alive[sel], warm[sel] = ok, q
+            if not alive.any():
+                listed = ", ".join(_percent(x) for x in fractions)
+                text = (f"no cell of segment {i}'s ({self.segments[i].kind}) grasping region can "
+                        f"be held through the segment: each of {self._which(i)}, in both closing "
+                        f"directions, is out of reach within the joint limits, at any rotation "
+                        f"about the line, at one of {listed} of the segment "
+                        f"({self._text_how(0, True, 'cell, sign and sample')})")
+                return Certificate(i, float(f), "unreachable_throughout", len(idx), self.restarts,
+                                   text)
+        return None
 
 
 def certify_task(robot, segments, candidates, regions, *, extents, finger_depth: float,
@@ -483,7 +571,8 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
     Every segment is checked (a failed carry of a group does not say which of its segments
     is impossible): first without kinematics (an empty region, cells beyond the fingers),
     then at the ``hint`` and at ``samples_per_segment`` evenly spaced fractions of each
-    segment, whether some cell of its region is reachable (see the module docstring).
+    segment whether some cell of its region is reachable, then whether some cell (with one
+    closing sign) is reachable at all the samples of its segment (see the module docstring).
 
     Args:
         robot: The :class:`robots.Robot` (its base placed in the world).
@@ -500,8 +589,9 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
         seed: Seed of the random restarts.
 
     Returns:
-        The first :class:`Certificate` found, or None when every sample has a reachable cell
-        (the task may still be infeasible for reasons the relaxation leaves out).
+        The first :class:`Certificate` found, or None when some cell of every segment is
+        reachable at all its samples (the task may still be infeasible for reasons the
+        relaxation leaves out).
 
     Raises:
         ValueError: A ``hint`` outside the segments or outside [0, 1].
@@ -510,19 +600,17 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
     chk = _Checker(robot, segments, candidates, regions, extents, finger_depth, max_opening,
                    restarts, seed)
     S = len(chk.segments)
-    for i in range(S):
-        cert = chk.trivial(i)
-        if cert is not None:
-            logger.debug("certified in %.3f s: %s", time.perf_counter() - t0, cert.text)
-            return cert
-    fractions = np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))
-    todo = [(i, float(f)) for i in range(S) for f in fractions]
+    fractions = [float(f) for f in np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))]
+    todo = [(i, f) for i in range(S) for f in fractions]
     if hint is not None:
         if not (0 <= int(hint[0]) < S and 0.0 <= float(hint[1]) <= 1.0):
             raise ValueError(f"hint {hint}: a segment in 0..{S - 1} and a fraction in [0, 1]")
         todo.insert(0, (int(hint[0]), float(hint[1])))
-    for i, f in todo:
-        cert = chk.sample(i, f)
+    checks = ([lambda i=i: chk.trivial(i) for i in range(S)]
+              + [lambda i=i, f=f: chk.sample(i, f) for i, f in todo]
+              + [lambda i=i: chk.throughout(i, fractions) for i in range(S)])
+    for check in checks:
+        cert = check()
         if cert is not None:
             logger.debug("certified in %.3f s: %s", time.perf_counter() - t0, cert.text)
             return cert

@@ -61,36 +61,48 @@ def certify_stages(st, robot, **kw):
         finger_depth=g.finger_depth, max_opening=g.max_opening, **kw)
 
 
-def cell_poses(st, cert, step_deg: float = 5.0) -> np.ndarray:
-    """Full TCP poses (T,4,4) at the certified sample: every cell of the region the fingers
-    reach, the approach every ``step_deg`` about the closing line, both flips."""
-    seg = st.segments[cert.segment]
-    oMobj = screw_displace(seg.screw, seg.start_pose, cert.fraction)
+def region_cells(st, segment: int) -> np.ndarray:
+    """The cells a certificate of ``segment`` covers: its region, supported, the fingers reach."""
     g = st.plan.robot.gripper
-    cells = st.regions[cert.segment] & st.candidates.supported & reachable_by_fingers(
-        st.candidates, st.obj.box.extents, g.finger_depth, g.max_opening)
-    assert int(cells.sum()) == cert.cells
+    return np.flatnonzero(st.regions[segment] & st.candidates.supported & reachable_by_fingers(
+        st.candidates, st.obj.box.extents, g.finger_depth, g.max_opening))
+
+
+def line_poses(st, segment: int, fraction: float, cell: int, signs=(1.0, -1.0),
+               step_deg: float = 5.0) -> np.ndarray:
+    """Full TCP poses (T,4,4) holding ``cell`` at ``fraction`` of ``segment``: the approach every
+    ``step_deg`` about the closing line, for each closing sign (flip) in ``signs``."""
+    seg = st.segments[segment]
+    oMobj = screw_displace(seg.screw, seg.start_pose, fraction)
+    c = st.candidates.contacts_body[cell]
+    y0 = (c[0] - c[1]) / np.linalg.norm(c[0] - c[1])
+    z0 = np.cross(y0, np.eye(3)[int(np.argmin(np.abs(y0)))])
+    z0 /= np.linalg.norm(z0)
     out = []
-    for i in np.flatnonzero(cells):
-        c = st.candidates.contacts_body[i]
-        y0 = (c[0] - c[1]) / np.linalg.norm(c[0] - c[1])
-        a = np.eye(3)[int(np.argmin(np.abs(y0)))]
-        z0 = np.cross(y0, a)
-        z0 /= np.linalg.norm(z0)
-        for y in (y0, -y0):
-            for t in np.deg2rad(np.arange(0.0, 360.0, step_deg)):
-                z = np.cos(t) * z0 + np.sin(t) * np.cross(y, z0)
-                M = np.eye(4)
-                M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(y, z), y, z, c.mean(axis=0)
-                out.append(oMobj @ M)
+    for y in (s * y0 for s in signs):
+        for t in np.deg2rad(np.arange(0.0, 360.0, step_deg)):
+            z = np.cos(t) * z0 + np.sin(t) * np.cross(y, z0)
+            M = np.eye(4)
+            M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(y, z), y, z, c.mean(axis=0)
+            out.append(oMobj @ M)
     return np.array(out)
 
 
+def cell_poses(st, cert) -> np.ndarray:
+    """Full TCP poses (T,4,4) at the certified sample: every cell of the region the fingers
+    reach, the approach every 5 degrees about the closing line, both flips."""
+    cells = region_cells(st, cert.segment)
+    assert len(cells) == cert.cells
+    return np.concatenate([line_poses(st, cert.segment, cert.fraction, i) for i in cells])
+
+
 def dense_pose_search(chain, targets: np.ndarray, n_seeds: int, seed: int = 123,
-                      iterations: int = 100, stall: int = 10, chunk: int = 20000):
+                      iterations: int = 100, stall: int = 10, chunk: int = 20000,
+                      stop_at_first: bool = False):
     """Batched 6-D IK (this file's own damped least squares on the full pose error) from the
     home configuration and ``n_seeds`` random ones per target, joints clipped to the limits.
     An attempt whose error has not dropped by 5 % in ``stall`` iterations is abandoned.
+    ``stop_at_first``: return at the first target found.
 
     Returns:
         ``(found (T,) bool, q (T,7) where found)``.
@@ -120,16 +132,19 @@ def dense_pose_search(chain, targets: np.ndarray, n_seeds: int, seed: int = 123,
             better = cost < 0.95 * best
             best, since = np.where(better, cost, best), np.where(better, 0, since + 1)
             keep = ~ok & ~found[owner] & (since < stall)
-            if not keep.any():
+            if not keep.any() or (stop_at_first and found.any()):
                 break
             q, tg, owner, best, since = q[keep], tg[keep], owner[keep], best[keep], since[keep]
             p, origins, axes, e_p, e_w = p[keep], origins[keep], axes[keep], e_p[keep], e_w[keep]
-            J = np.concatenate([np.cross(axes, p[:, None] - origins), axes], axis=2).transpose(0, 2, 1)
+            J = np.concatenate([np.cross(axes, p[:, None] - origins), axes], axis=2)
+            J = J.transpose(0, 2, 1)
             e = np.concatenate([e_p, e_w], axis=1)
             A = J @ J.transpose(0, 2, 1) + 1e-4 * np.eye(6)
             dq = np.einsum("bji,bj->bi", J, np.linalg.solve(A, e[:, :, None])[:, :, 0])
             dq *= np.minimum(1.0, 0.3 / np.abs(dq).max(axis=1, keepdims=True))
             q = np.clip(q + dq, lo, hi)
+        if stop_at_first and found.any():
+            break
     return found, q_found
 
 
@@ -177,7 +192,8 @@ def test_chain_fk_is_pinocchios_also_with_a_moved_base(panda, panda_spec):
         R, p, _, _ = certify.chain_fk(chain, Q)
         for k, q in enumerate(Q):
             M = robot.tcp_pose(q)
-            assert np.allclose(R[k], M[:3, :3], atol=1e-12) and np.allclose(p[k], M[:3, 3], atol=1e-12)
+            assert np.allclose(R[k], M[:3, :3], atol=1e-12)
+            assert np.allclose(p[k], M[:3, 3], atol=1e-12)
 
 
 def test_reach_bound_is_iks_and_true(panda):
@@ -271,8 +287,9 @@ def test_pivot_that_tips_the_grasp_out_of_reach_is_certified_and_has_no_motion()
     with pytest.raises(ValueError, match="hint"):
         certify_stages(st, robot, hint=(1, 0.5))
     # the start is reachable: the certificate is about the pivot, not about the place
+    g = st.plan.robot.gripper
     chk = certify._Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
-                           st.plan.robot.gripper.finger_depth, st.plan.robot.gripper.max_opening, 16, 0)
+                           g.finger_depth, g.max_opening, 16, 0)
     assert chk.sample(0, 0.0) is None
     assert_no_motion(st, robot, cert)
     assert not run_plan(st.plan, RunOptions()).feasible
@@ -286,6 +303,32 @@ def test_closing_line_toward_the_robot_out_of_reach_is_certified_and_has_no_moti
     assert cert is not None and cert.kind == "unreachable" and cert.restarts == 16
     assert "farther" not in cert.text  # nothing dismissed by the sphere
     assert_no_motion(st, robot, cert)
+    assert not run_plan(st.plan, RunOptions()).feasible
+
+
+def test_slide_along_the_edge_of_the_workspace_no_cell_held_throughout():
+    """The box slides 0.6 m along y at x = 0.8 m: at every sample some cell is reachable (the end
+    of the box nearer the robot), but not the same one; no grasp can follow the slide."""
+    plan = variant(pose={"xyz": [0.8, -0.3, 0.105], "rpy_deg": [0, 0, 90]},
+                   motions=[{"slide": {"direction": [0, 1, 0], "distance": 0.6}}], grid=0.03)
+    st, robot = stages_of(plan)
+    cert = certify_stages(st, robot)
+    assert cert is not None and cert.kind == "unreachable_throughout" and cert.segment == 0
+    assert "0%, 25%, 50%, 75%, 100%" in cert.text
+    g = st.plan.robot.gripper
+    chk = certify._Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
+                           g.finger_depth, g.max_opening, 16, 0)
+    fractions = np.linspace(0.0, 1.0, 5)
+    assert all(chk.sample(0, f) is None for f in fractions)  # each sample alone is feasible
+    # dense confirmation: every cell and flip has a sample where no pose is reached
+    chain = certify.arm_chain(robot)
+    cells = region_cells(st, 0)
+    assert len(cells) == cert.cells
+    for cell in cells:
+        for sign in (1.0, -1.0):
+            assert any(not dense_pose_search(chain, line_poses(st, 0, f, cell, (sign,)), 20,
+                                             stop_at_first=True)[0].any()
+                       for f in fractions), (cell, sign)
     assert not run_plan(st.plan, RunOptions()).feasible
 
 
@@ -305,7 +348,7 @@ def test_empty_region_and_unreachable_fingers_are_certified_without_kinematics(p
     assert f"none of the {int(st.regions[0].sum())} cells" in cert.text
 
 
-# ----------------------------------------------------------------------------- no false certificates
+# ------------------------------------------------------------------------ no false certificates
 
 
 @pytest.mark.parametrize("path", PLANS, ids=[p.stem for p in PLANS])

@@ -71,7 +71,8 @@ def feasible() -> None:
         st, robot = _stages(path)
         cert, dt = _timed(st, robot)
         times.append(dt)
-        print(f"  {path.stem:40s} {dt * 1e3:7.1f} ms  {'CERTIFIED: ' + cert.text if cert else 'none'}")
+        verdict = "CERTIFIED: " + cert.text if cert else "none"
+        print(f"  {path.stem:40s} {dt * 1e3:7.1f} ms  {verdict}")
     print(f"feasible: {len(times)} plans, median {statistics.median(times) * 1e3:.1f} ms, "
           f"max {max(times) * 1e3:.1f} ms")
 
@@ -139,7 +140,7 @@ def _recheck(chk, i: int, f: float, restarts: int, seed: int):
         solve_axis_batch,
     )
 
-    P, U, _ = chk.targets(i, f)
+    P, U, _, _ = chk.targets(i, f)
     starts = _random_starts(chk.chain, restarts, seed)
     found = near = 0
     best = (np.inf, np.inf)
@@ -154,6 +155,28 @@ def _recheck(chk, i: int, f: float, restarts: int, seed: int):
             if pos[j] + AXIS_WEIGHT * ang[j] < best[0] + AXIS_WEIGHT * best[1]:
                 best = (float(pos[j]), float(ang[j]))
     return found, near, best
+
+
+def _recheck_throughout(chk, i: int, fractions, restarts: int, seed: int) -> int:
+    """Cells and signs of segment ``i`` that ``restarts`` other random starts reach at every
+    sample (each refutes an ``unreachable_throughout`` certificate)."""
+    from regrasp_exec.certify import _random_starts, solve_axis_batch
+
+    starts = _random_starts(chk.chain, restarts, seed)
+    held = 0
+    for cell in np.flatnonzero(chk.cells[i]):
+        for s in (1.0, -1.0):
+            for f in fractions:
+                P, U, inside = chk._world(i, f, np.array([cell]))
+                if not inside[0]:
+                    break
+                *_, conv = solve_axis_batch(chk.chain, np.repeat(P, restarts, 0),
+                                            np.repeat(s * U, restarts, 0), starts)
+                if not conv.any():
+                    break
+            else:
+                held += 1
+    return held
 
 
 def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
@@ -189,9 +212,18 @@ def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
             note = (f" [{'REFUTED' if found else 'holds'}: {heavy} restarts per cell and sign: "
                     f"{found} converged, {near} within {NEAR_POS * 1e3:.0f} mm / {NEAR_AXIS} rad; "
                     f"best {best[0] * 1e3:.2f} mm / {best[1]:.3f} rad]")
+        if cert.kind == "unreachable_throughout":
+            g = st.plan.robot.gripper
+            chk = _Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
+                           g.finger_depth, g.max_opening, heavy, 1000 + k)
+            held = _recheck_throughout(chk, cert.segment, np.linspace(0, 1, 5), heavy, 1000 + k)
+            refuted += held > 0
+            note = (f" [{'REFUTED' if held else 'holds'}: {heavy} restarts per cell, sign and "
+                    f"sample: {held} cells and signs reached at every sample]")
         print(f"  task {k} ({d['name']}): {dt * 1e3:.0f} ms {cert.text}{note}")
     total = sum(kinds.values())
-    print(f"suite seed {seed} (moved {shift:g} m out): {n} tasks, {failed} pipeline errors, {total} certified {kinds}, "
+    print(f"suite seed {seed} (moved {shift:g} m out): {n} tasks, {failed} pipeline errors, "
+          f"{total} certified {kinds}, "
           f"re-checked with {heavy} restarts per cell and sign: {refuted} refuted (a converged "
           f"configuration), {close} with a near miss only")
     if times:
