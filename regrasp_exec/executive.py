@@ -528,7 +528,10 @@ class _MotionPlanner:
             if not len(a):
                 break
             sols = np.full((len(a), 7), np.nan)
-            ok = reachable_poses(self.robot, poses[a], solutions=sols, pose_seeds=q_prev[a])
+            # after the first key pose, each grasp's own solution at the key pose before
+            # (and home) is a good enough start
+            ok = reachable_poses(self.robot, poses[a], seeds=None if k == 0 else self.q_home,
+                                 solutions=sols, pose_seeds=q_prev[a])
             alive[a[~ok]] = False
             q_prev[a[ok]] = sols[ok]
             hints[a[ok], k] = sols[ok]

@@ -49,7 +49,11 @@ def screen_seeds(robot, n_random: int = 5, seed: int = 0) -> np.ndarray:
 
 def _rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """World-frame rotation error (B,3): ``0.5 * sum_i r_i x rt_i`` (zero when equal)."""
-    return 0.5 * np.cross(R.transpose(0, 2, 1), R_t.transpose(0, 2, 1)).sum(axis=1)
+    a, b = R, R_t  # columns r_i, rt_i
+    return 0.5 * np.stack([
+        (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]).sum(axis=1),
+        (a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]).sum(axis=1),
+        (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(axis=1)], axis=1)
 
 
 def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
@@ -95,45 +99,50 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         p_t = np.concatenate([poses[idx[have], :3, 3], p_t])
         q = np.concatenate([np.clip(own[have], chain.q_min, chain.q_max), q])
         owner = np.concatenate([idx[have], owner])
-    active = np.ones(len(q), dtype=bool)
+    # The working set is compacted every iteration (no fancy indexing into full arrays).
     best = np.full(len(q), np.inf)
     since = np.zeros(len(q), dtype=int)
+    eye6 = DAMPING * np.eye(6)
     for _ in range(iterations):
-        a = np.flatnonzero(active)
-        if not len(a):
+        if not len(q):
             break
-        R, p, origins, axes = chain_fk(chain, q[a])
-        e_p = p_t[a] - p
-        e_r = _rotation_error(R, R_t[a])
-        err = np.linalg.norm(e_p, axis=1) + 0.1 * np.linalg.norm(e_r, axis=1)
-        better = err < 0.99 * best[a]
-        best[a] = np.where(better, err, best[a])
-        since[a] = np.where(better, 0, since[a] + 1)
-        stalled = since[a] >= STALL
-        done = (np.linalg.norm(e_p, axis=1) < POS_TOL) & (np.linalg.norm(e_r, axis=1) < ROT_TOL)
+        R, p, origins, axes = chain_fk(chain, q)
+        e_p = p_t - p
+        e_r = _rotation_error(R, R_t)
+        n_p = np.sqrt(np.einsum("bi,bi->b", e_p, e_p))
+        n_r = np.sqrt(np.einsum("bi,bi->b", e_r, e_r))
+        err = n_p + 0.1 * n_r
+        better = err < 0.99 * best
+        best = np.where(better, err, best)
+        since = np.where(better, 0, since + 1)
+        done = (n_p < POS_TOL) & (n_r < ROT_TOL)
         if done.any():
-            out[owner[a[done]]] = True
+            out[owner[done]] = True
             if solutions is not None:
-                solutions[owner[a[done]]] = q[a[done]]
+                solutions[owner[done]] = q[done]
             if stop_at_first:
                 return out
         # every other seed of a pose already reached can stop too, and so can a seed
         # whose error has not fallen by 1 % in STALL iterations (a local minimum, almost
         # always against a joint limit)
-        keep = ~done & ~out[owner[a]] & ~stalled
-        active[a[~keep]] = False
-        a, e_p, e_r = a[keep], e_p[keep], e_r[keep]
-        if not len(a):
+        keep = ~done & ~out[owner] & (since < STALL)
+        if not keep.all():
+            q, p_t, R_t, owner = q[keep], p_t[keep], R_t[keep], owner[keep]
+            best, since = best[keep], since[keep]
+            e_p, e_r, origins, axes, p = e_p[keep], e_r[keep], origins[keep], axes[keep], p[keep]
+        if not len(q):
             break
-        origins, axes, p = origins[keep], axes[keep], p[keep]
-        Jv = np.cross(axes, p[:, None, :] - origins)  # (B,7,3)
-        J = np.concatenate([Jv, axes], axis=2).transpose(0, 2, 1)  # (B,6,7)
+        d = p[:, None, :] - origins
+        Jv = np.stack([axes[..., 1] * d[..., 2] - axes[..., 2] * d[..., 1],
+                       axes[..., 2] * d[..., 0] - axes[..., 0] * d[..., 2],
+                       axes[..., 0] * d[..., 1] - axes[..., 1] * d[..., 0]], axis=1)  # (B,3,7)
+        J = np.concatenate([Jv, axes.transpose(0, 2, 1)], axis=1)  # (B,6,7)
         e = np.concatenate([e_p, e_r], axis=1)
-        A = J @ J.transpose(0, 2, 1) + DAMPING * np.eye(6)
+        A = J @ J.transpose(0, 2, 1) + eye6
         dq = np.einsum("bji,bj->bi", J, np.linalg.solve(A, e[:, :, None])[:, :, 0])
         big = np.abs(dq).max(axis=1, keepdims=True)
         dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-12))
-        q[a] = np.clip(q[a] + dq, chain.q_min, chain.q_max)
+        q = np.clip(q + dq, chain.q_min, chain.q_max)
     return out
 
 
@@ -206,8 +215,8 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
             oMobj = screw_displace(seg.screw, seg.start_pose, f)
             poses = oMobj[None] @ objMtcp[a]
             sols = np.full((len(a), 7), np.nan)
-            ok = reachable_poses(robot, poses, seeds, CERT_ITERATIONS, solutions=sols,
-                                 pose_seeds=q_prev[a])
+            ok = reachable_poses(robot, poses, seeds if f == fractions[0] else seeds[:4],
+                                 CERT_ITERATIONS, solutions=sols, pose_seeds=q_prev[a])
             if not ok.all():  # a second, stronger look before a grasp is dropped
                 b = np.flatnonzero(~ok)
                 sols_b = np.full((len(b), 7), np.nan)
@@ -227,6 +236,7 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                     f"grasp can close, both closing signs) has no inverse kinematics "
                     f"within the joint limits at some sample of the segment (all gone at "
                     f"{100 * last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
-                    f"{len(seeds)} seeds and the previous sample's solution, then "
+                    f"{len(seeds)} seeds at the start, 4 and the previous sample's solution "
+                    f"after, then "
                     f"{len(strong)} seeds; {POS_TOL * 1e3:.0f} mm / {ROT_TOL} rad)")
     return None
