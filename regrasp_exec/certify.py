@@ -32,9 +32,14 @@ shoulder than a true bound of the arm's reach (:func:`arm_chain`, the triangle
 inequality over the joint offsets) or, from ``restarts`` deterministic random
 configurations per cell and sign (plus the home configuration), damped least squares
 with the joint limits never converges to 1 mm / 0.01 rad (:func:`solve_axis`). One
-converged cell ends the sample (it certifies nothing). Also certified, without any
-kinematics: a segment whose region is empty, and one whose cells are all beyond the
-fingers' depth.
+converged cell ends the sample (it certifies nothing); so does a restart that ends
+within 5 mm / 0.05 rad without converging (near the workspace boundary convergence
+is slow: such a sample is left undecided rather than certified). A *segment* is
+certified when every sample has a reachable cell but no cell with one closing sign is
+reachable at all of them: the grasp that holds the object through a segment keeps its
+cell and sign (the rotation about the line is still left free per sample). Also
+certified, without any kinematics: a segment whose region is empty, and one whose
+cells are all beyond the fingers' depth.
 
 The forward kinematics is a batched numpy product over the arm's revolute chain
 taken from the Pinocchio model (checked against Pinocchio in the tests), so that
@@ -105,8 +110,10 @@ class Certificate:
     Attributes:
         segment: 0-based segment index where it is infeasible.
         fraction: Fraction of that segment (0 at its start, 1 at its end).
-        kind: ``unreachable`` (no joint configuration), ``no_region`` (the metric finds no
-            grasp), ``fingers`` (no cell of the region within the fingers' depth).
+        kind: ``unreachable`` (no cell reachable at that sample), ``unreachable_throughout``
+            (no cell and sign reachable at every sample of the segment; ``fraction`` is the
+            sample where the last one was lost), ``no_region`` (the metric finds no grasp),
+            ``fingers`` (no cell of the region within the fingers' depth).
         cells: Cells of the region that were checked.
         restarts: Random restarts per cell and sign (0 when no kinematics was needed).
         text: The certificate in words (what was checked, to which resolution).
