@@ -136,6 +136,8 @@ def describe_object(spec) -> str:
     """The object of a plan (:class:`regrasp_exec.plan.ObjectSpec`) in a few words:
     ``box 0.158x0.060x0.210``, ``cylinder r0.0375 h0.250``, ``scan of box ...``, ``cloud f.ply``."""
     if spec.shape == "cloud":
+        if spec.cloud is None and getattr(spec, "depth_image", None) is not None:
+            return f"depth image {Path(spec.depth_image.path).name}"
         return f"cloud {Path(spec.cloud).name}"
     if spec.shape == "cylinder":
         text = f"cylinder r{spec.size[0]:.4f} h{spec.size[1]:.3f}"
@@ -184,7 +186,9 @@ def _moved_plan(plan, trial: Trial, work_dir: Path):
         path = work_dir / f"{trial.id.replace('#', '_')}.npy"
         pts = obj.points_world @ D[:3, :3].T + D[:3, 3]
         np.save(path, pts)
-        ospec = dataclasses.replace(ospec, cloud=path.resolve())
+        # the saved points are the object's, already cut out and in the base frame
+        ospec = dataclasses.replace(ospec, cloud=path.resolve(), depth_image=None,
+                                    camera_pose=None, near=None, crop=None, voxel=0.0)
     else:
         ospec = dataclasses.replace(ospec, pose=move_pose(ospec.pose or PoseSpec()))
     motions = []

@@ -216,3 +216,13 @@ def test_cli_random_tasks_take_no_poses_and_no_plans(tmp_path, capsys):
     assert main(["sweep", *map(str, PLANS), "--random-tasks", "2", "--out", out]) == 2
     assert main(["sweep", "--out", out]) == 2
     assert "at least one plan file" in capsys.readouterr().err
+
+
+def test_a_depth_image_plan_moves_as_its_cut_out_cloud(tmp_path):
+    """A camera plan (depth image, camera pose) sweeps: the trial's object is the points cut
+    out of the scene, saved in the base frame, with the scene keys dropped."""
+    plan = REPO / "plans" / "camera_cheezit_pivot3.yaml"
+    trial = make_trials([plan], 1, seed=0)[0]
+    rec = run_trial(trial, False, str(tmp_path))
+    assert rec["error"] is None and rec["feasible"], rec
+    assert rec["object"].startswith("depth image ")
