@@ -44,6 +44,23 @@ def test_usage_example_runs(command, tmp_path):
     assert "Traceback" not in r.stderr
 
 
+def test_physics_and_export_examples_run_in_order(tmp_path):
+    """The physics-check block: a run with --simulate, then simulate and export on its folder.
+    Slippery fingers (--sim-friction 0.02) make the physics fail: exit 1, as documented."""
+    codes = []
+    for command in _commands("### Physics check and export"):
+        argv = shlex.split(command)
+        assert argv[0] == ".venv/bin/regrasp"
+        args = [str(tmp_path / a[len("out/"):]) if a.startswith("out/") else a for a in argv[1:]]
+        r = subprocess.run([sys.executable, "-m", "regrasp_exec.cli", *args], cwd=REPO,
+                           capture_output=True, text=True, timeout=600)
+        assert "Traceback" not in r.stderr, r.stderr
+        codes.append(r.returncode)
+    assert codes == [0, 1, 0, 0], codes
+    assert (tmp_path / "cz" / "trajectory_ros2.yaml").exists()
+    assert (tmp_path / "cz" / "trajectory.csv").exists()
+
+
 def test_make_run_prints_alpha_and_groups():
     """What `make run` runs (the Makefile's run target), without the set-up."""
     make = (REPO / "Makefile").read_text()
