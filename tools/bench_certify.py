@@ -5,8 +5,9 @@ Three parts, all on the grasp stages the executive computes (``run_plan(..., mot
 * ``feasible``: every shipped plan (all feasible): the full check (``samples_per_segment``
   5, every segment) must find nothing; time per plan.
 * ``infeasible``: cheezit_pivot3 moved out of reach (x = 1.2 m: reach sphere; x = 0.85 m:
-  the closing line toward the robot; tipped away about its far edge at x = 0.78 m): time
-  of the check that certifies it.
+  the closing line toward the robot; tipped away about its far edge at x = 0.78 m; slid
+  0.6 m along y at x = 0.8 m, no cell reachable throughout): time of the check that
+  certifies it.
 * ``suite``: the random task suite (``tasks.random_tasks``), optionally moved ``--shift`` m
   away from the robot (borderline reach, where a local search is most likely to miss a
   solution): how many tasks are certified, and each certified sample checked again with
@@ -100,6 +101,9 @@ def infeasible() -> None:
         "tipped away at x = 0.78 m": _variant(
             pose={"xyz": [0.78, 0.0, 0.105], "rpy_deg": [0, 0, 90]},
             motions=[{"pivot": {"edge": "+x", "angle_deg": 90}}]),
+        "0.6 m slide along the edge": _variant(
+            pose={"xyz": [0.8, -0.3, 0.105], "rpy_deg": [0, 0, 90]},
+            motions=[{"slide": {"direction": [0, 1, 0], "distance": 0.6}}], grid=0.03),
     }
     for name, plan in cases.items():
         st, robot = _stages(plan)
