@@ -207,7 +207,7 @@ class _Layers:
         Forward: fresh multi-start solves at the first layer, then continuation of every
         node to the next layer, with fresh solves added every ``fresh_every`` layers and
         wherever continuation leaves a layer empty; a layer still empty gets a strong
-        fresh solve (every hint, more random seeds), and only a layer empty after that
+        fresh solve (``strong_seeds`` more random seeds), and only a layer empty after that
         ends the build (the path cannot be followed). Backward: continuation from the
         last layer toward the first, which adds the branches that only exist there.
 

@@ -353,7 +353,7 @@ class _MotionPlanner:
         The carry is the constrained part (the TCP must follow the object's screws), and
         the inverse-kinematics branch it starts on decides most joint-limit failures, so
         approach, carry and retreat are tracked as one path whose start configuration
-        :func:`ik.plan_path` chooses; the transit to the pre-grasp is a joint-space move
+        :func:`carry.plan_carry` chooses; the transit to the pre-grasp is a joint-space move
         (with via points when the straight line collides). Then every phase is
         collision-checked and retimed. With ``release=False`` the robot keeps holding the
         object at the end (no open, no retreat).
@@ -496,7 +496,7 @@ class _MotionPlanner:
         return self._arm_checkers[key]
 
     # -- which grasps to try first -----------------------------------------
-    def _screen(self, group: tuple[int, ...], grasps: list) -> list:
+    def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True) -> list:
         """The grasps reordered: first those whose key poses are all reachable.
 
         Key poses of a grasp, in this order: the grasp, every fifth of each segment of the
@@ -538,7 +538,8 @@ class _MotionPlanner:
         # the way in (to the grasp at the start) and the way out (from the grasp at the end):
         # the first of the exit directions whose end is reachable
         ways = np.zeros((len(grasps), 2), dtype=int)
-        for w, (M, qk) in enumerate(((objs[0], 0), (objs[-1], len(keys) - 1))):
+        ends = ((objs[0], 0), (objs[-1], len(keys) - 1))
+        for w, (M, qk) in enumerate(ends if release else ends[:1]):  # holding: no way out
             found = ~alive.copy()
             for way in range(len(EXIT_WAYS)):
                 a = np.flatnonzero(~found)
@@ -687,7 +688,7 @@ class _MotionPlanner:
                 for s in group for f in (0.5, 1.0)]
             ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
                                        carry_poses)
-            tries = self._screen(group, with_flips(ordered))
+            tries = self._screen(group, with_flips(ordered), release=release)
             n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
             # Grasps the screen failed are tried only a few times (its seeds are few), and
             # not at all in a group that can still be split (the parts are easier).
@@ -746,7 +747,7 @@ class _MotionPlanner:
                 queue[:0] = [head, tail]
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
-                     f"({min(len(opts), self.options.max_grasp_tries)} tried): {evidence}"
+                     f"({len(failures)} tried): {evidence}"
             if any(m["into"] == list(group) for m in merges):
                 reason += ("; the object cannot be let go inside this group, so one grasp must "
                            "serve all of it")

@@ -420,6 +420,19 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
                           uncovered=tr.deviation)
 
 
+REST_VELOCITY = 5e-3  # rad/s: slower than this on every joint, the arm is at rest
+
+
+def _rests(q: np.ndarray, dt: float) -> int:
+    """How often the arm comes to rest along samples ``q`` (T,7), its start not counted."""
+    if len(q) < 2 or np.ptp(q, axis=0).max() <= 1e-9:
+        return 0
+    qp = np.concatenate([np.repeat(q[:1], 3, axis=0), q, np.repeat(q[-1:], 3, axis=0)])
+    rest = (np.abs(qp[2:] - qp[:-2]).max(axis=1) / (2 * dt) < REST_VELOCITY)[2:-2]
+    runs = np.flatnonzero(np.diff(np.r_[0, rest.astype(int)]) == 1)
+    return int(len(runs) - (1 if rest[0] else 0))
+
+
 def _split_transit(r, gi, group, tr, k_pre, opening, oMobj, rep_t, rep_a, approach_ref,
                    stops_transit, deviation, uncovered):
     """The transit and approach phases of one trajectory, split where it reaches the pre-grasp."""
@@ -432,6 +445,10 @@ def _split_transit(r, gi, group, tr, k_pre, opening, oMobj, rep_t, rep_a, approa
                                  ("approach", slice(k, None), rep_a, 1)):
         t = tr.t[sl] - tr.t[sl][0]
         q = tr.q[sl]
+        if name == "transit":
+            # a time-optimal law may all but stop in a tight rounded corner: count the
+            # rests from the samples themselves
+            stops = max(stops, _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3))
         c, reps = _reports(rep)
         err = path_error(fk_tcp(r, q), approach_ref) if name == "approach" else None
         lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])

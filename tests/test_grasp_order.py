@@ -244,7 +244,8 @@ def test_screw_tcp_path_beyond_pi_and_with_pitch():
 def in_the_air(report: dict, seg_index: int, tol_m: float = 0.005) -> bool:
     """Whether the object's lowest corner is above the table at the end of a segment."""
     ext = np.asarray(report["object"]["box_extents"])
-    M = np.asarray(report["segments"][seg_index]["end_pose"])
+    segs = report["segments"] + list((report.get("motion") or {}).get("inserted_segments") or [])
+    M = np.asarray(segs[seg_index]["end_pose"])
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     z = (M[:3, :3] @ (0.5 * signs * ext).T)[2] + M[2, 3]
     return bool(z.min() > report["table_height"] + tol_m)
@@ -254,8 +255,11 @@ def assert_no_regrasp_in_the_air(report: dict) -> None:
     groups = report["motion"]["groups_executed"]
     for g in groups[:-1]:
         assert not in_the_air(report, g[-1]), f"regrasp after segment {g[-1]} in the air"
+    n = len(report["segments"])
     flat = [s for g in groups for s in g]
-    assert flat == list(range(len(flat)))
+    inserted = [s["index"] for s in report["motion"].get("inserted_segments") or []]
+    assert [s for s in flat if s < n] == list(range(len([s for s in flat if s < n])))
+    assert sorted(s for s in flat if s >= n) == [i for i in inserted if i in flat]
 
 
 @pytest.fixture(scope="module")
@@ -274,18 +278,21 @@ def test_no_regrasp_in_the_air_after_a_pickup(pour_two_groups):
     assert rep["alpha_executed"] == 2 and rep["partition_executed"] == [[0], [1]]  # premise
     assert in_the_air(rep, 0)
     m = rep["motion"]
-    assert m["merges"], "the two groups must be merged: the can cannot be let go in the air"
-    merge = m["merges"][0]
-    assert merge["groups"] == [[0], [1]] and merge["into"] == [0, 1]
-    assert "after segment 0" in merge["reason"] and "in the air" in merge["reason"]
+    # Either one common grasp serves both (a merge), or the can is put down on the table
+    # between them (the executive inserts a put-down and a re-lift); never a regrasp in the air.
+    assert m["merges"] or m["inserted_segments"], m
     assert_no_regrasp_in_the_air(rep)
-    if m["feasible"]:
-        assert m["groups_executed"] == [[0, 1]]
-        assert min(merge["gamma"]) > 0  # a common grasp exists
-    else:
-        assert "cannot be let go" in m["reason"] and "group [0, 1]" in m["reason"]
-        assert m["groups_executed"] == [] and not pour_two_groups.feasible
-        assert pour_two_groups.trajectory is None
+    if m["merges"]:
+        merge = m["merges"][0]
+        assert merge["groups"] == [[0], [1]] and merge["into"] == [0, 1]
+        assert "after segment 0" in merge["reason"] and "in the air" in merge["reason"]
+    if m["inserted_segments"]:
+        kinds = [s["kind"] for s in m["inserted_segments"]]
+        assert kinds == ["place", "pickup"]
+        if m["feasible"]:
+            assert m["groups_executed"] == [[0, 2], [3, 1]]
+    if not m["feasible"]:
+        assert not pour_two_groups.feasible and pour_two_groups.trajectory is None
 
 
 def test_shipped_pour_is_one_group_held_to_the_end():

@@ -14,7 +14,7 @@ PKG = REPO / "regrasp_exec"
 ORDER = [
     "exceptions", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "metric_fast", "grasp_metric", "regions",
-    "grasp_poses", "sclerp", "robots", "ik", "collision", "retiming", "certify", "reach", "carry",
+    "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
     "transit", "grasp_order", "phases", "report", "report_data", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
@@ -50,7 +50,7 @@ def test_stage_imports_only_earlier_stages(module):
 def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
-    wiring = {"ik", "collision", "retiming", "grasp_poses"}
+    wiring = {"ik", "collision", "topp", "retiming", "grasp_poses"}
     planners = {"carry", "transit", "certify", "reach", "phases"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
