@@ -62,6 +62,7 @@ class Stages:
     graspable: np.ndarray  # (S,N) cell graspable at segment s's start pose
     executed: object  # regions.Partition over the graspable cells (what the robot executes)
     partition_difference: str | None = None  # why ``executed`` differs from ``partition``
+    from_below: bool = False  # ``executed`` needs approaches from below (physical limits only)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,16 +164,26 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
                                    grip.finger_depth, grip.max_opening)
 
     difference = explain_partition_difference(partition, executed, regions, graspable, why=why)
+    from_below = False
     if not executed.feasible:
         # No graspable partition at the plan's gamma: one whose groups share any graspable
         # cell (gamma > 0) is still a way to do the task, with less margin.
         low = minimal_partition(regions, GAMMA_ANY, start_mask=graspable)
+        if not low.feasible:
+            # ... and failing that, grasps approached from below too, where the fingers
+            # can physically be (the collision checks decide whether the hand fits)
+            graspable = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext,
+                                       table, grip.finger_depth, grip.max_opening,
+                                       physical_only=True)
+            low = minimal_partition(regions, GAMMA_ANY, start_mask=graspable)
+            from_below = low.feasible
         if low.feasible:
             executed = low
             difference = (f"{difference}; executing instead the graspable partition "
                           f"{[list(g) for g in low.groups]} whose groups share fewer cells "
                           f"(gamma {min(min(g) for g in low.gammas):.2f} < "
-                          f"{plan.thresholds.gamma})")
+                          f"{plan.thresholds.gamma})"
+                          + ("; with approaches from below allowed" if from_below else ""))
     timings["partition"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -183,12 +194,12 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
                 grasp_candidates(
                     cands, inter, eta_n[list(group)], ext,
                     segments[group[0]].start_pose, table,
-                    grip.finger_depth, grip.max_opening,
+                    grip.finger_depth, grip.max_opening, from_below=from_below,
                 )
             )
     timings["grasps"] = time.perf_counter() - t0
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
-                  tuple(grasps), graspable, executed, difference)
+                  tuple(grasps), graspable, executed, difference, from_below)
 
 
 def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=None) -> RunResult:
@@ -676,7 +687,7 @@ class _MotionPlanner:
                 options_cache[group] = grasp_candidates(
                     st.candidates, inter, self.eta_n[list(group)], ext,
                     self.segs[group[0]].start_pose, table,
-                    self.grip.finger_depth, self.grip.max_opening,
+                    self.grip.finger_depth, self.grip.max_opening, from_below=st.from_below,
                 )
             opts = options_cache[group]
             last = not queue

@@ -339,6 +339,7 @@ def grasp_candidates(
     max_opening: float,
     pregrasp_distance: float = 0.1,
     approach_step_deg: float = APPROACH_STEP_DEG,
+    from_below: bool = False,
 ) -> list[GraspCandidate]:
     """Every reachable grasp on the cells of ``mask``, ranked best first.
 
@@ -355,6 +356,8 @@ def grasp_candidates(
         pregrasp_distance: How far the pre-grasp is backed off along -z_tcp (m).
         approach_step_deg: Sampling of the approach about the closing line (degrees, a
             divisor of 90); 90 gives the paper's four axis-aligned approaches only.
+        from_below: Keep approaches from below too (only the physical limits: width, depth,
+            finger tips above the table); the collision checks decide whether they work.
 
     Returns:
         The grasps (possibly none), best first; one per (cell, approach angle).
@@ -371,6 +374,8 @@ def grasp_candidates(
     idx = np.flatnonzero(mask & np.isfinite(margin_all))
     geo = _geometry(candidates, idx, extents, K)
     checks = _checks(geo, oMobj, table_height, finger_depth, max_opening)
+    if from_below:  # only the physical limits; collision checks decide the rest
+        checks = dict(checks, from_above=np.ones_like(checks["from_above"]))
     m, k = np.nonzero(_ok(checks))
     if m.size == 0:
         logger.debug("0 grasps on %d cells", int(mask.sum()))
