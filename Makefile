@@ -9,7 +9,7 @@ PLAN ?= plans/cheezit_pivot3.yaml
 .PHONY: run test setup system-deps browser lint bench clean
 
 run: setup
-	$(BIN)/regrasp run $(PLAN) --no-motion
+	$(BIN)/regrasp run $(PLAN)
 
 test: setup browser
 	$(BIN)/python -m pytest -q

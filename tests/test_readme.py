@@ -64,9 +64,10 @@ def test_physics_and_export_examples_run_in_order(tmp_path):
 def test_make_run_prints_alpha_and_groups():
     """What `make run` runs (the Makefile's run target), without the set-up."""
     make = (REPO / "Makefile").read_text()
-    assert "$(BIN)/regrasp run $(PLAN) --no-motion" in make and "plans/cheezit_pivot3.yaml" in make
+    assert "$(BIN)/regrasp run $(PLAN)\n" in make and "plans/cheezit_pivot3.yaml" in make
     r = subprocess.run([sys.executable, "-m", "regrasp_exec.cli", "run", "plans/cheezit_pivot3.yaml",
-                        "--no-motion", "--out", "out/test-make-run"], cwd=REPO, capture_output=True,
+                        "--out", "out/test-make-run"], cwd=REPO, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "alpha = 2" in r.stdout and "grasp 1: segments" in r.stdout and "grasp 2: segments" in r.stdout
+    assert "motion: feasible" in r.stdout
