@@ -517,7 +517,7 @@ class _MotionPlanner:
         further. The grasps that pass keep their order and come first, the others follow
         (the screen's seeds are few, so a fail is only a hint).
         """
-        from .reach import reachable_poses
+        from .reach import hand_clears_table, hand_points, reachable_poses
         from .screws import screw_displace
 
         grasps = list(grasps)
@@ -531,7 +531,17 @@ class _MotionPlanner:
         pre = np.array([c.objMpre for c in grasps])
         dist = np.linalg.norm(pre[:, :3, 3] - tcp[:, :3, 3], axis=1)
         keys = [M[None] @ tcp for M in objs]
+        # the hand (fingers closed on the grasp) must clear the table at every key pose of
+        # the carry: that needs no inverse kinematics
         alive = np.ones(len(grasps), dtype=bool)
+        table = self.stages.obj.table_height
+        margin = self.stages.plan.robot.clearance_margin
+        widths = np.round([float(c.width) for c in grasps], 4)
+        for w in np.unique(widths):
+            sel = np.flatnonzero(widths == w)
+            hand = hand_points(self.robot, w)
+            for poses in keys[1:]:
+                alive[sel] &= hand_clears_table(hand, poses[sel], table, margin)
         q_prev = np.full((len(grasps), 7), np.nan)
         hints = np.full((len(grasps), len(keys) + 2, 7), np.nan)
         for k, poses in enumerate(keys):

@@ -26,7 +26,8 @@ import numpy as np
 
 from .certify import arm_chain, chain_fk
 
-__all__ = ["reachable_poses", "screen_seeds", "unreachable_certificate"]
+__all__ = ["hand_clears_table", "hand_points", "reachable_poses", "screen_seeds",
+           "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -146,6 +147,56 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
     return out
 
 
+_HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+_HANDS: dict[tuple, np.ndarray] = {}
+
+
+def hand_points(robot, opening: float) -> np.ndarray:
+    """The corners of the hand's and fingers' collision geometry in the TCP frame (V,3), m.
+
+    The hand is rigid with the TCP (the fingers at ``opening``), so where it is follows
+    from the TCP pose alone, without any inverse kinematics.
+    """
+    import coal
+    import pinocchio as pin
+
+    key = (id(robot), round(float(opening), 4))
+    if key in _HANDS:
+        return _HANDS[key]
+    model, cm = robot.model, robot.collision_model
+    data, gdata = model.createData(), pin.GeometryData(cm)
+    q = robot.full_q(np.asarray(robot.spec.q_home, dtype=float), opening)
+    pin.forwardKinematics(model, data, q)
+    pin.updateGeometryPlacements(model, data, cm, gdata)
+    tcpMo = pin.updateFramePlacement(model, data, robot.tcp_frame_id).inverse()
+    pts = []
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    for k, go in enumerate(cm.geometryObjects):
+        if not go.name.startswith(_HAND_LINKS):
+            continue
+        g = go.geometry
+        if isinstance(g, coal.BVHModelBase):
+            v = np.asarray(g.vertices(), dtype=float)
+        elif isinstance(g, coal.Box):
+            v = signs * np.asarray(g.halfSide, dtype=float)
+        else:
+            continue
+        M = (tcpMo * gdata.oMg[k]).homogeneous
+        pts.append(v @ M[:3, :3].T + M[:3, 3])
+    _HANDS[key] = np.concatenate(pts) if pts else np.zeros((0, 3))
+    return _HANDS[key]
+
+
+def hand_clears_table(points_tcp: np.ndarray, oMtcp: np.ndarray, table_height: float,
+                      margin: float = 0.0) -> np.ndarray:
+    """(P,) bool: at each TCP pose (P,4,4) every hand point is ``margin`` above the table."""
+    oMtcp = np.asarray(oMtcp, dtype=float).reshape(-1, 4, 4)
+    if not len(points_tcp):
+        return np.ones(len(oMtcp), dtype=bool)
+    z = np.einsum("pj,vj->pv", oMtcp[:, 2, :3], points_tcp) + oMtcp[:, 2, 3][:, None]
+    return z.min(axis=1) >= table_height + margin
+
+
 _CHAINS: dict[int, object] = {}
 
 
@@ -207,12 +258,22 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
         if not len(objMtcp):
             continue
         seg = segments[i]
+        # the hand with its fingers closed on each grasp's own cell
+        widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+        hands = {w: hand_points(robot, w) for w in np.unique(widths)}
         alive = np.ones(len(objMtcp), dtype=bool)
         q_prev = np.full((len(objMtcp), 7), np.nan)
         last = None
         for f in fractions:
-            a = np.flatnonzero(alive)
             oMobj = screw_displace(seg.screw, seg.start_pose, f)
+            # a hand through the table holds nothing, whatever the arm does
+            for w, hand in hands.items():
+                sel = np.flatnonzero(alive & (widths == w))
+                alive[sel] = hand_clears_table(hand, oMobj[None] @ objMtcp[sel], table_height)
+            a = np.flatnonzero(alive)
+            if not len(a):
+                last = f
+                break
             poses = oMobj[None] @ objMtcp[a]
             sols = np.full((len(a), 7), np.nan)
             ok = reachable_poses(robot, poses, seeds if f == fractions[0] else seeds[:4],
@@ -233,8 +294,9 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                     f"{len(objMtcp)} grasps of its region's {len(np.unique(cells))} cells "
                     f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
                     f"that clears the palm with the finger tips above the table where the "
-                    f"grasp can close, both closing signs) has no inverse kinematics "
-                    f"within the joint limits at some sample of the segment (all gone at "
+                    f"grasp can close, both closing signs) puts the hand (its collision model) into the table or has "
+                    f"no inverse kinematics within the joint limits at some sample of the "
+                    f"segment (all gone at "
                     f"{100 * last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
                     f"{len(seeds)} seeds at the start, 4 and the previous sample's solution "
                     f"after, then "

@@ -89,3 +89,24 @@ def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
                               np.array([robot.spec.q_home]), settings=settings).ok
                    for f in (0.0, 0.1))
         assert not both, g
+
+
+def test_hand_points_follow_the_tcp(panda):
+    """The hand's collision corners in the TCP frame: behind the TCP (the palm at negative z),
+    the fingers around it; pointing down, the hand clears the table exactly when the TCP is
+    higher than the fingers reach below it."""
+    from regrasp_exec.reach import hand_clears_table, hand_points
+
+    pts = hand_points(panda, 0.06)
+    assert len(pts) > 50 and pts[:, 2].min() < -0.05  # the palm is behind the TCP
+    down = np.diag([1.0, -1.0, -1.0, 1.0])  # approach straight down
+    tip = float(pts[:, 2].max())  # how far the fingers reach beyond the TCP along z
+    for z, clear in ((tip - 0.005, False), (tip + 0.005, True), (0.3, True)):
+        M = down.copy()
+        M[:3, 3] = [0.5, 0.0, z]
+        assert hand_clears_table(pts, M[None], 0.0)[0] == clear, z
+    # the finger boxes (the last 8 x 8 corners) move out along y (the closing axis) by half
+    # the change of the opening each
+    narrow, wide = hand_points(panda, 0.02), hand_points(panda, 0.08)
+    shift = np.abs(wide[-64:, 1]).mean() - np.abs(narrow[-64:, 1]).mean()
+    assert abs(shift - 0.03) < 1e-6, shift
