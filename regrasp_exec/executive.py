@@ -23,8 +23,6 @@ logger = logging.getLogger(__name__)
 __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs", "dump_metric", "plan_motion"]
 
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
-GAMMA_ANY = 1e-9  # a gamma threshold that only asks a group's regions to share a cell
-SCREEN_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # key poses of a segment in the reach screen
 UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
 
 
@@ -127,7 +125,12 @@ def _geometry(plan: Plan):
 def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from .grasp_metric import MetricParams, evaluate_segments, make_candidates
     from .grasp_poses import explain_ungraspable, grasp_candidates, graspable_mask
-    from .regions import explain_partition_difference, grasping_regions, minimal_partition
+    from .regions import (
+        GAMMA_ANY,
+        explain_partition_difference,
+        grasping_regions,
+        minimal_partition,
+    )
 
     t0 = time.perf_counter()
     obj, segments = _geometry(plan)
@@ -243,7 +246,9 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     certificate = None
     if options.motion and (not stages.partition.feasible or not motion.feasible):
         t0 = time.perf_counter()
-        certificate = _certify(stages, motion)
+        from .certificates import certify_run
+
+        certificate = certify_run(stages, motion)
         timings["certify"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 
@@ -286,28 +291,6 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
 # ---------------------------------------------------------------------------
 # Motion: grasp -> approach -> close -> carry -> open -> retreat, per group.
 # ---------------------------------------------------------------------------
-
-EXIT_WAYS = ("back along the approach", "along +x_tcp", "along -x_tcp", "straight up")
-
-
-def _exit_pose(M: np.ndarray, d: float, way: int) -> np.ndarray:
-    """Where the hand is ``d`` away from TCP pose ``M`` on way ``way`` of :data:`EXIT_WAYS`.
-
-    The open fingers leave (or reach) a grasp by sliding out along the approach, along
-    the grip faces (x_tcp, across the closing direction), or straight up; which one
-    collides is left to the collision checks.
-    """
-    T = np.eye(4)
-    if way == 0:
-        T[2, 3] = -d
-    elif way in (1, 2):
-        T[0, 3] = d if way == 1 else -d
-    else:
-        out = M.copy()
-        out[2, 3] += d
-        return out
-    return M @ T
-
 
 def _offset(M: np.ndarray, dz: float) -> np.ndarray:
     """``M`` moved by ``dz`` along its own z axis."""
@@ -374,6 +357,7 @@ class _MotionPlanner:
         """
         from .carry import plan_carry
         from .grasp_order import screw_tcp_path
+        from .grasp_screen import exit_pose
         from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, static_phase
         from .sclerp import sclerp_path
 
@@ -384,7 +368,7 @@ class _MotionPlanner:
         back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
         pre_way, exit_way = self.exits.get(id(cand), (0, 0))
         oMgrasp = oMobj0 @ cand.objMtcp
-        oMpre = _exit_pose(oMgrasp, back_dist, pre_way)
+        oMpre = exit_pose(oMgrasp, back_dist, pre_way)
 
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
@@ -400,7 +384,7 @@ class _MotionPlanner:
         table_ok = np.concatenate(table_ok)
         approach_path = sclerp_path(oMpre, oMgrasp)
         oMend = carry_tcp[-1]
-        retreat_path = (sclerp_path(oMend, _exit_pose(oMend, back_dist, exit_way)) if release
+        retreat_path = (sclerp_path(oMend, exit_pose(oMend, back_dist, exit_way)) if release
                         else oMend[None])
         # One tracked path: approach, carry, retreat, so that the branch chosen for the
         # carry also leaves room to approach and to retreat.
@@ -508,78 +492,18 @@ class _MotionPlanner:
 
     # -- which grasps to try first -----------------------------------------
     def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True) -> list:
-        """The grasps reordered: first those whose key poses are all reachable.
+        """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
+        from .grasp_screen import screen_grasps
 
-        Key poses of a grasp, in this order: the grasp, every fifth of each segment of the
-        group, the pre-grasp and the retreat's end. :func:`reach.reachable_poses` checks
-        one key pose of every grasp still in the race per batched solve, seeded with the
-        grasp's solution at the key pose before; a grasp out at one pose is not solved
-        further. The grasps that pass keep their order and come first, the others follow
-        (the screen's seeds are few, so a fail is only a hint).
-        """
-        from .reach import hand_clears_table, hand_points, reachable_poses
-        from .screws import screw_displace
-
-        grasps = list(grasps)
-        if not grasps:
-            return grasps
-        segs = self.segs
-        oMobj0 = segs[group[0]].start_pose
-        objs = [oMobj0] + [screw_displace(segs[i].screw, segs[i].start_pose, f)
-                           for i in group for f in SCREEN_FRACTIONS]
-        tcp = np.array([c.objMtcp for c in grasps])
-        pre = np.array([c.objMpre for c in grasps])
-        dist = np.linalg.norm(pre[:, :3, 3] - tcp[:, :3, 3], axis=1)
-        keys = [M[None] @ tcp for M in objs]
-        # the hand (fingers closed on the grasp) must clear the table at every key pose of
-        # the carry: that needs no inverse kinematics
-        alive = np.ones(len(grasps), dtype=bool)
-        table = self.stages.obj.table_height
-        margin = self.stages.plan.robot.clearance_margin
-        widths = np.round([float(c.width) for c in grasps], 4)
-        for w in np.unique(widths):
-            sel = np.flatnonzero(widths == w)
-            hand = hand_points(self.robot, w)
-            for poses in keys[1:]:
-                alive[sel] &= hand_clears_table(hand, poses[sel], table, margin)
-        q_prev = np.full((len(grasps), 7), np.nan)
-        hints = np.full((len(grasps), len(keys) + 2, 7), np.nan)
-        for k, poses in enumerate(keys):
-            a = np.flatnonzero(alive)
-            if not len(a):
-                break
-            sols = np.full((len(a), 7), np.nan)
-            # after the first key pose, each grasp's own solution at the key pose before
-            # (and home) is a good enough start
-            ok = reachable_poses(self.robot, poses[a], seeds=None if k == 0 else self.q_home,
-                                 solutions=sols, pose_seeds=q_prev[a])
-            alive[a[~ok]] = False
-            q_prev[a[ok]] = sols[ok]
-            hints[a[ok], k] = sols[ok]
-        # the way in (to the grasp at the start) and the way out (from the grasp at the end):
-        # the first of the exit directions whose end is reachable
-        ways = np.zeros((len(grasps), 2), dtype=int)
-        ends = ((objs[0], 0), (objs[-1], len(keys) - 1))
-        for w, (M, qk) in enumerate(ends if release else ends[:1]):  # holding: no way out
-            found = ~alive.copy()
-            for way in range(len(EXIT_WAYS)):
-                a = np.flatnonzero(~found)
-                if not len(a):
-                    break
-                poses = np.array([_exit_pose(M @ tcp[g], dist[g], way) for g in a])
-                sols = np.full((len(a), 7), np.nan)
-                ok = reachable_poses(self.robot, poses, solutions=sols, pose_seeds=hints[a, qk])
-                ways[a[ok], w] = way
-                hints[a[ok], len(keys) + w] = sols[ok]
-                found[a[ok]] = True
-            alive &= found
-        for g, k, q, way in zip(grasps, alive, hints, ways):
-            if k:
-                self.hints[id(g)] = q
-                self.exits[id(g)] = (int(way[0]), int(way[1]))
+        res = screen_grasps(self.robot, self.segs, group, grasps, self.q_home,
+                            self.stages.obj.table_height,
+                            self.stages.plan.robot.clearance_margin, release=release)
+        for g, q, ways in zip(res.passed, res.hints, res.ways):
+            self.hints[id(g)] = q
+            self.exits[id(g)] = ways
         self.screened.append({"group": list(group), "grasps": len(grasps),
-                              "reachable": int(alive.sum())})
-        return [g for g, k in zip(grasps, alive) if k] + [g for g, k in zip(grasps, alive) if not k]
+                              "reachable": len(res.passed)})
+        return list(res.passed) + list(res.failed)
 
     # -- regrasp by putting the object down ---------------------------------
     def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
@@ -650,7 +574,7 @@ class _MotionPlanner:
         from .grasp_poses import grasp_candidates
         from .phases import MotionResult, concat_phases, failure_dict
         from .regions import group_cells, group_gammas
-        from .screws import screw_displace
+        from .screws import rest_problem, screw_displace
 
         st = self.stages
         part = st.executed if st.executed.feasible else st.partition
@@ -667,7 +591,7 @@ class _MotionPlanner:
 
         def unrest(seg_index: int) -> str | None:
             """Why the object cannot be let go after segment ``seg_index`` (None: it can)."""
-            return _resting(self.segs[seg_index].end_pose, ext, table)
+            return rest_problem(self.segs[seg_index].end_pose, ext, table)
 
         while queue:
             group = queue.pop(0)
@@ -783,20 +707,6 @@ class _MotionPlanner:
                             merges=tuple(merges), inserted=tuple(self.inserted))
 
 
-def _resting(oMobj: np.ndarray, extents, table_height: float, tol_m: float = 0.005,
-             tol_rad: float = np.radians(3.0)) -> str | None:
-    """None when the box rests stably on a face on the table, else why not."""
-    from .screws import box_vertices
-
-    z = box_vertices(oMobj, extents)[:, 2]
-    if z.min() > table_height + tol_m:
-        return f"it is in the air (lowest corner {100 * (z.min() - table_height):.1f} cm above the table)"
-    tilt = float(np.arccos(np.clip(np.max(np.abs(oMobj[2, :3])), -1.0, 1.0)))
-    if tilt > tol_rad:
-        return f"it is tilted by {np.degrees(tilt):.0f} deg (resting on an edge, it would fall)"
-    return None
-
-
 def _rephase(f, phase: str):
     """The same failure, attributed to the phase whose sample failed."""
     from .exceptions import MotionFailure
@@ -823,98 +733,6 @@ def _summarize(failures) -> str:
     first = next(f for f in failures if (f.phase, f.cause) == (phase, cause))
     others = ", ".join(f"{c} in {p} x{k}" for (p, c), k in counts.items() if (p, c) != (phase, cause))
     return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")
-
-
-def _certify(stages: Stages, motion) -> str | None:
-    """The certificate that the task itself is infeasible, or None (the planner gave up).
-
-    A partition that does not exist is the grasp metric's verdict on the task (some
-    segment has no grasp in its region): certified by the partition's reason. Else
-    :func:`certify.certify_task` checks, to its stated resolution, whether some segment
-    has a sample where no cell of its region can be reached within the joint limits.
-    """
-    if not stages.partition.feasible:
-        return f"the grasp metric finds no partition: {stages.partition.reason}"
-    text = _graspability_certificate(stages)
-    if text is not None:
-        return text
-    from .certify import certify_task
-    from .reach import unreachable_certificate
-    from .robots import load_robot
-
-    plan = stages.plan
-    robot = load_robot(plan.robot, plan.robot_base.matrix())
-    grip = plan.robot.gripper
-    failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
-              if i < len(stages.segments)]
-    text = unreachable_certificate(
-        robot, stages.segments, stages.candidates, stages.regions,
-        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-        max_opening=grip.max_opening, table_height=stages.obj.table_height,
-        segment_indices=failed or None)
-    if text is not None:
-        return text
-    cert = certify_task(robot, stages.segments, stages.candidates, stages.regions,
-                        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-                        max_opening=grip.max_opening)
-    return None if cert is None else cert.text
-
-
-def _graspability_certificate(stages: Stages) -> str | None:
-    """A segment none of whose region's cells can be held where a grasp could begin.
-
-    The grasp that serves segment i is one of its region's cells, closed at the start
-    of some segment j <= i (where its group begins). A cell that at every such start
-    pose is wider than the opening, deeper than the fingers reach along every approach
-    about its closing line (sampled every 15 deg), or puts a finger tip into the table
-    at every such approach, cannot serve segment i. When that holds for every cell of
-    some segment's region, no grasp can do the task.
-    """
-    from .grasp_poses import APPROACH_STEP_DEG, graspable_mask
-    from .regions import minimal_partition
-
-    grip = stages.plan.robot.gripper
-    starts = np.stack([s.start_pose for s in stages.segments])
-    ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
-                        stages.obj.table_height, grip.finger_depth, grip.max_opening,
-                        physical_only=True)
-    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
-    for i, seg in enumerate(stages.segments):
-        region = stages.regions[i] & stages.candidates.supported
-        if region.any() and not (region & ever[i]).any():
-            return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells of its "
-                    f"grasping region can be held at the start pose of any segment 0..{i}: "
-                    f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
-                    f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
-                    f"into the table, at every approach about its closing line (sampled every "
-                    f"{APPROACH_STEP_DEG:.0f} deg)")
-    # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
-    # the air), one grasp must hold it across the boundary: the segments on both sides
-    # form a chain that one grasp serves, so their regions must share a cell.
-    from .regions import group_cells
-
-    ext, table = stages.obj.box.extents, stages.obj.table_height
-    chain = [0]
-    for b in range(len(stages.segments) - 1):
-        M = stages.segments[b].end_pose
-        tilted = float(np.arccos(np.clip(np.max(np.abs(M[2, :3])), -1.0, 1.0))) > np.radians(3.0)
-        if _resting(M, ext, table) is not None and tilted:
-            chain.append(b + 1)
-            if not group_cells(stages.regions, tuple(chain)).any():
-                return (f"after segment {b} the object is tilted ({_resting(M, ext, table)}): it "
-                        f"can be neither let go nor put down on a face, so one grasp must hold it "
-                        f"through segments {chain}, but their grasping regions share no cell")
-        else:
-            chain = [b + 1]
-    # Every partition into groups, each closing its grasp at its first segment's start on
-    # a cell common to all its regions that can be held there (any gamma > 0).
-    phys = minimal_partition(stages.regions, GAMMA_ANY, start_mask=ok)
-    if not phys.feasible:
-        return (f"no partition of the segments into groups whose regions share a cell that "
-                f"the fingers can hold at the group's first start pose (finger depth "
-                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table, approaches "
-                f"every {APPROACH_STEP_DEG:.0f} deg, any gamma > 0): {phys.reason}")
-    return None
 
 
 def plan_motion(stages: Stages, options: RunOptions):

@@ -45,6 +45,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "GAMMA_ANY",
     "Partition",
     "explain_partition_difference",
     "group_cells",
@@ -56,6 +57,8 @@ __all__ = [
     "minimal_partition",
     "normalize",
 ]
+
+GAMMA_ANY = 1e-9  # a gamma threshold that only asks a group's regions to share a cell
 
 #: Scores closer than this are treated as equal (keeps the greedy partition on ties).
 GAMMA_TIE = 1e-12

@@ -468,3 +468,15 @@ def plan_segments(
         logger.debug("segment %d %s: angle %.4f distance %.4f", i, motion.kind, screw.angle, screw.distance)
         oMc = np.array(oMn, dtype=float)
     return tuple(out)
+
+
+def rest_problem(oMobj: np.ndarray, extents, table_height: float, tol_m: float = 0.005,
+                 tol_rad: float = np.radians(3.0)) -> str | None:
+    """None when the box rests stably on a face on the table, else why not."""
+    z = box_vertices(oMobj, extents)[:, 2]
+    if z.min() > table_height + tol_m:
+        return f"it is in the air (lowest corner {100 * (z.min() - table_height):.1f} cm above the table)"
+    tilt = float(np.arccos(np.clip(np.max(np.abs(oMobj[2, :3])), -1.0, 1.0)))
+    if tilt > tol_rad:
+        return f"it is tilted by {np.degrees(tilt):.0f} deg (resting on an edge, it would fall)"
+    return None

@@ -1,0 +1,113 @@
+"""Certified failures: does a check show the task itself impossible, to a stated resolution?
+
+When the motion fails, :func:`certify_run` looks for a certificate in this order: the
+metric finds no partition; a segment none of whose region's cells can be held where its
+grasp could close (:func:`graspability_certificate`); a chain of segments the object can be
+neither let go nor put down between, whose regions share no cell; no partition with any
+common holdable cell; no grasp of a failed segment's region keeps its hand out of the
+table and stays reachable over the segment (:func:`reach.unreachable_certificate`); the 5-D
+relaxation of :func:`certify.certify_task`. Each is relative to the plan's grasping
+regions and says its resolution. None found: the planner gave up (``certified: false``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .regions import GAMMA_ANY
+from .screws import rest_problem
+
+__all__ = ["certify_run", "graspability_certificate"]
+
+
+
+def certify_run(stages, motion) -> str | None:
+    """The certificate that the task itself is infeasible, or None (the planner gave up).
+
+    A partition that does not exist is the grasp metric's verdict on the task (some
+    segment has no grasp in its region): certified by the partition's reason. Else
+    :func:`certify.certify_task` checks, to its stated resolution, whether some segment
+    has a sample where no cell of its region can be reached within the joint limits.
+    """
+    if not stages.partition.feasible:
+        return f"the grasp metric finds no partition: {stages.partition.reason}"
+    text = graspability_certificate(stages)
+    if text is not None:
+        return text
+    from .certify import certify_task
+    from .reach import unreachable_certificate
+    from .robots import load_robot
+
+    plan = stages.plan
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    grip = plan.robot.gripper
+    failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
+              if i < len(stages.segments)]
+    text = unreachable_certificate(
+        robot, stages.segments, stages.candidates, stages.regions,
+        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
+        max_opening=grip.max_opening, table_height=stages.obj.table_height,
+        segment_indices=failed or None)
+    if text is not None:
+        return text
+    cert = certify_task(robot, stages.segments, stages.candidates, stages.regions,
+                        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
+                        max_opening=grip.max_opening)
+    return None if cert is None else cert.text
+
+
+def graspability_certificate(stages) -> str | None:
+    """A segment none of whose region's cells can be held where a grasp could begin.
+
+    The grasp that serves segment i is one of its region's cells, closed at the start
+    of some segment j <= i (where its group begins). A cell that at every such start
+    pose is wider than the opening, deeper than the fingers reach along every approach
+    about its closing line (sampled every 15 deg), or puts a finger tip into the table
+    at every such approach, cannot serve segment i. When that holds for every cell of
+    some segment's region, no grasp can do the task.
+    """
+    from .grasp_poses import APPROACH_STEP_DEG, graspable_mask
+    from .regions import minimal_partition
+
+    grip = stages.plan.robot.gripper
+    starts = np.stack([s.start_pose for s in stages.segments])
+    ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
+                        stages.obj.table_height, grip.finger_depth, grip.max_opening,
+                        physical_only=True)
+    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
+    for i, seg in enumerate(stages.segments):
+        region = stages.regions[i] & stages.candidates.supported
+        if region.any() and not (region & ever[i]).any():
+            return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells of its "
+                    f"grasping region can be held at the start pose of any segment 0..{i}: "
+                    f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
+                    f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
+                    f"into the table, at every approach about its closing line (sampled every "
+                    f"{APPROACH_STEP_DEG:.0f} deg)")
+    # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
+    # the air), one grasp must hold it across the boundary: the segments on both sides
+    # form a chain that one grasp serves, so their regions must share a cell.
+    from .regions import group_cells
+
+    ext, table = stages.obj.box.extents, stages.obj.table_height
+    chain = [0]
+    for b in range(len(stages.segments) - 1):
+        M = stages.segments[b].end_pose
+        tilted = float(np.arccos(np.clip(np.max(np.abs(M[2, :3])), -1.0, 1.0))) > np.radians(3.0)
+        if rest_problem(M, ext, table) is not None and tilted:
+            chain.append(b + 1)
+            if not group_cells(stages.regions, tuple(chain)).any():
+                return (f"after segment {b} the object is tilted ({rest_problem(M, ext, table)}): it "
+                        f"can be neither let go nor put down on a face, so one grasp must hold it "
+                        f"through segments {chain}, but their grasping regions share no cell")
+        else:
+            chain = [b + 1]
+    # Every partition into groups, each closing its grasp at its first segment's start on
+    # a cell common to all its regions that can be held there (any gamma > 0).
+    phys = minimal_partition(stages.regions, GAMMA_ANY, start_mask=ok)
+    if not phys.feasible:
+        return (f"no partition of the segments into groups whose regions share a cell that "
+                f"the fingers can hold at the group's first start pose (finger depth "
+                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table, approaches "
+                f"every {APPROACH_STEP_DEG:.0f} deg, any gamma > 0): {phys.reason}")
+    return None
