@@ -134,6 +134,9 @@ def _print_summary(result, paths: dict) -> None:
             print("  the robot keeps holding the object at the end (it would not rest stably)")
         for sp in m["splits"]:
             print(f"  split group {sp['group']} into {sp['into']}: {sp['reason']}")
+        for ins in m.get("inserted_segments", ()):
+            print(f"  inserted step {ins['index']} ({ins['kind']}) after segment {ins['after']}: "
+                  f"{ins['reason']}")
         for mg in m.get("merges", ()):
             print(f"  merged groups {mg['groups']} into {mg['into']}: {mg['reason']}")
     else:

@@ -858,6 +858,9 @@ def _blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path]]) ->
         for sp in motion.get("splits") or []:
             items.append(f"Group {sp['group']} was split into {sp['into']} (one more regrasp): "
                          f"{sp['reason']}")
+        for ins in motion.get("inserted_segments") or []:
+            items.append(f"Inserted step {ins['index']} ({ins['kind']}, after segment "
+                         f"{ins['after']}): {ins['reason']}")
         for mg in motion.get("merges") or []:
             items.append(f"Groups {mg['groups']} were merged into {mg['into']} (one grasp for "
                          f"both, gamma {_fmt(mg.get('gamma'))}): {mg['reason']}")
