@@ -23,6 +23,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs", "dump_metric", "plan_motion"]
 
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
+CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
 UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
 
 
@@ -356,6 +357,7 @@ class _MotionPlanner:
             ``(phases, q_end, oMobj_end)``, or the :class:`MotionFailure` of the attempt.
         """
         from .carry import plan_carry
+        from .exceptions import MotionFailure
         from .grasp_order import screw_tcp_path
         from .grasp_screen import exit_pose
         from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, static_phase
@@ -449,6 +451,16 @@ class _MotionPlanner:
                 retimed_path(robot, "retreat", gi, group, retr_q, open_w, oMobj_end,
                                    rt, retreat_path, None),
         ]
+        # The timed carry must still follow the screws (the time law follows a spline
+        # through the joint samples, which may leave the TCP path between them).
+        for ph in phases:
+            if ph.name == "carry" and ph.max_path_error is not None and (
+                    ph.max_path_error[0] > CARRY_TOL_M or ph.max_path_error[1] > CARRY_TOL_RAD):
+                return MotionFailure("carry", "tracking", group, None,
+                                     f"the timed carry leaves the screw by "
+                                     f"{ph.max_path_error[0] * 1e3:.2f} mm / "
+                                     f"{ph.max_path_error[1]:.4f} rad (tolerance "
+                                     f"{CARRY_TOL_M * 1e3:.0f} mm / {CARRY_TOL_RAD} rad)")
         return phases, retr_q[-1], oMobj_end
 
     def _transit(self, q_cur, pre_q, opening, oMobj, group):

@@ -445,10 +445,9 @@ def _split_transit(r, gi, group, tr, k_pre, opening, oMobj, rep_t, rep_a, approa
                                  ("approach", slice(k, None), rep_a, 1)):
         t = tr.t[sl] - tr.t[sl][0]
         q = tr.q[sl]
-        if name == "transit":
-            # a time-optimal law may all but stop in a tight rounded corner: count the
-            # rests from the samples themselves
-            stops = max(stops, _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3))
+        # a time-optimal law may all but stop in a tight rounded corner, and the via points'
+        # stops may fall on either side of the split: count the rests from the samples
+        stops = _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3)
         c, reps = _reports(rep)
         err = path_error(fk_tcp(r, q), approach_ref) if name == "approach" else None
         lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])

@@ -335,6 +335,22 @@ def _world_cached(spec: RobotSpec, base_key: tuple, table_height: float,
 
     tx, ty, tz = TABLE_SIZE
     centre = np.array([oMbase.translation[0], oMbase.translation[1], table_height - tz / 2])
+    # panda_link1 only turns about the base's vertical axis: where the table top is above
+    # the base, it is in the table whatever the arm does (the robot is mounted in it), so
+    # its contact is allowed like the base's
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.updateGeometryPlacements(model, data, geom, gdata, pin.neutral(model))
+    table_box, table_tf = coal.Box(tx, ty, tz), coal.Transform3s(np.eye(3), centre)
+    mounted = set()
+    for i in table_geoms:
+        if links[i] == "panda_link1":
+            M = gdata.oMg[i]
+            req, res = coal.DistanceRequest(), coal.DistanceResult()
+            d = coal.distance(shapes[i], coal.Transform3s(M.rotation, M.translation), table_box,
+                              table_tf, req, res)
+            if d <= 0.0:
+                mounted.add(i)
+    table_geoms = tuple(i for i in table_geoms if i not in mounted)
     return World(
         spec=spec, model=model, geom=geom, shapes=tuple(shapes), links=tuple(links),
         arm_q=arm_q, finger_q=finger_q, tcp_frame=model.getFrameId(spec.tcp_frame),
