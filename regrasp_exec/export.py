@@ -101,16 +101,23 @@ def _spans(phase: np.ndarray) -> list[tuple[int, int, int]]:
     return [(int(phase[a]), int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
 
 
-def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 10) -> Path:
-    """Write the ROS 2 export (module docstring) of a run to ``path``."""
-    if stride < 1:
-        raise InputError("--stride", "", "a positive number of samples", stride)
+def _samples(report: dict, trajectory: dict):
+    """What both exports read: the robot, the phases, the samples, their derivatives and
+    the gripper commands (width, grasping) per sample."""
     spec, names = _robot(report)
     phases = report["motion"]["phases"]
     t, q = np.asarray(trajectory["t"], float), np.asarray(trajectory["q"], float)
     phase = np.asarray(trajectory["phase"], int)
     qd, qdd = _derivatives(q)
     width, grasp = grasp_commands(report, trajectory)
+    return spec, names, phases, t, q, phase, qd, qdd, width, grasp
+
+
+def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 10) -> Path:
+    """Write the ROS 2 export (module docstring) of a run to ``path``."""
+    if stride < 1:
+        raise InputError("--stride", "", "a positive number of samples", stride)
+    spec, names, phases, t, q, phase, qd, qdd, width, grasp = _samples(report, trajectory)
     out = [f"# regrasp-exec export of {report['plan']} for ROS 2 (from report.json and "
            "trajectory.npz); steps run in order",
            f"plan: {json.dumps(report['plan'])}", f"robot: {spec.name}",
@@ -170,12 +177,7 @@ def read_ros2(path: str | Path) -> dict:
 
 def export_csv(report: dict, trajectory: dict, path: str | Path) -> Path:
     """Write the 1 kHz CSV export (module docstring) of a run to ``path``."""
-    spec, names = _robot(report)
-    phases = report["motion"]["phases"]
-    t, q = np.asarray(trajectory["t"], float), np.asarray(trajectory["q"], float)
-    phase = np.asarray(trajectory["phase"], int)
-    qd, qdd = _derivatives(q)
-    width, grasp = grasp_commands(report, trajectory)
+    spec, names, phases, t, q, phase, qd, qdd, width, grasp = _samples(report, trajectory)
     force = np.where(grasp, spec.gripper.f_max, 0.0)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

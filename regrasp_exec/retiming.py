@@ -255,6 +255,23 @@ def simplify(P: np.ndarray, eps: float) -> tuple[np.ndarray, float]:
             keep[free[lo + int(np.argmax(d2[lo:hi]))]] = True
 
 
+def _prepare(q_path, v_max, a_max, j_max):
+    """The path as a finite (M,n) array, the limits checked, and its distinct samples.
+
+    Returns:
+        ``(q_path (M,n), v, a, j, P (distinct samples), idx (their indices in q_path))``.
+
+    Raises:
+        ValueError: Bad shapes or limits.
+    """
+    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
+    if q_path.ndim != 2 or not np.all(np.isfinite(q_path)):
+        raise ValueError(f"q_path: finite (M,n) array expected, got shape {q_path.shape}")
+    v, a, j = _check_limits(v_max, a_max, j_max, q_path.shape[1])
+    P, idx = _sanitize(q_path)
+    return q_path, v, a, j, P, idx
+
+
 def _check_limits(v_max, a_max, j_max, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     out = []
     for name, lim in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)):
@@ -420,12 +437,7 @@ def _retime_path_ruckig(
         ValueError: Bad shapes or limits.
     """
     t0 = time.perf_counter()
-    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
-    if q_path.ndim != 2 or not np.all(np.isfinite(q_path)):
-        raise ValueError(f"q_path: finite (M,n) array expected, got shape {q_path.shape}")
-    n = q_path.shape[1]
-    v, a, j = _check_limits(v_max, a_max, j_max, n)
-    P, idx = _sanitize(q_path)
+    q_path, v, a, j, P, idx = _prepare(q_path, v_max, a_max, j_max)
     if len(P) == 1:
         return _rest(P, dt, t0)
     keep, eps = simplify(P, 0.5 * tol)
@@ -563,12 +575,8 @@ def retime_path(
     if method != "topp":
         raise ValueError(f"method: 'topp' or 'ruckig' expected, got {method!r}")
     t0 = time.perf_counter()
-    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
-    if q_path.ndim != 2 or not np.all(np.isfinite(q_path)):
-        raise ValueError(f"q_path: finite (M,n) array expected, got shape {q_path.shape}")
+    q_path, v, a, j, P, idx = _prepare(q_path, v_max, a_max, j_max)
     n = q_path.shape[1]
-    v, a, j = _check_limits(v_max, a_max, j_max, n)
-    P, idx = _sanitize(q_path)
     S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     knots = S[np.searchsorted(idx, np.arange(len(q_path)), side="right") - 1]
     if len(P) == 1:
