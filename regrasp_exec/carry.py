@@ -365,38 +365,73 @@ def plan_carry(
     """
     t0 = time.perf_counter()
     path = np.asarray(oMtcp_path, dtype=float)
-    T = len(path)
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
+    out = _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_settings,
+                       hints, valid)
+    if not out.ok and out.disconnected and settings.layer_every > 1:
+        # Layers a few samples apart may miss a branch that continues between them (a
+        # continuation over several samples can land on another branch): denser layers.
+        logger.debug("plan_carry: %s; layers every %d samples", out.failure,
+                     settings.layer_every // 2)
+        out = _plan_layers(robot, path, seeds, phase, segments, opening,
+                           replace(settings, layer_every=settings.layer_every // 2),
+                           ik_settings, hints, valid)
+    return replace(out.tracking, time_s=time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    tracking: PathTracking
+    disconnected: bool  # the layers have solutions but no branch joins them
+
+    @property
+    def ok(self) -> bool:
+        return self.tracking.ok
+
+    @property
+    def failure(self):
+        return self.tracking.failure
+
+
+def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_settings, hints,
+                 valid) -> _Outcome:
+    """One layered build, branch choice and tracking (:func:`plan_carry`)."""
+    t0 = time.perf_counter()
+    T = len(path)
     layers = _Layers(robot, path, opening, ik_settings, settings)
     layers.valid = valid
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
+    disconnected = False
     if empty is not None:
         failure, failed = _disconnect_failure(layers, empty, phase, segments, T)
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
+            disconnected = True  # every layer has solutions (build found none empty)
             break
         q, pe, re_, bad = _track_between(layers, chosen, ik_settings, settings)
         if bad is None:
             margin = float(np.min(joint_margins(robot, q)))
             logger.debug("plan_carry: %d layers, %d solves, margin %.3f", len(layers.idx),
                          layers.solves, margin)
-            return PathTracking(q=q, ok=True, max_pos_error=float(pe.max()),
-                                max_rot_error=float(re_.max()), min_joint_margin=margin,
-                                failure=None, time_s=time.perf_counter() - t0, pos_errors=pe,
-                                rot_errors=re_, failed_index=None)
+            return _Outcome(PathTracking(q=q, ok=True, max_pos_error=float(pe.max()),
+                                         max_rot_error=float(re_.max()),
+                                         min_joint_margin=margin, failure=None,
+                                         time_s=time.perf_counter() - t0, pos_errors=pe,
+                                         rot_errors=re_, failed_index=None), False)
         lay, i = bad
         banned.add(((lay, chosen[lay]), (lay + 1, chosen[lay + 1])))
         failure = MotionFailure(phase, "tracking", segments, None,
                                 f"sample {i} of {T}: dense tracking between layers {lay} and "
                                 f"{lay + 1} of the chosen branch failed")
         failed = i
-    return PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
-                        max_rot_error=float("nan"), min_joint_margin=float("nan"),
-                        failure=failure, time_s=time.perf_counter() - t0, failed_index=failed)
+    return _Outcome(PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
+                                 max_rot_error=float("nan"), min_joint_margin=float("nan"),
+                                 failure=failure, time_s=time.perf_counter() - t0,
+                                 failed_index=failed), disconnected)
 
 
 def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):

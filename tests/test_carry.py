@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -195,3 +196,19 @@ def test_path_beyond_the_reach_bound_is_unreachable(panda, q_home):
     assert res.failure.cause == "unreachable" and res.failure.phase == "approach"
     assert res.failed_index == 0
     assert f"sample 0 of {len(P)}" in res.failure.detail
+
+
+def test_denser_layers_when_the_layers_disconnect(panda):
+    """A real carry (a Spam box pivoted by a random task, tests/data/carry_disconnect.npz)
+    whose layers 4 samples apart find no branch within the jump bound, while layers 2
+    samples apart do: plan_carry falls back to the denser layers and follows the path."""
+    from regrasp_exec.carry import _plan_layers
+
+    data = np.load(Path(__file__).parent / "data" / "carry_disconnect.npz")
+    P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
+    coarse = _plan_layers(panda, P, seeds, "carry", (1,), opening, DEFAULT_CARRY,
+                          ik.DEFAULT_SETTINGS, None, None)
+    assert not coarse.ok and coarse.disconnected
+    assert "disconnect" in coarse.failure.detail
+    res = plan_carry(panda, P, seeds, segments=(1,), opening=opening)
+    assert_follows(panda, res, P)
