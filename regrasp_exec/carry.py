@@ -73,6 +73,9 @@ class CarrySettings:
         sigma_good: Smallest singular value of the Jacobian above which a node has no
             singularity penalty.
         w_margin, w_sigma: Weights of those penalties (rad of path length per unit).
+        w_start: Weight of the joint distance from the first seed (the arm's current
+            configuration) to the branch's first node: the transit there is part of the
+            motion too.
         continuation_iters: Damped least-squares steps of one continuation solve.
         pull_gain: Null-space pull toward the chosen branch during tracking (fraction of
             the offset per correction).
@@ -95,6 +98,7 @@ class CarrySettings:
     sigma_good: float = 0.05
     w_margin: float = 4.0
     w_sigma: float = 2.0
+    w_start: float = 1.0
     continuation_iters: int = 25
     pull_gain: float = 0.5
     retries: int = 4
@@ -137,6 +141,7 @@ class _Layers:
         self.solves = 0
         self.valid = None
         self.rejected = [0] * len(self.idx)
+        self.start = robot.q_min * 0.0  # set by build: the first seed
 
     # -- single solves -------------------------------------------------------
     def _penalty(self, q: np.ndarray, sigma: float) -> float:
@@ -218,6 +223,7 @@ class _Layers:
         """
         cs = self.cs
         L = len(self.idx)
+        self.start = np.asarray(seeds[0], dtype=float)
         hints = np.zeros((0, 7)) if hints is None else np.atleast_2d(hints)
         hints = hints[np.isfinite(hints).all(axis=1)]
         hint_p = np.array([self.robot.tcp_pose(h)[:3, 3] for h in hints]).reshape(-1, 3)
@@ -259,7 +265,8 @@ class _Layers:
         """Node index per layer of the cheapest branch, or ``(None, last reachable layer)``."""
         cs = self.cs
         L = len(self.idx)
-        cost = [np.array([n.cost for n in self.nodes[0]])]
+        cost = [np.array([n.cost + cs.w_start * float(np.linalg.norm(n.q - self.start))
+                          for n in self.nodes[0]])]
         back: list[np.ndarray] = [np.zeros(len(self.nodes[0]), dtype=int)]
         last = 0 if len(self.nodes[0]) else -1
         for lay in range(1, L):

@@ -360,8 +360,9 @@ class _MotionPlanner:
         from .exceptions import MotionFailure
         from .grasp_order import screw_tcp_path
         from .grasp_screen import exit_pose
-        from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, static_phase
+        from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, screw_breaks, static_phase
         from .sclerp import sclerp_path
+        from .smoothing import smooth_self_motion
 
         segs, robot = self.segs, self.robot
         width = float(cand.width)
@@ -400,9 +401,12 @@ class _MotionPlanner:
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
             phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
             return _rephase(f, phase)
-        appr_q = tracked.q[:na]
-        carry_q = tracked.q[na - 1 : na - 1 + nc]
-        retr_q = tracked.q[na + nc - 2 :]
+        # kinks of the joint path where the TCP path is smooth would make the robot stop
+        q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=screw_breaks(whole),
+                                        exact=(na - 1, na + nc - 2))
+        appr_q = q_track[:na]
+        carry_q = q_track[na - 1 : na - 1 + nc]
+        retr_q = q_track[na + nc - 2 :]
         pre_q = appr_q[0]
         oMobj_end = carry_obj[-1]
 
@@ -441,13 +445,15 @@ class _MotionPlanner:
                                                           object_table_allowed=True,
                                                           phase="transit", segments=group, **kw),
                              tr, appr_q, approach_path, ap),
-            static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0),
+            static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
+                         self.grip),
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
                                clear_carry or None, carry_tcp, cand.objMtcp),
         ]
         if release:
             phases += [
-                static_phase(robot, "open", gi, group, carry_q[-1], width, open_w, oMobj_end),
+                static_phase(robot, "open", gi, group, carry_q[-1], width, open_w, oMobj_end,
+                             self.grip),
                 retimed_path(robot, "retreat", gi, group, retr_q, open_w, oMobj_end,
                                    rt, retreat_path, None),
         ]

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "GRIPPER_TIME_S",
     "OPEN_MARGIN_M",
     "MotionResult",
     "Phase",
@@ -39,7 +38,6 @@ __all__ = [
     "static_phase",
 ]
 
-GRIPPER_TIME_S = 0.5  # closing or opening the Panda gripper
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
 
 
@@ -255,12 +253,15 @@ def retimed_p2p(robot, name, gi, group, qs, opening, oMobj, clearance):
                       path_deviation=0.0)
 
 
-def static_phase(robot, name, gi, group, q, w0, w1, oMobj):
-    """The arm at rest while the fingers move from ``w0`` to ``w1`` (m)."""
-    n = int(round(GRIPPER_TIME_S / 0.001)) + 1
-    t = np.arange(n) * 0.001
-    s = t / t[-1]
-    s = s * s * (3 - 2 * s)  # smooth finger motion
+def static_phase(robot, name, gi, group, q, w0, w1, oMobj, grip):
+    """The arm at rest while the fingers move from ``w0`` to ``w1`` (m) at ``grip.speed``
+    and then rest ``grip.settle_s`` (a :class:`plan.GripperSpec`)."""
+    dt = 0.001
+    n = int(round(grip.move_time(w0, w1) / dt)) + 1
+    t = np.arange(n) * dt
+    moving = max(abs(w1 - w0) / grip.speed, dt)
+    s = np.minimum(t / moving, 1.0)
+    s = s * s * (3 - 2 * s)  # smooth finger motion, then at rest
     return make_phase(robot, name, gi, group, t, np.tile(q, (n, 1)), w0 + (w1 - w0) * s,
                       np.broadcast_to(oMobj, (n, 4, 4)), None, stops=0,
                       limit_fractions=(0.0, 0.0, 0.0), coverage="static", path_deviation=0.0)

@@ -266,6 +266,9 @@ class GripperSpec:
         sigma: Torsional friction coefficient (m): ``|mz| <= sigma fz``.
         f_max: Largest normal force of one finger (N).
         finger_depth: Usable finger pad depth from the TCP (m).
+        speed: Rate of change of the opening (m/s) when the fingers close or open.
+        settle_s: Time the fingers rest after moving (s): at the object, for the grasp
+            force to build; open, for it to vanish before the arm moves.
     """
 
     max_opening: float = 0.08
@@ -273,6 +276,12 @@ class GripperSpec:
     sigma: float = 0.6
     f_max: float = 30.0
     finger_depth: float = 0.02
+    speed: float = 0.1
+    settle_s: float = 0.1
+
+    def move_time(self, w0: float, w1: float) -> float:
+        """Seconds of a close or an open from opening ``w0`` to ``w1`` (m)."""
+        return abs(float(w1) - float(w0)) / self.speed + self.settle_s
 
 
 @dataclass(frozen=True)

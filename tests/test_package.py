@@ -15,6 +15,7 @@ ORDER = [
     "exceptions", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
+    "smoothing",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "report", "report_data", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
@@ -51,7 +52,8 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "collision", "topp", "retiming", "grasp_poses"}
-    planners = {"carry", "transit", "certify", "reach", "phases", "grasp_screen", "certificates"}
+    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "grasp_screen",
+                "certificates"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
     searches = {"carry", "transit", "certify", "reach"}
