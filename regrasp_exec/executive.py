@@ -342,7 +342,7 @@ class _MotionPlanner:
 
     # -- one attempt -------------------------------------------------------
     def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
-                  release: bool = True):
+                  release: bool = True, lead=None):
         """Plan every phase of ``group`` with grasp ``cand``.
 
         The carry is the constrained part (the TCP must follow the object's screws), and
@@ -354,15 +354,19 @@ class _MotionPlanner:
         object at the end (no open, no retreat).
 
         Returns:
-            ``(phases, q_end, oMobj_end)``, or the :class:`MotionFailure` of the attempt.
+            ``(phases, q_end, oMobj_end, lead)``, or the :class:`MotionFailure` of the
+            attempt. ``lead`` (a :class:`transit_timing.Lead`, None without release) is the retreat,
+            not yet timed: the next group's transit takes it into one motion (``lead`` in,
+            the previous group's), so the arm does not stop between the two.
         """
         from .carry import plan_carry
         from .exceptions import MotionFailure
         from .grasp_order import screw_tcp_path
         from .grasp_screen import exit_pose
-        from .phases import OPEN_MARGIN_M, retimed_path, retimed_transit, screw_breaks, static_phase
+        from .phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
         from .sclerp import sclerp_path
         from .smoothing import smooth_self_motion
+        from .transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
         width = float(cand.width)
@@ -444,19 +448,22 @@ class _MotionPlanner:
                              lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
                                                           object_table_allowed=True,
                                                           phase="transit", segments=group, **kw),
-                             tr, appr_q, approach_path, ap),
+                             tr, appr_q, approach_path, ap, lead=lead),
             static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
                          self.grip),
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
                                clear_carry or None, carry_tcp, cand.objMtcp),
         ]
+        next_lead = None
         if release:
-            phases += [
-                static_phase(robot, "open", gi, group, carry_q[-1], width, open_w, oMobj_end,
-                             self.grip),
-                retimed_path(robot, "retreat", gi, group, retr_q, open_w, oMobj_end,
-                                   rt, retreat_path, None),
-        ]
+            phases.append(static_phase(robot, "open", gi, group, carry_q[-1], width, open_w,
+                                       oMobj_end, self.grip))
+            # timed with the next transit (or alone, when nothing follows)
+            next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
+                             lambda qs, **kw: self._check(qs, open_w, oMobj_end, held=False,
+                                                          object_table_allowed=True,
+                                                          phase="retreat", segments=group,
+                                                          **kw))
         # The timed carry must still follow the screws (the time law follows a spline
         # through the joint samples, which may leave the TCP path between them).
         for ph in phases:
@@ -467,7 +474,7 @@ class _MotionPlanner:
                                      f"{ph.max_path_error[0] * 1e3:.2f} mm / "
                                      f"{ph.max_path_error[1]:.4f} rad (tolerance "
                                      f"{CARRY_TOL_M * 1e3:.0f} mm / {CARRY_TOL_RAD} rad)")
-        return phases, retr_q[-1], oMobj_end
+        return phases, retr_q[-1], oMobj_end, next_lead
 
     def _transit(self, q_cur, pre_q, opening, oMobj, group):
         """A collision-free joint-space transit to the pre-grasp (:func:`transit.plan_transit`).
@@ -600,6 +607,7 @@ class _MotionPlanner:
         options_cache = ({tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
                          if st.executed.feasible else {})
         q_cur = self.q_home.copy()
+        lead = None  # the last retreat, timed with the next transit
         phases: list = []
         chosen, executed, splits, merges = [], [], [], []
         merged_from: dict = {}  # merged group -> (head, tail, why the object can't be let go)
@@ -659,7 +667,7 @@ class _MotionPlanner:
             budget = min(self.options.max_grasp_tries,
                          n_pass + (0 if can_split else UNSCREENED_TRIES))
             for cand in tries[:budget]:
-                out = self.try_grasp(gi, group, cand, q_cur, release=release)
+                out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
                     self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
@@ -668,7 +676,7 @@ class _MotionPlanner:
                 result = out
                 break
             if result is not None:
-                ph, q_cur, _ = result
+                ph, q_cur, _, lead = result
                 phases.extend(ph)
                 chosen.append(cand)
                 executed.append(group)
@@ -718,6 +726,8 @@ class _MotionPlanner:
                             MotionFailure("grasp", "no_grasp", group, detail=evidence))
             break
         feasible = reason is None
+        if feasible and lead is not None:
+            phases.append(lead.alone(self.robot))  # the last retreat: nothing follows
         traj = concat_phases(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj,

@@ -7,13 +7,10 @@ geometric joint path becomes a phase sampled at 1 kHz (:func:`retiming.retime_pa
 time-optimal and jerk-limited along the path, a smooth finger motion while the arm
 rests). The executive decides which phases to plan; this module only builds them.
 
-The robot stops only where the task needs it: before the fingers close or open, where
-the carried object's screw changes (a contact change, or a corner of its path), and
-at the end of a retreat. The transit does not stop at its via points nor at the
-pre-grasp: :func:`retimed_transit` times transit and approach as one motion along a
-smooth path through the via points that enters the approach along its tangent,
-collision-checks that path itself, and falls back to stopping at the via points when
-no rounding of the corners is free.
+The robot stops only where the task needs it: before the fingers close or open, and
+where the carried object's screw changes (a contact change, or a corner of its path).
+The motion from one grasp to the next (retreat, transit, approach) is timed as one
+in :mod:`transit_timing`.
 """
 
 from __future__ import annotations
@@ -33,7 +30,6 @@ __all__ = [
     "path_error",
     "retimed_p2p",
     "retimed_path",
-    "retimed_transit",
     "screw_breaks",
     "static_phase",
 ]
@@ -326,136 +322,6 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
                       limit_fractions=_fractions(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=_coverage(reps, tr.deviation),
                       path_deviation=float(tr.deviation.max()))
-
-
-BLEND_TOLERANCES = (np.inf, 0.1, 0.03)
-"""How far (rad) a transit may cut its via-point corners, tried in this order."""
-ENTRY_RAD = 0.15
-"""The transit enters the approach along the approach's tangent over at most this (rad)."""
-
-
-def _rounded(W: np.ndarray, tangent: np.ndarray | None, tol: float, q_min, q_max,
-             step: float = 0.02):
-    """Samples of the polyline ``W`` with its corners rounded within ``tol`` (rad), entering
-    its last point along ``tangent`` (an extra vertex behind it, within the joint limits),
-    every ``step`` rad or closer."""
-    from .retiming import PathGeometry
-
-    W = np.asarray(W, dtype=float)
-    if tangent is not None:
-        last = np.linalg.norm(W[-1] - W[-2])
-        d = W[-1] - W[-2]
-        if last > 1e-9 and np.dot(d, tangent) < last * np.cos(0.01):
-            # how far back along the tangent before a joint limit (the extra vertex stays inside)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(tangent > 0, (W[-1] - q_min) / tangent,
-                                np.where(tangent < 0, (W[-1] - q_max) / tangent, np.inf))
-            delta = max(0.0, min(ENTRY_RAD, 0.5 * last, 0.9 * float(np.min(room))))
-            W = np.vstack([W[:-1], W[-1] - delta * tangent, W[-1:]])
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(W, axis=0), axis=1) > 1e-9])
-    W = W[keep]
-    if len(W) < 2:
-        return W
-    g = PathGeometry.build(W, tol)
-    b = g.b[g.b > 0]
-    h = min(step, float(b.min()) / 3.0) if len(b) else step
-    n = max(2, int(np.ceil(g.length / h)) + 1)
-    q = g.evaluate(np.linspace(0.0, g.length, n))[0]
-    q[0], q[-1] = W[0], W[-1]
-    return q
-
-
-def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
-                    approach_q, approach_ref, approach_clearance):
-    """Transit through the via points ``qs`` and approach ``approach_q``, one motion.
-
-    The robot does not stop at the via points nor at the pre-grasp (``qs[-1] ==
-    approach_q[0]``): the transit's corners are rounded (as far as ``BLEND_TOLERANCES``
-    allows, first the widest), it enters the approach along the approach's tangent, and
-    the spline through transit and approach samples is timed as one path. ``check(qs,
-    deviation=...)`` (collision.check_path of this scene, opening and object) checks that
-    spline itself (its knots, and the distance of the spline from its chords as the
-    deviation). When every rounding collides, the transit stops at each via point and at
-    the pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
-
-    Returns:
-        ``[transit phase, approach phase]``.
-    """
-    from .retiming import retime_path
-    from .topp import CubicPath
-
-    r = robot
-    W = np.asarray(qs, dtype=float)
-    A = np.asarray(approach_q, dtype=float)
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(A, axis=0), axis=1) > 1e-12])
-    tangent = None
-    if keep.sum() >= 2:
-        d1 = CubicPath.through(A[keep]).evaluate(np.zeros(1))[1][0]
-        tangent = d1 / np.linalg.norm(d1)
-    attempts = []
-    for tol in BLEND_TOLERANCES if len(W) >= 2 and np.linalg.norm(W[-1] - W[0]) > 1e-9 else ():
-        pts = _rounded(W, tangent, tol, r.q_min, r.q_max)
-        path = np.vstack([pts, A[1:]])
-        tr = retime_path(path, r.v_max, r.a_max, r.j_max, corner=None,
-                         q_limits=(r.q_min, r.q_max))
-        if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
-            attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
-            continue
-        rep = check(path, deviation=tr.deviation)
-        attempts.append(f"rounded {tol:.3g} rad: {'free' if rep.ok else rep.failure.detail}")
-        if rep.ok:
-            # checked with the deviation in its requirement: the spline itself is covered
-            return _split_transit(r, gi, group, tr, len(pts) - 1, opening, oMobj, rep, rep,
-                                  approach_ref, stops_transit=0, deviation=tr.deviation,
-                                  uncovered=np.zeros_like(tr.deviation))
-    # Stop at every via point and at the pre-grasp, on the checked polyline.
-    path = np.vstack([W, A[1:]])
-    tr = retime_path(path, r.v_max, r.a_max, r.j_max, breaks=range(1, len(W)), corner=None,
-                     q_limits=(r.q_min, r.q_max))
-    import logging
-
-    logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
-    return _split_transit(r, gi, group, tr, len(W) - 1, opening, oMobj, transit_clearance,
-                          approach_clearance, approach_ref,
-                          stops_transit=len(tr.stops), deviation=tr.deviation,
-                          uncovered=tr.deviation)
-
-
-REST_VELOCITY = 5e-3  # rad/s: slower than this on every joint, the arm is at rest
-
-
-def _rests(q: np.ndarray, dt: float) -> int:
-    """How often the arm comes to rest along samples ``q`` (T,7), its start not counted."""
-    if len(q) < 2 or np.ptp(q, axis=0).max() <= 1e-9:
-        return 0
-    qp = np.concatenate([np.repeat(q[:1], 3, axis=0), q, np.repeat(q[-1:], 3, axis=0)])
-    rest = (np.abs(qp[2:] - qp[:-2]).max(axis=1) / (2 * dt) < REST_VELOCITY)[2:-2]
-    runs = np.flatnonzero(np.diff(np.r_[0, rest.astype(int)]) == 1)
-    return int(len(runs) - (1 if rest[0] else 0))
-
-
-def _split_transit(r, gi, group, tr, k_pre, opening, oMobj, rep_t, rep_a, approach_ref,
-                   stops_transit, deviation, uncovered):
-    """The transit and approach phases of one trajectory, split where it reaches the pre-grasp."""
-    s_pre = float(tr.knots[k_pre])
-    k = int(np.clip(np.searchsorted(tr.s, s_pre - 1e-12), 0, len(tr.t) - 1))
-    obj = np.broadcast_to(oMobj, (len(tr.t), 4, 4))
-    grip = np.full(len(tr.t), opening)
-    out = []
-    for name, sl, rep, stops in (("transit", slice(0, k + 1), rep_t, stops_transit),
-                                 ("approach", slice(k, None), rep_a, 1)):
-        t = tr.t[sl] - tr.t[sl][0]
-        q = tr.q[sl]
-        # a time-optimal law may all but stop in a tight rounded corner, and the via points'
-        # stops may fall on either side of the split: count the rests from the samples
-        stops = _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3)
-        c, reps = _reports(rep)
-        err = path_error(fk_tcp(r, q), approach_ref) if name == "approach" else None
-        lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
-        out.append(make_phase(r, name, gi, group, t, q, grip[sl], obj[sl], c, err, stops=stops,
-                              limit_fractions=lf, coverage=_coverage(reps, uncovered),
-                              path_deviation=float(np.max(deviation))))
-    return out
 
 
 def fk_tcp(robot, q: np.ndarray) -> np.ndarray:

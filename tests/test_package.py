@@ -16,7 +16,7 @@ ORDER = [
     "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
     "smoothing",
-    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "report", "report_data", "visualization",
+    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing", "report", "report_data", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
 MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
@@ -52,8 +52,8 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "collision", "topp", "retiming", "grasp_poses"}
-    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "grasp_screen",
-                "certificates"}
+    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "transit_timing",
+                "grasp_screen", "certificates"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
     searches = {"carry", "transit", "certify", "reach"}

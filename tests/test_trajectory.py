@@ -122,6 +122,21 @@ def test_regrasp_plans_regrasp(checked):
         assert result.carry_samples > 0
 
 
+def test_regrasp_retreat_runs_into_the_next_transit(checked):
+    """Between two grasps the arm does not stop where the retreat ends: it leaves the
+    retreat moving (one joint path through retreat and transit), and the only rests of the
+    motion are where the fingers close or open and where the object's screw changes."""
+    report, traj, result = checked("cheezit_pivot3")
+    phases = report["motion"]["phases"]
+    k = next(i for i, p in enumerate(phases)
+             if p["name"] == "retreat" and i + 1 < len(phases) and phases[i + 1]["name"] == "transit")
+    assert phases[k]["stops"] == 0
+    t, q, idx = traj["t"], traj["q"], np.flatnonzero(traj["phase"] == k)
+    end = idx[-1]
+    speed = np.abs(q[end + 1] - q[end - 1]).max() / (t[end + 1] - t[end - 1])
+    assert speed > 0.05, f"the arm rests ({speed:.4f} rad/s) where the retreat ends"
+
+
 def test_checked_figures(checked):
     """The figures the check reports are within the requirements (and not vacuous)."""
     report, traj, r = checked(PERTURB_PLAN)

@@ -1,0 +1,245 @@
+"""The way from one grasp to the next, timed as one motion: retreat, transit, approach.
+
+The robot does not stop between the previous group's retreat and the transit, at the
+transit's via points, nor at the pre-grasp: :func:`retimed_transit` rounds the via
+points' corners, leaves the retreat along its tangent and enters the approach along its
+tangent, times the spline through all the samples as one path
+(:func:`retiming.retime_path`), collision-checks that spline itself, and falls back to
+stopping at the via points when no rounding of the corners is free. A retreat waits as
+a :class:`Lead` until the next transit is known (or is timed alone at the end).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .phases import (
+    Phase,
+    _coverage,
+    _fractions,
+    _reports,
+    fk_tcp,
+    make_phase,
+    path_error,
+    retimed_path,
+)
+
+__all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "Lead", "retimed_transit"]
+
+
+BLEND_TOLERANCES = (np.inf, 0.1, 0.03)
+"""How far (rad) a transit may cut its via-point corners, tried in this order."""
+ENTRY_RAD = 0.15
+"""The transit enters the approach along the approach's tangent over at most this (rad)."""
+
+
+def _tangent_vertex(end: np.ndarray, nxt: np.ndarray, tangent: np.ndarray, q_min, q_max):
+    """A vertex ``end + delta tangent`` toward the polyline's neighbour ``nxt`` of its end
+    point ``end`` (within the joint limits, at most ``ENTRY_RAD`` and half the edge away),
+    so that the rounded path leaves or enters ``end`` along ``tangent``; None when the edge
+    already runs along it."""
+    edge = float(np.linalg.norm(nxt - end))
+    if edge <= 1e-9 or np.dot(nxt - end, tangent) >= edge * np.cos(0.01):
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(tangent > 0, (q_max - end) / tangent,
+                        np.where(tangent < 0, (q_min - end) / tangent, np.inf))
+    delta = max(0.0, min(ENTRY_RAD, 0.5 * edge, 0.9 * float(np.min(room))))
+    return end + delta * tangent
+
+
+def _rounded(W: np.ndarray, tangent: np.ndarray | None, tol: float, q_min, q_max,
+             step: float = 0.02, exit_tangent: np.ndarray | None = None):
+    """Samples of the polyline ``W`` with its corners rounded within ``tol`` (rad), entering
+    its last point along ``tangent`` and leaving its first along ``exit_tangent`` (an extra
+    vertex next to each, within the joint limits), every ``step`` rad or closer."""
+    from .retiming import PathGeometry
+
+    W = np.asarray(W, dtype=float)
+    if tangent is not None and len(W) >= 2:
+        v = _tangent_vertex(W[-1], W[-2], -tangent, q_min, q_max)
+        if v is not None:
+            W = np.vstack([W[:-1], v, W[-1:]])
+    if exit_tangent is not None and len(W) >= 2:
+        v = _tangent_vertex(W[0], W[1], exit_tangent, q_min, q_max)
+        if v is not None:
+            W = np.vstack([W[:1], v, W[1:]])
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(W, axis=0), axis=1) > 1e-9])
+    W = W[keep]
+    if len(W) < 2:
+        return W
+    g = PathGeometry.build(W, tol)
+    b = g.b[g.b > 0]
+    h = min(step, float(b.min()) / 3.0) if len(b) else step
+    n = max(2, int(np.ceil(g.length / h)) + 1)
+    q = g.evaluate(np.linspace(0.0, g.length, n))[0]
+    q[0], q[-1] = W[0], W[-1]
+    return q
+
+
+@dataclass(frozen=True, eq=False)
+class Lead:
+    """A retreat not yet timed: it runs into the next transit without stopping.
+
+    Attributes:
+        q: Its joint path (R,7), from the opened grasp out; ``q[-1]`` starts the transit.
+        ref: Its TCP reference path (R,4,4).
+        clearance: Its collision report.
+        opening: Finger opening during it (m).
+        oMobj: Where the object rests (4,4).
+        gi, group: The grasp group it ends.
+        check: ``check(qs, deviation=) -> CollisionReport`` in its own scene and opening.
+    """
+
+    q: np.ndarray
+    ref: np.ndarray
+    clearance: object
+    opening: float
+    oMobj: np.ndarray
+    gi: int
+    group: tuple
+    check: object
+
+    def alone(self, robot) -> Phase:
+        """The retreat timed on its own, from rest to rest."""
+        return retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
+                            self.oMobj, self.clearance, self.ref, None)
+
+
+def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:
+    """Unit tangent (7,) of the spline through the samples ``P`` at its start or end."""
+    from .topp import CubicPath
+
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(P, axis=0), axis=1) > 1e-12])
+    if keep.sum() < 2:
+        return None
+    path = CubicPath.through(P[keep])
+    d1 = path.evaluate(np.array([path.S[-1] if at_end else 0.0]))[1][0]
+    n = float(np.linalg.norm(d1))
+    return d1 / n if n > 0 else None
+
+
+def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
+                    approach_q, approach_ref, approach_clearance, lead: Lead | None = None):
+    """Transit through the via points ``qs`` and approach ``approach_q``, one motion
+    (``lead``: the previous group's retreat before it, in the same motion).
+
+    The robot does not stop at the via points nor at the pre-grasp (``qs[-1] ==
+    approach_q[0]``), nor between the retreat and the transit (``lead.q[-1] == qs[0]``):
+    the transit's corners are rounded (as far as ``BLEND_TOLERANCES`` allows, first the
+    widest), it leaves the retreat along the retreat's tangent and enters the approach
+    along the approach's, and the spline through all samples is timed as one path.
+    ``check(qs, deviation=...)`` (collision.check_path of this scene, opening and object)
+    checks that spline itself (its knots, and the distance of the spline from its chords
+    as the deviation), ``lead.check`` the retreat's part. When every rounding collides,
+    the retreat is timed alone and the transit stops at each via point and at the
+    pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
+
+    With a ``lead``, the retreat timed alone followed by the transit is also timed, and
+    the faster of the two is kept (the joined spline may have to follow its polyline).
+
+    Returns:
+        ``[retreat phase (with a lead), transit phase, approach phase]``.
+    """
+    if lead is not None:
+        args = (robot, gi, group, qs, opening, oMobj, check, transit_clearance, approach_q,
+                approach_ref, approach_clearance)
+        joined = _retimed_transit(*args, lead=lead)
+        apart = [lead.alone(robot), *_retimed_transit(*args, lead=None)]
+        return min((joined, apart), key=lambda ps: sum(p.duration for p in ps))
+    return _retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
+                            approach_q, approach_ref, approach_clearance, lead=None)
+
+
+def _retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
+                     approach_q, approach_ref, approach_clearance, lead):
+    from .retiming import retime_path
+
+    r = robot
+    W = np.asarray(qs, dtype=float)
+    A = np.asarray(approach_q, dtype=float)
+    tangent = _end_tangent(A, at_end=False)
+    head = np.zeros((0, 7)) if lead is None else np.asarray(lead.q, dtype=float)[:-1]
+    exit_tangent = None if lead is None else _end_tangent(np.asarray(lead.q, float), True)
+    attempts = []
+    for tol in BLEND_TOLERANCES if len(W) >= 2 and np.linalg.norm(W[-1] - W[0]) > 1e-9 else ():
+        pts = _rounded(W, tangent, tol, r.q_min, r.q_max, exit_tangent=exit_tangent)
+        path = np.vstack([head, pts, A[1:]])
+        tr = retime_path(path, r.v_max, r.a_max, r.j_max, corner=None,
+                         q_limits=(r.q_min, r.q_max))
+        if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
+            attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
+            continue
+        rep = check(path[len(head):], deviation=tr.deviation)
+        rep_lead = None if lead is None or not rep.ok else lead.check(lead.q,
+                                                                       deviation=tr.deviation)
+        ok = rep.ok and (rep_lead is None or rep_lead.ok)
+        why = rep.failure.detail if not rep.ok else (
+            "free" if ok else f"retreat: {rep_lead.failure.detail}")
+        attempts.append(f"rounded {tol:.3g} rad: {why}")
+        if ok:
+            # checked with the deviation in its requirement: the spline itself is covered
+            return _split_transit(r, gi, group, tr, len(head), len(head) + len(pts) - 1,
+                                  opening, oMobj, rep, rep, approach_ref, lead, rep_lead,
+                                  stops_transit=0, deviation=tr.deviation,
+                                  uncovered=np.zeros_like(tr.deviation))
+    # The retreat alone, then a stop at every via point and at the pre-grasp, on the
+    # checked polyline.
+    path = np.vstack([W, A[1:]])
+    tr = retime_path(path, r.v_max, r.a_max, r.j_max, breaks=range(1, len(W)), corner=None,
+                     q_limits=(r.q_min, r.q_max))
+    import logging
+
+    logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
+    return ([] if lead is None else [lead.alone(r)]) + _split_transit(
+        r, gi, group, tr, 0, len(W) - 1, opening, oMobj, transit_clearance, approach_clearance,
+        approach_ref, None, None, stops_transit=len(tr.stops), deviation=tr.deviation,
+        uncovered=tr.deviation)
+
+
+REST_VELOCITY = 5e-3  # rad/s: slower than this on every joint, the arm is at rest
+
+
+def _rests(q: np.ndarray, dt: float) -> int:
+    """How often the arm comes to rest along samples ``q`` (T,7), its start not counted."""
+    if len(q) < 2 or np.ptp(q, axis=0).max() <= 1e-9:
+        return 0
+    qp = np.concatenate([np.repeat(q[:1], 3, axis=0), q, np.repeat(q[-1:], 3, axis=0)])
+    rest = (np.abs(qp[2:] - qp[:-2]).max(axis=1) / (2 * dt) < REST_VELOCITY)[2:-2]
+    runs = np.flatnonzero(np.diff(np.r_[0, rest.astype(int)]) == 1)
+    return int(len(runs) - (1 if rest[0] else 0))
+
+
+def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a, approach_ref,
+                   lead, rep_lead, stops_transit, deviation, uncovered):
+    """The retreat (with a ``lead``), transit and approach phases of one trajectory, split
+    where it reaches the retreat's end (input sample ``k_lead``) and the pre-grasp
+    (``k_pre``)."""
+
+    def at(k_in: int) -> int:
+        s_k = float(tr.knots[k_in])
+        return int(np.clip(np.searchsorted(tr.s, s_k - 1e-12), 0, len(tr.t) - 1))
+
+    k0, k = at(k_lead), at(k_pre)
+    parts = [("transit", slice(k0, k + 1), rep_t, None, opening, oMobj, gi, group),
+             ("approach", slice(k, None), rep_a, approach_ref, opening, oMobj, gi, group)]
+    if lead is not None:
+        parts.insert(0, ("retreat", slice(0, k0 + 1), rep_lead, lead.ref, lead.opening,
+                         lead.oMobj, lead.gi, lead.group))
+    out = []
+    for name, sl, rep, ref, w, oM, g_i, grp in parts:
+        t = tr.t[sl] - tr.t[sl][0]
+        q = tr.q[sl]
+        # a time-optimal law may all but stop in a tight rounded corner, and the via points'
+        # stops may fall on either side of the split: count the rests from the samples
+        stops = _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3)
+        c, reps = _reports(rep)
+        err = path_error(fk_tcp(r, q), ref) if ref is not None else None
+        lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
+        out.append(make_phase(r, name, g_i, grp, t, q, np.full(len(t), w),
+                              np.broadcast_to(oM, (len(t), 4, 4)), c, err, stops=stops,
+                              limit_fractions=lf, coverage=_coverage(reps, uncovered),
+                              path_deviation=float(np.max(deviation))))
+    return out
