@@ -36,13 +36,17 @@ class RunOptions:
         metric_solver: ``fast`` (default), ``ipopt`` (CasADi reference) or ``cvxpy``.
         max_grasp_tries: Grasps tried per group (each candidate and its flipped twin count
             as two) before the group is split.
-        ik_starts: Inverse-kinematics branches tried at each end of a carry.
+        grasp_choices: Feasible grasps compared per group: the one whose motion (transit
+            to it, approach, carry and the retreat timed alone) is fastest is kept.
+        choice_tries: Most further grasps tried, after the first feasible one, to find
+            the other choices.
     """
 
     motion: bool = True
     metric_solver: str = "fast"
     max_grasp_tries: int = 12
-    ik_starts: int = 4
+    grasp_choices: int = 2
+    choice_tries: int = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -652,7 +656,6 @@ class _MotionPlanner:
             opts = options_cache[group]
             last = not queue
             release = not last or unrest(group[-1]) is None
-            result = None
             failures = []
             carry_poses = [self.segs[group[0]].start_pose] + [
                 screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
@@ -666,16 +669,21 @@ class _MotionPlanner:
             can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
             budget = min(self.options.max_grasp_tries,
                          n_pass + (0 if can_split else UNSCREENED_TRIES))
-            for cand in tries[:budget]:
+            found, first_ok = [], None
+            for k, cand in enumerate(tries[:budget]):
+                if first_ok is not None and (len(found) >= self.options.grasp_choices
+                                             or k - first_ok > self.options.choice_tries):
+                    break
                 out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
                 if isinstance(out, MotionFailure):
                     failures.append(out)
                     self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
                                           **failure_dict(out)})
                     continue
-                result = out
-                break
-            if result is not None:
+                found.append((_robot_time(out, self.robot), k, cand, out))
+                first_ok = k if first_ok is None else first_ok
+            if found:
+                _, _, cand, result = min(found, key=lambda f: f[:2])
                 ph, q_cur, _, lead = result
                 phases.extend(ph)
                 chosen.append(cand)
@@ -750,6 +758,12 @@ def _most_common(failures):
 
     (phase, cause), _ = Counter((f.phase, f.cause) for f in failures).most_common(1)[0]
     return next(f for f in failures if (f.phase, f.cause) == (phase, cause))
+
+
+def _robot_time(out, robot) -> float:
+    """Seconds of a planned group: its phases and its retreat timed alone."""
+    phases, _, _, lead = out
+    return sum(p.duration for p in phases) + (lead.alone(robot).duration if lead else 0.0)
 
 
 def _summarize(failures) -> str:

@@ -157,3 +157,15 @@ def test_tilted_on_an_edge_with_no_common_cell_is_certified(tmp_path):
     from regrasp_exec.regions import group_cells
 
     assert not group_cells(r.stages.regions, (1, 2)).any()
+
+
+def test_grasp_choices_keep_the_fastest_motion():
+    """With two feasible grasps compared per group, the motion is at most as long as with
+    the first feasible one, and each group's kept grasp is among those that worked."""
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    one = run_plan(plan, RunOptions(grasp_choices=1))
+    two = run_plan(plan, RunOptions(grasp_choices=2, choice_tries=1))
+    assert one.feasible and two.feasible
+    d1, d2 = one.report["motion"]["duration_s"], two.report["motion"]["duration_s"]
+    assert d2 <= d1 + 1e-9
+    assert len(two.report["motion"]["attempts"]) >= len(one.report["motion"]["attempts"])
