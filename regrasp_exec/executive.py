@@ -613,7 +613,7 @@ class _MotionPlanner:
         q_cur = self.q_home.copy()
         lead = None  # the last retreat, timed with the next transit
         phases: list = []
-        chosen, executed, splits, merges = [], [], [], []
+        chosen, executed, splits, merges, compared = [], [], [], [], []
         merged_from: dict = {}  # merged group -> (head, tail, why the object can't be let go)
         reason = None
         gi = 0
@@ -687,6 +687,7 @@ class _MotionPlanner:
                 ph, q_cur, _, lead = result
                 phases.extend(ph)
                 chosen.append(cand)
+                compared.append(tuple((int(c.cand_index), t) for t, _, c, _ in found))
                 executed.append(group)
                 gi += 1
                 continue
@@ -740,7 +741,8 @@ class _MotionPlanner:
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj,
                             None if feasible else self.failure, holds_at_end=not release,
-                            merges=tuple(merges), inserted=tuple(self.inserted))
+                            merges=tuple(merges), inserted=tuple(self.inserted),
+                            compared=tuple(compared))
 
 
 def _rephase(f, phase: str):

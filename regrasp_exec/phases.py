@@ -142,6 +142,8 @@ class MotionResult:
         failure: The evidence (phase, cause, segments, joint) when infeasible.
         holds_at_end: The robot keeps holding the object at the end (it would not rest
             stably on the table: in the air, or tilted on an edge).
+        compared: Per executed group, the feasible grasps compared and their robot time
+            (``(cand_index, seconds)``; the fastest was kept).
     """
 
     feasible: bool
@@ -156,6 +158,7 @@ class MotionResult:
     holds_at_end: bool = False
     merges: tuple[dict, ...] = ()
     inserted: tuple[dict, ...] = ()
+    compared: tuple = ()
 
     def to_report(self) -> dict:
         return {
@@ -173,8 +176,10 @@ class MotionResult:
             "attempts": list(self.attempts[:20]),
             "phases": [p.to_report() for p in self.phases],
             "grasps_executed": [
-                {"segments": list(g), "cand_index": int(c.cand_index), "width": r_(c.width)}
-                for g, c in zip(self.groups, self.chosen_grasps)
+                {"segments": list(g), "cand_index": int(c.cand_index), "width": r_(c.width),
+                 "compared": [{"cand_index": int(i), "robot_time_s": round(float(t), 4)}
+                              for i, t in (self.compared[k] if k < len(self.compared) else ())]}
+                for k, (g, c) in enumerate(zip(self.groups, self.chosen_grasps))
             ],
         }
 

@@ -169,3 +169,9 @@ def test_grasp_choices_keep_the_fastest_motion():
     d1, d2 = one.report["motion"]["duration_s"], two.report["motion"]["duration_s"]
     assert d2 <= d1 + 1e-9
     assert len(two.report["motion"]["attempts"]) >= len(one.report["motion"]["attempts"])
+    for g in two.report["motion"]["grasps_executed"]:
+        times = {c["cand_index"]: c["robot_time_s"] for c in g["compared"]}
+        assert 1 <= len(g["compared"]) <= 2 and g["cand_index"] in times
+        assert times[g["cand_index"]] == min(times.values())
+    assert any(len(g["compared"]) == 2 for g in two.report["motion"]["grasps_executed"])
+    assert all(len(g["compared"]) == 1 for g in one.report["motion"]["grasps_executed"])
