@@ -445,6 +445,9 @@ class _MotionPlanner:
                              object_table_allowed=True, phase="retreat", segments=group)
             if not rt.ok:
                 return rt.failure
+        # the grasp works: a shorter way there than round the via points?
+        tres = self._faster(tres, open_w, oMobj0, group)
+        transit_q, tr = tres.q, tres.report
 
         # Timing.
         phases = [
@@ -505,6 +508,25 @@ class _MotionPlanner:
                            segments=group)
         self.transit_methods.append(res.method)
         return res
+
+    def _faster(self, found, opening, oMobj, group):
+        """:func:`transit.faster_transit` of ``found`` in this scene."""
+        from .collision import config_checker
+        from .transit import faster_transit
+
+        if found.method in ("straight", "rrtconnect"):
+            return found
+        valid = config_checker(self.scene, opening, oMobj, held=False,
+                               object_table_allowed=True,
+                               margin=self.stages.plan.robot.clearance_margin)
+        out = faster_transit(
+            self.robot, found,
+            lambda qs: self._check(np.asarray(qs), opening, oMobj, held=False,
+                                   object_table_allowed=True, phase="transit", segments=group),
+            valid, seed=len(self.attempts))
+        if out is not found:
+            self.transit_methods[-1] = out.method
+        return out
 
     def _arm_free(self, opening: float):
         """``valid(q)``: the arm clears itself and the table (the object is left out)."""

@@ -30,6 +30,7 @@ attempts drawn from a numpy generator with the same seed (OMPL's
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import logging
 import time
@@ -49,8 +50,10 @@ __all__ = [
     "TRANSIT_CLEAR_M",
     "TRANSIT_LIFT_M",
     "TransitResult",
+    "faster_transit",
     "plan_transit",
     "rrt_connect",
+    "time_bound",
     "via_paths",
 ]
 
@@ -75,6 +78,8 @@ class RRTSettings:
         attempts: Plans tried (next seed, halved resolution) when the dense check
             rejects both the shortened and the raw path of an attempt.
         shortcuts: Random shortcut attempts after the greedy vertex reduction.
+        compare_checks: Validity checks of the RRT-Connect plan that
+            :func:`faster_transit` compares with a via-point path.
     """
 
     max_checks: int = 20000
@@ -82,6 +87,7 @@ class RRTSettings:
     range_fraction: float = 0.1
     attempts: int = 3
     shortcuts: int = 40
+    compare_checks: int = 3000
 
 
 DEFAULT_RRT = RRTSettings()
@@ -288,6 +294,51 @@ def plan_transit(
                              f"RRT-Connect found no collision-free path (seed {seed}, "
                              f"{total_checks} validity checks)")
     return done(line, False, first, "straight", f, total_checks)
+
+
+def time_bound(robot: Robot, qs) -> float:
+    """Seconds of the polyline ``qs`` with every joint at its speed limit (a lower bound
+    of the timed path, to compare transits)."""
+    d = np.abs(np.diff(np.asarray(qs, dtype=float), axis=0))
+    return float(np.sum(np.max(d / np.asarray(robot.v_max), axis=1)))
+
+
+def faster_transit(robot: Robot, found: TransitResult, check, check_config, *, seed: int = 0,
+                   settings: RRTSettings = DEFAULT_RRT) -> TransitResult:
+    """``found`` (a free via-point path), or a shortened RRT-Connect path between the same
+    ends that is faster by :func:`time_bound` and free by the same dense ``check``.
+
+    The via points (home, the hover above the goal) are safe but roundabout; a tree
+    search with shortcuts often finds a way that is not. Only worth its validity checks
+    once the rest of a grasp's motion is known to work.
+    """
+    if not found.ok or found.method in ("straight", "rrtconnect"):
+        return found
+    t0 = time.perf_counter()
+    q_start, q_goal = found.q[0], found.q[-1]
+    lo = np.minimum(robot.q_min, np.minimum(q_start, q_goal))
+    hi = np.maximum(robot.q_max, np.maximum(q_start, q_goal))
+    try:
+        raw, n_checks = rrt_connect(check_config, q_start, q_goal, lo, hi,
+                                    seed=_ompl_seed(seed, 0), resolution=settings.resolution,
+                                    range_fraction=settings.range_fraction,
+                                    max_checks=settings.compare_checks)
+    except ImportError:
+        return found
+    if raw is None:
+        return found
+    step = settings.resolution * float(np.linalg.norm(hi - lo))
+    short = shortcut(raw, check_config, step, np.random.default_rng([seed, 0]), settings.shortcuts)
+    note = f"rrtconnect compared ({len(short)} waypoints, {time_bound(robot, short):.3f} s " \
+           f"vs {found.method} {time_bound(robot, found.q):.3f} s at the speed limits)"
+    if time_bound(robot, short) >= time_bound(robot, found.q):
+        return dataclasses.replace(found, attempts=found.attempts + (note + ": slower",))
+    rep = check(short)
+    if not rep.ok:
+        return dataclasses.replace(found, attempts=found.attempts + (note + ": collides",))
+    return TransitResult(short, True, rep, "rrtconnect",
+                         found.planning_time_s + time.perf_counter() - t0, None,
+                         found.attempts + (note + ": faster",), found.validity_checks + n_checks)
 
 
 def _ompl_seed(seed: int, attempt: int) -> int:

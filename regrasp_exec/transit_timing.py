@@ -137,24 +137,9 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     the retreat is timed alone and the transit stops at each via point and at the
     pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
 
-    With a ``lead``, the retreat timed alone followed by the transit is also timed, and
-    the faster of the two is kept (the joined spline may have to follow its polyline).
-
     Returns:
         ``[retreat phase (with a lead), transit phase, approach phase]``.
     """
-    if lead is not None:
-        args = (robot, gi, group, qs, opening, oMobj, check, transit_clearance, approach_q,
-                approach_ref, approach_clearance)
-        joined = _retimed_transit(*args, lead=lead)
-        apart = [lead.alone(robot), *_retimed_transit(*args, lead=None)]
-        return min((joined, apart), key=lambda ps: sum(p.duration for p in ps))
-    return _retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
-                            approach_q, approach_ref, approach_clearance, lead=None)
-
-
-def _retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
-                     approach_q, approach_ref, approach_clearance, lead):
     from .retiming import retime_path
 
     r = robot

@@ -200,3 +200,30 @@ def test_shortcut_shortens_and_stays_valid():
         assert all(valid(a + (j / k) * (b - a)) for j in range(k + 1))
     again = shortcut(zig, valid, step, np.random.default_rng(0), 40)
     np.testing.assert_array_equal(out, again)
+
+
+def test_faster_transit_replaces_a_roundabout_via_path(panda, panda_spec, small):
+    """A free via-point path that goes far round (through a configuration 1 rad off on
+    three joints) is replaced by a shortened RRT-Connect path that is faster at the speed
+    limits and free by an independent dense check; a straight line is kept as it is."""
+    from regrasp_exec.transit import TransitResult, faster_transit, time_bound
+
+    qa = np.array(panda_spec.q_home)
+    qb = config_at(panda, panda_spec, [0.45, -0.2, 0.15])
+    detour = 0.5 * (qa + qb) + np.array([0.0, -0.6, 0.0, -0.4, 1.0, 0.6, 1.0])
+    via = np.array([qa, detour, qb])
+    rep = small.check(via)
+    assert rep.ok  # the premise: the roundabout way is free too
+    found = TransitResult(via, True, rep, "via_home", 0.0, None, ("via_home: free",))
+    out = faster_transit(panda, found, small.check, small.fast(), seed=1)
+    assert out.method == "rrtconnect" and out.ok
+    assert time_bound(panda, out.q) < time_bound(panda, via)
+    np.testing.assert_array_equal(out.q[0], qa)
+    np.testing.assert_array_equal(out.q[-1], qb)
+    assert small.check(out.q, stop_at_first=False).ok
+    assert out.attempts[-1].startswith("rrtconnect compared") and out.attempts[-1].endswith("faster")
+
+    line = plan_transit(panda, small.check, qa, qb, q_home=qa, top_z=small.top_z,
+                        opening=OPENING)
+    assert line.method == "straight"
+    assert faster_transit(panda, line, small.check, small.fast()) is line
