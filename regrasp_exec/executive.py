@@ -619,13 +619,90 @@ class _MotionPlanner:
         return k, k + 1
 
     # -- the whole plan ----------------------------------------------------
+    def _merge_unrested(self, group, queue: list, unrest, merges: list, merged_from: dict):
+        """``group``, with the next groups of ``queue`` merged in while the object cannot
+        be let go at its end.
+
+        A regrasp needs the object at rest on the table: where it is not (in the air, or
+        tilted on an edge), the next group is merged in, so that one common grasp serves
+        both (with a lower gamma); where the two share no cell, the object is put down and
+        lifted again between them instead (:meth:`_insert_put_down`). ``merges`` and
+        ``merged_from`` (merged group -> (head, tail, why)) record the merges.
+        """
+        from .regions import group_cells, group_gammas
+
+        while queue and unrest(group[-1]) is not None:
+            nxt = queue.pop(0)
+            merged = group + nxt
+            why = unrest(group[-1])
+            if not group_cells(self.regions, merged, self.mask).any():
+                # No common grasp: put the object down, regrasp it there, lift it again.
+                down = self._insert_put_down(group[-1], why)
+                if down is not None:
+                    place, lift = down
+                    group, nxt = group + (place,), (lift,) + nxt
+                    queue.insert(0, nxt)
+                    continue
+            merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
+                           "reason": f"no regrasp after segment {group[-1]}: {why}",
+                           "gamma": [round(g, 4) for g in
+                                     group_gammas(self.regions, merged, self.mask)]})
+            merged_from[merged] = (group, nxt, why)
+            group = merged
+        return group
+
+    def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
+        """The group's grasps in the order to try them, as many as may be tried: ordered
+        for the robot (:func:`grasp_order.order_for_robot`), with their turned twins, those
+        the reach screen passed first. Grasps the screen failed are tried only a few times
+        (its seeds are few), and not at all in a group that can still be split (the parts
+        are easier)."""
+        from .grasp_order import order_for_robot, with_flips
+        from .screws import screw_displace
+
+        carry_poses = [self.segs[group[0]].start_pose] + [
+            screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
+            for s in group for f in (0.5, 1.0)]
+        ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
+                                  carry_poses)
+        tries = self._screen(group, with_flips(ordered), release=release)
+        n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
+        budget = min(self.options.max_grasp_tries,
+                     n_pass + (0 if can_split else UNSCREENED_TRIES))
+        return tries[:budget]
+
+    def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead):
+        """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
+        more after the first that does).
+
+        Returns:
+            ``(found, failures)``: ``(robot time, try index, grasp, try_grasp result)`` of
+            each grasp that worked, and the :class:`MotionFailure` of each that did not.
+        """
+        from .exceptions import MotionFailure
+        from .phases import failure_dict
+
+        found, failures, first_ok = [], [], None
+        for k, cand in enumerate(tries):
+            if first_ok is not None and (len(found) >= self.options.grasp_choices
+                                         or k - first_ok > self.options.choice_tries):
+                break
+            out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
+            if isinstance(out, MotionFailure):
+                failures.append(out)
+                self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
+                                      **failure_dict(out)})
+                continue
+            found.append((_robot_time(out, self.robot), k, cand, out))
+            first_ok = k if first_ok is None else first_ok
+        return found, failures
+
     def run(self):
         from .exceptions import MotionFailure
-        from .grasp_order import order_for_robot, with_flips
         from .grasp_poses import grasp_candidates
-        from .phases import MotionResult, concat_phases, failure_dict
+        from .phases import MotionResult, concat_phases
         from .regions import group_cells, group_gammas
-        from .screws import rest_problem, screw_displace
+        from .screws import rest_problem
 
         st = self.stages
         part = st.executed if st.executed.feasible else st.partition
@@ -646,28 +723,7 @@ class _MotionPlanner:
             return rest_problem(self.segs[seg_index].end_pose, ext, table)
 
         while queue:
-            group = queue.pop(0)
-            # A regrasp needs the object at rest on the table: where it is not (in the
-            # air, or tilted on an edge), the next group is merged in, so that one
-            # common grasp serves both (with a lower gamma).
-            while queue and unrest(group[-1]) is not None:
-                nxt = queue.pop(0)
-                merged = group + nxt
-                why = unrest(group[-1])
-                if not group_cells(self.regions, merged, self.mask).any():
-                    # No common grasp: put the object down, regrasp it there, lift it again.
-                    down = self._insert_put_down(group[-1], why)
-                    if down is not None:
-                        place, lift = down
-                        group, nxt = group + (place,), (lift,) + nxt
-                        queue.insert(0, nxt)
-                        continue
-                merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
-                               "reason": f"no regrasp after segment {group[-1]}: {why}",
-                               "gamma": [round(g, 4) for g in
-                                         group_gammas(self.regions, merged, self.mask)]})
-                merged_from[merged] = (group, nxt, why)
-                group = merged
+            group = self._merge_unrested(queue.pop(0), queue, unrest, merges, merged_from)
             if group not in options_cache:
                 inter = group_cells(self.regions, group, self.mask)
                 options_cache[group] = grasp_candidates(
@@ -678,32 +734,9 @@ class _MotionPlanner:
             opts = options_cache[group]
             last = not queue
             release = not last or unrest(group[-1]) is None
-            failures = []
-            carry_poses = [self.segs[group[0]].start_pose] + [
-                screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
-                for s in group for f in (0.5, 1.0)]
-            ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
-                                       carry_poses)
-            tries = self._screen(group, with_flips(ordered), release=release)
-            n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
-            # Grasps the screen failed are tried only a few times (its seeds are few), and
-            # not at all in a group that can still be split (the parts are easier).
             can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
-            budget = min(self.options.max_grasp_tries,
-                         n_pass + (0 if can_split else UNSCREENED_TRIES))
-            found, first_ok = [], None
-            for k, cand in enumerate(tries[:budget]):
-                if first_ok is not None and (len(found) >= self.options.grasp_choices
-                                             or k - first_ok > self.options.choice_tries):
-                    break
-                out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
-                if isinstance(out, MotionFailure):
-                    failures.append(out)
-                    self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
-                                          **failure_dict(out)})
-                    continue
-                found.append((_robot_time(out, self.robot), k, cand, out))
-                first_ok = k if first_ok is None else first_ok
+            tries = self._grasps_to_try(group, opts, release, can_split)
+            found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead)
             if found:
                 _, _, cand, result = min(found, key=lambda f: f[:2])
                 ph, q_cur, _, lead = result
