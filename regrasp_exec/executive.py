@@ -483,25 +483,31 @@ class _MotionPlanner:
                                      f"{CARRY_TOL_M * 1e3:.0f} mm / {CARRY_TOL_RAD} rad)")
         return phases, retr_q[-1], oMobj_end, next_lead
 
-    def _transit(self, q_cur, pre_q, opening, oMobj, group):
-        """A collision-free joint-space transit to the pre-grasp (:func:`transit.plan_transit`).
-
-        Returns:
-            ``(waypoints (K,7), collision report)``; the report is not ok when nothing
-            was found (its failure says why).
-        """
+    def _transit_checks(self, opening, oMobj, group):
+        """``(check(qs) -> CollisionReport, valid(q) -> bool)`` of a transit in this scene:
+        the dense path check and the one-configuration check, the object at rest."""
         from .collision import config_checker
-        from .screws import box_vertices
-        from .transit import plan_transit
-
-        margin = self.stages.plan.robot.clearance_margin
 
         def check(qs):
             return self._check(np.asarray(qs), opening, oMobj, held=False,
                                object_table_allowed=True, phase="transit", segments=group)
 
         valid = config_checker(self.scene, opening, oMobj, held=False,
-                               object_table_allowed=True, margin=margin)
+                               object_table_allowed=True,
+                               margin=self.stages.plan.robot.clearance_margin)
+        return check, valid
+
+    def _transit(self, q_cur, pre_q, opening, oMobj, group):
+        """A collision-free joint-space transit to the pre-grasp (:func:`transit.plan_transit`).
+
+        Returns:
+            The :class:`transit.TransitResult`; not ok when nothing was found (its failure
+            says why).
+        """
+        from .screws import box_vertices
+        from .transit import plan_transit
+
+        check, valid = self._transit_checks(opening, oMobj, group)
         top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
         res = plan_transit(self.robot, check, q_cur, pre_q, q_home=self.q_home, top_z=top,
                            opening=opening, seed=len(self.attempts), check_config=valid,
@@ -511,19 +517,12 @@ class _MotionPlanner:
 
     def _faster(self, found, opening, oMobj, group):
         """:func:`transit.faster_transit` of ``found`` in this scene."""
-        from .collision import config_checker
         from .transit import faster_transit
 
         if found.method in ("straight", "rrtconnect"):
             return found
-        valid = config_checker(self.scene, opening, oMobj, held=False,
-                               object_table_allowed=True,
-                               margin=self.stages.plan.robot.clearance_margin)
-        out = faster_transit(
-            self.robot, found,
-            lambda qs: self._check(np.asarray(qs), opening, oMobj, held=False,
-                                   object_table_allowed=True, phase="transit", segments=group),
-            valid, seed=len(self.attempts))
+        check, valid = self._transit_checks(opening, oMobj, group)
+        out = faster_transit(self.robot, found, check, valid, seed=len(self.attempts))
         if out is not found:
             self.transit_methods[-1] = out.method
         return out
