@@ -21,6 +21,9 @@ import numpy as np
 
 __all__ = [
     "OPEN_MARGIN_M",
+    "clearance_reports",
+    "coverage_label",
+    "limit_fraction_peaks",
     "MotionResult",
     "Phase",
     "concat_phases",
@@ -194,7 +197,7 @@ def make_phase(robot, name, gi, group, traj_t, q, gripper, obj, clearance, path_
                  path_err, **extra)
 
 
-def _reports(clearance) -> tuple[float | None, tuple]:
+def clearance_reports(clearance) -> tuple[float | None, tuple]:
     """``clearance`` as (smallest clearance, collision reports): a number, a report or several."""
     if clearance is None:
         return None, ()
@@ -204,7 +207,7 @@ def _reports(clearance) -> tuple[float | None, tuple]:
     return (min(float(c.min_clearance) for c in reps) if reps else None), reps
 
 
-def _coverage(reports, deviation) -> str:
+def coverage_label(reports, deviation) -> str:
     """The phase's collision coverage from its reports and the executed path's deviation."""
     if not reports:
         return ""
@@ -213,7 +216,7 @@ def _coverage(reports, deviation) -> str:
     return f"{reports[0].coverage}, deviation not covered"
 
 
-def _fractions(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float, float, float]:
+def limit_fraction_peaks(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float, float, float]:
     """Peak fractions of the joint limits: the larger of the exact derivatives at the samples
     and the samples' finite differences (which average the derivative between samples)."""
     out = []
@@ -247,10 +250,10 @@ def retimed_p2p(robot, name, gi, group, qs, opening, oMobj, clearance):
         legs += tr.duration > 0
     t = np.concatenate(ts)
     q = np.concatenate(qq)
-    c, reps = _reports(clearance)
+    c, reps = clearance_reports(clearance)
     return make_phase(robot, name, gi, group, t, q, np.full(len(t), opening),
                       np.broadcast_to(oMobj, (len(t), 4, 4)), c, stops=int(legs),
-                      limit_fractions=tuple(ratios), coverage=_coverage(reps, 0.0),
+                      limit_fractions=tuple(ratios), coverage=coverage_label(reps, 0.0),
                       path_deviation=0.0)
 
 
@@ -321,11 +324,11 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
         obj = np.broadcast_to(oMobj, (len(tr.t), 4, 4))
     else:
         obj = tcp @ np.linalg.inv(objMtcp)
-    c, reps = _reports(clearance)
+    c, reps = clearance_reports(clearance)
     return make_phase(robot, name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
                       c, err, stops=_stops(tr),
-                      limit_fractions=_fractions(r, tr.q, tr.qd, tr.qdd, tr.qddd),
-                      coverage=_coverage(reps, tr.deviation),
+                      limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
+                      coverage=coverage_label(reps, tr.deviation),
                       path_deviation=float(tr.deviation.max()))
 
 

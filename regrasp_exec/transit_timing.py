@@ -17,10 +17,10 @@ import numpy as np
 
 from .phases import (
     Phase,
-    _coverage,
-    _fractions,
-    _reports,
+    clearance_reports,
+    coverage_label,
     fk_tcp,
+    limit_fraction_peaks,
     make_phase,
     path_error,
     retimed_path,
@@ -220,11 +220,11 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
         # a time-optimal law may all but stop in a tight rounded corner, and the via points'
         # stops may fall on either side of the split: count the rests from the samples
         stops = _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3)
-        c, reps = _reports(rep)
+        c, reps = clearance_reports(rep)
         err = path_error(fk_tcp(r, q), ref) if ref is not None else None
-        lf = _fractions(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
+        lf = limit_fraction_peaks(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
         out.append(make_phase(r, name, g_i, grp, t, q, np.full(len(t), w),
                               np.broadcast_to(oM, (len(t), 4, 4)), c, err, stops=stops,
-                              limit_fractions=lf, coverage=_coverage(reps, uncovered),
+                              limit_fractions=lf, coverage=coverage_label(reps, uncovered),
                               path_deviation=float(np.max(deviation))))
     return out
