@@ -25,6 +25,7 @@ __all__ = ["RunOptions", "RunResult", "run_plan", "check_plan", "write_outputs",
 METRIC_SOLVERS = ("fast", "ipopt", "cvxpy")
 CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
 UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
+RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the others failed
 
 
 @dataclass(frozen=True)
@@ -541,18 +542,20 @@ class _MotionPlanner:
         return self._arm_checkers[key]
 
     # -- which grasps to try first -----------------------------------------
-    def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True) -> list:
+    def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
+                strong: bool = False) -> list:
         """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
         from .grasp_screen import screen_grasps
 
         res = screen_grasps(self.robot, self.segs, group, grasps, self.q_home,
                             self.stages.obj.table_height,
-                            self.stages.plan.robot.clearance_margin, release=release)
+                            self.stages.plan.robot.clearance_margin, release=release,
+                            strong=strong)
         for g, q, ways in zip(res.passed, res.hints, res.ways):
             self.hints[id(g)] = q
             self.exits[id(g)] = ways
         self.screened.append({"group": list(group), "grasps": len(grasps),
-                              "reachable": len(res.passed)})
+                              "reachable": len(res.passed), "strong": strong})
         return list(res.passed) + list(res.failed)
 
     # -- regrasp by putting the object down ---------------------------------
@@ -650,25 +653,38 @@ class _MotionPlanner:
             group = merged
         return group
 
-    def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
-        """The group's grasps in the order to try them, as many as may be tried: ordered
-        for the robot (:func:`grasp_order.order_for_robot`), with their turned twins, those
-        the reach screen passed first. Grasps the screen failed are tried only a few times
-        (its seeds are few), and not at all in a group that can still be split (the parts
-        are easier)."""
+    def _ordered(self, group, opts) -> list:
+        """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
+        each followed by its turned twin."""
         from .grasp_order import order_for_robot, with_flips
         from .screws import screw_displace
 
         carry_poses = [self.segs[group[0]].start_pose] + [
             screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
             for s in group for f in (0.5, 1.0)]
-        ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
-                                  carry_poses)
-        tries = self._screen(group, with_flips(ordered), release=release)
+        return with_flips(order_for_robot(opts, self.segs[group[0]].start_pose,
+                                          self.robot.oMbase, carry_poses))
+
+    def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
+        """The group's grasps in the order to try them, as many as may be tried
+        (:meth:`_ordered`), those the reach screen passed first. Grasps the screen failed
+        are tried only a few times (its seeds are few), and not at all in a group that can
+        still be split (the parts are easier)."""
+        tries = self._screen(group, self._ordered(group, opts), release=release)
         n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
         budget = min(self.options.max_grasp_tries,
                      n_pass + (0 if can_split else UNSCREENED_TRIES))
         return tries[:budget]
+
+    def _rescue_tries(self, group, opts, release: bool, tried: list) -> list:
+        """When every grasp tried failed in a group that cannot be split: the grasps a
+        strong screen passes (:func:`grasp_screen.screen_grasps` with ``strong``: many more
+        seeds at every key pose and way, so grasps and ways in or out that the quick
+        screen's few seeds missed), not tried yet, at most ``RESCUE_TRIES``."""
+        done = {_grasp_key(c) for c in tried}
+        passed = self._screen(group, self._ordered(group, opts), release=release, strong=True)
+        passed = passed[: self.screened[-1]["reachable"]]
+        return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
 
     def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead):
         """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
@@ -736,6 +752,10 @@ class _MotionPlanner:
             can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
             tries = self._grasps_to_try(group, opts, release, can_split)
             found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead)
+            if not found and not can_split and opts:
+                rescue = self._rescue_tries(group, opts, release, tries)
+                found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead)
+                failures += more
             if found:
                 _, _, cand, result = min(found, key=lambda f: f[:2])
                 ph, q_cur, _, lead = result
@@ -814,6 +834,11 @@ def _most_common(failures):
 
     (phase, cause), _ = Counter((f.phase, f.cause) for f in failures).most_common(1)[0]
     return next(f for f in failures if (f.phase, f.cause) == (phase, cause))
+
+
+def _grasp_key(c) -> tuple:
+    """A grasp's identity across screens (each screen works on fresh twin objects)."""
+    return (int(c.cand_index), tuple(np.round(c.objMtcp, 6).ravel()))
 
 
 def _robot_time(out, robot) -> float:

@@ -14,12 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .reach import hand_clears_table, hand_points, reachable_poses
+from .reach import hand_clears_table, hand_points, reachable_poses, screen_seeds
 from .screws import screw_displace
 
-__all__ = ["EXIT_WAYS", "SCREEN_FRACTIONS", "ScreenResult", "exit_pose", "screen_grasps"]
+__all__ = ["EXIT_WAYS", "SCREEN_FRACTIONS", "STRONG_ITERATIONS", "STRONG_SEEDS", "ScreenResult",
+           "exit_pose", "screen_grasps"]
 
 SCREEN_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # key poses of a segment in the reach screen
+STRONG_SEEDS = 16  # seeds of every solve of a strong screen
+STRONG_ITERATIONS = 60  # damped least-squares iterations of a strong screen's solves
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +68,7 @@ def exit_pose(M: np.ndarray, d: float, way: int) -> np.ndarray:
 
 def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home: np.ndarray,
                   table_height: float, clearance_margin: float,
-                  release: bool = True) -> ScreenResult:
+                  release: bool = True, strong: bool = False) -> ScreenResult:
     """The grasps of ``group`` split into those whose key poses all pass and the others.
 
     First, without any IK, a grasp whose hand (:func:`reach.hand_points`, fingers closed on
@@ -79,7 +82,9 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
     grasp's solution at the key pose before; a grasp out at one pose is not solved
     further. The grasps that pass keep their order (the screen's seeds are few, so a
     fail is only a hint). With ``release`` False (the robot keeps holding at the end) no
-    way out is needed.
+    way out is needed. ``strong``: every key pose and way from :data:`STRONG_SEEDS`
+    seeds (and the grasp's own solution before) with :data:`STRONG_ITERATIONS` iterations,
+    for a group whose screened grasps all failed.
     """
     grasps = list(grasps)
     if not grasps:
@@ -104,6 +109,8 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
             alive[sel] &= hand_clears_table(hand, poses[sel], table, margin)
     q_prev = np.full((len(grasps), 7), np.nan)
     hints = np.full((len(grasps), len(keys) + 2, 7), np.nan)
+    strong_seeds = screen_seeds(robot, n_random=STRONG_SEEDS - 2, seed=1) if strong else None
+    solve_kw = {"iterations": STRONG_ITERATIONS} if strong else {}
     for k, poses in enumerate(keys):
         a = np.flatnonzero(alive)
         if not len(a):
@@ -111,8 +118,9 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
         sols = np.full((len(a), 7), np.nan)
         # after the first key pose, each grasp's own solution at the key pose before
         # (and home) is a good enough start
-        ok = reachable_poses(robot, poses[a], seeds=None if k == 0 else q_home,
-                             solutions=sols, pose_seeds=q_prev[a])
+        seeds = strong_seeds if strong else (None if k == 0 else q_home)
+        ok = reachable_poses(robot, poses[a], seeds=seeds, solutions=sols,
+                             pose_seeds=q_prev[a], **solve_kw)
         alive[a[~ok]] = False
         q_prev[a[ok]] = sols[ok]
         hints[a[ok], k] = sols[ok]
@@ -128,7 +136,8 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
                 break
             poses = np.array([exit_pose(M @ tcp[g], dist[g], way) for g in a])
             sols = np.full((len(a), 7), np.nan)
-            ok = reachable_poses(robot, poses, solutions=sols, pose_seeds=hints[a, qk])
+            ok = reachable_poses(robot, poses, seeds=strong_seeds, solutions=sols,
+                                 pose_seeds=hints[a, qk], **solve_kw)
             ways[a[ok], w] = way
             hints[a[ok], len(keys) + w] = sols[ok]
             found[a[ok]] = True

@@ -175,3 +175,46 @@ def test_grasp_choices_keep_the_fastest_motion():
         assert times[g["cand_index"]] == min(times.values())
     assert any(len(g["compared"]) == 2 for g in two.report["motion"]["grasps_executed"])
     assert all(len(g["compared"]) == 1 for g in one.report["motion"]["grasps_executed"])
+
+
+def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_path, monkeypatch):
+    """The Ritz scan pivoted toward the robot at the sweep's pose 3 of seed 2: the quick
+    reach screen passes none of group 0's grasps and the two unscreened tries fail; the
+    strong screen (16 seeds at every key pose and way) passes some, one of which then plans
+    the whole motion, which the independent check accepts."""
+    import sys
+
+    from regrasp_exec import executive
+    from regrasp_exec.plan import load_plan
+    from regrasp_exec.sweep import _moved_plan, make_trials
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from trajectory_check import check_trajectory
+
+    plan_path = REPO / "plans" / "ritz_cloud_pivot3.yaml"
+    trial = next(t for t in make_trials([plan_path], 4, 2) if t.pose_index == 3)
+    plan = _moved_plan(load_plan(trial.plan), trial, tmp_path)
+    rescued, screens = [], []
+    orig_rescue, orig_screen = executive._MotionPlanner._rescue_tries, executive._MotionPlanner._screen
+
+    def rescue(self, *a, **kw):
+        out = orig_rescue(self, *a, **kw)
+        rescued.extend(int(c.cand_index) for c in out)
+        return out
+
+    def screen(self, *a, **kw):
+        out = orig_screen(self, *a, **kw)
+        screens.append(dict(self.screened[-1]))
+        return out
+
+    monkeypatch.setattr(executive._MotionPlanner, "_rescue_tries", rescue)
+    monkeypatch.setattr(executive._MotionPlanner, "_screen", screen)
+    r = run_plan(plan, RunOptions())
+    assert r.feasible, r.report["reason"]
+    first = [s for s in screens if s["group"] == [0]]
+    assert first[0]["strong"] is False and first[0]["reachable"] == 0
+    assert any(s["strong"] and s["reachable"] > 0 for s in first)
+    g0 = r.report["motion"]["grasps_executed"][0]
+    assert g0["segments"] == [0] and g0["cand_index"] in rescued
+    res = check_trajectory(r.report, r.trajectory)
+    assert res.ok, res.summary()
