@@ -56,6 +56,19 @@ def assert_at_rest_at_ends(tr, qa, qb):
     assert np.abs(tr.q[-1] - tr.q[-2]).max() < 1e-5
 
 
+def assert_derivatives_agree(path, atol_d1: float, n: int = 200001):
+    """``path.evaluate``'s first and second derivatives match central differences of its
+    samples on a fine grid; returns ``(q, d1, d2, d3)`` there. The third derivative jumps
+    at knots and blend ends, so a central difference of ``d1`` is off by up to h |q'''|."""
+    s = np.linspace(0.0, path.length, n)
+    q, d1, d2, d3 = path.evaluate(s)
+    h = s[1] - s[0]
+    np.testing.assert_allclose(np.gradient(q, h, axis=0)[1:-1], d1[1:-1], atol=atol_d1)
+    np.testing.assert_allclose(np.gradient(d1, h, axis=0)[1:-1], d2[1:-1],
+                               atol=h * np.abs(d3).max())
+    return q, d1, d2, d3
+
+
 def smooth_path(q0, n=200) -> np.ndarray:
     """A smooth joint path, like a dense IK solution of a carried screw motion."""
     s = np.linspace(0.0, 1.0, n)[:, None]
@@ -199,13 +212,7 @@ def test_blend_geometry_is_c2_and_within_tolerance():
     P = np.array([[0.0, 0.0], [1.0, 0.0], [1.5, 0.8], [2.5, 0.9]])
     tol = 1e-3
     g = PathGeometry.build(P, tol)
-    s = np.linspace(0, g.length, 200001)
-    q, d1, d2, d3 = g.evaluate(s)
-    h = s[1] - s[0]
-    np.testing.assert_allclose(np.gradient(q, h, axis=0)[1:-1], d1[1:-1], atol=1e-5)
-    # q''' jumps at the blend ends: a central difference there is off by ~h |q'''|
-    np.testing.assert_allclose(np.gradient(d1, h, axis=0)[1:-1], d2[1:-1],
-                               atol=h * np.abs(d3).max())
+    q, d1, d2, d3 = assert_derivatives_agree(g, atol_d1=1e-5)
     # q'' is continuous: no jumps between neighbouring evaluations
     assert np.abs(np.diff(d2, axis=0)).max() < 1e-2 * np.abs(d2).max()
     assert polyline_distance(q, P).max() <= tol * (1 + 1e-9)
@@ -266,13 +273,7 @@ def test_cubic_path_is_c2_through_its_samples():
     q, d1, d2, d3 = g.evaluate(g.S)
     np.testing.assert_allclose(q, P, atol=1e-12)
     assert np.abs(d2[[0, -1]]).max() < 1e-12  # natural ends
-    s = np.linspace(0.0, g.length, 200001)
-    q, d1, d2, d3 = g.evaluate(s)
-    h = s[1] - s[0]
-    np.testing.assert_allclose(np.gradient(q, h, axis=0)[1:-1], d1[1:-1], atol=1e-6)
-    # the third derivative jumps at the knots: a central difference there is off by h q'''
-    np.testing.assert_allclose(np.gradient(d1, h, axis=0)[1:-1], d2[1:-1],
-                               atol=h * np.abs(d3).max())
+    q, d1, d2, d3 = assert_derivatives_agree(g, atol_d1=1e-6)
     assert np.abs(np.diff(d2, axis=0)).max() < 1e-3 * np.abs(d2).max()  # q'' continuous
     dev = g.chord_deviation()
     assert dev.max() > 0
