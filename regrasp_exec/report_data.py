@@ -1,17 +1,159 @@
 """The report's data: ``report.json`` and the arrays of the pictures, from a run's stages.
 
-:mod:`report` renders (Markdown, HTML, PNGs); this module only decides what a run
-reports: per segment its screw and region, the partition (as the paper defines it,
-and as the robot can grasp it), the grasps, the motion and the timings.
+:mod:`report` writes the files (with :mod:`report_plots`, :mod:`report_pool` and
+:mod:`report_render`); this module only decides what a run reports: per segment its
+screw and region, the partition (as the paper defines it, and as the robot can grasp
+it), the grasps, the motion and the timings (:func:`build_report`), the arrays the
+pictures draw (:class:`RunArtifacts`, :func:`build_artifacts`), and how ``report.json``
+stays strictly JSON (:func:`json_safe`).
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .phases import r_
 
-__all__ = ["build_artifacts", "build_report", "grasp_choice", "segment_entry"]
+__all__ = ["RunArtifacts", "build_artifacts", "build_report", "grasp_choice", "json_safe",
+           "segment_entry"]
+
+
+@dataclass(frozen=True, eq=False)
+class RunArtifacts:
+    """Everything the report plots and the 3D scene need, as plain arrays.
+
+    Attributes:
+        plan_name: Name of the plan.
+        points_body: (P,3) object cloud in the object's body (box) frame (m).
+        extents: (3,) box extents (m); the box is centred at the body origin.
+        object_poses: (S+1,4,4) world poses g1..g_{S+1} of the body frame.
+        table_height: Height of the table plane (m).
+        segment_kinds: (S,) ``'pivot'``, ``'slide'``, ...
+        contacts_body: (N,2,3) candidate contact pairs, body frame (m).
+        axis: (N,) closing-axis index of each candidate (0, 1, 2).
+        cell: (N,2) int in-face cell indices along the two other axes (increasing axis order).
+        grid_shape: Closing axis -> (cells along the first in-face axis, along the second).
+        supported: (N,) bool, the cloud supports the candidate.
+        eta: (S,N) raw metric (nan unsupported, -inf infeasible).
+        eta_n: (S,N) normalized metric (nan where not feasible or not supported).
+        regions: (S,N) bool grasping regions.
+        groups: The partition, 0-based segment indices per grasp.
+        intersections: (G,N) bool, the intersection of each group's regions.
+        grasp_poses: Per group: world TCP pose (4x4) at the group's start pose, or None.
+        grasp_widths: Per group: finger opening at the grasp (m), or None.
+        trajectory: None without motion; else a dict with ``t`` (T,) s, ``q`` (T,7) rad,
+            ``gripper`` (T,) finger opening (m), ``phase`` (T,) int index into
+            ``phase_names``, ``object_pose`` (T,4,4), ``phase_names`` list[str],
+            ``q_min``/``q_max``/``v_max`` (7,).
+        robot_spec: The :class:`regrasp_exec.plan.RobotSpec` (to load the Panda meshes), None
+            without motion.
+        oMbase: (4,4) robot base placement in the world, None without motion.
+    """
+
+    plan_name: str
+    points_body: np.ndarray
+    extents: np.ndarray
+    object_poses: np.ndarray
+    table_height: float
+    segment_kinds: tuple[str, ...]
+    contacts_body: np.ndarray
+    axis: np.ndarray
+    cell: np.ndarray
+    grid_shape: dict[int, tuple[int, int]]
+    supported: np.ndarray
+    eta: np.ndarray
+    eta_n: np.ndarray
+    regions: np.ndarray
+    groups: tuple[tuple[int, ...], ...]
+    intersections: np.ndarray
+    grasp_poses: tuple[np.ndarray | None, ...]
+    grasp_widths: tuple[float | None, ...]
+    trajectory: dict | None = None
+    robot_spec: object | None = None
+    oMbase: np.ndarray | None = None
+
+    @property
+    def n_segments(self) -> int:
+        """Number of segments S."""
+        return len(self.segment_kinds)
+
+    def group_of(self, segment: int) -> int | None:
+        """Index of the group holding ``segment``, or None."""
+        for g, members in enumerate(self.groups):
+            if segment in members:
+                return g
+        return None
+
+    def face_axes(self, closing_axis: int) -> tuple[int, int]:
+        """The two in-face axes (increasing order) of the grip faces closing along ``closing_axis``."""
+        b, c = (a for a in range(3) if a != closing_axis)
+        return b, c
+
+    def cell_size(self, closing_axis: int) -> tuple[float, float]:
+        """Cell sizes (m) along the two in-face axes of the grip faces of ``closing_axis``."""
+        b, c = self.face_axes(closing_axis)
+        nb, nc = self.grid_shape[closing_axis]
+        return float(self.extents[b]) / nb, float(self.extents[c]) / nc
+
+    def grasp_cell(self, group: int) -> tuple[int, tuple[float, float]] | None:
+        """Closing axis and in-face body coordinates (m) of the chosen grasp of ``group``.
+
+        Derived from the TCP pose: its y axis is the closing direction, its origin
+        lies between the two contacts. None when the group has no grasp.
+        """
+        oMtcp = self.grasp_poses[group] if group < len(self.grasp_poses) else None
+        if oMtcp is None or not self.groups[group]:
+            return None
+        oMobj = self.object_poses[self.groups[group][0]]
+        objMtcp = np.linalg.solve(oMobj, np.asarray(oMtcp, dtype=float))
+        a = int(np.argmax(np.abs(objMtcp[:3, 1])))
+        b, c = self.face_axes(a)
+        return a, (float(objMtcp[b, 3]), float(objMtcp[c, 3]))
+
+
+# --------------------------------------------------------------------- JSON
+
+
+def json_safe(obj: Any) -> Any:
+    """A strictly JSON-serializable copy of ``obj``.
+
+    numpy arrays and scalars become lists and Python numbers, tuples and sets lists,
+    paths strings, dataclasses dicts, dict keys strings; NaN becomes ``None`` (``null``)
+    and +inf / -inf the strings ``"inf"`` / ``"-inf"``.
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if math.isnan(x):
+            return None
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return x
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [json_safe(v) for v in obj]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return json_safe({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    return str(obj)
+
+
+# ------------------------------------------------------------- from stages
 
 
 def _screw_dict(s) -> dict:
@@ -130,9 +272,7 @@ def _grasp_entry(segs, group, cand, n_options: int, executed: bool) -> dict:
 
 
 def build_artifacts(stages, motion):
-    """The arrays the human report and the 3-D views draw (:class:`report.RunArtifacts`)."""
-    from .report import RunArtifacts
-
+    """The arrays the human report and the 3-D views draw (:class:`RunArtifacts`)."""
     cands, segs = stages.candidates, stages.segments
     part = stages.executed if stages.executed.feasible else stages.partition
     poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])

@@ -16,7 +16,8 @@ ORDER = [
     "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
     "smoothing",
-    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing", "report", "report_data", "visualization",
+    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing",
+    "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
 MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
