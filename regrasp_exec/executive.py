@@ -428,19 +428,27 @@ class _MotionPlanner:
                          phase="approach", segments=group)
         if not ap.ok:
             return ap.failure
-        clear_carry = []
-        for allowed in (True, False):
-            idx = np.flatnonzero(table_ok == allowed)
-            if len(idx) == 0:
-                continue
-            # contiguous chunks of samples with the same object-table rule
-            for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-                lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
-                cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
-                                 object_table_allowed=allowed, phase="carry", segments=group)
-                if not cr.ok:
-                    return cr.failure
-                clear_carry.append(cr)
+        def check_carry(deviation=0.0):
+            """The carry's collision reports, or the failure of its first colliding chunk."""
+            reports = []
+            for allowed in (True, False):
+                idx = np.flatnonzero(table_ok == allowed)
+                if len(idx) == 0:
+                    continue
+                # contiguous chunks of samples with the same object-table rule
+                for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                    lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
+                    cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
+                                     object_table_allowed=allowed, phase="carry",
+                                     segments=group, deviation=deviation)
+                    if not cr.ok:
+                        return cr.failure
+                    reports.append(cr)
+            return reports
+
+        clear_carry = check_carry()
+        if isinstance(clear_carry, MotionFailure):
+            return clear_carry
         if release:
             rt = self._check(retr_q, open_w, oMobj_end, held=False,
                              object_table_allowed=True, phase="retreat", segments=group)
@@ -451,17 +459,23 @@ class _MotionPlanner:
         transit_q, tr = tres.q, tres.report
 
         # Timing.
+        way_there = retimed_transit(
+            robot, gi, group, transit_q, open_w, oMobj0,
+            lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
+                                         object_table_allowed=True, phase="transit",
+                                         segments=group, **kw),
+            tr, appr_q, approach_path, ap, lead=lead)
+        if isinstance(way_there, MotionFailure):
+            return way_there
         phases = [
-            *retimed_transit(robot, gi, group, transit_q, open_w, oMobj0,
-                             lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
-                                                          object_table_allowed=True,
-                                                          phase="transit", segments=group, **kw),
-                             tr, appr_q, approach_path, ap, lead=lead),
+            *way_there,
             static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
                          self.grip),
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
-                               clear_carry or None, carry_tcp, cand.objMtcp),
+                         clear_carry or None, carry_tcp, cand.objMtcp, recheck=check_carry),
         ]
+        if isinstance(phases[-1], MotionFailure):
+            return phases[-1]  # the timed carry strays from its checked samples into contact
         next_lead = None
         if release:
             phases.append(static_phase(robot, "open", gi, group, carry_q[-1], width, open_w,
@@ -708,7 +722,13 @@ class _MotionPlanner:
                 self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
                                       **failure_dict(out)})
                 continue
-            found.append((_robot_time(out, self.robot), k, cand, out))
+            alone = out[3].alone(self.robot) if out[3] is not None else None
+            if isinstance(alone, MotionFailure):  # its retreat, timed alone, may touch
+                failures.append(alone)
+                self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
+                                      **failure_dict(alone)})
+                continue
+            found.append((_robot_time(out, alone), k, cand, out))
             first_ok = k if first_ok is None else first_ok
         return found, failures
 
@@ -841,10 +861,9 @@ def _grasp_key(c) -> tuple:
     return (int(c.cand_index), tuple(np.round(c.objMtcp, 6).ravel()))
 
 
-def _robot_time(out, robot) -> float:
-    """Seconds of a planned group: its phases and its retreat timed alone."""
-    phases, _, _, lead = out
-    return sum(p.duration for p in phases) + (lead.alone(robot).duration if lead else 0.0)
+def _robot_time(out, alone) -> float:
+    """Seconds of a planned group: its phases and its retreat timed ``alone`` (or None)."""
+    return sum(p.duration for p in out[0]) + (alone.duration if alone is not None else 0.0)
 
 
 def _summarize(failures) -> str:

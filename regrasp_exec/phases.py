@@ -303,12 +303,18 @@ def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
     return tuple(out)
 
 
-def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp):
+def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp,
+                 recheck=None):
     """A joint path retimed along itself; the object follows the TCP when ``objMtcp`` is given.
 
     The robot stops where the reference TCP path ``tcp_ref`` changes screw
     (:func:`screw_breaks`; when it has one pose per sample of ``q_path``). ``clearance`` is
     the smallest clearance (m) or the collision report(s) of the path.
+
+    ``recheck(deviation) -> reports | MotionFailure``: when the collision reports do not
+    cover how far the timed spline strays from the checked samples (``deviation``, rad per
+    joint), the path is checked again with that deviation in every requirement; the
+    failure of that check is returned instead of the phase.
     """
     from .retiming import CORNER_RAD, retime_path
 
@@ -325,10 +331,18 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     else:
         obj = tcp @ np.linalg.inv(objMtcp)
     c, reps = clearance_reports(clearance)
+    uncovered = tr.deviation  # how far the spline strays beyond what the reports cover
+    if recheck is not None and reps and not all(rep.covers(uncovered) for rep in reps):
+        again = recheck(tr.deviation)
+        if not isinstance(again, (list, tuple)):
+            return again  # a MotionFailure: the executed spline may touch
+        # checked with the deviation in every requirement: the spline itself is covered
+        c, reps = clearance_reports(list(again))
+        uncovered = np.zeros_like(tr.deviation)
     return make_phase(robot, name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
                       c, err, stops=_stops(tr),
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
-                      coverage=coverage_label(reps, tr.deviation),
+                      coverage=coverage_label(reps, uncovered),
                       path_deviation=float(tr.deviation.max()))
 
 

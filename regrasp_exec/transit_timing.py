@@ -105,7 +105,11 @@ class Lead:
     def alone(self, robot) -> Phase:
         """The retreat timed on its own, from rest to rest."""
         return retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
-                            self.oMobj, self.clearance, self.ref, None)
+                            self.oMobj, self.clearance, self.ref, None, recheck=self._recheck)
+
+    def _recheck(self, deviation):
+        rep = self.check(self.q, deviation=deviation)
+        return [rep] if rep.ok else rep.failure
 
 
 def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:
@@ -138,7 +142,8 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
 
     Returns:
-        ``[retreat phase (with a lead), transit phase, approach phase]``.
+        ``[retreat phase (with a lead), transit phase, approach phase]``, or the
+        :class:`MotionFailure` of the retreat timed alone when it may touch.
     """
     from .retiming import retime_path
 
@@ -178,7 +183,10 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     import logging
 
     logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
-    return ([] if lead is None else [lead.alone(r)]) + _split_transit(
+    alone = [] if lead is None else [lead.alone(r)]
+    if alone and not isinstance(alone[0], Phase):
+        return alone[0]  # the retreat alone may touch (its MotionFailure)
+    return alone + _split_transit(
         r, gi, group, tr, 0, len(W) - 1, opening, oMobj, transit_clearance, approach_clearance,
         approach_ref, None, None, stops_transit=len(tr.stops), deviation=tr.deviation,
         uncovered=tr.deviation)

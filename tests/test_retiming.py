@@ -323,3 +323,41 @@ def test_screw_breaks_find_where_the_screw_changes():
     assert screw_breaks(np.concatenate([a, b[1:]])) == (19,)
     again = np.array([screw_displace(slide, b[-1], f) for f in np.linspace(0, 1, 5)])
     assert screw_breaks(np.concatenate([b, again[1:]])) == ()  # the same screw goes on
+
+
+def _report(slack: float):
+    from regrasp_exec.collision import CollisionReport
+
+    return CollisionReport(ok=True, min_clearance=0.01, closest_pair=("panda_link7", "table"),
+                           first_collision=None, failure=None, swept_slack=slack,
+                           reach=np.ones(7))
+
+
+def test_a_timed_path_is_checked_again_when_its_spline_strays_beyond_the_check(panda):
+    """The spline through the checked samples strays from their chords; a report whose
+    slack does not cover that deviation makes ``retimed_path`` check again with it, and a
+    failure of that check is the result."""
+    from regrasp_exec.exceptions import MotionFailure
+    from regrasp_exec.phases import fk_tcp, retimed_path
+
+    q_path = smooth_path(np.asarray(panda.spec.q_home, float), n=40)
+    ends = fk_tcp(panda, q_path[[0, -1]])  # a TCP reference (the path error is reported)
+    asked = []
+
+    def recheck(deviation):
+        asked.append(np.array(deviation))
+        return [_report(1.0)]
+
+    covered = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(1.0),
+                           ends, None, recheck=recheck)
+    assert not asked and covered.coverage == "swept-bound"  # slack 1 m covers it
+    ph = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0), ends,
+                      None, recheck=recheck)
+    assert len(asked) == 1 and asked[0].shape == (7,) and asked[0].max() > 0
+    assert ph.coverage == "swept-bound"
+    unchecked = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0),
+                             ends, None)
+    assert unchecked.coverage == "swept-bound, deviation not covered"
+    touch = MotionFailure("carry", "collision", (0,), None, "the spline touches the table")
+    assert retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0), ends,
+                        None, recheck=lambda d: touch) is touch

@@ -107,6 +107,19 @@ def test_run_writes_a_consistent_trajectory(runs, name):
     assert len(carry) >= report["alpha"]
 
 
+@pytest.mark.parametrize("name", list(PLANS))
+def test_every_moving_phase_is_covered_between_its_samples(runs, name):
+    """The collision check of every moving phase covers the timed spline itself (its
+    deviation from the checked samples is in the swept bound), not only the samples."""
+    code, out, log = runs(name)
+    assert code == 0, log[-3000:]
+    report, _ = load_run(out)
+    for p in report["motion"]["phases"]:
+        if p["name"] not in ("close", "open"):
+            assert p["collision_coverage"] == "swept-bound", (p["name"], p["group"],
+                                                              p["collision_coverage"])
+
+
 @pytest.mark.parametrize("part", PARTS)
 @pytest.mark.parametrize("name", list(PLANS))
 def test_trajectory_passes_the_independent_check(checked, name, part):
