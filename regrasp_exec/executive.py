@@ -370,7 +370,7 @@ class _MotionPlanner:
         from .grasp_screen import exit_pose
         from .phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
         from .sclerp import sclerp_path
-        from .smoothing import smooth_self_motion
+        from .smoothing import relax_self_motion, smooth_self_motion
         from .transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
@@ -411,8 +411,12 @@ class _MotionPlanner:
             phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
             return _rephase(f, phase)
         # kinks of the joint path where the TCP path is smooth would make the robot stop
-        q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=screw_breaks(whole),
+        breaks = screw_breaks(whole)
+        q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
                                         exact=(na - 1, na + nc - 2))
+        # less curvature of the joint path: faster at the same limits
+        q_track = relax_self_motion(robot, whole, q_track, width,
+                                    fixed=(*breaks, na - 1, na + nc - 2))
         appr_q = q_track[:na]
         carry_q = q_track[na - 1 : na - 1 + nc]
         retr_q = q_track[na + nc - 2 :]

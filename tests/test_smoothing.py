@@ -92,3 +92,51 @@ def test_exact_samples_polished(panda, kinked):
     assert pose_error(panda, off[-1], P[-1])[0] > 1e-4
     out, _ = smooth_self_motion(panda, P, off, 0.04, exact=(len(q) - 1,))
     assert pose_error(panda, out[-1], P[-1])[0] <= 5e-5
+
+
+@pytest.fixture(scope="module")
+def wiggly(panda):
+    """A straight joint line with a small self-motion wiggle at every sample (what tracking
+    between IK nodes leaves: 3 mrad, a period of 12 samples), on the line's TCP poses."""
+    s = np.linspace(0.0, 1.0, 60)[:, None]
+    q = np.array(panda.spec.q_home) + np.array([0.3, 0.2, 0.2, 0.2, 0.2, 0.2, 0.3]) * s
+    P = np.array([panda.tcp_pose(x) for x in q])
+    w = np.array([null_move(panda, x, M, 0.003 * np.sin(2 * np.pi * k / 12))
+                  for k, (x, M) in enumerate(zip(q, P))])
+    assert max(pose_error(panda, x, M)[0] for x, M in zip(w, P)) < 1e-6  # the premise
+    assert not kinks(w)  # no kink: the kink smoother leaves it as it is
+    return w, P
+
+
+def test_relax_takes_out_the_wiggles_and_keeps_the_tcp(panda, wiggly):
+    from regrasp_exec.retiming import retime_path
+    from regrasp_exec.smoothing import relax_self_motion
+
+    w, P = wiggly
+    fixed = (30,)
+    out = relax_self_motion(panda, P, w, 0.04, fixed=fixed)
+    assert out is not w
+    err = np.array([pose_error(panda, x, M) for x, M in zip(out, P)])
+    assert err[:, 0].max() <= 5e-5 and err[:, 1].max() <= 5e-4  # the tracker's inner tolerance
+    assert np.all(out >= panda.q_min) and np.all(out <= panda.q_max)
+    for k in (0, 30, len(w) - 1):
+        assert np.array_equal(out[k], w[k])
+    curv = np.linalg.norm(np.diff(out, 2, axis=0), axis=1)
+    curv0 = np.linalg.norm(np.diff(w, 2, axis=0), axis=1)
+    assert curv.max() < 0.5 * curv0.max()
+    # what it is for: the same limits, less time along the relaxed path
+    lim = (panda.v_max, panda.a_max, panda.j_max)
+    t0 = retime_path(w, *lim, corner=None).duration
+    t1 = retime_path(out, *lim, corner=None).duration
+    assert t1 < 0.95 * t0, (t0, t1)
+
+
+def test_relax_leaves_a_path_it_cannot_improve(panda, kinked):
+    from regrasp_exec.smoothing import relax_self_motion
+
+    q, _, P = kinked
+    out = relax_self_motion(panda, P, q[:2], 0.04)  # no interior sample
+    assert np.array_equal(out, q[:2])
+    far = P.copy()
+    far[10, :3, 3] += 0.05  # a pose 5 cm off its sample: no polish gets there
+    assert relax_self_motion(panda, far, q, 0.04) is q
