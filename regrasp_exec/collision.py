@@ -37,7 +37,9 @@ that passes is thus free of contact everywhere between its samples, not only at 
 (``CollisionReport.coverage == "swept-bound"``; ``swept_slack`` is the smallest guaranteed
 excess over the requirement). ``deviation`` says how far (rad per joint) the motion that
 is executed may stray from the checked line (a smooth time law's spline): it is added to
-every requirement through the same bound.
+every requirement through the same bound, either one bound for the whole path or one per
+interval between two input samples (where the time law starts or ends at rest, the
+spline hardly strays, and a finger just opened next to the object keeps its clearance).
 """
 
 from __future__ import annotations
@@ -562,6 +564,8 @@ def check_path(
         margin: Clearance the table and self pairs must keep (m); the object pairs need > 0.
         deviation: How far (rad, per joint or one number) the executed motion may stray from
             the checked joint-space line; every requirement grows by the swept bound of it.
+            A (T-1,7) array gives it per interval between consecutive input samples (a
+            configuration at an input sample takes the larger of its two intervals).
 
     Returns:
         The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
@@ -620,8 +624,29 @@ def check_path(
         R[oid] = _held_reach(scene, Q[0], objs[0])
     Rp = R[first_g] + R[second_g]  # (P, 7)
     Fp = finger[first_g] + finger[second_g]
-    dev = np.broadcast_to(np.abs(np.asarray(deviation, dtype=float)), (Rp.shape[1],))
-    req = req + Rp @ dev
+    dev = np.abs(np.asarray(deviation, dtype=float))
+    if dev.ndim == 2:
+        if dev.shape != (max(T - 1, 0), Rp.shape[1]):
+            raise ValueError(f"deviation: ({T - 1},{Rp.shape[1]}) per interval expected, "
+                             f"got {dev.shape}")
+    else:
+        dev = np.broadcast_to(dev, (max(T - 1, 1), Rp.shape[1]))
+    grow = dev @ Rp.T if len(dev) else np.zeros((1, P))  # (intervals, P): the bound's growth
+    base = req
+
+    def req_between(at: np.ndarray) -> np.ndarray:
+        """Requirements (n,P) strictly inside the input intervals of the positions ``at``."""
+        return base + grow[np.clip(np.floor(at + 1e-9).astype(int), 0, len(grow) - 1)]
+
+    def req_at(at: np.ndarray) -> np.ndarray:
+        """Requirements (n,P) at fractional input-sample positions ``at``; at a sample,
+        the larger of its two intervals."""
+        k = np.clip(np.floor(at + 1e-9).astype(int), 0, len(grow) - 1)
+        on = np.abs(at - np.round(at)) < 1e-9
+        left = np.clip(np.round(at).astype(int) - 1, 0, len(grow) - 1)
+        return base + np.where(on[:, None], np.maximum(grow[k], grow[left]), grow[k])
+
+    req_pts = req_at(np.asarray(ats, dtype=float))
     reach = Rp.max(axis=0) if P else np.zeros(Rp.shape[1])
     n_act = len(active)
     q0_full = pin.neutral(model)
@@ -639,14 +664,14 @@ def check_path(
                                     table_geom, table_tf, ot_req, ot_res)
         return out
 
-    def violation(dv: np.ndarray) -> int | None:
-        """The pair (index in ``pairs``) that breaks its requirement most deeply, or None."""
+    def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
+        """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
         bad = np.flatnonzero(dv < req)
         return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
 
     best = math.inf
     best_pair = -1
-    hit: tuple[float, int, float] | None = None  # (fractional sample index, pair, distance)
+    hit: tuple | None = None  # (fractional sample index, pair, distance, requirement)
     rows = []
     for i in range(N):
         dv = distances(Q[i], objs[i])
@@ -656,9 +681,9 @@ def check_path(
             if dv[m] < best:
                 best, best_pair = float(dv[m]), pairs[m]
         if hit is None:
-            v = violation(dv)
+            v = violation(dv, req_pts[i])
             if v is not None:
-                hit = (float(ats[i]), pairs[v], float(dv[v]))
+                hit = (float(ats[i]), pairs[v], float(dv[v]), float(req_pts[i, v]))
                 if stop_at_first:
                     break
     checked = len(rows)
@@ -679,16 +704,17 @@ def check_path(
                 dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
                 dr = _rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
                 move = move + ((dp + rho * dr)[:, None] * obj_pair)
-            low = 0.5 * (D[:-1] + D[1:] - move) - req
+            req_int = req_between(AT[:-1])
+            low = 0.5 * (D[:-1] + D[1:] - move) - req_int
             bad = np.flatnonzero((low < 0).any(axis=1)) if len(low) else np.zeros(0, int)
             if len(bad) == 0:
-                slack = float(low.min()) if len(low) else float((D - req).min())
+                slack = float(low.min()) if len(low) else float((D - req_at(AT)).min())
                 break
             if depth == SWEEP_DEPTH:
                 k = int(bad[0])
                 v = int(np.argmin(low[k]))
                 hit = (float(0.5 * (AT[k] + AT[k + 1])), pairs[v],
-                       float(low[k, v] + req[v]))
+                       float(low[k, v] + req_int[k, v]), float(req_int[k, v]))
                 break
             qm = 0.5 * (A[bad] + A[bad + 1])
             om = 0.5 * (OP[bad] + OP[bad + 1])
@@ -708,11 +734,13 @@ def check_path(
                 if Dm[n, mm] < best:
                     best, best_pair = float(Dm[n, mm]), pairs[mm]
             added += len(bad)
-            v_at = [violation(Dm[n]) for n in range(len(bad))]
+            req_m = req_between(am)
+            v_at = [violation(Dm[n], req_m[n]) for n in range(len(bad))]
             viol = [n for n, v in enumerate(v_at) if v is not None]
             if viol:
                 n = viol[0]
-                hit = (float(am[n]), pairs[v_at[n]], float(Dm[n, v_at[n]]))
+                hit = (float(am[n]), pairs[v_at[n]], float(Dm[n, v_at[n]]),
+                       float(req_m[n, v_at[n]]))
                 break
             order = np.argsort(np.concatenate([AT, am]), kind="stable")
             A = np.concatenate([A, qm])[order]
@@ -728,12 +756,10 @@ def check_path(
     first = None
     first_at = None
     if hit is not None:
-        first_at, k, dk = hit
+        first_at, k, dk, need = hit
         first = int(math.ceil(first_at - 1e-9))
         a, b = scene.pair_names[k]
         where = f"sample {first}" if abs(first_at - first) < 1e-9 else f"between samples {first - 1} and {first}"
-        j = pairs.index(k)
-        need = float(req[j])
         detail = (f"{a} vs {b} at {where}, depth {-dk * 1000:.1f} mm" if dk < 0 else
                   f"{a} vs {b} at {where}, {dk * 1000:.1f} mm apart (required "
                   f"{need * 1000:.1f} mm: safety margin {margin * 1000:.1f} mm"

@@ -41,6 +41,8 @@ class RunOptions:
             to it, approach, carry and the retreat timed alone) is fastest is kept.
         choice_tries: Most further grasps tried, after the first feasible one, to find
             the other choices.
+        last_grasp_choices, last_choice_tries: The same for the last group, whose choice
+            no later group depends on (the fastest of more choices is then the fastest).
     """
 
     motion: bool = True
@@ -48,6 +50,8 @@ class RunOptions:
     max_grasp_tries: int = 12
     grasp_choices: int = 2
     choice_tries: int = 1
+    last_grasp_choices: int = 3
+    last_choice_tries: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -433,7 +437,8 @@ class _MotionPlanner:
         if not ap.ok:
             return ap.failure
         def check_carry(deviation=0.0):
-            """The carry's collision reports, or the failure of its first colliding chunk."""
+            """The carry's collision reports, or the failure of its first colliding chunk
+            (``deviation``: one bound, or one per interval of ``carry_q``)."""
             reports = []
             for allowed in (True, False):
                 idx = np.flatnonzero(table_ok == allowed)
@@ -442,9 +447,10 @@ class _MotionPlanner:
                 # contiguous chunks of samples with the same object-table rule
                 for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
                     lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
+                    dev = deviation[lo:hi - 1] if np.ndim(deviation) == 2 else deviation
                     cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
                                      object_table_allowed=allowed, phase="carry",
-                                     segments=group, deviation=deviation)
+                                     segments=group, deviation=dev)
                     if not cr.ok:
                         return cr.failure
                     reports.append(cr)
@@ -469,8 +475,6 @@ class _MotionPlanner:
                                          object_table_allowed=True, phase="transit",
                                          segments=group, **kw),
             tr, appr_q, approach_path, ap, lead=lead)
-        if isinstance(way_there, MotionFailure):
-            return way_there
         phases = [
             *way_there,
             static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
@@ -478,8 +482,6 @@ class _MotionPlanner:
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
                          clear_carry or None, carry_tcp, cand.objMtcp, recheck=check_carry),
         ]
-        if isinstance(phases[-1], MotionFailure):
-            return phases[-1]  # the timed carry strays from its checked samples into contact
         next_lead = None
         if release:
             phases.append(static_phase(robot, "open", gi, group, carry_q[-1], width, open_w,
@@ -704,9 +706,10 @@ class _MotionPlanner:
         passed = passed[: self.screened[-1]["reachable"]]
         return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
 
-    def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead):
+    def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead, last: bool = False):
         """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
-        more after the first that does).
+        more after the first that does; ``last_grasp_choices`` and ``last_choice_tries``
+        for the ``last`` group).
 
         Returns:
             ``(found, failures)``: ``(robot time, try index, grasp, try_grasp result)`` of
@@ -715,10 +718,12 @@ class _MotionPlanner:
         from .exceptions import MotionFailure
         from .phases import failure_dict
 
+        o = self.options
+        choices, more = ((o.last_grasp_choices, o.last_choice_tries) if last
+                         else (o.grasp_choices, o.choice_tries))
         found, failures, first_ok = [], [], None
         for k, cand in enumerate(tries):
-            if first_ok is not None and (len(found) >= self.options.grasp_choices
-                                         or k - first_ok > self.options.choice_tries):
+            if first_ok is not None and (len(found) >= choices or k - first_ok > more):
                 break
             out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
             if isinstance(out, MotionFailure):
@@ -726,12 +731,9 @@ class _MotionPlanner:
                 self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
                                       **failure_dict(out)})
                 continue
-            alone = out[3].alone(self.robot) if out[3] is not None else None
-            if isinstance(alone, MotionFailure):  # its retreat, timed alone, may touch
-                failures.append(alone)
-                self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
-                                      **failure_dict(alone)})
-                continue
+            # a retreat runs into the next transit, which checks it joined: timed alone
+            # here only to compare (the last one is timed alone at the end)
+            alone = out[3].alone(self.robot, recheck=False) if out[3] is not None else None
             found.append((_robot_time(out, alone), k, cand, out))
             first_ok = k if first_ok is None else first_ok
         return found, failures
@@ -775,10 +777,11 @@ class _MotionPlanner:
             release = not last or unrest(group[-1]) is None
             can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
             tries = self._grasps_to_try(group, opts, release, can_split)
-            found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead)
+            found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead, last)
             if not found and not can_split and opts:
                 rescue = self._rescue_tries(group, opts, release, tries)
-                found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead)
+                found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead,
+                                                   last)
                 failures += more
             if found:
                 _, _, cand, result = min(found, key=lambda f: f[:2])

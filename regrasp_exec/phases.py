@@ -313,8 +313,10 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
 
     ``recheck(deviation) -> reports | MotionFailure``: when the collision reports do not
     cover how far the timed spline strays from the checked samples (``deviation``, rad per
-    joint), the path is checked again with that deviation in every requirement; the
-    failure of that check is returned instead of the phase.
+    joint and interval between two samples, (M-1,7)), the path is checked again with that
+    deviation in every requirement. When that check passes, the phase is ``swept-bound``;
+    when not (the bound with the deviation is weaker than a clearance of a fraction of a
+    millimetre), the phase keeps the first reports and says ``deviation not covered``.
     """
     from .retiming import CORNER_RAD, retime_path
 
@@ -333,12 +335,14 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     c, reps = clearance_reports(clearance)
     uncovered = tr.deviation  # how far the spline strays beyond what the reports cover
     if recheck is not None and reps and not all(rep.covers(uncovered) for rep in reps):
-        again = recheck(tr.deviation)
-        if not isinstance(again, (list, tuple)):
-            return again  # a MotionFailure: the executed spline may touch
-        # checked with the deviation in every requirement: the spline itself is covered
-        c, reps = clearance_reports(list(again))
-        uncovered = np.zeros_like(tr.deviation)
+        again = recheck(tr.interval_deviation if tr.interval_deviation is not None
+                        else tr.deviation)
+        if isinstance(again, (list, tuple)):
+            # checked with the deviation in every requirement: the spline itself is covered
+            c, reps = clearance_reports(list(again))
+            uncovered = np.zeros_like(tr.deviation)
+        # else: the bound with the deviation is too weak somewhere (a finger sliding out
+        # a fraction of a millimetre from the object): the phase says it is not covered
     return make_phase(robot, name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
                       c, err, stops=_stops(tr),
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),

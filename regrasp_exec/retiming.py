@@ -68,6 +68,9 @@ class Trajectory:
         deviation: Largest distance per joint of the followed path from the input
             polyline (n,), rad.
         method: ``topp`` or ``ruckig``.
+        interval_deviation: The same per interval between consecutive input samples
+            (M-1,n) (a repeated sample's empty interval takes its neighbours'); None for
+            point-to-point moves and the ruckig method.
     """
 
     t: np.ndarray
@@ -84,6 +87,7 @@ class Trajectory:
     ratios: tuple[float, float, float] = (0.0, 0.0, 0.0)
     deviation: np.ndarray | None = None
     method: str = "ruckig"
+    interval_deviation: np.ndarray | None = None
 
 
 CORNER_RAD = 0.5
@@ -583,7 +587,8 @@ def retime_path(
         tr = _rest(P, dt, t0)
         return Trajectory(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, qddd=tr.qddd, duration=0.0,
                           dt=dt, s=np.zeros(1), knots=knots, deviation=np.zeros(n),
-                          method="topp", time_s=time.perf_counter() - t0)
+                          method="topp", time_s=time.perf_counter() - t0,
+                          interval_deviation=np.zeros((len(q_path) - 1, n)))
     cut = {int(np.searchsorted(idx, b, side="right")) - 1 for b in breaks}
     if corner is not None:
         cut |= set(corners(P, corner))
@@ -595,8 +600,11 @@ def retime_path(
     cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
     parts = []
     dev = np.zeros(n)
+    dev_p = np.zeros((len(P) - 1, n))  # per interval of the distinct samples
     for lo, hi, path, d in pieces:
         dev = np.maximum(dev, d)
+        through = isinstance(path, CubicPath) and len(path.P) == hi - lo + 1
+        dev_p[lo:hi] = path.interval_deviation() if through else d
         law = time_optimal(path, v, a, j, dt)
         q, d1, d2, d3 = path.evaluate(law.s)
         sd, sdd, sddd = law.sd[:, None], law.sdd[:, None], law.sddd[:, None]
@@ -611,7 +619,20 @@ def retime_path(
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
                       dt=dt, stops=tuple(int(idx[c]) for c in cut), time_s=time.perf_counter() - t0,
                       s=s, knots=knots, ratios=_ratios(qd, qdd, qddd, v, a, j), deviation=dev,
-                      method="topp")
+                      method="topp", interval_deviation=_input_intervals(dev_p, idx, len(q_path)))
+
+
+def _input_intervals(dev_p: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:
+    """Per-interval values of the distinct samples ``dev_p`` (len(idx)-1,n) on the input's
+    M-1 intervals (``idx``: the distinct samples' input indices); the empty interval of a
+    repeated sample takes the larger of its distinct neighbours'."""
+    i = np.arange(M - 1)
+    a = np.searchsorted(idx, i, side="right") - 1  # the distinct sample of input sample i
+    b = np.searchsorted(idx, i + 1, side="right") - 1
+    last = len(dev_p) - 1
+    here = dev_p[np.clip(a, 0, last)]
+    around = np.maximum(dev_p[np.clip(a - 1, 0, last)], here)
+    return np.where((b > a)[:, None], here, around)
 
 
 def retime_point_to_point(

@@ -121,12 +121,18 @@ class CubicPath:
 
     def chord_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint (n,) of the spline from the chords between its knots."""
+        d = self.interval_deviation(per_interval)
+        return d.max(axis=0) if len(d) else np.zeros(self.P.shape[1])
+
+    def interval_deviation(self, per_interval: int = 8) -> np.ndarray:
+        """Largest distance per joint of the spline from each chord between two knots
+        (M-1,n), sampled ``per_interval`` times per interval."""
         f = (np.arange(1, per_interval) / per_interval)[None, :]
         h = np.diff(self.S)[:, None]
         s = (self.S[:-1, None] + f * h).ravel()
         q = self.evaluate(s)[0].reshape(len(h), f.shape[1], -1)
         lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
-        return np.abs(q - lin).max(axis=(0, 1)) if len(h) else np.zeros(self.P.shape[1])
+        return np.abs(q - lin).max(axis=1)
 
 
 def _lines(e, f, a):

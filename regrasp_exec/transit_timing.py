@@ -102,10 +102,13 @@ class Lead:
     group: tuple
     check: object
 
-    def alone(self, robot) -> Phase:
-        """The retreat timed on its own, from rest to rest."""
+    def alone(self, robot, recheck: bool = True) -> Phase:
+        """The retreat timed on its own, from rest to rest, checked again with the timed
+        spline's deviation (``recheck``; False: for its robot time only, e.g. to compare
+        grasps whose retreat runs into a later transit, which checks it joined)."""
         return retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
-                            self.oMobj, self.clearance, self.ref, None, recheck=self._recheck)
+                            self.oMobj, self.clearance, self.ref, None,
+                            recheck=self._recheck if recheck else None)
 
     def _recheck(self, deviation):
         rep = self.check(self.q, deviation=deviation)
@@ -142,8 +145,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
 
     Returns:
-        ``[retreat phase (with a lead), transit phase, approach phase]``, or the
-        :class:`MotionFailure` of the retreat timed alone when it may touch.
+        ``[retreat phase (with a lead), transit phase, approach phase]``.
     """
     from .retiming import retime_path
 
@@ -162,9 +164,10 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
         if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
             attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
             continue
-        rep = check(path[len(head):], deviation=tr.deviation)
-        rep_lead = None if lead is None or not rep.ok else lead.check(lead.q,
-                                                                       deviation=tr.deviation)
+        # the spline's deviation from each interval of the samples (the retreat's first)
+        rep = check(path[len(head):], deviation=tr.interval_deviation[len(head):])
+        rep_lead = None if lead is None or not rep.ok else lead.check(
+            lead.q, deviation=tr.interval_deviation[:len(head)])
         ok = rep.ok and (rep_lead is None or rep_lead.ok)
         why = rep.failure.detail if not rep.ok else (
             "free" if ok else f"retreat: {rep_lead.failure.detail}")
@@ -183,10 +186,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     import logging
 
     logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
-    alone = [] if lead is None else [lead.alone(r)]
-    if alone and not isinstance(alone[0], Phase):
-        return alone[0]  # the retreat alone may touch (its MotionFailure)
-    return alone + _split_transit(
+    return ([] if lead is None else [lead.alone(r)]) + _split_transit(
         r, gi, group, tr, 0, len(W) - 1, opening, oMobj, transit_clearance, approach_clearance,
         approach_ref, None, None, stops_transit=len(tr.stops), deviation=tr.deviation,
         uncovered=tr.deviation)

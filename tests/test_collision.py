@@ -276,3 +276,26 @@ def test_swept_slack_and_deviation(panda, scene):
     worse = check_path(scene, np.array([q_free, q_up]), 0.08, FAR, False, True, margin=0.003,
                        deviation=dev)
     assert not worse.ok and "deviation" in worse.failure.detail
+
+
+def test_deviation_per_interval_counts_only_where_it_is(panda, scene):
+    """A deviation given per interval grows the requirement only on that interval (and at
+    its two samples): the same deviation that fails the path next to the table passes it
+    on the interval far up."""
+    q_low = ik(panda, pose([0.5, 0.0, 0.05]), SEED)  # hand 2-5 cm above the table
+    q_mid = ik(panda, pose([0.5, 0.0, 0.25]), q_low)
+    q_top = ik(panda, pose([0.5, 0.0, 0.45]), q_mid)
+    path = np.array([q_low, q_mid, q_top])
+    rep = check_path(scene, path, 0.08, FAR, False, True, margin=0.003)
+    assert rep.ok
+    d = (rep.min_clearance - 0.003) / rep.reach.sum() * 2.0  # too much next to the table
+    assert not check_path(scene, path, 0.08, FAR, False, True, margin=0.003, deviation=d).ok
+    low = np.zeros((2, 7))
+    low[0] = d
+    top = np.zeros((2, 7))
+    top[1] = d
+    assert not check_path(scene, path, 0.08, FAR, False, True, margin=0.003, deviation=low).ok
+    up = check_path(scene, path, 0.08, FAR, False, True, margin=0.003, deviation=top)
+    assert up.ok and up.swept_slack >= 0.0
+    with pytest.raises(ValueError, match="per interval"):
+        check_path(scene, path, 0.08, FAR, False, True, deviation=np.zeros((3, 7)))

@@ -163,8 +163,9 @@ def test_grasp_choices_keep_the_fastest_motion():
     """With two feasible grasps compared per group, the motion is at most as long as with
     the first feasible one, and each group's kept grasp is among those that worked."""
     plan = REPO / "plans" / "cheezit_pivot3.yaml"
-    one = run_plan(plan, RunOptions(grasp_choices=1))
-    two = run_plan(plan, RunOptions(grasp_choices=2, choice_tries=1))
+    one = run_plan(plan, RunOptions(grasp_choices=1, last_grasp_choices=1))
+    two = run_plan(plan, RunOptions(grasp_choices=2, choice_tries=1, last_grasp_choices=2,
+                                    last_choice_tries=1))
     assert one.feasible and two.feasible
     d1, d2 = one.report["motion"]["duration_s"], two.report["motion"]["duration_s"]
     assert d2 <= d1 + 1e-9
@@ -175,6 +176,13 @@ def test_grasp_choices_keep_the_fastest_motion():
         assert times[g["cand_index"]] == min(times.values())
     assert any(len(g["compared"]) == 2 for g in two.report["motion"]["grasps_executed"])
     assert all(len(g["compared"]) == 1 for g in one.report["motion"]["grasps_executed"])
+    # the last group (no later group depends on its choice) compares more by default
+    more = run_plan(plan)
+    assert more.feasible
+    last = more.report["motion"]["grasps_executed"][-1]["compared"]
+    assert 2 < len(last) <= RunOptions().last_grasp_choices
+    assert two.report["motion"]["grasps_executed"][-1]["compared"] == last[:2]  # same tries first
+    assert more.report["motion"]["duration_s"] <= d2 + 1e-9
 
 
 def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_path, monkeypatch):

@@ -335,8 +335,8 @@ def _report(slack: float):
 
 def test_a_timed_path_is_checked_again_when_its_spline_strays_beyond_the_check(panda):
     """The spline through the checked samples strays from their chords; a report whose
-    slack does not cover that deviation makes ``retimed_path`` check again with it, and a
-    failure of that check is the result."""
+    slack does not cover that deviation makes ``retimed_path`` check again with it (per
+    interval between samples); when that check fails too, the phase says so."""
     from regrasp_exec.exceptions import MotionFailure
     from regrasp_exec.phases import fk_tcp, retimed_path
 
@@ -353,11 +353,33 @@ def test_a_timed_path_is_checked_again_when_its_spline_strays_beyond_the_check(p
     assert not asked and covered.coverage == "swept-bound"  # slack 1 m covers it
     ph = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0), ends,
                       None, recheck=recheck)
-    assert len(asked) == 1 and asked[0].shape == (7,) and asked[0].max() > 0
+    assert len(asked) == 1 and asked[0].shape == (len(q_path) - 1, 7) and asked[0].max() > 0
     assert ph.coverage == "swept-bound"
     unchecked = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0),
                              ends, None)
     assert unchecked.coverage == "swept-bound, deviation not covered"
     touch = MotionFailure("carry", "collision", (0,), None, "the spline touches the table")
-    assert retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0), ends,
-                        None, recheck=lambda d: touch) is touch
+    weak = retimed_path(panda, "carry", 0, (0,), q_path, 0.06, np.eye(4), _report(0.0), ends,
+                        None, recheck=lambda d: touch)
+    assert weak.coverage == "swept-bound, deviation not covered"
+
+
+def test_interval_deviation_bounds_the_followed_path_on_each_interval(panda_spec, limits):
+    """Per interval between input samples, the followed path stays within
+    ``interval_deviation`` of that interval's chord (measured here on the 1 kHz samples,
+    by their path parameter); its largest row is ``deviation``; a repeated sample's empty
+    interval takes its neighbours'."""
+    P = smooth_path(np.array(panda_spec.q_home), n=30)
+    P = np.insert(P, 10, P[10], axis=0)  # sample 10 repeated: interval 10 is empty
+    tr = retime_path(P, *limits, corner=None)
+    dev = tr.interval_deviation
+    assert dev.shape == (len(P) - 1, 7)
+    np.testing.assert_allclose(dev.max(axis=0), tr.deviation, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(dev[10], np.maximum(dev[9], dev[11]))
+    k = np.clip(np.searchsorted(tr.knots, tr.s, side="right") - 1, 0, len(P) - 2)
+    h = tr.knots[k + 1] - tr.knots[k]
+    f = np.where(h > 0, (tr.s - tr.knots[k]) / np.where(h > 0, h, 1.0), 0.0)
+    chord = P[k] + f[:, None] * (P[k + 1] - P[k])
+    off = np.abs(tr.q - chord)
+    assert np.all(off <= dev[k] * 1.02 + 1e-9), (off / np.maximum(dev[k], 1e-12)).max()
+    assert dev.max() > 0 and dev.min() >= 0
