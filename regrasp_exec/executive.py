@@ -49,7 +49,7 @@ class RunOptions:
     metric_solver: str = "fast"
     max_grasp_tries: int = 12
     grasp_choices: int = 2
-    choice_tries: int = 1
+    choice_tries: int = 2
     last_grasp_choices: int = 3
     last_choice_tries: int = 2
 
