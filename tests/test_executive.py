@@ -177,7 +177,7 @@ def test_grasp_choices_keep_the_fastest_motion():
     assert any(len(g["compared"]) == 2 for g in two.report["motion"]["grasps_executed"])
     assert all(len(g["compared"]) == 1 for g in one.report["motion"]["grasps_executed"])
     # the last group (no later group depends on its choice) compares more by default
-    more = run_plan(plan)
+    more = run_plan(plan, RunOptions(grasp_choices=2, choice_tries=1))
     assert more.feasible
     last = more.report["motion"]["grasps_executed"][-1]["compared"]
     assert 2 < len(last) <= RunOptions().last_grasp_choices
