@@ -20,21 +20,33 @@ ORDER = [
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
 ]
-MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
+# A stage is a module (plan.py) or a subpackage of modules (executive/), one stage of ORDER.
+MODULES = sorted([p.stem for p in PKG.glob("*.py") if p.stem != "__init__"]
+                 + [p.parent.name for p in PKG.glob("*/__init__.py")])
+
+
+def _files(module: str) -> list:
+    """The source files of a stage: its module, or every module of its subpackage."""
+    single = PKG / f"{module}.py"
+    return [single] if single.exists() else sorted((PKG / module).glob("*.py"))
 
 
 def _package_imports(module: str) -> set[str]:
-    tree = ast.parse((PKG / f"{module}.py").read_text())
+    """The stages ``module`` imports (inside a subpackage, its own modules count as itself)."""
     out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
-            if node.module:
-                out.add(node.module.split(".")[0])
-            else:
-                out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("regrasp_exec"):
-            parts = node.module.split(".")
-            out.update([parts[1]] if len(parts) > 1 else [a.name for a in node.names])
+    for path in _files(module):
+        top = 1 if path.parent == PKG else 2  # the relative level that names a stage
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == top:
+                if node.module:
+                    out.add(node.module.split(".")[0])
+                else:
+                    out.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and 0 < node.level < top:
+                out.add(module)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("regrasp_exec"):
+                parts = node.module.split(".")
+                out.update([parts[1]] if len(parts) > 1 else [a.name for a in node.names])
     return out
 
 
@@ -72,10 +84,11 @@ def test_library_code_never_prints():
     for module in MODULES:
         if module == "cli":
             continue
-        tree = ast.parse((PKG / f"{module}.py").read_text())
-        prints = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
-                  and isinstance(n.func, ast.Name) and n.func.id == "print"]
-        assert not prints, f"{module} prints at lines {prints}"
+        for path in _files(module):
+            tree = ast.parse(path.read_text())
+            prints = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
+                      and isinstance(n.func, ast.Name) and n.func.id == "print"]
+            assert not prints, f"{path.relative_to(PKG)} prints at lines {prints}"
 
 
 def test_yaml_is_loaded_safely():
@@ -85,7 +98,7 @@ def test_yaml_is_loaded_safely():
     from regrasp_exec import plan
 
     assert issubclass(plan._StrictLoader, yaml.SafeLoader)
-    for path in list(PKG.glob("*.py")) + list((REPO / "tools").glob("*.py")):
+    for path in list(PKG.glob("**/*.py")) + list((REPO / "tools").glob("*.py")):
         text = path.read_text()
         if path.name == "plan.py":
             text = text.replace("yaml.load(text, Loader=_StrictLoader)", "")

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .exceptions import InputError
-from .plan import Plan, load_plan
+from ..exceptions import InputError
+from ..plan import Plan, load_plan
 
 logger = logging.getLogger(__name__)
 
@@ -112,7 +112,7 @@ def check_plan(plan: Plan | str | Path) -> Plan:
     """
     plan = _as_plan(plan)
     obj, segments = _geometry(plan)
-    from .grasp_metric import make_candidates
+    from ..grasp_metric import make_candidates
 
     make_candidates(
         obj.box.extents, obj.points_body, plan.robot.gripper.max_opening, plan.grid,
@@ -122,8 +122,8 @@ def check_plan(plan: Plan | str | Path) -> Plan:
 
 
 def _geometry(plan: Plan):
-    from .point_cloud import build_object
-    from .screws import plan_segments
+    from ..point_cloud import build_object
+    from ..screws import plan_segments
 
     obj = build_object(plan.object, plan.environment.table_height)
     segments = plan_segments(
@@ -133,9 +133,9 @@ def _geometry(plan: Plan):
 
 
 def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
-    from .grasp_metric import MetricParams, evaluate_segments, make_candidates
-    from .grasp_poses import explain_ungraspable, grasp_candidates, graspable_mask
-    from .regions import (
+    from ..grasp_metric import MetricParams, evaluate_segments, make_candidates
+    from ..grasp_poses import explain_ungraspable, grasp_candidates, graspable_mask
+    from ..regions import (
         GAMMA_ANY,
         explain_partition_difference,
         grasping_regions,
@@ -242,8 +242,8 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     stages = _grasp_stages(plan, options, timings)
     early = None
     if pool is not None:
-        from .report import segment_plot_calls
-        from .report_data import build_artifacts
+        from ..report import segment_plot_calls
+        from ..report_data import build_artifacts
 
         early_art = build_artifacts(stages, None)
         early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
@@ -256,13 +256,13 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     certificate = None
     if options.motion and (not stages.partition.feasible or not motion.feasible):
         t0 = time.perf_counter()
-        from .certificates import certify_run
+        from ..certificates import certify_run
 
         certificate = certify_run(stages, motion)
         timings["certify"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 
-    from .report_data import build_artifacts, build_report
+    from ..report_data import build_artifacts, build_report
 
     feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
     report = build_report(stages, motion, options, timings, feasible, certificate)
@@ -279,7 +279,7 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
         out_dir: Output folder (created).
         pool: A :class:`report.PlotPool` to draw the plots in parallel (optional).
     """
-    from .report import write_reports
+    from ..report import write_reports
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -313,14 +313,14 @@ class _MotionPlanner:
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
     def __init__(self, stages: Stages, options: RunOptions):
-        from .collision import build_scene
-        from .robots import load_robot
+        from ..collision import build_scene
+        from ..robots import load_robot
 
         self.stages = stages
         self.options = options
         plan = stages.plan
         self.robot = load_robot(plan.robot, plan.robot_base.matrix())
-        from .screws import box_vertices
+        from ..screws import box_vertices
 
         corners_body = box_vertices(np.eye(4), stages.obj.box.extents)
         self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)
@@ -344,7 +344,7 @@ class _MotionPlanner:
 
     def _check(self, q_path, opening, oMobj, **kwargs):
         """:func:`collision.check_path` in this scene, with the robot's safety margin."""
-        from .collision import check_path
+        from ..collision import check_path
 
         return check_path(self.scene, q_path, opening, oMobj,
                           margin=self.stages.plan.robot.clearance_margin, **kwargs)
@@ -368,14 +368,14 @@ class _MotionPlanner:
             not yet timed: the next group's transit takes it into one motion (``lead`` in,
             the previous group's), so the arm does not stop between the two.
         """
-        from .carry import plan_carry
-        from .exceptions import MotionFailure
-        from .grasp_order import screw_tcp_path
-        from .grasp_screen import exit_pose
-        from .phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
-        from .sclerp import sclerp_path
-        from .smoothing import relax_self_motion, smooth_self_motion
-        from .transit_timing import Lead, retimed_transit
+        from ..carry import plan_carry
+        from ..exceptions import MotionFailure
+        from ..grasp_order import screw_tcp_path
+        from ..grasp_screen import exit_pose
+        from ..phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
+        from ..sclerp import sclerp_path
+        from ..smoothing import relax_self_motion, smooth_self_motion
+        from ..transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
         width = float(cand.width)
@@ -507,7 +507,7 @@ class _MotionPlanner:
     def _transit_checks(self, opening, oMobj, group):
         """``(check(qs) -> CollisionReport, valid(q) -> bool)`` of a transit in this scene:
         the dense path check and the one-configuration check, the object at rest."""
-        from .collision import config_checker
+        from ..collision import config_checker
 
         def check(qs):
             return self._check(np.asarray(qs), opening, oMobj, held=False,
@@ -525,8 +525,8 @@ class _MotionPlanner:
             The :class:`transit.TransitResult`; not ok when nothing was found (its failure
             says why).
         """
-        from .screws import box_vertices
-        from .transit import plan_transit
+        from ..screws import box_vertices
+        from ..transit import plan_transit
 
         check, valid = self._transit_checks(opening, oMobj, group)
         top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
@@ -538,7 +538,7 @@ class _MotionPlanner:
 
     def _faster(self, found, opening, oMobj, group):
         """:func:`transit.faster_transit` of ``found`` in this scene."""
-        from .transit import faster_transit
+        from ..transit import faster_transit
 
         if found.method in ("straight", "rrtconnect"):
             return found
@@ -550,7 +550,7 @@ class _MotionPlanner:
 
     def _arm_free(self, opening: float):
         """``valid(q)``: the arm clears itself and the table (the object is left out)."""
-        from .collision import config_checker
+        from ..collision import config_checker
 
         key = round(float(opening), 4)
         if key not in self._arm_checkers:
@@ -565,7 +565,7 @@ class _MotionPlanner:
     def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
                 strong: bool = False) -> list:
         """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
-        from .grasp_screen import screen_grasps
+        from ..grasp_screen import screen_grasps
 
         res = screen_grasps(self.robot, self.segs, group, grasps, self.q_home,
                             self.stages.obj.table_height,
@@ -592,11 +592,11 @@ class _MotionPlanner:
             The indices of the two inserted segments, or None when the object cannot be
             put down this way (tilted: it would not rest on a face).
         """
-        from .grasp_metric import MetricParams, evaluate_segments
-        from .grasp_poses import graspable_mask
-        from .plan import Motion
-        from .regions import normalize
-        from .screws import box_vertices, plan_segments
+        from ..grasp_metric import MetricParams, evaluate_segments
+        from ..grasp_poses import graspable_mask
+        from ..plan import Motion
+        from ..regions import normalize
+        from ..screws import box_vertices, plan_segments
 
         st = self.stages
         ext, table = st.obj.box.extents, st.obj.table_height
@@ -631,7 +631,7 @@ class _MotionPlanner:
         starts = np.stack([place.start_pose, lift.start_pose])
         self.mask = np.vstack([self.mask, graspable_mask(
             st.candidates, starts, ext, table, grip.finger_depth, grip.max_opening)])
-        from .report_data import segment_entry
+        from ..report_data import segment_entry
 
         for i, seg in enumerate(self.segs[k:]):
             self.inserted.append({"index": k + i, "after": after,
@@ -651,7 +651,7 @@ class _MotionPlanner:
         lifted again between them instead (:meth:`_insert_put_down`). ``merges`` and
         ``merged_from`` (merged group -> (head, tail, why)) record the merges.
         """
-        from .regions import group_cells, group_gammas
+        from ..regions import group_cells, group_gammas
 
         while queue and unrest(group[-1]) is not None:
             nxt = queue.pop(0)
@@ -676,8 +676,8 @@ class _MotionPlanner:
     def _ordered(self, group, opts) -> list:
         """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
         each followed by its turned twin."""
-        from .grasp_order import order_for_robot, with_flips
-        from .screws import screw_displace
+        from ..grasp_order import order_for_robot, with_flips
+        from ..screws import screw_displace
 
         carry_poses = [self.segs[group[0]].start_pose] + [
             screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
@@ -715,8 +715,8 @@ class _MotionPlanner:
             ``(found, failures)``: ``(robot time, try index, grasp, try_grasp result)`` of
             each grasp that worked, and the :class:`MotionFailure` of each that did not.
         """
-        from .exceptions import MotionFailure
-        from .phases import failure_dict
+        from ..exceptions import MotionFailure
+        from ..phases import failure_dict
 
         o = self.options
         choices, more = ((o.last_grasp_choices, o.last_choice_tries) if last
@@ -739,11 +739,11 @@ class _MotionPlanner:
         return found, failures
 
     def run(self):
-        from .exceptions import MotionFailure
-        from .grasp_poses import grasp_candidates
-        from .phases import MotionResult, concat_phases
-        from .regions import group_cells, group_gammas
-        from .screws import rest_problem
+        from ..exceptions import MotionFailure
+        from ..grasp_poses import grasp_candidates
+        from ..phases import MotionResult, concat_phases
+        from ..regions import group_cells, group_gammas
+        from ..screws import rest_problem
 
         st = self.stages
         part = st.executed if st.executed.feasible else st.partition
@@ -848,7 +848,7 @@ class _MotionPlanner:
 
 def _rephase(f, phase: str):
     """The same failure, attributed to the phase whose sample failed."""
-    from .exceptions import MotionFailure
+    from ..exceptions import MotionFailure
 
     if f is None or f.phase == phase:
         return f
@@ -891,8 +891,8 @@ def plan_motion(stages: Stages, options: RunOptions):
 
 def dump_metric(result: RunResult, path: str | Path) -> Path:
     """Write the metric's inputs and raw eta per segment (DESIGN.md section 7, ``--dump-metric``)."""
-    from .grasp_metric import MetricParams
-    from .grasp_metric import dump_metric as _dump
+    from ..grasp_metric import MetricParams
+    from ..grasp_metric import dump_metric as _dump
 
     st = result.stages
     plan = st.plan
