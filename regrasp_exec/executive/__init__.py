@@ -1,9 +1,14 @@
-"""The executive: the only module that wires the pipeline stages together.
+"""The executive: the only package that wires the pipeline stages together.
 
 ``run_plan`` takes a plan skeleton through every stage of DESIGN.md section 2:
 plan -> screws -> point cloud -> grasp metric -> regions -> grasp poses ->
 (ScLERP + IK + collision + retiming) -> report. Heavy stages (the robot model,
 coal, ruckig, matplotlib, meshcat) are imported only when the run needs them.
+
+Modules: :mod:`.pipeline` (the options, the grasp stages, the run and its outputs),
+:mod:`.planner` (the motion planner: robot, scene, limits), :mod:`.groups` (the group
+loop: merges, put-downs, which grasps to try, splits) and :mod:`.attempt` (one grasp
+attempt: tracked approach + carry + retreat, transit, collision checks, timing).
 """
 
 from .pipeline import (
@@ -17,7 +22,7 @@ from .pipeline import (
     run_plan,
     write_outputs,
 )
-from .pipeline import _MotionPlanner as _MotionPlanner  # the tests patch its methods
+from .planner import _MotionPlanner as _MotionPlanner  # the tests patch its methods
 
 __all__ = ["RunOptions", "RunResult", "Stages", "METRIC_SOLVERS", "run_plan", "check_plan",
            "write_outputs", "dump_metric", "plan_motion"]

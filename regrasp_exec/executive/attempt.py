@@ -1,0 +1,253 @@
+"""One grasp attempt: every phase of a group planned with one grasp.
+
+The carry is tracked together with the approach and the retreat (one joint path whose
+inverse-kinematics branch suits all three), then the transit to the pre-grasp is found,
+every phase is collision-checked in the planner's scene and retimed. :class:`_Attempts`
+is a mixin of :class:`planner._MotionPlanner`, whose constructor sets the robot, the scene,
+the segments and the limits it uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
+
+
+def _offset(M: np.ndarray, dz: float) -> np.ndarray:
+    """``M`` moved by ``dz`` along its own z axis."""
+    T = np.eye(4)
+    T[2, 3] = dz
+    return M @ T
+
+
+def _rephase(f, phase: str):
+    """The same failure, attributed to the phase whose sample failed."""
+    from ..exceptions import MotionFailure
+
+    if f is None or f.phase == phase:
+        return f
+    return MotionFailure(phase, f.cause, f.segments, f.joint, f.detail)
+
+
+class _Attempts:
+    """Plans one group with one grasp (:meth:`try_grasp`) and checks its paths."""
+
+    def _check(self, q_path, opening, oMobj, **kwargs):
+        """:func:`collision.check_path` in this scene, with the robot's safety margin."""
+        from ..collision import check_path
+
+        return check_path(self.scene, q_path, opening, oMobj,
+                          margin=self.stages.plan.robot.clearance_margin, **kwargs)
+
+    # -- one attempt -------------------------------------------------------
+    def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
+                  release: bool = True, lead=None):
+        """Plan every phase of ``group`` with grasp ``cand``.
+
+        The carry is the constrained part (the TCP must follow the object's screws), and
+        the inverse-kinematics branch it starts on decides most joint-limit failures, so
+        approach, carry and retreat are tracked as one path whose start configuration
+        :func:`carry.plan_carry` chooses; the transit to the pre-grasp is a joint-space move
+        (with via points when the straight line collides). Then every phase is
+        collision-checked and retimed. With ``release=False`` the robot keeps holding the
+        object at the end (no open, no retreat).
+
+        Returns:
+            ``(phases, q_end, oMobj_end, lead)``, or the :class:`MotionFailure` of the
+            attempt. ``lead`` (a :class:`transit_timing.Lead`, None without release) is the retreat,
+            not yet timed: the next group's transit takes it into one motion (``lead`` in,
+            the previous group's), so the arm does not stop between the two.
+        """
+        from ..carry import plan_carry
+        from ..exceptions import MotionFailure
+        from ..grasp_order import screw_tcp_path
+        from ..grasp_screen import exit_pose
+        from ..phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
+        from ..sclerp import sclerp_path
+        from ..smoothing import relax_self_motion, smooth_self_motion
+        from ..transit_timing import Lead, retimed_transit
+
+        segs, robot = self.segs, self.robot
+        width = float(cand.width)
+        open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
+        oMobj0 = segs[group[0]].start_pose
+        back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        pre_way, exit_way = self.exits.get(id(cand), (0, 0))
+        oMgrasp = oMobj0 @ cand.objMtcp
+        oMpre = exit_pose(oMgrasp, back_dist, pre_way)
+
+        carry_tcp, carry_obj, table_ok = [], [], []
+        for s in group:
+            seg = segs[s]
+            p = screw_tcp_path(seg, cand.objMtcp)
+            if carry_tcp:
+                p = p[1:]
+            carry_tcp.append(p)
+            carry_obj.append(p @ np.linalg.inv(cand.objMtcp))
+            table_ok.append(np.full(len(p), seg.kind in ("pivot", "slide", "pickup", "place")))
+        carry_tcp = np.concatenate(carry_tcp)
+        carry_obj = np.concatenate(carry_obj)
+        table_ok = np.concatenate(table_ok)
+        approach_path = sclerp_path(oMpre, oMgrasp)
+        oMend = carry_tcp[-1]
+        retreat_path = (sclerp_path(oMend, exit_pose(oMend, back_dist, exit_way)) if release
+                        else oMend[None])
+        # One tracked path: approach, carry, retreat, so that the branch chosen for the
+        # carry also leaves room to approach and to retreat.
+        whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
+        na, nc = len(approach_path), len(carry_tcp)
+        seeds = np.array([q_cur, self.q_home])
+        tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width,
+                             hints=self.hints.get(id(cand)), valid=self._arm_free(width))
+        if not tracked.ok:
+            f = tracked.failure
+            k = -1 if tracked.failed_index is None else int(tracked.failed_index)
+            phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
+            return _rephase(f, phase)
+        # kinks of the joint path where the TCP path is smooth would make the robot stop
+        breaks = screw_breaks(whole)
+        q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
+                                        exact=(na - 1, na + nc - 2))
+        # less curvature of the joint path: faster at the same limits
+        q_track = relax_self_motion(robot, whole, q_track, width,
+                                    fixed=(*breaks, na - 1, na + nc - 2))
+        appr_q = q_track[:na]
+        carry_q = q_track[na - 1 : na - 1 + nc]
+        retr_q = q_track[na + nc - 2 :]
+        pre_q = appr_q[0]
+        oMobj_end = carry_obj[-1]
+
+        # Collision checks.
+        tres = self._transit(q_cur, pre_q, open_w, oMobj0, group)
+        if not tres.ok:
+            return tres.failure
+        transit_q, tr = tres.q, tres.report
+        ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
+                         phase="approach", segments=group)
+        if not ap.ok:
+            return ap.failure
+        def check_carry(deviation=0.0):
+            """The carry's collision reports, or the failure of its first colliding chunk
+            (``deviation``: one bound, or one per interval of ``carry_q``)."""
+            reports = []
+            for allowed in (True, False):
+                idx = np.flatnonzero(table_ok == allowed)
+                if len(idx) == 0:
+                    continue
+                # contiguous chunks of samples with the same object-table rule
+                for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                    lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
+                    dev = deviation[lo:hi - 1] if np.ndim(deviation) == 2 else deviation
+                    cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
+                                     object_table_allowed=allowed, phase="carry",
+                                     segments=group, deviation=dev)
+                    if not cr.ok:
+                        return cr.failure
+                    reports.append(cr)
+            return reports
+
+        clear_carry = check_carry()
+        if isinstance(clear_carry, MotionFailure):
+            return clear_carry
+        if release:
+            rt = self._check(retr_q, open_w, oMobj_end, held=False,
+                             object_table_allowed=True, phase="retreat", segments=group)
+            if not rt.ok:
+                return rt.failure
+        # the grasp works: a shorter way there than round the via points?
+        tres = self._faster(tres, open_w, oMobj0, group)
+        transit_q, tr = tres.q, tres.report
+
+        # Timing.
+        way_there = retimed_transit(
+            robot, gi, group, transit_q, open_w, oMobj0,
+            lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
+                                         object_table_allowed=True, phase="transit",
+                                         segments=group, **kw),
+            tr, appr_q, approach_path, ap, lead=lead)
+        phases = [
+            *way_there,
+            static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
+                         self.grip),
+            retimed_path(robot, "carry", gi, group, carry_q, width, None,
+                         clear_carry or None, carry_tcp, cand.objMtcp, recheck=check_carry),
+        ]
+        next_lead = None
+        if release:
+            phases.append(static_phase(robot, "open", gi, group, carry_q[-1], width, open_w,
+                                       oMobj_end, self.grip))
+            # timed with the next transit (or alone, when nothing follows)
+            next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
+                             lambda qs, **kw: self._check(qs, open_w, oMobj_end, held=False,
+                                                          object_table_allowed=True,
+                                                          phase="retreat", segments=group,
+                                                          **kw))
+        # The timed carry must still follow the screws (the time law follows a spline
+        # through the joint samples, which may leave the TCP path between them).
+        for ph in phases:
+            if ph.name == "carry" and ph.max_path_error is not None and (
+                    ph.max_path_error[0] > CARRY_TOL_M or ph.max_path_error[1] > CARRY_TOL_RAD):
+                return MotionFailure("carry", "tracking", group, None,
+                                     f"the timed carry leaves the screw by "
+                                     f"{ph.max_path_error[0] * 1e3:.2f} mm / "
+                                     f"{ph.max_path_error[1]:.4f} rad (tolerance "
+                                     f"{CARRY_TOL_M * 1e3:.0f} mm / {CARRY_TOL_RAD} rad)")
+        return phases, retr_q[-1], oMobj_end, next_lead
+
+    def _transit_checks(self, opening, oMobj, group):
+        """``(check(qs) -> CollisionReport, valid(q) -> bool)`` of a transit in this scene:
+        the dense path check and the one-configuration check, the object at rest."""
+        from ..collision import config_checker
+
+        def check(qs):
+            return self._check(np.asarray(qs), opening, oMobj, held=False,
+                               object_table_allowed=True, phase="transit", segments=group)
+
+        valid = config_checker(self.scene, opening, oMobj, held=False,
+                               object_table_allowed=True,
+                               margin=self.stages.plan.robot.clearance_margin)
+        return check, valid
+
+    def _transit(self, q_cur, pre_q, opening, oMobj, group):
+        """A collision-free joint-space transit to the pre-grasp (:func:`transit.plan_transit`).
+
+        Returns:
+            The :class:`transit.TransitResult`; not ok when nothing was found (its failure
+            says why).
+        """
+        from ..screws import box_vertices
+        from ..transit import plan_transit
+
+        check, valid = self._transit_checks(opening, oMobj, group)
+        top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
+        res = plan_transit(self.robot, check, q_cur, pre_q, q_home=self.q_home, top_z=top,
+                           opening=opening, seed=len(self.attempts), check_config=valid,
+                           segments=group)
+        self.transit_methods.append(res.method)
+        return res
+
+    def _faster(self, found, opening, oMobj, group):
+        """:func:`transit.faster_transit` of ``found`` in this scene."""
+        from ..transit import faster_transit
+
+        if found.method in ("straight", "rrtconnect"):
+            return found
+        check, valid = self._transit_checks(opening, oMobj, group)
+        out = faster_transit(self.robot, found, check, valid, seed=len(self.attempts))
+        if out is not found:
+            self.transit_methods[-1] = out.method
+        return out
+
+    def _arm_free(self, opening: float):
+        """``valid(q)``: the arm clears itself and the table (the object is left out)."""
+        from ..collision import config_checker
+
+        key = round(float(opening), 4)
+        if key not in self._arm_checkers:
+            away = np.eye(4)
+            away[2, 3] = -100.0  # the object far below: only the arm's own pairs count
+            self._arm_checkers[key] = config_checker(
+                self.scene, opening, away, held=False, object_table_allowed=True,
+                margin=self.stages.plan.robot.clearance_margin)
+        return self._arm_checkers[key]

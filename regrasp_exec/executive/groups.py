@@ -1,0 +1,332 @@
+"""The group loop: which grasps each group tries, and what happens when none works.
+
+Per group of the executed partition, in order: groups the object cannot be let go between
+are merged (or a put-down and a re-lift are inserted), the grasps are ordered and
+screened for reach, tried until enough work, the fastest kept; a group no grasp can do is
+split where the object rests, or the run fails with the evidence. :class:`_GroupLoop` is
+a mixin of :class:`planner._MotionPlanner` (it calls :meth:`attempt._Attempts.try_grasp`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
+RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the others failed
+
+
+class _GroupLoop:
+    """Takes the groups in order (:meth:`run`) and chooses each one's grasp."""
+
+    # -- which grasps to try first -----------------------------------------
+    def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
+                strong: bool = False) -> list:
+        """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
+        from ..grasp_screen import screen_grasps
+
+        res = screen_grasps(self.robot, self.segs, group, grasps, self.q_home,
+                            self.stages.obj.table_height,
+                            self.stages.plan.robot.clearance_margin, release=release,
+                            strong=strong)
+        for g, q, ways in zip(res.passed, res.hints, res.ways):
+            self.hints[id(g)] = q
+            self.exits[id(g)] = ways
+        self.screened.append({"group": list(group), "grasps": len(grasps),
+                              "reachable": len(res.passed), "strong": strong})
+        return list(res.passed) + list(res.failed)
+
+    # -- regrasp by putting the object down ---------------------------------
+    def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
+        """Steps that put the object down after segment ``after`` and lift it back.
+
+        For an object held in the air with a face level (e.g. after a pickup): ``place``
+        lowers it straight down onto the table (held by the grasp before), ``lift``
+        raises it back (held by the grasp after), so the regrasp happens with the object
+        at rest. Both are evaluated with the grasp metric like the plan's segments; a
+        cell serves them when its metric is feasible and positive (the object is held).
+
+        Returns:
+            The indices of the two inserted segments, or None when the object cannot be
+            put down this way (tilted: it would not rest on a face).
+        """
+        from ..grasp_metric import MetricParams, evaluate_segments
+        from ..grasp_poses import graspable_mask
+        from ..plan import Motion
+        from ..regions import normalize
+        from ..screws import box_vertices, plan_segments
+
+        st = self.stages
+        ext, table = st.obj.box.extents, st.obj.table_height
+        oMp = self.segs[after].end_pose
+        tilt = float(np.arccos(np.clip(np.max(np.abs(oMp[2, :3])), -1.0, 1.0)))
+        drop = float(box_vertices(oMp, ext)[:, 2].min() - table)
+        if tilt > np.radians(3.0) or drop <= 0.005:
+            return None
+        place, lift = plan_segments(
+            [Motion("translate", f"inserted.place_after_{after}", direction=(0.0, 0.0, -1.0),
+                    distance=drop),
+             Motion("pickup", f"inserted.lift_after_{after}", height=drop)],
+            oMp, ext, table)
+        import dataclasses
+
+        place = dataclasses.replace(place, kind="place")
+        plan = st.plan
+        grip = plan.robot.gripper
+        params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,
+                              e_r=grip.e_r, sigma=grip.sigma, f_max=grip.f_max,
+                              mu_env=plan.environment.friction.table)
+        eta = evaluate_segments(st.candidates, st.obj, [place, lift], params,
+                                solver=self.options.metric_solver).eta
+        held = np.isfinite(eta) & (eta > 0) & np.asarray(st.candidates.supported)[None]
+        eta_n = normalize(np.where(held, eta, -np.inf), st.candidates.supported)
+        k = len(self.segs)
+        for i, seg in enumerate((place, lift)):
+            seg = dataclasses.replace(seg, index=k + i)
+            self.segs.append(seg)
+        self.regions = np.vstack([self.regions, held])
+        self.eta_n = np.vstack([self.eta_n, np.where(held, np.nan_to_num(eta_n, nan=0.0), np.nan)])
+        starts = np.stack([place.start_pose, lift.start_pose])
+        self.mask = np.vstack([self.mask, graspable_mask(
+            st.candidates, starts, ext, table, grip.finger_depth, grip.max_opening)])
+        from ..report_data import segment_entry
+
+        for i, seg in enumerate(self.segs[k:]):
+            self.inserted.append({"index": k + i, "after": after,
+                                  "reason": f"no common grasp the robot can use for the segments before and after "
+                                            f"the regrasp, and {why}",
+                                  **segment_entry(seg)})
+        return k, k + 1
+
+    # -- the whole plan ----------------------------------------------------
+    def _merge_unrested(self, group, queue: list, unrest, merges: list, merged_from: dict):
+        """``group``, with the next groups of ``queue`` merged in while the object cannot
+        be let go at its end.
+
+        A regrasp needs the object at rest on the table: where it is not (in the air, or
+        tilted on an edge), the next group is merged in, so that one common grasp serves
+        both (with a lower gamma); where the two share no cell, the object is put down and
+        lifted again between them instead (:meth:`_insert_put_down`). ``merges`` and
+        ``merged_from`` (merged group -> (head, tail, why)) record the merges.
+        """
+        from ..regions import group_cells, group_gammas
+
+        while queue and unrest(group[-1]) is not None:
+            nxt = queue.pop(0)
+            merged = group + nxt
+            why = unrest(group[-1])
+            if not group_cells(self.regions, merged, self.mask).any():
+                # No common grasp: put the object down, regrasp it there, lift it again.
+                down = self._insert_put_down(group[-1], why)
+                if down is not None:
+                    place, lift = down
+                    group, nxt = group + (place,), (lift,) + nxt
+                    queue.insert(0, nxt)
+                    continue
+            merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
+                           "reason": f"no regrasp after segment {group[-1]}: {why}",
+                           "gamma": [round(g, 4) for g in
+                                     group_gammas(self.regions, merged, self.mask)]})
+            merged_from[merged] = (group, nxt, why)
+            group = merged
+        return group
+
+    def _ordered(self, group, opts) -> list:
+        """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
+        each followed by its turned twin."""
+        from ..grasp_order import order_for_robot, with_flips
+        from ..screws import screw_displace
+
+        carry_poses = [self.segs[group[0]].start_pose] + [
+            screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
+            for s in group for f in (0.5, 1.0)]
+        return with_flips(order_for_robot(opts, self.segs[group[0]].start_pose,
+                                          self.robot.oMbase, carry_poses))
+
+    def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
+        """The group's grasps in the order to try them, as many as may be tried
+        (:meth:`_ordered`), those the reach screen passed first. Grasps the screen failed
+        are tried only a few times (its seeds are few), and not at all in a group that can
+        still be split (the parts are easier)."""
+        tries = self._screen(group, self._ordered(group, opts), release=release)
+        n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
+        budget = min(self.options.max_grasp_tries,
+                     n_pass + (0 if can_split else UNSCREENED_TRIES))
+        return tries[:budget]
+
+    def _rescue_tries(self, group, opts, release: bool, tried: list) -> list:
+        """When every grasp tried failed in a group that cannot be split: the grasps a
+        strong screen passes (:func:`grasp_screen.screen_grasps` with ``strong``: many more
+        seeds at every key pose and way, so grasps and ways in or out that the quick
+        screen's few seeds missed), not tried yet, at most ``RESCUE_TRIES``."""
+        done = {_grasp_key(c) for c in tried}
+        passed = self._screen(group, self._ordered(group, opts), release=release, strong=True)
+        passed = passed[: self.screened[-1]["reachable"]]
+        return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
+
+    def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead, last: bool = False):
+        """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
+        more after the first that does; ``last_grasp_choices`` and ``last_choice_tries``
+        for the ``last`` group).
+
+        Returns:
+            ``(found, failures)``: ``(robot time, try index, grasp, try_grasp result)`` of
+            each grasp that worked, and the :class:`MotionFailure` of each that did not.
+        """
+        from ..exceptions import MotionFailure
+        from ..phases import failure_dict
+
+        o = self.options
+        choices, more = ((o.last_grasp_choices, o.last_choice_tries) if last
+                         else (o.grasp_choices, o.choice_tries))
+        found, failures, first_ok = [], [], None
+        for k, cand in enumerate(tries):
+            if first_ok is not None and (len(found) >= choices or k - first_ok > more):
+                break
+            out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
+            if isinstance(out, MotionFailure):
+                failures.append(out)
+                self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
+                                      **failure_dict(out)})
+                continue
+            # a retreat runs into the next transit, which checks it joined: timed alone
+            # here only to compare (the last one is timed alone at the end)
+            alone = out[3].alone(self.robot, recheck=False) if out[3] is not None else None
+            found.append((_robot_time(out, alone), k, cand, out))
+            first_ok = k if first_ok is None else first_ok
+        return found, failures
+
+    def run(self):
+        from ..exceptions import MotionFailure
+        from ..grasp_poses import grasp_candidates
+        from ..phases import MotionResult, concat_phases
+        from ..regions import group_cells, group_gammas
+        from ..screws import rest_problem
+
+        st = self.stages
+        part = st.executed if st.executed.feasible else st.partition
+        queue = [tuple(g) for g in part.groups]
+        options_cache = ({tuple(g): opts for g, opts in zip(part.groups, st.grasps)}
+                         if st.executed.feasible else {})
+        q_cur = self.q_home.copy()
+        lead = None  # the last retreat, timed with the next transit
+        phases: list = []
+        chosen, executed, splits, merges, compared = [], [], [], [], []
+        merged_from: dict = {}  # merged group -> (head, tail, why the object can't be let go)
+        reason = None
+        gi = 0
+        ext, table = st.obj.box.extents, st.obj.table_height
+
+        def unrest(seg_index: int) -> str | None:
+            """Why the object cannot be let go after segment ``seg_index`` (None: it can)."""
+            return rest_problem(self.segs[seg_index].end_pose, ext, table)
+
+        while queue:
+            group = self._merge_unrested(queue.pop(0), queue, unrest, merges, merged_from)
+            if group not in options_cache:
+                inter = group_cells(self.regions, group, self.mask)
+                options_cache[group] = grasp_candidates(
+                    st.candidates, inter, self.eta_n[list(group)], ext,
+                    self.segs[group[0]].start_pose, table,
+                    self.grip.finger_depth, self.grip.max_opening, from_below=st.from_below,
+                )
+            opts = options_cache[group]
+            last = not queue
+            release = not last or unrest(group[-1]) is None
+            can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
+            tries = self._grasps_to_try(group, opts, release, can_split)
+            found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead, last)
+            if not found and not can_split and opts:
+                rescue = self._rescue_tries(group, opts, release, tries)
+                found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead,
+                                                   last)
+                failures += more
+            if found:
+                _, _, cand, result = min(found, key=lambda f: f[:2])
+                ph, q_cur, _, lead = result
+                phases.extend(ph)
+                chosen.append(cand)
+                compared.append(tuple((int(c.cand_index), t) for t, _, c, _ in found))
+                executed.append(group)
+                gi += 1
+                continue
+            if failures:
+                evidence = _summarize(failures)
+            else:
+                n_cells = int(np.count_nonzero(group_cells(self.regions, group)))
+                if n_cells == 0:
+                    evidence = ("the regions of the group's segments share no cell: no single "
+                                "grasp serves all of them")
+                else:
+                    evidence = (f"none of the {n_cells} cells of the group's intersection can "
+                                f"be grasped (contacts at most {self.grip.finger_depth * 100:.0f}"
+                                " cm below the face the fingers come from, no approach from "
+                                "below the table)")
+            # A merged group that no grasp can do: put the object down between its parts.
+            if group in merged_from:
+                head, tail, why = merged_from.pop(group)
+                down = self._insert_put_down(head[-1], why)
+                if down is not None:
+                    splits.append({"group": list(group), "into": [list(head) + [down[0]],
+                                                                  [down[1]] + list(tail)],
+                                   "reason": f"{evidence}; the object is put down between "
+                                             f"segments {head[-1]} and {tail[0]} instead",
+                                   "gamma": []})
+                    queue[:0] = [head + (down[0],), (down[1],) + tail]
+                    continue
+            # Split where the object can be let go: the last such boundary inside the group.
+            cut = [k for k in range(len(group) - 1) if unrest(group[k]) is None]
+            if cut:
+                k = cut[-1] + 1
+                head, tail = group[:k], group[k:]
+                splits.append({"group": list(group), "into": [list(head), list(tail)],
+                               "reason": evidence,
+                               "gamma": [list(group_gammas(self.regions, head, self.mask)),
+                                         list(group_gammas(self.regions, tail, self.mask))]})
+                queue[:0] = [head, tail]
+                continue
+            reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
+                     f"({len(failures)} tried): {evidence}"
+            if any(m["into"] == list(group) for m in merges):
+                reason += ("; the object cannot be let go inside this group, so one grasp must "
+                           "serve all of it")
+            self.failure = (_most_common(failures) if failures else
+                            MotionFailure("grasp", "no_grasp", group, detail=evidence))
+            break
+        feasible = reason is None
+        if feasible and lead is not None:
+            phases.append(lead.alone(self.robot))  # the last retreat: nothing follows
+        traj = concat_phases(phases) if feasible and phases else None
+        return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
+                            tuple(splits), tuple(self.attempts), traj,
+                            None if feasible else self.failure, holds_at_end=not release,
+                            merges=tuple(merges), inserted=tuple(self.inserted),
+                            compared=tuple(compared))
+
+
+def _most_common(failures):
+    """The first failure of the most frequent (phase, cause)."""
+    from collections import Counter
+
+    (phase, cause), _ = Counter((f.phase, f.cause) for f in failures).most_common(1)[0]
+    return next(f for f in failures if (f.phase, f.cause) == (phase, cause))
+
+
+def _grasp_key(c) -> tuple:
+    """A grasp's identity across screens (each screen works on fresh twin objects)."""
+    return (int(c.cand_index), tuple(np.round(c.objMtcp, 6).ravel()))
+
+
+def _robot_time(out, alone) -> float:
+    """Seconds of a planned group: its phases and its retreat timed ``alone`` (or None)."""
+    return sum(p.duration for p in out[0]) + (alone.duration if alone is not None else 0.0)
+
+
+def _summarize(failures) -> str:
+    """The most frequent failure cause with its first evidence."""
+    from collections import Counter
+
+    counts = Counter((f.phase, f.cause) for f in failures)
+    (phase, cause), n = counts.most_common(1)[0]
+    first = next(f for f in failures if (f.phase, f.cause) == (phase, cause))
+    others = ", ".join(f"{c} in {p} x{k}" for (p, c), k in counts.items() if (p, c) != (phase, cause))
+    return f"{cause} in {phase} x{n} (first: {first})" + (f"; also {others}" if others else "")

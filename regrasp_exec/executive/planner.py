@@ -1,0 +1,52 @@
+"""The motion planner: the robot, the collision scene and the limits of one run's motion.
+
+Motion: grasp -> approach -> close -> carry -> open -> retreat, per group. The group loop
+(:mod:`.groups`) and one grasp attempt (:mod:`.attempt`) are mixins of
+:class:`_MotionPlanner`, whose constructor sets everything they share.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .attempt import _Attempts
+from .groups import _GroupLoop
+
+if TYPE_CHECKING:
+    from .pipeline import RunOptions, Stages
+
+
+class _MotionPlanner(_GroupLoop, _Attempts):
+    """Plans the phases of every group; holds the robot, the collision scene and the limits."""
+
+    def __init__(self, stages: Stages, options: RunOptions):
+        from ..collision import build_scene
+        from ..robots import load_robot
+
+        self.stages = stages
+        self.options = options
+        plan = stages.plan
+        self.robot = load_robot(plan.robot, plan.robot_base.matrix())
+        from ..screws import box_vertices
+
+        corners_body = box_vertices(np.eye(4), stages.obj.box.extents)
+        self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)
+        self.q_home = np.array(plan.robot.q_home)
+        self.grip = plan.robot.gripper
+        # Segments, regions, eta_n and the graspable mask as the motion uses them: the plan's,
+        # followed by the steps the executive inserts (a put-down and a re-lift, see
+        # :meth:`_insert_put_down`), whose indices come after the plan's.
+        self.segs = list(stages.segments)
+        self.regions = np.asarray(stages.regions, dtype=bool)
+        self.eta_n = np.asarray(stages.eta_n, dtype=float)
+        self.mask = np.asarray(stages.graspable, dtype=bool)
+        self.inserted: list[dict] = []
+        self.screened: list[dict] = []
+        self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
+        self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
+        self._arm_checkers: dict[float, object] = {}
+        self.attempts: list[dict] = []
+        self.transit_methods: list[str] = []
+        self.failure = None  # the evidence of an infeasible motion
