@@ -14,13 +14,6 @@ import numpy as np
 CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
 
 
-def _offset(M: np.ndarray, dz: float) -> np.ndarray:
-    """``M`` moved by ``dz`` along its own z axis."""
-    T = np.eye(4)
-    T[2, 3] = dz
-    return M @ T
-
-
 def _rephase(f, phase: str):
     """The same failure, attributed to the phase whose sample failed."""
     from ..exceptions import MotionFailure
