@@ -12,19 +12,13 @@ seventh degree of freedom), with the damped least-squares correction of the pose
 in the same step (Gauss-Seidel sweeps, then a polish of every moved sample). The result
 is kept only when every sample is back within the tracker's own (inner) IK tolerance, inside the joint limits,
 no step between samples grew beyond the tracker's bound, and no turn got sharper.
-
-The same sweeps over the whole path (:func:`relax_self_motion`) take out the small
-wiggles that tracking leaves between the nodes: the time law's accelerations include
-``q'' sd^2``, so a joint path of less curvature is faster to follow at the same limits
-(the carries of the README's example: 1.28 -> 1.13 s and 1.76 -> 1.59 s).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KINK_RAD", "kinks", "polish", "relax_path", "relax_self_motion", "smooth_path",
-           "smooth_self_motion", "turn_angles"]
+__all__ = ["KINK_RAD", "kinks", "polish", "smooth_path", "smooth_self_motion", "turn_angles"]
 
 KINK_RAD = 0.2
 """A joint path that turns by more than this (rad) at a sample has a kink there."""
@@ -134,67 +128,3 @@ def smooth_path(kin, targets, q: np.ndarray, keep=(), window: int = 10,
         return q0, 0
     return out, len(found) - len(left)
 
-
-def _second_difference_energy(q: np.ndarray, at: np.ndarray) -> float:
-    """Sum of the squared second differences of ``q`` centred at samples ``at + 1``."""
-    return float(np.sum(np.diff(q, 2, axis=0)[at] ** 2))
-
-
-def relax_self_motion(robot, oMtcp_path: np.ndarray, q: np.ndarray, opening: float,
-                      fixed=(), **kw) -> np.ndarray:
-    """:func:`relax_path` for ``robot`` along the TCP poses ``oMtcp_path`` (T,4,4), with
-    the IK tolerances of :mod:`ik`; ``fixed`` samples (and both ends) do not move."""
-    from .ik import DEFAULT_SETTINGS, _as_se3, _Kinematics
-
-    kin = _Kinematics(robot, opening, DEFAULT_SETTINGS)
-    return relax_path(kin, [_as_se3(M) for M in oMtcp_path], q, fixed=fixed, **kw)
-
-
-def relax_path(kin, targets, q: np.ndarray, fixed=(), sweeps: int = 10, gain: float = 0.5,
-               polish_iters: int = 10, max_jump: float = 0.3) -> np.ndarray:
-    """The joint path ``q`` (T,7) with its curvature relaxed in the self-motion.
-
-    Every sample but the ends and ``fixed`` (a screw change, where the fingers close or
-    open) moves toward the midpoint of its neighbours in the null space of its Jacobian,
-    the pose error corrected in the same step (``sweeps`` Gauss-Seidel sweeps), then is
-    polished back to the tracker's inner tolerance.
-
-    Returns:
-        The relaxed path (a new array), or ``q`` itself when any sample misses the inner
-        tolerance or the joint limits, a step between samples grew beyond ``max_jump``
-        (and the largest step of ``q``), a moved sample turns sharper than ``KINK_RAD`` and
-        the sharpest moved sample of ``q``, or the sum of squared second differences at
-        the moved samples did not decrease.
-    """
-    q0 = np.asarray(q, dtype=float)
-    T = len(q0)
-    still = {0, T - 1} | {int(k) for k in fixed}
-    idx = [i for i in range(1, T - 1) if i not in still]
-    if not idx:
-        return q0
-    out = q0.copy()
-    for _ in range(sweeps):
-        for i in idx:
-            z = gain * (0.5 * (out[i - 1] + out[i + 1]) - out[i])
-            err, J, _, _ = kin.evaluate(out[i], targets[i])
-            out[i] = kin.step(out[i], err, J, z)[0]
-    for i in idx:
-        err, J, pos, rot = kin.evaluate(out[i], targets[i])
-        for _ in range(polish_iters):
-            if kin.within(pos, rot, inner=True):
-                break
-            out[i] = kin.step(out[i], err, J, None)[0]
-            err, J, pos, rot = kin.evaluate(out[i], targets[i])
-        if not kin.within(pos, rot, inner=True):
-            return q0
-    if np.any(out < kin.lo) or np.any(out > kin.hi):
-        return q0
-    if np.abs(np.diff(out, axis=0)).max() > max(max_jump, np.abs(np.diff(q0, axis=0)).max()):
-        return q0
-    # at the moved samples (a fixed one's turn is a stop anyway)
-    moved = np.array(idx) - 1
-    if turn_angles(out)[moved].max() > max(turn_angles(q0)[moved].max(), KINK_RAD):
-        return q0
-    if _second_difference_energy(out, moved) >= _second_difference_energy(q0, moved):
-        return q0
-    return out

@@ -58,7 +58,7 @@ class _Attempts:
         from ..grasp_screen import exit_pose
         from ..phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
         from ..sclerp import sclerp_path
-        from ..smoothing import relax_self_motion, smooth_self_motion
+        from ..smoothing import smooth_self_motion
         from ..transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
@@ -102,9 +102,6 @@ class _Attempts:
         breaks = screw_breaks(whole)
         q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
                                         exact=(na - 1, na + nc - 2))
-        # less curvature of the joint path: faster at the same limits
-        q_track = relax_self_motion(robot, whole, q_track, width,
-                                    fixed=(*breaks, na - 1, na + nc - 2))
         appr_q = q_track[:na]
         carry_q = q_track[na - 1 : na - 1 + nc]
         retr_q = q_track[na + nc - 2 :]
