@@ -241,7 +241,9 @@ class _GroupLoop:
                                                    last)
                 failures += more
             if found:
-                _, _, cand, result = min(found, key=lambda f: f[:2])
+                # a motion whose every phase the collision check covers first, then the
+                # fastest (an uncovered phase: its timed spline may pass nearer than checked)
+                _, _, cand, result = min(found, key=lambda f: (not _covered(f[3]), *f[:2]))
                 ph, q_cur, _, lead = result
                 phases.extend(ph)
                 chosen.append(cand)
@@ -314,6 +316,12 @@ def _most_common(failures):
 def _grasp_key(c) -> tuple:
     """A grasp's identity across screens (each screen works on fresh twin objects)."""
     return (int(c.cand_index), tuple(np.round(c.objMtcp, 6).ravel()))
+
+
+def _covered(out) -> bool:
+    """Whether the collision check covers every phase of a planned group (its timed spline
+    included; the retreat, checked with the next transit, is not among them)."""
+    return not any("not covered" in p.coverage for p in out[0])
 
 
 def _robot_time(out, alone) -> float:
