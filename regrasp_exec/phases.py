@@ -37,6 +37,7 @@ __all__ = [
     "static_phase",
 ]
 
+NOT_COVERED = "deviation not covered"  # the label's tail when the spline is not covered
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
 
 
@@ -100,6 +101,11 @@ class Phase:
     @property
     def duration(self) -> float:
         return float(self.t[-1]) if len(self.t) else 0.0
+
+    @property
+    def covered(self) -> bool:
+        """Whether the collision check covers the executed motion (:func:`coverage_label`)."""
+        return not self.coverage.endswith(NOT_COVERED)
 
     def to_report(self) -> dict:
         d = {
@@ -213,7 +219,7 @@ def coverage_label(reports, deviation) -> str:
         return ""
     if all(rep.covers(deviation) for rep in reports):
         return reports[0].coverage
-    return f"{reports[0].coverage}, deviation not covered"
+    return f"{reports[0].coverage}, {NOT_COVERED}"
 
 
 def limit_fraction_peaks(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float, float, float]:

@@ -321,7 +321,7 @@ def _grasp_key(c) -> tuple:
 def _covered(out) -> bool:
     """Whether the collision check covers every phase of a planned group (its timed spline
     included; the retreat, checked with the next transit, is not among them)."""
-    return not any("not covered" in p.coverage for p in out[0])
+    return all(p.covered for p in out[0])
 
 
 def _robot_time(out, alone) -> float:
