@@ -1,13 +1,17 @@
 """Certified failures: does a check show the task itself impossible, to a stated resolution?
 
 When the motion fails, :func:`certify_run` looks for a certificate in this order: the
-metric finds no partition; a segment none of whose region's cells can be held where its
-grasp could close (:func:`graspability_certificate`); a chain of segments the object can be
-neither let go nor put down between, whose regions share no cell; no partition with any
-common holdable cell; no grasp of a failed segment's region keeps its hand out of the
-table and stays reachable over the segment (:func:`reach.unreachable_certificate`); the 5-D
-relaxation of :func:`certify.certify_task`. Each is relative to the plan's grasping
-regions and says its resolution. None found: the planner gave up (``certified: false``).
+metric finds no partition; a segment none of whose cells of positive metric (the cells
+that resist its task at all, in its grasping region or not) can be held where its grasp
+could close (:func:`graspability_certificate`); a chain of segments the object can be
+neither let go nor put down between, with no cell of positive metric in all of them; no
+partition with any common holdable cell of positive metric; no grasp of a failed
+segment's executed region keeps its hand out of the table and stays reachable over the
+segment (:func:`reach.unreachable_certificate`); the 5-D relaxation of
+:func:`certify.certify_task`. The first three hold for every grasp the metric allows; the
+last two are relative to the executed regions (the plan's grasping regions, or for a
+segment whose region cannot be held, its best holdable cells: ``Stages.regions_executed``)
+and say their resolution. None found: the planner gave up (``certified: false``).
 """
 
 from __future__ import annotations
@@ -43,28 +47,33 @@ def certify_run(stages, motion) -> str | None:
     grip = plan.robot.gripper
     failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
               if i < len(stages.segments)]
+    regions = stages.regions if stages.regions_executed is None else stages.regions_executed
     text = unreachable_certificate(
-        robot, stages.segments, stages.candidates, stages.regions,
+        robot, stages.segments, stages.candidates, regions,
         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
         max_opening=grip.max_opening, table_height=stages.obj.table_height,
         segment_indices=failed or None)
     if text is not None:
         return text
-    cert = certify_task(robot, stages.segments, stages.candidates, stages.regions,
+    cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
                         max_opening=grip.max_opening)
     return None if cert is None else cert.text
 
 
 def graspability_certificate(stages) -> str | None:
-    """A segment none of whose region's cells can be held where a grasp could begin.
+    """A segment none of whose useful cells can be held where a grasp could begin.
 
-    The grasp that serves segment i is one of its region's cells, closed at the start
-    of some segment j <= i (where its group begins). A cell that at every such start
-    pose is wider than the opening, deeper than the fingers reach along every approach
-    about its closing line (sampled every 15 deg), or puts a finger tip into the table
-    at every such approach, cannot serve segment i. When that holds for every cell of
-    some segment's region, no grasp can do the task.
+    A cell is useful for segment i when its metric is positive: the grasp resists the
+    task's wrench (the grasping region, ``eta_n >= thresholds.eta``, is a choice among
+    those, and a segment whose region cannot be held is executed with other useful
+    cells: :func:`regions.holdable_regions`). The grasp that serves segment i is closed
+    at the start of some segment j <= i (where its group begins). A cell that at every
+    such start pose is wider than the opening, deeper than the fingers reach along every
+    approach about its closing line (sampled every 15 deg), or puts a finger tip into
+    the table at every such approach, cannot serve segment i. When that holds for every
+    useful cell of some segment, no grasp can do the task. The chain and partition
+    checks below use the useful cells in the same way.
     """
     from .grasp_poses import APPROACH_STEP_DEG, graspable_mask
     from .regions import minimal_partition
@@ -75,11 +84,14 @@ def graspability_certificate(stages) -> str | None:
                         stages.obj.table_height, grip.finger_depth, grip.max_opening,
                         physical_only=True)
     ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
+    eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
+    useful = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
     for i, seg in enumerate(stages.segments):
-        region = stages.regions[i] & stages.candidates.supported
+        region = useful[i]
         if region.any() and not (region & ever[i]).any():
-            return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells of its "
-                    f"grasping region can be held at the start pose of any segment 0..{i}: "
+            return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells whose "
+                    f"metric is positive (that resist the task at all) can be held at the "
+                    f"start pose of any segment 0..{i}: "
                     f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
                     f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
                     f"into the table, at every approach about its closing line (sampled every "
@@ -96,18 +108,19 @@ def graspability_certificate(stages) -> str | None:
         tilted = float(np.arccos(np.clip(np.max(np.abs(M[2, :3])), -1.0, 1.0))) > np.radians(3.0)
         if rest_problem(M, ext, table) is not None and tilted:
             chain.append(b + 1)
-            if not group_cells(stages.regions, tuple(chain)).any():
+            if not group_cells(useful, tuple(chain)).any():
                 return (f"after segment {b} the object is tilted ({rest_problem(M, ext, table)}): it "
                         f"can be neither let go nor put down on a face, so one grasp must hold it "
-                        f"through segments {chain}, but their grasping regions share no cell")
+                        f"through segments {chain}, but no cell has a positive metric in all of "
+                        f"them")
         else:
             chain = [b + 1]
     # Every partition into groups, each closing its grasp at its first segment's start on
     # a cell common to all its regions that can be held there (any gamma > 0).
-    phys = minimal_partition(stages.regions, GAMMA_ANY, start_mask=ok)
+    phys = minimal_partition(useful, GAMMA_ANY, start_mask=ok)
     if not phys.feasible:
-        return (f"no partition of the segments into groups whose regions share a cell that "
-                f"the fingers can hold at the group's first start pose (finger depth "
+        return (f"no partition of the segments into groups that share a cell of positive "
+                f"metric that the fingers can hold at the group's first start pose (finger depth "
                 f"{grip.finger_depth * 100:.0f} cm, finger tips above the table, approaches "
                 f"every {APPROACH_STEP_DEG:.0f} deg, any gamma > 0): {phys.reason}")
     return None

@@ -167,12 +167,16 @@ class MotionResult:
     holds_at_end: bool = False
     merges: tuple[dict, ...] = ()
     inserted: tuple[dict, ...] = ()
+    #: groups whose regions' intersection has no holdable cell, grasped on a common cell of
+    #: positive metric instead: {"group", "cells", "reason"}
+    weak_grasps: tuple[dict, ...] = ()
     compared: tuple = ()
 
     def to_report(self) -> dict:
         return {
             "merges": list(self.merges),
             "inserted_segments": list(self.inserted),
+            "weak_grasps": list(self.weak_grasps),
             "feasible": self.feasible,
             "reason": self.reason,
             "failure": failure_dict(self.failure) if self.failure is not None else None,

@@ -54,6 +54,7 @@ __all__ = [
     "group_gammas",
     "grasping_regions",
     "greedy_partition",
+    "holdable_regions",
     "minimal_partition",
     "normalize",
 ]
@@ -113,6 +114,53 @@ def grasping_regions(
     with np.errstate(invalid="ignore"):
         regions = np.nan_to_num(eta_n, nan=-np.inf) >= eta_threshold
     return eta_n, regions
+
+
+def holdable_regions(eta: np.ndarray, supported: np.ndarray, regions: np.ndarray,
+                     holdable: np.ndarray, eta_threshold: float) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The regions the robot executes: the paper's, or the best cells the fingers can hold.
+
+    A segment whose grasping region has no cell that the fingers can hold where its grasp
+    may close (``holdable[i]``: at the start pose of segment ``i`` or of an earlier one)
+    is not made infeasible by it: the region is a quality threshold (``eta_n >=
+    eta_threshold`` of the range of all candidates), and a cell of lower ``eta > 0``
+    still resists the task's wrench. Such a segment's executed region is the same
+    threshold on the range that ends at the best holdable cell: the holdable cells with
+    ``eta > 0`` and ``(eta - lo) / (hi_held - lo) >= eta_threshold``, ``lo`` the smallest
+    feasible metric of the segment (the paper's floor) and ``hi_held`` the largest of a
+    holdable cell. Other segments keep the paper's region.
+
+    Args:
+        eta: Raw metric (S,N): -inf where infeasible, nan where not solved.
+        supported: (N,) bool, candidates supported by the cloud.
+        regions: (S,N) bool, the paper's grasping regions (:func:`grasping_regions`).
+        holdable: (S,N) bool, cells the fingers can hold for segment ``i``.
+        eta_threshold: Threshold on the normalized metric (``thresholds.eta``).
+
+    Returns:
+        ``(regions (S,N) bool, the segments whose region was replaced)``. A segment with
+        no holdable cell of positive metric keeps its (unholdable) region.
+    """
+    eta = np.atleast_2d(np.asarray(eta, dtype=float))
+    supported = np.asarray(supported, dtype=bool).reshape(-1)
+    out = np.array(regions, dtype=bool, copy=True)
+    holdable = np.asarray(holdable, dtype=bool)
+    replaced = []
+    for i in range(eta.shape[0]):
+        if (out[i] & holdable[i]).any():
+            continue
+        finite = supported & np.isfinite(eta[i])
+        pool = finite & holdable[i] & (np.nan_to_num(eta[i], nan=-np.inf) > 0.0)
+        if not pool.any():
+            continue
+        lo, hi = float(eta[i, finite].min()), float(eta[i, pool].max())
+        span = hi - lo
+        if span <= EQUAL_RTOL * max(1.0, abs(hi)):
+            out[i] = pool
+        else:
+            out[i] = pool & ((np.where(pool, eta[i], lo) - lo) / span >= eta_threshold)
+        replaced.append(i)
+    return out, tuple(replaced)
 
 
 def group_cells(regions: np.ndarray, group, start_mask: np.ndarray | None = None) -> np.ndarray:

@@ -191,6 +191,10 @@ def build_report(stages, motion, options, timings: dict, feasible: bool,
                 "candidates": int(np.count_nonzero(cands.supported)),
                 "feasible_candidates": int(np.count_nonzero(np.isfinite(eta))),
                 "region_size": int(np.count_nonzero(stages.regions[i])),
+                # the cells the robot may use (differs where no cell of the region can be held)
+                "region_executed_size": int(np.count_nonzero(
+                    (stages.regions if stages.regions_executed is None
+                     else stages.regions_executed)[i])),
                 "eta_range": r_([np.nanmax(np.where(np.isfinite(eta), eta, np.nan))
                                  if np.isfinite(eta).any() else None,
                                  np.nanmin(np.where(np.isfinite(eta), eta, np.nan))

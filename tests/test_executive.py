@@ -134,10 +134,7 @@ def test_regrasp_in_the_air_puts_the_object_down(tmp_path):
     assert res.ok, res.summary()
 
 
-def test_tilted_on_an_edge_with_no_common_cell_is_certified(tmp_path):
-    """A box pivoted 49 deg rests on an edge: it can be neither let go nor put down, so one
-    grasp must serve the pivot and the pickup after it; their regions share no cell. The
-    report certifies the task infeasible and says why."""
+def _edge_then_pickup(tmp_path):
     import yaml
 
     plan = {"name": "edge-then-pickup", "object": {
@@ -148,16 +145,53 @@ def test_tilted_on_an_edge_with_no_common_cell_is_certified(tmp_path):
                     {"pickup": {"height": 0.1}}]}
     p = tmp_path / "edge_then_pickup.yaml"
     p.write_text(yaml.safe_dump(plan))
-    r = run_plan(p, RunOptions(motion=True))
-    rep = r.report
-    assert not r.feasible and r.exit_code == 1
-    assert rep["certified"] is True and rep["motion"]["failure"]["certified"] is True
-    assert "neither let go nor put down" in rep["certificate"] and "[1, 2]" in rep["certificate"]
-    # true: the two regions really share no cell
+    return run_plan(p, RunOptions(motion=True))
+
+
+def test_tilted_on_an_edge_with_no_common_region_cell_is_held_by_a_positive_one(tmp_path):
+    """A box pivoted 49 deg rests on an edge: it can be neither let go nor put down, so one
+    grasp must serve the pivot and the pickup after it. Their grasping regions share no
+    cell (this task was once certified infeasible for it), but cells of positive metric in
+    both resist both tasks: one of them holds the box through, and the motion checks out."""
+    import sys
+
     from regrasp_exec.regions import group_cells
 
-    assert not group_cells(r.stages.regions, (1, 2)).any()
+    sys.path.insert(0, str(REPO / "tests"))
+    from trajectory_check import check_trajectory
 
+    r = _edge_then_pickup(tmp_path)
+    rep = r.report
+    assert not group_cells(r.stages.regions, (1, 2)).any()  # the premise
+    assert r.feasible and rep["certified"] is None
+    m = rep["motion"]
+    assert [1, 2] in m["groups_executed"]
+    (merge,) = [x for x in m["merges"] if x["into"] == [1, 2]]
+    assert "positive metric" in merge["reason"]
+    # the grasp that serves both: a cell of positive metric in each
+    gi = m["groups_executed"].index([1, 2])
+    cell = m["grasps_executed"][gi]["cand_index"]
+    assert np.all(r.stages.metric.eta[[1, 2], cell] > 0)
+    res = check_trajectory(rep, r.trajectory)
+    assert res.ok, res.summary()
+
+
+def test_a_tilted_chain_with_no_common_positive_cell_is_certified(tmp_path):
+    """The certificate of the chain is about cells of positive metric: with the pickup's
+    metric made negative on every cell positive in the pivot, no grasp can hold the box
+    through both, and the certificate says so (and is true of the metric it read)."""
+    import dataclasses
+
+    from regrasp_exec.certificates import graspability_certificate
+
+    r = _edge_then_pickup(tmp_path)
+    eta = np.array(r.stages.metric.eta, dtype=float)
+    assert graspability_certificate(r.stages) is None  # the task as planned: no certificate
+    eta[2, eta[1] > 0] = -1.0
+    st = dataclasses.replace(r.stages, metric=dataclasses.replace(r.stages.metric, eta=eta))
+    text = graspability_certificate(st)
+    assert text is not None and "neither let go nor put down" in text and "[1, 2]" in text
+    assert not np.any((eta[1] > 0) & (eta[2] > 0))  # true: no common positive cell
 
 def test_grasp_choices_keep_the_fastest_motion():
     """With two feasible grasps compared per group, the motion is at most as long as with

@@ -15,6 +15,7 @@ from regrasp_exec.regions import (
     greedy_partition,
     group_gamma,
     group_gammas,
+    holdable_regions,
     minimal_partition,
     normalize,
 )
@@ -329,3 +330,28 @@ def test_graspable_cells_can_merge_what_the_paper_splits():
 def test_start_mask_shape_is_checked():
     with pytest.raises(ValueError, match="start_mask"):
         minimal_partition(np.ones((2, 5), bool), 0.25, start_mask=np.ones((2, 4), bool))
+
+
+def test_holdable_regions_replace_only_an_unholdable_region():
+    """A region none of whose cells can be held is replaced by the best holdable cells of
+    positive metric (the same threshold on the range that ends at the best holdable one);
+    a region with a holdable cell, or a segment with no holdable positive cell, is kept."""
+    eta = np.array([
+        [10.0, 9.0, 4.0, 3.0, 1.0, -2.0],  # region {0, 1}: neither holdable
+        [10.0, 9.0, 4.0, 3.0, 1.0, -2.0],  # cell 1 holdable: kept
+        [-1.0, -2.0, -3.0, 5.0, -np.inf, np.nan],  # only cell 3 positive, not holdable
+    ])
+    supported = np.ones(6, dtype=bool)
+    _, regions = grasping_regions(eta, supported, 0.75)
+    holdable = np.array([[0, 0, 1, 1, 1, 1], [0, 1, 1, 1, 1, 1], [1, 1, 1, 0, 1, 1]], bool)
+    out, replaced = holdable_regions(eta, supported, regions, holdable, 0.75)
+    assert replaced == (0,)
+    # lo = -2 (the floor of all feasible cells), hi = 4 (best holdable): (eta + 2) / 6 >= 0.75
+    assert out[0].tolist() == [False, False, True, True, False, False]
+    assert np.array_equal(out[1:], regions[1:])
+    assert not (out[2] & holdable[2]).any()  # nothing positive to hold: left unholdable
+    # every replaced cell is holdable and resists the task (eta > 0)
+    assert np.all(holdable[0][out[0]]) and np.all(eta[0][out[0]] > 0)
+    # nothing holdable at all: the paper's region stands
+    none, rep = holdable_regions(eta, supported, regions, np.zeros_like(holdable), 0.75)
+    assert rep == () and np.array_equal(none, regions)

@@ -84,6 +84,7 @@ class _GroupLoop:
             seg = dataclasses.replace(seg, index=k + i)
             self.segs.append(seg)
         self.regions = np.vstack([self.regions, held])
+        self.useful = np.vstack([self.useful, held])
         self.eta_n = np.vstack([self.eta_n, np.where(held, np.nan_to_num(eta_n, nan=0.0), np.nan)])
         starts = np.stack([place.start_pose, lift.start_pose])
         self.mask = np.vstack([self.mask, graspable_mask(
@@ -105,7 +106,9 @@ class _GroupLoop:
         A regrasp needs the object at rest on the table: where it is not (in the air, or
         tilted on an edge), the next group is merged in, so that one common grasp serves
         both (with a lower gamma); where the two share no cell, the object is put down and
-        lifted again between them instead (:meth:`_insert_put_down`). ``merges`` and
+        lifted again between them instead (:meth:`_insert_put_down`), and where it cannot
+        be put down either (tilted), the common grasp may be any cell of positive metric in
+        all the merged segments (``self.useful``). ``merges`` and
         ``merged_from`` (merged group -> (head, tail, why)) record the merges.
         """
         from ..regions import group_cells, group_gammas
@@ -122,6 +125,15 @@ class _GroupLoop:
                     group, nxt = group + (place,), (lift,) + nxt
                     queue.insert(0, nxt)
                     continue
+                # Nor a put-down: a cell of positive metric in every segment (below the
+                # region threshold in some) is still one grasp that resists each task.
+                common = group_cells(self.useful, merged, self.mask)
+                if common.any():
+                    for s in merged:
+                        self.regions[s] |= common
+                    why = (f"{why}; the segments' regions share no cell, so the common grasp "
+                           f"is one of the {int(common.sum())} cells of positive metric in all "
+                           f"of them")
             merges.append({"groups": [list(group), list(nxt)], "into": list(merged),
                            "reason": f"no regrasp after segment {group[-1]}: {why}",
                            "gamma": [round(g, 4) for g in
@@ -197,7 +209,6 @@ class _GroupLoop:
 
     def run(self):
         from ..exceptions import MotionFailure
-        from ..grasp_poses import grasp_candidates
         from ..phases import MotionResult, concat_phases
         from ..regions import group_cells, group_gammas
         from ..screws import rest_problem
@@ -211,6 +222,7 @@ class _GroupLoop:
         lead = None  # the last retreat, timed with the next transit
         phases: list = []
         chosen, executed, splits, merges, compared = [], [], [], [], []
+        weak_grasps: list[dict] = []
         merged_from: dict = {}  # merged group -> (head, tail, why the object can't be let go)
         reason = None
         gi = 0
@@ -224,11 +236,19 @@ class _GroupLoop:
             group = self._merge_unrested(queue.pop(0), queue, unrest, merges, merged_from)
             if group not in options_cache:
                 inter = group_cells(self.regions, group, self.mask)
-                options_cache[group] = grasp_candidates(
-                    st.candidates, inter, self.eta_n[list(group)], ext,
-                    self.segs[group[0]].start_pose, table,
-                    self.grip.finger_depth, self.grip.max_opening, from_below=st.from_below,
-                )
+                options_cache[group] = self._group_grasps(group, inter)
+                if not options_cache[group]:
+                    # no holdable cell in the regions' intersection: a common cell of
+                    # positive metric (below a region's threshold) still resists each task
+                    useful = group_cells(self.useful, group, self.mask)
+                    weak = self._group_grasps(group, useful) if useful.any() else []
+                    if weak:
+                        options_cache[group] = weak
+                        weak_grasps.append({
+                            "group": list(group), "cells": int(np.count_nonzero(useful)),
+                            "reason": f"none of the {int(np.count_nonzero(inter))} cells of the "
+                                      "regions' intersection can be held: grasped on a common "
+                                      "cell of positive metric instead"})
             opts = options_cache[group]
             last = not queue
             release = not last or unrest(group[-1]) is None
@@ -302,7 +322,18 @@ class _GroupLoop:
                             tuple(splits), tuple(self.attempts), traj,
                             None if feasible else self.failure, holds_at_end=not release,
                             merges=tuple(merges), inserted=tuple(self.inserted),
-                            compared=tuple(compared))
+                            compared=tuple(compared), weak_grasps=tuple(weak_grasps))
+
+    def _group_grasps(self, group, cells) -> list:
+        """:func:`grasp_poses.grasp_candidates` of ``group`` on ``cells`` (N,) bool."""
+        from ..grasp_poses import grasp_candidates
+
+        st = self.stages
+        return grasp_candidates(
+            st.candidates, cells, self.eta_n[list(group)], st.obj.box.extents,
+            self.segs[group[0]].start_pose, st.obj.table_height,
+            self.grip.finger_depth, self.grip.max_opening, from_below=st.from_below,
+        )
 
 
 def _most_common(failures):

@@ -68,6 +68,9 @@ class Stages:
     executed: object  # regions.Partition over the graspable cells (what the robot executes)
     partition_difference: str | None = None  # why ``executed`` differs from ``partition``
     from_below: bool = False  # ``executed`` needs approaches from below (physical limits only)
+    #: (S,N) the regions ``executed`` uses: the paper's, or for a segment none of whose
+    #: region's cells can be held, its best holdable cells (:func:`regions.holdable_regions`)
+    regions_executed: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +139,7 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
         GAMMA_ANY,
         explain_partition_difference,
         grasping_regions,
+        holdable_regions,
         minimal_partition,
     )
 
@@ -167,26 +171,43 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     ext, table = obj.box.extents, obj.table_height
     graspable = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext, table,
                                grip.finger_depth, grip.max_opening)
-    executed = minimal_partition(regions, plan.thresholds.gamma, start_mask=graspable)
+    # A region the fingers cannot hold anywhere is executed with the best cells they can.
+    held_regions, replaced = holdable_regions(
+        metric.eta, cands.supported, regions, np.logical_or.accumulate(graspable, axis=0),
+        plan.thresholds.eta)
+    executed = minimal_partition(held_regions, plan.thresholds.gamma, start_mask=graspable)
 
     def why(s, cells):
         return explain_ungraspable(cands, cells, segments[s].start_pose, ext, table,
                                    grip.finger_depth, grip.max_opening)
 
-    difference = explain_partition_difference(partition, executed, regions, graspable, why=why)
+    difference = explain_partition_difference(partition, executed, held_regions, graspable,
+                                              why=why)
+    if replaced:
+        difference = "; ".join(filter(None, [
+            _replaced_text(regions, held_regions, replaced, metric.eta, plan.thresholds.eta),
+            difference]))
     from_below = False
     if not executed.feasible:
         # No graspable partition at the plan's gamma: one whose groups share any graspable
         # cell (gamma > 0) is still a way to do the task, with less margin.
-        low = minimal_partition(regions, GAMMA_ANY, start_mask=graspable)
+        low = minimal_partition(held_regions, GAMMA_ANY, start_mask=graspable)
         if not low.feasible:
             # ... and failing that, grasps approached from below too, where the fingers
             # can physically be (the collision checks decide whether the hand fits)
-            graspable = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext,
-                                       table, grip.finger_depth, grip.max_opening,
-                                       physical_only=True)
-            low = minimal_partition(regions, GAMMA_ANY, start_mask=graspable)
+            below = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext,
+                                   table, grip.finger_depth, grip.max_opening,
+                                   physical_only=True)
+            below_regions, below_replaced = holdable_regions(
+                metric.eta, cands.supported, regions, np.logical_or.accumulate(below, axis=0),
+                plan.thresholds.eta)
+            low = minimal_partition(below_regions, GAMMA_ANY, start_mask=below)
             from_below = low.feasible
+            graspable, held_regions = below, below_regions
+            if from_below and below_replaced != replaced:
+                difference = "; ".join(filter(None, [_replaced_text(
+                    regions, held_regions, below_replaced, metric.eta,
+                    plan.thresholds.eta), difference]))
         if low.feasible:
             executed = low
             difference = (f"{difference}; executing instead the graspable partition "
@@ -209,7 +230,20 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
             )
     timings["grasps"] = time.perf_counter() - t0
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
-                  tuple(grasps), graspable, executed, difference, from_below)
+                  tuple(grasps), graspable, executed, difference, from_below, held_regions)
+
+
+def _replaced_text(regions, held_regions, replaced, eta, eta_th: float) -> str:
+    """One sentence on the segments executed with holdable cells instead of their region."""
+    parts = []
+    for i in replaced:
+        cells = held_regions[i]
+        parts.append(f"segment {i}'s grasping region ({int(regions[i].sum())} cells) has no "
+                     f"cell the fingers can hold, so it is executed with the "
+                     f"{int(cells.sum())} best holdable cells (eta_n >= {eta_th:g} of the range "
+                     f"up to the best holdable cell; eta {float(eta[i, cells].min()):.3g} to "
+                     f"{float(eta[i, cells].max()):.3g}, all > 0: each still resists the task)")
+    return "; ".join(parts)
 
 
 def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=None) -> RunResult:

@@ -39,7 +39,12 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         # followed by the steps the executive inserts (a put-down and a re-lift, see
         # :meth:`_insert_put_down`), whose indices come after the plan's.
         self.segs = list(stages.segments)
-        self.regions = np.asarray(stages.regions, dtype=bool)
+        self.regions = np.array(stages.regions if stages.regions_executed is None
+                                else stages.regions_executed, dtype=bool)
+        # cells of positive metric (they resist the segment's task, below the region
+        # threshold too): a merged group with no common region cell may use them
+        eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
+        self.useful = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
         self.eta_n = np.asarray(stages.eta_n, dtype=float)
         self.mask = np.asarray(stages.graspable, dtype=bool)
         self.inserted: list[dict] = []
