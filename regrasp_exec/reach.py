@@ -22,12 +22,14 @@ seeds; when none reaches, no grasp can follow that segment. Deterministic.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .certify import arm_chain, chain_fk
 
-__all__ = ["hand_clears_table", "hand_points", "reachable_poses", "screen_seeds",
-           "unreachable_certificate"]
+__all__ = ["hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",
+           "screen_seeds", "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -244,61 +246,106 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
         The certificate's text, or None when some grasp of every checked segment stays
         reachable at every sample.
     """
-    from .grasp_poses import APPROACH_STEP_DEG, body_grasps
+    from .grasp_poses import APPROACH_STEP_DEG
+
+    todo = range(len(regions)) if segment_indices is None else segment_indices
+    for i in todo:
+        f = _follow(robot, segments, candidates, regions, i, extents=extents,
+                    finger_depth=finger_depth, max_opening=max_opening,
+                    table_height=table_height, fractions=fractions)
+        if f is None or f.alive.any():
+            continue
+        seg = segments[i]
+        return (f"no grasp can follow segment {i} ({seg.kind}): each of the "
+                f"{len(f.alive)} grasps of its region's {len(np.unique(f.cells))} cells "
+                f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
+                f"that clears the palm with the finger tips above the table where the "
+                f"grasp can close, both closing signs) puts the hand (its collision model) into the table or has "
+                f"no inverse kinematics within the joint limits at some sample of the "
+                f"segment (all gone at "
+                f"{100 * f.last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
+                f"{f.n_seeds} seeds at the start, 4 and the previous sample's solution "
+                f"after, then "
+                f"{f.n_strong} seeds; {POS_TOL * 1e3:.0f} mm / {ROT_TOL} rad)")
+    return None
+
+
+def reachable_cells(robot, segments, candidates, cells, i: int, *, extents,
+                    finger_depth: float, max_opening: float, table_height: float,
+                    fractions=CERT_FRACTIONS) -> np.ndarray:
+    """The cells of ``cells`` (N,) bool with a grasp that follows segment ``i``.
+
+    The same exhaustive check as :func:`unreachable_certificate` (every approach every 15
+    deg, both closing signs, at every sample of the segment), on the given cells: a cell
+    is kept when one of its grasps keeps the hand out of the table and reachable within
+    the joint limits all along the segment. Returns (N,) bool.
+    """
+    regions = np.zeros((i + 1, len(np.asarray(cells))), dtype=bool)
+    regions[i] = np.asarray(cells, dtype=bool)
+    out = np.zeros(regions.shape[1], dtype=bool)
+    f = _follow(robot, segments, candidates, regions, i, extents=extents,
+                finger_depth=finger_depth, max_opening=max_opening,
+                table_height=table_height, fractions=fractions)
+    if f is not None:
+        out[np.unique(f.cells[f.alive])] = True
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Followed:
+    """Grasps of a segment followed along its samples (:func:`_follow`)."""
+
+    alive: np.ndarray  # (G,) bool: the grasp stayed reachable at every sample
+    cells: np.ndarray  # (G,) its cell index
+    last: float  # the last fraction looked at
+    n_seeds: int
+    n_strong: int
+
+
+def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_depth: float,
+            max_opening: float, table_height: float, fractions) -> _Followed | None:
+    """Every grasp of segment ``i``'s region followed along its samples (None: no grasp)."""
+    from .grasp_poses import body_grasps
     from .screws import screw_displace
 
     seeds = screen_seeds(robot, n_random=CERT_SEEDS - 2, seed=1)
     strong = screen_seeds(robot, n_random=VERIFY_SEEDS - 2, seed=2)
     supported = np.asarray(candidates.supported, dtype=bool)
-    todo = range(len(regions)) if segment_indices is None else segment_indices
-    for i in todo:
-        starts = np.stack([segments[j].start_pose for j in range(i + 1)])
-        objMtcp, cells = body_grasps(candidates, regions[i] & supported, extents, finger_depth,
-                                     max_opening, start_poses=starts, table_height=table_height)
-        if not len(objMtcp):
-            continue
-        seg = segments[i]
-        # the hand with its fingers closed on each grasp's own cell
-        widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
-        hands = {w: hand_points(robot, w) for w in np.unique(widths)}
-        alive = np.ones(len(objMtcp), dtype=bool)
-        q_prev = np.full((len(objMtcp), 7), np.nan)
-        last = None
-        for f in fractions:
-            oMobj = screw_displace(seg.screw, seg.start_pose, f)
-            # a hand through the table holds nothing, whatever the arm does
-            for w, hand in hands.items():
-                sel = np.flatnonzero(alive & (widths == w))
-                alive[sel] = hand_clears_table(hand, oMobj[None] @ objMtcp[sel], table_height)
-            a = np.flatnonzero(alive)
-            if not len(a):
-                last = f
-                break
-            poses = oMobj[None] @ objMtcp[a]
-            sols = np.full((len(a), 7), np.nan)
-            ok = reachable_poses(robot, poses, seeds if f == fractions[0] else seeds[:4],
-                                 CERT_ITERATIONS, solutions=sols, pose_seeds=q_prev[a])
-            if not ok.all():  # a second, stronger look before a grasp is dropped
-                b = np.flatnonzero(~ok)
-                sols_b = np.full((len(b), 7), np.nan)
-                ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
-                                        solutions=sols_b, pose_seeds=q_prev[a[b]])
-                sols[b] = sols_b
-            alive[a[~ok]] = False
-            q_prev[a[ok]] = sols[ok]
+    starts = np.stack([segments[j].start_pose for j in range(i + 1)])
+    objMtcp, cells = body_grasps(candidates, regions[i] & supported, extents, finger_depth,
+                                 max_opening, start_poses=starts, table_height=table_height)
+    if not len(objMtcp):
+        return None
+    seg = segments[i]
+    # the hand with its fingers closed on each grasp's own cell
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    hands = {w: hand_points(robot, w) for w in np.unique(widths)}
+    alive = np.ones(len(objMtcp), dtype=bool)
+    q_prev = np.full((len(objMtcp), 7), np.nan)
+    last = fractions[0]
+    for f in fractions:
+        oMobj = screw_displace(seg.screw, seg.start_pose, f)
+        # a hand through the table holds nothing, whatever the arm does
+        for w, hand in hands.items():
+            sel = np.flatnonzero(alive & (widths == w))
+            alive[sel] = hand_clears_table(hand, oMobj[None] @ objMtcp[sel], table_height)
+        a = np.flatnonzero(alive)
+        if not len(a):
             last = f
-            if not alive.any():
-                break
+            break
+        poses = oMobj[None] @ objMtcp[a]
+        sols = np.full((len(a), 7), np.nan)
+        ok = reachable_poses(robot, poses, seeds if f == fractions[0] else seeds[:4],
+                             CERT_ITERATIONS, solutions=sols, pose_seeds=q_prev[a])
+        if not ok.all():  # a second, stronger look before a grasp is dropped
+            b = np.flatnonzero(~ok)
+            sols_b = np.full((len(b), 7), np.nan)
+            ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
+                                    solutions=sols_b, pose_seeds=q_prev[a[b]])
+            sols[b] = sols_b
+        alive[a[~ok]] = False
+        q_prev[a[ok]] = sols[ok]
+        last = f
         if not alive.any():
-            return (f"no grasp can follow segment {i} ({seg.kind}): each of the "
-                    f"{len(objMtcp)} grasps of its region's {len(np.unique(cells))} cells "
-                    f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
-                    f"that clears the palm with the finger tips above the table where the "
-                    f"grasp can close, both closing signs) puts the hand (its collision model) into the table or has "
-                    f"no inverse kinematics within the joint limits at some sample of the "
-                    f"segment (all gone at "
-                    f"{100 * last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
-                    f"{len(seeds)} seeds at the start, 4 and the previous sample's solution "
-                    f"after, then "
-                    f"{len(strong)} seeds; {POS_TOL * 1e3:.0f} mm / {ROT_TOL} rad)")
-    return None
+            break
+    return _Followed(alive, np.asarray(cells), float(last), len(seeds), len(strong))

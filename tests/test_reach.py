@@ -7,6 +7,8 @@ import numpy as np
 from regrasp_exec.ik import IKSettings, solve_pose
 from regrasp_exec.reach import reachable_poses
 
+from .conftest import REPO
+
 
 def test_poses_of_configurations_within_the_limits_are_reachable(panda):
     rng = np.random.default_rng(3)
@@ -48,11 +50,13 @@ def test_deterministic(panda):
 
 
 def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
-    """A box pivoted away from the robot lies at x = 0.77 m: the certificate says no grasp of
-    segment 1's region stays reachable over the segment. An independent solver (ik.solve_pose,
-    Gauss-Newton with continuation, 48 random seeds), on grasps with approaches every 7.5 deg
-    (twice as fine), confirms: none of them is reachable at both samples where the certificate
-    drops every grasp (0 % and 10 % of the segment)."""
+    """A box pivoted away from the robot lies at x = 0.77 m: the reach check says no grasp of
+    segment 1's grasping region stays reachable over the segment. An independent solver
+    (ik.solve_pose, Gauss-Newton with continuation, 48 random seeds), on grasps with
+    approaches every 7.5 deg (twice as fine), confirms: none of them is reachable at both
+    samples where the check drops every grasp (0 % and 10 % of the segment). The task itself
+    is not impossible: cells of lower positive metric do follow the segment, and the run
+    plans its motion with them (it was once certified infeasible on the region alone)."""
     import yaml
 
     from regrasp_exec.executive import RunOptions, run_plan
@@ -70,11 +74,19 @@ def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
     p.write_text(yaml.safe_dump(plan))
     r = run_plan(p, RunOptions(motion=True))
     rep = r.report
-    assert not r.feasible and rep["certified"] is True
-    assert rep["certificate"].startswith("no grasp can follow segment 1"), rep["certificate"]
+    assert r.feasible and "segment 1's region" in rep["partition_difference"]
+    assert "exhaustive reach check" in rep["partition_difference"]
     st = r.stages
     robot = load_robot(st.plan.robot, st.plan.robot_base.matrix())
     grip = st.plan.robot.gripper
+    from regrasp_exec.reach import unreachable_certificate
+
+    cert = unreachable_certificate(
+        robot, st.segments, st.candidates, st.regions, extents=st.obj.box.extents,
+        finger_depth=grip.finger_depth, max_opening=grip.max_opening,
+        table_height=st.obj.table_height, segment_indices=[1])
+    assert cert is not None and cert.startswith("no grasp can follow segment 1"), cert
+    assert not np.any(st.regions_executed[1] & st.regions[1])  # executed with other cells
     seg = st.segments[1]
     starts = np.stack([st.segments[j].start_pose for j in range(2)])
     G, _ = body_grasps(st.candidates, st.regions[1] & st.candidates.supported,
@@ -110,3 +122,23 @@ def test_hand_points_follow_the_tcp(panda):
     narrow, wide = hand_points(panda, 0.02), hand_points(panda, 0.08)
     shift = np.abs(wide[-64:, 1]).mean() - np.abs(narrow[-64:, 1]).mean()
     assert abs(shift - 0.03) < 1e-6, shift
+
+
+def test_reachable_cells_agree_with_the_certificate(panda):
+    """reach.reachable_cells keeps the cells one of whose grasps survives the certificate's
+    check: a subset of the cells given, and a region the certificate does not certify."""
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.pipeline import _grasp_stages, load_plan
+    from regrasp_exec.reach import reachable_cells, unreachable_certificate
+
+    st = _grasp_stages(load_plan(REPO / "plans" / "cheezit_pivot3.yaml"), RunOptions(), {})
+    grip = st.plan.robot.gripper
+    kw = dict(extents=st.obj.box.extents, finger_depth=grip.finger_depth,
+              max_opening=grip.max_opening, table_height=st.obj.table_height)
+    region = st.regions[2]
+    kept = reachable_cells(panda, st.segments, st.candidates, region, 2, **kw)
+    assert kept.any() and not np.any(kept & ~region)
+    regions = np.array(st.regions)
+    regions[2] = kept
+    assert unreachable_certificate(panda, st.segments, st.candidates, regions,
+                                   segment_indices=[2], **kw) is None

@@ -283,6 +283,17 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     if options.motion and stages.partition.feasible:
         t0 = time.perf_counter()
         motion = plan_motion(stages, options)
+        # no cell of a failed segment's region follows it: cells of lower positive metric
+        # that do, once more (executive/widen.py); at most once per segment
+        for _ in stages.segments:
+            if motion.feasible:
+                break
+            from .widen import widened
+
+            wide = widened(stages, motion)
+            if wide is None:
+                break
+            stages, motion = wide, plan_motion(wide, options)
         timings["motion"] = time.perf_counter() - t0
     certificate = None
     if options.motion and (not stages.partition.feasible or not motion.feasible):

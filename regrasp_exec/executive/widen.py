@@ -1,0 +1,78 @@
+"""A second try with cells of lower metric where no cell of a region can follow its segment.
+
+The grasping region of a segment is a quality threshold (``eta_n >= thresholds.eta``);
+when the motion fails and no grasp of some failed segment's executed region can follow
+that segment (the exhaustive reach check of :func:`reach.reachable_cells`: the hand out of
+the table and the TCP reachable within the joint limits at every sample), the cells of
+positive metric that do follow it are just as able to do the task. :func:`widened` gives
+the stages with such segments' regions replaced by the best of those cells
+(:func:`regions.holdable_regions` with "holdable" meaning "follows the segment"), the
+executed partition and the grasps recomputed; the run plans the motion once more on them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+def widened(stages, motion):
+    """The stages with unreachable regions replaced by reachable cells, or None.
+
+    Args:
+        stages: The :class:`pipeline.Stages` of a run whose motion failed.
+        motion: Its :class:`phases.MotionResult` (the failure names the segments).
+
+    Returns:
+        New stages (``regions_executed``, ``executed``, ``grasps`` and
+        ``partition_difference`` replaced), or None when no failed segment's region is
+        unreachable while other cells of positive metric follow it.
+    """
+    from ..grasp_poses import grasp_candidates
+    from ..reach import reachable_cells
+    from ..regions import GAMMA_ANY, holdable_regions, minimal_partition
+    from ..robots import load_robot
+
+    plan, segs = stages.plan, stages.segments
+    failed = sorted({i for i in (motion.failure.segments if motion.failure is not None else ())
+                     if i < len(segs)})
+    if not failed:
+        return None
+    current = np.array(stages.regions if stages.regions_executed is None
+                       else stages.regions_executed, dtype=bool)
+    eta = np.asarray(stages.metric.eta, dtype=float)
+    supported = np.asarray(stages.candidates.supported, dtype=bool)
+    useful = (np.nan_to_num(eta, nan=-np.inf) > 0.0) & supported[None, :]
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    grip = plan.robot.gripper
+    ext, table = stages.obj.box.extents, stages.obj.table_height
+    follows = np.ones_like(current)
+    for i in failed:
+        kw = dict(extents=ext, finger_depth=grip.finger_depth, max_opening=grip.max_opening,
+                  table_height=table)
+        if reachable_cells(robot, segs, stages.candidates, current[i], i, **kw).any():
+            continue  # some cell of the region follows: the planner, not the region, failed
+        follows[i] = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
+    regions, replaced = holdable_regions(eta, supported, current, follows, plan.thresholds.eta)
+    if not replaced:
+        return None
+    mask = stages.graspable
+    executed = minimal_partition(regions, plan.thresholds.gamma, start_mask=mask)
+    if not executed.feasible:
+        executed = minimal_partition(regions, GAMMA_ANY, start_mask=mask)
+    if not executed.feasible:
+        return None
+    grasps = tuple(
+        grasp_candidates(stages.candidates, inter, stages.eta_n[list(group)], ext,
+                         segs[group[0]].start_pose, table, grip.finger_depth,
+                         grip.max_opening, from_below=stages.from_below)
+        for group, inter in zip(executed.groups, executed.intersections))
+    why = "; ".join(
+        f"no grasp of segment {i}'s region ({int(current[i].sum())} cells) can follow the "
+        f"segment within the joint limits (exhaustive reach check), so it is executed with the "
+        f"{int(regions[i].sum())} best cells of positive metric that can"
+        for i in replaced)
+    difference = "; ".join(filter(None, [stages.partition_difference, why]))
+    return dataclasses.replace(stages, regions_executed=regions, executed=executed,
+                               grasps=grasps, partition_difference=difference)
