@@ -29,9 +29,10 @@ def certify_run(stages, motion) -> str | None:
     """The certificate that the task itself is infeasible, or None (the planner gave up).
 
     A partition that does not exist is the grasp metric's verdict on the task (some
-    segment has no grasp in its region): certified by the partition's reason. Else
-    :func:`certify.certify_task` checks, to its stated resolution, whether some segment
-    has a sample where no cell of its region can be reached within the joint limits.
+    segment has no grasp in its region): certified by the partition's reason. Else the
+    graspability checks, then the reach checks on every cell of positive metric of a
+    segment (:func:`reach.unreachable_certificate`, then :func:`certify.certify_task`): a
+    sample where none of them can be reached within the joint limits.
     """
     if not stages.partition.feasible:
         return f"the grasp metric finds no partition: {stages.partition.reason}"
@@ -47,9 +48,12 @@ def certify_run(stages, motion) -> str | None:
     grip = plan.robot.gripper
     failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
               if i < len(stages.segments)]
-    regions = stages.regions if stages.regions_executed is None else stages.regions_executed
+    # every cell that resists a segment's task (positive metric), in its region or not: a
+    # certificate on these holds for every grasp the metric allows
+    eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
+    regions = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
     text = unreachable_certificate(
-        robot, stages.segments, stages.candidates, regions,
+        robot, stages.segments, stages.candidates, regions, cells_name="cells of positive metric",
         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
         max_opening=grip.max_opening, table_height=stages.obj.table_height,
         segment_indices=failed or None)
@@ -57,7 +61,7 @@ def certify_run(stages, motion) -> str | None:
         return text
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-                        max_opening=grip.max_opening)
+                        max_opening=grip.max_opening, cells_name="cells of positive metric")
     return None if cert is None else cert.text
 
 

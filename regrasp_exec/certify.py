@@ -402,7 +402,8 @@ class _Checker:
     """The samples of one task; remembers what it found (warm starts, candidates to track)."""
 
     def __init__(self, robot, segments, candidates, regions, extents, finger_depth, max_opening,
-                 restarts, seed):
+                 restarts, seed, cells_name="grasping region"):
+        self.cells_name = cells_name
         self.chain = arm_chain(robot)
         self.segments = tuple(segments)
         self.regions = np.atleast_2d(np.asarray(regions, dtype=bool))
@@ -426,11 +427,11 @@ class _Checker:
         n_region = int(self.region[i].sum())
         if n_region == 0:
             return Certificate(i, 0.0, "no_region", 0, 0, (
-                f"segment {i} ({seg.kind}): empty grasping region (no supported candidate reaches "
-                "the eta threshold), so no grasp holds the object through this motion"))
+                f"segment {i} ({seg.kind}): empty {self.cells_name} (no supported candidate "
+                "qualifies), so no grasp holds the object through this motion"))
         if not self.cells[i].any():
             return Certificate(i, 0.0, "fingers", n_region, 0, (
-                f"segment {i} ({seg.kind}): none of the {n_region} cells of its grasping region "
+                f"segment {i} ({seg.kind}): none of the {n_region} cells of its {self.cells_name} "
                 f"is within the fingers' depth ({self.finger_depth * 1e3:.0f} mm below the "
                 "bounding box, from any approach perpendicular to the contact line) and the "
                 f"gripper's opening ({self.max_opening * 1e3:.0f} mm)"))
@@ -463,8 +464,8 @@ class _Checker:
     def _which(self, i: int) -> str:
         n, n_region = int(self.cells[i].sum()), int(self.region[i].sum())
         if n == n_region:
-            return f"the {n} contact lines of the segment's grasping region"
-        return (f"the {n} contact lines of the segment's grasping region that the fingers reach "
+            return f"the {n} contact lines of the segment's {self.cells_name}"
+        return (f"the {n} contact lines of the segment's {self.cells_name} that the fingers reach "
                 f"(of {n_region})")
 
     def sample(self, i: int, f: float) -> Certificate | None:
@@ -560,7 +561,7 @@ class _Checker:
             alive[sel], warm[sel] = ok, q
             if not alive.any():
                 listed = ", ".join(_percent(x) for x in fractions)
-                text = (f"no cell of segment {i}'s ({self.segments[i].kind}) grasping region can "
+                text = (f"no cell of segment {i}'s ({self.segments[i].kind}) {self.cells_name} can "
                         f"be held through the segment: each of {self._which(i)}, in both closing "
                         f"directions, is out of reach within the joint limits, at any rotation "
                         f"about the line, at one of {listed} of the segment "
@@ -572,7 +573,8 @@ class _Checker:
 
 def certify_task(robot, segments, candidates, regions, *, extents, finger_depth: float,
                  max_opening: float, samples_per_segment: int = 5, restarts: int = 16,
-                 hint: tuple[int, float] | None = None, seed: int = 0) -> Certificate | None:
+                 hint: tuple[int, float] | None = None, seed: int = 0,
+                 cells_name: str = "grasping region") -> Certificate | None:
     """An exhaustive check, to a stated resolution, that the task is infeasible for the robot.
 
     Every segment is checked (a failed carry of a group does not say which of its segments
@@ -594,6 +596,7 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
             last solution found are tried first).
         hint: ``(segment, fraction)`` where the planner failed, checked first.
         seed: Seed of the random restarts.
+        cells_name: What ``regions`` holds, for the certificate's text.
 
     Returns:
         The first :class:`Certificate` found, or None when some cell of every segment is
@@ -605,7 +608,7 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
     """
     t0 = time.perf_counter()
     chk = _Checker(robot, segments, candidates, regions, extents, finger_depth, max_opening,
-                   restarts, seed)
+                   restarts, seed, cells_name)
     S = len(chk.segments)
     fractions = [float(f) for f in np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))]
     todo = [(i, f) for i in range(S) for f in fractions]

@@ -218,7 +218,8 @@ CERT_FRACTIONS = tuple(np.linspace(0.0, 1.0, 11))
 
 def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                             finger_depth: float, max_opening: float, table_height: float,
-                            segment_indices=None, fractions=CERT_FRACTIONS) -> str | None:
+                            segment_indices=None, fractions=CERT_FRACTIONS,
+                            cells_name: str = "region's cells") -> str | None:
     """A segment that no grasp of its region can follow within the joint limits, or None.
 
     Every grasp that could serve segment ``i`` (:func:`grasp_poses.body_grasps`: every
@@ -241,6 +242,7 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
         table_height: Height of the table top (m).
         segment_indices: Which segments to check (default all).
         fractions: Where along each segment (both ends included).
+        cells_name: What ``regions`` holds, for the text (e.g. "cells of positive metric").
 
     Returns:
         The certificate's text, or None when some grasp of every checked segment stays
@@ -257,7 +259,7 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
             continue
         seg = segments[i]
         return (f"no grasp can follow segment {i} ({seg.kind}): each of the "
-                f"{len(f.alive)} grasps of its region's {len(np.unique(f.cells))} cells "
+                f"{len(f.alive)} grasps of its {len(np.unique(f.cells))} {cells_name} "
                 f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
                 f"that clears the palm with the finger tips above the table where the "
                 f"grasp can close, both closing signs) puts the hand (its collision model) into the table or has "
