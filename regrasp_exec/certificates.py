@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .regions import GAMMA_ANY
+from .regions import GAMMA_ANY, positive_cells
 from .screws import rest_problem
 
 __all__ = ["certify_run", "graspability_certificate"]
@@ -50,8 +50,7 @@ def certify_run(stages, motion) -> str | None:
               if i < len(stages.segments)]
     # every cell that resists a segment's task (positive metric), in its region or not: a
     # certificate on these holds for every grasp the metric allows
-    eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
-    regions = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
+    regions = positive_cells(stages.metric.eta, stages.candidates.supported)
     text = unreachable_certificate(
         robot, stages.segments, stages.candidates, regions, cells_name="cells of positive metric",
         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
@@ -88,8 +87,7 @@ def graspability_certificate(stages) -> str | None:
                         stages.obj.table_height, grip.finger_depth, grip.max_opening,
                         physical_only=True)
     ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
-    eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
-    useful = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
+    useful = positive_cells(stages.metric.eta, stages.candidates.supported)
     for i, seg in enumerate(stages.segments):
         region = useful[i]
         if region.any() and not (region & ever[i]).any():

@@ -55,6 +55,7 @@ __all__ = [
     "grasping_regions",
     "greedy_partition",
     "holdable_regions",
+    "positive_cells",
     "minimal_partition",
     "normalize",
 ]
@@ -114,6 +115,13 @@ def grasping_regions(
     with np.errstate(invalid="ignore"):
         regions = np.nan_to_num(eta_n, nan=-np.inf) >= eta_threshold
     return eta_n, regions
+
+
+def positive_cells(eta: np.ndarray, supported: np.ndarray) -> np.ndarray:
+    """(S,N) bool: the supported cells whose metric is positive, those that resist each
+    segment's task at all (``eta`` nan or -inf: not)."""
+    eta = np.nan_to_num(np.atleast_2d(np.asarray(eta, dtype=float)), nan=-np.inf)
+    return (eta > 0.0) & np.asarray(supported, dtype=bool).reshape(-1)[None, :]
 
 
 def holdable_regions(eta: np.ndarray, supported: np.ndarray, regions: np.ndarray,

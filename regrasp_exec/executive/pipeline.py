@@ -134,7 +134,7 @@ def _geometry(plan: Plan):
 
 def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from ..grasp_metric import MetricParams, evaluate_segments, make_candidates
-    from ..grasp_poses import explain_ungraspable, grasp_candidates, graspable_mask
+    from ..grasp_poses import explain_ungraspable, graspable_mask
     from ..regions import (
         GAMMA_ANY,
         explain_partition_difference,
@@ -218,19 +218,22 @@ def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     timings["partition"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    grasps = []
-    if executed.feasible:
-        for group, inter in zip(executed.groups, executed.intersections):
-            grasps.append(
-                grasp_candidates(
-                    cands, inter, eta_n[list(group)], ext,
-                    segments[group[0]].start_pose, table,
-                    grip.finger_depth, grip.max_opening, from_below=from_below,
-                )
-            )
+    grasps = (group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below)
+              if executed.feasible else ())
     timings["grasps"] = time.perf_counter() - t0
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
                   tuple(grasps), graspable, executed, difference, from_below, held_regions)
+
+
+def group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below) -> tuple:
+    """Per group of the partition ``executed``: its grasps on the group's cells
+    (:func:`grasp_poses.grasp_candidates`, closed at the group's first start pose)."""
+    from ..grasp_poses import grasp_candidates
+
+    return tuple(
+        grasp_candidates(cands, inter, eta_n[list(group)], ext, segments[group[0]].start_pose,
+                         table, grip.finger_depth, grip.max_opening, from_below=from_below)
+        for group, inter in zip(executed.groups, executed.intersections))
 
 
 def _replaced_text(regions, held_regions, replaced, eta, eta_th: float) -> str:

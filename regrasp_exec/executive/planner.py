@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..regions import positive_cells
 from .attempt import _Attempts
 from .groups import _GroupLoop
 
@@ -43,8 +44,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
                                 else stages.regions_executed, dtype=bool)
         # cells of positive metric (they resist the segment's task, below the region
         # threshold too): a merged group with no common region cell may use them
-        eta = np.nan_to_num(np.asarray(stages.metric.eta, dtype=float), nan=-np.inf)
-        self.useful = (eta > 0.0) & np.asarray(stages.candidates.supported, dtype=bool)[None, :]
+        self.useful = positive_cells(stages.metric.eta, stages.candidates.supported)
         self.eta_n = np.asarray(stages.eta_n, dtype=float)
         self.mask = np.asarray(stages.graspable, dtype=bool)
         self.inserted: list[dict] = []

@@ -16,6 +16,8 @@ import dataclasses
 
 import numpy as np
 
+from .pipeline import group_grasps
+
 
 def widened(stages, motion):
     """The stages with unreachable regions replaced by reachable cells, or None.
@@ -29,9 +31,8 @@ def widened(stages, motion):
         ``partition_difference`` replaced), or None when no failed segment's region is
         unreachable while other cells of positive metric follow it.
     """
-    from ..grasp_poses import grasp_candidates
     from ..reach import reachable_cells
-    from ..regions import GAMMA_ANY, holdable_regions, minimal_partition
+    from ..regions import GAMMA_ANY, holdable_regions, minimal_partition, positive_cells
     from ..robots import load_robot
 
     plan, segs = stages.plan, stages.segments
@@ -43,7 +44,7 @@ def widened(stages, motion):
                        else stages.regions_executed, dtype=bool)
     eta = np.asarray(stages.metric.eta, dtype=float)
     supported = np.asarray(stages.candidates.supported, dtype=bool)
-    useful = (np.nan_to_num(eta, nan=-np.inf) > 0.0) & supported[None, :]
+    useful = positive_cells(eta, supported)
     robot = load_robot(plan.robot, plan.robot_base.matrix())
     grip = plan.robot.gripper
     ext, table = stages.obj.box.extents, stages.obj.table_height
@@ -63,11 +64,8 @@ def widened(stages, motion):
         executed = minimal_partition(regions, GAMMA_ANY, start_mask=mask)
     if not executed.feasible:
         return None
-    grasps = tuple(
-        grasp_candidates(stages.candidates, inter, stages.eta_n[list(group)], ext,
-                         segs[group[0]].start_pose, table, grip.finger_depth,
-                         grip.max_opening, from_below=stages.from_below)
-        for group, inter in zip(executed.groups, executed.intersections))
+    grasps = group_grasps(stages.candidates, executed, stages.eta_n, segs, ext, table, grip,
+                          stages.from_below)
     why = "; ".join(
         f"no grasp of segment {i}'s region ({int(current[i].sum())} cells) can follow the "
         f"segment within the joint limits (exhaustive reach check), so it is executed with the "
