@@ -12,7 +12,7 @@ from .conftest import REPO
 PKG = REPO / "regrasp_exec"
 # The pipeline order (DESIGN.md section 2); a module may import only modules before it.
 ORDER = [
-    "exceptions", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
+    "exceptions", "plan_types", "yaml_input", "robot_file", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "metric_fast", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
     "smoothing",
@@ -92,14 +92,15 @@ def test_library_code_never_prints():
 
 
 def test_yaml_is_loaded_safely():
-    """safe_load everywhere; plan.py's one yaml.load uses a SafeLoader subclass (duplicate keys)."""
+    """safe_load everywhere; yaml_input.py's one yaml.load uses a SafeLoader subclass
+    (duplicate keys)."""
     import yaml
 
-    from regrasp_exec import plan
+    from regrasp_exec import yaml_input
 
-    assert issubclass(plan._StrictLoader, yaml.SafeLoader)
+    assert issubclass(yaml_input.StrictLoader, yaml.SafeLoader)
     for path in list(PKG.glob("**/*.py")) + list((REPO / "tools").glob("*.py")):
         text = path.read_text()
-        if path.name == "plan.py":
-            text = text.replace("yaml.load(text, Loader=_StrictLoader)", "")
+        if path.name == "yaml_input.py":
+            text = text.replace("yaml.load(text, Loader=StrictLoader)", "")
         assert "yaml.load(" not in text and "unsafe_load" not in text, path
