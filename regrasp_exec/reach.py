@@ -28,8 +28,8 @@ import numpy as np
 
 from .certify import arm_chain, chain_fk
 
-__all__ = ["hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",
-           "screen_seeds", "unreachable_certificate"]
+__all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
+           "reachable_poses", "screen_seeds", "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -51,12 +51,32 @@ def screen_seeds(robot, n_random: int = 5, seed: int = 0) -> np.ndarray:
 
 
 def _rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
-    """World-frame rotation error (B,3): ``0.5 * sum_i r_i x rt_i`` (zero when equal)."""
+    """World-frame rotation error (B,3): the rotation vector ``theta * a`` of ``R_t R^T``.
+
+    Its norm is the angle between the two orientations, zero only when they are equal. (The
+    skew part alone, ``0.5 * sum_i r_i x rt_i = sin(theta) a``, also vanishes at a half turn:
+    a pose turned by pi would pass for the target.) Near a half turn the axis comes from the
+    symmetric part of ``R_e = R_t R^T``: ``(R_e + R_e^T) / 2 = cos(theta) I + (1 - cos(theta)) a a^T``.
+    """
     a, b = R, R_t  # columns r_i, rt_i
-    return 0.5 * np.stack([
+    v = 0.5 * np.stack([
         (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]).sum(axis=1),
         (a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]).sum(axis=1),
         (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(axis=1)], axis=1)
+    cos = np.clip(0.5 * (np.einsum("bij,bij->b", a, b) - 1.0), -1.0, 1.0)
+    theta = np.arccos(cos)
+    sin = np.sqrt(np.einsum("bi,bi->b", v, v))
+    out = v * np.where(sin > 1e-9, theta / np.maximum(sin, 1e-12), 1.0)[:, None]
+    far = cos < -0.9  # beyond about 154 deg: sin(theta) is small and its direction unsure
+    if far.any():
+        Re = np.einsum("bik,bjk->bij", b[far], a[far])  # R_t R^T
+        sym = 0.5 * (Re + Re.transpose(0, 2, 1)) - cos[far][:, None, None] * np.eye(3)
+        k = np.argmax(np.einsum("bii->bi", sym), axis=1)
+        col = sym[np.arange(len(k)), :, k]
+        axis = col / np.linalg.norm(col, axis=1, keepdims=True)
+        sign = np.where(np.einsum("bi,bi->b", axis, v[far]) < 0, -1.0, 1.0)
+        out[far] = (sign * theta[far])[:, None] * axis
+    return out
 
 
 def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
@@ -302,6 +322,44 @@ class _Followed:
     last: float  # the last fraction looked at
     n_seeds: int
     n_strong: int
+
+
+def follow_grasps(robot, segments, group, objMtcp: np.ndarray,
+                  fractions=CERT_FRACTIONS) -> np.ndarray:
+    """(G,) bool: which grasps (``objMtcp`` (G,4,4), TCP in the body frame) keep their TCP
+    pose reachable within the joint limits at every sample of the segments ``group``, in
+    order: the check of :func:`unreachable_certificate` (:data:`CERT_SEEDS` seeds at the
+    first sample, 4 and each grasp's previous solution after, a :data:`VERIFY_SEEDS` look
+    before a grasp is dropped) on given grasps, e.g. the executive's candidates of a group
+    whose screened grasps all failed."""
+    from .screws import screw_displace
+
+    seeds = screen_seeds(robot, n_random=CERT_SEEDS - 2, seed=1)
+    strong = screen_seeds(robot, n_random=VERIFY_SEEDS - 2, seed=2)
+    objMtcp = np.asarray(objMtcp, dtype=float).reshape(-1, 4, 4)
+    alive = np.ones(len(objMtcp), dtype=bool)
+    q_prev = np.full((len(objMtcp), 7), np.nan)
+    first = True
+    for i in group:
+        seg = segments[i]
+        for f in fractions:
+            a = np.flatnonzero(alive)
+            if not len(a):
+                return alive
+            poses = screw_displace(seg.screw, seg.start_pose, f)[None] @ objMtcp[a]
+            sols = np.full((len(a), 7), np.nan)
+            ok = reachable_poses(robot, poses, seeds if first else seeds[:4], CERT_ITERATIONS,
+                                 solutions=sols, pose_seeds=q_prev[a])
+            first = False
+            if not ok.all():
+                b = np.flatnonzero(~ok)
+                sols_b = np.full((len(b), 7), np.nan)
+                ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
+                                        solutions=sols_b, pose_seeds=q_prev[a[b]])
+                sols[b] = sols_b
+            alive[a[~ok]] = False
+            q_prev[a[ok]] = sols[ok]
+    return alive
 
 
 def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_depth: float,

@@ -41,12 +41,69 @@ def test_a_pass_is_a_pose_the_ik_reaches(panda):
         assert sol.ok, k
 
 
+def test_the_rotation_error_is_the_angle_up_to_a_half_turn():
+    """Its norm is the angle between the orientations (0 only when equal), also near pi,
+    where the skew part of ``R_t R^T`` alone vanishes."""
+    import pinocchio as pin
+
+    from regrasp_exec.reach import _rotation_error
+
+    rng = np.random.default_rng(7)
+    R = np.array([pin.exp3(rng.normal(size=3)) for _ in range(400)])
+    axes = rng.normal(size=(400, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, np.pi, 300), np.pi - rng.uniform(0, 1e-3, 100)])
+    R_t = np.array([pin.exp3(a * t) @ r for a, t, r in zip(axes, angles, R)])
+    e = _rotation_error(R, R_t)
+    assert np.allclose(np.linalg.norm(e, axis=1), angles, atol=1e-9)
+    assert np.allclose(e[:300], axes[:300] * angles[:300, None], atol=1e-9)
+    # near pi the axis is defined up to its sign
+    near = e[300:] / angles[300:, None]
+    assert np.allclose(np.abs(np.einsum("bi,bi->b", near, axes[300:])), 1.0, atol=1e-6)
+
+
+def test_a_pose_turned_by_a_half_turn_is_not_taken_for_the_target(panda):
+    """A seed whose TCP is the target turned by pi about its approach axis has not reached it
+    (the check stops before any step with one iteration)."""
+    q = np.asarray(panda.spec.q_home, dtype=float)
+    M = panda.tcp_pose(q)
+    flip = np.diag([-1.0, -1.0, 1.0, 1.0])  # pi about z_tcp
+    assert reachable_poses(panda, M[None], seeds=q[None], iterations=1).all()
+    assert not reachable_poses(panda, (M @ flip)[None], seeds=q[None], iterations=1).any()
+
+
 def test_deterministic(panda):
     rng = np.random.default_rng(5)
     M = panda.tcp_pose(np.asarray(panda.spec.q_home))
     poses = np.repeat(M[None], 20, axis=0)
     poses[:, :3, 3] = rng.uniform([0.3, -0.4, 0.0], [0.8, 0.4, 0.5], (20, 3))
     assert np.array_equal(reachable_poses(panda, poses), reachable_poses(panda, poses))
+
+
+def test_followed_grasps_reach_every_sample_and_far_ones_do_not(panda):
+    """reach.follow_grasps on the first group of cheezit_pivot3: the grasps it keeps have a
+    pose IK solution (ik.solve_pose, an independent solver) at the segment's middle and end;
+    the same grasps 0.6 m farther from the robot are all dropped."""
+    from regrasp_exec.executive import RunOptions, run_plan
+    from regrasp_exec.reach import follow_grasps
+    from regrasp_exec.screws import screw_displace
+
+    st = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False)).stages
+    group, grasps = tuple(st.executed.groups[0]), st.grasps[0]
+    objMtcp = np.array([g.objMtcp for g in grasps])
+    alive = follow_grasps(panda, st.segments, group, objMtcp)
+    assert 0 < alive.sum() <= len(alive)
+    seg = st.segments[group[-1]]
+    for k in np.flatnonzero(alive)[:4]:
+        for f in (0.5, 1.0):
+            M = screw_displace(seg.screw, seg.start_pose, f) @ objMtcp[k]
+            sol = solve_pose(panda, M, np.array([panda.spec.q_home]),
+                             settings=IKSettings(n_random_seeds=30))
+            assert sol.ok, (k, f)
+    far = objMtcp.copy()
+    oMobj = st.segments[group[0]].start_pose
+    far[:, :3, 3] += (np.linalg.inv(oMobj[:3, :3]) @ np.array([0.6, 0.0, 0.0]))
+    assert not follow_grasps(panda, st.segments, group, far).any()
 
 
 def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
