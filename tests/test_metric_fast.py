@@ -13,6 +13,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from regrasp_exec import cone_algebra as ca
+from regrasp_exec import conic_ipm as ipm
+from regrasp_exec import metric_conic as mc
 from regrasp_exec import metric_fast as mf
 from regrasp_exec.exceptions import MetricError, RegraspError
 
@@ -294,7 +297,7 @@ def test_segments_of_one_structure_share_a_batch():
     rng = np.random.default_rng(17)
     segs = [scene("pivot", rng, 12), scene("slide", rng, 7), scene("pivot", rng, 9),
             scene("pickup", rng, 5), scene("pivot", rng, 1)]
-    built = [mf._build(**kw) for kw in segs]
+    built = [mc.build_conic(**kw) for kw in segs]
     assert len({P.structure() for P in built}) == 3  # the pivots share a structure
     sols = mf.solve_batches(segs)
     etas = mf.solve_eta_batches(segs)
@@ -315,11 +318,11 @@ def test_rank_deficient_equalities_take_the_svd():
     particular solution and an orthonormal null-space basis of A x = b."""
     rng = np.random.default_rng(18)
     kw = scene("pivot", rng, 4)
-    P = mf._build(**kw)
+    P = mc.build_conic(**kw)
     A = P.A.copy()
     A[1, -1] = A[1, -2]  # two equal rows: rank deficient, consistent (b is 0 there)
-    P2 = mf._Conic(P.c, A, P.b, P.F, P.g, P.cones, P.offset)
-    groups, inconsistent = mf._reduce(P2)
+    P2 = mc.Conic(P.c, A, P.b, P.F, P.g, P.cones, P.offset)
+    groups, inconsistent = ipm.reduce_equalities(P2)
     assert inconsistent.size == 0
     by_rank = {R.Z.shape[1]: idx.tolist() for idx, R in groups}
     k_full = P.A.shape[2] - P.A.shape[1]
@@ -373,7 +376,7 @@ def test_bad_input_raises_metric_error(bad):
 def test_nt_scaling_and_step_length():
     """W z = W^-1 s = lambda; the closed-form step to the cone boundary matches bisection."""
     rng = np.random.default_rng(12)
-    cones = mf._Cones(n_lin=3, groups=((3, 2, 4),))
+    cones = mc.Cones(n_lin=3, groups=((3, 2, 4),))
     N, m = 6, cones.m
 
     def interior():
@@ -385,18 +388,18 @@ def test_nt_scaling_and_step_length():
         return u
 
     s, z = interior(), interior()
-    sc = mf._nt_scaling(s, z, cones)
-    np.testing.assert_allclose(mf._apply(sc, z[:, None], cones)[:, 0], sc.lam, atol=1e-12)
+    sc = ca.nt_scaling(s, z, cones)
+    np.testing.assert_allclose(ca.apply_scaling(sc, z[:, None], cones)[:, 0], sc.lam, atol=1e-12)
     np.testing.assert_allclose(
-        mf._apply(sc, s[:, None], cones, inverse=True)[:, 0], sc.lam, atol=1e-12
+        ca.apply_scaling(sc, s[:, None], cones, inverse=True)[:, 0], sc.lam, atol=1e-12
     )
     d = rng.normal(size=(m, N)) * 3
-    alpha = mf._max_step(sc.lam, d, cones)
+    alpha = ca.max_step(sc.lam, d, cones)
     for i in range(N):
         lo, hi = 0.0, 100.0
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            ok = mf._min_eig((sc.lam[:, i] + mid * d[:, i])[:, None], cones)[0] >= 0
+            ok = ca.min_eig((sc.lam[:, i] + mid * d[:, i])[:, None], cones)[0] >= 0
             lo, hi = (mid, hi) if ok else (lo, mid)
         assert alpha[i] == pytest.approx(lo, rel=1e-9)
 

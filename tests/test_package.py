@@ -13,7 +13,8 @@ PKG = REPO / "regrasp_exec"
 # The pipeline order (DESIGN.md section 2); a module may import only modules before it.
 ORDER = [
     "exceptions", "plan_types", "yaml_input", "robot_file", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
-    "candidates", "metric_model", "metric_fast", "metric_reference", "grasp_metric", "regions",
+    "candidates", "metric_model", "metric_conic", "cone_algebra", "conic_ipm", "metric_fast",
+    "metric_reference", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "collision", "topp", "retiming", "certify", "reach", "carry",
     "smoothing",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing",
