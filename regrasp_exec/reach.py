@@ -347,19 +347,26 @@ def follow_grasps(robot, segments, group, objMtcp: np.ndarray,
             if not len(a):
                 return alive
             poses = screw_displace(seg.screw, seg.start_pose, f)[None] @ objMtcp[a]
-            sols = np.full((len(a), 7), np.nan)
-            ok = reachable_poses(robot, poses, seeds if first else seeds[:4], CERT_ITERATIONS,
-                                 solutions=sols, pose_seeds=q_prev[a])
+            _follow_step(robot, poses, a, alive, q_prev, seeds if first else seeds[:4], strong)
             first = False
-            if not ok.all():
-                b = np.flatnonzero(~ok)
-                sols_b = np.full((len(b), 7), np.nan)
-                ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
-                                        solutions=sols_b, pose_seeds=q_prev[a[b]])
-                sols[b] = sols_b
-            alive[a[~ok]] = False
-            q_prev[a[ok]] = sols[ok]
     return alive
+
+
+def _follow_step(robot, poses, a, alive, q_prev, seeds, strong) -> None:
+    """One sample of a follow: grasps ``a`` at ``poses``, each seeded with its previous
+    solution too; one that fails is looked at again from ``strong`` seeds before it is
+    dropped. Updates ``alive`` and ``q_prev`` in place."""
+    sols = np.full((len(a), 7), np.nan)
+    ok = reachable_poses(robot, poses, seeds, CERT_ITERATIONS, solutions=sols,
+                         pose_seeds=q_prev[a])
+    if not ok.all():  # a second, stronger look before a grasp is dropped
+        b = np.flatnonzero(~ok)
+        sols_b = np.full((len(b), 7), np.nan)
+        ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
+                                solutions=sols_b, pose_seeds=q_prev[a[b]])
+        sols[b] = sols_b
+    alive[a[~ok]] = False
+    q_prev[a[ok]] = sols[ok]
 
 
 def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_depth: float,
@@ -394,17 +401,8 @@ def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_dep
             last = f
             break
         poses = oMobj[None] @ objMtcp[a]
-        sols = np.full((len(a), 7), np.nan)
-        ok = reachable_poses(robot, poses, seeds if f == fractions[0] else seeds[:4],
-                             CERT_ITERATIONS, solutions=sols, pose_seeds=q_prev[a])
-        if not ok.all():  # a second, stronger look before a grasp is dropped
-            b = np.flatnonzero(~ok)
-            sols_b = np.full((len(b), 7), np.nan)
-            ok[b] = reachable_poses(robot, poses[b], strong, VERIFY_ITERATIONS,
-                                    solutions=sols_b, pose_seeds=q_prev[a[b]])
-            sols[b] = sols_b
-        alive[a[~ok]] = False
-        q_prev[a[ok]] = sols[ok]
+        _follow_step(robot, poses, a, alive, q_prev,
+                     seeds if f == fractions[0] else seeds[:4], strong)
         last = f
         if not alive.any():
             break
