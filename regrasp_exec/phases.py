@@ -171,12 +171,16 @@ class MotionResult:
     #: positive metric instead: {"group", "cells", "reason"}
     weak_grasps: tuple[dict, ...] = ()
     compared: tuple = ()
+    #: grasps that worked only on another way in or out than the screen's, or a shorter one:
+    #: {"group", "candidate", "failed", "way_in", "way_out", "distance_in_m", "distance_out_m"}
+    other_ways: tuple[dict, ...] = ()
 
     def to_report(self) -> dict:
         return {
             "merges": list(self.merges),
             "inserted_segments": list(self.inserted),
             "weak_grasps": list(self.weak_grasps),
+            "other_ways": list(self.other_ways),
             "feasible": self.feasible,
             "reason": self.reason,
             "failure": failure_dict(self.failure) if self.failure is not None else None,

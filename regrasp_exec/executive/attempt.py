@@ -67,8 +67,9 @@ class _Attempts:
         oMobj0 = segs[group[0]].start_pose
         back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
         pre_way, exit_way = self.exits.get(id(cand), (0, 0))
+        back_in, back_out = self.backs.get(id(cand), (back_dist, back_dist))
         oMgrasp = oMobj0 @ cand.objMtcp
-        oMpre = exit_pose(oMgrasp, back_dist, pre_way)
+        oMpre = exit_pose(oMgrasp, back_in, pre_way)
 
         carry_tcp, carry_obj, table_ok = [], [], []
         for s in group:
@@ -84,7 +85,7 @@ class _Attempts:
         table_ok = np.concatenate(table_ok)
         approach_path = sclerp_path(oMpre, oMgrasp)
         oMend = carry_tcp[-1]
-        retreat_path = (sclerp_path(oMend, exit_pose(oMend, back_dist, exit_way)) if release
+        retreat_path = (sclerp_path(oMend, exit_pose(oMend, back_out, exit_way)) if release
                         else oMend[None])
         # One tracked path: approach, carry, retreat, so that the branch chosen for the
         # carry also leaves room to approach and to retreat.

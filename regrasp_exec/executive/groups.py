@@ -13,6 +13,8 @@ import numpy as np
 
 UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
 RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the others failed
+FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
+SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 
 
 class _GroupLoop:
@@ -175,6 +177,45 @@ class _GroupLoop:
         passed = passed[: self.screened[-1]["reachable"]]
         return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
 
+    def _follower_tries(self, group, opts, tried: list, release: bool) -> list:
+        """When the screened and the rescue grasps all failed in a group that cannot be
+        split: the grasps whose TCP the exhaustive reach check
+        (:func:`reach.follow_grasps`) keeps reachable all along the group, not tried yet,
+        at most ``FOLLOWER_TRIES`` (the screens' seeds are few and their key poses far
+        apart, so they can miss the few grasps that do follow the group)."""
+        from ..reach import follow_grasps
+
+        done = {_grasp_key(c) for c in tried}
+        todo = [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
+        if not todo:
+            return []
+        alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]))
+        todo = [c for c, ok in zip(todo, alive) if ok]
+        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too
+        ends = [(self.segs[group[0]].start_pose, True), (self.segs[group[-1]].end_pose, release)]
+        for oMobj, needed in ends:
+            if not needed or not todo:
+                continue
+            todo = [c for c in todo if self._some_way(oMobj @ c.objMtcp, c)]
+        return todo[:FOLLOWER_TRIES]
+
+    def _some_way(self, oMtcp, cand) -> bool:
+        """Whether the arm reaches the end of one way in or out of a grasp at ``oMtcp`` (any
+        of :data:`grasp_screen.EXIT_WAYS`, at the full and the short distance) with a
+        solution clear of itself and the table."""
+        from ..grasp_screen import EXIT_WAYS, exit_pose
+        from ..phases import OPEN_MARGIN_M
+        from ..reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
+
+        full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        poses = np.array([exit_pose(oMtcp, d, w) for d in (full, min(full, SHORT_BACK_M))
+                          for w in range(len(EXIT_WAYS))])
+        seeds = screen_seeds(self.robot, n_random=VERIFY_SEEDS - 2, seed=2)
+        sols = np.full((len(poses), 7), np.nan)
+        ok = reachable_poses(self.robot, poses, seeds, VERIFY_ITERATIONS, solutions=sols)
+        free = self._arm_free(min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M))
+        return any(free(q) for q in sols[ok])
+
     def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead, last: bool = False):
         """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
         more after the first that does; ``last_grasp_choices`` and ``last_choice_tries``
@@ -195,6 +236,8 @@ class _GroupLoop:
             if first_ok is not None and (len(found) >= choices or k - first_ok > more):
                 break
             out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
+            if isinstance(out, MotionFailure) and out.phase in ("approach", "retreat"):
+                out = self._other_ways(gi, group, cand, q_cur, release, lead, out)
             if isinstance(out, MotionFailure):
                 failures.append(out)
                 self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
@@ -206,6 +249,42 @@ class _GroupLoop:
             found.append((_robot_time(out, alone), k, cand, out))
             first_ok = k if first_ok is None else first_ok
         return found, failures
+
+    def _other_ways(self, gi, group, cand, q_cur, release: bool, lead, failure):
+        """The grasp tried again with the other ways in (an approach that failed) or out (a
+        retreat that failed) of :data:`grasp_screen.EXIT_WAYS`, at the pre-grasp distance and
+        at :data:`SHORT_BACK_M`: the screen picks the first way whose end the arm reaches at
+        the full distance, but it checks no collision, the way changes the tracked path's
+        branch, and near the edge of the reach a shorter way in or out may be the only one
+        within the joint limits (the dense checks decide whether it clears the object).
+        Returns the first attempt that works, else ``failure``."""
+        from ..exceptions import MotionFailure
+        from ..grasp_screen import EXIT_WAYS
+
+        if failure.phase == "retreat" and not release:
+            return failure
+        w_in, w_out = self.exits.get(id(cand), (0, 0))
+        full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        for back in (full, min(full, SHORT_BACK_M)):
+            for w in range(len(EXIT_WAYS)):
+                if failure.phase == "approach":
+                    ways, backs = (w, w_out), (back, full)
+                else:
+                    ways, backs = (w_in, w), (full, back)
+                if ways == (w_in, w_out) and back == full:
+                    continue
+                self.exits[id(cand)], self.backs[id(cand)] = ways, backs
+                out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
+                if not isinstance(out, MotionFailure):
+                    self.way_retries.append({
+                        "group": list(group), "candidate": int(cand.cand_index),
+                        "failed": f"{failure.phase}: {failure.cause}",
+                        "way_in": EXIT_WAYS[ways[0]], "way_out": EXIT_WAYS[ways[1]],
+                        "distance_in_m": round(backs[0], 3), "distance_out_m": round(backs[1], 3)})
+                    return out
+        self.exits[id(cand)] = (w_in, w_out)
+        self.backs.pop(id(cand), None)
+        return failure
 
     def run(self):
         from ..exceptions import MotionFailure
@@ -260,6 +339,11 @@ class _GroupLoop:
                 found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead,
                                                    last)
                 failures += more
+                if not found:
+                    followers = self._follower_tries(group, opts, tries + rescue, release)
+                    found, more = self._compare_grasps(gi, group, followers, q_cur, release,
+                                                       lead, last)
+                    failures += more
             if found:
                 # a motion whose every phase the collision check covers first, then the
                 # fastest (an uncovered phase: its timed spline may pass nearer than checked)
@@ -322,7 +406,8 @@ class _GroupLoop:
                             tuple(splits), tuple(self.attempts), traj,
                             None if feasible else self.failure, holds_at_end=not release,
                             merges=tuple(merges), inserted=tuple(self.inserted),
-                            compared=tuple(compared), weak_grasps=tuple(weak_grasps))
+                            compared=tuple(compared), weak_grasps=tuple(weak_grasps),
+                            other_ways=tuple(self.way_retries))
 
     def _group_grasps(self, group, cells) -> list:
         """:func:`grasp_poses.grasp_candidates` of ``group`` on ``cells`` (N,) bool."""

@@ -51,7 +51,9 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.screened: list[dict] = []
         self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
         self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
+        self.backs: dict[int, tuple[float, float]] = {}  # id(grasp) -> their lengths (m)
         self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
+        self.way_retries: list[dict] = []  # grasps that worked on another way in or out
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion
