@@ -57,6 +57,8 @@ class _GroupLoop:
         from ..regions import normalize
         from ..screws import box_vertices, plan_segments
 
+        self.put_down_after.add(after)
+
         st = self.stages
         ext, table = st.obj.box.extents, st.obj.table_height
         oMp = self.segs[after].end_pose
@@ -390,6 +392,19 @@ class _GroupLoop:
                                          list(group_gammas(self.regions, tail, self.mask))]})
                 queue[:0] = [head, tail]
                 continue
+            # Nowhere to let go inside the group (the object in the air between its
+            # segments): put it down at the first such boundary of the plan's and regrasp.
+            down = self._put_down_inside(group, unrest)
+            if down is not None:
+                k, (place, lift) = down
+                head, tail = group[:k + 1], group[k + 1:]
+                splits.append({"group": list(group), "into": [list(head) + [place],
+                                                              [lift] + list(tail)],
+                               "reason": f"{evidence}; the object is put down between "
+                                         f"segments {group[k]} and {group[k + 1]} instead",
+                               "gamma": []})
+                queue[:0] = [head + (place,), (lift,) + tail]
+                continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
                      f"({len(failures)} tried): {evidence}"
             if any(m["into"] == list(group) for m in merges):
@@ -408,6 +423,22 @@ class _GroupLoop:
                             merges=tuple(merges), inserted=tuple(self.inserted),
                             compared=tuple(compared), weak_grasps=tuple(weak_grasps),
                             other_ways=tuple(self.way_retries))
+
+    def _put_down_inside(self, group, unrest):
+        """``(k, (place, lift))``: the put-down and re-lift inserted after ``group[k]``, the
+        first boundary of the group where the object is in the air after a segment of the
+        plan (not an inserted one) and can be put down (:meth:`_insert_put_down`), at most
+        once per boundary; None when there is none."""
+        n_plan = len(self.stages.segments)
+        for k in range(len(group) - 1):
+            s = group[k]
+            why = unrest(s)
+            if why is None or s >= n_plan or s in self.put_down_after:
+                continue
+            down = self._insert_put_down(s, why)
+            if down is not None:
+                return k, down
+        return None
 
     def _group_grasps(self, group, cells) -> list:
         """:func:`grasp_poses.grasp_candidates` of ``group`` on ``cells`` (N,) bool."""

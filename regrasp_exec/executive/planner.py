@@ -48,6 +48,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.eta_n = np.asarray(stages.eta_n, dtype=float)
         self.mask = np.asarray(stages.graspable, dtype=bool)
         self.inserted: list[dict] = []
+        self.put_down_after: set[int] = set()  # plan segments a put-down was tried after
         self.screened: list[dict] = []
         self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
         self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
