@@ -28,8 +28,11 @@ def widened(stages, motion):
 
     Returns:
         New stages (``regions_executed``, ``executed``, ``grasps`` and
-        ``partition_difference`` replaced), or None when no failed segment's region is
-        unreachable while other cells of positive metric follow it.
+        ``partition_difference`` replaced), or None when there is nothing to widen. A
+        failed segment's region that no grasp can follow is replaced by the best cells
+        of positive metric that can; when every failed segment's region has cells that
+        follow it, each such region is widened to every cell of positive metric that
+        follows its segment (once: a second call finds nothing to add).
     """
     from ..reach import reachable_cells
     from ..regions import GAMMA_ANY, holdable_regions, minimal_partition, positive_cells
@@ -56,7 +59,19 @@ def widened(stages, motion):
             continue  # some cell of the region follows: the planner, not the region, failed
         follows[i] = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
     regions, replaced = holdable_regions(eta, supported, current, follows, plan.thresholds.eta)
+    grown: list[tuple[int, int]] = []
     if not replaced:
+        # every failed segment's region has cells that follow it, and still no motion was
+        # found: every cell of positive metric that follows the segment may serve it (the
+        # region's own cells keep their place first in the grasp order, by eta_n)
+        for i in failed:
+            f = reachable_cells(robot, segs, stages.candidates, useful[i], i, extents=ext,
+                                finger_depth=grip.finger_depth, max_opening=grip.max_opening,
+                                table_height=table)
+            if (f & ~current[i]).any():
+                regions[i] = current[i] | f
+                grown.append((i, int(current[i].sum())))
+    if not replaced and not grown:
         return None
     mask = stages.graspable
     executed = minimal_partition(regions, plan.thresholds.gamma, start_mask=mask)
@@ -71,6 +86,10 @@ def widened(stages, motion):
         f"segment within the joint limits (exhaustive reach check), so it is executed with the "
         f"{int(regions[i].sum())} best cells of positive metric that can"
         for i in replaced)
+    why = "; ".join(filter(None, [why] + [
+        f"no motion was found with segment {i}'s region ({n} cells), so it is executed with "
+        f"every cell of positive metric that follows it within the joint limits "
+        f"({int(regions[i].sum())} cells)" for i, n in grown]))
     difference = "; ".join(filter(None, [stages.partition_difference, why]))
     return dataclasses.replace(stages, regions_executed=regions, executed=executed,
                                grasps=grasps, partition_difference=difference)
