@@ -77,6 +77,9 @@ class RunArtifacts:
     trajectory: dict | None = None
     robot_spec: object | None = None
     oMbase: np.ndarray | None = None
+    #: the grasp poses are those the motion executed (False: the best-ranked candidates of
+    #: the partition's groups, the motion having split or put down some of them, or failed)
+    grasps_executed: bool = True
 
     @property
     def n_segments(self) -> int:
@@ -280,7 +283,7 @@ def build_artifacts(stages, motion):
     cands, segs = stages.candidates, stages.segments
     part = stages.executed if stages.executed.feasible else stages.partition
     poses = np.array([s.start_pose for s in segs] + [segs[-1].end_pose])
-    groups, chosen, _ = grasp_choice(stages, motion)
+    groups, chosen, executed = grasp_choice(stages, motion)
     grasp_poses = [segs[g[0]].start_pose @ c.objMtcp if c is not None else None
                    for g, c in zip(groups, chosen)]
     widths = [c.width if c is not None else None for g, c in zip(groups, chosen)]
@@ -318,4 +321,5 @@ def build_artifacts(stages, motion):
         trajectory=traj,
         robot_spec=robot_spec,
         oMbase=oMbase,
+        grasps_executed=bool(executed),
     )

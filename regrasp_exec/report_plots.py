@@ -257,7 +257,9 @@ def plot_group(art: RunArtifacts, group: int, path: str | Path, gammas=None) -> 
                         Patch(facecolor="#d9d9d9", label="supported"),
                         Patch(facecolor="#ffffff", edgecolor="0.6", hatch="///", label="unsupported"),
                         Line2D([], [], marker="x", color="black", linestyle="none",
-                               markeredgewidth=3, label="chosen grasp")],
+                               markeredgewidth=3,
+                               label="chosen grasp" if art.grasps_executed else
+                               "best-ranked grasp (the motion executed other groups)")],
                loc="lower center", ncol=3 if n == 1 else 5, fontsize=9, frameon=False)
     fig.subplots_adjust(left=0.08, right=0.95, bottom=0.17 if n == 1 else 0.14, top=0.85,
                         wspace=0.3)
