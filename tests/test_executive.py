@@ -92,10 +92,14 @@ def test_infeasible_motion_names_phase_cause_and_joint(tmp_path):
     m = r.report["motion"]
     assert not r.feasible and r.exit_code == 1 and r.trajectory is None
     assert m["failure"]["cause"] in ("unreachable", "joint_limit", "singularity")
-    assert m["failure"]["phase"] in m["reason"] and "group [0, 1]" in m["reason"]
+    assert m["failure"]["phase"] in m["reason"]
     # the object is in the air after the pickup: the group is not split there (a regrasp
-    # would let it fall), so one grasp must serve both segments
-    assert not m["splits"]
+    # would let it fall); with no grasp for both segments it is put down on the table
+    # between them (the reverse of the pickup) and regrasped there, which fails too
+    assert [s["group"] for s in m["splits"]] == [[0, 1]]
+    place, lift = (s["index"] for s in m["inserted_segments"])
+    assert m["splits"][0]["into"] == [[0, place], [lift, 1]]
+    assert f"group [0, {place}]" in m["reason"]
     assert m["attempts"] and all("cause" in a for a in m["attempts"])
 
 
@@ -221,9 +225,9 @@ def test_grasp_choices_keep_the_fastest_motion():
 
 def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_path, monkeypatch):
     """The Ritz scan pivoted toward the robot at the sweep's pose 3 of seed 2: the quick
-    reach screen passes none of group 0's grasps and the two unscreened tries fail; the
-    strong screen (16 seeds at every key pose and way) passes some, one of which then plans
-    the whole motion, which the independent check accepts."""
+    reach screen passes one of group 0's 334 grasps, and it and the two unscreened tries
+    fail; the strong screen (16 seeds at every key pose and way) passes many more, one of
+    which then plans the whole motion, which the independent check accepts."""
     import sys
 
     from regrasp_exec import executive
@@ -254,8 +258,8 @@ def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_pat
     r = run_plan(plan, RunOptions())
     assert r.feasible, r.report["reason"]
     first = [s for s in screens if s["group"] == [0]]
-    assert first[0]["strong"] is False and first[0]["reachable"] == 0
-    assert any(s["strong"] and s["reachable"] > 0 for s in first)
+    assert first[0]["strong"] is False and first[0]["reachable"] <= 1
+    assert any(s["strong"] and s["reachable"] > 10 for s in first)
     g0 = r.report["motion"]["grasps_executed"][0]
     assert g0["segments"] == [0] and g0["cand_index"] in rescued
     res = check_trajectory(r.report, r.trajectory)
