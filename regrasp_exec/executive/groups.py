@@ -238,7 +238,8 @@ class _GroupLoop:
             if first_ok is not None and (len(found) >= choices or k - first_ok > more):
                 break
             out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
-            if isinstance(out, MotionFailure) and out.phase in ("approach", "retreat"):
+            if (isinstance(out, MotionFailure) and out.phase in ("approach", "retreat")
+                    and first_ok is None):  # once a grasp works, the others only compete
                 out = self._other_ways(gi, group, cand, q_cur, release, lead, out)
             if isinstance(out, MotionFailure):
                 failures.append(out)
