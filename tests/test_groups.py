@@ -17,7 +17,7 @@ class _Loop(_GroupLoop):
     """The retry logic with ``try_grasp`` replaced: it works only on ``self.works``."""
 
     def __init__(self, works):
-        self.exits, self.backs, self.way_retries, self.calls = {}, {}, [], []
+        self.exits, self.backs, self.other_ways, self.calls = {}, {}, [], []
         self.works = works
 
     def try_grasp(self, gi, group, cand, q_cur, release=True, lead=None):
@@ -46,7 +46,7 @@ def test_a_failed_approach_is_tried_on_the_other_ways_in_then_shorter():
     # the full distance on ways 1, 2, 3 first, then the short one from way 0; the way out kept
     assert loop.calls == [((1, 2), (0.1, 0.1)), ((2, 2), (0.1, 0.1)), ((3, 2), (0.1, 0.1)),
                           ((0, 2), (SHORT_BACK_M, 0.1)), ((1, 2), (SHORT_BACK_M, 0.1))]
-    assert loop.way_retries == [{"group": [0], "candidate": 7, "failed": "approach: collision",
+    assert loop.other_ways == [{"group": [0], "candidate": 7, "failed": "approach: collision",
                                  "way_in": EXIT_WAYS[1], "way_out": EXIT_WAYS[2],
                                  "distance_in_m": SHORT_BACK_M, "distance_out_m": 0.1}]
 
@@ -59,7 +59,7 @@ def test_a_failed_retreat_changes_only_the_way_out():
     assert loop._other_ways(0, (1,), cand, None, True, None, failure) == ("phases", None, None,
                                                                            None)
     assert [c[0] for c in loop.calls] == [(2, 1), (2, 2), (2, 3)]
-    assert loop.way_retries[0]["way_out"] == EXIT_WAYS[3]
+    assert loop.other_ways[0]["way_out"] == EXIT_WAYS[3]
 
 
 def test_no_way_keeps_the_screened_one_and_the_failure():
@@ -70,7 +70,7 @@ def test_no_way_keeps_the_screened_one_and_the_failure():
     assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
     assert len(loop.calls) == 2 * len(EXIT_WAYS) - 1
     assert loop.exits[id(cand)] == (1, 1) and id(cand) not in loop.backs
-    assert loop.way_retries == []
+    assert loop.other_ways == []
 
 
 def test_a_retreat_is_not_retried_when_the_robot_keeps_holding():

@@ -14,6 +14,11 @@ import numpy as np
 CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
 
 
+def pregrasp_distance(cand) -> float:
+    """How far a grasp's pre-grasp is backed off from it (m)."""
+    return float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+
+
 def _rephase(f, phase: str):
     """The same failure, attributed to the phase whose sample failed."""
     from ..exceptions import MotionFailure
@@ -65,7 +70,7 @@ class _Attempts:
         width = float(cand.width)
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
         oMobj0 = segs[group[0]].start_pose
-        back_dist = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        back_dist = pregrasp_distance(cand)
         pre_way, exit_way = self.exits.get(id(cand), (0, 0))
         back_in, back_out = self.backs.get(id(cand), (back_dist, back_dist))
         oMgrasp = oMobj0 @ cand.objMtcp

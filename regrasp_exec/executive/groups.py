@@ -208,8 +208,9 @@ class _GroupLoop:
         from ..grasp_screen import EXIT_WAYS, exit_pose
         from ..phases import OPEN_MARGIN_M
         from ..reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
+        from .attempt import pregrasp_distance
 
-        full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        full = pregrasp_distance(cand)
         poses = np.array([exit_pose(oMtcp, d, w) for d in (full, min(full, SHORT_BACK_M))
                           for w in range(len(EXIT_WAYS))])
         seeds = screen_seeds(self.robot, n_random=VERIFY_SEEDS - 2, seed=2)
@@ -263,11 +264,12 @@ class _GroupLoop:
         Returns the first attempt that works, else ``failure``."""
         from ..exceptions import MotionFailure
         from ..grasp_screen import EXIT_WAYS
+        from .attempt import pregrasp_distance
 
         if failure.phase == "retreat" and not release:
             return failure
         w_in, w_out = self.exits.get(id(cand), (0, 0))
-        full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        full = pregrasp_distance(cand)
         for back in (full, min(full, SHORT_BACK_M)):
             for w in range(len(EXIT_WAYS)):
                 if failure.phase == "approach":
@@ -279,7 +281,7 @@ class _GroupLoop:
                 self.exits[id(cand)], self.backs[id(cand)] = ways, backs
                 out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
                 if not isinstance(out, MotionFailure):
-                    self.way_retries.append({
+                    self.other_ways.append({
                         "group": list(group), "candidate": int(cand.cand_index),
                         "failed": f"{failure.phase}: {failure.cause}",
                         "way_in": EXIT_WAYS[ways[0]], "way_out": EXIT_WAYS[ways[1]],
@@ -423,7 +425,7 @@ class _GroupLoop:
                             None if feasible else self.failure, holds_at_end=not release,
                             merges=tuple(merges), inserted=tuple(self.inserted),
                             compared=tuple(compared), weak_grasps=tuple(weak_grasps),
-                            other_ways=tuple(self.way_retries))
+                            other_ways=tuple(self.other_ways))
 
     def _put_down_inside(self, group, unrest):
         """``(k, (place, lift))``: the put-down and re-lift inserted after ``group[k]``, the

@@ -55,6 +55,6 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.backs: dict[int, tuple[float, float]] = {}  # id(grasp) -> their lengths (m)
         self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
-        self.way_retries: list[dict] = []  # grasps that worked on another way in or out
+        self.other_ways: list[dict] = []  # grasps that worked on another way in or out
         self.transit_methods: list[str] = []
         self.failure = None  # the evidence of an infeasible motion

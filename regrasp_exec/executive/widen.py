@@ -52,9 +52,9 @@ def widened(stages, motion):
     grip = plan.robot.gripper
     ext, table = stages.obj.box.extents, stages.obj.table_height
     follows = np.ones_like(current)
+    kw = dict(extents=ext, finger_depth=grip.finger_depth, max_opening=grip.max_opening,
+              table_height=table)
     for i in failed:
-        kw = dict(extents=ext, finger_depth=grip.finger_depth, max_opening=grip.max_opening,
-                  table_height=table)
         if reachable_cells(robot, segs, stages.candidates, current[i], i, **kw).any():
             continue  # some cell of the region follows: the planner, not the region, failed
         follows[i] = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
@@ -65,9 +65,7 @@ def widened(stages, motion):
         # found: every cell of positive metric that follows the segment may serve it (the
         # region's own cells keep their place first in the grasp order, by eta_n)
         for i in failed:
-            f = reachable_cells(robot, segs, stages.candidates, useful[i], i, extents=ext,
-                                finger_depth=grip.finger_depth, max_opening=grip.max_opening,
-                                table_height=table)
+            f = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
             if (f & ~current[i]).any():
                 regions[i] = current[i] | f
                 grown.append((i, int(current[i].sum())))
