@@ -48,6 +48,7 @@ from .ik import (
     _solve_one,
     joint_margins,
     reach_bound,
+    smallest_singular_value,
 )
 from .robots import Robot
 
@@ -153,7 +154,7 @@ class _Layers:
 
     def _sigma(self, q: np.ndarray, lay: int) -> float:
         _, J, _, _ = self.kin.evaluate(q, self.targets[lay])
-        return float(np.linalg.svd(J, compute_uv=False)[-1])
+        return smallest_singular_value(J)
 
     def _continue(self, q0: np.ndarray, lay: int) -> np.ndarray | None:
         """Damped least squares from a neighbouring layer's node to layer ``lay``."""

@@ -42,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the metric's inputs and eta per segment")
     r.add_argument("--metric-solver", default="fast", choices=["fast", "ipopt", "cvxpy"],
                    help="grasp metric solver (default fast; ipopt is the CasADi reference)")
+    r.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes that try a group's grasps (default: 2 on a machine with 2 "
+                        "or more cores, else 1; the motion is the same for any number)")
     r.add_argument("--simulate", action="store_true",
                    help="check the motion's physics in MuJoCo (report.json simulation, simulation.png)")
     r.add_argument("--sim-friction", type=float, default=None, metavar="MU",
@@ -163,13 +166,15 @@ def _cmd_run(args) -> int:
 
             raise InputError("--sim-friction", "", "only with --simulate", args.sim_friction)
         _sim_params(args)  # bad input stops the run before it is planned
+    workers = _run_workers(args.workers)
 
     # Started first: the plot workers import matplotlib while the plan is computed.
     with PlotPool(2) as pool:
         from .executive import RunOptions, run_plan, write_outputs
 
         result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
-                                                metric_solver=args.metric_solver), pool=pool)
+                                                metric_solver=args.metric_solver,
+                                                workers=workers), pool=pool)
         out = args.out or Path("out") / result.plan.name
         paths = write_outputs(result, out, pool=pool)
     sim = None
@@ -177,6 +182,20 @@ def _cmd_run(args) -> int:
         sim = _simulate_run(args, result, out)
     code = _after_run(args, result, paths, sim)
     return EXIT_INFEASIBLE if code == EXIT_OK and sim is not None and not sim.ok else code
+
+
+def _run_workers(n: int | None) -> int:
+    """``regrasp run --workers``: the given number (at least 1), else 2 when the machine has
+    2 or more cores."""
+    import os
+
+    if n is None:
+        return 2 if (os.cpu_count() or 1) >= 2 else 1
+    if n < 1:
+        from .exceptions import InputError
+
+        raise InputError("--workers", "", "a number of processes >= 1", n)
+    return n
 
 
 def _sim_params(args):

@@ -98,6 +98,9 @@ class MotionFailure(RegraspError):
             parts.append(detail)
         super().__init__(", ".join(parts))
 
+    def __reduce__(self):  # pickles with its fields (a try computed in a forked child)
+        return (type(self), (self.phase, self.cause, self.segments, self.joint, self.detail))
+
 
 class ViewerError(RegraspError):
     """The 3D viewer (meshcat server) could not be started or reached."""

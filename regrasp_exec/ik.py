@@ -29,6 +29,7 @@ random restarts, no wall-clock dependence.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -37,6 +38,37 @@ import pinocchio as pin
 
 from .exceptions import MotionFailure
 from .robots import Robot
+
+try:  # numpy's SVD kernels without its wrapper (type checks, errstate: 5 of its 18 us)
+    from numpy.linalg import _umath_linalg as _LINALG
+
+    _SVD_THIN, _SVD_VALUES = _LINALG.svd_s, _LINALG.svd
+except (ImportError, AttributeError):  # another numpy: its public svd
+    _SVD_THIN = _SVD_VALUES = None
+
+
+def svd_thin(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.linalg.svd(J, full_matrices=False)`` of a real matrix, the same numbers, faster
+    (the IK's inner loop does tens of thousands per run)."""
+    if _SVD_THIN is not None:
+        U, S, Vt = _SVD_THIN(J, signature="d->ddd")
+        if S[0] == S[0]:  # not NaN: converged
+            return U, S, Vt
+    return np.linalg.svd(J, full_matrices=False)  # raises LinAlgError when it does not
+
+
+def smallest_singular_value(J: np.ndarray) -> float:
+    """``np.linalg.svd(J, compute_uv=False)[-1]`` of a real matrix, the same number, faster."""
+    if _SVD_VALUES is not None:
+        S = _SVD_VALUES(J, signature="d->d")
+        if S[0] == S[0]:
+            return float(S[-1])
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a real vector, the same number (sqrt of the dot), faster."""
+    return math.sqrt(v.dot(v))
 
 logger = logging.getLogger(__name__)
 
@@ -229,9 +261,8 @@ class _Kinematics:
         J = pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL)
         cMt = oMc.actInv(oMt)
         err = pin.log6(cMt).vector
-        return err, J[:, self.vi], float(np.linalg.norm(cMt.translation)), float(
-            np.linalg.norm(err[3:])
-        )
+        rot = err[3:]
+        return err, J[:, self.vi], _norm(cMt.translation), _norm(rot)
 
     def within(self, pos: float, rot: float, inner: bool = False) -> bool:
         if inner:
@@ -250,7 +281,7 @@ class _Kinematics:
 
     def _dls(self, J: np.ndarray, e: np.ndarray, z: np.ndarray | None) -> tuple[np.ndarray, float]:
         """Damped least-squares step for error ``e`` plus ``z`` projected on the null space."""
-        U, S, Vt = np.linalg.svd(J, full_matrices=False)
+        U, S, Vt = svd_thin(J)
         smin = S[-1]
         lam2 = 0.0
         if smin < self.s.sigma_damp:

@@ -7,18 +7,24 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from regrasp_exec.exceptions import MotionFailure
-from regrasp_exec.executive.groups import SHORT_BACK_M, _GroupLoop
+from regrasp_exec.executive.forked import can_fork
+from regrasp_exec.executive.groups import _GroupLoop
+from regrasp_exec.executive.tries import SHORT_BACK_M
 from regrasp_exec.grasp_screen import EXIT_WAYS
 
 
 class _Loop(_GroupLoop):
     """The retry logic with ``try_grasp`` replaced: it works only on ``self.works``."""
 
-    def __init__(self, works):
+    def __init__(self, works, workers=1):
         self.exits, self.backs, self.other_ways, self.calls = {}, {}, [], []
         self.works = works
+        self.options = SimpleNamespace(workers=workers)
+        self.attempts, self.transit_methods, self.seed_uses = [], [], 0
+        self.forked_tries = [0, 0]
 
     def try_grasp(self, gi, group, cand, q_cur, release=True, lead=None):
         ways = self.exits.get(id(cand), (0, 0))
@@ -109,3 +115,30 @@ def test_no_put_down_after_an_inserted_segment_or_where_the_object_rests():
     loop = _Down(can={0, 1, 2, 3, 4})
     assert loop._put_down_inside((0, 4, 3), air) is None  # 4 is an inserted lift
     assert loop.asked == []
+
+
+@pytest.mark.skipif(not can_fork(), reason="no os.fork on this platform")
+@pytest.mark.parametrize("works_at", [0, 3, 4, None])
+def test_two_workers_try_the_other_ways_to_the_same_end(works_at):
+    """With the next way tried in a forked child meanwhile: the same way is found (the first
+    in the order), the same record, the same ways kept."""
+    def works(ways, backs):
+        return works_at is not None and (ways, backs) == order[works_at]
+
+    order = [((1, 2), (0.1, 0.1)), ((2, 2), (0.1, 0.1)), ((3, 2), (0.1, 0.1)),
+             ((0, 2), (SHORT_BACK_M, 0.1)), ((1, 2), (SHORT_BACK_M, 0.1))]
+    ends = []
+    for workers in (1, 2):
+        cand = _grasp()
+        loop = _Loop(works, workers=workers)
+        loop.exits[id(cand)] = (0, 2)
+        first = MotionFailure("approach", "collision", (0,), None, "screened way")
+        out = loop._other_ways(0, (0,), cand, None, True, None, first)
+        ends.append((str(out), loop.other_ways, loop.exits[id(cand)],
+                     loop.backs.get(id(cand))))
+        calls = len(loop.calls)  # in this process
+    if works_at != 0:
+        assert loop.forked_tries[0] >= 1  # some ways came from a child
+        needed = len(order) + 2 if works_at is None else works_at + 1  # 7 ways in all
+        assert calls <= (needed + 1) // 2  # every other one in this process
+    assert ends[0] == ends[1]

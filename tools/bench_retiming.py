@@ -12,7 +12,8 @@ retreat; captured by wrapping ``retiming.retime_path``), this prints the robot t
 
 and the computation time of each. Then it runs the whole plan ``--runs`` times and prints the
 median planning time (``timings.total`` of the report: what ``regrasp run`` spends before
-writing its files).
+writing its files), with ``regrasp run``'s default workers (2 on 2 or more cores) and with one,
+interleaved, and the machine's speed meanwhile (10^7 Python additions).
 
     .venv/bin/python tools/bench_retiming.py plans/cheezit_pivot3.yaml --ipopt --runs 5
 
@@ -165,6 +166,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ipopt", action="store_true", help="also the CasADi/IPOPT reference")
     ap.add_argument("--grid", type=int, default=120, help="IPOPT grid points per piece")
     ap.add_argument("--runs", type=int, default=5, help="runs for the planning time")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="RunOptions.workers of the timed runs (default: regrasp run's)")
     ap.add_argument("--sweep", type=Path, default=None,
                     help="run and densely re-check the 48 README trials into this folder")
     args = ap.parse_args(argv)
@@ -198,14 +201,35 @@ def main(argv=None) -> int:
         print(line)
     print("total: " + ", ".join(f"{m} {t:.3f} s" for m, t in tot.items() if t > 0 or m != "ipopt"))
 
-    plans = []
+    # The planning time as `regrasp run` has it (its default workers), and with one
+    # worker, interleaved so that both see the same load; with the machine's speed
+    # (a shared machine's speed drifts by 2x within minutes).
+    from regrasp_exec.cli import _run_workers
+
+    workers = _run_workers(args.workers)
+    times: dict[int, list[float]] = {workers: [], 1: []}
+    speed = []
     for _ in range(args.runs):
-        res = run_plan(args.plan, RunOptions())
-        plans.append(res.timings["total"])
-    print(f"planning time over {args.runs} runs: median {statistics.median(plans):.3f} s "
-          f"(min {min(plans):.3f}, max {max(plans):.3f}); motion phase timings of the last run: "
+        speed.append(python_speed())
+        for w in times:
+            res = run_plan(args.plan, RunOptions(workers=w))
+            times[w].append(res.timings["total"])
+    for w, ts in times.items():
+        print(f"planning time with {w} worker(s) over {args.runs} runs: median "
+              f"{statistics.median(ts):.3f} s (min {min(ts):.3f}, max {max(ts):.3f})")
+    print(f"machine: 10^7 Python additions in {statistics.median(speed):.2f} s (median; "
+          f"min {min(speed):.2f}, max {max(speed):.2f}); motion phase timings of the last run: "
           + ", ".join(f"{k} {v:.3f}" for k, v in res.timings.items()))
     return 0
+
+
+def python_speed() -> float:
+    """Seconds for 10^7 Python additions: how fast this machine is right now."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(10**7):
+        s += i
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":

@@ -9,9 +9,50 @@ the segments and the limits it uses.
 
 from __future__ import annotations
 
+import itertools
+import weakref
+
 import numpy as np
 
 CARRY_TOL_M, CARRY_TOL_RAD = 1e-3, 0.01  # the carry's Cartesian tolerance about the screws
+
+#: the live planners by token: a :class:`SceneCheck` pickled in a forked try
+#: (:mod:`.forked`) is unpickled as a check of the same planner in the parent
+_PLANNERS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+_TOKENS = itertools.count()
+
+
+def register(planner) -> int:
+    """A token under which :class:`SceneCheck` finds ``planner`` again after a pickle."""
+    token = next(_TOKENS)
+    _PLANNERS[token] = planner
+    return token
+
+
+class SceneCheck:
+    """``check(qs, **kw) -> CollisionReport``: the dense path check of one planner's scene
+    with the object at rest at ``oMobj`` and the fingers at ``opening``.
+
+    It pickles as a reference to its planner (by token), so that a try computed in a forked
+    child (whose copy of the planner has the same token) comes back checking in the parent.
+    """
+
+    def __init__(self, planner, opening: float, oMobj: np.ndarray, phase: str, group):
+        self.planner, self.opening, self.oMobj = planner, float(opening), oMobj
+        self.phase, self.group = phase, tuple(group)
+
+    def __call__(self, qs, **kwargs):
+        return self.planner._check(np.asarray(qs), self.opening, self.oMobj, held=False,
+                                   object_table_allowed=True, phase=self.phase,
+                                   segments=self.group, **kwargs)
+
+    def __reduce__(self):
+        return (_scene_check, (self.planner._token, self.opening, self.oMobj, self.phase,
+                               self.group))
+
+
+def _scene_check(token, opening, oMobj, phase, group) -> SceneCheck:
+    return SceneCheck(_PLANNERS[token], opening, oMobj, phase, group)
 
 
 def pregrasp_distance(cand) -> float:
@@ -175,10 +216,7 @@ class _Attempts:
                                        oMobj_end, self.grip))
             # timed with the next transit (or alone, when nothing follows)
             next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
-                             lambda qs, **kw: self._check(qs, open_w, oMobj_end, held=False,
-                                                          object_table_allowed=True,
-                                                          phase="retreat", segments=group,
-                                                          **kw))
+                             SceneCheck(self, open_w, oMobj_end, "retreat", group))
         # The timed carry must still follow the screws (the time law follows a spline
         # through the joint samples, which may leave the TCP path between them).
         for ph in phases:
@@ -221,6 +259,8 @@ class _Attempts:
                            opening=opening, seed=len(self.attempts), check_config=valid,
                            segments=group)
         self.transit_methods.append(res.method)
+        if any("rrtconnect" in a for a in res.attempts):
+            self.seed_uses += 1  # the result depends on the seed (see groups._speculate)
         return res
 
     def _faster(self, found, opening, oMobj, group):
@@ -230,6 +270,7 @@ class _Attempts:
         if found.method in ("straight", "rrtconnect"):
             return found
         check, valid = self._transit_checks(opening, oMobj, group)
+        self.seed_uses += 1
         out = faster_transit(self.robot, found, check, valid, seed=len(self.attempts))
         if out is not found:
             self.transit_methods[-1] = out.method

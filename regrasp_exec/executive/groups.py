@@ -11,31 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-UNSCREENED_TRIES = 2  # grasps tried that failed the reach screen (a group that cannot be split)
-RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the others failed
-FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
-SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
+from .tries import _covered, _Tries
 
 
-class _GroupLoop:
+class _GroupLoop(_Tries):
     """Takes the groups in order (:meth:`run`) and chooses each one's grasp."""
-
-    # -- which grasps to try first -----------------------------------------
-    def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
-                strong: bool = False) -> list:
-        """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
-        from ..grasp_screen import screen_grasps
-
-        res = screen_grasps(self.robot, self.segs, group, grasps, self.q_home,
-                            self.stages.obj.table_height,
-                            self.stages.plan.robot.clearance_margin, release=release,
-                            strong=strong)
-        for g, q, ways in zip(res.passed, res.hints, res.ways):
-            self.hints[id(g)] = q
-            self.exits[id(g)] = ways
-        self.screened.append({"group": list(group), "grasps": len(grasps),
-                              "reachable": len(res.passed), "strong": strong})
-        return list(res.passed) + list(res.failed)
 
     # -- regrasp by putting the object down ---------------------------------
     def _insert_put_down(self, after: int, why: str) -> tuple[int, int] | None:
@@ -145,152 +125,6 @@ class _GroupLoop:
             merged_from[merged] = (group, nxt, why)
             group = merged
         return group
-
-    def _ordered(self, group, opts) -> list:
-        """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
-        each followed by its turned twin."""
-        from ..grasp_order import order_for_robot, with_flips
-        from ..screws import screw_displace
-
-        carry_poses = [self.segs[group[0]].start_pose] + [
-            screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
-            for s in group for f in (0.5, 1.0)]
-        return with_flips(order_for_robot(opts, self.segs[group[0]].start_pose,
-                                          self.robot.oMbase, carry_poses))
-
-    def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
-        """The group's grasps in the order to try them, as many as may be tried
-        (:meth:`_ordered`), those the reach screen passed first. Grasps the screen failed
-        are tried only a few times (its seeds are few), and not at all in a group that can
-        still be split (the parts are easier)."""
-        tries = self._screen(group, self._ordered(group, opts), release=release)
-        n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
-        budget = min(self.options.max_grasp_tries,
-                     n_pass + (0 if can_split else UNSCREENED_TRIES))
-        return tries[:budget]
-
-    def _rescue_tries(self, group, opts, release: bool, tried: list) -> list:
-        """When every grasp tried failed in a group that cannot be split: the grasps a
-        strong screen passes (:func:`grasp_screen.screen_grasps` with ``strong``: many more
-        seeds at every key pose and way, so grasps and ways in or out that the quick
-        screen's few seeds missed), not tried yet, at most ``RESCUE_TRIES``."""
-        done = {_grasp_key(c) for c in tried}
-        passed = self._screen(group, self._ordered(group, opts), release=release, strong=True)
-        passed = passed[: self.screened[-1]["reachable"]]
-        return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
-
-    def _follower_tries(self, group, opts, tried: list, release: bool) -> list:
-        """When the screened and the rescue grasps all failed in a group that cannot be
-        split: the grasps whose TCP the exhaustive reach check
-        (:func:`reach.follow_grasps`) keeps reachable all along the group, not tried yet,
-        at most ``FOLLOWER_TRIES`` (the screens' seeds are few and their key poses far
-        apart, so they can miss the few grasps that do follow the group)."""
-        from ..reach import follow_grasps
-
-        done = {_grasp_key(c) for c in tried}
-        todo = [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
-        if not todo:
-            return []
-        alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]))
-        todo = [c for c, ok in zip(todo, alive) if ok]
-        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too
-        ends = [(self.segs[group[0]].start_pose, True), (self.segs[group[-1]].end_pose, release)]
-        for oMobj, needed in ends:
-            if not needed or not todo:
-                continue
-            todo = [c for c in todo if self._some_way(oMobj @ c.objMtcp, c)]
-        return todo[:FOLLOWER_TRIES]
-
-    def _some_way(self, oMtcp, cand) -> bool:
-        """Whether the arm reaches the end of one way in or out of a grasp at ``oMtcp`` (any
-        of :data:`grasp_screen.EXIT_WAYS`, at the full and the short distance) with a
-        solution clear of itself and the table."""
-        from ..grasp_screen import EXIT_WAYS, exit_pose
-        from ..phases import OPEN_MARGIN_M
-        from ..reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
-        from .attempt import pregrasp_distance
-
-        full = pregrasp_distance(cand)
-        poses = np.array([exit_pose(oMtcp, d, w) for d in (full, min(full, SHORT_BACK_M))
-                          for w in range(len(EXIT_WAYS))])
-        seeds = screen_seeds(self.robot, n_random=VERIFY_SEEDS - 2, seed=2)
-        sols = np.full((len(poses), 7), np.nan)
-        ok = reachable_poses(self.robot, poses, seeds, VERIFY_ITERATIONS, solutions=sols)
-        free = self._arm_free(min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M))
-        return any(free(q) for q in sols[ok])
-
-    def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead, last: bool = False):
-        """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
-        more after the first that does; ``last_grasp_choices`` and ``last_choice_tries``
-        for the ``last`` group).
-
-        Returns:
-            ``(found, failures)``: ``(robot time, try index, grasp, try_grasp result)`` of
-            each grasp that worked, and the :class:`MotionFailure` of each that did not.
-        """
-        from ..exceptions import MotionFailure
-        from ..phases import failure_dict
-
-        o = self.options
-        choices, more = ((o.last_grasp_choices, o.last_choice_tries) if last
-                         else (o.grasp_choices, o.choice_tries))
-        found, failures, first_ok = [], [], None
-        for k, cand in enumerate(tries):
-            if first_ok is not None and (len(found) >= choices or k - first_ok > more):
-                break
-            out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
-            if (isinstance(out, MotionFailure) and out.phase in ("approach", "retreat")
-                    and first_ok is None):  # once a grasp works, the others only compete
-                out = self._other_ways(gi, group, cand, q_cur, release, lead, out)
-            if isinstance(out, MotionFailure):
-                failures.append(out)
-                self.attempts.append({"group": list(group), "candidate": int(cand.cand_index),
-                                      **failure_dict(out)})
-                continue
-            # a retreat runs into the next transit, which checks it joined: timed alone
-            # here only to compare (the last one is timed alone at the end)
-            alone = out[3].alone(self.robot, recheck=False) if out[3] is not None else None
-            found.append((_robot_time(out, alone), k, cand, out))
-            first_ok = k if first_ok is None else first_ok
-        return found, failures
-
-    def _other_ways(self, gi, group, cand, q_cur, release: bool, lead, failure):
-        """The grasp tried again with the other ways in (an approach that failed) or out (a
-        retreat that failed) of :data:`grasp_screen.EXIT_WAYS`, at the pre-grasp distance and
-        at :data:`SHORT_BACK_M`: the screen picks the first way whose end the arm reaches at
-        the full distance, but it checks no collision, the way changes the tracked path's
-        branch, and near the edge of the reach a shorter way in or out may be the only one
-        within the joint limits (the dense checks decide whether it clears the object).
-        Returns the first attempt that works, else ``failure``."""
-        from ..exceptions import MotionFailure
-        from ..grasp_screen import EXIT_WAYS
-        from .attempt import pregrasp_distance
-
-        if failure.phase == "retreat" and not release:
-            return failure
-        w_in, w_out = self.exits.get(id(cand), (0, 0))
-        full = pregrasp_distance(cand)
-        for back in (full, min(full, SHORT_BACK_M)):
-            for w in range(len(EXIT_WAYS)):
-                if failure.phase == "approach":
-                    ways, backs = (w, w_out), (back, full)
-                else:
-                    ways, backs = (w_in, w), (full, back)
-                if ways == (w_in, w_out) and back == full:
-                    continue
-                self.exits[id(cand)], self.backs[id(cand)] = ways, backs
-                out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
-                if not isinstance(out, MotionFailure):
-                    self.other_ways.append({
-                        "group": list(group), "candidate": int(cand.cand_index),
-                        "failed": f"{failure.phase}: {failure.cause}",
-                        "way_in": EXIT_WAYS[ways[0]], "way_out": EXIT_WAYS[ways[1]],
-                        "distance_in_m": round(backs[0], 3), "distance_out_m": round(backs[1], 3)})
-                    return out
-        self.exits[id(cand)] = (w_in, w_out)
-        self.backs.pop(id(cand), None)
-        return failure
-
     def run(self):
         from ..exceptions import MotionFailure
         from ..phases import MotionResult, concat_phases
@@ -454,30 +288,12 @@ class _GroupLoop:
             self.grip.finger_depth, self.grip.max_opening, from_below=st.from_below,
         )
 
-
 def _most_common(failures):
     """The first failure of the most frequent (phase, cause)."""
     from collections import Counter
 
     (phase, cause), _ = Counter((f.phase, f.cause) for f in failures).most_common(1)[0]
     return next(f for f in failures if (f.phase, f.cause) == (phase, cause))
-
-
-def _grasp_key(c) -> tuple:
-    """A grasp's identity across screens (each screen works on fresh twin objects)."""
-    return (int(c.cand_index), tuple(np.round(c.objMtcp, 6).ravel()))
-
-
-def _covered(out) -> bool:
-    """Whether the collision check covers every phase of a planned group (its timed spline
-    included; the retreat, checked with the next transit, is not among them)."""
-    return all(p.covered for p in out[0])
-
-
-def _robot_time(out, alone) -> float:
-    """Seconds of a planned group: its phases and its retreat timed ``alone`` (or None)."""
-    return sum(p.duration for p in out[0]) + (alone.duration if alone is not None else 0.0)
-
 
 def _summarize(failures) -> str:
     """The most frequent failure cause with its first evidence."""

@@ -40,6 +40,9 @@ class RunOptions:
             the other choices.
         last_grasp_choices, last_choice_tries: The same for the last group, whose choice
             no later group depends on (the fastest of more choices is then the fastest).
+        workers: Processes that try a group's grasps (1: one after the other; 2: the next
+            try is computed in a forked child meanwhile, see :mod:`.forked`). The motion
+            is the same for any number.
     """
 
     motion: bool = True
@@ -49,6 +52,7 @@ class RunOptions:
     choice_tries: int = 2
     last_grasp_choices: int = 3
     last_choice_tries: int = 2
+    workers: int = 1
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..regions import positive_cells
-from .attempt import _Attempts
+from .attempt import _Attempts, register
 from .groups import _GroupLoop
 
 if TYPE_CHECKING:
@@ -57,4 +57,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.attempts: list[dict] = []
         self.other_ways: list[dict] = []  # grasps that worked on another way in or out
         self.transit_methods: list[str] = []
+        self.seed_uses = 0  # transits whose plan depended on the seed (len(self.attempts))
+        self.forked_tries = [0, 0]  # tries computed in a forked child: used, computed again
+        self._token = register(self)  # for the checks a forked try sends back
         self.failure = None  # the evidence of an infeasible motion
