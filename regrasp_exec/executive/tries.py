@@ -51,7 +51,12 @@ class _Tries:
         # the second half is screened in a forked child meanwhile (the same result).
         half = len(grasps) // 2 if self.options.workers > 1 and can_fork() else 0
         job = Forked(lambda: screen(grasps[half:])) if half >= SPLIT_SCREEN_AT else None
-        passed, hints, ways = screen(grasps[:half] if job is not None else grasps)
+        try:
+            passed, hints, ways = screen(grasps[:half] if job is not None else grasps)
+        except BaseException:
+            if job is not None:
+                job.cancel()
+            raise
         if job is not None:
             ok, rest = job.result()
             rest = rest if ok else screen(grasps[half:])
@@ -113,13 +118,17 @@ class _Tries:
             return []
         alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]))
         todo = [c for c, ok in zip(todo, alive) if ok]
-        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too
-        ends = [(self.segs[group[0]].start_pose, True), (self.segs[group[-1]].end_pose, release)]
-        for oMobj, needed in ends:
-            if not needed or not todo:
-                continue
-            todo = [c for c in todo if self._some_way(oMobj @ c.objMtcp, c)]
-        return todo[:FOLLOWER_TRIES]
+        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
+        # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
+        ends = [oMobj for oMobj, needed in ((self.segs[group[0]].start_pose, True),
+                                            (self.segs[group[-1]].end_pose, release)) if needed]
+        out = []
+        for c in todo:
+            if all(self._some_way(oMobj @ c.objMtcp, c) for oMobj in ends):
+                out.append(c)
+                if len(out) == FOLLOWER_TRIES:
+                    break
+        return out
 
     def _some_way(self, oMtcp, cand) -> bool:
         """Whether the arm reaches the end of one way in or out of a grasp at ``oMtcp`` (any

@@ -54,10 +54,14 @@ def widened(stages, motion):
     follows = np.ones_like(current)
     kw = dict(extents=ext, finger_depth=grip.finger_depth, max_opening=grip.max_opening,
               table_height=table)
+    # which cells of positive metric follow each failed segment (a cell's check does not
+    # depend on the other cells checked with it, so the region's own cells are among them)
+    useful_follows = {i: reachable_cells(robot, segs, stages.candidates, useful[i] | current[i],
+                                         i, **kw) for i in failed}
     for i in failed:
-        if reachable_cells(robot, segs, stages.candidates, current[i], i, **kw).any():
+        if (useful_follows[i] & current[i]).any():
             continue  # some cell of the region follows: the planner, not the region, failed
-        follows[i] = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
+        follows[i] = useful_follows[i] & useful[i]
     regions, replaced = holdable_regions(eta, supported, current, follows, plan.thresholds.eta)
     grown: list[tuple[int, int]] = []
     if not replaced:
@@ -65,7 +69,7 @@ def widened(stages, motion):
         # found: every cell of positive metric that follows the segment may serve it (the
         # region's own cells keep their place first in the grasp order, by eta_n)
         for i in failed:
-            f = reachable_cells(robot, segs, stages.candidates, useful[i], i, **kw)
+            f = useful_follows[i] & useful[i]
             if (f & ~current[i]).any():
                 regions[i] = current[i] | f
                 grown.append((i, int(current[i].sum())))
