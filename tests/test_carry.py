@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec import ik
+from regrasp_exec import ik, ik_path
 from regrasp_exec.carry import DEFAULT_CARRY, plan_carry
 
 STEP_M, STEP_RAD = 0.01, 0.02  # path sampling plan_carry expects
@@ -121,7 +121,7 @@ def test_chooses_the_branch_a_single_tracker_misses(panda, q_home):
     _, P = sweep_path(panda, 441)
     first = ik.solve_pose(panda, P[0], q_home)
     assert first.ok
-    single = ik.track_path(panda, first.q, P, phase="carry")
+    single = ik_path.track_path(panda, first.q, P, phase="carry")
     assert not single.ok and single.failure.cause == "joint_limit"
     assert single.failure.joint == "panda_joint7"
 

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec import ik
+from regrasp_exec import ik, ik_path
 from regrasp_exec.exceptions import MotionFailure
 
 POS_TOL = ik.DEFAULT_SETTINGS.pos_tol
@@ -85,7 +85,7 @@ def test_straight_line_tracked_within_tolerance(panda, q_home):
     oMb[:3, :3] = oMb[:3, :3] @ pin.exp3(np.array([0.0, 0.0, 0.4]))
     path = sclerp_path(oMa, oMb)
     assert len(path) > 15
-    res = ik.track_path(panda, q_home, path, phase="approach", segments=(0,))
+    res = ik_path.track_path(panda, q_home, path, phase="approach", segments=(0,))
     assert res.ok, res.failure
     assert res.failure is None and res.failed_index is None
     assert res.q.shape == (len(path), 7)
@@ -102,7 +102,7 @@ def test_straight_line_tracked_within_tolerance(panda, q_home):
 def test_path_into_joint_limit_names_the_joint(panda, q_home):
     # Pitching the hand 2 rad about its closing axis folds the elbow onto its limit.
     path = body_path(panda.tcp_pose(q_home), [0.0, 0.0, 0.0, 0.0, 2.0, 0.0])
-    res = ik.track_path(panda, q_home, path, phase="carry", segments=(2, 3))
+    res = ik_path.track_path(panda, q_home, path, phase="carry", segments=(2, 3))
     assert not res.ok
     f = res.failure
     assert isinstance(f, MotionFailure)
@@ -123,7 +123,7 @@ def test_path_into_joint_limit_names_the_joint(panda, q_home):
 def test_path_through_singularity(panda, q_home):
     # Raising the hand (pointing down) straight up aligns joints 1, 3 and 7.
     path = body_path(panda.tcp_pose(q_home), [0.0, 0.0, -0.8, 0.0, 0.0, 0.0])
-    res = ik.track_path(panda, q_home, path, phase="carry")
+    res = ik_path.track_path(panda, q_home, path, phase="carry")
     assert not res.ok
     assert res.failure.cause == "singularity"
     assert within_limits(panda, res.q)
@@ -139,7 +139,7 @@ def test_unreachable_pose(panda, q_home):
     assert within_limits(panda, sol.q)
     # A path that leaves the workspace fails the same way, at the first sample outside.
     path = sclerp_path(panda.tcp_pose(q_home), oMt, step_m=0.05)
-    res = ik.track_path(panda, q_home, path, phase="carry")
+    res = ik_path.track_path(panda, q_home, path, phase="carry")
     assert not res.ok
     assert res.failure.cause in ("unreachable", "singularity", "joint_limit")
     point, radius = ik.reach_bound(panda)
@@ -150,7 +150,7 @@ def test_unreachable_pose(panda, q_home):
 def test_jump_between_samples_is_a_tracking_failure(panda, q_home):
     oMa = panda.tcp_pose(q_home)
     turned = (pin.SE3(oMa) * pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.6])), np.zeros(3))).homogeneous
-    res = ik.track_path(panda, q_home, np.array([oMa, oMa, turned]), phase="carry")
+    res = ik_path.track_path(panda, q_home, np.array([oMa, oMa, turned]), phase="carry")
     assert not res.ok
     assert res.failure.cause == "tracking"
     assert res.failed_index == 2
@@ -162,8 +162,8 @@ def test_determinism_bitwise(panda, q_home):
     b = ik.solve_pose(panda, oMt, q_home)
     assert a.ok and np.array_equal(a.q, b.q)
     path = body_path(panda.tcp_pose(q_home), [0.1, -0.1, 0.05, 0.3, 0.0, 0.5])
-    r1 = ik.track_path(panda, q_home, path)
-    r2 = ik.track_path(panda, q_home, path)
+    r1 = ik_path.track_path(panda, q_home, path)
+    r2 = ik_path.track_path(panda, q_home, path)
     assert r1.ok and np.array_equal(r1.q, r2.q)
     assert r1.max_pos_error == r2.max_pos_error
 
@@ -172,9 +172,9 @@ def test_plan_path_chooses_a_start_that_tracks(panda, q_home):
     # The hand is pitched about its closing axis: from home this folds the elbow onto
     # its limit (see above); plan_path's start is free and finds a branch that tracks.
     path = body_path(panda.tcp_pose(q_home), [0.0, 0.0, 0.0, 0.0, 1.2, 0.0])
-    single = ik.track_path(panda, q_home, path)
+    single = ik_path.track_path(panda, q_home, path)
     assert not single.ok and single.failure.joint == "panda_joint4"
-    planned = ik.plan_path(panda, path, q_home, phase="carry")
+    planned = ik_path.plan_path(panda, path, q_home, phase="carry")
     assert planned.ok, planned.failure
     assert planned.q.shape == (len(path), 7)
     assert within_limits(panda, planned.q)
@@ -188,7 +188,7 @@ def test_plan_path_chooses_a_start_that_tracks(panda, q_home):
 def test_plan_path_unreachable_start(panda, q_home):
     oMt = np.eye(4)
     oMt[:3, 3] = [2.0, 0.0, 0.3]
-    res = ik.plan_path(panda, np.array([oMt, oMt]), q_home, phase="carry", segments=(0,))
+    res = ik_path.plan_path(panda, np.array([oMt, oMt]), q_home, phase="carry", segments=(0,))
     assert not res.ok
     assert res.failure.cause == "unreachable"
     assert res.q.shape == (0, 7)

@@ -1,4 +1,4 @@
-"""Compare ``regrasp_exec.ik.track_path`` with pin-pink on representative carry paths.
+"""Compare ``regrasp_exec.ik_path.track_path`` with pin-pink on representative carry paths.
 
 The object is the CheezIt-like box of the plans (0.158 x 0.06 x 0.21 m, centre at
 (0.55, 0, 0.105), resting on the table at z = 0). It is held across its thin side
@@ -14,7 +14,7 @@ correction: a FrameTask on the TCP, a weak PostureTask toward mid-range (its way
 using the redundancy), and its ConfigurationLimit as inequality constraints.
 
 Rows ``ik.py`` and ``pink`` start from the same configuration (the largest-margin
-``solve_pose`` solution of the first pose); ``ik.py*`` is ``ik.plan_path`` (every
+``solve_pose`` solution of the first pose); ``ik.py*`` is ``ik_path.plan_path`` (every
 distinct start solution, tracked forward and backward from the last pose),
 ``ik.py+`` / ``pink+`` each tracker from every distinct forward start solution, the
 best kept (``--pink-multistart``; slow).
@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from regrasp_exec import ik  # noqa: E402
+from regrasp_exec import ik, ik_path  # noqa: E402
 from regrasp_exec.plan import load_robot_spec  # noqa: E402
 from regrasp_exec.robots import Robot, load_robot  # noqa: E402
 
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solver", default="osqp", help="qpsolvers backend for pink")
     ap.add_argument("--quick", action="store_true", help="top grasp only")
     ap.add_argument("--no-multistart", action="store_true",
-                    help="skip ik.plan_path (ik.py*: every start solution, both ends)")
+                    help="skip ik_path.plan_path (ik.py*: every start solution, both ends)")
     ap.add_argument("--pink-multistart", action="store_true",
                     help="both trackers from every forward start solution (ik.py+, pink+; slow)")
     args = ap.parse_args(argv)
@@ -205,17 +205,17 @@ def main(argv: list[str] | None = None) -> int:
             if not start.ok:
                 print(f"{name:<22} start pose: {start.failure}")
                 continue
-            mine = _ik_row(ik.track_path(robot, start.q, path, phase="carry", opening=0.06))
+            mine = _ik_row(ik_path.track_path(robot, start.q, path, phase="carry", opening=0.06))
             theirs = pink_tracker.track(start.q, path)
             methods = [("ik.py", mine), ("pink", theirs)]
             if not args.no_multistart:
-                plan = ik.plan_path(robot, path, q_home, phase="carry", opening=0.06)
+                plan = ik_path.plan_path(robot, path, q_home, phase="carry", opening=0.06)
                 methods.append(("ik.py*", _ik_row(plan)))
             if args.pink_multistart:
                 starts = [s_ for s_ in ik.solve_pose_all(robot, path[0], q_home, opening=0.06)[:8]
                           if s_.ok]
                 for method in ("ik.py+", "pink+"):
-                    runs = [_ik_row(ik.track_path(robot, s_.q, path, phase="carry", opening=0.06))
+                    runs = [_ik_row(ik_path.track_path(robot, s_.q, path, phase="carry", opening=0.06))
                             if method == "ik.py+" else pink_tracker.track(s_.q, path)
                             for s_ in starts]
                     good = [r_ for r_ in runs if r_["ok"]]
