@@ -55,7 +55,7 @@ def certify_run(stages, motion) -> str | None:
         robot, stages.segments, stages.candidates, regions, cells_name="cells of positive metric",
         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
         max_opening=grip.max_opening, table_height=stages.obj.table_height,
-        segment_indices=failed or None)
+        segment_indices=failed or None, margin=plan.robot.clearance_margin)
     if text is not None:
         return text
     cert = certify_task(robot, stages.segments, stages.candidates, regions,

@@ -169,15 +169,25 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
     return out
 
 
-_HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 _HANDS: dict[tuple, np.ndarray] = {}
 
 
-def hand_points(robot, opening: float) -> np.ndarray:
-    """The corners of the hand's and fingers' collision geometry in the TCP frame (V,3), m.
+def _rigid_with_tcp(model, tcp_frame_id: int, go) -> bool:
+    """Whether a collision geometry moves rigidly with the TCP (given the finger opening):
+    it hangs on the TCP's joint (the last arm link, the hand) or on a joint right after it
+    (the fingers)."""
+    j = model.frames[tcp_frame_id].parentJoint
+    return go.parentJoint == j or (go.parentJoint > 0 and model.parents[go.parentJoint] == j)
 
-    The hand is rigid with the TCP (the fingers at ``opening``), so where it is follows
-    from the TCP pose alone, without any inverse kinematics.
+
+def hand_points(robot, opening: float) -> np.ndarray:
+    """The vertices (mesh) and corners (box) of the collision geometry rigid with the TCP, in
+    the TCP frame (V,3), m: the hand, the fingers at ``opening`` and the last arm link
+    (``panda_link7``: it turns with the last joint, so with the hand).
+
+    Where these are follows from the TCP pose alone, without any inverse kinematics; the
+    lowest point of a mesh is one of its vertices, so a vertex nearer the table than the
+    clearance margin is a collision the planner rejects, whatever the arm does.
     """
     import coal
     import pinocchio as pin
@@ -194,7 +204,7 @@ def hand_points(robot, opening: float) -> np.ndarray:
     pts = []
     signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
     for k, go in enumerate(cm.geometryObjects):
-        if not go.name.startswith(_HAND_LINKS):
+        if not _rigid_with_tcp(model, robot.tcp_frame_id, go):
             continue
         g = go.geometry
         if isinstance(g, coal.BVHModelBase):
@@ -239,15 +249,19 @@ CERT_FRACTIONS = tuple(np.linspace(0.0, 1.0, 11))
 def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                             finger_depth: float, max_opening: float, table_height: float,
                             segment_indices=None, fractions=CERT_FRACTIONS,
-                            cells_name: str = "region's cells") -> str | None:
+                            cells_name: str = "region's cells",
+                            margin: float = 0.0) -> str | None:
     """A segment that no grasp of its region can follow within the joint limits, or None.
 
     Every grasp that could serve segment ``i`` (:func:`grasp_poses.body_grasps`: every
     cell of its region, every approach about the closing line every 15 deg that clears
     the palm and keeps the finger tips above the table at one of the start poses of
     segments 0..i, where the grasp may close, both closing signs; no collision or
-    pre-grasp condition) must keep
-    its TCP pose reachable at every sample of the segment. The grasps are followed
+    pre-grasp condition) must keep the collision geometry rigid with the TCP
+    (:func:`hand_points`: the hand, the fingers and the last arm link) ``margin`` or more
+    above the table and its TCP pose reachable at every sample of the segment (the
+    planner's collision check asks the robot's clearance margin of every robot-table pair,
+    so a grasp that breaks it is rejected whatever the arm does). The grasps are followed
     along the samples (each seeded with its own solution at the previous sample and
     :data:`CERT_SEEDS` common seeds); one that fails a sample is checked again from
     :data:`VERIFY_SEEDS` seeds and :data:`VERIFY_ITERATIONS` iterations before it is
@@ -263,6 +277,7 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
         segment_indices: Which segments to check (default all).
         fractions: Where along each segment (both ends included).
         cells_name: What ``regions`` holds, for the text (e.g. "cells of positive metric").
+        margin: The robot's clearance margin to the table (m; ``robots/*.yaml``).
 
     Returns:
         The certificate's text, or None when some grasp of every checked segment stays
@@ -274,7 +289,7 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
     for i in todo:
         f = _follow(robot, segments, candidates, regions, i, extents=extents,
                     finger_depth=finger_depth, max_opening=max_opening,
-                    table_height=table_height, fractions=fractions)
+                    table_height=table_height, fractions=fractions, margin=margin)
         if f is None or f.alive.any():
             continue
         seg = segments[i]
@@ -282,7 +297,9 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                 f"{len(f.alive)} grasps of its {len(np.unique(f.cells))} {cells_name} "
                 f"(every approach about the closing line every {APPROACH_STEP_DEG:.0f} deg "
                 f"that clears the palm with the finger tips above the table where the "
-                f"grasp can close, both closing signs) puts the hand (its collision model) into the table or has "
+                f"grasp can close, both closing signs) puts the hand, the fingers or the last "
+                f"arm link (their collision model, rigid with the TCP) within "
+                f"{margin * 1e3:.0f} mm of the table (the robot's clearance margin) or has "
                 f"no inverse kinematics within the joint limits at some sample of the "
                 f"segment (all gone at "
                 f"{100 * f.last:.0f}%; samples every {100 * fractions[1]:.0f}%, "
@@ -294,20 +311,20 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
 
 def reachable_cells(robot, segments, candidates, cells, i: int, *, extents,
                     finger_depth: float, max_opening: float, table_height: float,
-                    fractions=CERT_FRACTIONS) -> np.ndarray:
+                    fractions=CERT_FRACTIONS, margin: float = 0.0) -> np.ndarray:
     """The cells of ``cells`` (N,) bool with a grasp that follows segment ``i``.
 
     The same exhaustive check as :func:`unreachable_certificate` (every approach every 15
     deg, both closing signs, at every sample of the segment), on the given cells: a cell
-    is kept when one of its grasps keeps the hand out of the table and reachable within
-    the joint limits all along the segment. Returns (N,) bool.
+    is kept when one of its grasps keeps the hand ``margin`` above the table and reachable
+    within the joint limits all along the segment. Returns (N,) bool.
     """
     regions = np.zeros((i + 1, len(np.asarray(cells))), dtype=bool)
     regions[i] = np.asarray(cells, dtype=bool)
     out = np.zeros(regions.shape[1], dtype=bool)
     f = _follow(robot, segments, candidates, regions, i, extents=extents,
                 finger_depth=finger_depth, max_opening=max_opening,
-                table_height=table_height, fractions=fractions)
+                table_height=table_height, fractions=fractions, margin=margin)
     if f is not None:
         out[np.unique(f.cells[f.alive])] = True
     return out
@@ -370,7 +387,8 @@ def _follow_step(robot, poses, a, alive, q_prev, seeds, strong) -> None:
 
 
 def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_depth: float,
-            max_opening: float, table_height: float, fractions) -> _Followed | None:
+            max_opening: float, table_height: float, fractions,
+            margin: float = 0.0) -> _Followed | None:
     """Every grasp of segment ``i``'s region followed along its samples (None: no grasp)."""
     from .grasp_poses import body_grasps
     from .screws import screw_displace
@@ -395,7 +413,8 @@ def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_dep
         # a hand through the table holds nothing, whatever the arm does
         for w, hand in hands.items():
             sel = np.flatnonzero(alive & (widths == w))
-            alive[sel] = hand_clears_table(hand, oMobj[None] @ objMtcp[sel], table_height)
+            alive[sel] = hand_clears_table(hand, oMobj[None] @ objMtcp[sel], table_height,
+                                           margin)
         a = np.flatnonzero(alive)
         if not len(a):
             last = f

@@ -199,3 +199,76 @@ def test_reachable_cells_agree_with_the_certificate(panda):
     regions[2] = kept
     assert unreachable_certificate(panda, st.segments, st.candidates, regions,
                                    segment_indices=[2], **kw) is None
+
+
+def test_the_points_rigid_with_the_tcp_are_where_the_arm_puts_them(panda):
+    """reach.hand_points (hand, fingers, last arm link) in the TCP frame, carried by the TCP
+    pose of any configuration, are the collision geometry's own vertices at that
+    configuration: where they are needs no inverse kinematics."""
+    import pinocchio as pin
+
+    from regrasp_exec.reach import _rigid_with_tcp, hand_points
+
+    model, cm = panda.model, panda.collision_model
+    rigid = [k for k, go in enumerate(cm.geometryObjects)
+             if _rigid_with_tcp(model, panda.tcp_frame_id, go)]
+    names = [cm.geometryObjects[k].name for k in rigid]
+    assert "panda_link7_0" in names and "panda_hand_0" in names and "panda_link6_0" not in names
+    pts = hand_points(panda, 0.05)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = panda.q_min + rng.random(7) * (panda.q_max - panda.q_min)
+        data, gdata = model.createData(), pin.GeometryData(cm)
+        pin.forwardKinematics(model, data, panda.full_q(q, 0.05))
+        pin.updateGeometryPlacements(model, data, cm, gdata)
+        oMtcp = panda.tcp_pose(q)
+        world = pts @ oMtcp[:3, :3].T + oMtcp[:3, 3]
+        lowest = min(float(np.min(_world_vertices(cm.geometryObjects[k], gdata.oMg[k])[:, 2]))
+                     for k in rigid)
+        assert abs(world[:, 2].min() - lowest) < 1e-9
+
+
+def _world_vertices(go, oMg):
+    import coal
+
+    g = go.geometry
+    if isinstance(g, coal.BVHModelBase):
+        v = np.asarray(g.vertices(), dtype=float)
+    else:
+        h = np.asarray(g.halfSide, dtype=float)
+        v = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
+    M = oMg.homogeneous
+    return v @ M[:3, :3].T + M[:3, 3]
+
+
+def test_a_hand_within_the_clearance_margin_of_the_table_is_rejected_by_every_solution(panda):
+    """The certificate's table condition is the planner's: a TCP pose whose rigid points come
+    1 mm above the table (the margin is 3 mm) has IK solutions, and the collision check
+    rejects every one of them; 6 mm above, it accepts them."""
+    from regrasp_exec.collision import build_scene, config_checker
+    from regrasp_exec.ik import IKSettings, solve_pose_all
+    from regrasp_exec.reach import hand_clears_table, hand_points
+    from regrasp_exec.screws import box_vertices
+
+    margin = 0.003
+    pts = hand_points(panda, 0.08)
+    scene = build_scene(panda, 0.0, box_vertices(np.eye(4), (0.05, 0.05, 0.05)))
+    away = np.eye(4)
+    away[2, 3] = -100.0  # the object out of the way: the robot against the table and itself
+    valid = config_checker(scene, 0.08, away, held=False, object_table_allowed=True,
+                           margin=margin)
+    M = np.eye(4)
+    M[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # approach +x
+    M[:3, 3] = [0.55, 0.1, 0.0]
+    low = float((pts @ M[:3, :3].T)[:, 2].min())  # the lowest rigid point below the TCP
+    for above, ok in ((0.001, False), (0.006, True)):
+        P = M.copy()
+        P[2, 3] = -low + above
+        assert hand_clears_table(pts, P[None], 0.0, margin)[0] == ok
+        sols = [s for s in solve_pose_all(panda, P, np.array([panda.spec.q_home]), opening=0.08,
+                                          settings=IKSettings(n_random_seeds=24)) if s.ok]
+        assert len(sols) >= 2
+        if ok:
+            assert any(valid(s.q) for s in sols)
+        else:
+            assert not any(valid(s.q) for s in sols)

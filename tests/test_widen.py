@@ -28,7 +28,8 @@ def test_a_failed_segment_whose_region_follows_it_is_widened_once(panda):
     follows = reachable_cells(panda, st.segments, st.candidates,
                               positive_cells(st.metric.eta, st.candidates.supported)[1], 1,
                               extents=st.obj.box.extents, finger_depth=grip.finger_depth,
-                              max_opening=grip.max_opening, table_height=st.obj.table_height)
+                              max_opening=grip.max_opening, table_height=st.obj.table_height,
+                              margin=st.plan.robot.clearance_margin)
     assert np.array_equal(after[1], before[1] | follows)  # the region and every follower
     assert after[1].sum() > before[1].sum()
     assert np.array_equal(np.delete(after, 1, axis=0), np.delete(before, 1, axis=0))

@@ -53,7 +53,7 @@ def widened(stages, motion):
     ext, table = stages.obj.box.extents, stages.obj.table_height
     follows = np.ones_like(current)
     kw = dict(extents=ext, finger_depth=grip.finger_depth, max_opening=grip.max_opening,
-              table_height=table)
+              table_height=table, margin=plan.robot.clearance_margin)
     # which cells of positive metric follow each failed segment (a cell's check does not
     # depend on the other cells checked with it, so the region's own cells are among them)
     useful_follows = {i: reachable_cells(robot, segs, stages.candidates, useful[i] | current[i],
