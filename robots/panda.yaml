@@ -23,4 +23,4 @@ gripper:
   finger_depth: 0.04    # m, deepest contact below the approach face (TCP 0.045 m beyond the finger base)
   speed: 0.1            # m/s, opening rate when closing or opening (the Franka Hand's largest, 0.1 m/s)
   settle_s: 0.1         # s, rest after the fingers move (grasp force builds up / vanishes)
-clearance_margin: 0.003   # m: robot links keep this far from the table, the object (when not held) and each other
+clearance_margin: 0.003   # m: robot links keep this far from the table and from each other (from the object: > 0, the open fingers pass it close)
