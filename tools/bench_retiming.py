@@ -208,9 +208,10 @@ def main(argv=None) -> int:
 
     workers = _run_workers(args.workers)
     times: dict[int, list[float]] = {workers: [], 1: []}
-    speed = []
+    speed, pair = [], []
     for _ in range(args.runs):
         speed.append(python_speed())
+        pair.append(max(_two_at_once()))
         for w in times:
             res = run_plan(args.plan, RunOptions(workers=w))
             times[w].append(res.timings["total"])
@@ -218,9 +219,21 @@ def main(argv=None) -> int:
         print(f"planning time with {w} worker(s) over {args.runs} runs: median "
               f"{statistics.median(ts):.3f} s (min {min(ts):.3f}, max {max(ts):.3f})")
     print(f"machine: 10^7 Python additions in {statistics.median(speed):.2f} s (median; "
-          f"min {min(speed):.2f}, max {max(speed):.2f}); motion phase timings of the last run: "
+          f"min {min(speed):.2f}, max {max(speed):.2f}), two at once in "
+          f"{statistics.median(pair):.2f} s (the slower of the two, median: above the first "
+          f"figure when the cores are shared); motion phase timings of the last run: "
           + ", ".join(f"{k} {v:.3f}" for k, v in res.timings.items()))
     return 0
+
+
+def _two_at_once() -> tuple[float, float]:
+    """:func:`python_speed` in this process and in a forked one at the same time."""
+    import multiprocessing as mp
+
+    with mp.get_context("fork").Pool(1) as pool:
+        other = pool.apply_async(python_speed)
+        mine = python_speed()
+        return mine, other.get()
 
 
 def python_speed() -> float:
