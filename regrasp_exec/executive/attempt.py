@@ -260,7 +260,7 @@ class _Attempts:
                            segments=group)
         self.transit_methods.append(res.method)
         if any("rrtconnect" in a for a in res.attempts):
-            self.seed_uses += 1  # the result depends on the seed (see groups._speculate)
+            self.seed_uses += 1  # the result depends on the seed (see tries._Tries._speculate)
         return res
 
     def _faster(self, found, opening, oMobj, group):

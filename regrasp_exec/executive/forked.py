@@ -1,6 +1,6 @@
 """A call computed in a forked child process, its result sent back pickled.
 
-The group loop (:meth:`groups._GroupLoop._compare_grasps`) tries a group's grasps one after
+The group loop (:meth:`tries._Tries._compare_grasps`) tries a group's grasps one after
 the other; each try is independent of the others, so with ``RunOptions.workers`` > 1 the
 next try runs in a child forked from the planner while the planner computes the current
 one. A fork copies the planner as it is (robot, collision scene, screen hints), so the

@@ -21,7 +21,7 @@ SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fail
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
 
 def _cancel(ahead: dict) -> None:
-    """Stop the forked tries (:meth:`_GroupLoop._speculate`) whose results are not needed."""
+    """Stop the forked tries (:meth:`_Tries._speculate`) whose results are not needed."""
     for job in ahead.values():
         if job is not None:
             job[0].cancel()
