@@ -20,6 +20,7 @@ FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when a
 SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
 
+
 def _cancel(ahead: dict) -> None:
     """Stop the forked tries (:meth:`_Tries._speculate`) whose results are not needed."""
     for job in ahead.values():
