@@ -22,6 +22,9 @@ Descartes:
    straight joint-space line between the nodes, so the motion stays on the chosen
    branch. A tracking failure removes that edge and the branch is chosen again.
 
+When no branch is tracked although every layer has solutions, the layers are built
+once more, twice as dense (nodes between the old ones).
+
 A failure names the sample where the layers disconnect (or the first layer with no
 IK solution at all, with the cause of the best attempt).
 
@@ -378,7 +381,9 @@ def plan_carry(
                        hints, valid)
     if not out.ok and out.disconnected and settings.layer_every > 1:
         # Layers a few samples apart may miss a branch that continues between them (a
-        # continuation over several samples can land on another branch): denser layers.
+        # continuation over several samples can land on another branch), and the dense
+        # tracking between two chosen nodes may fail where a node between them lets it
+        # through: denser layers.
         logger.debug("plan_carry: %s; layers every %d samples", out.failure,
                      settings.layer_every // 2)
         out = _plan_layers(robot, path, seeds, phase, segments, opening,
@@ -390,7 +395,9 @@ def plan_carry(
 @dataclass(frozen=True)
 class _Outcome:
     tracking: PathTracking
-    disconnected: bool  # the layers have solutions but no branch joins them
+    # every layer has solutions, but no branch through them was tracked (none joins
+    # them, or the dense tracking failed on every branch chosen)
+    disconnected: bool
 
     @property
     def ok(self) -> bool:
@@ -411,14 +418,12 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
-    disconnected = False
     if empty is not None:
         failure, failed = _disconnect_failure(layers, empty, phase, segments, T)
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
-            disconnected = True  # every layer has solutions (build found none empty)
             break
         q, pe, re_, bad = _track_between(layers, chosen, ik_settings, settings)
         if bad is None:
@@ -439,7 +444,7 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     return _Outcome(PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
                                  max_rot_error=float("nan"), min_joint_margin=float("nan"),
                                  failure=failure, time_s=time.perf_counter() - t0,
-                                 failed_index=failed), disconnected)
+                                 failed_index=failed), empty is None)
 
 
 def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):

@@ -212,3 +212,20 @@ def test_denser_layers_when_the_layers_disconnect(panda):
     assert "disconnect" in coarse.failure.detail
     res = plan_carry(panda, P, seeds, segments=(1,), opening=opening)
     assert_follows(panda, res, P)
+
+
+def test_denser_layers_when_the_tracking_fails(panda):
+    """A real carry (a CheezIt box pivoted twice, a held-out task of the 48-trial sweep's
+    kind, tests/data/carry_tracking.npz) whose layers 4 samples apart connect but whose
+    dense tracking fails between two chosen nodes on every branch chosen, while layers 2
+    samples apart let it through: plan_carry falls back to the denser layers."""
+    from regrasp_exec.carry import _plan_layers
+
+    data = np.load(Path(__file__).parent / "data" / "carry_tracking.npz")
+    P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
+    coarse = _plan_layers(panda, P, seeds, "carry", (1, 2), opening, DEFAULT_CARRY,
+                          ik.DEFAULT_SETTINGS, None, None)
+    assert not coarse.ok and coarse.disconnected
+    assert coarse.failure.cause == "tracking" and "dense tracking" in coarse.failure.detail
+    res = plan_carry(panda, P, seeds, segments=(1, 2), opening=opening)
+    assert_follows(panda, res, P)
