@@ -342,13 +342,14 @@ class _Followed:
 
 
 def follow_grasps(robot, segments, group, objMtcp: np.ndarray,
-                  fractions=CERT_FRACTIONS) -> np.ndarray:
+                  fractions=CERT_FRACTIONS, solutions: list | None = None) -> np.ndarray:
     """(G,) bool: which grasps (``objMtcp`` (G,4,4), TCP in the body frame) keep their TCP
     pose reachable within the joint limits at every sample of the segments ``group``, in
     order: the check of :func:`unreachable_certificate` (:data:`CERT_SEEDS` seeds at the
     first sample, 4 and each grasp's previous solution after, a :data:`VERIFY_SEEDS` look
     before a grasp is dropped) on given grasps, e.g. the executive's candidates of a group
-    whose screened grasps all failed."""
+    whose screened grasps all failed. ``solutions``, a list, gets one (G,7) array per
+    sample: each grasp's solution there (nan where it is out)."""
     from .screws import screw_displace
 
     seeds = screen_seeds(robot, n_random=CERT_SEEDS - 2, seed=1)
@@ -366,6 +367,8 @@ def follow_grasps(robot, segments, group, objMtcp: np.ndarray,
             poses = screw_displace(seg.screw, seg.start_pose, f)[None] @ objMtcp[a]
             _follow_step(robot, poses, a, alive, q_prev, seeds if first else seeds[:4], strong)
             first = False
+            if solutions is not None:
+                solutions.append(np.where(alive[:, None], q_prev, np.nan))
     return alive
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from regrasp_exec.ik import IKSettings, solve_pose
-from regrasp_exec.reach import reachable_poses
+from regrasp_exec.reach import CERT_FRACTIONS, reachable_poses
 
 from .conftest import REPO
 
@@ -91,9 +91,20 @@ def test_followed_grasps_reach_every_sample_and_far_ones_do_not(panda):
     st = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False)).stages
     group, grasps = tuple(st.executed.groups[0]), st.grasps[0]
     objMtcp = np.array([g.objMtcp for g in grasps])
-    alive = follow_grasps(panda, st.segments, group, objMtcp)
+    along: list = []
+    alive = follow_grasps(panda, st.segments, group, objMtcp, solutions=along)
     assert 0 < alive.sum() <= len(alive)
     seg = st.segments[group[-1]]
+    # the solutions it hands out (one per sample) reach each kept grasp's TCP pose there
+    assert len(along) == len(group) * len(CERT_FRACTIONS)
+    for k in np.flatnonzero(alive)[:4]:
+        for (i, f), q in zip([(i, f) for i in group for f in CERT_FRACTIONS],
+                             [a[k] for a in along]):
+            M = screw_displace(st.segments[i].screw, st.segments[i].start_pose, f) @ objMtcp[k]
+            assert np.all(panda.q_min <= q) and np.all(q <= panda.q_max)
+            err = np.linalg.norm(panda.tcp_pose(q)[:3, 3] - M[:3, 3])
+            assert err <= 1e-3 + 1e-9, (k, f, err)  # reach.POS_TOL
+    assert np.isnan(along[-1][~alive]).all()
     for k in np.flatnonzero(alive)[:4]:
         for f in (0.5, 1.0):
             M = screw_displace(seg.screw, seg.start_pose, f) @ objMtcp[k]

@@ -112,42 +112,64 @@ class _Tries:
         at most ``FOLLOWER_TRIES`` (the screens' seeds are few and their key poses far
         apart, so they can miss the few grasps that do follow the group)."""
         from ..reach import follow_grasps
+        from .attempt import pregrasp_distance
 
         done = {_grasp_key(c) for c in tried}
         todo = [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
         if not todo:
             return []
-        alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]))
-        todo = [c for c, ok in zip(todo, alive) if ok]
+        along: list = []  # per sample of the check, each grasp's solution
+        alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]),
+                              solutions=along)
+        along = np.stack(along, axis=1)  # (G, samples, 7)
+        todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
         # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
         # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
+        # The first way in and out found is the one tried first, and its solutions and those
+        # of the check along the group seed the carry's layers (hints: a fresh solve at a
+        # layer may miss a pose near the edge of the reach or of the joint limits).
         ends = [oMobj for oMobj, needed in ((self.segs[group[0]].start_pose, True),
                                             (self.segs[group[-1]].end_pose, release)) if needed]
         out = []
-        for c in todo:
-            if all(self._some_way(oMobj @ c.objMtcp, c) for oMobj in ends):
-                out.append(c)
-                if len(out) == FOLLOWER_TRIES:
+        for c, q_along in todo:
+            found = []
+            for oMobj in ends:
+                way = self._some_way(oMobj @ c.objMtcp, c)
+                if way is None:
                     break
+                found.append(way)
+            if len(found) < len(ends):
+                continue
+            (w_in, d_in, q_in), (w_out, d_out, q_out) = found[0], found[-1]
+            if not release:
+                w_out, d_out = 0, pregrasp_distance(c)
+            self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
+            self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
+            out.append(c)
+            if len(out) == FOLLOWER_TRIES:
+                break
         return out
 
-    def _some_way(self, oMtcp, cand) -> bool:
-        """Whether the arm reaches the end of one way in or out of a grasp at ``oMtcp`` (any
-        of :data:`grasp_screen.EXIT_WAYS`, at the full and the short distance) with a
-        solution clear of itself and the table."""
+    def _some_way(self, oMtcp, cand) -> tuple[int, float, np.ndarray] | None:
+        """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of
+        :data:`grasp_screen.EXIT_WAYS`, at the full distance, then the short one) whose end
+        the arm reaches with a solution ``q`` clear of itself and the table; None if none."""
         from ..grasp_screen import EXIT_WAYS, exit_pose
         from ..phases import OPEN_MARGIN_M
         from ..reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
         from .attempt import pregrasp_distance
 
         full = pregrasp_distance(cand)
-        poses = np.array([exit_pose(oMtcp, d, w) for d in (full, min(full, SHORT_BACK_M))
-                          for w in range(len(EXIT_WAYS))])
+        ways = [(w, d) for d in (full, min(full, SHORT_BACK_M)) for w in range(len(EXIT_WAYS))]
+        poses = np.array([exit_pose(oMtcp, d, w) for w, d in ways])
         seeds = screen_seeds(self.robot, n_random=VERIFY_SEEDS - 2, seed=2)
         sols = np.full((len(poses), 7), np.nan)
         ok = reachable_poses(self.robot, poses, seeds, VERIFY_ITERATIONS, solutions=sols)
         free = self._arm_free(min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M))
-        return any(free(q) for q in sols[ok])
+        for (w, d), q, reached in zip(ways, sols, ok):
+            if reached and free(q):
+                return w, float(d), q
+        return None
 
     def _compare_grasps(self, gi, group, tries, q_cur, release: bool, lead, last: bool = False):
         """Try the grasps in order until ``grasp_choices`` work (at most ``choice_tries``
@@ -255,14 +277,15 @@ class _Tries:
             return failure
         w_in, w_out = self.exits.get(id(cand), (0, 0))
         full = pregrasp_distance(cand)
+        b_in, b_out = self.backs.get(id(cand), (full, full))
         variants = []
         for back in (full, min(full, SHORT_BACK_M)):
             for w in range(len(EXIT_WAYS)):
                 if failure.phase == "approach":
-                    ways, backs = (w, w_out), (back, full)
+                    ways, backs = (w, w_out), (back, b_out)
                 else:
-                    ways, backs = (w_in, w), (full, back)
-                if not (ways == (w_in, w_out) and back == full):
+                    ways, backs = (w_in, w), (b_in, back)
+                if (ways, backs) != ((w_in, w_out), (b_in, b_out)):  # not the one that failed
                     variants.append((ways, backs))
 
         def attempt(ways, backs):
