@@ -15,7 +15,7 @@ ORDER = [
     "exceptions", "plan_types", "yaml_input", "robot_file", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "candidates", "metric_model", "metric_conic", "cone_algebra", "conic_ipm", "metric_fast",
     "metric_reference", "grasp_metric", "regions",
-    "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "topp", "retiming", "certify", "reach", "carry",
+    "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "topp", "path_geometry", "retiming", "certify", "reach", "carry",
     "smoothing",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing",
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
@@ -65,7 +65,7 @@ def test_stage_imports_only_earlier_stages(module):
 def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
-    wiring = {"ik", "collision", "topp", "retiming", "grasp_poses"}
+    wiring = {"ik", "collision", "topp", "path_geometry", "retiming", "grasp_poses"}
     planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "transit_timing",
                 "grasp_screen", "certificates", "ik_path"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
