@@ -41,9 +41,9 @@ cell and sign (the rotation about the line is still left free per sample). Also
 certified, without any kinematics: a segment whose region is empty, and one whose
 cells are all beyond the fingers' depth.
 
-The forward kinematics is a batched numpy product over the arm's revolute chain
-taken from the Pinocchio model (checked against Pinocchio in the tests), so that
-thousands of restarts cost a few milliseconds per iteration. Deterministic.
+The forward kinematics and the 5-D solver are :mod:`.axis_ik`'s (re-exported here):
+a batched numpy product over the arm's revolute chain taken from the Pinocchio model,
+so that thousands of restarts cost a few milliseconds per iteration. Deterministic.
 """
 
 from __future__ import annotations
@@ -54,6 +54,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .axis_ik import (
+    AXIS_TOL,
+    CHUNK,
+    ITERATIONS,
+    NEAR_AXIS,
+    NEAR_POS,
+    POS_TOL,
+    PROBE_ITERATIONS,
+    ArmChain,
+    AxisSolution,
+    _random_starts,
+    arm_chain,
+    chain_fk,
+    solve_axis,
+    solve_axis_batch,
+)
 from .grasp_poses import reachable_by_fingers
 from .screws import screw_displace
 
@@ -71,37 +87,6 @@ __all__ = [
     "solve_axis",
     "solve_axis_batch",
 ]
-
-#: Largest TCP position error of a converged 5-D solution (m).
-POS_TOL = 1e-3
-#: Largest angle between ``y_tcp`` and the target axis of a converged solution (rad).
-AXIS_TOL = 0.01
-#: Length (m) that weighs an axis error (rad) against a position error in the least squares.
-AXIS_WEIGHT = 0.1
-#: Gauss-Newton iterations of every restart, and of the cheap first probe of a sample.
-ITERATIONS = 120
-PROBE_ITERATIONS = 60
-#: Largest joint step of one iteration (rad, infinity norm).
-MAX_STEP = 0.5
-#: Damping: ``lambda^2 = DAMP_MIN + DAMP_GAIN * |e|^2`` (Levenberg-Marquardt-like).
-DAMP_MIN = 1e-6
-DAMP_GAIN = 0.05
-#: Largest TCP displacement (m) and axis turn (rad) one iteration aims at (keeps the
-#: linearization valid).
-MAX_POS_STEP = 0.1
-MAX_AXIS_STEP = 0.5
-#: Null-space pull of every joint toward mid-range (fraction of its offset per iteration).
-NULL_GAIN = 0.1
-#: An element whose error has not decreased by 1 % in this many iterations is dropped.
-STALL_ITERATIONS = 25
-#: A restart that ends this close (m, rad) without converging leaves the sample undecided
-#: (not certified): near the boundary of the workspace convergence is slow, not impossible.
-NEAR_POS = 5e-3
-NEAR_AXIS = 0.05
-#: Restarts solved in one batch (bounds the memory and allows stopping early).
-CHUNK = 1024
-_AXIS_INDEX = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
-
 
 @dataclass(frozen=True)
 class Certificate:
@@ -125,264 +110,6 @@ class Certificate:
     cells: int
     restarts: int
     text: str
-
-
-@dataclass(frozen=True, eq=False)
-class ArmChain:
-    """The arm as a serial chain of revolute joints (world frame, base already placed).
-
-    Attributes:
-        placements: (7,4,4) placement of each joint in its parent joint's frame
-            (the first one in the world).
-        axes: (7,) index of each joint's rotation axis in its own frame (0 x, 1 y, 2 z).
-        tcp: (4,4) placement of the TCP in the last joint's frame.
-        q_min, q_max: (7,) joint limits (rad).
-        q_home: (7,) the home configuration (rad).
-        shoulder: (3,) origin of the first joint in the world; no joint moves it.
-        reach: Upper bound of the TCP's distance from ``shoulder`` (m): the sum of the
-            lengths of the offsets after the first joint (triangle inequality).
-    """
-
-    placements: np.ndarray
-    axes: np.ndarray
-    tcp: np.ndarray
-    q_min: np.ndarray
-    q_max: np.ndarray
-    q_home: np.ndarray
-    shoulder: np.ndarray
-    reach: float
-
-
-@dataclass(frozen=True, eq=False)
-class AxisSolution:
-    """Result of :func:`solve_axis`.
-
-    Attributes:
-        ok: Some restart converged (position error < :data:`POS_TOL`, axis error
-            < :data:`AXIS_TOL`).
-        q: (7,) the converged configuration, else the restart with the smallest error.
-        pos_error: Its TCP position error (m).
-        axis_error: Its angle between ``y_tcp`` and the target axis (rad).
-        restarts: Starting configurations tried.
-    """
-
-    ok: bool
-    q: np.ndarray
-    pos_error: float
-    axis_error: float
-    restarts: int
-
-
-def arm_chain(robot) -> ArmChain:
-    """The batched-kinematics description of ``robot``'s arm (a :class:`robots.Robot`).
-
-    Raises:
-        ValueError: When the arm is not a chain of x/y/z revolute joints ending at the TCP
-            frame (the evidence names the joint).
-    """
-    model = robot.model
-    jids = [model.getJointId(n) for n in robot.arm_joint_names]
-    for k, j in enumerate(jids):
-        kind = model.joints[j].shortname()
-        if kind not in _AXIS_INDEX:
-            raise ValueError(f"{model.names[j]} is a {kind}, not an x/y/z revolute joint")
-        parent = jids[k - 1] if k else 0
-        if model.parents[j] != parent:
-            raise ValueError(f"{model.names[j]}'s parent is joint {model.parents[j]}, not {parent}")
-    frame = model.frames[robot.tcp_frame_id]
-    if frame.parentJoint != jids[-1]:
-        raise ValueError(f"TCP frame {frame.name} is not attached to {model.names[jids[-1]]}")
-    placements = np.array([model.jointPlacements[j].homogeneous for j in jids])
-    tcp = np.array(frame.placement.homogeneous)
-    reach = float(sum(np.linalg.norm(placements[k, :3, 3]) for k in range(1, len(jids))))
-    reach += float(np.linalg.norm(tcp[:3, 3]))
-    return ArmChain(
-        placements=placements,
-        axes=np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids]),
-        tcp=tcp,
-        q_min=np.asarray(robot.q_min, dtype=float).copy(),
-        q_max=np.asarray(robot.q_max, dtype=float).copy(),
-        q_home=np.asarray(robot.spec.q_home, dtype=float).copy(),
-        shoulder=placements[0, :3, 3].copy(),
-        reach=reach,
-    )
-
-
-def chain_fk(chain: ArmChain, q: np.ndarray):
-    """Batched forward kinematics of the TCP.
-
-    Args:
-        chain: The arm.
-        q: (B,7) configurations (rad).
-
-    Returns:
-        ``(R (B,3,3), p (B,3), origins (B,7,3), axes (B,7,3))``: the TCP's world rotation
-        and position, and each joint's world origin and unit rotation axis.
-    """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    B, n = q.shape
-    R = np.broadcast_to(np.eye(3), (B, 3, 3)).copy()
-    p = np.zeros((B, 3))
-    origins = np.empty((B, n, 3))
-    axes = np.empty((B, n, 3))
-    c, s = np.cos(q), np.sin(q)
-    for k in range(n):
-        M = chain.placements[k]
-        # R @ M for every element as one (3B,3) x (3,3) product
-        p = p + (R.reshape(-1, 3) @ M[:3, 3]).reshape(B, 3)
-        R = (R.reshape(-1, 3) @ M[:3, :3]).reshape(B, 3, 3)
-        a = int(chain.axes[k])
-        i, j = (a + 1) % 3, (a + 2) % 3
-        origins[:, k] = p
-        axes[:, k] = R[:, :, a]
-        ci, cj = R[:, :, i].copy(), R[:, :, j].copy()
-        ck, sk = c[:, k, None], s[:, k, None]
-        R[:, :, i] = ck * ci + sk * cj
-        R[:, :, j] = ck * cj - sk * ci
-    p = p + (R.reshape(-1, 3) @ chain.tcp[:3, 3]).reshape(B, 3)
-    R = (R.reshape(-1, 3) @ chain.tcp[:3, :3]).reshape(B, 3, 3)
-    return R, p, origins, axes
-
-
-def _errors(chain, q, p_t, u_t):
-    """Position error (B,3), axis rotation vector (B,3), their norms, and the FK."""
-    R, p, origins, axes = chain_fk(chain, q)
-    y = R[:, :, 1]
-    e_p = p_t - p
-    cr = np.cross(y, u_t)
-    sn = np.linalg.norm(cr, axis=1)
-    ang = np.arctan2(sn, np.einsum("bi,bi->b", y, u_t))
-    # y antiparallel to u (sn = 0, ang = pi): turn about any axis perpendicular to y.
-    perp = np.cross(y, np.where(np.abs(y[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    axis = np.where((sn > 1e-12)[:, None], cr, perp)
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    e_a = axis * ang[:, None]
-    return e_p, e_a, np.linalg.norm(e_p, axis=1), ang, (y, p, origins, axes)
-
-
-def _dls(J, e, z=None):
-    """Damped least squares ``J^+ e + (I - J^+ J) z`` with ``J^+ = J^T (J J^T + lambda^2 I)^-1``."""
-    lam2 = DAMP_MIN + DAMP_GAIN * np.einsum("bi,bi->b", e, e)
-    A = J @ J.transpose(0, 2, 1) + lam2[:, None, None] * np.eye(J.shape[1])
-    if z is None:
-        return np.einsum("bji,bj->bi", J, np.linalg.solve(A, e[:, :, None])[:, :, 0])
-    r = e - np.einsum("bij,bj->bi", J, z)
-    return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
-
-
-def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray,
-                     q0: np.ndarray, iterations: int = ITERATIONS, stop_at_first: bool = True,
-                     groups: np.ndarray | None = None):
-    """5-D inverse kinematics for a batch: TCP at ``p_target``, ``y_tcp`` along ``u_target``.
-
-    Gauss-Newton with Levenberg-Marquardt-like damping on the stacked error
-    ``[p_t - p; w * theta * (y x u)/|y x u|]`` (``w`` = :data:`AXIS_WEIGHT`, each part
-    capped at :data:`MAX_POS_STEP` / :data:`MAX_AXIS_STEP` per iteration) with the Jacobian
-    ``[J_v; w (I - y y^T) J_w]`` (a rotation about ``y`` does not move ``y``), plus a weak
-    pull to mid-range in the null space. Joints on a limit that the step pushes further
-    out are removed from the step; every configuration stays within the limits. An
-    element whose error has not decreased by 1 % in :data:`STALL_ITERATIONS` iterations
-    sits in a local minimum (almost always against a joint limit) and is dropped.
-
-    Args:
-        chain: The arm.
-        p_target: (B,3) TCP positions (world, m).
-        u_target: (B,3) unit target directions of ``y_tcp`` (world).
-        q0: (B,7) starting configurations (clipped to the limits).
-        iterations: Largest number of iterations per element.
-        stop_at_first: Return as soon as one element has converged.
-        groups: (B,) non-negative ints: the restarts of one target share a group, and the
-            other restarts of a group stop when one of them converges.
-
-    Returns:
-        ``(q (B,7), pos_error (B,), axis_error (B,), converged (B,) bool)``, each element
-        as it was when it converged, stalled or ran out of iterations.
-    """
-    lo, hi = chain.q_min, chain.q_max
-    mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
-    q_all = np.clip(np.array(q0, dtype=float, ndmin=2), lo, hi)
-    P_all = np.broadcast_to(np.asarray(p_target, dtype=float), q_all[:, :3].shape)
-    U_all = np.broadcast_to(np.asarray(u_target, dtype=float), q_all[:, :3].shape)
-    B = q_all.shape[0]
-    pos_all = np.full(B, np.inf)
-    ang_all = np.full(B, np.inf)
-    conv_all = np.zeros(B, dtype=bool)
-    alive = np.arange(B)
-    group = None if groups is None else np.asarray(groups, dtype=int)
-    settled = None if group is None else np.zeros(int(group.max(initial=-1)) + 1, dtype=bool)
-    best = np.full(B, np.inf)
-    since = np.zeros(B, dtype=int)
-    q = q_all
-    for it in range(iterations + 1):
-        p_t, u_t = P_all[alive], U_all[alive]
-        e_p, e_a, pos, ang, (y, p, origins, axes) = _errors(chain, q, p_t, u_t)
-        conv = (pos < POS_TOL) & (ang < AXIS_TOL)
-        q_all[alive], pos_all[alive], ang_all[alive] = q, pos, ang
-        conv_all[alive] = conv
-        if it == iterations or (stop_at_first and conv.any()):
-            break
-        cost = pos + AXIS_WEIGHT * ang
-        better = cost < 0.99 * best[alive]
-        best[alive] = np.where(better, cost, best[alive])
-        since[alive] = np.where(better, 0, since[alive] + 1)
-        keep = ~conv & (since[alive] < STALL_ITERATIONS)
-        if group is not None:
-            settled[group[alive[conv]]] = True
-            keep &= ~settled[group[alive]]
-        if not keep.all():
-            alive, q = alive[keep], q[keep]
-            if alive.size == 0:
-                break
-            e_p, e_a, pos, ang = e_p[keep], e_a[keep], pos[keep], ang[keep]
-            y, p, origins, axes = y[keep], p[keep], origins[keep], axes[keep]
-        Jv = np.cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
-        Jw = axes.transpose(0, 2, 1)
-        Jw = Jw - y[:, :, None] * np.einsum("bi,bij->bj", y, Jw)[:, None, :]
-        J = np.concatenate([Jv, AXIS_WEIGHT * Jw], axis=1)
-        e_p = e_p * np.minimum(1.0, MAX_POS_STEP / np.maximum(pos, 1e-300))[:, None]
-        e_a = e_a * np.minimum(1.0, MAX_AXIS_STEP / np.maximum(ang, 1e-300))[:, None]
-        e = np.concatenate([e_p, AXIS_WEIGHT * e_a], axis=1)
-        z = NULL_GAIN * (mid - q) / half
-        dq = _dls(J, e, z)
-        blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
-        if blocked.any():
-            rows = blocked.any(axis=1)
-            Jb = J[rows] * (~blocked[rows])[:, None, :]
-            dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, z[rows]))
-        big = np.abs(dq).max(axis=1, keepdims=True)
-        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
-        q = np.clip(q + dq, lo, hi)
-    return q_all, pos_all, ang_all, conv_all
-
-
-def _random_starts(chain: ArmChain, n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    span = chain.q_max - chain.q_min
-    return chain.q_min + 0.02 * span + rng.random((n, span.shape[0])) * 0.96 * span
-
-
-def _starts(chain: ArmChain, restarts: int, seed: int, warm=()) -> np.ndarray:
-    """Warm starts, then the home configuration, then ``restarts`` seeded random ones."""
-    return np.vstack([np.asarray(w, dtype=float).reshape(1, -1) for w in warm]
-                     + [chain.q_home[None, :], _random_starts(chain, restarts, seed)])
-
-
-def solve_axis(chain: ArmChain, p: np.ndarray, u: np.ndarray, restarts: int = 16,
-               seed: int = 0, both_signs: bool = False) -> AxisSolution:
-    """Is ``y_tcp`` along ``u`` (or ``-u`` with ``both_signs``) at TCP position ``p`` reachable?
-
-    From the home configuration and ``restarts`` seeded random configurations.
-    """
-    starts = _starts(chain, restarts, seed)
-    us = [np.asarray(u, dtype=float) / np.linalg.norm(u)]
-    if both_signs:
-        us.append(-us[0])
-    U = np.repeat(np.array(us), len(starts), axis=0)
-    Q0 = np.tile(starts, (len(us), 1))
-    P = np.broadcast_to(np.asarray(p, dtype=float), U.shape)
-    q, pos, ang, conv = solve_axis_batch(chain, P, U, Q0)
-    k = int(np.argmax(conv)) if conv.any() else int(np.argmin(pos + AXIS_WEIGHT * ang))
-    return AxisSolution(bool(conv.any()), q[k].copy(), float(pos[k]), float(ang[k]), len(Q0))
 
 
 def _percent(f: float) -> str:

@@ -5,7 +5,7 @@ flip), and the carry planner (:mod:`carry`) costs a tenth of a second or more pe
 candidate. Most candidates that fail do so because some pose of their path cannot be
 reached at all within the joint limits. This module answers "is this TCP pose
 reachable?" for thousands of poses in one vectorized damped-least-squares solve over
-the arm's kinematic chain (:func:`certify.arm_chain` / :func:`certify.chain_fk`), from a
+the arm's kinematic chain (:func:`axis_ik.arm_chain` / :func:`axis_ik.chain_fk`), from a
 few seeds each. The executive tries first the grasps whose key poses (pre-grasp,
 grasp, points along the carry, retreat) all pass.
 
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .certify import arm_chain, chain_fk
+from .axis_ik import arm_chain, chain_fk
 
 __all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
            "reachable_poses", "screen_seeds", "unreachable_certificate"]

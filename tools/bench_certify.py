@@ -136,7 +136,7 @@ def _shifted(d: dict, shift: float) -> dict:
 def _recheck(chk, i: int, f: float, restarts: int, seed: int):
     """Every cell and sign of a certified sample from ``restarts`` other random starts, no early
     stop: (converged, near misses, (best position error, its axis error))."""
-    from regrasp_exec.certify import (
+    from regrasp_exec.axis_ik import (
         AXIS_WEIGHT,
         NEAR_AXIS,
         NEAR_POS,
@@ -164,7 +164,7 @@ def _recheck(chk, i: int, f: float, restarts: int, seed: int):
 def _recheck_throughout(chk, i: int, fractions, restarts: int, seed: int) -> int:
     """Cells and signs of segment ``i`` that ``restarts`` other random starts reach at every
     sample (each refutes an ``unreachable_throughout`` certificate)."""
-    from regrasp_exec.certify import _random_starts, solve_axis_batch
+    from regrasp_exec.axis_ik import _random_starts, solve_axis_batch
 
     starts = _random_starts(chk.chain, restarts, seed)
     held = 0
@@ -239,7 +239,7 @@ def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
 
 
 def ik(restarts: int = 16, n: int = 500) -> None:
-    from regrasp_exec.certify import _starts, arm_chain, chain_fk, solve_axis_batch
+    from regrasp_exec.axis_ik import _starts, arm_chain, chain_fk, solve_axis_batch
     from regrasp_exec.plan import load_robot_spec
     from regrasp_exec.robots import load_robot
 
