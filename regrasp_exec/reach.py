@@ -389,10 +389,43 @@ def _follow_step(robot, poses, a, alive, q_prev, seeds, strong) -> None:
     q_prev[a[ok]] = sols[ok]
 
 
+#: :func:`_follow`'s last results, by their inputs' content (a failed run follows the same
+#: cells twice: the widening and the reach certificate); each entry keeps its candidates
+_FOLLOWED: dict[tuple, tuple] = {}
+_FOLLOWED_SIZE = 8
+
+
 def _follow(robot, segments, candidates, regions, i: int, *, extents, finger_depth: float,
             max_opening: float, table_height: float, fractions,
             margin: float = 0.0) -> _Followed | None:
-    """Every grasp of segment ``i``'s region followed along its samples (None: no grasp)."""
+    """Every grasp of segment ``i``'s region followed along its samples (None: no grasp).
+    Deterministic, so the result of the same inputs is kept (:data:`_FOLLOWED`)."""
+    from .screws import screw_displace
+
+    seg = segments[i]
+    key = (np.asarray(regions[i], dtype=bool).tobytes(), i,
+           np.stack([segments[j].start_pose for j in range(i + 1)]).tobytes(),
+           np.stack([screw_displace(seg.screw, seg.start_pose, f) for f in fractions]).tobytes(),
+           tuple(float(f) for f in fractions), tuple(np.asarray(extents, float).tolist()),
+           float(finger_depth), float(max_opening), float(table_height), float(margin),
+           robot.spec.name, np.asarray(robot.oMbase).tobytes(),
+           np.asarray(robot.q_min).tobytes(), np.asarray(robot.q_max).tobytes())
+    hit = _FOLLOWED.get(key)
+    if hit is not None and hit[0] is candidates:
+        return hit[1]
+    out = _follow_uncached(robot, segments, candidates, regions, i, extents=extents,
+                           finger_depth=finger_depth, max_opening=max_opening,
+                           table_height=table_height, fractions=fractions, margin=margin)
+    if len(_FOLLOWED) >= _FOLLOWED_SIZE:
+        _FOLLOWED.pop(next(iter(_FOLLOWED)))
+    _FOLLOWED[key] = (candidates, out)
+    return out
+
+
+def _follow_uncached(robot, segments, candidates, regions, i: int, *, extents,
+                     finger_depth: float, max_opening: float, table_height: float, fractions,
+                     margin: float = 0.0) -> _Followed | None:
+    """:func:`_follow` computed."""
     from .grasp_poses import body_grasps
     from .screws import screw_displace
 

@@ -117,6 +117,36 @@ def test_followed_grasps_reach_every_sample_and_far_ones_do_not(panda):
     assert not follow_grasps(panda, st.segments, group, far).any()
 
 
+def test_a_follow_of_the_same_cells_is_computed_once(panda, monkeypatch):
+    """reach._follow keeps its results by content: the widening and the certificate of a
+    failed run follow the same cells of the same segment, so the second is not recomputed;
+    other cells, or the same cells with another margin, are."""
+    from regrasp_exec import reach
+    from regrasp_exec.executive import RunOptions, run_plan
+
+    st = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False)).stages
+    calls = []
+    real = reach._follow_uncached
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(reach, "_follow_uncached", counted)
+    monkeypatch.setattr(reach, "_FOLLOWED", {})
+    cells = np.asarray(st.regions[0], dtype=bool)
+    kw = dict(extents=st.obj.box.extents, finger_depth=0.04, max_opening=0.08,
+              table_height=st.obj.table_height, margin=0.003)
+    first = reach.reachable_cells(panda, st.segments, st.candidates, cells, 0, **kw)
+    again = reach.reachable_cells(panda, st.segments, st.candidates, cells.copy(), 0, **kw)
+    assert first.any() and np.array_equal(first, again) and len(calls) == 1
+    fewer = cells & (np.cumsum(cells) <= cells.sum() // 2)
+    part = reach.reachable_cells(panda, st.segments, st.candidates, fewer, 0, **kw)
+    assert len(calls) == 2 and np.array_equal(part, first & fewer)  # cells are independent
+    reach.reachable_cells(panda, st.segments, st.candidates, cells, 0, **{**kw, "margin": 0.0})
+    assert len(calls) == 3
+
+
 def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
     """A box pivoted away from the robot lies at x = 0.77 m: the reach check says no grasp of
     segment 1's grasping region stays reachable over the segment. An independent solver
