@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .axis_ik import arm_chain, chain_fk
+from .hand_check import tcp_placements
 
 __all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
            "reachable_poses", "screen_seeds", "unreachable_certificate"]
@@ -172,14 +173,6 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
 _HANDS: dict[tuple, np.ndarray] = {}
 
 
-def _rigid_with_tcp(model, tcp_frame_id: int, go) -> bool:
-    """Whether a collision geometry moves rigidly with the TCP (given the finger opening):
-    it hangs on the TCP's joint (the last arm link, the hand) or on a joint right after it
-    (the fingers)."""
-    j = model.frames[tcp_frame_id].parentJoint
-    return go.parentJoint == j or (go.parentJoint > 0 and model.parents[go.parentJoint] == j)
-
-
 def hand_points(robot, opening: float) -> np.ndarray:
     """The vertices (mesh) and corners (box) of the collision geometry rigid with the TCP, in
     the TCP frame (V,3), m: the hand, the fingers at ``opening`` and the last arm link
@@ -190,30 +183,21 @@ def hand_points(robot, opening: float) -> np.ndarray:
     clearance margin is a collision the planner rejects, whatever the arm does.
     """
     import coal
-    import pinocchio as pin
 
     key = (id(robot), round(float(opening), 4))
     if key in _HANDS:
         return _HANDS[key]
-    model, cm = robot.model, robot.collision_model
-    data, gdata = model.createData(), pin.GeometryData(cm)
-    q = robot.full_q(np.asarray(robot.spec.q_home, dtype=float), opening)
-    pin.forwardKinematics(model, data, q)
-    pin.updateGeometryPlacements(model, data, cm, gdata)
-    tcpMo = pin.updateFramePlacement(model, data, robot.tcp_frame_id).inverse()
+    cm = robot.collision_model
     pts = []
     signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
-    for k, go in enumerate(cm.geometryObjects):
-        if not _rigid_with_tcp(model, robot.tcp_frame_id, go):
-            continue
-        g = go.geometry
+    for k, M in tcp_placements(robot, cm, opening).items():
+        g = cm.geometryObjects[k].geometry
         if isinstance(g, coal.BVHModelBase):
             v = np.asarray(g.vertices(), dtype=float)
         elif isinstance(g, coal.Box):
             v = signs * np.asarray(g.halfSide, dtype=float)
         else:
             continue
-        M = (tcpMo * gdata.oMg[k]).homogeneous
         pts.append(v @ M[:3, :3].T + M[:3, 3])
     _HANDS[key] = np.concatenate(pts) if pts else np.zeros((0, 3))
     return _HANDS[key]

@@ -248,7 +248,8 @@ def test_the_points_rigid_with_the_tcp_are_where_the_arm_puts_them(panda):
     configuration: where they are needs no inverse kinematics."""
     import pinocchio as pin
 
-    from regrasp_exec.reach import _rigid_with_tcp, hand_points
+    from regrasp_exec.hand_check import rigid_with_tcp as _rigid_with_tcp
+    from regrasp_exec.reach import hand_points
 
     model, cm = panda.model, panda.collision_model
     rigid = [k for k, go in enumerate(cm.geometryObjects)

@@ -102,6 +102,7 @@ class _Attempts:
         from ..exceptions import MotionFailure
         from ..grasp_order import screw_tcp_path
         from ..grasp_screen import exit_pose
+        from ..hand_check import hand_path_hit
         from ..phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
         from ..sclerp import sclerp_path
         from ..smoothing import smooth_self_motion
@@ -133,6 +134,16 @@ class _Attempts:
         oMend = carry_tcp[-1]
         retreat_path = (sclerp_path(oMend, exit_pose(oMend, back_out, exit_way)) if release
                         else oMend[None])
+        # The hand at the approach's and the retreat's TCP poses, before any IK: a collision
+        # there fails every branch (hand_check.py)
+        margin = self.stages.plan.robot.clearance_margin
+        hit = hand_path_hit(self.scene, approach_path, open_w, oMobj0, margin, "approach",
+                            group)
+        if hit is None and release:
+            hit = hand_path_hit(self.scene, retreat_path, open_w, carry_obj[-1], margin,
+                                "retreat", group)
+        if hit is not None:
+            return hit
         # One tracked path: approach, carry, retreat, so that the branch chosen for the
         # carry also leaves room to approach and to retreat.
         whole = np.concatenate([approach_path, carry_tcp[1:], retreat_path[1:]])
