@@ -117,6 +117,7 @@ DEFAULT_CARRY = CarrySettings()
 class _Node:
     q: np.ndarray
     cost: float  # penalty of being at this node (margin, singularity)
+    forward: bool = False  # continued from the layer before (its way back is known)
 
 
 def _layer_indices(T: int, every: int) -> np.ndarray:
@@ -192,7 +193,7 @@ class _Layers:
         if bf is None or pos + 0.1 * rot < bf[1] + 0.1 * bf[2]:
             self.best_fail[lay] = (q, pos, rot, blocked, sigma)
 
-    def _add(self, lay: int, qs: list[np.ndarray]) -> int:
+    def _add(self, lay: int, qs: list[np.ndarray], forward: bool = False) -> int:
         """Add solutions to layer ``lay`` (merged with near-duplicates); returns how many are new."""
         layer = self.nodes[lay]
         new = 0
@@ -202,7 +203,7 @@ class _Layers:
             if self.valid is not None and not self.valid(q):
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
                 continue
-            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay))))
+            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward))
             new += 1
         if len(layer) > self.cs.max_nodes:
             layer.sort(key=lambda n: n.cost)
@@ -218,7 +219,9 @@ class _Layers:
         wherever continuation leaves a layer empty; a layer still empty gets a strong
         fresh solve (``strong_seeds`` more random seeds), and only a layer empty after that
         ends the build (the path cannot be followed). Backward: continuation from the
-        last layer toward the first, which adds the branches that only exist there.
+        last layer toward the first, which adds the branches that only exist there; a node
+        that forward continuation reached from the layer before is not continued back (it
+        would mostly land on its parent again).
 
         Args:
             seeds: (K,7) seeds of the first layer (and the first seed of every fresh solve).
@@ -247,7 +250,7 @@ class _Layers:
                 self._add(0, self._fresh(0, end_seeds))
             else:
                 qs = [self._continue(n.q, lay) for n in self.nodes[lay - 1]]
-                self._add(lay, [q for q in qs if q is not None])
+                self._add(lay, [q for q in qs if q is not None], forward=True)
                 if lay % cs.fresh_every == 0 or not self.nodes[lay] or lay == L - 1:
                     fresh = _random_seeds(self.robot, cs.fresh_seeds, cs.seed + 1000 + lay)
                     self._add(lay, self._fresh(lay, np.vstack([seeds[:1], near(lay), fresh])))
@@ -257,7 +260,7 @@ class _Layers:
             if not self.nodes[lay]:
                 return lay
         for lay in range(L - 2, -1, -1):
-            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1]]
+            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1] if not n.forward]
             self._add(lay, [q for q in qs if q is not None])
         return None
 
