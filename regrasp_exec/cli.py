@@ -73,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--no-motion", action="store_true", help="grasp partition only")
     w.add_argument("--simulate", action="store_true",
                    help="check every feasible motion in MuJoCo (a physics column in the summary)")
+    w.add_argument("--grasp-choices", type=int, default=None, metavar="N",
+                   help="feasible grasps compared per group, the fastest kept (default 1; "
+                        "regrasp run compares 2)")
+    w.add_argument("--last-grasp-choices", type=int, default=None, metavar="N",
+                   help="the same for the last group (default 2; regrasp run compares 3)")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
 
     t = sub.add_parser("tasks", help="write a random task suite (plan files)")
@@ -288,10 +293,13 @@ def _cmd_sweep(args) -> int:
     if args.random_tasks is not None and args.poses is not None:
         raise InputError("--poses", "", "no --poses with --random-tasks (each task runs once, "
                          "where the generator placed its object)", args.poses)
+    choices = {k: v for k, v in (("grasp_choices", args.grasp_choices),
+                                 ("last_grasp_choices", args.last_grasp_choices))
+               if v is not None}  # else SweepOptions' defaults
     summary = run_sweep(args.plans, SweepOptions(
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
-        out=args.out, random_tasks=args.random_tasks, simulate=args.simulate,
+        out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, **choices,
     ), progress=sys.stderr)
     print(summary.table)
     print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "

@@ -11,7 +11,7 @@ an interrupted sweep loses nothing and a rerun skips the trials already done; a
 failing or crashing trial is recorded with its error. At the end
 ``summary.md`` and ``summary.csv`` count, per object and skeleton, the trials,
 the feasible ones, min and max alpha and the failure reasons (like the paper's
-Table I).
+Table I; :mod:`regrasp_exec.sweep_summary`).
 """
 
 from __future__ import annotations
@@ -25,13 +25,13 @@ import math
 import os
 import time
 import zlib
-from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .exceptions import InputError
+from .sweep_summary import failure_lines, summarize, summary_tables
 
 logger = logging.getLogger(__name__)
 
@@ -60,6 +60,12 @@ class SweepOptions:
             ``seed``) instead of plan files; ``poses`` is then not used.
         simulate: Check every feasible motion in MuJoCo (:mod:`regrasp_exec.simulate`):
             a ``physics`` record per trial, a physics column and section in the summary.
+        grasp_choices, last_grasp_choices: Feasible grasps compared per group and for the
+            last group (:class:`executive.RunOptions`; a group tries ``grasp_choices`` more
+            grasps after its first feasible one, the last group ``last_grasp_choices - 1``).
+            Fewer than a single run's 2 and 3: a sweep is a feasibility study, and the
+            comparison is a third of its planning time (DESIGN.md, "The robot motion");
+            2 and 3 give the trials of ``regrasp run``.
     """
 
     poses: int = 4
@@ -71,6 +77,17 @@ class SweepOptions:
     out: Path = Path("out/sweep")
     random_tasks: int | None = None
     simulate: bool = False
+    grasp_choices: int = 1
+    last_grasp_choices: int = 2
+
+    def run_options(self):
+        """The :class:`executive.RunOptions` of each trial."""
+        from .executive import RunOptions
+
+        return RunOptions(motion=self.motion, grasp_choices=self.grasp_choices,
+                          choice_tries=self.grasp_choices,
+                          last_grasp_choices=self.last_grasp_choices,
+                          last_choice_tries=self.last_grasp_choices - 1)
 
 
 @dataclass(frozen=True)
@@ -233,9 +250,10 @@ def _physics(result, plan) -> dict | None:
             "wall_time_s": round(sim.wall_time_s, 3)}
 
 
-def run_trial(trial: Trial, motion: bool, work_dir: str, simulate: bool = False) -> dict:
+def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False) -> dict:
     """Run one trial (and its physics check with ``simulate``); never raises (errors are
-    recorded)."""
+    recorded). ``motion``: a :class:`executive.RunOptions`, or a bool (plan the motion or
+    not, with the run's defaults)."""
     from .executive import RunOptions, run_plan
     from .plan import load_plan
 
@@ -248,7 +266,8 @@ def run_trial(trial: Trial, motion: bool, work_dir: str, simulate: bool = False)
         rec["motions"] = ",".join(m.kind for m in plan.motions)
         rec["skeleton"] = trial.skeleton or rec["motions"]
         run = _moved_plan(plan, trial, Path(work_dir)) if trial.perturb else plan
-        result = run_plan(run, RunOptions(motion=motion))
+        options = motion if isinstance(motion, RunOptions) else RunOptions(motion=bool(motion))
+        result = run_plan(run, options)
         rep = result.report
         certified, certificate = _certified(rep)
         rec.update({
@@ -337,7 +356,7 @@ def _run_process(todo, options, work_dir, emit, trial_fn=None):
     ctx = get_context("spawn")
     broken: list[Trial] = []
     with ProcessPoolExecutor(max_workers=options.workers, mp_context=ctx) as ex:
-        futures = {ex.submit(trial_fn, t, options.motion, work_dir): t for t in todo}
+        futures = {ex.submit(trial_fn, t, options.run_options(), work_dir): t for t in todo}
         for f in as_completed(futures):
             try:
                 emit(f.result())
@@ -348,7 +367,7 @@ def _run_process(todo, options, work_dir, emit, trial_fn=None):
     for t in sorted(broken, key=todo.index):
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
             try:
-                emit(ex.submit(trial_fn, t, options.motion, work_dir).result())
+                emit(ex.submit(trial_fn, t, options.run_options(), work_dir).result())
             except Exception as e:
                 emit(_crash_record(t, e))
 
@@ -369,7 +388,8 @@ def _run_ray(todo, options, work_dir, emit):
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_trial)
-        pending = [remote.remote(t, options.motion, work_dir, options.simulate) for t in todo]
+        pending = [remote.remote(t, options.run_options(), work_dir, options.simulate)
+                   for t in todo]
         index = {p: t for p, t in zip(pending, todo)}
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -382,124 +402,6 @@ def _run_ray(todo, options, work_dir, emit):
     finally:
         if started:
             ray.shutdown()
-
-
-SUMMARY_COLUMNS = ["trials", "feasible", "certified infeasible", "planner failures", "alpha",
-                   "failure causes"]
-
-
-def _simulated(records: list[dict]) -> bool:
-    return any("physics" in r for r in records)
-
-
-def _columns(records: list[dict]) -> list[str]:
-    """SUMMARY_COLUMNS, with ``physics`` before the failure causes when trials were simulated."""
-    if _simulated(records):
-        return SUMMARY_COLUMNS[:-1] + ["physics"] + SUMMARY_COLUMNS[-1:]
-    return SUMMARY_COLUMNS
-
-
-def _physics_cell(recs: list[dict]) -> str:
-    """``passed/simulated pass``, and the physics failure causes."""
-    sims = [r["physics"] for r in recs if r.get("physics")]
-    causes = Counter(p["cause"] for p in sims if not p["ok"])
-    text = f"{sum(p['ok'] for p in sims)}/{len(sims)} pass"
-    return text + "".join(f"; {k} x{v}" for k, v in causes.most_common())
-
-
-def _row(recs: list[dict], physics: bool = False) -> list:
-    """The summary columns of a group of trial records (with ``physics``, its column too)."""
-    feasible = sum(bool(r.get("feasible")) for r in recs)
-    certified = sum(r.get("certified") is True for r in recs if not r.get("feasible"))
-    alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
-    alpha = "-" if not alphas else (f"{min(alphas)}" if min(alphas) == max(alphas)
-                                     else f"{min(alphas)}-{max(alphas)}")
-    causes = Counter(r["failure"] for r in recs if r.get("failure"))
-    physics = [_physics_cell(recs)] if physics else []
-    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha, *physics,
-            "; ".join(f"{k} x{v}" for k, v in causes.most_common()) or "-"]
-
-
-def _group(records: list[dict], key, physics: bool = False) -> list[list]:
-    groups: dict[tuple, list[dict]] = defaultdict(list)
-    for r in records:
-        groups[key(r)].append(r)
-    return [list(k) + _row(v, physics) for k, v in sorted(groups.items())]
-
-
-def _markdown(header: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def _kind(r: dict) -> str:
-    return str(r.get("kind") or r.get("object") or "?")
-
-
-def summarize(records: list[dict]) -> tuple[str, list[list]]:
-    """Markdown table and CSV rows per (object, skeleton), with a total row.
-
-    The object is the record's ``kind`` (the object itself for plan sweeps)."""
-    header = ["object", "skeleton"] + _columns(records)
-    sim = _simulated(records)
-    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))), sim)
-    total = ["all", ""] + _row(records, sim)[:-1] + [""]
-    return _markdown(header, rows + [total]), [header] + rows + [total]
-
-
-def summary_tables(records: list[dict]) -> str:
-    """summary.md's tables: per (object, skeleton), per skeleton, per object, per failure cause."""
-    sim = _simulated(records)
-    total = ["all"] + _row(records, sim)[:-1] + [""]
-    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),), sim)
-    by_kind = _group(records, lambda r: (_kind(r),), sim)
-    causes: dict[str, list[dict]] = defaultdict(list)
-    for r in records:
-        if not r.get("feasible"):
-            causes[str(r.get("failure") or "infeasible")].append(r)
-    cause_rows = sorted(([k, len(v), sum(r.get("certified") is True for r in v)]
-                         for k, v in causes.items()), key=lambda row: (-row[1], row[0]))
-    columns = _columns(records)
-    return "\n\n".join([
-        "## By object and skeleton\n\n" + summarize(records)[0],
-        "## By skeleton\n\n" + _markdown(["skeleton"] + columns, by_skeleton + [total]),
-        "## By object\n\n" + _markdown(["object"] + columns, by_kind + [total]),
-        "## Failure causes\n\n" + _markdown(["cause", "trials", "certified"], cause_rows
-                                               or [["-", 0, 0]]),
-    ] + _physics_failures(records))
-
-
-def _physics_failures(records: list[dict]) -> list[str]:
-    """summary.md's physics section: every simulated trial that failed, with its numbers."""
-    sims = [r for r in records if r.get("physics")]
-    if not _simulated(records):
-        return []
-    rows = [[r["id"], r["physics"]["cause"], f"{1e3 * r['physics']['max_slip_m']:.1f} / "
-             f"{math.degrees(r['physics']['max_slip_rad']):.1f}",
-             f"{1e3 * max(e['end_error_m'] or 0.0 for e in r['physics']['segments']):.1f} / "
-             f"{math.degrees(max(e['end_error_rad'] or 0.0 for e in r['physics']['segments'])):.1f}",
-             ", ".join(f"{v:.2f}" for v in r["physics"].get("grasp_eta_n", [])),
-             ", ".join(f"{v:.1f}" for v in r["physics"].get("grasp_eta", [])),
-             r["physics"].get("detail", "")]
-            for r in sims if not r["physics"]["ok"]]
-    head = (f"## Physics (MuJoCo)\n\n{sum(r['physics']['ok'] for r in sims)} of {len(sims)} "
-            "feasible motions pass (every segment ends within 1 cm and 5 deg of its planned "
-            "pose, nothing slips more, nothing falls).")
-    return [head + ("\n\n" + _markdown(
-        ["trial", "cause", "max slip (mm / deg)", "worst end error (mm / deg)",
-         "grasp eta_n (min per grasp)", "grasp eta (min per grasp)", "what happened"], rows)
-        if rows else "")]
-
-
-def _failure_lines(records: list[dict]) -> str:
-    """failures.txt: plan file, cause, certified, reason (tab-separated), one infeasible trial a line."""
-    lines = ["# plan\tcause\tcertified\treason"]
-    for r in records:
-        if not r.get("feasible"):
-            reason = " ".join(str(r.get("reason") or "").split())
-            lines.append(f"{r.get('plan')}\t{r.get('failure')}\t{r.get('certified')}\t{reason}")
-    return "\n".join(lines) + "\n"
 
 
 def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> SweepSummary:
@@ -516,6 +418,10 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
         raise InputError("--backend", "", "one of process, ray", options.backend)
     if options.workers < 1:
         raise InputError("--workers", "", "at least 1 worker", options.workers)
+    for key, n in (("--grasp-choices", options.grasp_choices),
+                   ("--last-grasp-choices", options.last_grasp_choices)):
+        if n < 1:
+            raise InputError(key, "", "at least 1 grasp compared", n)
     out = Path(options.out)
     if options.random_tasks is not None:
         if plan_paths:
@@ -566,11 +472,13 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
     table, rows = summarize(records)
     (out / "summary.md").write_text(
         f"# Sweep summary\n\n{len(records)} trials ({what}, motion "
-        f"{'on' if options.motion else 'off'})\n\n{summary_tables(records)}\n")
+        f"{'on' if options.motion else 'off'}; feasible grasps compared per group "
+        f"{options.grasp_choices}, for the last {options.last_grasp_choices})\n\n"
+        f"{summary_tables(records)}\n")
     buf = io.StringIO()
     csv.writer(buf).writerows(rows)
     (out / "summary.csv").write_text(buf.getvalue())
-    (out / "failures.txt").write_text(_failure_lines(records))
+    (out / "failures.txt").write_text(failure_lines(records))
     return SweepSummary(
         total=len(trials), done=len(todo), skipped=skipped,
         feasible=sum(bool(r.get("feasible")) for r in records), elapsed_s=elapsed,

@@ -15,11 +15,11 @@ ORDER = [
     "exceptions", "plan_types", "yaml_input", "robot_file", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "candidates", "metric_model", "metric_conic", "cone_algebra", "conic_ipm", "metric_fast",
     "metric_reference", "grasp_metric", "regions",
-    "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "topp", "path_geometry", "retiming", "axis_ik", "certify", "reach", "carry",
+    "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "hand_check", "topp", "path_geometry", "retiming", "axis_ik", "certify", "reach", "carry",
     "smoothing",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing",
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
-    "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep", "cli",
+    "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep_summary", "sweep", "cli",
 ]
 # A stage is a module (plan.py) or a subpackage of modules (executive/), one stage of ORDER.
 MODULES = sorted([p.stem for p in PKG.glob("*.py") if p.stem != "__init__"]

@@ -226,3 +226,29 @@ def test_a_depth_image_plan_moves_as_its_cut_out_cloud(tmp_path):
     rec = run_trial(trial, False, str(tmp_path))
     assert rec["error"] is None and rec["feasible"], rec
     assert rec["object"].startswith("depth image ")
+
+
+def test_sweep_grasp_choices_reach_the_trials_and_run_s_reproduce_a_run():
+    from regrasp_exec.executive import RunOptions
+
+    light = SweepOptions().run_options()
+    assert (light.grasp_choices, light.last_grasp_choices, light.last_choice_tries) == (1, 2, 1)
+    assert light.motion
+    # a sweep with regrasp run's choices runs each trial as regrasp run would
+    assert SweepOptions(grasp_choices=2, last_grasp_choices=3).run_options() == RunOptions()
+    assert not SweepOptions(motion=False).run_options().motion
+
+
+def test_sweep_summary_states_the_grasp_choices(tmp_path):
+    run_sweep(PLANS[:1], SweepOptions(poses=1, seed=0, motion=False, out=tmp_path,
+                                      grasp_choices=2, last_grasp_choices=3))
+    first = (tmp_path / "summary.md").read_text().splitlines()[2]
+    assert "feasible grasps compared per group 2, for the last 3" in first
+
+
+def test_sweep_rejects_zero_grasp_choices(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "regrasp_exec.cli", "sweep", str(PLANS[0]),
+                        "--last-grasp-choices", "0", "--out", str(tmp_path / "s")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "--last-grasp-choices" in r.stderr and "at least 1 grasp compared" in r.stderr
