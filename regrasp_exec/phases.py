@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "CLOSE_FROM_M",
     "OPEN_MARGIN_M",
     "clearance_reports",
     "coverage_label",
@@ -39,6 +40,7 @@ __all__ = [
 
 NOT_COVERED = "deviation not covered"  # the label's tail when the spline is not covered
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
+CLOSE_FROM_M = 0.002  # the fingers close to this much wider than the grasp while approaching
 
 
 def r_(x, nd: int = 6):
@@ -272,15 +274,13 @@ def retimed_p2p(robot, name, gi, group, qs, opening, oMobj, clearance):
 
 
 def static_phase(robot, name, gi, group, q, w0, w1, oMobj, grip):
-    """The arm at rest while the fingers move from ``w0`` to ``w1`` (m) at ``grip.speed``
-    and then rest ``grip.settle_s`` (a :class:`plan.GripperSpec`)."""
+    """The arm at rest while the fingers move from ``w0`` to ``w1`` (m), their rate at most
+    ``grip.speed`` (a trapezoidal profile, :meth:`plan.GripperSpec.opening_at`), and then
+    rest ``grip.settle_s``."""
     dt = 0.001
     n = int(round(grip.move_time(w0, w1) / dt)) + 1
     t = np.arange(n) * dt
-    moving = max(abs(w1 - w0) / grip.speed, dt)
-    s = np.minimum(t / moving, 1.0)
-    s = s * s * (3 - 2 * s)  # smooth finger motion, then at rest
-    return make_phase(robot, name, gi, group, t, np.tile(q, (n, 1)), w0 + (w1 - w0) * s,
+    return make_phase(robot, name, gi, group, t, np.tile(q, (n, 1)), grip.opening_at(w0, w1, t),
                       np.broadcast_to(oMobj, (n, 4, 4)), None, stops=0,
                       limit_fractions=(0.0, 0.0, 0.0), coverage="static", path_deviation=0.0)
 

@@ -7,6 +7,7 @@ these from a plan file, :mod:`.robot_file` the :class:`RobotSpec` from a robot f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -219,7 +220,9 @@ class GripperSpec:
         sigma: Torsional friction coefficient (m): ``|mz| <= sigma fz``.
         f_max: Largest normal force of one finger (N).
         finger_depth: Usable finger pad depth from the TCP (m).
-        speed: Rate of change of the opening (m/s) when the fingers close or open.
+        speed: Largest rate of change of the opening (m/s) when the fingers close or open.
+        acceleration: Rate at which that rate changes (m/s^2): the opening follows a
+            trapezoidal velocity profile, at most ``speed``, reached at this acceleration.
         settle_s: Time the fingers rest after moving (s): at the object, for the grasp
             force to build; open, for it to vanish before the arm moves.
     """
@@ -230,11 +233,32 @@ class GripperSpec:
     f_max: float = 30.0
     finger_depth: float = 0.02
     speed: float = 0.1
+    acceleration: float = 2.0
     settle_s: float = 0.1
 
     def move_time(self, w0: float, w1: float) -> float:
-        """Seconds of a close or an open from opening ``w0`` to ``w1`` (m)."""
-        return abs(float(w1) - float(w0)) / self.speed + self.settle_s
+        """Seconds of a close or an open from opening ``w0`` to ``w1`` (m): the fingers'
+        motion and then their rest."""
+        return self.motion_time(w0, w1) + self.settle_s
+
+    def motion_time(self, w0: float, w1: float) -> float:
+        """Seconds the fingers move from opening ``w0`` to ``w1`` (m), trapezoidal profile."""
+        d, v, a = abs(float(w1) - float(w0)), self.speed, self.acceleration
+        return 2.0 * math.sqrt(d / a) if d <= v * v / a else d / v + v / a
+
+    def opening_at(self, w0: float, w1: float, t) -> np.ndarray:
+        """Openings (m) at times ``t`` (s, from the start of the motion) of the trapezoidal
+        move from ``w0`` to ``w1``: ``w0`` before it, ``w1`` after it."""
+        d, v, a = abs(float(w1) - float(w0)), self.speed, self.acceleration
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.motion_time(w0, w1))
+        vp = min(v, math.sqrt(d * a))  # the peak rate (a triangle when the move is short)
+        tr = vp / a  # ramp time
+        T = self.motion_time(w0, w1)
+        up = 0.5 * a * t * t
+        cruise = 0.5 * a * tr * tr + vp * (t - tr)
+        down = d - 0.5 * a * (T - t) ** 2
+        s = np.where(t < tr, up, np.where(t <= T - tr, cruise, down))
+        return float(w0) + np.sign(float(w1) - float(w0)) * np.clip(s, 0.0, d)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ gripper:
   sigma: 0.6            # m, torsional friction coefficient
   f_max: 30.0           # N, per finger
   finger_depth: 0.04    # m, deepest contact below the approach face (TCP 0.045 m beyond the finger base)
-  speed: 0.1            # m/s, opening rate when closing or opening (the Franka Hand's largest, 0.1 m/s)
+  speed: 0.1            # m/s, largest opening rate when closing or opening (the Franka Hand's largest, 0.1 m/s)
+  acceleration: 2.0     # m/s^2, of the opening rate (trapezoidal profile; assumed: the Franka Hand does not publish one)
   settle_s: 0.1         # s, rest after the fingers move (grasp force builds up / vanishes)
 clearance_margin: 0.003   # m: robot links keep this far from the table and from each other (from the object: > 0, the open fingers pass it close)

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from regrasp_exec import plan as plan_mod
 from regrasp_exec.exceptions import InputError, PlanError, RobotFileError
@@ -539,3 +541,26 @@ def test_bad_robot_file_named_by_a_plan_is_reported(tmp_path, monkeypatch):
         load_plan(_write(tmp_path, "robot: broken\n" + _OBJ + _MOT))
     assert info.value.key_path == "srdf"
     assert "broken.yaml" in str(info.value)
+
+
+# ----------------------------------------------------------------------------- the fingers' profile
+
+
+@given(w0=st.floats(0.0, 0.08), w1=st.floats(0.0, 0.08))
+@settings(max_examples=60, deadline=None)
+def test_the_fingers_move_within_their_speed_and_acceleration(w0, w1):
+    """The opening goes from w0 to w1 monotonically, in motion_time, its rate at most the
+    gripper's speed and its change of rate at most its acceleration (1 ms differences)."""
+    from regrasp_exec.plan_types import GripperSpec
+
+    grip = GripperSpec()
+    T = grip.motion_time(w0, w1)
+    assert grip.move_time(w0, w1) == pytest.approx(T + grip.settle_s)
+    t = np.arange(-0.01, T + 0.01, 1e-3)
+    w = grip.opening_at(w0, w1, t)
+    assert w[0] == w0 and grip.opening_at(w0, w1, [T])[0] == pytest.approx(w1, abs=1e-12)
+    assert np.all(np.diff(w) * np.sign(w1 - w0) >= -1e-15)  # monotone
+    assert np.abs(np.diff(w)).max(initial=0.0) / 1e-3 <= grip.speed * (1 + 1e-9)
+    assert np.abs(np.diff(w, 2)).max(initial=0.0) / 1e-6 <= grip.acceleration * (1 + 1e-6)
+    if abs(w1 - w0) >= grip.speed ** 2 / grip.acceleration:  # it reaches the speed
+        assert T == pytest.approx(abs(w1 - w0) / grip.speed + grip.speed / grip.acceleration)

@@ -211,6 +211,21 @@ def test_catches_a_velocity_spike(base):
     assert r.max_velocity_ratio > 4.0
 
 
+def test_catches_the_fingers_jumping(base):
+    """The opening may change only at the gripper's speed: a 2 mm jump of it in one
+    millisecond where the arm moves (a transit) is caught."""
+    report, traj, r0 = base
+    assert not any("finger opening" in f for f in r0.failures), r0.summary()
+    assert 0.5 < r0.max_finger_speed_ratio <= 1.02  # the fingers move, within their speed
+    bad = _copy(traj)
+    k = _phase_samples(report, traj, "transit")
+    bad["gripper"][k[len(k) // 2]:k[-1] + 1] -= 0.002
+    r = check_trajectory(report, bad, parts=("limits",))
+    assert any(f.startswith("limits: the finger opening changes at 2 m/s") for f in r.failures), \
+        r.summary()
+    assert r.max_finger_speed_ratio > 19.0
+
+
 def test_catches_the_object_shifted_5mm(base):
     report, traj, r0 = base
     assert not _failures(r0, "screw") and not _failures(r0, "rigid"), r0.summary()

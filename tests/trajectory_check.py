@@ -11,7 +11,9 @@ and the object box, and checks ``trajectory.npz`` against ``report.json``:
     last sample) by finite differences of ``q`` (1 ms steps) within the robot file's
     limits times ``1 + DERIVATIVE_SLACK``. The k-th finite difference divided by
     ``dt**k`` is a weighted mean of the k-th derivative, so a profile that keeps
-    its limits keeps them sample-wise too; the slack only covers rounding.
+    its limits keeps them sample-wise too; the slack only covers rounding. The finger
+    opening changes at most at the gripper's ``speed`` from sample to sample (it never
+    jumps, between phases either).
 (b) ``collision``: signed distance > 0 for every pair that is not allowed, at
     samples chosen so that between two checked samples the TCP moves at most
     1 cm and 0.02 rad, every arm joint at most 0.02 rad, the fingers at most
@@ -132,6 +134,8 @@ class TrajectoryCheck:
         max_acceleration_ratio: Largest ``|qdd| / a_max``.
         max_jerk_ratio: Largest ``|qddd| / j_max``.
         worst_derivative: ``(quantity, joint, time s)`` of the largest ratio.
+        max_finger_speed_ratio: Largest rate of change of the opening (finite differences)
+            over the gripper's ``speed``.
         collision_checks: Number of samples checked for collision.
         max_check_step_m: Largest TCP translation between two checked samples (m).
         min_clearance: Smallest signed distance of a pair that is not allowed to touch (m).
@@ -163,6 +167,7 @@ class TrajectoryCheck:
     max_acceleration_ratio: float = 0.0
     max_jerk_ratio: float = 0.0
     worst_derivative: tuple[str, str, float] = ("", "", 0.0)
+    max_finger_speed_ratio: float = 0.0
     collision_checks: int = 0
     max_check_step_m: float = 0.0
     min_clearance: float = math.inf
@@ -193,7 +198,8 @@ class TrajectoryCheck:
             f"samples {self.samples} ({self.duration_s:.3f} s), parts {','.join(self.parts)}",
             f"joint margin {self.min_joint_margin:.4f} rad ({self.margin_joint}); ratios v "
             f"{self.max_velocity_ratio:.3f} a {self.max_acceleration_ratio:.3f} j "
-            f"{self.max_jerk_ratio:.3f} (worst {self.worst_derivative})",
+            f"{self.max_jerk_ratio:.3f} (worst {self.worst_derivative}), fingers "
+            f"{self.max_finger_speed_ratio:.3f} of their speed",
             f"collision: {self.collision_checks} checks (max TCP step {self.max_check_step_m:.4f} m), "
             f"min clearance {self.min_clearance:.4f} m {self.closest_pair} at "
             f"{self.closest_time_s:.3f} s, table penetration {self.max_table_penetration:.5f} m",
@@ -510,7 +516,8 @@ def _screw_fit(seg: dict, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 # ----------------------------------------------------------------- the parts
 
 
-def _check_limits(world: World, q: np.ndarray, t: np.ndarray, out: dict, fails: list) -> None:
+def _check_limits(world: World, q: np.ndarray, t: np.ndarray, out: dict, fails: list,
+                  grip: np.ndarray | None = None) -> None:
     names = world.spec.arm_joints
     margin = np.minimum(q - world.q_min, world.q_max - q)
     k, j = np.unravel_index(np.argmin(margin), margin.shape)
@@ -537,6 +544,16 @@ def _check_limits(world: World, q: np.ndarray, t: np.ndarray, out: dict, fails: 
             fails.append(f"limits: {key} of {names[j]} is {r:.3f} x its limit at "
                          f"t={tp[k]:.3f} s ({n_over} samples over the limit)")
     out["worst_derivative"] = worst[:3]
+    if grip is not None and len(grip) > 1:
+        # the fingers: their opening changes at most at the gripper's speed (no jumps)
+        rate = np.abs(np.diff(np.asarray(grip, dtype=float))) / DT
+        k = int(np.argmax(rate))
+        r = float(rate[k]) / world.spec.gripper.speed
+        out["max_finger_speed_ratio"] = r
+        if r > 1.0 + DERIVATIVE_SLACK:
+            fails.append(f"limits: the finger opening changes at {rate[k]:.4g} m/s at "
+                         f"t={t[k + 1]:.3f} s ({r:.3f} x the gripper's speed "
+                         f"{world.spec.gripper.speed} m/s)")
 
 
 def _check_indices(tcp: np.ndarray, q: np.ndarray, grip: np.ndarray, obj: np.ndarray,
@@ -890,7 +907,7 @@ def check_trajectory(report: dict, traj: dict[str, np.ndarray], world: World | N
         world = world or build_world(report)
         tcp = _tcp_poses(world, traj["q"]) if {"collision", "rigid"} & set(parts) else None
         if "limits" in parts:
-            _check_limits(world, traj["q"], traj["t"], out, fails)
+            _check_limits(world, traj["q"], traj["t"], out, fails, traj.get("gripper"))
         kind = np.full(T, "", dtype=object)
         if "screw" in parts or "collision" in parts:
             sub: list[str] = []
