@@ -12,7 +12,12 @@
   interpolates with quintic splines) and at the phase's last sample. A gripper command
   is ``grasp`` (closing onto the object: ``width``, ``speed``, ``force`` = ``f_max`` of the
   robot file, as ``franka_msgs/action/Grasp`` takes them) or ``move`` (``width``,
-  ``speed``).
+  ``speed``); ``speed`` is the largest rate of the planned opening (the gripper's speed
+  for a move long enough to reach it). Where the fingers move while the arm moves (they
+  open on during a retreat, move to the next grasp's opening in a transit, close most of
+  the way during an approach), the trajectory step in which such a move starts has a
+  ``gripper`` entry too: a ``move`` (``width``: where that move ends, perhaps in a later
+  step; ``speed``) to send at its ``start_time_s``, alongside the trajectory.
 - ``csv`` (``trajectory.csv``): every 1 kHz sample, as a libfranka-style control loop
   reads them, one line per 1 ms tick: ``t``, the 7 joint positions, velocities and
   accelerations (named after the joints), the planned ``gripper_width`` (m), the
@@ -124,6 +129,7 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
            f"joint_names: [{', '.join(names)}]",
            f"finger_joints: [{', '.join(spec.finger_joints)}]",
            f"sample_period_s: {_num(DT)}", f"stride: {stride}", "steps:"]
+    moves = _finger_moves(t, width, _arm_moves(q, phase))
     for pid, a, b in _spans(phase):
         ph = phases[pid]
         duration = t[min(b, len(t) - 1)] - t[a]  # to the next phase's first sample
@@ -132,7 +138,9 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
                 f"start_time_s: {_num(t[a])}, duration_s: {_num(round(duration, 9))}, ")
         if np.ptp(q[a:b], axis=0).max(initial=0.0) > 0.0:
             idx = sorted(set(range(a, b, stride)) | {b - 1})
-            out.append(head + "kind: trajectory,")
+            # the fingers may move alongside (a gripper move sent during the trajectory)
+            along = "".join(m + ", " for k0, m in moves if a <= k0 < b)
+            out.append(head + "kind: trajectory, " + along)
             out.append("     trajectory: {header: {frame_id: ''}, joint_names: "
                        f"[{', '.join(names)}], points: [")
             for k in idx:
@@ -141,8 +149,9 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
                            f"accelerations: {_flow(qdd[k])}, time_from_start: "
                            f"{{sec: {ns // 1_000_000_000}, nanosec: {ns % 1_000_000_000}}}}},")
             out.append("     ]}}")
+            continue
         if np.ptp(width[a:b]) > 0.0:
-            speed = round(abs(width[b - 1] - width[a]) / max(duration, DT), 9)
+            speed = _peak_rate(width, a, b)
             if grasp[b - 1] and width[b - 1] < width[a]:
                 cmd = (f"command: grasp, width: {_num(width[b - 1])}, speed: {_num(speed)}, "
                        f"force: {_num(spec.gripper.f_max)}}}")
@@ -153,6 +162,34 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
     path.write_text("\n".join(out) + "\n")
     logger.info("wrote %s (%.1f MB)", path, path.stat().st_size / 1e6)
     return path
+
+
+def _peak_rate(width: np.ndarray, a: int, b: int) -> float:
+    """The largest rate of change of the opening over samples ``a`` to ``b`` (m/s)."""
+    return round(float(np.abs(np.diff(width[max(a - 1, 0):b])).max(initial=0.0)) / DT, 9)
+
+
+def _arm_moves(q: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Per sample, whether it is in a phase where the arm moves (a trajectory step)."""
+    out = np.zeros(len(q), dtype=bool)
+    for _, a, b in _spans(phase):
+        out[a:b] = np.ptp(q[a:b], axis=0).max(initial=0.0) > 0.0
+    return out
+
+
+def _finger_moves(t: np.ndarray, width: np.ndarray, moving: np.ndarray) -> list[tuple[int, str]]:
+    """Every move of the fingers while the arm moves (a run of samples of trajectory steps
+    whose opening changes; a gripper step's own move is its command) as ``(its first
+    sample, its gripper entry)``: to the width where it ends, at its largest rate."""
+    step = (np.abs(np.diff(width)) > 0.0) & moving[1:] & moving[:-1]
+    changing = np.concatenate([[False], step, [False]])
+    edges = np.flatnonzero(np.diff(changing.astype(int)))
+    out = []
+    for a, b in zip(edges[::2], edges[1::2]):  # samples a..b: the opening changes a -> b
+        a, b = int(a), int(b)
+        out.append((a, f"gripper: {{command: move, width: {_num(width[b])}, speed: "
+                       f"{_num(_peak_rate(width, a + 1, b + 1))}, start_time_s: {_num(t[a])}}}"))
+    return out
 
 
 def read_ros2(path: str | Path) -> dict:

@@ -7,6 +7,15 @@ tangent, times the spline through all the samples as one path
 (:func:`retiming.retime_path`), collision-checks that spline itself, and falls back to
 stopping at the via points when no rounding of the corners is free. A retreat waits as
 a :class:`Lead` until the next transit is known (or is timed alone at the end).
+
+**The fingers between two grasps.** The retreat keeps the previous grasp's opening, the
+approach needs the next one's. When they differ, the fingers move during the transit,
+from its start, on the gripper's trapezoidal profile (:meth:`plan.GripperSpec.opening_at`,
+at most its speed): each sample of the timed path is checked at the opening it has then
+(the swept bound covers the fingers' motion in between), and the motion must be done
+before the pre-grasp. When no rounding allows that, the transit starts with the arm at
+rest at the retreat's end while the fingers move (checked there at every opening on the
+way), and then runs at the next opening. The finger opening never jumps.
 """
 
 from __future__ import annotations
@@ -24,15 +33,19 @@ from .phases import (
     make_phase,
     path_error,
     retimed_path,
+    static_phase,
 )
 
-__all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "Lead", "retimed_transit"]
+__all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "FingerSchedule", "Lead", "retimed_transit"]
 
 
 BLEND_TOLERANCES = (np.inf, 0.1, 0.03)
 """How far (rad) a transit may cut its via-point corners, tried in this order."""
 ENTRY_RAD = 0.15
 """The transit enters the approach along the approach's tangent over at most this (rad)."""
+OPEN_FIRST_M = 0.002
+"""The open phase opens the fingers this much wider than the grasp (m) when they can open on
+during the retreat (else to the retreat's opening)."""
 
 
 def _tangent_vertex(end: np.ndarray, nxt: np.ndarray, tangent: np.ndarray, q_min, q_max):
@@ -90,7 +103,11 @@ class Lead:
         opening: Finger opening during it (m).
         oMobj: Where the object rests (4,4).
         gi, group: The grasp group it ends.
-        check: ``check(qs, deviation=) -> CollisionReport`` in its own scene and opening.
+        check: ``check(qs, deviation=, opening=) -> CollisionReport`` in its own scene (at
+            ``opening`` unless given one per sample).
+        width: The grasp's width (m): the fingers open from it (the ``open`` phase, timed
+            with the retreat), to ``opening``, or to a little wider first
+            (``OPEN_FIRST_M``) and then on during the retreat, when its check allows.
     """
 
     q: np.ndarray
@@ -101,14 +118,21 @@ class Lead:
     gi: int
     group: tuple
     check: object
+    width: float
 
-    def alone(self, robot, recheck: bool = True) -> Phase:
-        """The retreat timed on its own, from rest to rest, checked again with the timed
-        spline's deviation (``recheck``; False: for its robot time only, e.g. to compare
-        grasps whose retreat runs into a later transit, which checks it joined)."""
-        return retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
-                            self.oMobj, self.clearance, self.ref, None,
-                            recheck=self._recheck if recheck else None)
+    def open_phase(self, robot, to: float) -> Phase:
+        """The fingers open from the grasp's width to ``to`` (m), the arm at rest."""
+        return static_phase(robot, "open", self.gi, self.group, self.q[0], self.width, to,
+                            self.oMobj, robot.spec.gripper)
+
+    def alone(self, robot, recheck: bool = True) -> list[Phase]:
+        """The open and the retreat timed on its own, from rest to rest, checked again with
+        the timed spline's deviation (``recheck``; False: for its robot time only, e.g. to
+        compare grasps whose retreat runs into a later transit, which checks it joined)."""
+        return [self.open_phase(robot, self.opening),
+                retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
+                             self.oMobj, self.clearance, self.ref, None,
+                             recheck=self._recheck if recheck else None)]
 
     def _recheck(self, deviation):
         rep = self.check(self.q, deviation=deviation)
@@ -128,8 +152,34 @@ def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:
     return d1 / n if n > 0 else None
 
 
+@dataclass(frozen=True)
+class FingerSchedule:
+    """The fingers' opening along one timed motion (a retreat, transit and approach).
+
+    Attributes:
+        grip: The gripper (:class:`plan.GripperSpec`): each move follows its trapezoidal
+            profile (:meth:`plan.GripperSpec.opening_at`).
+        w_start: Opening before the first move (m).
+        moves: ``(t_start, w0, w1)`` per move, in order (s from the motion's start, m);
+            after a move the fingers rest at its ``w1``.
+    """
+
+    grip: object
+    w_start: float
+    moves: tuple = ()
+
+    def at(self, t) -> np.ndarray:
+        """Openings (m) at times ``t`` (s from the motion's start)."""
+        t = np.asarray(t, dtype=float)
+        w = np.full(t.shape, float(self.w_start))
+        for t0, w0, w1 in self.moves:
+            w = np.where(t >= t0, self.grip.opening_at(w0, w1, t - t0), w)
+        return w
+
+
 def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
-                    approach_q, approach_ref, approach_clearance, lead: Lead | None = None):
+                    approach_q, approach_ref, approach_clearance, lead: Lead | None = None,
+                    close_to: float | None = None):
     """Transit through the via points ``qs`` and approach ``approach_q``, one motion
     (``lead``: the previous group's retreat before it, in the same motion).
 
@@ -138,58 +188,154 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     the transit's corners are rounded (as far as ``BLEND_TOLERANCES`` allows, first the
     widest), it leaves the retreat along the retreat's tangent and enters the approach
     along the approach's, and the spline through all samples is timed as one path.
-    ``check(qs, deviation=...)`` (collision.check_path of this scene, opening and object)
-    checks that spline itself (its knots, and the distance of the spline from its chords
-    as the deviation), ``lead.check`` the retreat's part. When every rounding collides,
-    the retreat is timed alone and the transit stops at each via point and at the
-    pre-grasp, on the checked polyline ``qs`` (``transit_clearance`` its report).
+    ``check(qs, deviation=..., opening=...)`` (collision.check_path of this scene and
+    object, at ``opening`` unless given one per sample) checks that spline itself (its
+    knots, and the distance of the spline from its chords as the deviation), ``lead.check``
+    the retreat's part. When the retreat's opening is not ``opening``, the fingers move
+    during the transit (the module's docstring). With ``close_to`` (m, between the grasp
+    width and ``opening``) the fingers start closing during the approach so as to reach
+    ``close_to`` when it ends, if the check passes with them so (else they stay open).
+    When every rounding collides, the retreat is timed alone and the transit stops at
+    each via point and at the pre-grasp, on the checked polyline ``qs``
+    (``transit_clearance`` its report), the fingers open during the approach.
 
     Returns:
-        ``[retreat phase (with a lead), transit phase, approach phase]``.
+        ``[retreat phase (with a lead), transit phase, approach phase]`` (the approach's
+        last opening is where the close starts), or the :class:`exceptions.MotionFailure`
+        of the fingers' move when they cannot change their opening at rest at the
+        retreat's end either.
     """
     from .retiming import retime_path
 
     r = robot
+    grip = r.spec.gripper
+    opening = float(opening)
+    w_prev = opening if lead is None else float(lead.opening)  # the retreat's, fully open
+    change = abs(w_prev - opening) > 1e-9  # the fingers move between two grasps
     W = np.asarray(qs, dtype=float)
     A = np.asarray(approach_q, dtype=float)
     tangent = _end_tangent(A, at_end=False)
     head = np.zeros((0, 7)) if lead is None else np.asarray(lead.q, dtype=float)[:-1]
     exit_tangent = None if lead is None else _end_tangent(np.asarray(lead.q, float), True)
+    k_lead = len(head)
     attempts = []
     for tol in BLEND_TOLERANCES if len(W) >= 2 and np.linalg.norm(W[-1] - W[0]) > 1e-9 else ():
         pts = _rounded(W, tangent, tol, r.q_min, r.q_max, exit_tangent=exit_tangent)
         path = np.vstack([head, pts, A[1:]])
+        k_pre = k_lead + len(pts) - 1
         tr = retime_path(path, r.v_max, r.a_max, r.j_max, corner=None,
                          q_limits=(r.q_min, r.q_max))
         if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
             attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
             continue
-        # the spline's deviation from each interval of the samples (the retreat's first)
-        rep = check(path[len(head):], deviation=tr.interval_deviation[len(head):])
-        rep_lead = None if lead is None or not rep.ok else lead.check(
-            lead.q, deviation=tr.interval_deviation[:len(head)])
-        ok = rep.ok and (rep_lead is None or rep_lead.ok)
-        why = rep.failure.detail if not rep.ok else (
-            "free" if ok else f"retreat: {rep_lead.failure.detail}")
-        attempts.append(f"rounded {tol:.3g} rad: {why}")
-        if ok:
+        # when the timed path passes each input sample
+        t_in = np.interp(tr.knots, tr.s, tr.t)
+        plans = _finger_plans(grip, lead, opening, close_to, t_in[k_lead], t_in[k_pre],
+                              float(tr.t[-1]))
+        if not plans:
+            attempts.append(f"rounded {tol:.3g} rad: the fingers would still move at the "
+                            f"pre-grasp ({grip.motion_time(w_prev, opening):.3f} s of finger "
+                            f"motion, {t_in[k_pre] - t_in[k_lead]:.3f} s of transit)")
+            continue
+        widths = [f.at(t_in) for _, f in plans]
+        found, why = None, ""
+        left = list(range(len(plans)))
+        while left:
+            n = left.pop(0)
+            w = widths[n]
+            # the spline's deviation from each interval of the samples (the retreat's first)
+            rep_lead = None if lead is None else lead.check(
+                lead.q, deviation=tr.interval_deviation[:k_lead], opening=w[:k_lead + 1])
+            if rep_lead is not None and not rep_lead.ok:
+                why, lo = f"retreat: {rep_lead.failure.detail}", rep_lead.first_collision
+            else:
+                rep = check(path[k_lead:], deviation=tr.interval_deviation[k_lead:],
+                            opening=w[k_lead:])
+                if rep.ok:
+                    found = (plans[n], rep, rep_lead)
+                    break
+                why, lo = rep.failure.detail, k_lead + (rep.first_collision or 0)
+            # a plan whose fingers are where these were at the collision would collide too
+            win = slice(max(0, lo - 1), lo + 1)
+            left = [m for m in left if not np.allclose(widths[m][win], w[win], atol=1e-9)]
+        attempts.append(f"rounded {tol:.3g} rad: {'free' if found else why}")
+        if found:
+            (open_to, fingers), rep, rep_lead = found
             # checked with the deviation in its requirement: the spline itself is covered
-            return _split_transit(r, gi, group, tr, len(head), len(head) + len(pts) - 1,
-                                  opening, oMobj, rep, rep, approach_ref, lead, rep_lead,
-                                  stops_transit=0, deviation=tr.deviation,
-                                  uncovered=np.zeros_like(tr.deviation))
-    # The retreat alone, then a stop at every via point and at the pre-grasp, on the
-    # checked polyline.
+            return ([] if lead is None else [lead.open_phase(r, open_to)]) + _split_transit(
+                r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep, rep, approach_ref, lead,
+                rep_lead, deviation=tr.deviation, uncovered=np.zeros_like(tr.deviation),
+                fingers=fingers)
+    # The open and the retreat alone, then a stop at every via point and at the pre-grasp,
+    # on the checked polyline, the fingers open while approaching.
     path = np.vstack([W, A[1:]])
     tr = retime_path(path, r.v_max, r.a_max, r.j_max, breaks=range(1, len(W)), corner=None,
                      q_limits=(r.q_min, r.q_max))
     import logging
 
     logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
-    return ([] if lead is None else [lead.alone(r)]) + _split_transit(
+    rest = None
+    if change:
+        # the fingers move first, the arm at rest where the retreat ended
+        rest = check(np.array([W[0], W[0]]), opening=np.array([w_prev, opening]))
+        if not rest.ok:
+            return rest.failure
+    return ([] if lead is None else lead.alone(r)) + _split_transit(
         r, gi, group, tr, 0, len(W) - 1, opening, oMobj, transit_clearance, approach_clearance,
-        approach_ref, None, None, stops_transit=len(tr.stops), deviation=tr.deviation,
-        uncovered=tr.deviation)
+        approach_ref, None, None, deviation=tr.deviation, uncovered=tr.deviation,
+        fingers=FingerSchedule(grip, w_prev, ((0.0, w_prev, opening),) if change else ()),
+        fingers_at_rest=rest)
+
+
+def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: float,
+                  t_pre: float, t_end: float) -> list[tuple[float | None, FingerSchedule]]:
+    """The ways the fingers may move along a retreat, transit and approach timed as one
+    (times in s from its start: the retreat's end ``t_lead``, the pre-grasp ``t_pre``, the
+    end ``t_end``), the fastest first, as ``(open_to, schedule)``: the open phase before
+    them ends at ``open_to`` (None without a retreat).
+
+    1. The open phase opens the fingers by ``OPEN_FIRST_M`` only and they open on during
+       the retreat, to the next grasp's ``opening``; then, with ``close_to``, they close so
+       as to reach ``close_to`` when the approach ends (at rest), starting in the approach
+       or, when it is too short for the move, at the transit's end.
+    2. The open phase opens them to the retreat's opening, they move to ``opening`` from
+       the transit's start (when that differs), and close as in 1.
+    3. The same, open during the approach.
+
+    A way whose fingers would still move at the pre-grasp (or at the end, closing) is left
+    out.
+    """
+
+    def with_closing(w_start, moves, done):
+        if close_to is None or abs(float(close_to) - opening) <= 1e-9:
+            return None
+        T = grip.motion_time(opening, close_to)
+        t_c = max(done, t_end - T)
+        if t_c + T > t_end + 1e-9:
+            return None
+        return FingerSchedule(grip, w_start, moves + ((t_c, opening, float(close_to)),))
+
+    out = []
+    if lead is not None:
+        w1 = min(float(lead.width) + OPEN_FIRST_M, float(lead.opening))
+        done = grip.motion_time(w1, opening)
+        if w1 < float(lead.opening) - 1e-9 and done <= t_pre + 1e-9:
+            moves = ((0.0, w1, opening),)
+            sched = with_closing(w1, moves, done) or FingerSchedule(grip, w1, moves)
+            out.append((w1, sched))
+    w_prev = opening if lead is None else float(lead.opening)
+    moves, done = (), 0.0
+    if abs(w_prev - opening) > 1e-9:
+        done = t_lead + grip.motion_time(w_prev, opening)
+        if done > t_pre + 1e-9:
+            return out
+        moves = ((t_lead, w_prev, opening),)
+    open_to = None if lead is None else w_prev
+    closing = with_closing(w_prev, moves, done)
+    if closing is not None:
+        out.append((open_to, closing))
+    out.append((open_to, FingerSchedule(grip, w_prev, moves)))
+    return out
 
 
 REST_VELOCITY = 5e-3  # rad/s: slower than this on every joint, the arm is at rest
@@ -206,33 +352,57 @@ def _rests(q: np.ndarray, dt: float) -> int:
 
 
 def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a, approach_ref,
-                   lead, rep_lead, stops_transit, deviation, uncovered):
+                   lead, rep_lead, deviation, uncovered, fingers: FingerSchedule,
+                   fingers_at_rest=None):
     """The retreat (with a ``lead``), transit and approach phases of one trajectory, split
     where it reaches the retreat's end (input sample ``k_lead``) and the pre-grasp
-    (``k_pre``)."""
+    (``k_pre``); the fingers' opening from ``fingers`` (time from the trajectory's start).
+    With ``fingers_at_rest`` (that rest's collision report) the fingers' first move comes
+    first, the arm at rest at the transit's start, and the trajectory starts after it."""
 
     def at(k_in: int) -> int:
         s_k = float(tr.knots[k_in])
         return int(np.clip(np.searchsorted(tr.s, s_k - 1e-12), 0, len(tr.t) - 1))
 
     k0, k = at(k_lead), at(k_pre)
-    parts = [("transit", slice(k0, k + 1), rep_t, None, opening, oMobj, gi, group),
-             ("approach", slice(k, None), rep_a, approach_ref, opening, oMobj, gi, group)]
+    parts = [("transit", slice(k0, k + 1), rep_t, None, oMobj, gi, group),
+             ("approach", slice(k, None), rep_a, approach_ref, oMobj, gi, group)]
     if lead is not None:
-        parts.insert(0, ("retreat", slice(0, k0 + 1), rep_lead, lead.ref, lead.opening,
-                         lead.oMobj, lead.gi, lead.group))
+        parts.insert(0, ("retreat", slice(0, k0 + 1), rep_lead, lead.ref, lead.oMobj, lead.gi,
+                         lead.group))
+    dt = float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3
+    t_rest = np.zeros(0)
+    if fingers_at_rest is not None and fingers.moves:
+        t_rest = np.arange(int(np.ceil(_move_s(fingers) / dt)) + 1) * dt
     out = []
-    for name, sl, rep, ref, w, oM, g_i, grp in parts:
-        t = tr.t[sl] - tr.t[sl][0]
-        q = tr.q[sl]
+    for name, sl, rep, ref, oM, g_i, grp in parts:
+        t_abs = tr.t[sl]
+        t = t_abs - t_abs[0]
+        q, qd, qdd, qddd = tr.q[sl], tr.qd[sl], tr.qdd[sl], tr.qddd[sl]
+        width = fingers.at(t_abs + (t_rest[-1] if len(t_rest) else 0.0))
+        c, reps = clearance_reports(rep)
+        if name == "transit" and len(t_rest):
+            # the fingers' move first, the arm at rest at the transit's start
+            width = np.concatenate([fingers.at(t_rest), width[1:]])
+            t = np.concatenate([t_rest, t[1:] + t_rest[-1]])
+            z = np.zeros((len(t_rest) - 1, q.shape[1]))
+            q = np.concatenate([np.repeat(q[:1], len(t_rest) - 1, axis=0), q])
+            qd, qdd, qddd = (np.concatenate([z, x]) for x in (qd, qdd, qddd))
+            c = float(fingers_at_rest.min_clearance) if c is None else min(
+                c, float(fingers_at_rest.min_clearance))
         # a time-optimal law may all but stop in a tight rounded corner, and the via points'
         # stops may fall on either side of the split: count the rests from the samples
-        stops = _rests(q, float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3)
-        c, reps = clearance_reports(rep)
+        stops = _rests(q, dt)
         err = path_error(fk_tcp(r, q), ref) if ref is not None else None
-        lf = limit_fraction_peaks(r, q, tr.qd[sl], tr.qdd[sl], tr.qddd[sl])
-        out.append(make_phase(r, name, g_i, grp, t, q, np.full(len(t), w),
+        lf = limit_fraction_peaks(r, q, qd, qdd, qddd)
+        out.append(make_phase(r, name, g_i, grp, t, q, width,
                               np.broadcast_to(oM, (len(t), 4, 4)), c, err, stops=stops,
                               limit_fractions=lf, coverage=coverage_label(reps, uncovered),
                               path_deviation=float(np.max(deviation))))
     return out
+
+
+def _move_s(fingers: FingerSchedule) -> float:
+    """Seconds of the schedule's first move."""
+    _, w0, w1 = fingers.moves[0]
+    return fingers.grip.motion_time(w0, w1)

@@ -102,3 +102,33 @@ def test_cli_export_and_bad_input(run, tmp_path, capsys):
     assert main(["export", str(tmp_path), "--format", "ros2"]) == 2
     with pytest.raises(InputError, match="stride"):
         export_dir(out, "ros2", tmp_path / "x.yaml", stride=0)
+
+
+def test_ros2_gripper_moves_alongside_the_trajectory(run):
+    """The fingers close most of the way while approaching and open on while retreating:
+    the trajectory step where such a move starts carries it (a gripper move sent at its
+    start time, to where the opening comes to rest), and replaying every step's gripper
+    commands gives the planned opening where each move ends."""
+    result, out, npz = run
+    back = read_ros2(export_dir(out, "ros2"))
+    phases = result.report["motion"]["phases"]
+    t, w = npz["t"], npz["gripper"]
+    along = [(s["phase"], s["gripper"]) for s in back["steps"] if "gripper" in s]
+    assert {"approach", "retreat"} <= {p for p, _ in along} or {"transit", "retreat"} <= {
+        p for p, _ in along}, along
+    for _, g in along:
+        assert g["command"] == "move" and 0.0 < g["speed"] <= 0.1 + 1e-9
+        k = int(round(g["start_time_s"] * 1000))
+        assert w[k + 1] != w[k]  # the fingers start moving there
+        # it ends where the opening stops changing or a gripper step (close, open) takes over
+        static = np.isin(npz["phase"], [i for i, p in enumerate(phases)
+                                        if p["name"] in ("close", "open")])
+        stop = (np.diff(w) == 0.0) | static[1:]
+        end = k + 1 + int(np.flatnonzero(stop[k + 1:])[0])
+        assert g["width"] == pytest.approx(w[end], abs=1e-12)
+    # the close that follows an approach starts within 2 mm of the grasp width
+    for i, p in enumerate(phases):
+        if p["name"] == "close":
+            first = int(np.flatnonzero(npz["phase"] == i)[0])
+            width = next(s for s in back["steps"] if s["phase_index"] == i)["width"]
+            assert w[first] - width <= 0.002 + 1e-9

@@ -41,8 +41,9 @@ class SceneCheck:
         self.planner, self.opening, self.oMobj = planner, float(opening), oMobj
         self.phase, self.group = phase, tuple(group)
 
-    def __call__(self, qs, **kwargs):
-        return self.planner._check(np.asarray(qs), self.opening, self.oMobj, held=False,
+    def __call__(self, qs, opening=None, **kwargs):
+        opening = self.opening if opening is None else opening  # or one per sample
+        return self.planner._check(np.asarray(qs), opening, self.oMobj, held=False,
                                    object_table_allowed=True, phase=self.phase,
                                    segments=self.group, **kwargs)
 
@@ -103,7 +104,7 @@ class _Attempts:
         from ..grasp_order import screw_tcp_path
         from ..grasp_screen import exit_pose
         from ..hand_check import hand_path_hit
-        from ..phases import OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
+        from ..phases import CLOSE_FROM_M, OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
         from ..sclerp import sclerp_path
         from ..smoothing import smooth_self_motion
         from ..transit_timing import Lead, retimed_transit
@@ -210,24 +211,27 @@ class _Attempts:
         # Timing.
         way_there = retimed_transit(
             robot, gi, group, transit_q, open_w, oMobj0,
-            lambda qs, **kw: self._check(qs, open_w, oMobj0, held=False,
-                                         object_table_allowed=True, phase="transit",
-                                         segments=group, **kw),
-            tr, appr_q, approach_path, ap, lead=lead)
+            lambda qs, opening=open_w, **kw: self._check(qs, opening, oMobj0, held=False,
+                                                         object_table_allowed=True,
+                                                         phase="transit", segments=group, **kw),
+            tr, appr_q, approach_path, ap, lead=lead,
+            close_to=min(open_w, width + CLOSE_FROM_M))
+        if isinstance(way_there, MotionFailure):
+            return way_there  # the fingers cannot change their opening for this grasp
         phases = [
             *way_there,
-            static_phase(robot, "close", gi, group, appr_q[-1], open_w, width, oMobj0,
-                         self.grip),
+            # from where the fingers got to while approaching
+            static_phase(robot, "close", gi, group, appr_q[-1], float(way_there[-1].gripper[-1]),
+                         width, oMobj0, self.grip),
             retimed_path(robot, "carry", gi, group, carry_q, width, None,
                          clear_carry or None, carry_tcp, cand.objMtcp, recheck=check_carry),
         ]
         next_lead = None
         if release:
-            phases.append(static_phase(robot, "open", gi, group, carry_q[-1], width, open_w,
-                                       oMobj_end, self.grip))
-            # timed with the next transit (or alone, when nothing follows)
+            # the open and the retreat, timed with the next transit (or alone, when nothing
+            # follows)
             next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
-                             SceneCheck(self, open_w, oMobj_end, "retreat", group))
+                             SceneCheck(self, open_w, oMobj_end, "retreat", group), width)
         # The timed carry must still follow the screws (the time law follows a spline
         # through the joint samples, which may leave the TCP path between them).
         for ph in phases:

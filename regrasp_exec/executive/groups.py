@@ -252,7 +252,7 @@ class _GroupLoop(_Tries):
             break
         feasible = reason is None
         if feasible and lead is not None:
-            phases.append(lead.alone(self.robot))  # the last retreat: nothing follows
+            phases.extend(lead.alone(self.robot))  # the last open and retreat: nothing follows
         traj = concat_phases(phases) if feasible and phases else None
         return MotionResult(feasible, reason, tuple(phases), tuple(executed), tuple(chosen),
                             tuple(splits), tuple(self.attempts), traj,

@@ -330,5 +330,6 @@ def _covered(out) -> bool:
 
 
 def _robot_time(out, alone) -> float:
-    """Seconds of a planned group: its phases and its retreat timed ``alone`` (or None)."""
-    return sum(p.duration for p in out[0]) + (alone.duration if alone is not None else 0.0)
+    """Seconds of a planned group: its phases and its open and retreat timed ``alone`` (a
+    list of phases, or None)."""
+    return sum(p.duration for p in [*out[0], *(alone or ())])
