@@ -318,7 +318,7 @@ def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
 
 
 def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp,
-                 recheck=None):
+                 recheck=None, fingers=None):
     """A joint path retimed along itself; the object follows the TCP when ``objMtcp`` is given.
 
     The robot stops where the reference TCP path ``tcp_ref`` changes screw
@@ -331,6 +331,11 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     deviation in every requirement. When that check passes, the phase is ``swept-bound``;
     when not (the bound with the deviation is weaker than a clearance of a fraction of a
     millimetre), the phase keeps the first reports and says ``deviation not covered``.
+
+    ``fingers(t) -> openings`` (m at times t, s from the phase's start): the fingers move
+    while the arm does; the path is then always checked again, by ``recheck(deviation,
+    opening=...)`` at the opening each sample has when the timed arm passes it, and its
+    failure is returned instead of a phase when that check fails.
     """
     from .retiming import CORNER_RAD, retime_path
 
@@ -348,7 +353,17 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
         obj = tcp @ np.linalg.inv(objMtcp)
     c, reps = clearance_reports(clearance)
     uncovered = tr.deviation  # how far the spline strays beyond what the reports cover
-    if recheck is not None and reps and not all(rep.covers(uncovered) for rep in reps):
+    width = np.full(len(tr.t), opening)
+    if fingers is not None:
+        t_in = np.interp(tr.knots, tr.s, tr.t)  # when the timed path passes each sample
+        again = recheck(tr.interval_deviation if tr.interval_deviation is not None
+                        else tr.deviation, opening=fingers(t_in))
+        if not isinstance(again, (list, tuple)):
+            return again
+        c, reps = clearance_reports(list(again))
+        uncovered = np.zeros_like(tr.deviation)
+        width = fingers(tr.t)
+    elif recheck is not None and reps and not all(rep.covers(uncovered) for rep in reps):
         again = recheck(tr.interval_deviation if tr.interval_deviation is not None
                         else tr.deviation)
         if isinstance(again, (list, tuple)):
@@ -357,8 +372,7 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
             uncovered = np.zeros_like(tr.deviation)
         # else: the bound with the deviation is too weak somewhere (a finger sliding out
         # a fraction of a millimetre from the object): the phase says it is not covered
-    return make_phase(robot, name, gi, group, tr.t, tr.q, np.full(len(tr.t), opening), obj,
-                      c, err, stops=_stops(tr),
+    return make_phase(robot, name, gi, group, tr.t, tr.q, width, obj, c, err, stops=_stops(tr),
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=coverage_label(reps, uncovered),
                       path_deviation=float(tr.deviation.max()))

@@ -128,15 +128,56 @@ class Lead:
     def alone(self, robot, recheck: bool = True) -> list[Phase]:
         """The open and the retreat timed on its own, from rest to rest, checked again with
         the timed spline's deviation (``recheck``; False: for its robot time only, e.g. to
-        compare grasps whose retreat runs into a later transit, which checks it joined)."""
+        compare grasps whose retreat runs into a later transit, which checks it joined).
+
+        With ``recheck``, the open phase opens the fingers only so far that they can open on
+        to ``opening`` during the retreat (at least by ``OPEN_FIRST_M``), when the retreat's
+        check at the openings they then have passes; else it opens them fully first.
+        """
+        if recheck:
+            on = self._opening_on(robot)
+            if on is not None:
+                return on
         return [self.open_phase(robot, self.opening),
                 retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
                              self.oMobj, self.clearance, self.ref, None,
                              recheck=self._recheck if recheck else None)]
 
-    def _recheck(self, deviation):
-        rep = self.check(self.q, deviation=deviation)
+    def _opening_on(self, robot) -> list[Phase] | None:
+        """``[open, retreat]`` with the fingers opening on during the retreat, or None."""
+        from .exceptions import MotionFailure
+
+        grip = robot.spec.gripper
+        w_open = float(self.opening)
+        if w_open - float(self.width) <= OPEN_FIRST_M + 1e-9:
+            return None
+        # the retreat's time at rest-to-rest limits, known after its time law: time it with
+        # the fingers' move as long as it may be, then shorten the move to fit
+        first = retimed_path(robot, "retreat", self.gi, self.group, self.q, w_open,
+                             self.oMobj, None, self.ref, None)
+        w1 = max(float(self.width) + OPEN_FIRST_M,
+                 w_open - _reachable_opening(grip, first.duration))
+        if w1 >= w_open - 1e-9:
+            return None
+        sched = FingerSchedule(grip, w1, ((0.0, w1, w_open),))
+        phase = retimed_path(robot, "retreat", self.gi, self.group, self.q, w_open,
+                             self.oMobj, self.clearance, self.ref, None,
+                             recheck=self._recheck, fingers=sched.at)
+        if isinstance(phase, MotionFailure):
+            return None
+        return [self.open_phase(robot, w1), phase]
+
+    def _recheck(self, deviation, opening=None):
+        rep = self.check(self.q, deviation=deviation, opening=opening)
         return [rep] if rep.ok else rep.failure
+
+
+def _reachable_opening(grip, seconds: float) -> float:
+    """How far (m) the fingers' trapezoidal move gets from rest to rest in ``seconds``."""
+    v, a = grip.speed, grip.acceleration
+    if seconds >= 2.0 * v / a:
+        return v * (seconds - v / a)
+    return a * seconds * seconds / 4.0
 
 
 def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:

@@ -112,7 +112,7 @@ def test_ros2_gripper_moves_alongside_the_trajectory(run):
     result, out, npz = run
     back = read_ros2(export_dir(out, "ros2"))
     phases = result.report["motion"]["phases"]
-    t, w = npz["t"], npz["gripper"]
+    w = npz["gripper"]
     along = [(s["phase"], s["gripper"]) for s in back["steps"] if "gripper" in s]
     assert {"approach", "retreat"} <= {p for p, _ in along} or {"transit", "retreat"} <= {
         p for p, _ in along}, along

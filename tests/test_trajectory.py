@@ -36,6 +36,7 @@ PLANS = {
     "cheezit_pivot3": "plans/cheezit_pivot3.yaml",  # the paper's example, alpha 2
     "domino_pivot3": "plans/domino_pivot3.yaml",  # another box, alpha 2
     "pringles_pour": "plans/pringles_pour.yaml",  # a pour: pickup + screw, in the air
+    "domino_slide_pivot_slide": "plans/domino_slide_pivot_slide.yaml",  # ends with a release
 }
 PERTURB_PLAN = "pringles_pour"
 PHASE_NAMES = {"transit", "approach", "close", "carry", "open", "retreat"}
@@ -104,7 +105,9 @@ def test_run_writes_a_consistent_trajectory(runs, name):
         "every phase has samples"
     assert motion["duration_s"] == pytest.approx(float(traj["t"][-1]), abs=1e-3)
     carry = [p for p in phases if p["name"] == "carry"]
-    assert len(carry) >= report["alpha"]
+    # one carry per executed group at least (alpha over the graspable cells; the paper's
+    # alpha over all candidates may be larger)
+    assert len(carry) >= report.get("alpha_executed", report["alpha"]) >= 1
 
 
 @pytest.mark.parametrize("name", list(PLANS))
@@ -148,6 +151,25 @@ def test_regrasp_retreat_runs_into_the_next_transit(checked):
     end = idx[-1]
     speed = np.abs(q[end + 1] - q[end - 1]).max() / (t[end + 1] - t[end - 1])
     assert speed > 0.05, f"the arm rests ({speed:.4f} rad/s) where the retreat ends"
+
+
+def test_the_fingers_close_while_approaching_and_open_while_retreating(checked):
+    """The close starts within 2 mm of the grasp width (the fingers closed the rest of the
+    way during the approach); every open opens the fingers by less than all the way (2 cm
+    wider than the grasp) and they open on during the retreat, the last one included."""
+    for name in ("cheezit_pivot3", "domino_slide_pivot_slide"):
+        report, traj, _ = checked(name)
+        phases, w = report["motion"]["phases"], traj["gripper"]
+        assert phases[-1]["name"] == "retreat" or name == "cheezit_pivot3"
+        for i, p in enumerate(phases):
+            k = np.flatnonzero(traj["phase"] == i)
+            if p["name"] == "close":
+                assert 0.0 < w[k[0]] - w[k[-1]] <= 0.002 + 1e-9, (name, i)
+            if p["name"] == "open":
+                width = w[k[0]]
+                assert 0.0 < w[k[-1]] - width < 0.02 - 1e-6, (name, i)
+                after = np.flatnonzero(traj["phase"] == i + 1)
+                assert phases[i + 1]["name"] == "retreat" and w[after[-1]] > w[after[0]], (name, i)
 
 
 def test_checked_figures(checked):
