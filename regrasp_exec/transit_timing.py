@@ -220,7 +220,7 @@ class FingerSchedule:
 
 def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
                     approach_q, approach_ref, approach_clearance, lead: Lead | None = None,
-                    close_to: float | None = None):
+                    close_to: float | None = None, late: bool = False):
     """Transit through the via points ``qs`` and approach ``approach_q``, one motion
     (``lead``: the previous group's retreat before it, in the same motion).
 
@@ -236,6 +236,9 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     during the transit (the module's docstring). With ``close_to`` (m, between the grasp
     width and ``opening``) the fingers start closing during the approach so as to reach
     ``close_to`` when it ends, if the check passes with them so (else they stay open).
+    ``late``: the transit ``qs`` was planned at the retreat's opening (at the next one the
+    fingers hit the object where the retreat ends), and the fingers move to ``opening`` at
+    its end, done at the pre-grasp.
     When every rounding collides, the retreat is timed alone and the transit stops at
     each via point and at the pre-grasp, on the checked polyline ``qs``
     (``transit_clearance`` its report), the fingers open during the approach.
@@ -272,7 +275,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
         # when the timed path passes each input sample
         t_in = np.interp(tr.knots, tr.s, tr.t)
         plans = _finger_plans(grip, lead, opening, close_to, t_in[k_lead], t_in[k_pre],
-                              float(tr.t[-1]))
+                              float(tr.t[-1]), late)
         if not plans:
             attempts.append(f"rounded {tol:.3g} rad: the fingers would still move at the "
                             f"pre-grasp ({grip.motion_time(w_prev, opening):.3f} s of finger "
@@ -317,10 +320,13 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
     rest = None
     if change:
-        # the fingers move first, the arm at rest where the retreat ended
-        rest = check(np.array([W[0], W[0]]), opening=np.array([w_prev, opening]))
+        # the fingers move with the arm at rest: where the retreat ended, or (``late``)
+        # at the pre-grasp
+        q_rest = A[0] if late else W[0]
+        rest = check(np.array([q_rest, q_rest]), opening=np.array([w_prev, opening]))
         if not rest.ok:
             return rest.failure
+        rest = ("approach" if late else "transit", rest)
     return ([] if lead is None else lead.alone(r)) + _split_transit(
         r, gi, group, tr, 0, len(W) - 1, opening, oMobj, transit_clearance, approach_clearance,
         approach_ref, None, None, deviation=tr.deviation, uncovered=tr.deviation,
@@ -329,7 +335,8 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
 
 
 def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: float,
-                  t_pre: float, t_end: float) -> list[tuple[float | None, FingerSchedule]]:
+                  t_pre: float, t_end: float,
+                  late: bool = False) -> list[tuple[float | None, FingerSchedule]]:
     """The ways the fingers may move along a retreat, transit and approach timed as one
     (times in s from its start: the retreat's end ``t_lead``, the pre-grasp ``t_pre``, the
     end ``t_end``), the fastest first, as ``(open_to, schedule)``: the open phase before
@@ -343,8 +350,9 @@ def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: flo
        the transit's start (when that differs), and close as in 1.
     3. The same, open during the approach.
 
-    A way whose fingers would still move at the pre-grasp (or at the end, closing) is left
-    out.
+    ``late``: not 1, and in 2 and 3 the fingers move to ``opening`` at the transit's end
+    instead, done at the pre-grasp. A way whose fingers would still move at the pre-grasp
+    (or at the end, closing) is left out.
     """
 
     def with_closing(w_start, moves, done):
@@ -357,7 +365,7 @@ def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: flo
         return FingerSchedule(grip, w_start, moves + ((t_c, opening, float(close_to)),))
 
     out = []
-    if lead is not None:
+    if lead is not None and not late:
         w1 = min(float(lead.width) + OPEN_FIRST_M, float(lead.opening))
         done = grip.motion_time(w1, opening)
         if w1 < float(lead.opening) - 1e-9 and done <= t_pre + 1e-9:
@@ -367,10 +375,12 @@ def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: flo
     w_prev = opening if lead is None else float(lead.opening)
     moves, done = (), 0.0
     if abs(w_prev - opening) > 1e-9:
-        done = t_lead + grip.motion_time(w_prev, opening)
-        if done > t_pre + 1e-9:
+        T = grip.motion_time(w_prev, opening)
+        start = t_pre - T if late else t_lead
+        done = start + T
+        if done > t_pre + 1e-9 or start < t_lead - 1e-9:
             return out
-        moves = ((t_lead, w_prev, opening),)
+        moves = ((start, w_prev, opening),)
     open_to = None if lead is None else w_prev
     closing = with_closing(w_prev, moves, done)
     if closing is not None:
@@ -398,8 +408,9 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
     """The retreat (with a ``lead``), transit and approach phases of one trajectory, split
     where it reaches the retreat's end (input sample ``k_lead``) and the pre-grasp
     (``k_pre``); the fingers' opening from ``fingers`` (time from the trajectory's start).
-    With ``fingers_at_rest`` (that rest's collision report) the fingers' first move comes
-    first, the arm at rest at the transit's start, and the trajectory starts after it."""
+    With ``fingers_at_rest`` (``(phase name, collision report of the rest)``) the fingers'
+    one move happens with the arm at rest at the start of that phase instead (they are at
+    the move's start before it and at its end after it)."""
 
     def at(k_in: int) -> int:
         s_k = float(tr.knots[k_in])
@@ -412,25 +423,30 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
         parts.insert(0, ("retreat", slice(0, k0 + 1), rep_lead, lead.ref, lead.oMobj, lead.gi,
                          lead.group))
     dt = float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3
-    t_rest = np.zeros(0)
+    t_rest, rest_at, order = np.zeros(0), None, [p[0] for p in parts]
     if fingers_at_rest is not None and fingers.moves:
         t_rest = np.arange(int(np.ceil(_move_s(fingers) / dt)) + 1) * dt
+        rest_at, rest_rep = fingers_at_rest
     out = []
     for name, sl, rep, ref, oM, g_i, grp in parts:
         t_abs = tr.t[sl]
         t = t_abs - t_abs[0]
         q, qd, qdd, qddd = tr.q[sl], tr.qd[sl], tr.qdd[sl], tr.qddd[sl]
-        width = fingers.at(t_abs + (t_rest[-1] if len(t_rest) else 0.0))
+        if rest_at is None:
+            width = fingers.at(t_abs)
+        else:  # before the rest at the move's start, from it on at its end
+            before = order.index(name) < order.index(rest_at)
+            width = np.full(len(t), fingers.w_start if before else fingers.moves[0][2])
         c, reps = clearance_reports(rep)
-        if name == "transit" and len(t_rest):
-            # the fingers' move first, the arm at rest at the transit's start
+        if name == rest_at:
+            # the fingers' move first, the arm at rest at the phase's start
             width = np.concatenate([fingers.at(t_rest), width[1:]])
             t = np.concatenate([t_rest, t[1:] + t_rest[-1]])
             z = np.zeros((len(t_rest) - 1, q.shape[1]))
             q = np.concatenate([np.repeat(q[:1], len(t_rest) - 1, axis=0), q])
             qd, qdd, qddd = (np.concatenate([z, x]) for x in (qd, qdd, qddd))
-            c = float(fingers_at_rest.min_clearance) if c is None else min(
-                c, float(fingers_at_rest.min_clearance))
+            c = float(rest_rep.min_clearance) if c is None else min(
+                c, float(rest_rep.min_clearance))
         # a time-optimal law may all but stop in a tight rounded corner, and the via points'
         # stops may fall on either side of the split: count the rests from the samples
         stops = _rests(q, dt)

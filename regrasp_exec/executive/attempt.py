@@ -167,8 +167,14 @@ class _Attempts:
         pre_q = appr_q[0]
         oMobj_end = carry_obj[-1]
 
-        # Collision checks.
-        tres = self._transit(q_cur, pre_q, open_w, oMobj0, group)
+        # Collision checks. The transit runs at the next grasp's opening, or (``late``) at
+        # the retreat's, when at the next one the fingers hit the object where the retreat
+        # ended: they then change their opening at the transit's end.
+        transit_w, late = open_w, False
+        if lead is not None and abs(lead.opening - open_w) > 1e-9 and not \
+                self._transit_checks(open_w, oMobj0, group)[1](q_cur):
+            transit_w, late = float(lead.opening), True
+        tres = self._transit(q_cur, pre_q, transit_w, oMobj0, group)
         if not tres.ok:
             return tres.failure
         transit_q, tr = tres.q, tres.report
@@ -205,7 +211,7 @@ class _Attempts:
             if not rt.ok:
                 return rt.failure
         # the grasp works: a shorter way there than round the via points?
-        tres = self._faster(tres, open_w, oMobj0, group)
+        tres = self._faster(tres, transit_w, oMobj0, group)
         transit_q, tr = tres.q, tres.report
 
         # Timing.
@@ -215,7 +221,7 @@ class _Attempts:
                                                          object_table_allowed=True,
                                                          phase="transit", segments=group, **kw),
             tr, appr_q, approach_path, ap, lead=lead,
-            close_to=min(open_w, width + CLOSE_FROM_M))
+            close_to=min(open_w, width + CLOSE_FROM_M), late=late)
         if isinstance(way_there, MotionFailure):
             return way_there  # the fingers cannot change their opening for this grasp
         phases = [
