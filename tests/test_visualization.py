@@ -21,6 +21,8 @@ import pytest
 import umsgpack
 
 from regrasp_exec import visualization as V
+from regrasp_exec.report import REGION_COLOR
+from regrasp_exec.visualization.scene import _face_quads
 
 from . import browser
 from .test_report import synthetic_run
@@ -72,10 +74,12 @@ def _green(img):
 
 
 def test_only_visualization_imports_meshcat():
-    pkg = Path(V.__file__).parent
-    offenders = [p.name for p in pkg.glob("*.py") if p.name != "visualization.py"
-                 and re.search(r"^\s*(import|from)\s+meshcat", p.read_text(), re.M)]
-    assert offenders == []
+    """meshcat is imported by the visualization package only (and it does import it)."""
+    viz = Path(V.__file__).parent
+    pkg = viz.parent
+    uses = {str(p.relative_to(pkg)) for p in pkg.rglob("*.py")
+            if re.search(r"^\s*(import|from)\s+meshcat", p.read_text(), re.M)}
+    assert uses and all(u.startswith("visualization/") for u in uses), uses
 
 
 def test_scene_content_without_motion(run_nomotion):
@@ -98,12 +102,12 @@ def test_scene_content_without_motion(run_nomotion):
     assert geom["attributes"]["position"]["itemSize"] == 3
     assert len(geom["index"]["array"].data) // 4 == 3 * 2 * 2 * art.regions[0].sum()
     mats = {m["uuid"]: m for m in reg["object"]["materials"]}
-    assert next(iter(mats.values()))["color"] == int(V.REGION_COLOR.lstrip("#"), 16)
+    assert next(iter(mats.values()))["color"] == int(REGION_COLOR.lstrip("#"), 16)
 
 
 def test_region_squares_lie_on_the_grip_faces(run_nomotion):
     art = run_nomotion
-    verts, faces = V._face_quads(art, art.regions[0], offset=0.002)
+    verts, faces = _face_quads(art, art.regions[0], offset=0.002)
     assert faces.shape == (2 * 2 * art.regions[0].sum(), 3)
     half = art.extents / 2 + 0.002
     # every vertex is on a face plane (offset outward) and inside the face's rectangle

@@ -1,59 +1,26 @@
-"""3D view of a run in meshcat: cloud, grasping regions, grasp groups, grippers, the Panda.
-
-The only module that imports meshcat. :func:`build_scene` fills any meshcat
-``Visualizer``; :func:`write_static_html` records the scene in memory (no
-server, no port) and writes one self-contained page that opens offline;
-:func:`serve` starts a live meshcat server bound to 127.0.0.1 only.
-
-What the scene shows (paths under ``/meshcat``):
-
-* ``table``: the table top; ``clouds/seg<i>``: the object's cloud (light grey)
-  at each segment's start pose, ``clouds/final`` at the last pose;
-* ``regions/seg<i>``: segment i's grasping region as small yellow squares on
-  the grip faces (the paper's figures), at the segment's start pose;
-* ``groups/grasp<g>``: the intersection of group g's regions (red, green, blue,
-  ...), the chosen TCP frame (triad) and a simple two-finger gripper at the
-  group's start pose;
-* ``object``: the carried object (box and cloud) and ``robot``: the Panda's
-  visual meshes (pinocchio's ``MeshcatVisualizer``), both animated along the
-  whole trajectory (meshcat Animation, 25 frames per second by default).
-
-Camera: meshcat 0.3 orbits the origin and has no command for the orbit centre
-(``set_cam_target`` exists only in later forks), so the whole scene is drawn
-shifted by ``-target`` (the centre of the robot and the object), with the grid
-and axes moved along, and the camera placed at a distance that frames it.
+"""The run's scene in meshcat: table, clouds, grasping regions, grasp groups, grippers,
+the camera, and the Panda and the object animated along the trajectory
+(:func:`build_scene`); :func:`write_static_html` records it (:mod:`.recorder`) into one page.
 """
 
 from __future__ import annotations
 
-import atexit
-import base64
-import contextlib
-import functools
 import logging
 import math
-import os
-import subprocess
-import sys
-import time
 import warnings
 from pathlib import Path
 
 import meshcat
 import meshcat.geometry as mg
 import numpy as np
-import umsgpack
-import zmq
 from meshcat.animation import Animation
-from meshcat.servers.tree import SceneTree, find_node, walk
 
-from .exceptions import ViewerError
-from .report import GROUP_COLORS, REGION_COLOR, RunArtifacts
+from ..report import GROUP_COLORS, REGION_COLOR, RunArtifacts
+from .recorder import SceneRecorder
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SceneRecorder", "build_scene", "camera_view", "serve", "static_html",
-           "write_static_html"]
+__all__ = ["build_scene", "camera_view", "write_static_html"]
 
 #: Frames per second of the animation (sampled from the 1 kHz trajectory).
 FPS = 25
@@ -81,160 +48,6 @@ def _translation(p) -> np.ndarray:
 
 def _transform_points(M: np.ndarray, P: np.ndarray) -> np.ndarray:
     return P @ M[:3, :3].T + M[:3, 3]
-
-
-# ---------------------------------------------------------------- recording
-
-
-class SceneRecorder:
-    """A stand-in for meshcat's ``ViewerWindow`` that keeps the scene in memory.
-
-    It keeps the same scene tree as meshcat's server (last object, properties,
-    transform and animation of every path), so that
-    ``meshcat.Visualizer(window=SceneRecorder()).static_html()`` returns a page
-    without any server, port or subprocess.
-    """
-
-    zmq_url = None
-    web_url = None
-
-    def __init__(self, title: str = "regrasp-exec", legend_html: str = "") -> None:
-        self.tree = SceneTree()
-        self.n_commands = 0
-        self.title = title
-        self.legend_html = legend_html
-
-    def send(self, command) -> None:
-        """Record one meshcat command (anything with ``lower()``)."""
-        data = command.lower()
-        packed = umsgpack.packb(data)
-        kind = data["type"]
-        path = [p for p in data.get("path", "").split("/") if p]
-        self.n_commands += 1
-        if kind == "set_object":
-            node = find_node(self.tree, path)
-            node.object = packed
-            node.properties = []
-        elif kind == "set_transform":
-            find_node(self.tree, path).transform = packed
-        elif kind == "set_property":
-            find_node(self.tree, path).properties.append(packed)
-        elif kind == "set_animation":
-            find_node(self.tree, path).animation = packed
-        elif kind == "delete":
-            if path:
-                parent = find_node(self.tree, path[:-1])
-                parent.pop(path[-1], None)
-            else:
-                self.tree = SceneTree()
-        else:
-            raise ViewerError(f'meshcat command "{kind}" not in [set_object, set_transform, '
-                              "set_property, set_animation, delete]")
-
-    def commands(self) -> list[bytes]:
-        """The scene as a list of msgpack-encoded commands, in replay order."""
-        out: list[bytes] = []
-        anims: list[bytes] = []
-        for node in walk(self.tree):
-            if node.object is not None:
-                out.append(node.object)
-            out.extend(node.properties)
-            if node.transform is not None:
-                out.append(node.transform)
-            if node.animation is not None:
-                anims.append(node.animation)
-        return out + anims  # animations last: their targets exist by then
-
-    def get_scene(self) -> str:
-        """The static HTML page (what ``Visualizer.static_html()`` returns)."""
-        return static_html(self.commands(), self.title, self.legend_html)
-
-    def get_image(self):  # pinocchio checks that the viewer can capture images
-        raise ViewerError("a recorded scene has no browser to capture an image from")
-
-    def close(self) -> None:
-        """Nothing to close (no server)."""
-
-
-@functools.lru_cache(maxsize=1)
-def _viewer_js() -> str:
-    path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
-    text = path.read_text(encoding="utf-8")
-    return text.replace("</script", "<\\/script")
-
-
-_PAGE = """<!DOCTYPE html>
-<html>
-<head><meta charset="utf-8"><title>{title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#regrasp-legend {{ position: absolute; left: 10px; top: 10px; padding: 6px 10px;
-  background: rgba(255,255,255,0.85); font: 13px system-ui, sans-serif; border-radius: 4px;
-  pointer-events: none; max-width: 40vw; }}
-#regrasp-legend span.sw {{ display: inline-block; width: 12px; height: 12px; margin-right: 4px;
-  vertical-align: -1px; border: 1px solid #555; }}
-</style></head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="regrasp-legend">{legend}</div>
-<script>
-{viewer_js}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-var regraspCommands = [
-{commands}
-];
-(function () {{
-  var done = 0, failed = 0;
-  for (var k = 0; k < regraspCommands.length; k++) {{
-    try {{
-      var bin = atob(regraspCommands[k]);
-      var bytes = new Uint8Array(bin.length);
-      for (var i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
-      viewer.handle_command_bytearray(bytes);
-      done++;
-    }} catch (e) {{ failed++; console.error("command " + k + ": " + e); }}
-  }}
-  var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
-  if (m && viewer.animator.actions.length) {{  // #t=<s>: show that moment, paused
-    viewer.animator.pause();
-    viewer.animator.seek(parseFloat(m[1]));
-    viewer.animator.display_progress(parseFloat(m[1]));
-  }}
-  var root = viewer.scene_tree.find(["meshcat"]);
-  if (root.children["object"]) {{  // where the animation put the carried object (world, m)
-    document.body.setAttribute("data-regrasp-object-position",
-                               JSON.stringify(root.children["object"].object.position.toArray()));
-  }}
-  document.body.setAttribute("data-regrasp-animation-s", String(viewer.animator.duration));
-  document.body.setAttribute("data-regrasp-commands", String(done));
-  document.body.setAttribute("data-regrasp-failed", String(failed));
-  document.body.setAttribute("data-regrasp-nodes", Object.keys(root.children).sort().join(","));
-}})();
-</script>
-</body>
-</html>
-"""
-
-
-def static_html(commands: list[bytes], title: str = "regrasp-exec", legend_html: str = "") -> str:
-    """A self-contained meshcat page replaying ``commands`` (msgpack bytes) in order.
-
-    The viewer's JavaScript is inlined; the commands are base64 strings decoded
-    synchronously at load. After loading, ``<body>`` carries
-    ``data-regrasp-commands`` (replayed), ``data-regrasp-failed`` and
-    ``data-regrasp-nodes`` (the top-level scene nodes), ``data-regrasp-animation-s``
-    (the animation's duration) and ``data-regrasp-object-position`` (the carried
-    object's position, world, m), for tests and debugging. Opened as ``page.html#t=2.5``
-    the page shows the animation paused at 2.5 s.
-    """
-    import html as _html
-
-    cmds = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in commands)
-    return _PAGE.format(title=_html.escape(title), legend=legend_html, viewer_js=_viewer_js(),
-                        commands=cmds)
 
 
 # -------------------------------------------------------------------- scene
@@ -557,143 +370,3 @@ def write_static_html(path: str | Path, artifacts: RunArtifacts, fps: int = FPS,
     logger.info("wrote %s (%d commands, %.1f MB)", path, rec.n_commands, path.stat().st_size / 1e6)
     return path
 
-
-class LoopbackWindow(meshcat.visualizer.ViewerWindow):
-    """Client side of a meshcat server subprocess bound to 127.0.0.1 only.
-
-    Attributes:
-        server_proc: The server process (``subprocess.Popen``).
-        zmq_url: ZMQ endpoint of the server (``tcp://127.0.0.1:<port>``).
-        web_url: The page to open (``http://127.0.0.1:<port>/static/``).
-    """
-
-    def __init__(self, server_proc: subprocess.Popen, zmq_url: str, web_url: str,
-                 timeout_ms: int = 60000) -> None:  # no super().__init__: it prints
-        self.server_proc = server_proc
-        self.zmq_url = zmq_url
-        self.web_url = web_url
-        self.timeout_ms = timeout_ms
-        self.connect_zmq()
-
-    def connect_zmq(self) -> None:
-        self.zmq_socket = self.context.socket(zmq.REQ)
-        self.zmq_socket.setsockopt(zmq.RCVTIMEO, self.timeout_ms)
-        self.zmq_socket.setsockopt(zmq.SNDTIMEO, self.timeout_ms)
-        self.zmq_socket.setsockopt(zmq.LINGER, 0)
-        self.zmq_socket.connect(self.zmq_url)
-
-    def send(self, command) -> None:
-        try:
-            super().send(command)
-        except zmq.ZMQError as e:
-            raise ViewerError(f"meshcat server at {self.zmq_url} does not answer ({e})") from None
-
-    def close(self) -> None:
-        """Stop the server process and close the socket (idempotent)."""
-        with contextlib.suppress(Exception):
-            self.zmq_socket.close(linger=0)
-        proc = self.server_proc
-        if proc is not None and proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
-        self.server_proc = None
-
-
-def _start_server(port: int, timeout_s: float) -> tuple[subprocess.Popen, str, str]:
-    cmd = [sys.executable, "-u", "-m", "regrasp_exec.visualization", "--serve-port", str(port)]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(Path(__file__).resolve().parents[1])] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
-                            start_new_session=True)
-    urls: dict[str, str] = {}
-    deadline = time.monotonic() + timeout_s
-    while len(urls) < 2:
-        line = proc.stdout.readline().decode("utf-8", "replace").strip()
-        if not line and proc.poll() is not None:
-            raise ViewerError(f"meshcat server exited with code {proc.returncode} before it "
-                              f"listened (port {port})")
-        if "=" in line:
-            key, _, value = line.partition("=")
-            if key in ("zmq_url", "web_url"):
-                urls[key] = value
-        if time.monotonic() > deadline:
-            proc.kill()
-            raise ViewerError(f"meshcat server did not start within {timeout_s:.0f} s")
-    proc.stdout.close()
-    return proc, urls["zmq_url"], urls["web_url"]
-
-
-def serve(artifacts: RunArtifacts, port: int = 7000, fps: int = FPS, autoplay: bool = True,
-          timeout_s: float = 30.0) -> tuple[meshcat.Visualizer, str]:
-    """Start a live meshcat server on 127.0.0.1 and put the scene into it.
-
-    The server (a subprocess) serves HTTP and the websocket on 127.0.0.1 only
-    (meshcat 0.3 itself would listen on every interface) and ZMQ on
-    ``tcp://127.0.0.1``; when ``port`` is taken the next free port is used.
-    Stop it with ``vis.close()`` (also done at exit).
-
-    Args:
-        artifacts: The run.
-        port: First HTTP port to try.
-        fps: Animation frame rate.
-        autoplay: Play the animation when a page connects.
-        timeout_s: How long to wait for the server to start.
-
-    Returns:
-        (the Visualizer, the page URL ``http://127.0.0.1:<port>/static/``).
-
-    Raises:
-        ViewerError: When the server does not start or answer.
-    """
-    proc, zmq_url, web_url = _start_server(port, timeout_s)
-    window = LoopbackWindow(proc, zmq_url, web_url)
-    atexit.register(window.close)
-    vis = meshcat.Visualizer(window=window)
-    try:
-        build_scene(vis, artifacts, fps=fps, autoplay=autoplay)
-    except Exception:
-        window.close()
-        raise
-    logger.info("meshcat scene served at %s", web_url)
-    return vis, web_url
-
-
-# ------------------------------------------------- server subprocess entry
-
-
-def _serve_main(port: int) -> None:
-    """Run meshcat's ZMQ/websocket bridge with every socket on 127.0.0.1 (subprocess)."""
-    import meshcat.servers.zmqserver as zs
-
-    class _LoopbackBridge(zs.ZMQWebSocketBridge):
-        def make_app(self):
-            app = super().make_app()
-            listen = app.listen
-            app.listen = functools.partial(_listen_loopback, listen)  # host-only HTTP/websocket
-            return app
-
-    zs.DEFAULT_FILESERVER_PORT = port  # first port tried (this process only)
-    bridge = _LoopbackBridge(host="127.0.0.1")
-    out = sys.stdout
-    out.write(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}\n")
-    out.flush()
-    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the pipe is not read any more
-    with contextlib.suppress(KeyboardInterrupt):
-        bridge.run()
-
-
-def _listen_loopback(listen, port, address="", **kwargs):
-    return listen(port, address="127.0.0.1", **kwargs)
-
-
-if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description="meshcat server bound to 127.0.0.1 (internal)")
-    parser.add_argument("--serve-port", type=int, default=7000)
-    _serve_main(parser.parse_args().serve_port)
