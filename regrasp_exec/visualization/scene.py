@@ -213,7 +213,7 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
     hand = None
     traj = art.trajectory if animate else None
     if traj is not None and art.robot_spec is not None:
-        from .robots import load_robot
+        from ..robots import load_robot
 
         robot = load_robot(art.robot_spec, art.oMbase)
         step = max(1, len(traj["q"]) // 100)
