@@ -8,14 +8,9 @@ tangent, times the spline through all the samples as one path
 stopping at the via points when no rounding of the corners is free. A retreat waits as
 a :class:`Lead` until the next transit is known (or is timed alone at the end).
 
-**The fingers between two grasps.** The retreat keeps the previous grasp's opening, the
-approach needs the next one's. When they differ, the fingers move during the transit,
-from its start, on the gripper's trapezoidal profile (:meth:`plan.GripperSpec.opening_at`,
-at most its speed): each sample of the timed path is checked at the opening it has then
-(the swept bound covers the fingers' motion in between), and the motion must be done
-before the pre-grasp. When no rounding allows that, the transit starts with the arm at
-rest at the retreat's end while the fingers move (checked there at every opening on the
-way), and then runs at the next opening. The finger opening never jumps.
+How the fingers move along that motion (they never jump, and they move while the arm
+does where its checks allow) is :mod:`.fingers`'s; each way they may move is checked at
+the openings they have as the timed arm passes.
 """
 
 from __future__ import annotations
@@ -24,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fingers import OPEN_FIRST_M, FingerSchedule, finger_plans, move_seconds, reachable_opening
 from .phases import (
     Phase,
     clearance_reports,
@@ -36,16 +32,13 @@ from .phases import (
     static_phase,
 )
 
-__all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "FingerSchedule", "Lead", "retimed_transit"]
+__all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "Lead", "retimed_transit"]
 
 
 BLEND_TOLERANCES = (np.inf, 0.1, 0.03)
 """How far (rad) a transit may cut its via-point corners, tried in this order."""
 ENTRY_RAD = 0.15
 """The transit enters the approach along the approach's tangent over at most this (rad)."""
-OPEN_FIRST_M = 0.002
-"""The open phase opens the fingers this much wider than the grasp (m) when they can open on
-during the retreat (else to the retreat's opening)."""
 
 
 def _tangent_vertex(end: np.ndarray, nxt: np.ndarray, tangent: np.ndarray, q_min, q_max):
@@ -156,7 +149,7 @@ class Lead:
         first = retimed_path(robot, "retreat", self.gi, self.group, self.q, w_open,
                              self.oMobj, None, self.ref, None)
         w1 = max(float(self.width) + OPEN_FIRST_M,
-                 w_open - _reachable_opening(grip, first.duration))
+                 w_open - reachable_opening(grip, first.duration))
         if w1 >= w_open - 1e-9:
             return None
         sched = FingerSchedule(grip, w1, ((0.0, w1, w_open),))
@@ -172,14 +165,6 @@ class Lead:
         return [rep] if rep.ok else rep.failure
 
 
-def _reachable_opening(grip, seconds: float) -> float:
-    """How far (m) the fingers' trapezoidal move gets from rest to rest in ``seconds``."""
-    v, a = grip.speed, grip.acceleration
-    if seconds >= 2.0 * v / a:
-        return v * (seconds - v / a)
-    return a * seconds * seconds / 4.0
-
-
 def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:
     """Unit tangent (7,) of the spline through the samples ``P`` at its start or end."""
     from .topp import CubicPath
@@ -191,31 +176,6 @@ def _end_tangent(P: np.ndarray, at_end: bool) -> np.ndarray | None:
     d1 = path.evaluate(np.array([path.S[-1] if at_end else 0.0]))[1][0]
     n = float(np.linalg.norm(d1))
     return d1 / n if n > 0 else None
-
-
-@dataclass(frozen=True)
-class FingerSchedule:
-    """The fingers' opening along one timed motion (a retreat, transit and approach).
-
-    Attributes:
-        grip: The gripper (:class:`plan.GripperSpec`): each move follows its trapezoidal
-            profile (:meth:`plan.GripperSpec.opening_at`).
-        w_start: Opening before the first move (m).
-        moves: ``(t_start, w0, w1)`` per move, in order (s from the motion's start, m);
-            after a move the fingers rest at its ``w1``.
-    """
-
-    grip: object
-    w_start: float
-    moves: tuple = ()
-
-    def at(self, t) -> np.ndarray:
-        """Openings (m) at times ``t`` (s from the motion's start)."""
-        t = np.asarray(t, dtype=float)
-        w = np.full(t.shape, float(self.w_start))
-        for t0, w0, w1 in self.moves:
-            w = np.where(t >= t0, self.grip.opening_at(w0, w1, t - t0), w)
-        return w
 
 
 def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearance,
@@ -274,7 +234,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
             continue
         # when the timed path passes each input sample
         t_in = np.interp(tr.knots, tr.s, tr.t)
-        plans = _finger_plans(grip, lead, opening, close_to, t_in[k_lead], t_in[k_pre],
+        plans = finger_plans(grip, lead, opening, close_to, t_in[k_lead], t_in[k_pre],
                               float(tr.t[-1]), late)
         if not plans:
             attempts.append(f"rounded {tol:.3g} rad: the fingers would still move at the "
@@ -334,61 +294,6 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
         fingers_at_rest=rest)
 
 
-def _finger_plans(grip, lead: Lead | None, opening: float, close_to, t_lead: float,
-                  t_pre: float, t_end: float,
-                  late: bool = False) -> list[tuple[float | None, FingerSchedule]]:
-    """The ways the fingers may move along a retreat, transit and approach timed as one
-    (times in s from its start: the retreat's end ``t_lead``, the pre-grasp ``t_pre``, the
-    end ``t_end``), the fastest first, as ``(open_to, schedule)``: the open phase before
-    them ends at ``open_to`` (None without a retreat).
-
-    1. The open phase opens the fingers by ``OPEN_FIRST_M`` only and they open on during
-       the retreat, to the next grasp's ``opening``; then, with ``close_to``, they close so
-       as to reach ``close_to`` when the approach ends (at rest), starting in the approach
-       or, when it is too short for the move, at the transit's end.
-    2. The open phase opens them to the retreat's opening, they move to ``opening`` from
-       the transit's start (when that differs), and close as in 1.
-    3. The same, open during the approach.
-
-    ``late``: not 1, and in 2 and 3 the fingers move to ``opening`` at the transit's end
-    instead, done at the pre-grasp. A way whose fingers would still move at the pre-grasp
-    (or at the end, closing) is left out.
-    """
-
-    def with_closing(w_start, moves, done):
-        if close_to is None or abs(float(close_to) - opening) <= 1e-9:
-            return None
-        T = grip.motion_time(opening, close_to)
-        t_c = max(done, t_end - T)
-        if t_c + T > t_end + 1e-9:
-            return None
-        return FingerSchedule(grip, w_start, moves + ((t_c, opening, float(close_to)),))
-
-    out = []
-    if lead is not None and not late:
-        w1 = min(float(lead.width) + OPEN_FIRST_M, float(lead.opening))
-        done = grip.motion_time(w1, opening)
-        if w1 < float(lead.opening) - 1e-9 and done <= t_pre + 1e-9:
-            moves = ((0.0, w1, opening),)
-            sched = with_closing(w1, moves, done) or FingerSchedule(grip, w1, moves)
-            out.append((w1, sched))
-    w_prev = opening if lead is None else float(lead.opening)
-    moves, done = (), 0.0
-    if abs(w_prev - opening) > 1e-9:
-        T = grip.motion_time(w_prev, opening)
-        start = t_pre - T if late else t_lead
-        done = start + T
-        if done > t_pre + 1e-9 or start < t_lead - 1e-9:
-            return out
-        moves = ((start, w_prev, opening),)
-    open_to = None if lead is None else w_prev
-    closing = with_closing(w_prev, moves, done)
-    if closing is not None:
-        out.append((open_to, closing))
-    out.append((open_to, FingerSchedule(grip, w_prev, moves)))
-    return out
-
-
 REST_VELOCITY = 5e-3  # rad/s: slower than this on every joint, the arm is at rest
 
 
@@ -425,7 +330,7 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
     dt = float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1e-3
     t_rest, rest_at, order = np.zeros(0), None, [p[0] for p in parts]
     if fingers_at_rest is not None and fingers.moves:
-        t_rest = np.arange(int(np.ceil(_move_s(fingers) / dt)) + 1) * dt
+        t_rest = np.arange(int(np.ceil(move_seconds(fingers) / dt)) + 1) * dt
         rest_at, rest_rep = fingers_at_rest
     out = []
     for name, sl, rep, ref, oM, g_i, grp in parts:
@@ -457,9 +362,3 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
                               limit_fractions=lf, coverage=coverage_label(reps, uncovered),
                               path_deviation=float(np.max(deviation))))
     return out
-
-
-def _move_s(fingers: FingerSchedule) -> float:
-    """Seconds of the schedule's first move."""
-    _, w0, w1 = fingers.moves[0]
-    return fingers.grip.motion_time(w0, w1)

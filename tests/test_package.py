@@ -17,7 +17,7 @@ ORDER = [
     "metric_reference", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "hand_check", "topp", "path_geometry", "retiming", "axis_ik", "certify", "reach", "carry",
     "smoothing",
-    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "transit_timing",
+    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "fingers", "transit_timing",
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep_summary", "sweep", "cli",
 ]
