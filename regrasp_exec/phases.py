@@ -2,10 +2,11 @@
 
 A grasp group's motion is ``transit -> approach -> close -> carry -> open -> retreat``
 (DESIGN.md, the executive). This module holds what a planned phase is
-(:class:`Phase`), what the whole motion is (:class:`MotionResult`), and how a
-geometric joint path becomes a phase sampled at 1 kHz (:func:`retiming.retime_path`,
-time-optimal and jerk-limited along the path, a smooth finger motion while the arm
-rests). The executive decides which phases to plan; this module only builds them.
+(:class:`Phase`), what the whole motion is (:class:`MotionResult`) and how phases
+join into the 1 kHz trajectory; :mod:`.phase_timing` builds a phase from a geometric
+joint path (:func:`retiming.retime_path`, time-optimal and jerk-limited along the path)
+or from the fingers' move while the arm rests. The executive decides which phases to
+plan; these modules only build them.
 
 The robot stops only where the task needs it: before the fingers close or open, and
 where the carried object's screw changes (a contact change, or a corner of its path).
@@ -32,10 +33,6 @@ __all__ = [
     "fk_tcp",
     "make_phase",
     "path_error",
-    "retimed_p2p",
-    "retimed_path",
-    "screw_breaks",
-    "static_phase",
 ]
 
 NOT_COVERED = "deviation not covered"  # the label's tail when the spline is not covered
@@ -242,140 +239,6 @@ def limit_fraction_peaks(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float,
             peak = max(peak, float((np.abs(np.diff(q, n=order, axis=0)) / dt**order / lim).max()))
         out.append(peak)
     return tuple(out)
-
-
-def _stops(tr) -> int:
-    return (len(tr.stops) + 1) if tr.duration > 0 else 0
-
-
-def retimed_p2p(robot, name, gi, group, qs, opening, oMobj, clearance):
-    """A joint-space move through waypoints ``qs``, stopping at each (ruckig per leg)."""
-    from .retiming import retime_point_to_point
-
-    r = robot
-    ts, qq = [], []
-    t_off = 0.0
-    ratios = np.zeros(3)
-    legs = 0
-    for qa, qb in zip(qs[:-1], qs[1:]):
-        tr = retime_point_to_point(qa, qb, r.v_max, r.a_max, r.j_max)
-        ts.append(tr.t + t_off if not ts else (tr.t + t_off)[1:])
-        qq.append(tr.q if len(qq) == 0 else tr.q[1:])
-        t_off = float(ts[-1][-1])
-        ratios = np.maximum(ratios, tr.ratios)
-        legs += tr.duration > 0
-    t = np.concatenate(ts)
-    q = np.concatenate(qq)
-    c, reps = clearance_reports(clearance)
-    return make_phase(robot, name, gi, group, t, q, np.full(len(t), opening),
-                      np.broadcast_to(oMobj, (len(t), 4, 4)), c, stops=int(legs),
-                      limit_fractions=tuple(ratios), coverage=coverage_label(reps, 0.0),
-                      path_deviation=0.0)
-
-
-def static_phase(robot, name, gi, group, q, w0, w1, oMobj, grip):
-    """The arm at rest while the fingers move from ``w0`` to ``w1`` (m), their rate at most
-    ``grip.speed`` (a trapezoidal profile, :meth:`plan.GripperSpec.opening_at`), and then
-    rest ``grip.settle_s``."""
-    dt = 0.001
-    n = int(round(grip.move_time(w0, w1) / dt)) + 1
-    t = np.arange(n) * dt
-    return make_phase(robot, name, gi, group, t, np.tile(q, (n, 1)), grip.opening_at(w0, w1, t),
-                      np.broadcast_to(oMobj, (n, 4, 4)), None, stops=0,
-                      limit_fractions=(0.0, 0.0, 0.0), coverage="static", path_deviation=0.0)
-
-
-def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
-    """Sample indices where a TCP path's screw changes (the path is one screw between them).
-
-    Consecutive poses of a constant screw differ by the same spatial twist direction
-    (``log(M_{k+1} M_k^-1)`` normalized by its rotation, or its translation when it has
-    none); a change of direction by more than ``tol`` is a new screw: the held object's
-    contact or its direction of motion changes there, so the robot stops.
-    """
-    import pinocchio as pin
-
-    M = np.asarray(oMtcp, dtype=float)
-    if len(M) < 3:
-        return ()
-    xi = np.empty((len(M) - 1, 6))
-    for k in range(len(M) - 1):
-        xi[k] = pin.log6(pin.SE3(M[k + 1] @ np.linalg.inv(M[k]))).vector
-    w = np.linalg.norm(xi[:, 3:], axis=1)
-    v = np.linalg.norm(xi[:, :3], axis=1)
-    scale = np.where(w > 1e-7, w, v)
-    moving = scale > 1e-12
-    u = np.where(moving[:, None], xi / np.where(moving, scale, 1.0)[:, None], 0.0)
-    out = []
-    last = None
-    for k in range(len(u)):
-        if not moving[k]:
-            continue
-        if last is not None and np.linalg.norm(u[k] - u[last]) > tol:
-            out.append(k)  # sample k is where chord k-1 ends and chord k begins
-        last = k
-    return tuple(out)
-
-
-def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp,
-                 recheck=None, fingers=None):
-    """A joint path retimed along itself; the object follows the TCP when ``objMtcp`` is given.
-
-    The robot stops where the reference TCP path ``tcp_ref`` changes screw
-    (:func:`screw_breaks`; when it has one pose per sample of ``q_path``). ``clearance`` is
-    the smallest clearance (m) or the collision report(s) of the path.
-
-    ``recheck(deviation) -> reports | MotionFailure``: when the collision reports do not
-    cover how far the timed spline strays from the checked samples (``deviation``, rad per
-    joint and interval between two samples, (M-1,7)), the path is checked again with that
-    deviation in every requirement. When that check passes, the phase is ``swept-bound``;
-    when not (the bound with the deviation is weaker than a clearance of a fraction of a
-    millimetre), the phase keeps the first reports and says ``deviation not covered``.
-
-    ``fingers(t) -> openings`` (m at times t, s from the phase's start): the fingers move
-    while the arm does; the path is then always checked again, by ``recheck(deviation,
-    opening=...)`` at the opening each sample has when the timed arm passes it, and its
-    failure is returned instead of a phase when that check fails.
-    """
-    from .retiming import CORNER_RAD, retime_path
-
-    r = robot
-    aligned = tcp_ref is not None and len(tcp_ref) == len(q_path)
-    breaks = screw_breaks(tcp_ref) if aligned else ()
-    # with the screws known, a kink of the joint path inside one screw is not a stop
-    tr = retime_path(q_path, r.v_max, r.a_max, r.j_max, breaks=breaks,
-                     corner=None if aligned else CORNER_RAD, q_limits=(r.q_min, r.q_max))
-    tcp = fk_tcp(r, tr.q)
-    err = path_error(tcp, tcp_ref)
-    if objMtcp is None:
-        obj = np.broadcast_to(oMobj, (len(tr.t), 4, 4))
-    else:
-        obj = tcp @ np.linalg.inv(objMtcp)
-    c, reps = clearance_reports(clearance)
-    uncovered = tr.deviation  # how far the spline strays beyond what the reports cover
-    width = np.full(len(tr.t), opening)
-    if fingers is not None:
-        t_in = np.interp(tr.knots, tr.s, tr.t)  # when the timed path passes each sample
-        again = recheck(tr.interval_deviation if tr.interval_deviation is not None
-                        else tr.deviation, opening=fingers(t_in))
-        if not isinstance(again, (list, tuple)):
-            return again
-        c, reps = clearance_reports(list(again))
-        uncovered = np.zeros_like(tr.deviation)
-        width = fingers(tr.t)
-    elif recheck is not None and reps and not all(rep.covers(uncovered) for rep in reps):
-        again = recheck(tr.interval_deviation if tr.interval_deviation is not None
-                        else tr.deviation)
-        if isinstance(again, (list, tuple)):
-            # checked with the deviation in every requirement: the spline itself is covered
-            c, reps = clearance_reports(list(again))
-            uncovered = np.zeros_like(tr.deviation)
-        # else: the bound with the deviation is too weak somewhere (a finger sliding out
-        # a fraction of a millimetre from the object): the phase says it is not covered
-    return make_phase(robot, name, gi, group, tr.t, tr.q, width, obj, c, err, stops=_stops(tr),
-                      limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
-                      coverage=coverage_label(reps, uncovered),
-                      path_deviation=float(tr.deviation.max()))
 
 
 def fk_tcp(robot, q: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fingers import OPEN_FIRST_M, FingerSchedule, finger_plans, move_seconds, reachable_opening
+from .phase_timing import retimed_path, static_phase
 from .phases import (
     Phase,
     clearance_reports,
@@ -28,8 +29,6 @@ from .phases import (
     limit_fraction_peaks,
     make_phase,
     path_error,
-    retimed_path,
-    static_phase,
 )
 
 __all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "Lead", "retimed_transit"]

@@ -17,7 +17,7 @@ ORDER = [
     "metric_reference", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "hand_check", "topp", "path_geometry", "retiming", "axis_ik", "certify", "reach", "carry",
     "smoothing",
-    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "fingers", "transit_timing",
+    "transit", "grasp_order", "grasp_screen", "certificates", "phases", "phase_timing", "fingers", "transit_timing",
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep_summary", "sweep", "cli",
 ]
@@ -66,8 +66,8 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "collision", "topp", "path_geometry", "retiming", "grasp_poses"}
-    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "transit_timing",
-                "grasp_screen", "certificates", "ik_path"}
+    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "phase_timing",
+                "transit_timing", "grasp_screen", "certificates", "ik_path"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
     searches = {"carry", "transit", "certify", "reach"}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from regrasp_exec import retiming
-from regrasp_exec.phases import screw_breaks
+from regrasp_exec.phase_timing import screw_breaks
 from regrasp_exec.retiming import (
     PathGeometry,
     polyline_distance,
@@ -338,7 +338,8 @@ def test_a_timed_path_is_checked_again_when_its_spline_strays_beyond_the_check(p
     slack does not cover that deviation makes ``retimed_path`` check again with it (per
     interval between samples); when that check fails too, the phase says so."""
     from regrasp_exec.exceptions import MotionFailure
-    from regrasp_exec.phases import fk_tcp, retimed_path
+    from regrasp_exec.phase_timing import retimed_path
+    from regrasp_exec.phases import fk_tcp
 
     q_path = smooth_path(np.asarray(panda.spec.q_home, float), n=40)
     ends = fk_tcp(panda, q_path[[0, -1]])  # a TCP reference (the path error is reported)

@@ -104,7 +104,8 @@ class _Attempts:
         from ..grasp_order import screw_tcp_path
         from ..grasp_screen import exit_pose
         from ..hand_check import hand_path_hit
-        from ..phases import CLOSE_FROM_M, OPEN_MARGIN_M, retimed_path, screw_breaks, static_phase
+        from ..phase_timing import retimed_path, screw_breaks, static_phase
+        from ..phases import CLOSE_FROM_M, OPEN_MARGIN_M
         from ..sclerp import sclerp_path
         from ..smoothing import smooth_self_motion
         from ..transit_timing import Lead, retimed_transit
