@@ -305,6 +305,9 @@ def _cmd_sweep(args) -> int:
     print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "
           f"{summary.feasible} feasible, {summary.certified} certified infeasible; "
           f"{summary.trials_per_s:.2f} trials/s with {args.workers} worker(s)")
+    if summary.median_robot_time_s is not None:
+        print(f"robot time: median {summary.median_robot_time_s:.3f} s over the "
+              f"{summary.feasible} feasible motions")
     print(f"summary: {args.out / 'summary.md'}, {args.out / 'summary.csv'}")
     return EXIT_OK
 

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import InputError
-from .sweep_summary import failure_lines, summarize, summary_tables
+from .sweep_summary import failure_lines, median_robot_time, summarize, summary_tables
 
 logger = logging.getLogger(__name__)
 
@@ -121,6 +121,7 @@ class SweepSummary:
     trials_per_s: float
     table: str
     certified: int = 0
+    median_robot_time_s: float | None = None  # of the feasible motions
 
 
 def _rng(seed: int, plan: Path, index: int) -> np.random.Generator:
@@ -484,4 +485,5 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
         feasible=sum(bool(r.get("feasible")) for r in records), elapsed_s=elapsed,
         trials_per_s=len(todo) / elapsed if elapsed > 0 and todo else 0.0, table=table,
         certified=sum(r.get("certified") is True for r in records),
+        median_robot_time_s=median_robot_time(records),
     )

@@ -1,8 +1,9 @@
 """A sweep's summary: the tables of summary.md and summary.csv, and failures.txt.
 
 Counts per object and skeleton (like the paper's Table I), per skeleton, per object and per
-failure cause, from the trial records of ``trials.jsonl`` (:mod:`regrasp_exec.sweep`);
-with simulated trials, a physics column and a section listing every MuJoCo failure.
+failure cause, from the trial records of ``trials.jsonl`` (:mod:`regrasp_exec.sweep`), with
+the median robot time of the feasible motions; with simulated trials, a physics column and
+a section listing every MuJoCo failure.
 """
 
 from __future__ import annotations
@@ -10,11 +11,22 @@ from __future__ import annotations
 import math
 from collections import Counter, defaultdict
 
-__all__ = ["SUMMARY_COLUMNS", "failure_lines", "summarize", "summary_tables"]
+__all__ = ["SUMMARY_COLUMNS", "failure_lines", "median_robot_time", "summarize",
+           "summary_tables"]
 
 
 SUMMARY_COLUMNS = ["trials", "feasible", "certified infeasible", "planner failures", "alpha",
-                   "failure causes"]
+                   "median robot time (s)", "failure causes"]
+
+
+def median_robot_time(records: list[dict]) -> float | None:
+    """The median ``duration_s`` (s) of the feasible motions among ``records`` (None: none)."""
+    times = sorted(float(r["duration_s"]) for r in records
+                   if r.get("feasible") and r.get("duration_s") is not None)
+    if not times:
+        return None
+    n = len(times)
+    return times[n // 2] if n % 2 else 0.5 * (times[n // 2 - 1] + times[n // 2])
 
 
 def _simulated(records: list[dict]) -> bool:
@@ -45,7 +57,9 @@ def _row(recs: list[dict], physics: bool = False) -> list:
                                      else f"{min(alphas)}-{max(alphas)}")
     causes = Counter(r["failure"] for r in recs if r.get("failure"))
     physics = [_physics_cell(recs)] if physics else []
-    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha, *physics,
+    t = median_robot_time(recs)
+    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha,
+            "-" if t is None else f"{t:.2f}", *physics,
             "; ".join(f"{k} x{v}" for k, v in causes.most_common()) or "-"]
 
 

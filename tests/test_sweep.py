@@ -70,7 +70,8 @@ def test_sweep_summary_and_rerun_skips(tmp_path):
     assert "| box 0.158x0.060x0.210 | slide,pivot,pickup | 2 |" in md
     assert "| box 0.097x0.050x0.082 | pickup,screw | 2 |" in md
     assert (tmp_path / "summary.csv").read_text().startswith(
-        "object,skeleton,trials,feasible,certified infeasible,planner failures,alpha,failure causes")
+        "object,skeleton,trials,feasible,certified infeasible,planner failures,alpha,"
+        "median robot time (s),failure causes")
 
 
 def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path):
@@ -157,29 +158,30 @@ def test_certified_is_read_from_the_report():
     assert _certified(nested) == (True, "c")
 
 
-def _rec(kind, skeleton, feasible, certified=None, alpha=1, failure=None):
+def _rec(kind, skeleton, feasible, certified=None, alpha=1, failure=None, duration=None):
     return {"kind": kind, "object": kind, "skeleton": skeleton, "feasible": feasible,
             "certified": None if feasible else certified, "alpha": alpha,
-            "failure": None if feasible else failure}
+            "failure": None if feasible else failure, "duration_s": duration}
 
 
 def test_summary_counts_certified_and_planner_failures_apart():
-    recs = [_rec("cheezit box", "pivot3", True),
+    recs = [_rec("cheezit box", "pivot3", True, duration=6.0),
             _rec("cheezit box", "pivot3", False, True, 2, "no_ik in carry"),
             _rec("cheezit box", "pivot3", False, False, 3, "singularity in carry"),
             _rec("spam box", "pickup-pour", False, False, None, "no grasp partition: x"),
-            _rec("spam box", "pivot3", True)]
+            _rec("spam box", "pivot3", True, duration=5.0)]
     md = summary_tables(recs)
     header = ("trials | feasible | certified infeasible | planner failures | alpha | "
-              "failure causes |")
+              "median robot time (s) | failure causes |")
     for title in ("By object and skeleton", "By skeleton", "By object", "Failure causes"):
         assert f"## {title}" in md
     assert md.count(header) == 3
-    assert "| cheezit box | pivot3 | 3 | 1 | 1 | 1 | 1-3 | no_ik in carry x1; " \
+    assert "| cheezit box | pivot3 | 3 | 1 | 1 | 1 | 1-3 | 6.00 | no_ik in carry x1; " \
            "singularity in carry x1 |" in md
-    assert "| pivot3 | 4 | 2 | 1 | 1 | 1-3 |" in md  # by skeleton
-    assert "| spam box | 2 | 1 | 0 | 1 | 1 |" in md  # by object
-    assert "| all | 5 | 2 | 1 | 2 | 1-3 |" in md
+    assert "| pivot3 | 4 | 2 | 1 | 1 | 1-3 | 5.50 |" in md  # by skeleton: the median of 6 and 5
+    assert "| spam box | 2 | 1 | 0 | 1 | 1 | 5.00 |" in md  # by object
+    assert "| spam box | pickup-pour | 1 | 0 | 0 | 1 | - | - | no grasp partition: x x1 |" in md
+    assert "| all | 5 | 2 | 1 | 2 | 1-3 | 5.50 |" in md
     assert "| singularity in carry | 1 | 0 |" in md and "| no_ik in carry | 1 | 1 |" in md
 
 
