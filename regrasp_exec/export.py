@@ -129,14 +129,15 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
            f"joint_names: [{', '.join(names)}]",
            f"finger_joints: [{', '.join(spec.finger_joints)}]",
            f"sample_period_s: {_num(DT)}", f"stride: {stride}", "steps:"]
-    moves = _finger_moves(t, width, _arm_moves(q, phase))
+    arm_moves = _arm_moves(q, phase)
+    moves = _finger_moves(t, width, arm_moves)
     for pid, a, b in _spans(phase):
         ph = phases[pid]
         duration = t[min(b, len(t) - 1)] - t[a]  # to the next phase's first sample
         head = (f"  - {{phase: {ph['name']}, phase_index: {pid}, group: {ph['group']}, "
                 f"segments: [{', '.join(str(s) for s in ph['segments'])}], "
                 f"start_time_s: {_num(t[a])}, duration_s: {_num(round(duration, 9))}, ")
-        if np.ptp(q[a:b], axis=0).max(initial=0.0) > 0.0:
+        if arm_moves[a]:
             idx = sorted(set(range(a, b, stride)) | {b - 1})
             # the fingers may move alongside (a gripper move sent during the trajectory)
             along = "".join(m + ", " for k0, m in moves if a <= k0 < b)

@@ -198,15 +198,15 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     ``late``: the transit ``qs`` was planned at the retreat's opening (at the next one the
     fingers hit the object where the retreat ends), and the fingers move to ``opening`` at
     its end, done at the pre-grasp.
-    When every rounding collides, the retreat is timed alone and the transit stops at
-    each via point and at the pre-grasp, on the checked polyline ``qs``
+    When every rounding collides, the open and the retreat are timed alone and the
+    transit stops at each via point and at the pre-grasp, on the checked polyline ``qs``
     (``transit_clearance`` its report), the fingers open during the approach.
 
     Returns:
-        ``[retreat phase (with a lead), transit phase, approach phase]`` (the approach's
-        last opening is where the close starts), or the :class:`exceptions.MotionFailure`
-        of the fingers' move when they cannot change their opening at rest at the
-        retreat's end either.
+        ``[open phase, retreat phase (both with a lead), transit phase, approach phase]``
+        (the approach's last opening is where the close starts), or the
+        :class:`exceptions.MotionFailure` of the fingers' move when they cannot change
+        their opening with the arm at rest either.
     """
     from .retiming import retime_path
 

@@ -172,8 +172,9 @@ class _Attempts:
         # the retreat's, when at the next one the fingers hit the object where the retreat
         # ended: they then change their opening at the transit's end.
         transit_w, late = open_w, False
-        if lead is not None and abs(lead.opening - open_w) > 1e-9 and not \
-                self._transit_checks(open_w, oMobj0, group)[1](q_cur):
+        if lead is not None and abs(lead.opening - open_w) > 1e-9 and not self._check(
+                q_cur[None], open_w, oMobj0, held=False, object_table_allowed=True,
+                phase="transit", segments=group).ok:
             transit_w, late = float(lead.opening), True
         tres = self._transit(q_cur, pre_q, transit_w, oMobj0, group)
         if not tres.ok:
