@@ -16,7 +16,7 @@ ORDER = [
     "candidates", "metric_model", "metric_conic", "cone_algebra", "conic_ipm", "metric_fast",
     "metric_reference", "grasp_metric", "regions",
     "grasp_poses", "sclerp", "robots", "ik", "ik_path", "collision_scene", "collision", "hand_check", "topp", "path_geometry", "retiming", "axis_ik", "certify", "reach", "carry",
-    "smoothing",
+    "smoothing", "relax",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "phase_timing", "fingers", "transit_timing",
     "report_data", "report_plots", "report_pool", "report_render", "report", "visualization",
     "executive", "sim_model", "simulate", "export", "segmentation", "tasks", "sweep_summary", "sweep", "cli",
@@ -66,7 +66,7 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "collision", "topp", "path_geometry", "retiming", "grasp_poses"}
-    planners = {"carry", "smoothing", "transit", "certify", "reach", "phases", "phase_timing",
+    planners = {"carry", "smoothing", "relax", "transit", "certify", "reach", "phases", "phase_timing",
                 "transit_timing", "grasp_screen", "certificates", "ik_path"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
     assert users <= {"executive", "visualization"} | planners, users
