@@ -106,6 +106,7 @@ class _Attempts:
         from ..hand_check import hand_path_hit
         from ..phase_timing import retimed_path, screw_breaks, static_phase
         from ..phases import CLOSE_FROM_M, OPEN_MARGIN_M
+        from ..relax import relax_self_motion
         from ..sclerp import sclerp_path
         from ..smoothing import smooth_self_motion
         from ..transit_timing import Lead, retimed_transit
@@ -160,97 +161,140 @@ class _Attempts:
             return _rephase(f, phase)
         # kinks of the joint path where the TCP path is smooth would make the robot stop
         breaks = screw_breaks(whole)
-        q_track, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
-                                        exact=(na - 1, na + nc - 2))
-        appr_q = q_track[:na]
-        carry_q = q_track[na - 1 : na - 1 + nc]
-        retr_q = q_track[na + nc - 2 :]
-        pre_q = appr_q[0]
+        q_smooth, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
+                                         exact=(na - 1, na + nc - 2))
         oMobj_end = carry_obj[-1]
 
-        # Collision checks. The transit runs at the next grasp's opening, or (``late``) at
-        # the retreat's, when at the next one the fingers hit the object where the retreat
-        # ended: they then change their opening at the transit's end.
-        transit_w, late = open_w, False
-        if lead is not None and abs(lead.opening - open_w) > 1e-9 and not self._check(
-                q_cur[None], open_w, oMobj0, held=False, object_table_allowed=True,
-                phase="transit", segments=group).ok:
-            transit_w, late = float(lead.opening), True
-        tres = self._transit(q_cur, pre_q, transit_w, oMobj0, group)
-        if not tres.ok:
-            return tres.failure
-        transit_q, tr = tres.q, tres.report
-        ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
-                         phase="approach", segments=group)
-        if not ap.ok:
-            return ap.failure
-        def check_carry(deviation=0.0):
-            """The carry's collision reports, or the failure of its first colliding chunk
-            (``deviation``: one bound, or one per interval of ``carry_q``)."""
-            reports = []
-            for allowed in (True, False):
-                idx = np.flatnonzero(table_ok == allowed)
-                if len(idx) == 0:
-                    continue
-                # contiguous chunks of samples with the same object-table rule
-                for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-                    lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
-                    dev = deviation[lo:hi - 1] if np.ndim(deviation) == 2 else deviation
-                    cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
-                                     object_table_allowed=allowed, phase="carry",
-                                     segments=group, deviation=dev)
-                    if not cr.ok:
-                        return cr.failure
-                    reports.append(cr)
-            return reports
+        def checked(q_track):
+            """The collision checks of the phases on joint path ``q_track``: ``(approach,
+            carry, retreat joint paths, transit result, transit opening, late, approach
+            report, carry reports, retreat report, carry check)`` or the first failure."""
+            appr_q = q_track[:na]
+            carry_q = q_track[na - 1 : na - 1 + nc]
+            retr_q = q_track[na + nc - 2 :]
+            # The transit runs at the next grasp's opening, or (``late``) at the retreat's,
+            # when at the next one the fingers hit the object where the retreat ended: they
+            # then change their opening at the transit's end.
+            transit_w, late = open_w, False
+            if lead is not None and abs(lead.opening - open_w) > 1e-9 and not self._check(
+                    q_cur[None], open_w, oMobj0, held=False, object_table_allowed=True,
+                    phase="transit", segments=group).ok:
+                transit_w, late = float(lead.opening), True
+            tres = self._transit(q_cur, appr_q[0], transit_w, oMobj0, group)
+            if not tres.ok:
+                return tres.failure
+            ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
+                             phase="approach", segments=group)
+            if not ap.ok:
+                return ap.failure
 
-        clear_carry = check_carry()
-        if isinstance(clear_carry, MotionFailure):
-            return clear_carry
-        if release:
-            rt = self._check(retr_q, open_w, oMobj_end, held=False,
-                             object_table_allowed=True, phase="retreat", segments=group)
-            if not rt.ok:
-                return rt.failure
-        # the grasp works: a shorter way there than round the via points?
-        tres = self._faster(tres, transit_w, oMobj0, group)
-        transit_q, tr = tres.q, tres.report
+            def check_carry(deviation=0.0):
+                """The carry's collision reports, or the failure of its first colliding
+                chunk (``deviation``: one bound, or one per interval of ``carry_q``)."""
+                reports = []
+                for allowed in (True, False):
+                    idx = np.flatnonzero(table_ok == allowed)
+                    if len(idx) == 0:
+                        continue
+                    # contiguous chunks of samples with the same object-table rule
+                    for chunk in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                        lo, hi = max(chunk[0] - 1, 0), chunk[-1] + 1
+                        dev = deviation[lo:hi - 1] if np.ndim(deviation) == 2 else deviation
+                        cr = self._check(carry_q[lo:hi], width, carry_obj[lo:hi], held=True,
+                                         object_table_allowed=allowed, phase="carry",
+                                         segments=group, deviation=dev)
+                        if not cr.ok:
+                            return cr.failure
+                        reports.append(cr)
+                return reports
 
-        # Timing.
-        way_there = retimed_transit(
-            robot, gi, group, transit_q, open_w, oMobj0,
-            lambda qs, opening=open_w, **kw: self._check(qs, opening, oMobj0, held=False,
-                                                         object_table_allowed=True,
-                                                         phase="transit", segments=group, **kw),
-            tr, appr_q, approach_path, ap, lead=lead,
-            close_to=min(open_w, width + CLOSE_FROM_M), late=late)
-        if isinstance(way_there, MotionFailure):
-            return way_there  # the fingers cannot change their opening for this grasp
-        phases = [
-            *way_there,
-            # from where the fingers got to while approaching
-            static_phase(robot, "close", gi, group, appr_q[-1], float(way_there[-1].gripper[-1]),
-                         width, oMobj0, self.grip),
-            retimed_path(robot, "carry", gi, group, carry_q, width, None,
-                         clear_carry or None, carry_tcp, cand.objMtcp, recheck=check_carry),
-        ]
-        next_lead = None
-        if release:
-            # the open and the retreat, timed with the next transit (or alone, when nothing
-            # follows)
-            next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
-                             SceneCheck(self, open_w, oMobj_end, "retreat", group), width)
-        # The timed carry must still follow the screws (the time law follows a spline
-        # through the joint samples, which may leave the TCP path between them).
-        for ph in phases:
-            if ph.name == "carry" and ph.max_path_error is not None and (
-                    ph.max_path_error[0] > CARRY_TOL_M or ph.max_path_error[1] > CARRY_TOL_RAD):
-                return MotionFailure("carry", "tracking", group, None,
-                                     f"the timed carry leaves the screw by "
-                                     f"{ph.max_path_error[0] * 1e3:.2f} mm / "
-                                     f"{ph.max_path_error[1]:.4f} rad (tolerance "
-                                     f"{CARRY_TOL_M * 1e3:.0f} mm / {CARRY_TOL_RAD} rad)")
-        return phases, retr_q[-1], oMobj_end, next_lead
+            clear_carry = check_carry()
+            if isinstance(clear_carry, MotionFailure):
+                return clear_carry
+            rt = None
+            if release:
+                rt = self._check(retr_q, open_w, oMobj_end, held=False,
+                                 object_table_allowed=True, phase="retreat", segments=group)
+                if not rt.ok:
+                    return rt.failure
+            return (appr_q, carry_q, retr_q, tres, transit_w, late, ap, clear_carry, rt,
+                    check_carry)
+
+        def timed(q_track):
+            """The phases on joint path ``q_track``, checked and timed, or the first
+            failure."""
+            result = checked(q_track)
+            if isinstance(result, MotionFailure):
+                return result
+            (appr_q, carry_q, retr_q, tres, transit_w, late, ap, clear_carry, rt,
+             check_carry) = result
+            # the grasp works: a shorter way there than round the via points?
+            tres = self._faster(tres, transit_w, oMobj0, group)
+            transit_q, tr = tres.q, tres.report
+            way_there = retimed_transit(
+                robot, gi, group, transit_q, open_w, oMobj0,
+                lambda qs, opening=open_w, **kw: self._check(
+                    qs, opening, oMobj0, held=False, object_table_allowed=True,
+                    phase="transit", segments=group, **kw),
+                tr, appr_q, approach_path, ap, lead=lead,
+                close_to=min(open_w, width + CLOSE_FROM_M), late=late)
+            if isinstance(way_there, MotionFailure):
+                return way_there  # the fingers cannot change their opening for this grasp
+            carry = retimed_path(robot, "carry", gi, group, carry_q, width, None,
+                                 clear_carry or None, carry_tcp, cand.objMtcp,
+                                 recheck=check_carry)
+            off = self._timed_carry_off(carry, group)
+            if off is not None:
+                return off
+            phases = [
+                *way_there,
+                # from where the fingers got to while approaching
+                static_phase(robot, "close", gi, group, appr_q[-1],
+                             float(way_there[-1].gripper[-1]), width, oMobj0, self.grip),
+                carry,
+            ]
+            next_lead = None
+            if release:
+                # the open and the retreat, timed with the next transit (or alone, when
+                # nothing follows)
+                next_lead = Lead(retr_q, retreat_path, rt, open_w, oMobj_end, gi, group,
+                                 SceneCheck(self, open_w, oMobj_end, "retreat", group), width)
+            return phases, retr_q[-1], oMobj_end, next_lead
+
+        # The whole path relaxed along the self-motion (relax.py) runs faster, mostly; when
+        # it fails a check, the path as tracked is planned instead.
+        relaxed = relax_self_motion(robot, whole, q_smooth, width, anchor=q_cur,
+                                    exact=(na - 1, na + nc - 2))
+        out = timed(relaxed) if relaxed is not None else None
+        if out is None or isinstance(out, MotionFailure):
+            out = timed(q_smooth)
+        return out
+
+    def _timed_carry_off(self, carry, group):
+        """The failure of a timed carry that strays from its screws (the time law follows a
+        spline through the joint samples, which may leave the TCP path between them) beyond
+        the carry's tolerance, or pushes the object into the table by more than the screws'
+        own tolerance where it slides or pivots on it; None when it does neither."""
+        from ..exceptions import MotionFailure
+        from ..screws import TABLE_PENETRATION_TOL
+
+        err = carry.max_path_error
+        if err is not None and (err[0] > CARRY_TOL_M or err[1] > CARRY_TOL_RAD):
+            return MotionFailure("carry", "tracking", group, None,
+                                 f"the timed carry leaves the screw by {err[0] * 1e3:.2f} mm / "
+                                 f"{err[1]:.4f} rad (tolerance {CARRY_TOL_M * 1e3:.0f} mm / "
+                                 f"{CARRY_TOL_RAD} rad)")
+        obj = self.stages.obj
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        corners = signs * 0.5 * np.asarray(obj.box.extents, dtype=float)  # (8,3), body frame
+        P = carry.object_pose
+        low = float((corners @ P[:, 2, :3].transpose() + P[:, 2, 3]).min())  # lowest corner z
+        depth = obj.table_height - low
+        if depth > TABLE_PENETRATION_TOL:
+            return MotionFailure("carry", "tracking", group, None,
+                                 f"the timed carry pushes the object {depth * 1e3:.2f} mm into "
+                                 f"the table (tolerance {TABLE_PENETRATION_TOL * 1e3:.0f} mm)")
+        return None
 
     def _transit_checks(self, opening, oMobj, group):
         """``(check(qs) -> CollisionReport, valid(q) -> bool)`` of a transit in this scene:
