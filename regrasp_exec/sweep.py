@@ -66,6 +66,7 @@ class SweepOptions:
             Fewer than a single run's 2 and 3: a sweep is a feasibility study, and the
             comparison is a third of its planning time (DESIGN.md, "The robot motion");
             2 and 3 give the trials of ``regrasp run``.
+        relax: :class:`executive.RunOptions` ``relax`` of each trial.
     """
 
     poses: int = 4
@@ -79,6 +80,7 @@ class SweepOptions:
     simulate: bool = False
     grasp_choices: int = 1
     last_grasp_choices: int = 2
+    relax: bool = False
 
     def run_options(self):
         """The :class:`executive.RunOptions` of each trial."""
@@ -87,7 +89,7 @@ class SweepOptions:
         return RunOptions(motion=self.motion, grasp_choices=self.grasp_choices,
                           choice_tries=self.grasp_choices,
                           last_grasp_choices=self.last_grasp_choices,
-                          last_choice_tries=self.last_grasp_choices - 1)
+                          last_choice_tries=self.last_grasp_choices - 1, relax=self.relax)
 
 
 @dataclass(frozen=True)

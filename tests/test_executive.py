@@ -264,3 +264,21 @@ def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_pat
     assert g0["segments"] == [0] and g0["cand_index"] in rescued
     res = check_trajectory(r.report, r.trajectory)
     assert res.ok, res.summary()
+
+
+def test_relaxed_paths_are_faster_and_pass_the_independent_check(tmp_path):
+    """RunOptions.relax: the same task, a shorter robot time, and the trajectory passes
+    tests/trajectory_check.py (limits, the screws, collisions) like the default one."""
+    from regrasp_exec.executive import write_outputs
+
+    from .trajectory_check import check_trajectory, load_run
+
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    base = run_plan(plan, RunOptions(grasp_choices=1, last_grasp_choices=1))
+    fast = run_plan(plan, RunOptions(grasp_choices=1, last_grasp_choices=1, relax=True))
+    assert base.feasible and fast.feasible
+    assert fast.report["motion"]["duration_s"] < 0.95 * base.report["motion"]["duration_s"]
+    write_outputs(fast, tmp_path)
+    report, traj = load_run(tmp_path)
+    check = check_trajectory(report, traj)
+    assert check.ok, check.summary()

@@ -261,10 +261,13 @@ class _Attempts:
                                  SceneCheck(self, open_w, oMobj_end, "retreat", group), width)
             return phases, retr_q[-1], oMobj_end, next_lead
 
-        # The whole path relaxed along the self-motion (relax.py) runs faster, mostly; when
-        # it fails a check, the path as tracked is planned instead.
-        relaxed = relax_self_motion(robot, whole, q_smooth, width, anchor=q_cur,
-                                    exact=(na - 1, na + nc - 2))
+        # With ``RunOptions.relax``, the whole path relaxed along the self-motion (relax.py)
+        # is planned first (it runs faster, mostly); when it fails a check, the path as
+        # tracked is planned instead.
+        relaxed = None
+        if self.options.relax:
+            relaxed = relax_self_motion(robot, whole, q_smooth, width, anchor=q_cur,
+                                        exact=(na - 1, na + nc - 2))
         out = timed(relaxed) if relaxed is not None else None
         if out is None or isinstance(out, MotionFailure):
             out = timed(q_smooth)

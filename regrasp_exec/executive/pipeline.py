@@ -43,6 +43,11 @@ class RunOptions:
         workers: Processes that try a group's grasps (1: one after the other; 2: the next
             try is computed in a forked child meanwhile, see :mod:`.forked`). The motion
             is the same for any number.
+        relax: Relax each grasp's joint path (approach, carry, retreat) along the arm's
+            self-motion toward the shortest one (:mod:`regrasp_exec.relax`) and plan that
+            first: faster carries (the 48-trial sweep's median task 5.38 -> 5.18 s), but in
+            MuJoCo the faster pivots make more objects slip in the hand (35 of its 48
+            motions pass instead of 47), so it is not the default (DESIGN.md).
     """
 
     motion: bool = True
@@ -53,6 +58,7 @@ class RunOptions:
     last_grasp_choices: int = 3
     last_choice_tries: int = 2
     workers: int = 1
+    relax: bool = False
 
 
 @dataclass(frozen=True, eq=False)
