@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .smoothing import polish
+
 __all__ = ["relax_path", "relax_self_motion"]
 
 
@@ -28,7 +30,6 @@ def relax_self_motion(robot, oMtcp_path: np.ndarray, q: np.ndarray, opening: flo
     :mod:`ik`; then the samples ``exact`` (where the fingers close or open) polished to
     the tracker's inner tolerance. ``None`` when the relaxation is not accepted."""
     from .ik import DEFAULT_SETTINGS, _as_se3, _Kinematics
-    from .smoothing import polish
 
     kin = _Kinematics(robot, opening, DEFAULT_SETTINGS)
     targets = [_as_se3(M) for M in oMtcp_path]
@@ -58,7 +59,8 @@ def relax_path(kin, targets, q: np.ndarray, weights: np.ndarray, iters: int = 15
     inner tolerance.
 
     A straighter joint path turns less between samples, so the time law along it runs
-    faster (the carries of cheezit_pivot3: 1.20 -> 0.97 s and 1.96 -> 1.70 s).
+    faster (the carries of cheezit_pivot3 with `regrasp run --relax`: 1.20 -> 0.87 s and
+    1.96 -> 1.64 s).
 
     Args:
         kin: An :class:`ik._Kinematics` (evaluate, step, within).
@@ -126,12 +128,8 @@ def relax_path(kin, targets, q: np.ndarray, weights: np.ndarray, iters: int = 15
         if done:
             break
     for i in range(T):
-        err, J, pos, rot = kin.evaluate(out[i], targets[i])
-        for _ in range(polish_iters):
-            if kin.within(pos, rot, inner=True):
-                break
-            out[i] = kin.step(out[i], err, J, None)[0]
-            err, J, pos, rot = kin.evaluate(out[i], targets[i])
+        out[i] = polish(kin, targets[i], out[i], iters=polish_iters)
+        _, _, pos, rot = kin.evaluate(out[i], targets[i])
         if not kin.within(pos, rot, inner=True):
             return None
     if np.abs(np.diff(out, axis=0)).max() > max(max_jump, np.abs(np.diff(q, axis=0)).max()):

@@ -165,10 +165,9 @@ class _Attempts:
                                          exact=(na - 1, na + nc - 2))
         oMobj_end = carry_obj[-1]
 
-        def checked(q_track):
-            """The collision checks of the phases on joint path ``q_track``: ``(approach,
-            carry, retreat joint paths, transit result, transit opening, late, approach
-            report, carry reports, retreat report, carry check)`` or the first failure."""
+        def timed(q_track):
+            """The phases on joint path ``q_track``, collision-checked and timed, or the
+            first failure."""
             appr_q = q_track[:na]
             carry_q = q_track[na - 1 : na - 1 + nc]
             retr_q = q_track[na + nc - 2 :]
@@ -217,17 +216,6 @@ class _Attempts:
                                  object_table_allowed=True, phase="retreat", segments=group)
                 if not rt.ok:
                     return rt.failure
-            return (appr_q, carry_q, retr_q, tres, transit_w, late, ap, clear_carry, rt,
-                    check_carry)
-
-        def timed(q_track):
-            """The phases on joint path ``q_track``, checked and timed, or the first
-            failure."""
-            result = checked(q_track)
-            if isinstance(result, MotionFailure):
-                return result
-            (appr_q, carry_q, retr_q, tres, transit_w, late, ap, clear_carry, rt,
-             check_carry) = result
             # the grasp works: a shorter way there than round the via points?
             tres = self._faster(tres, transit_w, oMobj0, group)
             transit_q, tr = tres.q, tres.report
