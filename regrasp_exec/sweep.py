@@ -476,7 +476,8 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
     (out / "summary.md").write_text(
         f"# Sweep summary\n\n{len(records)} trials ({what}, motion "
         f"{'on' if options.motion else 'off'}; feasible grasps compared per group "
-        f"{options.grasp_choices}, for the last {options.last_grasp_choices})\n\n"
+        f"{options.grasp_choices}, for the last {options.last_grasp_choices}"
+        f"{'; joint paths relaxed (--relax)' if options.relax else ''})\n\n"
         f"{summary_tables(records)}\n")
     buf = io.StringIO()
     csv.writer(buf).writerows(rows)

@@ -239,13 +239,18 @@ def test_sweep_grasp_choices_reach_the_trials_and_run_s_reproduce_a_run():
     # a sweep with regrasp run's choices runs each trial as regrasp run would
     assert SweepOptions(grasp_choices=2, last_grasp_choices=3).run_options() == RunOptions()
     assert not SweepOptions(motion=False).run_options().motion
+    assert SweepOptions(relax=True).run_options().relax and not light.relax
 
 
 def test_sweep_summary_states_the_grasp_choices(tmp_path):
     run_sweep(PLANS[:1], SweepOptions(poses=1, seed=0, motion=False, out=tmp_path,
                                       grasp_choices=2, last_grasp_choices=3))
     first = (tmp_path / "summary.md").read_text().splitlines()[2]
-    assert "feasible grasps compared per group 2, for the last 3" in first
+    assert "feasible grasps compared per group 2, for the last 3)" in first
+    run_sweep(PLANS[:1], SweepOptions(poses=1, seed=0, motion=False, out=tmp_path / "r",
+                                      relax=True))
+    first = (tmp_path / "r" / "summary.md").read_text().splitlines()[2]
+    assert "for the last 2; joint paths relaxed (--relax))" in first
 
 
 def test_sweep_rejects_zero_grasp_choices(tmp_path):
