@@ -2,7 +2,7 @@
 
 The wandering path is made here: a smooth joint curve of the real Panda, then its samples
 pushed along the self-motion by a broad bump (the Jacobian's null space, re-projected onto
-each sample's TCP pose: :func:`tests.test_smoothing.null_move`), which leaves the TCP path
+each sample's TCP pose: :func:`tests.test_smoothing.detour`), which leaves the TCP path
 as it was and makes the joint path longer without any kink. The checks are independent of
 the relaxation: forward kinematics of the answer, the joint limits, the weighted length, and
 the time law of :mod:`retiming` along both paths.
@@ -16,7 +16,7 @@ import pytest
 from regrasp_exec.relax import _null_directions, _tridiagonal, relax_self_motion
 from regrasp_exec.retiming import retime_path
 from regrasp_exec.smoothing import kinks
-from tests.test_smoothing import null_move, pose_error
+from tests.test_smoothing import detour, null_move, pose_error, smooth_curve
 
 
 def weighted_steps(robot, q) -> float:
@@ -27,13 +27,9 @@ def weighted_steps(robot, q) -> float:
 
 @pytest.fixture(scope="module")
 def wandering(panda):
-    q_home = np.array(panda.spec.q_home)
-    s = np.linspace(0.0, 1.0, 60)[:, None]
-    amp = np.array([0.3, 0.2, 0.2, 0.2, 0.2, 0.2, 0.3])
-    q = q_home + amp * np.sin(0.5 * np.pi * s)  # about 1 cm / 0.02 rad of TCP per sample
-    P = np.array([panda.tcp_pose(x) for x in q])
-    bump = 0.4 * np.sin(np.pi * s[:, 0])  # up to 0.4 rad along the self-motion and back
-    qw = np.array([null_move(panda, x, M, b) if b else x for x, M, b in zip(q, P, bump)])
+    q, P = smooth_curve(panda)
+    bump = 0.4 * np.sin(np.linspace(0.0, np.pi, len(q)))  # up to 0.4 rad along the self-motion and back
+    qw = detour(panda, q, P, bump)
     assert max(pose_error(panda, x, M)[0] for x, M in zip(qw, P)) < 1e-6  # the premise
     assert not kinks(qw)  # no sharp turn: the kink smoother leaves it alone
     assert weighted_steps(panda, qw) > 1.2 * weighted_steps(panda, q)

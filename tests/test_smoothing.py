@@ -43,16 +43,26 @@ def null_move(robot, q, M, amount: float, steps: int = 20) -> np.ndarray:
     return x
 
 
+def smooth_curve(panda, n: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth joint curve of the Panda from its home configuration (n,7), about 1 cm /
+    0.02 rad of TCP per sample, and its TCP poses (n,4,4)."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    amp = np.array([0.3, 0.2, 0.2, 0.2, 0.2, 0.2, 0.3])
+    q = np.array(panda.spec.q_home) + amp * np.sin(0.5 * np.pi * s)
+    return q, np.array([panda.tcp_pose(x) for x in q])
+
+
+def detour(panda, q, P, bump) -> np.ndarray:
+    """Each sample of ``q`` moved by ``bump[i]`` rad along its self-motion, on its pose."""
+    return np.array([null_move(panda, x, M, b) if b else x for x, M, b in zip(q, P, bump)])
+
+
 @pytest.fixture(scope="module")
 def kinked(panda):
-    q_home = np.array(panda.spec.q_home)
-    s = np.linspace(0.0, 1.0, 60)[:, None]
-    amp = np.array([0.3, 0.2, 0.2, 0.2, 0.2, 0.2, 0.3])
-    q = q_home + amp * np.sin(0.5 * np.pi * s)  # about 1 cm / 0.02 rad of TCP per sample
-    P = np.array([panda.tcp_pose(x) for x in q])
+    q, P = smooth_curve(panda)
     bump = np.zeros(len(q))
     bump[25:31] = 0.08 * np.array([1, 2, 3, 3, 2, 1]) / 3  # a sharp self-motion detour
-    qk = np.array([null_move(panda, x, M, b) if b else x for x, M, b in zip(q, P, bump)])
+    qk = detour(panda, q, P, bump)
     assert max(pose_error(panda, x, M)[0] for x, M in zip(qk, P)) < 1e-6  # the premise
     assert kinks(qk)  # the detour turns sharply
     assert not kinks(q)
