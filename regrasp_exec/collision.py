@@ -6,17 +6,17 @@ robot's own pairs and robot-table always, robot-object except for the hand and
 fingers holding the object, object-table where the caller allows the contact
 (else within the lift-off tolerance).
 
-A path is checked at every sample and interpolated in joint space so that
-consecutive checked configurations are at most 0.01 m / 0.02 rad apart in TCP
-motion, at most 0.05 rad apart in any joint, and the object moves at most
-0.01 m / 0.02 rad between them.
+A path is checked at every sample and interpolated in joint space
+(:func:`densify.densify`) so that consecutive checked configurations are at most
+0.01 m / 0.02 rad apart in TCP motion, at most 0.05 rad apart in any joint, and the
+object moves at most 0.01 m / 0.02 rad between them.
 
 **Swept bound** (the motion between checked configurations). Along the straight
 joint-space line from ``q_a`` to ``q_b`` no point of a body attached after joint ``i``
 moves more than ``sum_i R_ig |q_b,i - q_a,i|``, where ``R_ig`` bounds the distance from
-joint ``i``'s origin to any point of geometry ``g`` (the chain's joint offsets plus the
-geometry's own radius; a held object counts as part of the hand, the fingers add their
-travel). With ``D`` that bound summed over the two bodies of a pair, the pair's distance
+joint ``i``'s origin to any point of geometry ``g`` (:mod:`.swept_reach`: the chain's joint
+offsets plus the geometry's own radius; a held object counts as part of the hand, the
+fingers add their travel). With ``D`` that bound summed over the two bodies of a pair, the pair's distance
 anywhere on the line is at least ``(d_a + d_b - D) / 2``. Every pair must keep that above
 its requirement (the margin, 0, or minus the lift-off tolerance); an interval where it does
 not is bisected (at most ``SWEEP_DEPTH`` times) until it does, or the path fails. A path
@@ -41,8 +41,9 @@ import numpy as np
 import pinocchio as pin
 
 from .collision_scene import CollisionScene, build_scene
+from .densify import MAX_STEP_JOINT, MAX_STEP_M, MAX_STEP_RAD, densify, rot_angle, tcp_poses
 from .exceptions import MotionFailure
-from .robots import Robot
+from .swept_reach import held_reach, link_reach
 
 logger = logging.getLogger(__name__)
 
@@ -58,16 +59,11 @@ __all__ = [
     "densify",
 ]
 
-MAX_STEP_M = 0.01
-"""Largest TCP (and object) translation between two checked configurations (m)."""
-MAX_STEP_RAD = 0.02
-"""Largest TCP (and object) rotation between two checked configurations (rad)."""
-MAX_STEP_JOINT = 0.05
-"""Largest change of any joint between two checked configurations (rad)."""
 SWEEP_DEPTH = 10
 """Bisections of an interval the swept bound may take before the path fails there."""
 COVERAGE = "swept-bound"
 """What :func:`check_path` guarantees between samples (see the module doc)."""
+
 
 @dataclass(frozen=True, eq=False)
 class CollisionReport:
@@ -113,212 +109,6 @@ class CollisionReport:
             return False
         return bool(self.swept_slack >= float(self.reach @ np.abs(np.asarray(deviation, float))))
 
-
-
-def _rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Rotation angle of ``Ra^T Rb`` for stacks of rotations (...,3,3), rad."""
-    c = (np.einsum("...ji,...ji->...", Ra, Rb) - 1.0) / 2.0
-    return np.arccos(np.clip(c, -1.0, 1.0))
-
-
-def _tcp_poses(robot: Robot, data: pin.Data, q0: np.ndarray, q_arm: np.ndarray) -> np.ndarray:
-    """World TCP poses (T,4,4) for arm configurations ``q_arm`` (T,7) (other joints at ``q0``)."""
-    out = np.empty((len(q_arm), 4, 4))
-    fid = robot.tcp_frame_id
-    q = q0.copy()
-    for i, qa in enumerate(q_arm):
-        q[robot.arm_q_idx] = qa
-        pin.forwardKinematics(robot.model, data, q)
-        out[i] = pin.updateFramePlacement(robot.model, data, fid).homogeneous
-    return out
-
-
-def _steps(Ma: np.ndarray, Mb: np.ndarray) -> np.ndarray:
-    """max(translation / MAX_STEP_M, rotation / MAX_STEP_RAD) between pose stacks."""
-    dp = np.linalg.norm(Mb[..., :3, 3] - Ma[..., :3, 3], axis=-1) / MAX_STEP_M
-    dr = _rot_angle(Ma[..., :3, :3], Mb[..., :3, :3]) / MAX_STEP_RAD
-    return np.maximum(dp, dr)
-
-
-def _fractions(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Segment index and fraction in (0, 1] of every interpolated configuration."""
-    seg = np.repeat(np.arange(len(n)), n)
-    start = np.concatenate([[0], np.cumsum(n)[:-1]])
-    j = np.arange(len(seg)) - start[seg] + 1
-    return seg, j / n[seg]
-
-
-def _interp_poses(M: np.ndarray, seg: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Geodesic interpolation ``M[k] exp(f log(M[k]^-1 M[k+1]))`` (N,4,4) for k = seg."""
-    out = M[seg + 1].copy()
-    moving = np.abs(M[1:] - M[:-1]).max(axis=(1, 2)) > 1e-12
-    lo = np.searchsorted(seg, np.arange(len(M) - 1), side="left")
-    hi = np.searchsorted(seg, np.arange(len(M) - 1), side="right")
-    for k in np.flatnonzero(moving):
-        A = pin.SE3(M[k])
-        xi = pin.log6(A.actInv(pin.SE3(M[k + 1]))).vector
-        for i in range(lo[k], hi[k] - 1):  # the last one is sample k+1 itself
-            out[i] = (A * pin.exp6(f[i] * xi)).homogeneous
-    return out
-
-
-# id(geometry model) -> (geometry model, reach (G,7), finger (G,)): see _reach
-_REACH_CACHE: dict[int, tuple[pin.GeometryModel, np.ndarray, np.ndarray]] = {}
-
-
-def _radius(geometry, placement: pin.SE3) -> float:
-    """Largest distance of the geometry's points from its parent joint's origin (m)."""
-    if isinstance(geometry, coal.ConvexBase):
-        V = np.asarray(geometry.points())
-    elif isinstance(geometry, coal.BVHModelBase):
-        V = np.asarray(geometry.vertices())
-    elif isinstance(geometry, coal.Box):
-        h = np.asarray(geometry.halfSide)
-        V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
-    elif isinstance(geometry, coal.Sphere):
-        return float(np.linalg.norm(placement.translation) + geometry.radius)
-    else:  # pragma: no cover - the Panda has meshes and boxes only
-        raise TypeError(f"no radius for {type(geometry).__name__}")
-    return float(np.linalg.norm(V @ placement.rotation.T + placement.translation, axis=1).max())
-
-
-def _reach(scene: CollisionScene) -> tuple[np.ndarray, np.ndarray]:
-    """Per geometry g and arm joint i, ``R_ig`` (G,7); and each geometry's finger travel factor (G,).
-
-    ``R_ig`` bounds the distance from joint i's origin to any point of g, for every
-    configuration: the offsets of the joints between them plus g's radius about its own
-    joint (a finger's offset includes its full travel). 0 when g does not move with joint i
-    (the base link, the table, the object). A finger moves by half the opening change
-    (factor 0.5).
-    """
-    gm = scene.geom_model
-    hit = _REACH_CACHE.get(id(gm))
-    if hit is not None:
-        return hit[1], hit[2]
-    robot = scene.robot
-    model = robot.model
-    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
-    finger_ids = {j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.finger_q_idx.tolist())}
-    travel = 0.5 * robot.spec.gripper.max_opening
-    G = gm.ngeoms
-    R = np.zeros((G, len(arm_ids)))
-    finger = np.zeros(G)
-    for g in scene._robot_geom_ids:
-        obj = gm.geometryObjects[g]
-        j = obj.parentJoint
-        if j == 0:
-            continue
-        r = _radius(obj.geometry, obj.placement)
-        chain = [j]
-        while model.parents[chain[-1]] != 0:
-            chain.append(model.parents[chain[-1]])
-        if j in finger_ids:
-            finger[g] = 0.5
-        dist = r
-        for k in chain:  # from g's own joint back to the base
-            if k in arm_ids:
-                R[g, arm_ids.index(k)] = dist
-            dist += float(np.linalg.norm(model.jointPlacements[k].translation))
-            if k in finger_ids:
-                dist += travel
-    _REACH_CACHE[id(gm)] = (gm, R, finger)
-    return R, finger
-
-
-def _held_reach(scene: CollisionScene, q_full: np.ndarray, oMobj: np.ndarray) -> np.ndarray:
-    """``R_i`` (7,) of the held object: its farthest vertex from the last arm joint, then the chain."""
-    robot = scene.robot
-    model = robot.model
-    data = model.createData()
-    pin.forwardKinematics(model, data, q_full)
-    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
-    last = arm_ids[-1]
-    V = scene.object_vertices_body @ oMobj[:3, :3].T + oMobj[:3, 3]
-    r = float(np.linalg.norm(V - data.oMi[last].translation, axis=1).max())
-    out = np.zeros(len(arm_ids))
-    dist = r
-    k = last
-    while k != 0:
-        if k in arm_ids:
-            out[arm_ids.index(k)] = dist
-        dist += float(np.linalg.norm(model.jointPlacements[k].translation))
-        k = model.parents[k]
-    return out
-
-
-def densify(
-    robot: Robot,
-    q_path: np.ndarray,
-    opening: np.ndarray,
-    oMobj: np.ndarray,
-    held: bool,
-    data: pin.Data | None = None,
-    max_refine: int = 6,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Interpolate a joint path to the checking resolution.
-
-    Consecutive output configurations are at most ``MAX_STEP_M`` / ``MAX_STEP_RAD``
-    apart in TCP motion (verified on the interpolated configurations, refined
-    where the joint-space interpolation bends), ``MAX_STEP_JOINT`` in any joint,
-    and the object moves at most ``MAX_STEP_M`` / ``MAX_STEP_RAD``. A held object
-    keeps its pose relative to the TCP (interpolated between samples); a free one
-    is interpolated in the world.
-
-    Args:
-        robot: The robot.
-        q_path: Arm joint path (T,7), rad.
-        opening: Finger opening per sample (T,), m.
-        oMobj: Object pose per sample (T,4,4).
-        held: Whether the object moves with the hand.
-        data: Pinocchio data to reuse.
-        max_refine: Maximum number of refinement rounds.
-
-    Returns:
-        ``(q (N,7), opening (N,), oMobj (N,4,4), at (N,))`` where ``at`` is the
-        fractional input-sample index of each configuration.
-    """
-    data = data or robot.model.createData()
-    q_path = np.asarray(q_path, dtype=float)
-    T = len(q_path)
-    q0 = pin.neutral(robot.model)
-    oMtcp = _tcp_poses(robot, data, q0, q_path)
-    if T == 1:
-        return q_path.copy(), opening.copy(), oMobj.copy(), np.zeros(1)
-    dq = np.abs(np.diff(q_path, axis=0)).max(axis=1) / MAX_STEP_JOINT
-    need = np.maximum(_steps(oMtcp[:-1], oMtcp[1:]), dq)
-    need = np.maximum(need, _steps(oMobj[:-1], oMobj[1:]))
-    n = np.maximum(1, np.ceil(need - 1e-9)).astype(int)
-    for _ in range(max_refine + 1):
-        seg, f = _fractions(n)
-        q = q_path[seg] + f[:, None] * (q_path[seg + 1] - q_path[seg])
-        # Dense TCP poses; the input samples' poses are reused (f == 1).
-        Mk = np.empty((len(f), 4, 4))
-        last = f >= 1.0
-        Mk[last] = oMtcp[seg[last] + 1]
-        if not np.all(last):
-            Mk[~last] = _tcp_poses(robot, data, q0, q[~last])
-        prev = np.concatenate([oMtcp[:1], Mk[:-1]])
-        step = _steps(prev, Mk)
-        worst = np.zeros(T - 1)
-        np.maximum.at(worst, seg, step)
-        bad = worst > 1.0 + 1e-9
-        if not np.any(bad):
-            break
-        n[bad] = np.ceil(n[bad] * worst[bad] * 1.05).astype(int)
-    else:  # pragma: no cover - smooth kinematics converge in one or two rounds
-        logger.warning("densify: %d segments did not reach the resolution", int(bad.sum()))
-    ops = opening[seg] + f * (opening[seg + 1] - opening[seg])
-    if held:
-        tcpMobj = np.linalg.inv(oMtcp) @ oMobj
-        objs = Mk @ _interp_poses(tcpMobj, seg, f)
-    else:
-        objs = _interp_poses(oMobj, seg, f)
-    return (
-        np.concatenate([q_path[:1], q]),
-        np.concatenate([opening[:1], ops]),
-        np.concatenate([oMobj[:1], objs]),
-        np.concatenate([[0.0], seg + f]),
-    )
 
 
 def check_path(
@@ -407,10 +197,10 @@ def check_path(
     req = np.where(obj_pair, 0.0, margin)
     if ot_active:
         req[-1] = -object_table_tolerance
-    R, finger = _reach(scene)
+    R, finger = link_reach(scene)
     if held:
         R = R.copy()
-        R[oid] = _held_reach(scene, Q[0], objs[0])
+        R[oid] = held_reach(scene, Q[0], objs[0])
     Rp = R[first_g] + R[second_g]  # (P, 7)
     Fp = finger[first_g] + finger[second_g]
     dev = np.abs(np.asarray(deviation, dtype=float))
@@ -484,14 +274,14 @@ def check_path(
         A, OP, OB, AT = Qa, ops, objs, ats
         tcpMobj = None
         if held:
-            oMt0 = _tcp_poses(robot, data, q0_full, Qa[:1])[0]
+            oMt0 = tcp_poses(robot, data, q0_full, Qa[:1])[0]
             tcpMobj = np.linalg.inv(oMt0) @ objs[0]
         rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
         for depth in range(SWEEP_DEPTH + 1):
             move = np.abs(np.diff(A, axis=0)) @ Rp.T + np.abs(np.diff(OP))[:, None] * Fp
             if not held:
                 dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
-                dr = _rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
+                dr = rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
                 move = move + ((dp + rho * dr)[:, None] * obj_pair)
             req_int = req_between(AT[:-1])
             low = 0.5 * (D[:-1] + D[1:] - move) - req_int
@@ -509,7 +299,7 @@ def check_path(
             om = 0.5 * (OP[bad] + OP[bad + 1])
             am = 0.5 * (AT[bad] + AT[bad + 1])
             if held:
-                obm = _tcp_poses(robot, data, q0_full, qm) @ tcpMobj
+                obm = tcp_poses(robot, data, q0_full, qm) @ tcpMobj
             else:
                 obm = np.array([(pin.SE3(OB[k]) * pin.exp6(0.5 * pin.log6(
                     pin.SE3(OB[k]).actInv(pin.SE3(OB[k + 1]))))).homogeneous for k in bad])

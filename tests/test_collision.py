@@ -249,13 +249,13 @@ def test_margin_does_not_stop_the_check_early(panda, scene):
 
 def test_swept_bound_finds_a_hit_the_samples_step_over(panda, scene, monkeypatch):
     """With samples far apart (coarse steps), the swept bound still finds the obstacle between."""
-    from regrasp_exec import collision
+    from regrasp_exec import densify
 
     qa = ik(panda, pose([0.5, -0.25, 0.1]), SEED)
     qb = ik(panda, pose([0.5, 0.25, 0.1]), SEED)
     obstacle = pose(panda.tcp_pose(0.5 * (qa + qb))[:3, 3], np.eye(3))
     for name in ("MAX_STEP_M", "MAX_STEP_RAD", "MAX_STEP_JOINT"):
-        monkeypatch.setattr(collision, name, 10.0)  # densify adds nothing
+        monkeypatch.setattr(densify, name, 10.0)  # densify adds nothing
     rep = check_path(scene, np.array([qa, qb]), 0.08, obstacle, False, True)
     assert not rep.ok and rep.bisections > 0
     assert "between samples 0 and 1" in rep.failure.detail
