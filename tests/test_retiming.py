@@ -8,7 +8,7 @@ import inspect
 import numpy as np
 import pytest
 
-from regrasp_exec import retiming
+from regrasp_exec import retiming, ruckig_law
 from regrasp_exec.phase_timing import screw_breaks
 from regrasp_exec.retiming import (
     PathGeometry,
@@ -256,7 +256,7 @@ def test_sampling_matches_ruckig_at_time(panda_spec, limits):
     inp.duration_discretization = ruckig.DurationDiscretization.Discrete
     traj = ruckig.Trajectory(n)
     otg.calculate(inp, traj)
-    t, p, v, a, _ = retiming._sample(traj, n, 0.001)
+    t, p, v, a, _ = ruckig_law._sample(traj, n, 0.001)
     for k in range(0, len(t), 37):
         pk, vk, ak = traj.at_time(float(t[k]))
         np.testing.assert_allclose(p[k], pk, atol=1e-12)

@@ -38,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from regrasp_exec import retiming  # noqa: E402
+from regrasp_exec import retiming, trajectory  # noqa: E402
 from regrasp_exec.executive import RunOptions, run_plan  # noqa: E402
 from regrasp_exec.plan import load_plan  # noqa: E402
 from regrasp_exec.topp import CubicPath  # noqa: E402
@@ -111,7 +111,7 @@ def ipopt_min_time(path: CubicPath, v, a, j, n: int = 120) -> float:
 
 def pieces(call: dict) -> list[np.ndarray]:
     """The stop-to-stop pieces retime_path makes of a captured path."""
-    P, idx = retiming._sanitize(call["q"])
+    P, idx = trajectory._sanitize(call["q"])
     cut = {int(np.searchsorted(idx, b, side="right")) - 1 for b in call["breaks"]}
     if call["corner"] is not None:
         cut |= set(retiming.corners(P, call["corner"]))
