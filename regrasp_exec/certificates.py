@@ -79,7 +79,7 @@ def graspability_certificate(stages) -> str | None:
     checks below use the useful cells in the same way.
     """
     from .grasp_poses import APPROACH_STEP_DEG, graspable_mask
-    from .regions import minimal_partition
+    from .partition import minimal_partition
 
     grip = stages.plan.robot.gripper
     starts = np.stack([s.start_pose for s in stages.segments])

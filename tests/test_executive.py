@@ -46,7 +46,7 @@ def test_cheezit_slide_skeletons_as_in_the_paper():
 
 
 def test_alpha_is_minimal_and_threshold_matters():
-    from regrasp_exec.regions import minimal_partition
+    from regrasp_exec.partition import minimal_partition
 
     r = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False))
     regions = r.stages.regions

@@ -336,9 +336,10 @@ PIVOT3_PAPER = {
 def pivot3():
     """The grasp stages of plans/cheezit_pivot3.yaml (without the executive)."""
     from regrasp_exec.grasp_metric import MetricParams, evaluate_segments
+    from regrasp_exec.partition import minimal_partition
     from regrasp_exec.plan import load_plan
     from regrasp_exec.point_cloud import build_object
-    from regrasp_exec.regions import grasping_regions, minimal_partition
+    from regrasp_exec.regions import grasping_regions
     from regrasp_exec.screws import plan_segments
 
     plan = load_plan(REPO / "plans" / "cheezit_pivot3.yaml")

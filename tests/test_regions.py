@@ -9,14 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from regrasp_exec.partition import explain_partition_difference, greedy_partition, minimal_partition
 from regrasp_exec.regions import (
-    explain_partition_difference,
     grasping_regions,
-    greedy_partition,
     group_gamma,
     group_gammas,
     holdable_regions,
-    minimal_partition,
     normalize,
 )
 

@@ -72,10 +72,10 @@ class Stages:
     metric: object  # grasp_metric.MetricResult
     eta_n: np.ndarray
     regions: np.ndarray
-    partition: object  # regions.Partition (the paper's: every candidate of the regions)
+    partition: object  # partition.Partition (the paper's: every candidate of the regions)
     grasps: tuple  # per group of ``executed``: list[grasp_poses.GraspCandidate]
     graspable: np.ndarray  # (S,N) cell graspable at segment s's start pose
-    executed: object  # regions.Partition over the graspable cells (what the robot executes)
+    executed: object  # partition.Partition over the graspable cells (what the robot executes)
     partition_difference: str | None = None  # why ``executed`` differs from ``partition``
     from_below: bool = False  # ``executed`` needs approaches from below (physical limits only)
     #: (S,N) the regions ``executed`` uses: the paper's, or for a segment none of whose
@@ -145,13 +145,8 @@ def _geometry(plan: Plan):
 def _grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from ..grasp_metric import MetricParams, evaluate_segments, make_candidates
     from ..grasp_poses import explain_ungraspable, graspable_mask
-    from ..regions import (
-        GAMMA_ANY,
-        explain_partition_difference,
-        grasping_regions,
-        holdable_regions,
-        minimal_partition,
-    )
+    from ..partition import explain_partition_difference, minimal_partition
+    from ..regions import GAMMA_ANY, grasping_regions, holdable_regions
 
     t0 = time.perf_counter()
     obj, segments = _geometry(plan)

@@ -34,8 +34,9 @@ def widened(stages, motion):
         follow it, each such region is widened to every cell of positive metric that
         follows its segment (once: a second call finds nothing to add).
     """
+    from ..partition import minimal_partition
     from ..reach import reachable_cells
-    from ..regions import GAMMA_ANY, holdable_regions, minimal_partition, positive_cells
+    from ..regions import GAMMA_ANY, holdable_regions, positive_cells
     from ..robots import load_robot
 
     plan, segs = stages.plan, stages.segments
