@@ -40,15 +40,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .exceptions import MotionFailure
-from .ik import (
+from .ik import PathTracking, _random_seeds, _solve_one
+from .ik_step import (
     DEFAULT_SETTINGS,
+    ArmKinematics,
     IKSettings,
-    PathTracking,
-    _as_se3,
-    _classify,
-    _Kinematics,
-    _random_seeds,
-    _solve_one,
+    as_se3,
+    classify_failure,
     joint_margins,
     reach_bound,
     smallest_singular_value,
@@ -133,13 +131,13 @@ class _Layers:
     def __init__(self, robot: Robot, path: np.ndarray, opening: float, ik: IKSettings,
                  cs: CarrySettings):
         self.robot, self.cs, self.ik = robot, cs, ik
-        self.kin = _Kinematics(robot, opening, ik)
+        self.kin = ArmKinematics(robot, opening, ik)
         # fresh solves: fewer iterations than a single-pose IK (many seeds, most fail)
-        self.kin_fresh = _Kinematics(robot, opening, replace(ik, pose_iters=60, polish_iters=5,
+        self.kin_fresh = ArmKinematics(robot, opening, replace(ik, pose_iters=60, polish_iters=5,
                                                               stall_iters=5))
         self.path = path
         self.idx = _layer_indices(len(path), cs.layer_every)
-        self.targets = [_as_se3(path[i]) for i in self.idx]
+        self.targets = [as_se3(path[i]) for i in self.idx]
         self.nodes: list[list[_Node]] = [[] for _ in self.idx]
         self.best_fail: list[tuple | None] = [None] * len(self.idx)
         self.point, self.radius = reach_bound(robot)
@@ -314,13 +312,13 @@ def _track_between(layers: _Layers, chosen: list[int], ik: IKSettings, cs: Carry
     q_out = np.empty((T, 7))
     pos_e, rot_e = np.zeros(T), np.zeros(T)
     q = layers.nodes[0][chosen[0]].q.copy()
-    err, J, pos, rot = kin.evaluate(q, _as_se3(path[0]))
+    err, J, pos, rot = kin.evaluate(q, as_se3(path[0]))
     q_out[0], pos_e[0], rot_e[0] = q, pos, rot
     for lay in range(len(idx) - 1):
         qa, qb = layers.nodes[lay][chosen[lay]].q, layers.nodes[lay + 1][chosen[lay + 1]].q
         i0, i1 = int(idx[lay]), int(idx[lay + 1])
         for i in range(i0 + 1, i1 + 1):
-            oMt = _as_se3(path[i])
+            oMt = as_se3(path[i])
             ref = qa + (i - i0) / (i1 - i0) * (qb - qa)
             q_prev = q
             q = q + (qb - qa) / (i1 - i0)  # predictor along the branch
@@ -466,9 +464,9 @@ def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):
         oMt = layers.targets[lay]
         reach = (layers.point, layers.radius)
         if bf is None:
-            cause, joint, detail = _classify(layers.kin, None, layers.robot.q_min, 1.0, oMt, reach)
+            cause, joint, detail = classify_failure(layers.kin, None, layers.robot.q_min, 1.0, oMt, reach)
         else:
-            cause, joint, detail = _classify(layers.kin, bf[3], bf[0], bf[4], oMt, reach)
+            cause, joint, detail = classify_failure(layers.kin, bf[3], bf[0], bf[4], oMt, reach)
         return MotionFailure(phase, cause, segments, joint,
                              f"sample {idx[lay]} of {T}: no inverse kinematics within the joint "
                              f"limits ({detail})"), int(idx[lay])

@@ -1,24 +1,12 @@
-"""Inverse kinematics of the TCP: the damped least-squares step and single poses.
+"""Inverse kinematics of the TCP: single poses, from seeds, with the cause of a failure.
 
-Both solvers work on the TCP pose error ``e = log6(oMtcp(q)^-1 * oMtarget)``
-(a body twist of the TCP frame, Pinocchio order: linear first) with the frame
-Jacobian expressed in the same (LOCAL) frame, so that ``J dq = e`` to first order.
-
-Steps are damped least squares computed from the SVD of the 6x7 Jacobian,
-with the damping raised smoothly near singularities (Nakamura/Maciejewski).
-Joint limits are enforced by saturation: a joint whose step would leave its
-range is moved exactly to the limit and removed from the task (its column
-zeroed, its contribution subtracted from the error), and the remaining joints
-are re-solved (after Flacco et al., "saturation in the null space"). The
-7th degree of freedom is used, in the null space of the task, to keep the joints
-away from their limits (gradient of a soft minimum of the joint margins plus
-a weak pull to mid-range).
-
-When a pose cannot be reached the cause is named: a joint held at its limit that
-the task pushes further out (``joint_limit``, with the joint), a (near) singular
-Jacobian (``singularity``), a target beyond the arm's reach or anything else
-(``unreachable``). The path trackers built on this step are in :mod:`ik_path`
-(one branch from a start) and :mod:`carry` (the layered graph the executive uses).
+The step (damped least squares with saturated joint limits and null-space joint-limit
+avoidance) and :class:`IKSettings` are in :mod:`.ik_step` (re-exported here). When a pose
+cannot be reached the cause is named: a joint held at its limit that the task pushes
+further out (``joint_limit``, with the joint), a (near) singular Jacobian
+(``singularity``), a target beyond the arm's reach or anything else (``unreachable``).
+The path trackers built on the step are in :mod:`ik_path` (one branch from a start) and
+:mod:`carry` (the layered graph the executive uses).
 
 Everything is deterministic: fixed iteration counts and tolerances, seeded
 random restarts, no wall-clock dependence.
@@ -27,7 +15,6 @@ random restarts, no wall-clock dependence.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass
 
@@ -35,110 +22,33 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import MotionFailure
+from .ik_step import (
+    DEFAULT_SETTINGS,
+    ArmKinematics,
+    IKSettings,
+    as_se3,
+    classify_failure,
+    joint_margins,
+    reach_bound,
+    smallest_singular_value,
+    svd_thin,
+)
 from .robots import Robot
-
-try:  # numpy's SVD kernels without its wrapper (type checks, errstate: 5 of its 18 us)
-    from numpy.linalg import _umath_linalg as _LINALG
-
-    _SVD_THIN, _SVD_VALUES = _LINALG.svd_s, _LINALG.svd
-except (ImportError, AttributeError):  # another numpy: its public svd
-    _SVD_THIN = _SVD_VALUES = None
-
-
-def svd_thin(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``np.linalg.svd(J, full_matrices=False)`` of a real matrix, the same numbers, faster
-    (the IK's inner loop does tens of thousands per run)."""
-    if _SVD_THIN is not None:
-        U, S, Vt = _SVD_THIN(J, signature="d->ddd")
-        if S[0] == S[0]:  # not NaN: converged
-            return U, S, Vt
-    return np.linalg.svd(J, full_matrices=False)  # raises LinAlgError when it does not
-
-
-def smallest_singular_value(J: np.ndarray) -> float:
-    """``np.linalg.svd(J, compute_uv=False)[-1]`` of a real matrix, the same number, faster."""
-    if _SVD_VALUES is not None:
-        S = _SVD_VALUES(J, signature="d->d")
-        if S[0] == S[0]:
-            return float(S[-1])
-    return float(np.linalg.svd(J, compute_uv=False)[-1])
-
-
-def _norm(v: np.ndarray) -> float:
-    """``np.linalg.norm`` of a real vector, the same number (sqrt of the dot), faster."""
-    return math.sqrt(v.dot(v))
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "DEFAULT_SETTINGS",
     "IKSettings",
     "IKSolution",
     "PathTracking",
     "joint_margins",
     "reach_bound",
+    "smallest_singular_value",
     "solve_pose",
     "solve_pose_all",
+    "svd_thin",
 ]
-
-
-@dataclass(frozen=True)
-class IKSettings:
-    """Tunable constants of both solvers.
-
-    Attributes:
-        pos_tol: Position tolerance (m).
-        rot_tol: Rotation tolerance (rad).
-        inner_pos_tol: Position error at which corrections stop (m); below ``pos_tol``
-            so that errors do not pile up along a path.
-        inner_rot_tol: Rotation error at which corrections stop (rad).
-        sigma_damp: Singular value (of the Jacobian, m/rad and rad/rad mixed) below which
-            damping starts.
-        lambda_max: Largest damping factor (at a zero singular value).
-        sigma_singular: Singular value below which a failure is called a singularity.
-        max_step: Largest joint step of one correction (rad, infinity norm).
-        null_gain: Gain of the null-space joint-limit avoidance (rad per sample at a
-            joint on its limit).
-        null_temperature: Softness of the soft minimum of the joint margins (rad).
-        center_gain: Weak pull of every joint toward mid-range (fraction of its offset
-            per sample).
-        max_null_step: Largest null-space step per sample (rad, infinity norm).
-        track_iters: Corrections per path sample.
-        max_jump: Largest joint change between consecutive samples (rad) before the
-            path is declared a ``tracking`` failure (a joint flip).
-        pose_iters: Gauss-Newton iterations per seed in :func:`solve_pose`.
-        continuation_step: Spacing (m; four times that in rad) of the intermediate
-            targets between a seed's TCP pose and the target in :func:`solve_pose`.
-        stall_iters: A seed is abandoned after this many iterations without a 5 %
-            decrease of its error.
-        polish_iters: Null-space iterations after convergence in :func:`solve_pose` that
-            increase the joint margin.
-        n_random_seeds: Extra deterministic random seeds of :func:`solve_pose`.
-        random_seed: Seed of those.
-    """
-
-    pos_tol: float = 5e-4
-    rot_tol: float = 5e-3
-    inner_pos_tol: float = 5e-5
-    inner_rot_tol: float = 5e-4
-    sigma_damp: float = 0.04
-    lambda_max: float = 0.04
-    sigma_singular: float = 0.01
-    max_step: float = 0.2
-    null_gain: float = 0.01
-    null_temperature: float = 0.1
-    center_gain: float = 0.002
-    max_null_step: float = 0.02
-    track_iters: int = 8
-    max_jump: float = 0.3
-    pose_iters: int = 150
-    continuation_step: float = 0.1
-    stall_iters: int = 8
-    polish_iters: int = 20
-    n_random_seeds: int = 8
-    random_seed: int = 0
-
-
-DEFAULT_SETTINGS = IKSettings()
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,170 +112,8 @@ class PathTracking:
     iterations: int = 0
 
 
-def joint_margins(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Distance of each joint to its nearest limit (rad); negative outside the range.
-
-    Args:
-        robot: The robot.
-        q: (7,) or (T,7) arm configurations (rad).
-    """
-    q = np.asarray(q, dtype=float)
-    return np.minimum(q - robot.q_min, robot.q_max - q)
-
-
-def reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
-    """A point fixed in the world and an upper bound of the TCP's distance from it.
-
-    The point is the origin of the first arm joint; the bound is the sum of the
-    lengths of the joint offsets after it plus the TCP offset (triangle inequality).
-
-    Returns:
-        ``(point (3,), radius)`` in the world frame (m).
-    """
-    model = robot.model
-    jids = [model.getJointId(n) for n in robot.arm_joint_names]
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    point = data.oMi[jids[0]].translation.copy()
-    radius = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in jids[1:])
-    radius += float(np.linalg.norm(model.frames[robot.tcp_frame_id].placement.translation))
-    return point, radius
-
-
-class _Kinematics:
-    """One pin.Data and the arm's index bookkeeping, re-used by every evaluation."""
-
-    def __init__(self, robot: Robot, opening: float, settings: IKSettings):
-        self.robot = robot
-        self.model = robot.model
-        self.data = robot.model.createData()
-        self.fid = robot.tcp_frame_id
-        self.qi = robot.arm_q_idx
-        self.vi = robot.arm_v_idx
-        self.q_full = robot.full_q(np.zeros(len(robot.arm_q_idx)), opening)
-        self.lo = robot.q_min
-        self.hi = robot.q_max
-        self.mid = 0.5 * (robot.q_min + robot.q_max)
-        self.half = 0.5 * (robot.q_max - robot.q_min)
-        self.s = settings
-
-    def evaluate(self, q: np.ndarray, oMt: pin.SE3) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """Error twist (6,), LOCAL Jacobian (6,7), position error (m), rotation error (rad)."""
-        self.q_full[self.qi] = q
-        pin.computeJointJacobians(self.model, self.data, self.q_full)  # also the placements
-        oMc = pin.updateFramePlacement(self.model, self.data, self.fid)
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL)
-        cMt = oMc.actInv(oMt)
-        err = pin.log6(cMt).vector
-        rot = err[3:]
-        return err, J[:, self.vi], _norm(cMt.translation), _norm(rot)
-
-    def within(self, pos: float, rot: float, inner: bool = False) -> bool:
-        if inner:
-            return pos <= self.s.inner_pos_tol and rot <= self.s.inner_rot_tol
-        return pos <= self.s.pos_tol and rot <= self.s.rot_tol
-
-    def null_gradient(self, q: np.ndarray, gain: float) -> np.ndarray:
-        """Joint step (7,) that raises the smallest joint margin (soft minimum) and centres."""
-        off = q - self.mid
-        margin = self.half - np.abs(off)
-        w = np.exp(-(margin - margin.min()) / self.s.null_temperature)
-        w /= w.sum()
-        z = -gain * w * np.sign(off) * np.exp(-margin.min() / self.s.null_temperature)
-        z -= self.s.center_gain * off
-        return z
-
-    def _dls(self, J: np.ndarray, e: np.ndarray, z: np.ndarray | None) -> tuple[np.ndarray, float]:
-        """Damped least-squares step for error ``e`` plus ``z`` projected on the null space."""
-        U, S, Vt = svd_thin(J)
-        smin = S[-1]
-        lam2 = 0.0
-        if smin < self.s.sigma_damp:
-            lam2 = (1.0 - (smin / self.s.sigma_damp) ** 2) * self.s.lambda_max**2
-        d = 1.0 / (S * S + lam2)
-        if z is None:
-            dq = Vt.T @ (S * d * (U.T @ e))
-        else:
-            dq = Vt.T @ (S * d * (U.T @ e) - S * S * d * (Vt @ z)) + z
-        big = np.abs(dq).max()
-        if big > self.s.max_step:
-            dq *= self.s.max_step / big
-        return dq, float(smin)
-
-    def step(
-        self, q: np.ndarray, err: np.ndarray, J: np.ndarray, z: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """One saturated damped least-squares step.
-
-        Returns:
-            ``(q_new, blocked, sigma_min)``: the new configuration (inside the limits),
-            the outward push (rad, >0) the task asked of each joint it held at its limit
-            (``None`` when no joint saturated), and the smallest singular value of the
-            full Jacobian.
-        """
-        dq, sigma_min = self._dls(J, err, z)
-        qn = q + dq
-        over = qn > self.hi
-        under = qn < self.lo
-        if not (over.any() or under.any()):
-            return qn, None, sigma_min
-        # Saturation: hold the offending joints at their limits, re-solve with the others.
-        n = q.shape[0]
-        active = np.zeros(n, dtype=bool)
-        fixed = np.zeros(n)
-        blocked = np.zeros(n)
-        for _ in range(n):
-            blocked[over] = (qn - self.hi)[over]
-            blocked[under] = (self.lo - qn)[under]
-            newly = over | under
-            active |= newly
-            fixed[newly] = np.minimum(np.maximum(qn, self.lo), self.hi)[newly] - q[newly]
-            Jw = J.copy()
-            Jw[:, active] = 0.0
-            zz = None if z is None else np.where(active, 0.0, z)
-            dq, _ = self._dls(Jw, err - J[:, active] @ fixed[active], zz)
-            dq[active] = fixed[active]
-            qn = q + dq
-            over = ~active & (qn > self.hi)
-            under = ~active & (qn < self.lo)
-            if not (over.any() or under.any()):
-                break
-        return np.minimum(np.maximum(qn, self.lo), self.hi), blocked, sigma_min
-
-
-def _classify(
-    kin: _Kinematics,
-    blocked: np.ndarray | None,
-    q: np.ndarray,
-    sigma_min: float,
-    oMt: pin.SE3,
-    reach: tuple[np.ndarray, float],
-) -> tuple[str, str | None, str]:
-    """Cause, joint name, detail of a failure to reach ``oMt`` from ``q``."""
-    point, radius = reach
-    dist = float(np.linalg.norm(oMt.translation - point))
-    if dist > radius:
-        return "unreachable", None, f"target {dist:.3f} m from the shoulder, reach < {radius:.3f} m"
-    # A joint at its limit that the task pushes further out.
-    at_limit = (q <= kin.lo + 1e-9) | (q >= kin.hi - 1e-9)
-    push = np.where(at_limit, blocked, 0.0) if blocked is not None else np.zeros_like(q)
-    if push.max() > 0.0:
-        j = int(np.argmax(push))
-        name = kin.robot.arm_joint_names[j]
-        side = "upper" if q[j] >= kin.hi[j] - 1e-9 else "lower"
-        return "joint_limit", name, f"{name} at its {side} limit {q[j]:+.4f} rad"
-    if sigma_min < kin.s.sigma_singular:
-        return "singularity", None, f"smallest singular value of J {sigma_min:.4f}"
-    return "unreachable", None, "error does not decrease"
-
-
-def _as_se3(M: np.ndarray) -> pin.SE3:
-    M = np.asarray(M, dtype=float)
-    return pin.SE3(M[:3, :3].copy(), M[:3, 3].copy())
-
-
 def _solve_one(
-    kin: _Kinematics, q0: np.ndarray, oMt: pin.SE3
+    kin: ArmKinematics, q0: np.ndarray, oMt: pin.SE3
 ) -> tuple[np.ndarray, bool, float, float, int, np.ndarray | None, float]:
     """Continuation and Gauss-Newton from one seed, then margin polishing in the null space.
 
@@ -474,13 +222,13 @@ def solve_pose_all(
         converged, a single unconverged solution carrying the failure.
     """
     t0 = time.perf_counter()
-    kin = _Kinematics(robot, opening, settings)
-    oMt = _as_se3(oMtcp)
+    kin = ArmKinematics(robot, opening, settings)
+    oMt = as_se3(oMtcp)
     seeds = _prepare_seeds(robot, seeds, settings)
     reach = reach_bound(robot)
     point, radius = reach
     if float(np.linalg.norm(oMt.translation - point)) > radius:
-        cause, joint, detail = _classify(kin, None, seeds[0], 1.0, oMt, reach)
+        cause, joint, detail = classify_failure(kin, None, seeds[0], 1.0, oMt, reach)
         fail = MotionFailure(phase, cause, segments, joint, detail)
         q = np.clip(seeds[0], robot.q_min, robot.q_max)
         _, _, pos, rot = kin.evaluate(q, oMt)
@@ -506,7 +254,7 @@ def solve_pose_all(
                      len(found), len(kept), kept[0].min_joint_margin)
         return tuple(kept)
     q, pos, rot, it, blocked, sigma, k = best_fail
-    cause, joint, detail = _classify(kin, blocked, q, sigma, oMt, reach)
+    cause, joint, detail = classify_failure(kin, blocked, q, sigma, oMt, reach)
     detail = f"{detail}; best error {pos * 1e3:.2f} mm / {rot:.4f} rad over {len(seeds)} seeds"
     fail = MotionFailure(phase, cause, segments, joint, detail)
     return (IKSolution(q, False, pos, rot, it, fail, float(np.min(joint_margins(robot, q))), k, 0,

@@ -21,17 +21,15 @@ import time
 import numpy as np
 
 from .exceptions import MotionFailure
-from .ik import (
+from .ik import IKSolution, PathTracking, solve_pose_all
+from .ik_step import (
     DEFAULT_SETTINGS,
+    ArmKinematics,
     IKSettings,
-    IKSolution,
-    PathTracking,
-    _as_se3,
-    _classify,
-    _Kinematics,
+    as_se3,
+    classify_failure,
     joint_margins,
     reach_bound,
-    solve_pose_all,
 )
 from .robots import Robot
 
@@ -72,7 +70,7 @@ def track_path(
     """
     t0 = time.perf_counter()
     s = settings
-    kin = _Kinematics(robot, opening, settings)
+    kin = ArmKinematics(robot, opening, settings)
     path = np.asarray(oMtcp_path, dtype=float)
     T = path.shape[0]
     reach = reach_bound(robot)
@@ -85,9 +83,9 @@ def track_path(
     failure = None
     failed = None
     for k in range(T):
-        oMt = _as_se3(path[k])
+        oMt = as_se3(path[k])
         if float(np.linalg.norm(oMt.translation - point)) > radius:
-            cause, joint, detail = _classify(kin, None, q, 1.0, oMt, reach)
+            cause, joint, detail = classify_failure(kin, None, q, 1.0, oMt, reach)
             failure, failed = MotionFailure(phase, cause, segments, joint,
                                             f"sample {k} of {T}: {detail}"), k
             break
@@ -107,7 +105,7 @@ def track_path(
             if kin.within(pos, rot, inner=True):
                 break
         if not kin.within(pos, rot):
-            cause, joint, detail = _classify(kin, blocked, q, sigma, oMt, reach)
+            cause, joint, detail = classify_failure(kin, blocked, q, sigma, oMt, reach)
             failure = MotionFailure(
                 phase, cause, segments, joint,
                 f"sample {k} of {T}: {detail}; error {pos * 1e3:.2f} mm / {rot:.4f} rad",

@@ -29,10 +29,10 @@ def relax_self_motion(robot, oMtcp_path: np.ndarray, q: np.ndarray, opening: flo
     full acceleration grows as its square root over the limit), with the IK tolerances of
     :mod:`ik`; then the samples ``exact`` (where the fingers close or open) polished to
     the tracker's inner tolerance. ``None`` when the relaxation is not accepted."""
-    from .ik import DEFAULT_SETTINGS, _as_se3, _Kinematics
+    from .ik_step import DEFAULT_SETTINGS, ArmKinematics, as_se3
 
-    kin = _Kinematics(robot, opening, DEFAULT_SETTINGS)
-    targets = [_as_se3(M) for M in oMtcp_path]
+    kin = ArmKinematics(robot, opening, DEFAULT_SETTINGS)
+    targets = [as_se3(M) for M in oMtcp_path]
     out = relax_path(kin, targets, q, 1.0 / np.sqrt(robot.a_max), anchor=anchor, **kw)
     if out is None:
         return None
@@ -63,7 +63,7 @@ def relax_path(kin, targets, q: np.ndarray, weights: np.ndarray, iters: int = 15
     1.96 -> 1.64 s).
 
     Args:
-        kin: An :class:`ik._Kinematics` (evaluate, step, within).
+        kin: An :class:`ik_step.ArmKinematics` (evaluate, step, within).
         targets: The TCP pose of every sample (``pin.SE3``, T of them).
         q: The tracked joint path (T,7), each sample within the IK tolerance.
         weights: Per-joint weights ``W`` of the steps (7,), e.g. ``1 / v_max``.

@@ -47,10 +47,10 @@ def smooth_self_motion(robot, oMtcp_path: np.ndarray, q: np.ndarray, opening: fl
     with the IK tolerances of :mod:`ik`; then the samples ``exact`` (where the fingers
     close or open: the object is let go where the hand is) polished to the tracker's
     inner tolerance (:func:`polish`)."""
-    from .ik import DEFAULT_SETTINGS, _as_se3, _Kinematics
+    from .ik_step import DEFAULT_SETTINGS, ArmKinematics, as_se3
 
-    kin = _Kinematics(robot, opening, DEFAULT_SETTINGS)
-    targets = [_as_se3(M) for M in oMtcp_path]
+    kin = ArmKinematics(robot, opening, DEFAULT_SETTINGS)
+    targets = [as_se3(M) for M in oMtcp_path]
     out, n = smooth_path(kin, targets, q, keep=keep, **kw)
     out = np.array(out, dtype=float)  # a copy: ``q`` stays as given
     for i in exact:
@@ -80,7 +80,7 @@ def smooth_path(kin, targets, q: np.ndarray, keep=(), window: int = 10,
     """The joint path ``q`` (T,7) with its kinks smoothed in the self-motion.
 
     Args:
-        kin: An :class:`ik._Kinematics` (evaluate, step, within).
+        kin: An :class:`ik_step.ArmKinematics` (evaluate, step, within).
         targets: The TCP pose of every sample (``pin.SE3``, T of them).
         q: The tracked joint path (T,7), each sample within the IK tolerance.
         keep: Sample indices whose turn is the TCP path's own (a screw change): not kinks.
