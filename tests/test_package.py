@@ -15,7 +15,7 @@ ORDER = [
     "exceptions", "plan_types", "yaml_input", "robot_file", "plan", "screws", "bounding_box", "camera", "primitives", "scene", "point_cloud",
     "candidates", "metric_model", "metric_conic", "cone_algebra", "conic_ipm", "metric_fast",
     "metric_reference", "grasp_metric", "regions", "partition",
-    "grasp_poses", "sclerp", "robots", "ik_step", "ik", "ik_path", "collision_scene", "densify", "swept_reach", "collision", "hand_check", "topp", "path_geometry",
+    "approach_geometry", "grasp_poses", "sclerp", "robots", "ik_step", "ik", "ik_path", "collision_scene", "densify", "swept_reach", "collision", "hand_check", "topp", "path_geometry",
     "trajectory", "ruckig_law", "retiming", "axis_ik", "certify", "reach", "carry",
     "smoothing", "relax",
     "transit", "grasp_order", "grasp_screen", "certificates", "phases", "phase_timing", "fingers", "transit_timing",
@@ -67,7 +67,7 @@ def test_only_the_executive_wires_the_motion_stages():
     """The planners (carry, transit, certify) and the phase builder use the motion stages;
     only the executive puts the planners together."""
     wiring = {"ik", "ik_step", "collision", "densify", "swept_reach", "topp", "path_geometry", "trajectory",
-              "ruckig_law", "retiming", "grasp_poses"}
+              "ruckig_law", "retiming", "approach_geometry", "grasp_poses"}
     planners = {"carry", "smoothing", "relax", "transit", "certify", "reach", "phases", "phase_timing",
                 "transit_timing", "grasp_screen", "certificates", "ik_path"}
     users = {m for m in MODULES if wiring & _package_imports(m)} - wiring
