@@ -30,8 +30,6 @@ from .ik_step import (
     classify_failure,
     joint_margins,
     reach_bound,
-    smallest_singular_value,
-    svd_thin,
 )
 from .robots import Robot
 
@@ -44,10 +42,8 @@ __all__ = [
     "PathTracking",
     "joint_margins",
     "reach_bound",
-    "smallest_singular_value",
     "solve_pose",
     "solve_pose_all",
-    "svd_thin",
 ]
 
 
