@@ -1,8 +1,8 @@
 """Command line: ``regrasp run | check | segment | sweep | tasks | simulate | export``.
 
 Only parses arguments and prints; the work is done by :mod:`regrasp_exec.executive`
-(and :mod:`regrasp_exec.segmentation`, :mod:`regrasp_exec.sweep`,
-:mod:`regrasp_exec.tasks`, :mod:`regrasp_exec.simulate`, :mod:`regrasp_exec.export`).
+(and :mod:`regrasp_exec.plan.segmentation`, :mod:`regrasp_exec.suite.sweep`,
+:mod:`regrasp_exec.suite.tasks`, :mod:`regrasp_exec.physics.simulate`, :mod:`regrasp_exec.execution.export`).
 Exit codes: 0 feasible, 1 infeasible (report still written; with ``--simulate``, or for
 ``simulate``, also when the physics check fails), 2 bad input (one clear line on stderr,
 never a traceback).
@@ -168,7 +168,7 @@ def _print_summary(result, paths: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from .report import PlotPool
+    from .report.write import PlotPool
 
     if args.sim_friction is not None:
         if not args.simulate:
@@ -210,7 +210,7 @@ def _run_workers(n: int | None) -> int:
 
 def _sim_params(args):
     from .exceptions import InputError
-    from .simulate import SimParams
+    from .physics.simulate import SimParams
 
     if args.sim_friction is not None and not args.sim_friction > 0:
         raise InputError("--sim-friction", "", "a friction coefficient > 0", args.sim_friction)
@@ -232,7 +232,7 @@ def _simulate_run(args, result, out: Path):
     if result.trajectory is None:
         print("physics (MuJoCo): not simulated (no feasible motion)")
         return None
-    from .simulate import simulate, write_simulation
+    from .physics.simulate import simulate, write_simulation
 
     sim = simulate(result.report, result.trajectory, plan=result.plan, params=params)
     write_simulation(out, sim, result.trajectory)
@@ -283,7 +283,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_segment(args) -> int:
-    from .segmentation import segment_demo_to_plan
+    from .plan.segmentation import segment_demo_to_plan
 
     out = segment_demo_to_plan(args.demo, args.object, args.output,
                                pos_tol=args.pos_tol, rot_tol=args.rot_tol)
@@ -293,7 +293,7 @@ def _cmd_segment(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from .exceptions import InputError
-    from .sweep import SweepOptions, run_sweep
+    from .suite.sweep import SweepOptions, run_sweep
 
     if args.random_tasks is not None and args.poses is not None:
         raise InputError("--poses", "", "no --poses with --random-tasks (each task runs once, "
@@ -320,7 +320,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_tasks(args) -> int:
     from .exceptions import InputError
-    from .tasks import write_tasks
+    from .suite.tasks import write_tasks
 
     if args.n < 1:
         raise InputError("N", "", "a positive number of tasks", args.n)
@@ -330,7 +330,7 @@ def _cmd_tasks(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from .simulate import simulate_dir
+    from .physics.simulate import simulate_dir
 
     sim = simulate_dir(args.out_dir, _sim_params(args))
     _print_simulation(sim)
@@ -339,7 +339,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export import export_dir
+    from .execution.export import export_dir
 
     path = export_dir(args.out_dir, args.fmt, args.output, stride=args.stride)
     print(f"{args.fmt} export: {path}")

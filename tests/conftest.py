@@ -24,13 +24,13 @@ def clouds_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def panda_spec():
-    from regrasp_exec.plan import load_robot_spec
+    from regrasp_exec.plan.parse import load_robot_spec
 
     return load_robot_spec(REPO / "robots" / "panda.yaml")
 
 
 @pytest.fixture(scope="session")
 def panda(panda_spec):
-    from regrasp_exec.robots import load_robot
+    from regrasp_exec.kinematics.robots import load_robot
 
     return load_robot(panda_spec)

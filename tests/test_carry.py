@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.carry.plan_carry: the layered IK graph along a dense TCP path.
+"""Tests of regrasp_exec.motion.carry.plan_carry: the layered IK graph along a dense TCP path.
 
 Every path here is made from a joint-space curve of the real Panda (so it is known to be
 feasible) or leaves the arm's reach (so it is known not to be); the checks are
@@ -16,8 +16,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec import ik, ik_path
-from regrasp_exec.carry import DEFAULT_CARRY, plan_carry
+from regrasp_exec.kinematics import ik, ik_path
+from regrasp_exec.motion.carry import DEFAULT_CARRY, plan_carry
 
 STEP_M, STEP_RAD = 0.01, 0.02  # path sampling plan_carry expects
 POS_TOL, ROT_TOL = 5e-4, 5e-3  # 0.5 mm / 0.005 rad
@@ -202,7 +202,7 @@ def test_denser_layers_when_the_layers_disconnect(panda):
     """A real carry (a Spam box pivoted by a random task, tests/data/carry_disconnect.npz)
     whose layers 4 samples apart find no branch within the jump bound, while layers 2
     samples apart do: plan_carry falls back to the denser layers and follows the path."""
-    from regrasp_exec.carry import _plan_layers
+    from regrasp_exec.motion.carry import _plan_layers
 
     data = np.load(Path(__file__).parent / "data" / "carry_disconnect.npz")
     P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
@@ -219,7 +219,7 @@ def test_denser_layers_when_the_tracking_fails(panda):
     kind, tests/data/carry_tracking.npz) whose layers 4 samples apart connect but whose
     dense tracking fails between two chosen nodes on every branch chosen, while layers 2
     samples apart let it through: plan_carry falls back to the denser layers."""
-    from regrasp_exec.carry import _plan_layers
+    from regrasp_exec.motion.carry import _plan_layers
 
     data = np.load(Path(__file__).parent / "data" / "carry_tracking.npz")
     P, seeds, opening = data["path"], data["seeds"], float(data["opening"])

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.certify: a certificate must be true.
+"""Tests of regrasp_exec.motion.certify: a certificate must be true.
 
 * the batched kinematics is Pinocchio's, the reach bound is a true bound;
 * the 5-D IK finds what forward kinematics reached;
@@ -17,13 +17,13 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from regrasp_exec import certify
 from regrasp_exec.executive import RunOptions, run_plan
-from regrasp_exec.grasp_poses import reachable_by_fingers
-from regrasp_exec.ik import IKSettings, reach_bound, solve_pose
-from regrasp_exec.plan import parse_plan
-from regrasp_exec.robots import load_robot
-from regrasp_exec.screws import screw_displace
+from regrasp_exec.grasps.grasp_poses import reachable_by_fingers
+from regrasp_exec.kinematics.ik import IKSettings, reach_bound, solve_pose
+from regrasp_exec.kinematics.robots import load_robot
+from regrasp_exec.motion import certify
+from regrasp_exec.plan.parse import parse_plan
+from regrasp_exec.plan.screws import screw_displace
 
 from .conftest import REPO
 
@@ -235,7 +235,7 @@ def test_fingers_filter_is_exact_over_the_continuum_of_approaches():
     """grasp_poses.reachable_by_fingers (the certificate's finger filter) equals a brute-force
     sweep of the approach about the closing line every 0.5 degree: it dismisses no cell that
     some approach reaches."""
-    from regrasp_exec.grasp_metric import make_candidates
+    from regrasp_exec.metric.grasp_metric import make_candidates
 
     ext = np.array([0.158, 0.06, 0.21])
     cands = make_candidates(ext, np.zeros((0, 3)), 0.08, 0.01)

@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec.collision import (
+from regrasp_exec.collision.check import (
     MAX_STEP_JOINT,
     MAX_STEP_M,
     MAX_STEP_RAD,
@@ -249,7 +249,7 @@ def test_margin_does_not_stop_the_check_early(panda, scene):
 
 def test_swept_bound_finds_a_hit_the_samples_step_over(panda, scene, monkeypatch):
     """With samples far apart (coarse steps), the swept bound still finds the obstacle between."""
-    from regrasp_exec import densify
+    from regrasp_exec.collision import densify
 
     qa = ik(panda, pose([0.5, -0.25, 0.1]), SEED)
     qb = ik(panda, pose([0.5, 0.25, 0.1]), SEED)

@@ -46,7 +46,7 @@ def test_cheezit_slide_skeletons_as_in_the_paper():
 
 
 def test_alpha_is_minimal_and_threshold_matters():
-    from regrasp_exec.partition import minimal_partition
+    from regrasp_exec.metric.partition import minimal_partition
 
     r = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False))
     regions = r.stages.regions
@@ -159,7 +159,7 @@ def test_tilted_on_an_edge_with_no_common_region_cell_is_held_by_a_positive_one(
     both resist both tasks: one of them holds the box through, and the motion checks out."""
     import sys
 
-    from regrasp_exec.regions import group_cells
+    from regrasp_exec.metric.regions import group_cells
 
     sys.path.insert(0, str(REPO / "tests"))
     from trajectory_check import check_trajectory
@@ -186,7 +186,7 @@ def test_a_tilted_chain_with_no_common_positive_cell_is_certified(tmp_path):
     through both, and the certificate says so (and is true of the metric it read)."""
     import dataclasses
 
-    from regrasp_exec.certificates import graspability_certificate
+    from regrasp_exec.motion.certificates import graspability_certificate
 
     r = _edge_then_pickup(tmp_path)
     eta = np.array(r.stages.metric.eta, dtype=float)
@@ -231,8 +231,8 @@ def test_strong_screen_rescues_a_group_whose_quick_screen_passes_nothing(tmp_pat
     import sys
 
     from regrasp_exec import executive
-    from regrasp_exec.plan import load_plan
-    from regrasp_exec.sweep import _moved_plan, make_trials
+    from regrasp_exec.plan.parse import load_plan
+    from regrasp_exec.suite.sweep import _moved_plan, make_trials
 
     sys.path.insert(0, str(REPO / "tests"))
     from trajectory_check import check_trajectory

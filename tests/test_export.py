@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.export: the ROS 2 and CSV exports, read back against trajectory.npz."""
+"""Tests of regrasp_exec.execution.export: the ROS 2 and CSV exports, read back against trajectory.npz."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 from regrasp_exec.cli import main
 from regrasp_exec.exceptions import InputError
-from regrasp_exec.export import export_dir, read_csv, read_ros2
-from regrasp_exec.report import json_safe
+from regrasp_exec.execution.export import export_dir, read_csv, read_ros2
+from regrasp_exec.report.write import json_safe
 
 from .conftest import REPO
 

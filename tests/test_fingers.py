@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.fingers: how the fingers move along a retreat, transit and approach
+"""Tests of regrasp_exec.timing.fingers: how the fingers move along a retreat, transit and approach
 timed as one motion (the motion's collision checks are exercised by
 the runs of tests/test_trajectory.py)."""
 
@@ -9,8 +9,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from regrasp_exec.fingers import OPEN_FIRST_M, FingerSchedule, finger_plans, reachable_opening
-from regrasp_exec.plan_types import GripperSpec
+from regrasp_exec.plan.plan_types import GripperSpec
+from regrasp_exec.timing.fingers import (
+    OPEN_FIRST_M,
+    FingerSchedule,
+    finger_plans,
+    reachable_opening,
+)
 
 GRIP = GripperSpec()
 T_LEAD, T_PRE, T_END = 0.2, 1.1, 1.35  # retreat end, pre-grasp, approach end (s)

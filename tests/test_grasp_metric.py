@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.grasp_metric: candidates, the SOCP (IPOPT vs an independent CVXPY), dumps.
+"""Tests of regrasp_exec.metric.grasp_metric: candidates, the SOCP (IPOPT vs an independent CVXPY), dumps.
 
 Agreement measure: ``|eta_ipopt - eta_ref| / max(1, |eta_ref|)`` per candidate (N or N m),
 required <= 1e-3; infeasible candidates (-inf) must agree exactly.
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from regrasp_exec.exceptions import CloudError, MetricError
-from regrasp_exec.grasp_metric import (
+from regrasp_exec.metric.grasp_metric import (
     GRAVITY,
     Candidates,
     MetricParams,
@@ -24,9 +24,9 @@ from regrasp_exec.grasp_metric import (
     solve_eta,
     task_direction,
 )
-from regrasp_exec.plan import Motion, rpy_to_matrix
-from regrasp_exec.point_cloud import BoundingBox, ObjectModel, transform_points
-from regrasp_exec.screws import Screw, Segment, plan_segments, screw_displace
+from regrasp_exec.perception.point_cloud import BoundingBox, ObjectModel, transform_points
+from regrasp_exec.plan.parse import Motion, rpy_to_matrix
+from regrasp_exec.plan.screws import Screw, Segment, plan_segments, screw_displace
 
 cp = pytest.importorskip("cvxpy")
 
@@ -197,7 +197,7 @@ def test_supported_mask_with_a_partial_cloud():
 
 
 def test_supported_mask_on_a_real_scan(clouds_dir):
-    from regrasp_exec.point_cloud import fit_bounding_box, load_cloud, remove_outliers
+    from regrasp_exec.perception.point_cloud import fit_bounding_box, load_cloud, remove_outliers
 
     pts = remove_outliers(load_cloud(clouds_dir / "cheezit_cracker_box.ply"))
     box = fit_bounding_box(pts)
@@ -398,7 +398,7 @@ def test_solver_choice_errors(monkeypatch):
             PARAMS)
     with pytest.raises(MetricError, match='"gurobi" not in'):
         solve_eta(*args, solver="gurobi")
-    monkeypatch.setitem(sys.modules, "regrasp_exec.metric_fast", None)  # import fails
+    monkeypatch.setitem(sys.modules, "regrasp_exec.metric.metric_fast", None)  # import fails
     with pytest.raises(MetricError, match='solver "fast" is not available'):
         solve_eta(*args, solver="fast")
 
@@ -462,7 +462,7 @@ def test_evaluate_segments():
 
 
 def test_fast_solver_dispatch_matches_ipopt():
-    pytest.importorskip("regrasp_exec.metric_fast")
+    pytest.importorskip("regrasp_exec.metric.metric_fast")
     obj, segs, cands = _small_setup()
     fast = evaluate_segments(cands, obj, segs, PARAMS, solver="fast")
     ipopt = evaluate_segments(cands, obj, segs, PARAMS, solver="ipopt")

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.grasp_order and of the executive's merged grasp groups.
+"""Tests of regrasp_exec.grasps.grasp_order and of the executive's merged grasp groups.
 
 Grasps are the real ones of a shipped plan (cheezit_pivot3, group 0), plus a few made
 by hand where the approach direction has to be exactly known. The merge tests run the
@@ -13,9 +13,9 @@ import pytest
 import yaml
 
 from regrasp_exec.executive import RunOptions, run_plan
-from regrasp_exec.grasp_order import order_for_robot, screw_tcp_path, spread, with_flips
-from regrasp_exec.grasp_poses import GraspCandidate
-from regrasp_exec.screws import Screw, Segment, screw_displace
+from regrasp_exec.grasps.grasp_order import order_for_robot, screw_tcp_path, spread, with_flips
+from regrasp_exec.grasps.grasp_poses import GraspCandidate
+from regrasp_exec.plan.screws import Screw, Segment, screw_displace
 
 from .conftest import REPO
 

@@ -1,12 +1,11 @@
-"""Tests of regrasp_exec.grasp_poses on a synthetic box and on the shipped pivot plan."""
+"""Tests of regrasp_exec.grasps.grasp_poses on a synthetic box and on the shipped pivot plan."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from regrasp_exec.grasp_metric import make_candidates
-from regrasp_exec.grasp_poses import (
+from regrasp_exec.grasps.grasp_poses import (
     FINGER_HALF_WIDTH,
     MAX_APPROACH_UP,
     TABLE_CLEARANCE,
@@ -19,7 +18,8 @@ from regrasp_exec.grasp_poses import (
     neighbour_fraction,
     reachable_by_fingers,
 )
-from regrasp_exec.plan import rpy_to_matrix
+from regrasp_exec.metric.grasp_metric import make_candidates
+from regrasp_exec.plan.parse import rpy_to_matrix
 
 from .conftest import REPO
 
@@ -335,12 +335,12 @@ PIVOT3_PAPER = {
 @pytest.fixture(scope="module")
 def pivot3():
     """The grasp stages of plans/cheezit_pivot3.yaml (without the executive)."""
-    from regrasp_exec.grasp_metric import MetricParams, evaluate_segments
-    from regrasp_exec.partition import minimal_partition
-    from regrasp_exec.plan import load_plan
-    from regrasp_exec.point_cloud import build_object
-    from regrasp_exec.regions import grasping_regions
-    from regrasp_exec.screws import plan_segments
+    from regrasp_exec.metric.grasp_metric import MetricParams, evaluate_segments
+    from regrasp_exec.metric.partition import minimal_partition
+    from regrasp_exec.metric.regions import grasping_regions
+    from regrasp_exec.perception.point_cloud import build_object
+    from regrasp_exec.plan.parse import load_plan
+    from regrasp_exec.plan.screws import plan_segments
 
     plan = load_plan(REPO / "plans" / "cheezit_pivot3.yaml")
     obj = build_object(plan.object, plan.environment.table_height)

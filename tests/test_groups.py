@@ -13,7 +13,7 @@ from regrasp_exec.exceptions import MotionFailure
 from regrasp_exec.executive.forked import can_fork
 from regrasp_exec.executive.groups import _GroupLoop
 from regrasp_exec.executive.tries import SHORT_BACK_M
-from regrasp_exec.grasp_screen import EXIT_WAYS
+from regrasp_exec.grasps.grasp_screen import EXIT_WAYS
 
 
 class _Loop(_GroupLoop):

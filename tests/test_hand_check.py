@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from regrasp_exec.collision import build_scene, check_path
-from regrasp_exec.hand_check import HAND_SLACK_M, hand_pairs, hand_path_hit
+from regrasp_exec.collision.check import build_scene, check_path
+from regrasp_exec.grasps.hand_check import HAND_SLACK_M, hand_pairs, hand_path_hit
 
 from .test_collision import SEED, box_corners, ik, pose
 

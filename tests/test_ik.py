@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.ik: pose IK, resolved-rate path tracking, failures, determinism."""
+"""Tests of regrasp_exec.kinematics.ik: pose IK, resolved-rate path tracking, failures, determinism."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec import ik, ik_path
 from regrasp_exec.exceptions import MotionFailure
+from regrasp_exec.kinematics import ik, ik_path
 
 POS_TOL = ik.DEFAULT_SETTINGS.pos_tol
 ROT_TOL = ik.DEFAULT_SETTINGS.rot_tol

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.metric_fast: the batched HSDE interior-point metric.
+"""Tests of regrasp_exec.metric.metric_fast: the batched HSDE interior-point metric.
 
 The reference is an independent CVXPY + Clarabel model written here straight
 from DESIGN.md section 4 (raw contact-frame variables, world-frame table forces,
@@ -13,11 +13,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from regrasp_exec import cone_algebra as ca
-from regrasp_exec import conic_ipm as ipm
-from regrasp_exec import metric_conic as mc
-from regrasp_exec import metric_fast as mf
 from regrasp_exec.exceptions import MetricError, RegraspError
+from regrasp_exec.metric import cone_algebra as ca
+from regrasp_exec.metric import conic_ipm as ipm
+from regrasp_exec.metric import metric_conic as mc
+from regrasp_exec.metric import metric_fast as mf
 
 cp = pytest.importorskip("cvxpy")
 
@@ -405,7 +405,7 @@ def test_nt_scaling_and_step_length():
 
 
 def test_grasp_metric_fast_solver_uses_this_module():
-    gm = pytest.importorskip("regrasp_exec.grasp_metric")
+    gm = pytest.importorskip("regrasp_exec.metric.grasp_metric")
     rng = np.random.default_rng(13)
     kw = scene("pivot", rng, 5)
     screw = SimpleNamespace(

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from regrasp_exec.phases import fk_tcp
+from regrasp_exec.timing.phases import fk_tcp
 
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "physics_splice.py"
 

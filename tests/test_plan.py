@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.plan: shipped files load, defaults, units, and bad input.
+"""Tests of regrasp_exec.plan.parse: shipped files load, defaults, units, and bad input.
 
 ``BAD_PLANS`` (and ``BAD_FILES``) are module-level so that the CLI tests can run
 ``regrasp check`` on the same malformed plans: ``from tests.test_plan import BAD_PLANS``.
@@ -16,15 +16,9 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regrasp_exec import plan as plan_mod
 from regrasp_exec.exceptions import InputError, PlanError, RobotFileError
-from regrasp_exec.plan import (
-    CLOUD_EXTENSIONS,
-    Plan,
-    load_plan,
-    load_robot_spec,
-    parse_plan,
-)
+from regrasp_exec.plan import parse as plan_mod
+from regrasp_exec.plan.parse import CLOUD_EXTENSIONS, Plan, load_plan, load_robot_spec, parse_plan
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED_PLANS = sorted((REPO / "plans").glob("*.yaml"))
@@ -551,7 +545,7 @@ def test_bad_robot_file_named_by_a_plan_is_reported(tmp_path, monkeypatch):
 def test_the_fingers_move_within_their_speed_and_acceleration(w0, w1):
     """The opening goes from w0 to w1 monotonically, in motion_time, its rate at most the
     gripper's speed and its change of rate at most its acceleration (1 ms differences)."""
-    from regrasp_exec.plan_types import GripperSpec
+    from regrasp_exec.plan.plan_types import GripperSpec
 
     grip = GripperSpec()
     T = grip.motion_time(w0, w1)

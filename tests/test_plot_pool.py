@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from regrasp_exec.executive import RunOptions, run_plan, write_outputs
-from regrasp_exec.report import PlotPool
+from regrasp_exec.report.write import PlotPool
 
 from .conftest import REPO
 

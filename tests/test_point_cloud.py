@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.point_cloud: loading, scans, lattice, outliers, bounding box, object model."""
+"""Tests of regrasp_exec.perception.point_cloud: loading, scans, lattice, outliers, bounding box, object model."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from regrasp_exec import point_cloud as pc
 from regrasp_exec.exceptions import CloudError, RegraspError
-from regrasp_exec.plan import ObjectSpec, PoseSpec, ScanSpec
+from regrasp_exec.perception import point_cloud as pc
+from regrasp_exec.plan.parse import ObjectSpec, PoseSpec, ScanSpec
 
 REPO = Path(__file__).resolve().parents[1]
 RITZ = REPO / "plans" / "data" / "ritz_scan.ply"
@@ -544,7 +544,7 @@ def test_make_scan_reproduces_the_shipped_file(tmp_path):
 
 @pytest.mark.parametrize("shape", ["disc", "square", "gauss", "grid"])
 def test_convex_hull_2d_interior_filter_changes_nothing(shape):
-    from regrasp_exec.bounding_box import _monotone_chain
+    from regrasp_exec.perception.bounding_box import _monotone_chain
 
     rng = np.random.default_rng(5)
     if shape == "disc":

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from regrasp_exec.ik import IKSettings, solve_pose
-from regrasp_exec.reach import CERT_FRACTIONS, reachable_poses
+from regrasp_exec.grasps.reach import CERT_FRACTIONS, reachable_poses
+from regrasp_exec.kinematics.ik import IKSettings, solve_pose
 
 from .conftest import REPO
 
@@ -46,7 +46,7 @@ def test_the_rotation_error_is_the_angle_up_to_a_half_turn():
     where the skew part of ``R_t R^T`` alone vanishes."""
     import pinocchio as pin
 
-    from regrasp_exec.reach import _rotation_error
+    from regrasp_exec.grasps.reach import _rotation_error
 
     rng = np.random.default_rng(7)
     R = np.array([pin.exp3(rng.normal(size=3)) for _ in range(400)])
@@ -85,8 +85,8 @@ def test_followed_grasps_reach_every_sample_and_far_ones_do_not(panda):
     pose IK solution (ik.solve_pose, an independent solver) at the segment's middle and end;
     the same grasps 0.6 m farther from the robot are all dropped."""
     from regrasp_exec.executive import RunOptions, run_plan
-    from regrasp_exec.reach import follow_grasps
-    from regrasp_exec.screws import screw_displace
+    from regrasp_exec.grasps.reach import follow_grasps
+    from regrasp_exec.plan.screws import screw_displace
 
     st = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False)).stages
     group, grasps = tuple(st.executed.groups[0]), st.grasps[0]
@@ -121,8 +121,8 @@ def test_a_follow_of_the_same_cells_is_computed_once(panda, monkeypatch):
     """reach._follow keeps its results by content: the widening and the certificate of a
     failed run follow the same cells of the same segment, so the second is not recomputed;
     other cells, or the same cells with another margin, are."""
-    from regrasp_exec import reach
     from regrasp_exec.executive import RunOptions, run_plan
+    from regrasp_exec.grasps import reach
 
     st = run_plan(REPO / "plans" / "cheezit_pivot3.yaml", RunOptions(motion=False)).stages
     calls = []
@@ -158,9 +158,9 @@ def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
     import yaml
 
     from regrasp_exec.executive import RunOptions, run_plan
-    from regrasp_exec.grasp_poses import body_grasps
-    from regrasp_exec.robots import load_robot
-    from regrasp_exec.screws import screw_displace
+    from regrasp_exec.grasps.grasp_poses import body_grasps
+    from regrasp_exec.kinematics.robots import load_robot
+    from regrasp_exec.plan.screws import screw_displace
 
     plan = {"name": "far-pivot", "object": {
         "shape": "box", "size": [0.1525, 0.0648, 0.1908], "mass": 0.389,
@@ -177,7 +177,7 @@ def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
     st = r.stages
     robot = load_robot(st.plan.robot, st.plan.robot_base.matrix())
     grip = st.plan.robot.gripper
-    from regrasp_exec.reach import unreachable_certificate
+    from regrasp_exec.grasps.reach import unreachable_certificate
 
     cert = unreachable_certificate(
         robot, st.segments, st.candidates, st.regions, extents=st.obj.box.extents,
@@ -205,7 +205,7 @@ def test_hand_points_follow_the_tcp(panda):
     """The hand's collision corners in the TCP frame: behind the TCP (the palm at negative z),
     the fingers around it; pointing down, the hand clears the table exactly when the TCP is
     higher than the fingers reach below it."""
-    from regrasp_exec.reach import hand_clears_table, hand_points
+    from regrasp_exec.grasps.reach import hand_clears_table, hand_points
 
     pts = hand_points(panda, 0.06)
     assert len(pts) > 50 and pts[:, 2].min() < -0.05  # the palm is behind the TCP
@@ -226,8 +226,9 @@ def test_reachable_cells_agree_with_the_certificate(panda):
     """reach.reachable_cells keeps the cells one of whose grasps survives the certificate's
     check: a subset of the cells given, and a region the certificate does not certify."""
     from regrasp_exec.executive import RunOptions
-    from regrasp_exec.executive.pipeline import _grasp_stages, load_plan
-    from regrasp_exec.reach import reachable_cells, unreachable_certificate
+    from regrasp_exec.executive.grasp_stages import grasp_stages as _grasp_stages
+    from regrasp_exec.grasps.reach import reachable_cells, unreachable_certificate
+    from regrasp_exec.plan.parse import load_plan
 
     st = _grasp_stages(load_plan(REPO / "plans" / "cheezit_pivot3.yaml"), RunOptions(), {})
     grip = st.plan.robot.gripper
@@ -248,8 +249,8 @@ def test_the_points_rigid_with_the_tcp_are_where_the_arm_puts_them(panda):
     configuration: where they are needs no inverse kinematics."""
     import pinocchio as pin
 
-    from regrasp_exec.hand_check import rigid_with_tcp as _rigid_with_tcp
-    from regrasp_exec.reach import hand_points
+    from regrasp_exec.grasps.hand_check import rigid_with_tcp as _rigid_with_tcp
+    from regrasp_exec.grasps.reach import hand_points
 
     model, cm = panda.model, panda.collision_model
     rigid = [k for k, go in enumerate(cm.geometryObjects)
@@ -287,10 +288,10 @@ def test_a_hand_within_the_clearance_margin_of_the_table_is_rejected_by_every_so
     """The certificate's table condition is the planner's: a TCP pose whose rigid points come
     1 mm above the table (the margin is 3 mm) has IK solutions, and the collision check
     rejects every one of them; 6 mm above, it accepts them."""
-    from regrasp_exec.collision import build_scene, config_checker
-    from regrasp_exec.ik import IKSettings, solve_pose_all
-    from regrasp_exec.reach import hand_clears_table, hand_points
-    from regrasp_exec.screws import box_vertices
+    from regrasp_exec.collision.check import build_scene, config_checker
+    from regrasp_exec.grasps.reach import hand_clears_table, hand_points
+    from regrasp_exec.kinematics.ik import IKSettings, solve_pose_all
+    from regrasp_exec.plan.screws import box_vertices
 
     margin = 0.003
     pts = hand_points(panda, 0.08)

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.regions: normalization, gamma, minimal and max-min partitions."""
+"""Tests of regrasp_exec.metric.regions: normalization, gamma, minimal and max-min partitions."""
 
 from __future__ import annotations
 
@@ -9,8 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regrasp_exec.partition import explain_partition_difference, greedy_partition, minimal_partition
-from regrasp_exec.regions import (
+from regrasp_exec.metric.partition import (
+    explain_partition_difference,
+    greedy_partition,
+    minimal_partition,
+)
+from regrasp_exec.metric.regions import (
     grasping_regions,
     group_gamma,
     group_gammas,

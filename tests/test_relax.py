@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.relax: a whole joint path relaxed along the self-motion.
+"""Tests of regrasp_exec.motion.relax: a whole joint path relaxed along the self-motion.
 
 The wandering path is made here: a smooth joint curve of the real Panda, then its samples
 pushed along the self-motion by a broad bump (the Jacobian's null space, re-projected onto
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from regrasp_exec.relax import _null_directions, _tridiagonal, relax_self_motion
-from regrasp_exec.retiming import retime_path
-from regrasp_exec.smoothing import kinks
+from regrasp_exec.motion.relax import _null_directions, _tridiagonal, relax_self_motion
+from regrasp_exec.motion.smoothing import kinks
+from regrasp_exec.timing.retiming import retime_path
 from tests.test_smoothing import detour, null_move, pose_error, smooth_curve
 
 

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.report: JSON safety, Markdown/HTML content, PNG plots.
+"""Tests of regrasp_exec.report.write: JSON safety, Markdown/HTML content, PNG plots.
 
 Most tests run on a synthetic but self-consistent run (:func:`synthetic_run`): a
 6 x 5 x 12 cm box, its 132 candidates on the 1 cm grid, a pivot and a slide,
@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec.report import (
+from regrasp_exec.report.write import (
     RunArtifacts,
     json_safe,
     plot_group,

@@ -8,16 +8,16 @@ import inspect
 import numpy as np
 import pytest
 
-from regrasp_exec import retiming, ruckig_law
-from regrasp_exec.phase_timing import screw_breaks
-from regrasp_exec.retiming import (
+from regrasp_exec.timing import retiming, ruckig_law
+from regrasp_exec.timing.phase_timing import screw_breaks
+from regrasp_exec.timing.retiming import (
     PathGeometry,
     polyline_distance,
     retime_path,
     retime_point_to_point,
     simplify,
 )
-from regrasp_exec.topp import CubicPath, Profile, time_optimal, topp_grid
+from regrasp_exec.timing.topp import CubicPath, Profile, time_optimal, topp_grid
 
 FD_SLACK = 1.01  # finite differences of the 1 kHz samples: 1 % allowance
 
@@ -309,7 +309,7 @@ def test_averaging_window_bounds_the_path_jerk(limits):
 
 
 def test_screw_breaks_find_where_the_screw_changes():
-    from regrasp_exec.screws import Screw, screw_displace
+    from regrasp_exec.plan.screws import Screw, screw_displace
 
     M0 = np.eye(4)
     M0[:3, 3] = [0.5, 0.0, 0.2]
@@ -326,7 +326,7 @@ def test_screw_breaks_find_where_the_screw_changes():
 
 
 def _report(slack: float):
-    from regrasp_exec.collision import CollisionReport
+    from regrasp_exec.collision.check import CollisionReport
 
     return CollisionReport(ok=True, min_clearance=0.01, closest_pair=("panda_link7", "table"),
                            first_collision=None, failure=None, swept_slack=slack,
@@ -338,8 +338,8 @@ def test_a_timed_path_is_checked_again_when_its_spline_strays_beyond_the_check(p
     slack does not cover that deviation makes ``retimed_path`` check again with it (per
     interval between samples); when that check fails too, the phase says so."""
     from regrasp_exec.exceptions import MotionFailure
-    from regrasp_exec.phase_timing import retimed_path
-    from regrasp_exec.phases import fk_tcp
+    from regrasp_exec.timing.phase_timing import retimed_path
+    from regrasp_exec.timing.phases import fk_tcp
 
     q_path = smooth_path(np.asarray(panda.spec.q_home, float), n=40)
     ends = fk_tcp(panda, q_path[[0, -1]])  # a TCP reference (the path error is reported)

@@ -1,4 +1,4 @@
-"""Roll-pitch-yaw conversions of plan poses (regrasp_exec.plan)."""
+"""Roll-pitch-yaw conversions of plan poses (regrasp_exec.plan.parse)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regrasp_exec.plan import matrix_to_rpy, rpy_to_matrix
+from regrasp_exec.plan.parse import matrix_to_rpy, rpy_to_matrix
 
 angle = st.floats(-np.pi, np.pi, allow_nan=False)
 

@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 import yaml
 
-from regrasp_exec import camera, scene
 from regrasp_exec.cli import main
 from regrasp_exec.executive import RunOptions, run_plan
-from regrasp_exec.plan import load_plan, matrix_to_rpy
-from regrasp_exec.point_cloud import fit_bounding_box, load_cloud, primitive_mesh
+from regrasp_exec.perception import camera, scene
+from regrasp_exec.perception.point_cloud import fit_bounding_box, load_cloud, primitive_mesh
+from regrasp_exec.plan.parse import load_plan, matrix_to_rpy
 
 from .conftest import CLOUDS, REPO
 

@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.sclerp: ScLERP endpoints, constant screw, step bounds, dual quaternions."""
+"""Tests of regrasp_exec.plan.sclerp: ScLERP endpoints, constant screw, step bounds, dual quaternions."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regrasp_exec.sclerp import (
+from regrasp_exec.plan.sclerp import (
     from_dual_quaternion,
     sclerp,
     sclerp_path,
     sclerp_steps,
     to_dual_quaternion,
 )
-from regrasp_exec.screws import Screw, exp_se3, screw_displace, screw_from_poses
+from regrasp_exec.plan.screws import Screw, exp_se3, screw_displace, screw_from_poses
 
 from . import strategies
 

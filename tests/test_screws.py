@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.screws: SE(3) exp/log, screws from poses, plan segments."""
+"""Tests of regrasp_exec.plan.screws: SE(3) exp/log, screws from poses, plan segments."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_exec.exceptions import PlanError, RegraspError
-from regrasp_exec.plan import Motion, PoseSpec
-from regrasp_exec.screws import (
+from regrasp_exec.plan.parse import Motion, PoseSpec
+from regrasp_exec.plan.screws import (
     Screw,
     box_vertices,
     exp_se3,

@@ -1,4 +1,4 @@
-"""Screw segmentation of demonstrations (regrasp_exec.segmentation) and `regrasp segment`."""
+"""Screw segmentation of demonstrations (regrasp_exec.plan.segmentation) and `regrasp segment`."""
 
 from __future__ import annotations
 
@@ -7,7 +7,12 @@ import pytest
 import yaml
 
 from regrasp_exec.exceptions import DemoError
-from regrasp_exec.segmentation import load_demo, quat_distance, segment_demo_to_plan, segment_poses
+from regrasp_exec.plan.segmentation import (
+    load_demo,
+    quat_distance,
+    segment_demo_to_plan,
+    segment_poses,
+)
 
 from .conftest import REPO
 

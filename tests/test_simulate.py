@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.simulate / sim_model: the MuJoCo physics check of a planned run.
+"""Tests of regrasp_exec.physics.simulate / sim_model: the MuJoCo physics check of a planned run.
 
 One shipped plan is planned once (cheezit_slide_pivot_pickup: a slide, a pivot and a
 pickup under one grasp, 5.9 s of motion) and simulated as planned, with a gripper
@@ -18,7 +18,7 @@ import pytest
 from regrasp_exec import visualization as V
 from regrasp_exec.cli import main
 from regrasp_exec.exceptions import InputError
-from regrasp_exec.simulate import SimParams, grasp_commands, simulate, simulate_dir
+from regrasp_exec.physics.simulate import SimParams, grasp_commands, simulate, simulate_dir
 
 from .conftest import REPO
 

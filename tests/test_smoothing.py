@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.smoothing: kinks of a joint path removed within the self-motion.
+"""Tests of regrasp_exec.motion.smoothing: kinks of a joint path removed within the self-motion.
 
 The kinked path is made here: a smooth joint curve of the real Panda, then a window of
 its samples pushed along the self-motion (the Jacobian's null space, re-projected onto
@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from regrasp_exec.smoothing import KINK_RAD, kinks, smooth_self_motion, turn_angles
+from regrasp_exec.motion.smoothing import KINK_RAD, kinks, smooth_self_motion, turn_angles
 
 
 def pose_error(robot, q, M) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""Sweeps (regrasp_exec.sweep): trials, resumption after a kill, process vs Ray backends,
+"""Sweeps (regrasp_exec.suite.sweep): trials, resumption after a kill, process vs Ray backends,
 random task suites, the summary's columns and certified failures."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from regrasp_exec.sweep import (
+from regrasp_exec.suite.sweep import (
     SweepOptions,
     _certified,
     describe_object,
@@ -124,7 +124,7 @@ def crashing_trial(trial, motion, work_dir):
 
 
 def test_a_crashing_worker_loses_only_its_trial(tmp_path):
-    from regrasp_exec.sweep import _run_process
+    from regrasp_exec.suite.sweep import _run_process
 
     trials = make_trials(PLANS[:1], 3, seed=0)
     got = []
@@ -138,7 +138,7 @@ def test_a_crashing_worker_loses_only_its_trial(tmp_path):
 
 
 def test_object_descriptions():
-    from regrasp_exec.plan import load_plan
+    from regrasp_exec.plan.parse import load_plan
 
     plans = REPO / "plans"
     assert describe_object(load_plan(plans / "pringles_pour.yaml").object) == \
@@ -186,7 +186,7 @@ def test_summary_counts_certified_and_planner_failures_apart():
 
 
 def test_random_task_sweep_writes_and_runs_the_tasks(tmp_path):
-    from regrasp_exec.tasks import make_tasks
+    from regrasp_exec.suite.tasks import make_tasks
 
     opts = SweepOptions(seed=4, workers=1, motion=False, out=tmp_path, random_tasks=2)
     s = run_sweep([], opts)

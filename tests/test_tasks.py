@@ -1,4 +1,4 @@
-"""Random task suites (regrasp_exec.tasks): deterministic, valid, within the stated ranges."""
+"""Random task suites (regrasp_exec.suite.tasks): deterministic, valid, within the stated ranges."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from regrasp_exec import tasks as T
 from regrasp_exec.executive import check_plan
-from regrasp_exec.plan import parse_plan
-from regrasp_exec.point_cloud import build_object
-from regrasp_exec.screws import plan_segments
+from regrasp_exec.perception.point_cloud import build_object
+from regrasp_exec.plan.parse import parse_plan
+from regrasp_exec.plan.screws import plan_segments
+from regrasp_exec.suite import tasks as T
 
 TOL = 1e-3  # rounding of the written numbers (mm, 0.1 deg)
 

@@ -12,10 +12,10 @@ import sys
 import numpy as np
 import pytest
 
-from regrasp_exec.collision import build_scene, check_path, config_checker
-from regrasp_exec.ik import IKSettings, solve_pose
-from regrasp_exec.screws import box_vertices
-from regrasp_exec.transit import RRTSettings, plan_transit, shortcut, via_paths
+from regrasp_exec.collision.check import build_scene, check_path, config_checker
+from regrasp_exec.kinematics.ik import IKSettings, solve_pose
+from regrasp_exec.motion.transit import RRTSettings, plan_transit, shortcut, via_paths
+from regrasp_exec.plan.screws import box_vertices
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down
 OPENING = 0.08
@@ -206,7 +206,7 @@ def test_faster_transit_replaces_a_roundabout_via_path(panda, panda_spec, small)
     """A free via-point path that goes far round (through a configuration 1 rad off on
     three joints) is replaced by a shortened RRT-Connect path that is faster at the speed
     limits and free by an independent dense check; a straight line is kept as it is."""
-    from regrasp_exec.transit import TransitResult, faster_transit, time_bound
+    from regrasp_exec.motion.transit import TransitResult, faster_transit, time_bound
 
     qa = np.array(panda_spec.q_home)
     qb = config_at(panda, panda_spec, [0.45, -0.2, 0.15])

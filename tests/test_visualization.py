@@ -21,7 +21,7 @@ import pytest
 import umsgpack
 
 from regrasp_exec import visualization as V
-from regrasp_exec.report import REGION_COLOR
+from regrasp_exec.report.write import REGION_COLOR
 from regrasp_exec.visualization.scene import _face_quads
 
 from . import browser

@@ -11,8 +11,8 @@ import numpy as np
 from regrasp_exec.exceptions import MotionFailure
 from regrasp_exec.executive import RunOptions, run_plan
 from regrasp_exec.executive.widen import widened
-from regrasp_exec.reach import reachable_cells
-from regrasp_exec.regions import positive_cells
+from regrasp_exec.grasps.reach import reachable_cells
+from regrasp_exec.metric.regions import positive_cells
 
 from .conftest import REPO
 

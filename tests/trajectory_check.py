@@ -2,7 +2,7 @@
 
 This module does NOT reuse the planner's bookkeeping (``collision.py``,
 ``ik.py``, ``retiming.py``, the phase reports). From the robot file's numbers
-(``regrasp_exec.plan.load_robot_spec``) it builds its own Pinocchio model and
+(``regrasp_exec.plan.parse.load_robot_spec``) it builds its own Pinocchio model and
 its own coal world from the URDF/SRDF of example-robot-data, adds a table box
 and the object box, and checks ``trajectory.npz`` against ``report.json``:
 
@@ -66,8 +66,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from regrasp_exec.plan import RobotSpec, load_plan
-from regrasp_exec.robots import share_dir
+from regrasp_exec.kinematics.robots import share_dir
+from regrasp_exec.plan.parse import RobotSpec, load_plan
 
 logger = logging.getLogger(__name__)
 

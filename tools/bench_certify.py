@@ -1,4 +1,4 @@
-"""Benchmark of certified failures (regrasp_exec.certify): speed, and how far a certificate holds.
+"""Benchmark of certified failures (regrasp_exec.motion.certify): speed, and how far a certificate holds.
 
 Three parts, all on the grasp stages the executive computes (``run_plan(..., motion=False)``):
 
@@ -44,14 +44,14 @@ sys.path.insert(0, str(REPO))
 
 def _stages(plan):
     from regrasp_exec.executive import RunOptions, run_plan
-    from regrasp_exec.robots import load_robot
+    from regrasp_exec.kinematics.robots import load_robot
 
     st = run_plan(plan, RunOptions(motion=False)).stages
     return st, load_robot(st.plan.robot, st.plan.robot_base.matrix())
 
 
 def _certify(st, robot, **kw):
-    from regrasp_exec.certify import certify_task
+    from regrasp_exec.motion.certify import certify_task
 
     g = st.plan.robot.gripper
     return certify_task(robot, st.segments, st.candidates, st.regions,
@@ -79,7 +79,7 @@ def feasible() -> None:
 
 
 def _variant(**changes):
-    from regrasp_exec.plan import parse_plan
+    from regrasp_exec.plan.parse import parse_plan
 
     base = REPO / "plans" / "cheezit_pivot3.yaml"
     data = yaml.safe_load(base.read_text())
@@ -136,7 +136,7 @@ def _shifted(d: dict, shift: float) -> dict:
 def _recheck(chk, i: int, f: float, restarts: int, seed: int):
     """Every cell and sign of a certified sample from ``restarts`` other random starts, no early
     stop: (converged, near misses, (best position error, its axis error))."""
-    from regrasp_exec.axis_ik import (
+    from regrasp_exec.kinematics.axis_ik import (
         AXIS_WEIGHT,
         NEAR_AXIS,
         NEAR_POS,
@@ -164,7 +164,7 @@ def _recheck(chk, i: int, f: float, restarts: int, seed: int):
 def _recheck_throughout(chk, i: int, fractions, restarts: int, seed: int) -> int:
     """Cells and signs of segment ``i`` that ``restarts`` other random starts reach at every
     sample (each refutes an ``unreachable_throughout`` certificate)."""
-    from regrasp_exec.axis_ik import _random_starts, solve_axis_batch
+    from regrasp_exec.kinematics.axis_ik import _random_starts, solve_axis_batch
 
     starts = _random_starts(chk.chain, restarts, seed)
     held = 0
@@ -184,9 +184,9 @@ def _recheck_throughout(chk, i: int, fractions, restarts: int, seed: int) -> int
 
 
 def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
-    from regrasp_exec.certify import NEAR_AXIS, NEAR_POS, _Checker
-    from regrasp_exec.plan import parse_plan
-    from regrasp_exec.tasks import random_tasks
+    from regrasp_exec.motion.certify import NEAR_AXIS, NEAR_POS, _Checker
+    from regrasp_exec.plan.parse import parse_plan
+    from regrasp_exec.suite.tasks import random_tasks
 
     kinds: dict[str, int] = {}
     refuted, close, times, certified_times, failed = 0, 0, [], [], 0
@@ -239,9 +239,9 @@ def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
 
 
 def ik(restarts: int = 16, n: int = 500) -> None:
-    from regrasp_exec.axis_ik import _starts, arm_chain, chain_fk, solve_axis_batch
-    from regrasp_exec.plan import load_robot_spec
-    from regrasp_exec.robots import load_robot
+    from regrasp_exec.kinematics.axis_ik import _starts, arm_chain, chain_fk, solve_axis_batch
+    from regrasp_exec.kinematics.robots import load_robot
+    from regrasp_exec.plan.parse import load_robot_spec
 
     chain = arm_chain(load_robot(load_robot_spec(REPO / "robots" / "panda.yaml")))
     rng = np.random.default_rng(3)

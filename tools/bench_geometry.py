@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     if args.one:
         print(json.dumps(one(args.one, args.repeat)))
         return 0
-    from regrasp_exec.point_cloud import fit_bounding_box, load_cloud, remove_outliers
+    from regrasp_exec.perception.point_cloud import fit_bounding_box, load_cloud, remove_outliers
 
     kept = remove_outliers(load_cloud(SCAN))
     ref = fit_bounding_box(kept)

@@ -40,7 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regrasp_exec.exceptions import MetricError  # noqa: E402
-from regrasp_exec.grasp_metric import (  # noqa: E402
+from regrasp_exec.metric.grasp_metric import (  # noqa: E402
     GRAVITY,
     MetricParams,
     contact_frames,
@@ -48,10 +48,10 @@ from regrasp_exec.grasp_metric import (  # noqa: E402
     make_candidates,
     solve_eta,
 )
-from regrasp_exec.plan import load_plan  # noqa: E402
-from regrasp_exec.point_cloud import build_object  # noqa: E402
-from regrasp_exec.regions import grasping_regions  # noqa: E402
-from regrasp_exec.screws import plan_segments  # noqa: E402
+from regrasp_exec.metric.regions import grasping_regions  # noqa: E402
+from regrasp_exec.perception.point_cloud import build_object  # noqa: E402
+from regrasp_exec.plan.parse import load_plan  # noqa: E402
+from regrasp_exec.plan.screws import plan_segments  # noqa: E402
 
 DEFAULT_PLANS = ("plans/cheezit_pivot3.yaml", "plans/cheezit_slide_pivot_pickup.yaml")
 

@@ -38,10 +38,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from regrasp_exec import retiming, trajectory  # noqa: E402
 from regrasp_exec.executive import RunOptions, run_plan  # noqa: E402
-from regrasp_exec.plan import load_plan  # noqa: E402
-from regrasp_exec.topp import CubicPath  # noqa: E402
+from regrasp_exec.plan.parse import load_plan  # noqa: E402
+from regrasp_exec.timing import retiming, trajectory  # noqa: E402
+from regrasp_exec.timing.topp import CubicPath  # noqa: E402
 
 
 def capture(plan: str) -> tuple[list[dict], float]:
@@ -126,7 +126,7 @@ SWEEP_PLANS = [f"plans/{o}_{k}.yaml" for o in ("cheezit", "domino", "ritz", "pri
 def dense_sweep(out: Path) -> int:
     """The README's 48 trials, each trajectory re-checked densely (see the module doc)."""
     from regrasp_exec.executive import write_outputs
-    from regrasp_exec.sweep import _moved_plan, make_trials
+    from regrasp_exec.suite.sweep import _moved_plan, make_trials
     from tests.trajectory_check import DENSE, check_trajectory, load_run
 
     repo = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Benchmark of the MuJoCo physics check (regrasp_exec.simulate) against real time.
+"""Benchmark of the MuJoCo physics check (regrasp_exec.physics.simulate) against real time.
 
 Plans a shipped plan once (default plans/cheezit_pivot3.yaml), then simulates its
 trajectory ``--runs`` times, each a fresh model build (URDF, meshes, compile) and a
@@ -31,8 +31,8 @@ def main(argv=None) -> int:
     import mujoco
 
     from regrasp_exec.executive import RunOptions, run_plan
-    from regrasp_exec.sim_model import build_model
-    from regrasp_exec.simulate import simulate
+    from regrasp_exec.physics.sim_model import build_model
+    from regrasp_exec.physics.simulate import simulate
 
     result = run_plan(args.plan, RunOptions())
     if result.trajectory is None:

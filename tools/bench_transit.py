@@ -1,4 +1,4 @@
-"""Benchmark of the transit planner (regrasp_exec.transit) on its hard case.
+"""Benchmark of the transit planner (regrasp_exec.motion.transit) on its hard case.
 
 The Panda of robots/panda.yaml, a 0.2 x 0.2 x 1.0 m pillar standing on the table
 at (0.5, 0, 0.5), the hand pointing down 5 cm above the table on either side of
@@ -40,12 +40,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0", help="comma-separated RRT seeds")
     args = ap.parse_args(argv)
 
-    from regrasp_exec.collision import build_scene, check_path, config_checker
-    from regrasp_exec.ik import IKSettings, solve_pose
-    from regrasp_exec.plan import load_robot_spec
-    from regrasp_exec.robots import load_robot
-    from regrasp_exec.screws import box_vertices
-    from regrasp_exec.transit import plan_transit
+    from regrasp_exec.collision.check import build_scene, check_path, config_checker
+    from regrasp_exec.kinematics.ik import IKSettings, solve_pose
+    from regrasp_exec.kinematics.robots import load_robot
+    from regrasp_exec.motion.transit import plan_transit
+    from regrasp_exec.plan.parse import load_robot_spec
+    from regrasp_exec.plan.screws import box_vertices
 
     spec = load_robot_spec(REPO / "robots" / "panda.yaml")
     robot = load_robot(spec)

@@ -1,4 +1,4 @@
-"""Compare ``regrasp_exec.ik_path.track_path`` with pin-pink on representative carry paths.
+"""Compare ``regrasp_exec.kinematics.ik_path.track_path`` with pin-pink on representative carry paths.
 
 The object is the CheezIt-like box of the plans (0.158 x 0.06 x 0.21 m, centre at
 (0.55, 0, 0.105), resting on the table at z = 0). It is held across its thin side
@@ -36,9 +36,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from regrasp_exec import ik, ik_path  # noqa: E402
-from regrasp_exec.plan import load_robot_spec  # noqa: E402
-from regrasp_exec.robots import Robot, load_robot  # noqa: E402
+from regrasp_exec.kinematics import ik, ik_path  # noqa: E402
+from regrasp_exec.kinematics.robots import Robot, load_robot  # noqa: E402
+from regrasp_exec.plan.parse import load_robot_spec  # noqa: E402
 
 EXTENTS = np.array([0.158, 0.06, 0.21])
 CENTRE = np.array([0.55, 0.0, 0.105])

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from regrasp_exec.plan import PoseSpec
-from regrasp_exec.point_cloud import synthesize_scan
+from regrasp_exec.perception.point_cloud import synthesize_scan
+from regrasp_exec.plan.parse import PoseSpec
 
 REPO = Path(__file__).resolve().parents[1]
 SIZE = (0.19, 0.05, 0.14)

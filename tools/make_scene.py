@@ -1,6 +1,6 @@
 """Synthetic raw depth-camera scenes: a table top, the object and clutter, seen from a camera.
 
-Ray casting (open3d, :mod:`regrasp_exec.camera`) of triangle meshes: the table top
+Ray casting (open3d, :mod:`regrasp_exec.perception.camera`) of triangle meshes: the table top
 (a 1.2 x 1.0 x 0.03 m slab whose top is the table plane), the object (a box or a
 cylinder) and other boxes, with range noise along the rays. The result is what a
 depth camera gives: a depth image (m, 0 = no depth) and the organized cloud in the
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from regrasp_exec import camera
-from regrasp_exec.plan import PoseSpec, matrix_to_rpy
-from regrasp_exec.point_cloud import primitive_mesh
+from regrasp_exec.perception import camera
+from regrasp_exec.perception.point_cloud import primitive_mesh
+from regrasp_exec.plan.parse import PoseSpec, matrix_to_rpy
 
 REPO = Path(__file__).resolve().parents[1]
 TABLE_SIZE = (1.2, 1.0, 0.03)

@@ -29,11 +29,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from regrasp_exec.executive import run_plan  # noqa: E402
-from regrasp_exec.phases import fk_tcp  # noqa: E402
-from regrasp_exec.plan import load_plan  # noqa: E402
-from regrasp_exec.robots import load_robot  # noqa: E402
-from regrasp_exec.simulate import simulate  # noqa: E402
-from regrasp_exec.sweep import SweepOptions, _moved_plan, make_trials  # noqa: E402
+from regrasp_exec.kinematics.robots import load_robot  # noqa: E402
+from regrasp_exec.physics.simulate import simulate  # noqa: E402
+from regrasp_exec.plan.parse import load_plan  # noqa: E402
+from regrasp_exec.suite.sweep import SweepOptions, _moved_plan, make_trials  # noqa: E402
+from regrasp_exec.timing.phases import fk_tcp  # noqa: E402
 
 ROT_WEIGHT_M = 0.1
 """Metres of TCP arc per radian of TCP rotation, for matching two carries' samples."""

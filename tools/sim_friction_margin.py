@@ -4,9 +4,9 @@ For each plan, the motion is planned once with the plan's friction. The grasps i
 executes are then kept, and the gripper friction is lowered step by step:
 
 - physics: the trajectory simulated in MuJoCo with that friction
-  (:func:`regrasp_exec.simulate.simulate`, ``gripper_friction``): pass, or the cause;
+  (:func:`regrasp_exec.physics.simulate.simulate`, ``gripper_friction``): pass, or the cause;
 - metric: the raw ``eta`` of each executed grasp on each of its segments, solved again
-  with that friction (:func:`regrasp_exec.grasp_metric.solve_eta`). ``eta < 0`` means the
+  with that friction (:func:`regrasp_exec.metric.grasp_metric.solve_eta`). ``eta < 0`` means the
   fingers cannot even hold the object against gravity and the table while it moves
   quasi-statically: the metric predicts a slip.
 
@@ -33,7 +33,7 @@ MUS = "0.4,0.3,0.2,0.15,0.1,0.07,0.05,0.03,0.02"
 
 def _eta(stages, group_segments, cand: int, mu: float) -> list[float]:
     """Raw eta of candidate ``cand`` on each segment at gripper friction ``mu``."""
-    from regrasp_exec.grasp_metric import MetricParams, solve_eta
+    from regrasp_exec.metric.grasp_metric import MetricParams, solve_eta
 
     plan, cands = stages.plan, stages.candidates
     g = plan.robot.gripper
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     mus = [float(x) for x in args.mu.split(",")]
 
     from regrasp_exec.executive import RunOptions, run_plan
-    from regrasp_exec.simulate import SimParams, simulate
+    from regrasp_exec.physics.simulate import SimParams, simulate
 
     print("| plan | grasps (segments: eta at the plan's mu) | physics passes down to mu | "
           "eta > 0 down to mu | first physics failure |")

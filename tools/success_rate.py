@@ -5,9 +5,9 @@ The paper ran 20 trials: a CheezIt and a Ritz cracker box, each from 2 poses wit
 pickup}), and pours of a Spam and a Pringles container from 4 poses each. A
 trial is successful when the whole motion is planned (the paper's failures were
 joint limits). Here each trial is a shipped plan with its object moved to a
-seeded pose on the table (:func:`regrasp_exec.sweep.make_trials`; the skeletons
+seeded pose on the table (:func:`regrasp_exec.suite.sweep.make_trials`; the skeletons
 of one object share its poses, as in the paper) and run through the whole
-pipeline (:func:`regrasp_exec.sweep.run_trial`).
+pipeline (:func:`regrasp_exec.suite.sweep.run_trial`).
 
 When fewer than 3 skeletons are shipped for a box (Ritz: only
 ``ritz_cloud_pivot3.yaml`` so far), its 6 trials are spread over the plans that
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
-from regrasp_exec.sweep import Trial, make_trials, run_trial
+from regrasp_exec.suite.sweep import Trial, make_trials, run_trial
 
 REPO = Path(__file__).resolve().parents[1]
 PLANS = REPO / "plans"

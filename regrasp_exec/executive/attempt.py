@@ -75,7 +75,7 @@ class _Attempts:
 
     def _check(self, q_path, opening, oMobj, **kwargs):
         """:func:`collision.check_path` in this scene, with the robot's safety margin."""
-        from ..collision import check_path
+        from ..collision.check import check_path
 
         return check_path(self.scene, q_path, opening, oMobj,
                           margin=self.stages.plan.robot.clearance_margin, **kwargs)
@@ -99,17 +99,17 @@ class _Attempts:
             not yet timed: the next group's transit takes it into one motion (``lead`` in,
             the previous group's), so the arm does not stop between the two.
         """
-        from ..carry import plan_carry
         from ..exceptions import MotionFailure
-        from ..grasp_order import screw_tcp_path
-        from ..grasp_screen import exit_pose
-        from ..hand_check import hand_path_hit
-        from ..phase_timing import retimed_path, screw_breaks, static_phase
-        from ..phases import CLOSE_FROM_M, OPEN_MARGIN_M
-        from ..relax import relax_self_motion
-        from ..sclerp import sclerp_path
-        from ..smoothing import smooth_self_motion
-        from ..transit_timing import Lead, retimed_transit
+        from ..grasps.grasp_order import screw_tcp_path
+        from ..grasps.grasp_screen import exit_pose
+        from ..grasps.hand_check import hand_path_hit
+        from ..motion.carry import plan_carry
+        from ..motion.relax import relax_self_motion
+        from ..motion.smoothing import smooth_self_motion
+        from ..plan.sclerp import sclerp_path
+        from ..timing.phase_timing import retimed_path, screw_breaks, static_phase
+        from ..timing.phases import CLOSE_FROM_M, OPEN_MARGIN_M
+        from ..timing.transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
         width = float(cand.width)
@@ -267,7 +267,7 @@ class _Attempts:
         the carry's tolerance, or pushes the object into the table by more than the screws'
         own tolerance where it slides or pivots on it; None when it does neither."""
         from ..exceptions import MotionFailure
-        from ..screws import TABLE_PENETRATION_TOL
+        from ..plan.screws import TABLE_PENETRATION_TOL
 
         err = carry.max_path_error
         if err is not None and (err[0] > CARRY_TOL_M or err[1] > CARRY_TOL_RAD):
@@ -290,7 +290,7 @@ class _Attempts:
     def _transit_checks(self, opening, oMobj, group):
         """``(check(qs) -> CollisionReport, valid(q) -> bool)`` of a transit in this scene:
         the dense path check and the one-configuration check, the object at rest."""
-        from ..collision import config_checker
+        from ..collision.check import config_checker
 
         def check(qs):
             return self._check(np.asarray(qs), opening, oMobj, held=False,
@@ -308,8 +308,8 @@ class _Attempts:
             The :class:`transit.TransitResult`; not ok when nothing was found (its failure
             says why).
         """
-        from ..screws import box_vertices
-        from ..transit import plan_transit
+        from ..motion.transit import plan_transit
+        from ..plan.screws import box_vertices
 
         check, valid = self._transit_checks(opening, oMobj, group)
         top = float(box_vertices(oMobj, self.stages.obj.box.extents)[:, 2].max())
@@ -323,7 +323,7 @@ class _Attempts:
 
     def _faster(self, found, opening, oMobj, group):
         """:func:`transit.faster_transit` of ``found`` in this scene."""
-        from ..transit import faster_transit
+        from ..motion.transit import faster_transit
 
         if found.method in ("straight", "rrtconnect"):
             return found
@@ -336,7 +336,7 @@ class _Attempts:
 
     def _arm_free(self, opening: float):
         """``valid(q)``: the arm clears itself and the table (the object is left out)."""
-        from ..collision import config_checker
+        from ..collision.check import config_checker
 
         key = round(float(opening), 4)
         if key not in self._arm_checkers:

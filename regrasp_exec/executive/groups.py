@@ -31,11 +31,11 @@ class _GroupLoop(_Tries):
             The indices of the two inserted segments, or None when the object cannot be
             put down this way (tilted: it would not rest on a face).
         """
-        from ..grasp_metric import MetricParams, evaluate_segments
-        from ..grasp_poses import graspable_mask
-        from ..plan import Motion
-        from ..regions import normalize
-        from ..screws import box_vertices, plan_segments
+        from ..grasps.grasp_poses import graspable_mask
+        from ..metric.grasp_metric import MetricParams, evaluate_segments
+        from ..metric.regions import normalize
+        from ..plan.parse import Motion
+        from ..plan.screws import box_vertices, plan_segments
 
         self.put_down_after.add(after)
 
@@ -73,7 +73,7 @@ class _GroupLoop(_Tries):
         starts = np.stack([place.start_pose, lift.start_pose])
         self.mask = np.vstack([self.mask, graspable_mask(
             st.candidates, starts, ext, table, grip.finger_depth, grip.max_opening)])
-        from ..report_data import segment_entry
+        from ..report.data import segment_entry
 
         for i, seg in enumerate(self.segs[k:]):
             self.inserted.append({"index": k + i, "after": after,
@@ -95,7 +95,7 @@ class _GroupLoop(_Tries):
         all the merged segments (``self.useful``). ``merges`` and
         ``merged_from`` (merged group -> (head, tail, why)) record the merges.
         """
-        from ..regions import group_cells, group_gammas
+        from ..metric.regions import group_cells, group_gammas
 
         while queue and unrest(group[-1]) is not None:
             nxt = queue.pop(0)
@@ -127,9 +127,9 @@ class _GroupLoop(_Tries):
         return group
     def run(self):
         from ..exceptions import MotionFailure
-        from ..phases import MotionResult, concat_phases
-        from ..regions import group_cells, group_gammas
-        from ..screws import rest_problem
+        from ..metric.regions import group_cells, group_gammas
+        from ..plan.screws import rest_problem
+        from ..timing.phases import MotionResult, concat_phases
 
         st = self.stages
         part = st.executed if st.executed.feasible else st.partition
@@ -279,7 +279,7 @@ class _GroupLoop(_Tries):
 
     def _group_grasps(self, group, cells) -> list:
         """:func:`grasp_poses.grasp_candidates` of ``group`` on ``cells`` (N,) bool."""
-        from ..grasp_poses import grasp_candidates
+        from ..grasps.grasp_poses import grasp_candidates
 
         st = self.stages
         return grasp_candidates(

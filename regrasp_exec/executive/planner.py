@@ -11,26 +11,26 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..regions import positive_cells
+from ..metric.regions import positive_cells
 from .attempt import _Attempts, register
 from .groups import _GroupLoop
 
 if TYPE_CHECKING:
-    from .pipeline import RunOptions, Stages
+    from .options import RunOptions, Stages
 
 
 class _MotionPlanner(_GroupLoop, _Attempts):
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
     def __init__(self, stages: Stages, options: RunOptions):
-        from ..collision import build_scene
-        from ..robots import load_robot
+        from ..collision.check import build_scene
+        from ..kinematics.robots import load_robot
 
         self.stages = stages
         self.options = options
         plan = stages.plan
         self.robot = load_robot(plan.robot, plan.robot_base.matrix())
-        from ..screws import box_vertices
+        from ..plan.screws import box_vertices
 
         corners_body = box_vertices(np.eye(4), stages.obj.box.extents)
         self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)

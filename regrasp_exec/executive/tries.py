@@ -35,7 +35,7 @@ class _Tries:
     def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
                 strong: bool = False) -> list:
         """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
-        from ..grasp_screen import screen_grasps
+        from ..grasps.grasp_screen import screen_grasps
         from .forked import Forked, can_fork
 
         def screen(part: list) -> tuple[list, list, list]:
@@ -75,8 +75,8 @@ class _Tries:
     def _ordered(self, group, opts) -> list:
         """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
         each followed by its turned twin."""
-        from ..grasp_order import order_for_robot, with_flips
-        from ..screws import screw_displace
+        from ..grasps.grasp_order import order_for_robot, with_flips
+        from ..plan.screws import screw_displace
 
         carry_poses = [self.segs[group[0]].start_pose] + [
             screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
@@ -111,7 +111,7 @@ class _Tries:
         (:func:`reach.follow_grasps`) keeps reachable all along the group, not tried yet,
         at most ``FOLLOWER_TRIES`` (the screens' seeds are few and their key poses far
         apart, so they can miss the few grasps that do follow the group)."""
-        from ..reach import follow_grasps
+        from ..grasps.reach import follow_grasps
         from .attempt import pregrasp_distance
 
         done = {_grasp_key(c) for c in tried}
@@ -154,9 +154,9 @@ class _Tries:
         """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of
         :data:`grasp_screen.EXIT_WAYS`, at the full distance, then the short one) whose end
         the arm reaches with a solution ``q`` clear of itself and the table; None if none."""
-        from ..grasp_screen import EXIT_WAYS, exit_pose
-        from ..phases import OPEN_MARGIN_M
-        from ..reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
+        from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
+        from ..grasps.reach import VERIFY_ITERATIONS, VERIFY_SEEDS, reachable_poses, screen_seeds
+        from ..timing.phases import OPEN_MARGIN_M
         from .attempt import pregrasp_distance
 
         full = pregrasp_distance(cand)
@@ -181,7 +181,7 @@ class _Tries:
             each grasp that worked, and the :class:`MotionFailure` of each that did not.
         """
         from ..exceptions import MotionFailure
-        from ..phases import failure_dict
+        from ..timing.phases import failure_dict
 
         o = self.options
         choices, more = ((o.last_grasp_choices, o.last_choice_tries) if last
@@ -270,7 +270,7 @@ class _Tries:
         within the joint limits (the dense checks decide whether it clears the object).
         Returns the first attempt that works, else ``failure``."""
         from ..exceptions import MotionFailure
-        from ..grasp_screen import EXIT_WAYS
+        from ..grasps.grasp_screen import EXIT_WAYS
         from .attempt import pregrasp_distance
 
         if failure.phase == "retreat" and not release:

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from .pipeline import group_grasps
+from .grasp_stages import group_grasps
 
 
 def widened(stages, motion):
@@ -34,10 +34,10 @@ def widened(stages, motion):
         follow it, each such region is widened to every cell of positive metric that
         follows its segment (once: a second call finds nothing to add).
     """
-    from ..partition import minimal_partition
-    from ..reach import reachable_cells
-    from ..regions import GAMMA_ANY, holdable_regions, positive_cells
-    from ..robots import load_robot
+    from ..grasps.reach import reachable_cells
+    from ..kinematics.robots import load_robot
+    from ..metric.partition import minimal_partition
+    from ..metric.regions import GAMMA_ANY, holdable_regions, positive_cells
 
     plan, segs = stages.plan, stages.segments
     failed = sorted({i for i in (motion.failure.segments if motion.failure is not None else ())

@@ -15,7 +15,7 @@ import meshcat.geometry as mg
 import numpy as np
 from meshcat.animation import Animation
 
-from ..report import GROUP_COLORS, REGION_COLOR, RunArtifacts
+from ..report.write import GROUP_COLORS, REGION_COLOR, RunArtifacts
 from .recorder import SceneRecorder
 
 logger = logging.getLogger(__name__)
@@ -197,7 +197,7 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
         autoplay: Start playing the animation when the page opens (else: paused at 0,
             play it from Open Controls / Animations).
         simulated: (T,4,4) the object as MuJoCo simulated it, one pose per trajectory
-            sample (:mod:`regrasp_exec.simulate`): replayed as a red wire box
+            sample (:mod:`regrasp_exec.physics.simulate`): replayed as a red wire box
             (``object_simulated``) beside the planned one.
 
     Returns:
@@ -213,7 +213,7 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
     hand = None
     traj = art.trajectory if animate else None
     if traj is not None and art.robot_spec is not None:
-        from ..robots import load_robot
+        from ..kinematics.robots import load_robot
 
         robot = load_robot(art.robot_spec, art.oMbase)
         step = max(1, len(traj["q"]) // 100)

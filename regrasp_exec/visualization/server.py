@@ -18,7 +18,7 @@ import meshcat
 import zmq
 
 from ..exceptions import ViewerError
-from ..report import RunArtifacts
+from ..report.write import RunArtifacts
 from .scene import FPS, build_scene
 
 logger = logging.getLogger(__name__)

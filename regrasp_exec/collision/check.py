@@ -1,0 +1,431 @@
+"""Collision checking of paths with coal through Pinocchio's GeometryModel.
+
+The scene (robot link hulls, table, object) and its pairs are built by
+:mod:`.collision_scene`; a check activates the pairs its phase needs: the
+robot's own pairs and robot-table always, robot-object except for the hand and
+fingers holding the object, object-table where the caller allows the contact
+(else within the lift-off tolerance).
+
+A path is checked at every sample and interpolated in joint space
+(:func:`densify.densify`) so that consecutive checked configurations are at most
+0.01 m / 0.02 rad apart in TCP motion, at most 0.05 rad apart in any joint, and the
+object moves at most 0.01 m / 0.02 rad between them.
+
+**Swept bound** (the motion between checked configurations). Along the straight
+joint-space line from ``q_a`` to ``q_b`` no point of a body attached after joint ``i``
+moves more than ``sum_i R_ig |q_b,i - q_a,i|``, where ``R_ig`` bounds the distance from
+joint ``i``'s origin to any point of geometry ``g`` (:mod:`.swept_reach`: the chain's joint
+offsets plus the geometry's own radius; a held object counts as part of the hand, the
+fingers add their travel). With ``D`` that bound summed over the two bodies of a pair, the pair's distance
+anywhere on the line is at least ``(d_a + d_b - D) / 2``. Every pair must keep that above
+its requirement (the margin, 0, or minus the lift-off tolerance); an interval where it does
+not is bisected (at most ``SWEEP_DEPTH`` times) until it does, or the path fails. A path
+that passes is thus free of contact everywhere between its samples, not only at them
+(``CollisionReport.coverage == "swept-bound"``; ``swept_slack`` is the smallest guaranteed
+excess over the requirement). ``deviation`` says how far (rad per joint) the motion that
+is executed may stray from the checked line (a smooth time law's spline): it is added to
+every requirement through the same bound, either one bound for the whole path or one per
+interval between two input samples (where the time law starts or ends at rest, the
+spline hardly strays, and a finger just opened next to the object keeps its clearance).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import MotionFailure
+from .collision_scene import CollisionScene, build_scene
+from .densify import MAX_STEP_JOINT, MAX_STEP_M, MAX_STEP_RAD, densify, rot_angle, tcp_poses
+from .swept_reach import held_reach, link_reach
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "CollisionReport",
+    "CollisionScene",
+    "MAX_STEP_JOINT",
+    "MAX_STEP_M",
+    "MAX_STEP_RAD",
+    "build_scene",
+    "check_path",
+    "config_checker",
+    "densify",
+]
+
+SWEEP_DEPTH = 10
+"""Bisections of an interval the swept bound may take before the path fails there."""
+COVERAGE = "swept-bound"
+"""What :func:`check_path` guarantees between samples (see the module doc)."""
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionReport:
+    """Result of :func:`check_path`.
+
+    Attributes:
+        ok: No forbidden pair touches anywhere along the path.
+        min_clearance: Smallest signed distance over the checked (non-allowed)
+            pairs and configurations (m); negative: penetration depth.
+        closest_pair: Geometry names of the pair at ``min_clearance``.
+        first_collision: Index of the first input sample at or after the first
+            colliding configuration (None when ok).
+        failure: ``MotionFailure(phase, "collision", segments, detail=...)`` when not ok.
+        checked: Number of configurations checked (input samples + interpolated).
+        first_collision_at: Fractional sample index of the first collision
+            (``k + fraction`` between samples k and k+1), None when ok.
+        time_s: Wall time of the check (s).
+        coverage: What is guaranteed between checked configurations (``swept-bound``).
+        swept_slack: Smallest guaranteed excess over the requirement of any pair anywhere
+            on the path (m; the requirement includes ``deviation``); nan when not ok.
+        reach: Per joint, the largest ``R_ig`` summed over a pair's two bodies (7,): a
+            further deviation ``delta`` (rad per joint) moves a pair by at most
+            ``reach @ delta`` (see :meth:`covers`).
+        bisections: Configurations added by the swept bound.
+    """
+
+    ok: bool
+    min_clearance: float
+    closest_pair: tuple[str, str]
+    first_collision: int | None
+    failure: MotionFailure | None
+    checked: int = 0
+    first_collision_at: float | None = None
+    time_s: float = 0.0
+    coverage: str = COVERAGE
+    swept_slack: float = math.nan
+    reach: np.ndarray | None = None
+    bisections: int = 0
+
+    def covers(self, deviation) -> bool:
+        """Whether a motion within ``deviation`` (rad per joint) of the checked path is still free."""
+        if not self.ok or self.reach is None:
+            return False
+        return bool(self.swept_slack >= float(self.reach @ np.abs(np.asarray(deviation, float))))
+
+
+
+def check_path(
+    scene: CollisionScene,
+    q_path: np.ndarray,
+    opening: np.ndarray | float,
+    oMobj: np.ndarray,
+    held: bool,
+    object_table_allowed: bool,
+    phase: str = "",
+    segments: tuple[int, ...] = (),
+    object_table_tolerance: float = 0.002,
+    stop_at_first: bool = True,
+    margin: float = 0.0,
+    deviation: np.ndarray | float = 0.0,
+) -> CollisionReport:
+    """Check a joint path against self collision, the table and the object.
+
+    Args:
+        scene: The scene from :func:`build_scene`.
+        q_path: Arm joint path (T,7) or a single configuration (7,), rad.
+        opening: Finger opening (m), one value or one per sample (T,).
+        oMobj: Object pose in the world, one 4x4 or one per sample (T,4,4).
+        held: The object moves with the hand: hand/finger vs object allowed.
+        object_table_allowed: Object vs table allowed (pivot, slide, object at rest).
+        phase: Phase name for the failure.
+        segments: Segment indices for the failure.
+        object_table_tolerance: When object vs table is checked, a penetration up
+            to this depth (m) is contact, not collision (the object leaves the
+            table at the start of a pickup; its hull may dip slightly below).
+        stop_at_first: Stop at the first colliding configuration.
+        margin: Clearance the table and self pairs must keep (m); the object pairs need > 0.
+        deviation: How far (rad, per joint or one number) the executed motion may stray from
+            the checked joint-space line; every requirement grows by the swept bound of it.
+            A (T-1,7) array gives it per interval between consecutive input samples (a
+            configuration at an input sample takes the larger of its two intervals).
+
+    Returns:
+        The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
+        configurations, ``swept_slack`` the guaranteed excess between them.
+    """
+    t0 = time.perf_counter()
+    robot = scene.robot
+    q_path = np.atleast_2d(np.asarray(q_path, dtype=float))
+    T = len(q_path)
+    if q_path.shape[1] != len(robot.arm_q_idx):
+        raise ValueError(f"q_path: (T,{len(robot.arm_q_idx)}) expected, got {q_path.shape}")
+    opening = np.broadcast_to(np.asarray(opening, dtype=float), (T,)).copy()
+    oMobj = np.asarray(oMobj, dtype=float)
+    oMobj = np.broadcast_to(oMobj, (T, 4, 4)).copy() if oMobj.ndim == 2 else oMobj
+    if oMobj.shape != (T, 4, 4):
+        raise ValueError(f"oMobj: 4x4 or ({T},4,4) expected, got {oMobj.shape}")
+
+    model, gm = robot.model, scene.geom_model
+    data = model.createData()
+    gd = pin.GeometryData(gm)
+    Qa, ops, objs, ats = densify(robot, q_path, opening, oMobj, held, data)
+    N = len(Qa)
+    Q = np.tile(pin.neutral(model), (N, 1))
+    Q[:, robot.arm_q_idx] = Qa
+    Q[:, robot.finger_q_idx] = 0.5 * np.clip(ops, 0.0, robot.spec.gripper.max_opening)[:, None]
+
+    # The object-table pair is computed on its own (it may touch within the
+    # tolerance); every other non-allowed pair goes to pin.computeDistances.
+    ot = scene.object_table_pair
+    ot_active = not object_table_allowed
+    active = scene.active_pairs(held, True)
+    gd.deactivateAllCollisionPairs()
+    for k in active:
+        gd.activateCollisionPair(int(k))
+    oid, tid = scene.object_id, scene.table_id
+    results = gd.distanceResults
+    table_geom = gm.geometryObjects[tid].geometry
+    object_geom = gm.geometryObjects[oid].geometry
+    tMt = gm.geometryObjects[tid].placement
+    table_tf = coal.Transform3s(tMt.rotation, tMt.translation)
+    ot_req, ot_res = coal.DistanceRequest(), coal.DistanceResult()
+
+    # The pairs checked, their requirement (margin, 0 for the object, -tolerance for the
+    # object on the table), plus what the deviation may add through the swept bound.
+    pairs = [int(j) for j in active] + ([ot] if ot_active else [])
+    P = len(pairs)
+    first_g = np.array([gm.collisionPairs[j].first for j in pairs], dtype=int)
+    second_g = np.array([gm.collisionPairs[j].second for j in pairs], dtype=int)
+    obj_pair = (first_g == oid) | (second_g == oid)
+    req = np.where(obj_pair, 0.0, margin)
+    if ot_active:
+        req[-1] = -object_table_tolerance
+    R, finger = link_reach(scene)
+    if held:
+        R = R.copy()
+        R[oid] = held_reach(scene, Q[0], objs[0])
+    Rp = R[first_g] + R[second_g]  # (P, 7)
+    Fp = finger[first_g] + finger[second_g]
+    dev = np.abs(np.asarray(deviation, dtype=float))
+    if dev.ndim == 2:
+        if dev.shape != (max(T - 1, 0), Rp.shape[1]):
+            raise ValueError(f"deviation: ({T - 1},{Rp.shape[1]}) per interval expected, "
+                             f"got {dev.shape}")
+    else:
+        dev = np.broadcast_to(dev, (max(T - 1, 1), Rp.shape[1]))
+    grow = dev @ Rp.T if len(dev) else np.zeros((1, P))  # (intervals, P): the bound's growth
+    base = req
+
+    def req_between(at: np.ndarray) -> np.ndarray:
+        """Requirements (n,P) strictly inside the input intervals of the positions ``at``."""
+        return base + grow[np.clip(np.floor(at + 1e-9).astype(int), 0, len(grow) - 1)]
+
+    def req_at(at: np.ndarray) -> np.ndarray:
+        """Requirements (n,P) at fractional input-sample positions ``at``; at a sample,
+        the larger of its two intervals."""
+        k = np.clip(np.floor(at + 1e-9).astype(int), 0, len(grow) - 1)
+        on = np.abs(at - np.round(at)) < 1e-9
+        left = np.clip(np.round(at).astype(int) - 1, 0, len(grow) - 1)
+        return base + np.where(on[:, None], np.maximum(grow[k], grow[left]), grow[k])
+
+    req_pts = req_at(np.asarray(ats, dtype=float))
+    reach = Rp.max(axis=0) if P else np.zeros(Rp.shape[1])
+    n_act = len(active)
+    q0_full = pin.neutral(model)
+
+    def distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
+        pin.updateGeometryPlacements(model, data, gm, gd, qf)
+        gd.oMg[oid] = pin.SE3(oMo)
+        pin.computeDistances(gm, gd)
+        out = np.empty(P)
+        for n, j in enumerate(pairs[:n_act]):
+            out[n] = results[j].min_distance
+        if ot_active:
+            ot_res.clear()
+            out[-1] = coal.distance(object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]),
+                                    table_geom, table_tf, ot_req, ot_res)
+        return out
+
+    def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
+        """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
+        bad = np.flatnonzero(dv < req)
+        return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
+
+    best = math.inf
+    best_pair = -1
+    hit: tuple | None = None  # (fractional sample index, pair, distance, requirement)
+    rows = []
+    for i in range(N):
+        dv = distances(Q[i], objs[i])
+        rows.append(dv)
+        if P:
+            m = int(np.argmin(dv))
+            if dv[m] < best:
+                best, best_pair = float(dv[m]), pairs[m]
+        if hit is None:
+            v = violation(dv, req_pts[i])
+            if v is not None:
+                hit = (float(ats[i]), pairs[v], float(dv[v]), float(req_pts[i, v]))
+                if stop_at_first:
+                    break
+    checked = len(rows)
+    slack = math.nan
+    added = 0
+    if hit is None and P:
+        # The swept bound between consecutive configurations; bisect where it is too weak.
+        D = np.array(rows)
+        A, OP, OB, AT = Qa, ops, objs, ats
+        tcpMobj = None
+        if held:
+            oMt0 = tcp_poses(robot, data, q0_full, Qa[:1])[0]
+            tcpMobj = np.linalg.inv(oMt0) @ objs[0]
+        rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
+        for depth in range(SWEEP_DEPTH + 1):
+            move = np.abs(np.diff(A, axis=0)) @ Rp.T + np.abs(np.diff(OP))[:, None] * Fp
+            if not held:
+                dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
+                dr = rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
+                move = move + ((dp + rho * dr)[:, None] * obj_pair)
+            req_int = req_between(AT[:-1])
+            low = 0.5 * (D[:-1] + D[1:] - move) - req_int
+            bad = np.flatnonzero((low < 0).any(axis=1)) if len(low) else np.zeros(0, int)
+            if len(bad) == 0:
+                slack = float(low.min()) if len(low) else float((D - req_at(AT)).min())
+                break
+            if depth == SWEEP_DEPTH:
+                k = int(bad[0])
+                v = int(np.argmin(low[k]))
+                hit = (float(0.5 * (AT[k] + AT[k + 1])), pairs[v],
+                       float(low[k, v] + req_int[k, v]), float(req_int[k, v]))
+                break
+            qm = 0.5 * (A[bad] + A[bad + 1])
+            om = 0.5 * (OP[bad] + OP[bad + 1])
+            am = 0.5 * (AT[bad] + AT[bad + 1])
+            if held:
+                obm = tcp_poses(robot, data, q0_full, qm) @ tcpMobj
+            else:
+                obm = np.array([(pin.SE3(OB[k]) * pin.exp6(0.5 * pin.log6(
+                    pin.SE3(OB[k]).actInv(pin.SE3(OB[k + 1]))))).homogeneous for k in bad])
+            Dm = np.empty((len(bad), P))
+            for n in range(len(bad)):
+                qf = q0_full.copy()
+                qf[robot.arm_q_idx] = qm[n]
+                qf[robot.finger_q_idx] = 0.5 * np.clip(om[n], 0.0, robot.spec.gripper.max_opening)
+                Dm[n] = distances(qf, obm[n])
+                mm = int(np.argmin(Dm[n]))
+                if Dm[n, mm] < best:
+                    best, best_pair = float(Dm[n, mm]), pairs[mm]
+            added += len(bad)
+            req_m = req_between(am)
+            v_at = [violation(Dm[n], req_m[n]) for n in range(len(bad))]
+            viol = [n for n, v in enumerate(v_at) if v is not None]
+            if viol:
+                n = viol[0]
+                hit = (float(am[n]), pairs[v_at[n]], float(Dm[n, v_at[n]]),
+                       float(req_m[n, v_at[n]]))
+                break
+            order = np.argsort(np.concatenate([AT, am]), kind="stable")
+            A = np.concatenate([A, qm])[order]
+            OP = np.concatenate([OP, om])[order]
+            OB = np.concatenate([OB, obm])[order]
+            AT = np.concatenate([AT, am])[order]
+            D = np.concatenate([D, Dm])[order]
+
+    closest = scene.pair_names[best_pair] if best_pair >= 0 else ("", "")
+    if not math.isfinite(best):
+        best = math.inf
+    failure = None
+    first = None
+    first_at = None
+    if hit is not None:
+        first_at, k, dk, need = hit
+        first = int(math.ceil(first_at - 1e-9))
+        a, b = scene.pair_names[k]
+        where = f"sample {first}" if abs(first_at - first) < 1e-9 else f"between samples {first - 1} and {first}"
+        detail = (f"{a} vs {b} at {where}, depth {-dk * 1000:.1f} mm" if dk < 0 else
+                  f"{a} vs {b} at {where}, {dk * 1000:.1f} mm apart (required "
+                  f"{need * 1000:.1f} mm: safety margin {margin * 1000:.1f} mm"
+                  + (", plus the deviation of the executed path" if np.any(dev > 0) else "")
+                  + ")")
+        failure = MotionFailure(phase, "collision", tuple(segments), detail=detail)
+    dt = time.perf_counter() - t0
+    logger.debug(
+        "check_path %s: %d samples -> %d configurations in %.1f ms, min clearance %.4f m (%s)",
+        phase, T, N, dt * 1e3, best, closest,
+    )
+    return CollisionReport(
+        ok=hit is None,
+        min_clearance=float(best),
+        closest_pair=closest,
+        first_collision=first,
+        failure=failure,
+        checked=checked + added,
+        first_collision_at=first_at,
+        time_s=dt,
+        swept_slack=slack,
+        reach=reach,
+        bisections=added,
+    )
+
+
+def config_checker(
+    scene: CollisionScene,
+    opening: float,
+    oMobj: np.ndarray,
+    held: bool,
+    object_table_allowed: bool,
+    object_table_tolerance: float = 0.002,
+    margin: float = 0.0,
+):
+    """A fast test of single configurations, with the rules of :func:`check_path`.
+
+    For samplers (the transit's RRT-Connect) that test thousands of isolated
+    configurations: the Pinocchio data are made once, the pairs activated once, and
+    each call is a boolean coal collision query that stops at the first colliding
+    pair (``security_margin`` = ``margin`` on the pairs the margin covers, 0 on the
+    object pairs), about 10 times cheaper than ``check_path`` on one configuration.
+    A path is still to be checked with :func:`check_path`.
+
+    Args:
+        scene, held, object_table_allowed, object_table_tolerance, margin: As
+            :func:`check_path`.
+        opening: Finger opening (m).
+        oMobj: Object pose in the world (4x4), fixed.
+
+    Returns:
+        ``valid(q_arm (7,)) -> bool``: True when nothing forbidden touches (or comes
+        within the margin) at that configuration. Not thread-safe (shared data).
+    """
+    robot = scene.robot
+    model, gm = robot.model, scene.geom_model
+    data = model.createData()
+    gd = pin.GeometryData(gm)
+    oid = scene.object_id
+    gd.deactivateAllCollisionPairs()
+    for k in scene.active_pairs(held, True):
+        k = int(k)
+        gd.activateCollisionPair(k)
+        pair = gm.collisionPairs[k]
+        req = gd.collisionRequests[k]
+        req.security_margin = 0.0 if oid in (pair.first, pair.second) else float(margin)
+        req.enable_contact = False
+    q = robot.full_q(np.asarray(robot.spec.q_home, dtype=float), opening)
+    oMo = pin.SE3(np.asarray(oMobj, dtype=float))
+    ot_free = True
+    if not object_table_allowed:  # the object does not move: one distance, once
+        tid = scene.table_id
+        tMt = gm.geometryObjects[tid].placement
+        d_ot = coal.distance(
+            gm.geometryObjects[oid].geometry, coal.Transform3s(oMo.rotation, oMo.translation),
+            gm.geometryObjects[tid].geometry, coal.Transform3s(tMt.rotation, tMt.translation),
+            coal.DistanceRequest(), coal.DistanceResult(),
+        )
+        ot_free = d_ot >= -object_table_tolerance
+    arm = robot.arm_q_idx
+
+    def valid(q_arm: np.ndarray) -> bool:
+        if not ot_free:
+            return False
+        q[arm] = q_arm
+        pin.updateGeometryPlacements(model, data, gm, gd, q)
+        gd.oMg[oid] = oMo
+        return not pin.computeCollisions(gm, gd, True)
+
+    return valid

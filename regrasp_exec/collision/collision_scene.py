@@ -1,0 +1,237 @@
+"""The collision scene: the robot's link hulls, the table and the object, and their pairs.
+
+The scene is a copy of the robot's collision model (SRDF pairs already
+removed) plus a table box and the object (convex hull of its body-frame
+vertices). The robot's link meshes are replaced by their convex hulls in the
+copy: the Panda's collision meshes are convex already (the hulls keep every
+vertex), and GJK on convex shapes is about 60 times faster than the mesh (BVH)
+distance. The hull contains the mesh, so the replacement is conservative.
+
+Pairs (all registered once; :mod:`.collision` activates them per check):
+
+- ``self``: the robot's own pairs (SRDF-filtered);
+- ``robot-table``: every robot link except the base link (``panda_link0``,
+  always in contact) and ``panda_link1`` when it touches the table at build
+  time (a table above the base);
+- ``robot-object``: every robot link with the object; the hand and finger
+  links are allowed while the object is held;
+- ``object-table``: allowed during pivot/slide and while the object rests on
+  the table (the caller says so with ``object_table_allowed``); otherwise the
+  object may touch the table within ``object_table_tolerance`` (lift-off).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..kinematics.robots import Robot
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["OBJECT_NAME", "TABLE_NAME", "CollisionScene", "build_scene"]
+
+TABLE_NAME = "table"
+OBJECT_NAME = "object"
+_HELD_LINK_PREFIXES = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+_BASE_LINKS = ("panda_link0",)
+_TOUCH_LINKS = ("panda_link1",)
+
+
+def _link_name(geom_name: str) -> str:
+    """``panda_link5_0`` -> ``panda_link5`` (Pinocchio appends the geometry index)."""
+    head, _, tail = geom_name.rpartition("_")
+    return head if tail.isdigit() else geom_name
+
+
+def _vec3s(points: np.ndarray) -> coal.StdVec_Vec3s:
+    out = coal.StdVec_Vec3s()
+    out.extend([np.asarray(p, dtype=float) for p in points])
+    return out
+
+
+# (id(collision model), geometry id) -> (collision model, hull); the model is
+# kept alive so that its id is never reused.
+_HULL_CACHE: dict[tuple[int, int], tuple[pin.GeometryModel, coal.CollisionGeometry]] = {}
+
+
+def _robot_hull(cm: pin.GeometryModel, gid: int) -> coal.CollisionGeometry:
+    """The convex hull of a link mesh of ``cm`` (cached); primitives are returned unchanged."""
+    key = (id(cm), gid)
+    hit = _HULL_CACHE.get(key)
+    if hit is None:
+        g = cm.geometryObjects[gid].geometry
+        if isinstance(g, coal.BVHModelBase):
+            g = coal.Convex.convexHull(_vec3s(np.asarray(g.vertices())), False, None)
+        hit = _HULL_CACHE[key] = (cm, g)
+    return hit[1]
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionScene:
+    """Robot + table + object, with the pair bookkeeping.
+
+    Attributes:
+        robot: The robot.
+        table_height: Height of the table top in the world (m).
+        object_vertices_body: Object vertices in its body frame (V,3), m.
+        geom_model: Robot geometry (link hulls) plus ``table`` and ``object``.
+        pair_names: Names of the two geometries of each collision pair.
+        table_id: Geometry id of the table.
+        object_id: Geometry id of the object (attached to the universe; its
+            placement is set per configuration).
+        self_pairs: Pair indices of the robot's self-collision pairs.
+        robot_table_pairs: Pair indices robot link vs table.
+        robot_object_pairs: Pair indices robot link vs object.
+        held_pairs: Subset of ``robot_object_pairs`` allowed while held (hand, fingers).
+        object_table_pair: Pair index object vs table.
+        table_allowed_links: Links whose contact with the table is always allowed.
+        build_time_s: Time to build the scene (s).
+    """
+
+    robot: Robot
+    table_height: float
+    object_vertices_body: np.ndarray
+    geom_model: pin.GeometryModel
+    pair_names: tuple[tuple[str, str], ...]
+    table_id: int
+    object_id: int
+    self_pairs: np.ndarray
+    robot_table_pairs: np.ndarray
+    robot_object_pairs: np.ndarray
+    held_pairs: np.ndarray
+    object_table_pair: int
+    table_allowed_links: tuple[str, ...]
+    build_time_s: float = 0.0
+    _robot_geom_ids: tuple[int, ...] = field(default=(), repr=False)
+
+    def active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
+        """Indices of the pairs that must not touch in this situation."""
+        robot_object = self.robot_object_pairs
+        if held:
+            robot_object = np.setdiff1d(robot_object, self.held_pairs)
+        parts = [self.self_pairs, self.robot_table_pairs, robot_object]
+        if not object_table_allowed:
+            parts.append(np.array([self.object_table_pair]))
+        return np.sort(np.concatenate(parts)).astype(int)
+
+
+
+def build_scene(
+    robot: Robot,
+    table_height: float,
+    object_vertices_body: np.ndarray,
+    table_size: tuple[float, float, float] = (1.6, 1.6, 0.1),
+    table_center_xy: tuple[float, float] | None = None,
+) -> CollisionScene:
+    """Build the collision scene.
+
+    Args:
+        robot: The robot (its collision model is copied, never mutated).
+        table_height: Height of the table top in the world (m).
+        object_vertices_body: Object vertices in the object's body frame (V,3), m,
+            e.g. the bounding-box corners or the cloud's points; the object is
+            their convex hull.
+        table_size: Table box extents x, y, z (m).
+        table_center_xy: Table centre in the world (m); default 0.3 m in front of
+            the robot base (along the base's x axis), so that the table lies
+            under the workspace.
+
+    Returns:
+        The scene.
+
+    Raises:
+        ValueError: When fewer than 4 finite vertices are given.
+    """
+    t0 = time.perf_counter()
+    verts = np.asarray(object_vertices_body, dtype=float).reshape(-1, 3)
+    if len(verts) < 4 or not np.all(np.isfinite(verts)):
+        raise ValueError(f"object_vertices_body: at least 4 finite points (V,3) expected, got {verts.shape}")
+    gm = pin.GeometryModel(robot.collision_model)
+    robot_ids = tuple(range(gm.ngeoms))
+    for gid in robot_ids:
+        gm.geometryObjects[gid].geometry = _robot_hull(robot.collision_model, gid)
+
+    if table_center_xy is None:
+        c = robot.oMbase[:3, :3] @ np.array([0.3, 0.0, 0.0]) + robot.oMbase[:3, 3]
+        table_center_xy = (float(c[0]), float(c[1]))
+    sx, sy, sz = (float(v) for v in table_size)
+    oMtable = pin.SE3(np.eye(3), np.array([table_center_xy[0], table_center_xy[1], table_height - sz / 2]))
+    table_id = gm.addGeometryObject(pin.GeometryObject(TABLE_NAME, 0, oMtable, coal.Box(sx, sy, sz)))
+    hull = coal.Convex.convexHull(_vec3s(verts), False, None)
+    object_id = gm.addGeometryObject(pin.GeometryObject(OBJECT_NAME, 0, pin.SE3.Identity(), hull))
+
+    n_self = len(gm.collisionPairs)
+    # Links whose contact with the table is always allowed: the base, and the
+    # first link when it touches the table (it only turns about the vertical).
+    data = robot.model.createData()
+    gd = pin.GeometryData(gm)
+    pin.updateGeometryPlacements(robot.model, data, gm, gd, pin.neutral(robot.model))
+    allowed: list[str] = []
+    robot_table: list[int] = []
+    for gid in robot_ids:
+        name = gm.geometryObjects[gid].name
+        link = _link_name(name)
+        if link in _BASE_LINKS:
+            allowed.append(link)
+            continue
+        if link in _TOUCH_LINKS and _distance(gm, gd, gid, table_id) <= 0.0:
+            allowed.append(link)
+            continue
+        robot_table.append(gid)
+    pairs_rt = []
+    for gid in robot_table:
+        gm.addCollisionPair(pin.CollisionPair(gid, table_id))
+        pairs_rt.append(len(gm.collisionPairs) - 1)
+    pairs_ro, pairs_held = [], []
+    for gid in robot_ids:
+        gm.addCollisionPair(pin.CollisionPair(gid, object_id))
+        k = len(gm.collisionPairs) - 1
+        pairs_ro.append(k)
+        if gm.geometryObjects[gid].name.startswith(_HELD_LINK_PREFIXES):
+            pairs_held.append(k)
+    gm.addCollisionPair(pin.CollisionPair(table_id, object_id))
+    pair_ot = len(gm.collisionPairs) - 1
+    names = tuple(
+        (gm.geometryObjects[p.first].name, gm.geometryObjects[p.second].name)
+        for p in gm.collisionPairs
+    )
+    scene = CollisionScene(
+        robot=robot,
+        table_height=float(table_height),
+        object_vertices_body=verts,
+        geom_model=gm,
+        pair_names=names,
+        table_id=table_id,
+        object_id=object_id,
+        self_pairs=np.arange(n_self),
+        robot_table_pairs=np.array(pairs_rt, dtype=int),
+        robot_object_pairs=np.array(pairs_ro, dtype=int),
+        held_pairs=np.array(pairs_held, dtype=int),
+        object_table_pair=pair_ot,
+        table_allowed_links=tuple(dict.fromkeys(allowed)),
+        build_time_s=time.perf_counter() - t0,
+        _robot_geom_ids=robot_ids,
+    )
+    logger.debug(
+        "scene: %d geometries, %d pairs, table at %.3f m (allowed: %s), object hull of %d points",
+        gm.ngeoms, len(names), table_height, scene.table_allowed_links, len(verts),
+    )
+    return scene
+
+
+def _distance(gm: pin.GeometryModel, gd: pin.GeometryData, a: int, b: int) -> float:
+    """Signed distance between geometries a and b at the placements in ``gd`` (m)."""
+    Ma, Mb = gd.oMg[a], gd.oMg[b]
+    return float(
+        coal.distance(
+            gm.geometryObjects[a].geometry, coal.Transform3s(Ma.rotation, Ma.translation),
+            gm.geometryObjects[b].geometry, coal.Transform3s(Mb.rotation, Mb.translation),
+            coal.DistanceRequest(), coal.DistanceResult(),
+        )
+    )

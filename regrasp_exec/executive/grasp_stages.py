@@ -1,0 +1,135 @@
+"""The grasp stages of a run: geometry, metric, partition and grasp poses (DESIGN.md section 2),
+before any robot motion."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..plan.parse import Plan
+from .options import RunOptions, Stages
+
+__all__ = ["object_geometry", "grasp_stages", "group_grasps"]
+
+def object_geometry(plan: Plan):
+    from ..perception.point_cloud import build_object
+    from ..plan.screws import plan_segments
+
+    obj = build_object(plan.object, plan.environment.table_height)
+    segments = plan_segments(
+        plan.motions, obj.box.oMb, obj.box.extents, obj.table_height, file=str(plan.path)
+    )
+    return obj, segments
+
+
+def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
+    from ..grasps.grasp_poses import explain_ungraspable, graspable_mask
+    from ..metric.grasp_metric import MetricParams, evaluate_segments, make_candidates
+    from ..metric.partition import explain_partition_difference, minimal_partition
+    from ..metric.regions import GAMMA_ANY, grasping_regions, holdable_regions
+
+    t0 = time.perf_counter()
+    obj, segments = object_geometry(plan)
+    grip = plan.robot.gripper
+    cands = make_candidates(
+        obj.box.extents, obj.points_body, grip.max_opening, plan.grid,
+        file=str(plan.path), key_path="object",
+    )
+    timings["geometry"] = time.perf_counter() - t0
+
+    params = MetricParams(
+        mass=plan.object.mass,
+        mu=plan.environment.friction.gripper,
+        e_r=grip.e_r,
+        sigma=grip.sigma,
+        f_max=grip.f_max,
+        mu_env=plan.environment.friction.table,
+    )
+    t0 = time.perf_counter()
+    metric = evaluate_segments(cands, obj, segments, params, solver=options.metric_solver)
+    timings["metric"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    eta_n, regions = grasping_regions(metric.eta, cands.supported, plan.thresholds.eta)
+    partition = minimal_partition(regions, plan.thresholds.gamma)
+    # The same partition over the cells the fingers can grasp at each group's start.
+    ext, table = obj.box.extents, obj.table_height
+    graspable = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext, table,
+                               grip.finger_depth, grip.max_opening)
+    # A region the fingers cannot hold anywhere is executed with the best cells they can.
+    held_regions, replaced = holdable_regions(
+        metric.eta, cands.supported, regions, np.logical_or.accumulate(graspable, axis=0),
+        plan.thresholds.eta)
+    executed = minimal_partition(held_regions, plan.thresholds.gamma, start_mask=graspable)
+
+    def why(s, cells):
+        return explain_ungraspable(cands, cells, segments[s].start_pose, ext, table,
+                                   grip.finger_depth, grip.max_opening)
+
+    difference = explain_partition_difference(partition, executed, held_regions, graspable,
+                                              why=why)
+    if replaced:
+        difference = "; ".join(filter(None, [
+            _replaced_text(regions, held_regions, replaced, metric.eta, plan.thresholds.eta),
+            difference]))
+    from_below = False
+    if not executed.feasible:
+        # No graspable partition at the plan's gamma: one whose groups share any graspable
+        # cell (gamma > 0) is still a way to do the task, with less margin.
+        low = minimal_partition(held_regions, GAMMA_ANY, start_mask=graspable)
+        if not low.feasible:
+            # ... and failing that, grasps approached from below too, where the fingers
+            # can physically be (the collision checks decide whether the hand fits)
+            below = graspable_mask(cands, np.stack([s.start_pose for s in segments]), ext,
+                                   table, grip.finger_depth, grip.max_opening,
+                                   physical_only=True)
+            below_regions, below_replaced = holdable_regions(
+                metric.eta, cands.supported, regions, np.logical_or.accumulate(below, axis=0),
+                plan.thresholds.eta)
+            low = minimal_partition(below_regions, GAMMA_ANY, start_mask=below)
+            from_below = low.feasible
+            graspable, held_regions = below, below_regions
+            if from_below and below_replaced != replaced:
+                difference = "; ".join(filter(None, [_replaced_text(
+                    regions, held_regions, below_replaced, metric.eta,
+                    plan.thresholds.eta), difference]))
+        if low.feasible:
+            executed = low
+            difference = (f"{difference}; executing instead the graspable partition "
+                          f"{[list(g) for g in low.groups]} whose groups share fewer cells "
+                          f"(gamma {min(min(g) for g in low.gammas):.2f} < "
+                          f"{plan.thresholds.gamma})"
+                          + ("; with approaches from below allowed" if from_below else ""))
+    timings["partition"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    grasps = (group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below)
+              if executed.feasible else ())
+    timings["grasps"] = time.perf_counter() - t0
+    return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
+                  tuple(grasps), graspable, executed, difference, from_below, held_regions)
+
+
+def group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below) -> tuple:
+    """Per group of the partition ``executed``: its grasps on the group's cells
+    (:func:`grasp_poses.grasp_candidates`, closed at the group's first start pose)."""
+    from ..grasps.grasp_poses import grasp_candidates
+
+    return tuple(
+        grasp_candidates(cands, inter, eta_n[list(group)], ext, segments[group[0]].start_pose,
+                         table, grip.finger_depth, grip.max_opening, from_below=from_below)
+        for group, inter in zip(executed.groups, executed.intersections))
+
+
+def _replaced_text(regions, held_regions, replaced, eta, eta_th: float) -> str:
+    """One sentence on the segments executed with holdable cells instead of their region."""
+    parts = []
+    for i in replaced:
+        cells = held_regions[i]
+        parts.append(f"segment {i}'s grasping region ({int(regions[i].sum())} cells) has no "
+                     f"cell the fingers can hold, so it is executed with the "
+                     f"{int(cells.sum())} best holdable cells (eta_n >= {eta_th:g} of the range "
+                     f"up to the best holdable cell; eta {float(eta[i, cells].min()):.3g} to "
+                     f"{float(eta[i, cells].max()):.3g}, all > 0: each still resists the task)")
+    return "; ".join(parts)

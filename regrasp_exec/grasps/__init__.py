@@ -1,0 +1,35 @@
+"""The grasp stage: concrete hand poses from a group's contact pairs, and which of them the arm
+can reach.
+
+Takes: a group's intersection of regions (contact pairs), the ``Robot``, the segments. Gives:
+the TCP frames and approaches of a contact pair (``approach_geometry``), the ranked grasps of a
+group (``grasp_poses``), the hand-against-table check (``hand_check``), the TCP path of a grasp
+along the screws (``grasp_order``), the batched reach screen and its certificate (``reach``)
+and the screen of a group's grasps before they are planned (``grasp_screen``).
+"""
+
+from .._lazy import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "approach_geometry": (
+        "APPROACH_STEP_DEG", "FINGER_HALF_WIDTH", "MAX_APPROACH_UP", "READY_ROTATION",
+        "TABLE_CLEARANCE", "ApproachGeometry", "approach_angles", "approach_checks",
+        "approach_depth", "approach_geometry", "body_grasps", "closing_sign", "passes"
+    ),
+    "grasp_poses": (
+        "TILT_PENALTY", "GraspCandidate", "explain_ungraspable", "grasp_candidates",
+        "graspable_mask", "neighbour_fraction", "reachable_by_fingers"
+    ),
+    "hand_check": (
+        "HAND_SLACK_M", "hand_pairs", "hand_path_hit", "rigid_with_tcp", "tcp_placements"
+    ),
+    "grasp_order": ("order_for_robot", "screw_tcp_path", "spread", "with_flips"),
+    "reach": (
+        "follow_grasps", "hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",
+        "screen_seeds", "unreachable_certificate"
+    ),
+    "grasp_screen": (
+        "EXIT_WAYS", "SCREEN_FRACTIONS", "STRONG_ITERATIONS", "STRONG_SEEDS", "ScreenResult",
+        "exit_pose", "screen_grasps"
+    ),
+})

@@ -1,0 +1,137 @@
+"""Collisions that follow from the TCP pose alone: the hand, the fingers and the last link.
+
+The collision geometry that moves rigidly with the TCP (``panda_link7``, the hand and the
+fingers at a given opening: :func:`tcp_placements`) is where it is whatever the arm's
+inverse kinematics: its distance to the object and to the table at a TCP pose needs no
+joint configuration. So an approach (or a retreat) whose hand runs into the object at one
+of its TCP poses fails for every branch the carry planner could choose, and for every way
+in the executive could try with the same poses near the grasp. :func:`hand_path_hit`
+finds that before the carry is planned, in a few milliseconds, where the dense check of the
+planned joint path (:func:`collision.check_path`) comes only after it (a tenth of a second
+to a second per try).
+
+It checks the pairs that :func:`collision.check_path` checks with the object at rest (the
+hand not holding it), with the same requirements: the object pairs must not touch, the
+table pairs must keep the robot's clearance margin. A tracked configuration puts the TCP
+within the IK tolerance of its pose: tracking stops at 0.05 mm / 0.0005 rad, and accepts at
+most 0.5 mm / 0.005 rad; the tracked approach and retreat samples of the 17 shipped plans
+stay within 0.049 mm and 0.00016 rad of their poses (0.03 mm at a hand point 0.2 m from the
+TCP). So a pose is rejected only when a pair misses its requirement by more than ``slack``
+(0.3 mm): what is rejected here, the dense check of the tracked path rejects too. A pose
+that passes is not thereby clear (that is the dense check's to say).
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import MotionFailure
+
+__all__ = ["HAND_SLACK_M", "hand_pairs", "hand_path_hit", "rigid_with_tcp", "tcp_placements"]
+
+HAND_SLACK_M = 0.0003
+"""How far (m) a pair must miss its requirement at a path pose to reject the path."""
+
+
+def rigid_with_tcp(model, tcp_frame_id: int, go) -> bool:
+    """Whether a collision geometry moves rigidly with the TCP (given the finger opening):
+    it hangs on the TCP's joint (the last arm link, the hand) or on a joint right after it
+    (the fingers)."""
+    j = model.frames[tcp_frame_id].parentJoint
+    return go.parentJoint == j or (go.parentJoint > 0 and model.parents[go.parentJoint] == j)
+
+
+def tcp_placements(robot, geom_model, opening: float) -> dict[int, np.ndarray]:
+    """``tcpMgeom`` (4x4) of each geometry of ``geom_model`` rigid with the TCP (by id, in
+    id order), the fingers at ``opening``: where it is follows from the TCP pose alone."""
+    model = robot.model
+    data, gdata = model.createData(), pin.GeometryData(geom_model)
+    q = robot.full_q(np.asarray(robot.spec.q_home, dtype=float), opening)
+    pin.forwardKinematics(model, data, q)
+    pin.updateGeometryPlacements(model, data, geom_model, gdata)
+    tcpMo = pin.updateFramePlacement(model, data, robot.tcp_frame_id).inverse()
+    return {k: (tcpMo * gdata.oMg[k]).homogeneous.copy()
+            for k, go in enumerate(geom_model.geometryObjects)
+            if rigid_with_tcp(model, robot.tcp_frame_id, go)}
+
+
+def hand_pairs(scene, opening: float) -> list[tuple[int, int, np.ndarray]]:
+    """The pairs of the geometry rigid with the TCP with the object or the table.
+
+    Args:
+        scene: A :class:`collision_scene.CollisionScene`.
+        opening: The finger opening (m).
+
+    Returns:
+        ``(pair index, geometry id of the other side, tcpMgeom (4,4))`` per pair that
+        :func:`collision.check_path` checks with the object at rest.
+    """
+    key = round(float(opening), 5)
+    cache = scene.__dict__.setdefault("_hand_pairs", {})
+    if key in cache:
+        return cache[key]
+    gm = scene.geom_model
+    rigid = tcp_placements(scene.robot, gm, opening)
+    others = (scene.object_id, scene.table_id)
+    out = []
+    for k in scene.active_pairs(held=False, object_table_allowed=True):
+        cp = gm.collisionPairs[int(k)]
+        for g, o in ((cp.first, cp.second), (cp.second, cp.first)):
+            if o in others and g in rigid:
+                out.append((int(k), int(o), rigid[g]))
+    cache[key] = out
+    return out
+
+
+def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, margin: float,
+                  phase: str, segments: tuple[int, ...] = (),
+                  slack: float = HAND_SLACK_M) -> MotionFailure | None:
+    """The collision of the hand at the first TCP pose of ``oMtcp`` where it is certain.
+
+    Args:
+        scene: A :class:`collision_scene.CollisionScene`.
+        oMtcp: (T,4,4) TCP poses of the path (world).
+        opening: The finger opening (m).
+        oMobj: The object's pose (4x4, at rest).
+        margin: The clearance the table pairs must keep (m); the object pairs need > 0.
+        phase, segments: Named in the failure.
+        slack: A pair is a collision when it misses its requirement by more than this (m).
+
+    Returns:
+        A :class:`MotionFailure` (cause ``collision``) naming the pair, the sample and the
+        depth (or the distance and the requirement), or None when no pose is certain to
+        collide.
+    """
+    gm = scene.geom_model
+    pairs = hand_pairs(scene, opening)
+    if not pairs:
+        return None
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    obj_tf = coal.Transform3s(np.asarray(oMobj)[:3, :3].copy(), np.asarray(oMobj)[:3, 3].copy())
+    tab = gm.geometryObjects[scene.table_id].placement
+    tab_tf = coal.Transform3s(tab.rotation, tab.translation)
+    checks = []  # per pair: its index, the hand geometry, the other's geometry and pose, need
+    for k, o, tcpMg in pairs:
+        cp = gm.collisionPairs[k]
+        g = cp.first if cp.second == o else cp.second
+        is_obj = o == scene.object_id
+        checks.append((k, gm.geometryObjects[g].geometry, tcpMg, gm.geometryObjects[o].geometry,
+                       obj_tf if is_obj else tab_tf, 0.0 if is_obj else margin))
+    for i, M in enumerate(np.asarray(oMtcp, dtype=float)):
+        for k, geom, tcpMg, other, other_tf, need in checks:
+            oMg = M @ tcpMg
+            res.clear()
+            d = coal.distance(geom, coal.Transform3s(oMg[:3, :3].copy(), oMg[:3, 3].copy()),
+                              other, other_tf, req, res)
+            if d < need - slack:
+                a, b = scene.pair_names[k]
+                what = (f"depth {-d * 1000:.1f} mm" if d < 0 else
+                        f"{d * 1000:.1f} mm apart (required {need * 1000:.1f} mm: safety "
+                        f"margin {margin * 1000:.1f} mm)")
+                return MotionFailure(phase, "collision", tuple(segments),
+                                     detail=f"{a} vs {b} at sample {i} ({what}), at the TCP "
+                                            "pose of the path: the hand is there on any "
+                                            "inverse-kinematics branch")
+    return None

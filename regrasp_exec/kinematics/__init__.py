@@ -1,0 +1,22 @@
+"""The kinematics stage: the robot model and inverse kinematics.
+
+Takes: a ``RobotSpec``. Gives: ``Robot`` (Pinocchio model, TCP frame, limits: ``robots``), the
+damped least-squares step with joint limits (``ik_step``), single-pose IK (``ik``), tracked IK
+along a TCP path (``ik_path``) and the batched closing-axis IK of the reach screen (``axis_ik``).
+"""
+
+from .._lazy import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "robots": ("share_dir", "Robot", "load_robot"),
+    "ik_step": (
+        "DEFAULT_SETTINGS", "ArmKinematics", "IKSettings", "as_se3", "classify_failure",
+        "joint_margins", "reach_bound", "smallest_singular_value", "svd_thin"
+    ),
+    "ik": ("IKSolution", "PathTracking", "solve_pose", "solve_pose_all"),
+    "ik_path": ("plan_path", "track_path"),
+    "axis_ik": (
+        "AXIS_TOL", "POS_TOL", "ArmChain", "AxisSolution", "arm_chain", "chain_fk", "solve_axis",
+        "solve_axis_batch"
+    ),
+})

@@ -1,0 +1,178 @@
+"""Feasibility reports: ``report.json``, ``report.md``, ``report.html`` and PNG plots.
+
+The executive assembles a plain ``report`` dict (keys of DESIGN.md section 7)
+and a :class:`RunArtifacts` (the arrays the pictures need); :func:`write_reports`
+turns them into files:
+
+* ``report.json``: the dict as is, made strictly JSON-safe by :func:`json_safe`
+  (numpy arrays and scalars become lists and numbers, tuples lists, paths strings,
+  NaN becomes ``null``, +inf and -inf become the strings ``"inf"`` and ``"-inf"``,
+  so that an infinite pitch (a translation) stays distinguishable from a missing value).
+* ``report.md``: summary, per-segment table, per-phase table, timings and the
+  figures, referenced by relative file name (the PNGs lie beside it).
+* ``report.html``: the same content in one self-contained page; the PNGs are
+  embedded as base64 ``data:`` URIs, so the file can be moved or mailed alone.
+* PNGs (matplotlib, Agg canvas, no pyplot state): ``metric_seg<i>.png`` (the
+  normalized metric on the grip faces with the grasping region outlined),
+  ``group<g>.png`` (the intersection of each grasp group with the chosen grasp)
+  and ``joints.png`` (joint positions and velocities against their limits).
+
+Segment and group numbers are 0-based everywhere, as in ``report.json``.
+
+The parts live in :mod:`report_data` (:class:`RunArtifacts`, :func:`json_safe`),
+:mod:`report_plots` (the figures), :mod:`report_pool` (:class:`PlotPool`) and
+:mod:`report_render` (Markdown and HTML); this module writes the files and
+re-exports the public names.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from .data import RunArtifacts, json_safe
+from .plots import (
+    GROUP_COLORS,
+    REGION_COLOR,
+    plot_group,
+    plot_joints,
+    plot_segment_metric,
+    plot_segmentation,
+)
+from .pool import PlotPool, draw_call
+from .render import render_html, render_md, report_blocks
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["GROUP_COLORS", "REGION_COLOR", "PlotPool", "RunArtifacts", "add_simulation_section",
+           "json_safe", "plot_group", "plot_joints", "plot_segment_metric", "plot_segmentation",
+           "segment_plot_calls", "write_reports"]
+
+
+def _target(call: tuple[str, tuple]) -> Path:
+    """The PNG file of a plot call (``plot_joints`` takes it first, the others second)."""
+    name, args = call
+    return Path(args[0] if name == "plot_joints" else args[1])
+
+
+def segment_plot_calls(art: RunArtifacts) -> list[tuple[str, tuple]]:
+    """The per-segment metric plots, as PNG bytes: they need only the grasp stages, so a
+    :class:`PlotPool` can draw them while the robot motion is planned."""
+    return [("plot_segment_metric", (s, None)) for s in range(art.n_segments)]
+
+
+def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None,
+                  pool: PlotPool | None = None, prerendered: dict | None = None) -> dict[str, Path]:
+    """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
+
+    Args:
+        out_dir: Output folder (created).
+        report: The report dict (DESIGN.md section 7 keys; more are kept as they are).
+        artifacts: The arrays for the plots; None writes the text reports only.
+        pool: Worker processes that draw the plots in parallel (same files as without).
+        prerendered: PNG bytes by file name (e.g. from :func:`segment_plot_calls` drawn early).
+
+    Returns:
+        Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
+        ``group_<g>`` per group, ``joints`` when a trajectory exists.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    safe = json_safe(report)
+    files["json"] = out / "report.json"
+    files["json"].write_text(json.dumps(safe, indent=2, allow_nan=False) + "\n")
+    figures: list[tuple[str, Path]] = []
+    if artifacts is not None:
+        art = artifacts
+        gam = report.get("gamma") or []
+        jobs: list[tuple[str, str, tuple]] = []  # (file key, caption, (plot function, args))
+        for g in range(len(art.groups)):
+            jobs.append((f"group_{g}", f"Grasp {g}: intersection of the regions of segments "
+                         f"{list(art.groups[g])}",
+                         ("plot_group", (g, out / f"group{g}.png", gam[g] if g < len(gam) else None))))
+        for s in range(art.n_segments):
+            jobs.append((f"metric_{s}", f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
+                         "and grasping region",
+                         ("plot_segment_metric", (s, out / f"metric_seg{s}.png"))))
+        seg = (report.get("object") or {}).get("segmentation") or {}
+        if seg.get("clusters"):
+            jobs.append(("segmentation", "The object cut out of the raw scene: its points "
+                         "against the table and the other clusters (object.segmentation)",
+                         ("plot_segmentation", (seg, out / "segmentation.png"))))
+        if art.trajectory is not None:
+            # two figures, so that two plot workers draw them at the same time
+            names = getattr(art.robot_spec, "arm_joints", None)
+            jobs.append(("joints", "Joint positions against their limits",
+                         ("plot_joints", (out / "joints.png", names, "position"))))
+            jobs.append(("joints_velocity", "Joint velocities against their limits",
+                         ("plot_joints", (out / "joints_velocity.png", names, "velocity"))))
+        pre = prerendered or {}
+        todo = [call for _, _, call in jobs if _target(call).name not in pre]
+        if pool is not None:
+            pool.render(art, todo)
+        else:
+            for call in todo:
+                draw_call(art, call)
+        for key, caption, call in jobs:
+            target = _target(call)
+            if target.name in pre:
+                target.write_bytes(pre[target.name])
+            files[key] = target
+            figures.append((caption, target))
+    blocks = report_blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)
+    files["md"] = out / "report.md"
+    files["md"].write_text(render_md(blocks))
+    files["html"] = out / "report.html"
+    files["html"].write_text(render_html(blocks))
+    logger.info("wrote %d report files into %s", len(files), out)
+    return files
+
+
+_EMPTY = RunArtifacts(
+    plan_name="", points_body=np.zeros((0, 3)), extents=np.zeros(3), object_poses=np.zeros((0, 4, 4)),
+    table_height=0.0, segment_kinds=(), contacts_body=np.zeros((0, 2, 3)), axis=np.zeros(0, int),
+    cell=np.zeros((0, 2), int), grid_shape={}, supported=np.zeros(0, bool), eta=np.zeros((0, 0)),
+    eta_n=np.zeros((0, 0)), regions=np.zeros((0, 0), bool), groups=(),
+    intersections=np.zeros((0, 0), bool), grasp_poses=(), grasp_widths=())
+
+
+# ------------------------------------------------------------ simulation
+
+_SIM_MARKS = {"html": ("<!-- simulation -->", "<!-- /simulation -->"),
+              "md": ("<!-- simulation -->", "<!-- /simulation -->")}
+
+
+def add_simulation_section(out_dir: str | Path, items: list[str], heads: list[str],
+                           rows: list[list[str]], figure: str | Path) -> dict[str, Path]:
+    """Add (or replace) the physics-simulation section of ``report.html`` and ``report.md``
+    in ``out_dir`` (:mod:`regrasp_exec.physics.simulate` writes it after the run's reports):
+    a list of facts, a table and the figure, between marker comments."""
+    out = Path(out_dir)
+    blocks = [("h2", "Physics simulation (MuJoCo)"), ("ul", items), ("table", heads, rows),
+              ("img", "Object pose error against the plan and slip in the hand",
+               Path(figure))]
+    page = render_html(blocks)
+    fragments = {"html": page[page.index("<body>") + len("<body>"):page.rindex("</body>")],
+                 "md": render_md(blocks)}
+    files = {}
+    for key, fragment in fragments.items():
+        path = out / f"report.{key}"
+        if not path.is_file():
+            continue
+        begin, end = _SIM_MARKS[key]
+        text = path.read_text()
+        if begin in text and end in text:
+            text = text[:text.index(begin)] + text[text.index(end) + len(end):].lstrip("\n")
+        section = f"{begin}\n{fragment.strip()}\n{end}\n"
+        if key == "html" and "</body>" in text:
+            i = text.rindex("</body>")
+            text = text[:i] + section + text[i:]
+        else:
+            text = text.rstrip("\n") + "\n\n" + section
+        path.write_text(text)
+        files[key] = path
+    return files
