@@ -11,7 +11,7 @@ import pytest
 from regrasp_exec.cli import main
 
 from .conftest import REPO
-from .test_plan import BAD_PLANS
+from .plan.test_plan import BAD_PLANS
 
 GEOMETRY_BAD = [
     # object wider than the gripper on every face pair

@@ -6,7 +6,7 @@ cylinder) and other boxes, with range noise along the rays. The result is what a
 depth camera gives: a depth image (m, 0 = no depth) and the organized cloud in the
 camera frame (NaN where there is no depth), plus which mesh each pixel sees.
 
-The tests (``tests/test_scene.py``) build their scenes with :func:`raw_scene`; run as a
+The tests (``tests/perception/test_scene.py``) build their scenes with :func:`raw_scene`; run as a
 script it writes the example of ``plans/camera_cheezit_pivot3.yaml``:
 ``plans/data/camera_scene/depth.png`` (16-bit, millimetres) and ``rgb.png`` (each
 mesh in its own colour), from a camera across the table from the robot.

@@ -1,0 +1,78 @@
+"""Grasp tries computed in forked children: the same motion as one after the other."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import time
+
+import numpy as np
+import pytest
+
+from regrasp_exec.exceptions import MotionFailure
+from regrasp_exec.executive import RunOptions, run_plan
+from regrasp_exec.executive import groups as groups_mod
+from regrasp_exec.executive.forked import Forked, can_fork
+
+from ..conftest import REPO
+
+pytestmark = pytest.mark.skipif(not can_fork(), reason="no os.fork on this platform")
+
+
+def test_the_child_computes_and_sends_its_result():
+    job = Forked(lambda: (os.getpid(), np.arange(5.0)))
+    ok, (pid, arr) = job.result()
+    assert ok and pid != os.getpid()
+    np.testing.assert_array_equal(arr, np.arange(5.0))
+    with pytest.raises(RuntimeError):
+        job.result()
+
+
+def test_a_child_that_fails_sends_nothing():
+    assert Forked(lambda: 1 / 0).result() == (False, None)
+    assert Forked(lambda: (lambda: None)).result() == (False, None)  # does not pickle
+
+
+def test_a_cancelled_child_is_gone():
+    job = Forked(lambda: time.sleep(60))
+    pid = job._pid
+    job.cancel()
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+def test_a_motion_failure_pickles_with_its_evidence():
+    f = MotionFailure("carry", "joint_limit", (1, 2), "panda_joint4", "at its upper limit")
+    g = pickle.loads(pickle.dumps(f))
+    assert (g.phase, g.cause, g.segments, g.joint, g.detail, str(g)) == (
+        f.phase, f.cause, f.segments, f.joint, f.detail, str(f))
+
+
+def _without_timings(report: dict) -> dict:
+    return {k: v for k, v in report.items() if k != "timings_s"}
+
+
+def test_two_workers_plan_the_same_motion(monkeypatch):
+    """cheezit_pivot3 compares 2 and 3 grasps in its groups (one try fails): with 2 workers
+    some tries come from children, a retreat sent back by a child runs into the next
+    transit, and the report and the trajectory are those of one worker, bit for bit."""
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    taken = []
+    orig = groups_mod._GroupLoop._taken
+
+    def spy(self, ahead, k):
+        out = orig(self, ahead, k)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(groups_mod._GroupLoop, "_taken", spy)
+    one = run_plan(plan, RunOptions(workers=1))
+    assert not any(taken)  # nothing forked with one worker
+    taken.clear()
+    two = run_plan(plan, RunOptions(workers=2))
+    assert sum(taken) >= 2  # tries that came from a child
+    assert one.feasible and two.feasible
+    assert _without_timings(one.report) == _without_timings(two.report)
+    assert one.trajectory.keys() == two.trajectory.keys()
+    for key in one.trajectory:
+        np.testing.assert_array_equal(one.trajectory[key], two.trajectory[key])

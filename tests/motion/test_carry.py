@@ -1,0 +1,231 @@
+"""Tests of regrasp_exec.motion.carry.plan_carry: the layered IK graph along a dense TCP path.
+
+Every path here is made from a joint-space curve of the real Panda (so it is known to be
+feasible) or leaves the arm's reach (so it is known not to be); the checks are
+independent of the planner: forward kinematics of its answer, the joint limits, the
+joint steps, and a stronger multi-start IK for where the reach ends.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from regrasp_exec.kinematics import ik, ik_path
+from regrasp_exec.motion.carry import DEFAULT_CARRY, plan_carry
+
+STEP_M, STEP_RAD = 0.01, 0.02  # path sampling plan_carry expects
+POS_TOL, ROT_TOL = 5e-4, 5e-3  # 0.5 mm / 0.005 rad
+MAX_JUMP = 0.3  # rad between consecutive samples
+
+
+@pytest.fixture(scope="module")
+def q_home(panda) -> np.ndarray:
+    return np.array(panda.spec.q_home)
+
+
+def pose_step(M0: np.ndarray, M1: np.ndarray) -> tuple[float, float]:
+    """Position (m) and rotation (rad) distance between two poses."""
+    return (float(np.linalg.norm(M1[:3, 3] - M0[:3, 3])),
+            float(np.linalg.norm(pin.log3(M0[:3, :3].T @ M1[:3, :3]))))
+
+
+def dense_fk_path(robot, curve, n0: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """``(q (T,7), oMtcp (T,4,4))`` of a joint curve on [0, 1], sampled finely enough that
+    consecutive TCP poses are at most 1 cm / 0.02 rad apart."""
+    n = n0
+    while True:
+        qs = curve(np.linspace(0.0, 1.0, n))
+        P = np.array([robot.tcp_pose(q) for q in qs])
+        steps = np.array([pose_step(P[i], P[i + 1]) for i in range(n - 1)])
+        if steps[:, 0].max() <= STEP_M and steps[:, 1].max() <= STEP_RAD:
+            return qs, P
+        n = int(n * 1.3) + 1
+
+
+def assert_follows(robot, res, P: np.ndarray) -> None:
+    """``res`` is a successful tracking of ``P``: FK matches, limits kept, no jump."""
+    assert res.ok, res.failure
+    assert res.failure is None and res.failed_index is None
+    assert res.q.shape == (len(P), 7)
+    err = np.array([pose_step(robot.tcp_pose(q), M) for q, M in zip(res.q, P)])
+    assert err[:, 0].max() <= POS_TOL, f"position error {err[:, 0].max() * 1e3:.3f} mm"
+    assert err[:, 1].max() <= ROT_TOL, f"rotation error {err[:, 1].max():.4f} rad"
+    assert np.all(res.q >= robot.q_min) and np.all(res.q <= robot.q_max)
+    jump = np.abs(np.diff(res.q, axis=0)).max()
+    assert jump <= MAX_JUMP, f"joint jump {jump:.3f} rad"
+    # the reported numbers are those of the returned path
+    assert res.max_pos_error == pytest.approx(err[:, 0].max(), abs=1e-7)
+    assert res.min_joint_margin == pytest.approx(ik.joint_margins(robot, res.q).min(), abs=1e-12)
+
+
+# --------------------------------------------------------------------------- feasible
+
+
+@pytest.fixture(scope="module")
+def wavy(panda, q_home):
+    """q_home plus small sinusoids (every joint at least 0.3 rad inside its limits)."""
+    amp = np.array([0.3, 0.25, 0.3, 0.2, 0.3, 0.3, 0.4])
+    phase = 0.7 * np.arange(7)
+
+    def curve(s):
+        s = np.asarray(s)[:, None]
+        return q_home + amp * (np.sin(2 * np.pi * s + phase) - np.sin(phase))
+
+    qs, P = dense_fk_path(panda, curve)
+    assert ik.joint_margins(panda, qs).min() > 0.3  # the test's own premise
+    return qs, P
+
+
+def test_follows_a_feasible_path(panda, q_home, wavy):
+    _, P = wavy
+    res = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert_follows(panda, res, P)
+
+
+def test_deterministic(panda, q_home, wavy):
+    _, P = wavy
+    a = plan_carry(panda, P, seeds=np.array([q_home]))
+    b = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert a.ok and b.ok
+    assert np.array_equal(a.q, b.q)
+    assert a.max_pos_error == b.max_pos_error and a.min_joint_margin == b.min_joint_margin
+
+
+# Joint 7 sweeps 5.5 rad of its 5.8 rad range (+2.75 -> -2.75, 0.147 rad from its limits at
+# both ends) while the other joints move a little.
+SWEEP_QA = np.array([1.09, -0.05, -0.65, -2.31, 0.42, 2.28, 2.75])
+SWEEP_QB = np.array([0.96, -0.22, -0.57, -2.13, 0.70, 2.07, -2.75])
+
+
+def sweep_path(robot, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The joint-7 sweep at ``n`` samples (a cosine time law) and its TCP poses."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    qs = SWEEP_QA + (SWEEP_QB - SWEEP_QA) * (0.5 - 0.5 * np.cos(np.pi * s))
+    P = np.array([robot.tcp_pose(q) for q in qs])
+    steps = np.array([pose_step(P[i], P[i + 1]) for i in range(n - 1)])
+    assert steps[:, 0].max() <= STEP_M and steps[:, 1].max() <= STEP_RAD  # premise
+    assert ik.joint_margins(robot, qs).min() > 0.1
+    return qs, P
+
+
+def test_chooses_the_branch_a_single_tracker_misses(panda, q_home):
+    """Started from the home seed, the pose IK of the first sample picks its largest-margin
+    solution, with joint 7 near its lower limit: the local tracker runs into that limit.
+    The layered planner, given the same home seed, must find the branch the curve is on."""
+    _, P = sweep_path(panda, 441)
+    first = ik.solve_pose(panda, P[0], q_home)
+    assert first.ok
+    single = ik_path.track_path(panda, first.q, P, phase="carry")
+    assert not single.ok and single.failure.cause == "joint_limit"
+    assert single.failure.joint == "panda_joint7"
+
+    res = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert_follows(panda, res, P)
+    # it starts on another branch than the single tracker (joint 7 at the other end)
+    assert abs(res.q[0, 6] - first.q[6]) > 3.0
+
+
+def test_same_sweep_sampled_more_densely(panda, q_home):
+    """The same feasible sweep at 509 samples instead of 441."""
+    _, P = sweep_path(panda, 509)
+    res = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert_follows(panda, res, P)
+
+
+def test_same_sweep_with_more_nodes_per_layer(panda, q_home):
+    """The same feasible sweep at 509 samples with 16 nodes per layer instead of 8."""
+    _, P = sweep_path(panda, 509)
+    res = plan_carry(panda, P, seeds=np.array([q_home]),
+                     settings=replace(DEFAULT_CARRY, max_nodes=16))
+    assert_follows(panda, res, P)
+
+
+# --------------------------------------------------------------------------- infeasible
+
+
+def straight_line(M0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Poses (T,4,4) from ``M0`` to position ``p1``, orientation kept, 1 cm apart."""
+    T = int(np.ceil(np.linalg.norm(p1 - M0[:3, 3]) / STEP_M)) + 1
+    P = np.repeat(M0[None], T, axis=0)
+    P[:, :3, 3] = M0[:3, 3] + np.linspace(0.0, 1.0, T)[:, None] * (p1 - M0[:3, 3])
+    return P
+
+
+def test_path_out_of_reach_names_the_sample(panda, q_home):
+    """From the home pose (hand down) straight out to 1.3 m from the base."""
+    M0 = panda.tcp_pose(q_home)
+    P = straight_line(M0, np.array([1.3, 0.0, M0[2, 3]]))
+    T = len(P)
+    res = plan_carry(panda, P, seeds=np.array([q_home]), phase="carry", segments=(2,))
+    assert not res.ok
+    assert res.q.shape == (0, 7)
+    f = res.failure
+    assert f.phase == "carry" and f.segments == (2,)
+    # The arm leaves its reach stretched out, where the Jacobian is singular: ik's
+    # classifier calls that 'singularity' as often as 'unreachable' (see test_ik).
+    assert f.cause in ("unreachable", "singularity")
+    m = re.search(r"sample (\d+) of (\d+)", f.detail)
+    assert m, f.detail
+    assert int(m.group(1)) == res.failed_index and int(m.group(2)) == T
+
+    # Where the reach really ends, by a stronger multi-start pose IK (24 random seeds).
+    strong = replace(ik.DEFAULT_SETTINGS, n_random_seeds=24)
+    first_out = next(k for k in range(30, T) if not ik.solve_pose(panda, P[k], q_home,
+                                                                   settings=strong).ok)
+    point, radius = ik.reach_bound(panda)
+    beyond_bound = int(np.argmax(np.linalg.norm(P[:, :3, 3] - point, axis=1) > radius))
+    assert 30 < first_out < beyond_bound  # premise: the path starts in reach and leaves it
+    # the first layer at or after the first unreachable sample
+    assert first_out <= res.failed_index <= first_out + DEFAULT_CARRY.layer_every
+    assert not ik.solve_pose(panda, P[res.failed_index], q_home, settings=strong).ok
+
+
+def test_path_beyond_the_reach_bound_is_unreachable(panda, q_home):
+    """A path that starts beyond the triangle-inequality bound of the reach."""
+    M0 = panda.tcp_pose(q_home)
+    M0[:3, 3] = [1.3, 0.0, 0.4]
+    P = straight_line(M0, np.array([1.4, 0.0, 0.4]))
+    res = plan_carry(panda, P, seeds=np.array([q_home]), phase="approach")
+    assert not res.ok
+    assert res.failure.cause == "unreachable" and res.failure.phase == "approach"
+    assert res.failed_index == 0
+    assert f"sample 0 of {len(P)}" in res.failure.detail
+
+
+def test_denser_layers_when_the_layers_disconnect(panda):
+    """A real carry (a Spam box pivoted by a random task, tests/data/carry_disconnect.npz)
+    whose layers 4 samples apart find no branch within the jump bound, while layers 2
+    samples apart do: plan_carry falls back to the denser layers and follows the path."""
+    from regrasp_exec.motion.carry import _plan_layers
+
+    data = np.load(Path(__file__).parents[1] / "data" / "carry_disconnect.npz")
+    P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
+    coarse = _plan_layers(panda, P, seeds, "carry", (1,), opening, DEFAULT_CARRY,
+                          ik.DEFAULT_SETTINGS, None, None)
+    assert not coarse.ok and coarse.disconnected
+    assert "disconnect" in coarse.failure.detail
+    res = plan_carry(panda, P, seeds, segments=(1,), opening=opening)
+    assert_follows(panda, res, P)
+
+
+def test_denser_layers_when_the_tracking_fails(panda):
+    """A real carry (a CheezIt box pivoted twice, a held-out task of the 48-trial sweep's
+    kind, tests/data/carry_tracking.npz) whose layers 4 samples apart connect but whose
+    dense tracking fails between two chosen nodes on every branch chosen, while layers 2
+    samples apart let it through: plan_carry falls back to the denser layers."""
+    from regrasp_exec.motion.carry import _plan_layers
+
+    data = np.load(Path(__file__).parents[1] / "data" / "carry_tracking.npz")
+    P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
+    coarse = _plan_layers(panda, P, seeds, "carry", (1, 2), opening, DEFAULT_CARRY,
+                          ik.DEFAULT_SETTINGS, None, None)
+    assert not coarse.ok and coarse.disconnected
+    assert coarse.failure.cause == "tracking" and "dense tracking" in coarse.failure.detail
+    res = plan_carry(panda, P, seeds, segments=(1, 2), opening=opening)
+    assert_follows(panda, res, P)
