@@ -48,7 +48,9 @@ and have the mesh's volume); a link whose mesh is not convex within 1 % keeps
 its triangle mesh.
 
 Entry points: :func:`load_run`, :func:`check_trajectory` (returns a frozen
-:class:`TrajectoryCheck` with the worst numbers and every failure).
+:class:`TrajectoryCheck` with the worst numbers and every failure), and
+:func:`config_clearance` (the clearances of one arm configuration in the same world, for
+tests of a planner's path that is not a run's trajectory).
 """
 
 from __future__ import annotations
@@ -73,10 +75,12 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "PARTS",
+    "Clearance",
     "TrajectoryCheck",
     "World",
     "build_world",
     "check_trajectory",
+    "config_clearance",
     "load_run",
 ]
 
@@ -595,6 +599,70 @@ def _check_indices(tcp: np.ndarray, q: np.ndarray, grip: np.ndarray, obj: np.nda
 
 def _tf(M: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(np.ascontiguousarray(M[:3, :3]), np.ascontiguousarray(M[:3, 3]))
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Smallest signed distances of one arm configuration (m; negative: penetration depth).
+
+    Attributes:
+        self_m: Over the robot's own pairs (SRDF-filtered).
+        table_m: Robot links (base and a mounted first link excepted) with the table.
+        object_m: Robot links with the object (the hand and fingers left out when held).
+        object_table_m: Object with the table (``inf`` when the contact is allowed).
+        closest: The two geometry names of the smallest of them.
+    """
+
+    self_m: float
+    table_m: float
+    object_m: float
+    object_table_m: float
+    closest: tuple[str, str]
+
+    @property
+    def min_m(self) -> float:
+        """The smallest of the four."""
+        return min(self.self_m, self.table_m, self.object_m, self.object_table_m)
+
+
+def config_clearance(world: World, q_arm: np.ndarray, opening: float, oMobj: np.ndarray,
+                     held: bool = False, object_table_allowed: bool = True) -> Clearance:
+    """The clearances of one configuration in this module's own world (no planner code).
+
+    Args:
+        world: From :func:`build_world` (its table and object box).
+        q_arm: Arm joint positions (7,) (rad).
+        opening: Finger opening (m).
+        oMobj: Object pose in the world (4x4).
+        held: The object is in the hand: the hand and fingers may touch it.
+        object_table_allowed: The object may touch the table (it rests on it).
+    """
+    model, data = world.model, world.model.createData()
+    gdata = pin.GeometryData(world.geom)
+    pin.updateGeometryPlacements(model, data, world.geom, gdata,
+                                 _full_q(world, np.asarray(q_arm, float), float(opening)))
+    names = [g.name for g in world.geom.geometryObjects]
+    tfs = [_tf(gdata.oMg[i].homogeneous) for i in range(len(names))]
+    otf = _tf(np.asarray(oMobj, float))
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+
+    def dist(s1, t1, s2, t2) -> float:
+        res.clear()
+        return float(coal.distance(s1, t1, s2, t2, req, res))
+
+    def worst(pairs) -> tuple[float, tuple[str, str]]:
+        return min(pairs, default=(math.inf, ("", "")), key=lambda p: p[0])
+
+    self_ = worst((dist(world.shapes[a], tfs[a], world.shapes[b], tfs[b]), (names[a], names[b]))
+                  for a, b in world.self_pairs)
+    table = worst((dist(world.shapes[a], tfs[a], world.table, world.table_tf), (names[a], "table"))
+                  for a in world.table_geoms)
+    obj = worst((dist(world.shapes[a], tfs[a], world.obj, otf), (names[a], "object"))
+                for a in range(len(names)) if not (held and world.links[a] in HELD_LINKS))
+    ot = (math.inf, ("", "")) if object_table_allowed else (
+        dist(world.obj, otf, world.table, world.table_tf), ("object", "table"))
+    closest = min((self_, table, obj, ot), key=lambda p: p[0])[1]
+    return Clearance(self_[0], table[0], obj[0], ot[0], closest)
 
 
 def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,

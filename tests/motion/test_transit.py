@@ -3,6 +3,11 @@
 Real robot (the Panda of robots/panda.yaml) and real collision scenes (coal), with a
 box object: a small box out of the way, and a 1 m tall pillar standing between two
 configurations that the arm can only reach around.
+
+The paths found are checked independently of the planner: :func:`free_path` densifies
+them here (``DENSE_STEP`` rad per joint) and measures every configuration in the world of
+tests/trajectory_check.py (its own Pinocchio model and coal shapes from the URDF/SRDF, its
+own table and object box), not with ``collision.check``.
 """
 
 from __future__ import annotations
@@ -17,10 +22,13 @@ from regrasp_exec.kinematics.ik import IKSettings, solve_pose
 from regrasp_exec.motion.transit import RRTSettings, plan_transit, shortcut, via_paths
 from regrasp_exec.plan.screws import box_vertices
 
+from ..trajectory_check import build_world, config_clearance
+
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down
 OPENING = 0.08
 PILLAR_EXT = np.array([0.2, 0.2, 1.0])
 PILLAR_AT = np.array([0.5, 0.0, 0.5])
+DENSE_STEP = 0.005  # rad per joint between two configurations of the independent check
 
 
 def pose(p, R=DOWN) -> np.ndarray:
@@ -48,6 +56,8 @@ class Scene:
         self.oMobj = pose(at, np.eye(3))
         self.top_z = float(box_vertices(self.oMobj, ext)[:, 2].max())
         self.margin = spec.clearance_margin
+        self.world = build_world({"table_height": 0.0, "object": {"box_extents": list(ext)}},
+                                 spec=spec, oMbase=robot.oMbase)
 
     def check(self, qs, stop_at_first=True):
         return check_path(self.scene, np.asarray(qs), OPENING, self.oMobj, held=False,
@@ -62,6 +72,29 @@ class Scene:
         kw.setdefault("check_config", self.fast())
         return plan_transit(self.robot, self.check, qa, qb, q_home=np.array(self.spec.q_home),
                             top_z=self.top_z, opening=OPENING, **kw)
+
+
+def free_path(scene: Scene, qs) -> tuple[float, float]:
+    """The path's independent clearances: ``(robot with the table and itself, robot with the
+    object)``, the smallest over the path's samples and configurations interpolated in joint
+    space between them, at most ``DENSE_STEP`` rad apart in every joint (m)."""
+    qs = np.asarray(qs, dtype=float)
+    dense = [qs[:1]]
+    for a, b in zip(qs[:-1], qs[1:]):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / DENSE_STEP)))
+        dense.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+    robot_m = object_m = np.inf
+    for q in np.concatenate(dense):
+        c = config_clearance(scene.world, q, OPENING, scene.oMobj)
+        robot_m, object_m = min(robot_m, c.self_m, c.table_m), min(object_m, c.object_m)
+    return robot_m, object_m
+
+
+def assert_free(scene: Scene, qs) -> None:
+    """Free by the independent check: the margin from the table and the arm itself, and no
+    contact with the object (the planner's requirements, collision.check_path's doc)."""
+    robot_m, object_m = free_path(scene, qs)
+    assert robot_m >= scene.margin and object_m > 0.0, (robot_m, object_m)
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +122,7 @@ def test_straight_line_when_free(panda, panda_spec, small):
     assert r.ok and r.method == "straight" and r.failure is None
     np.testing.assert_array_equal(r.q, [qa, qb])
     assert r.report.ok and r.validity_checks == 0
-    assert small.check(r.q, stop_at_first=False).ok
+    assert_free(small, r.q)
 
 
 def test_around_a_pillar_needs_rrtconnect(panda, panda_spec, pillar, around):
@@ -97,6 +130,7 @@ def test_around_a_pillar_needs_rrtconnect(panda, panda_spec, pillar, around):
     assert pillar.check([qa]).ok and pillar.check([qb]).ok
     # the straight line goes deep through the pillar, and so does every via point
     assert pillar.check([qa, qb], stop_at_first=False).min_clearance < -0.05
+    assert free_path(pillar, [qa, qb])[1] < -0.05  # so says the independent check
     vias = via_paths(panda, qa, qb, np.array(panda_spec.q_home), pillar.top_z, OPENING)
     assert [m for m, _ in vias] == ["via_home", "hover", "lift_hover"]
     for _, make in vias:
@@ -111,9 +145,8 @@ def test_around_a_pillar_needs_rrtconnect(panda, panda_spec, pillar, around):
     np.testing.assert_array_equal(r.q[0], qa)
     np.testing.assert_array_equal(r.q[-1], qb)
     assert np.all(r.q >= panda.q_min) and np.all(r.q <= panda.q_max)
-    # an independent dense check of the whole path, every configuration
-    full = pillar.check(r.q, stop_at_first=False)
-    assert full.ok and full.min_clearance >= pillar.margin
+    # an independent dense check of the whole path (tests/trajectory_check.py's world)
+    assert_free(pillar, r.q)
     assert 0 < r.validity_checks <= RRTSettings().max_checks
 
 
@@ -220,7 +253,7 @@ def test_faster_transit_replaces_a_roundabout_via_path(panda, panda_spec, small)
     assert time_bound(panda, out.q) < time_bound(panda, via)
     np.testing.assert_array_equal(out.q[0], qa)
     np.testing.assert_array_equal(out.q[-1], qb)
-    assert small.check(out.q, stop_at_first=False).ok
+    assert_free(small, out.q)
     assert out.attempts[-1].startswith("rrtconnect compared") and out.attempts[-1].endswith("faster")
 
     line = plan_transit(panda, small.check, qa, qb, q_home=qa, top_z=small.top_z,
