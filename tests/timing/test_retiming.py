@@ -3,12 +3,12 @@ re-differentiating the 1 kHz samples (and against closed-form optima)."""
 
 from __future__ import annotations
 
-import inspect
+import ast
 
 import numpy as np
 import pytest
 
-from regrasp_exec.timing import retiming, ruckig_law
+from regrasp_exec.timing import ruckig_law
 from regrasp_exec.timing.phase_timing import screw_breaks
 from regrasp_exec.timing.retiming import (
     PathGeometry,
@@ -235,10 +235,24 @@ def test_simplify_keeps_within_eps():
     assert polyline_distance(Q, P).max() <= 1e-4
 
 
-def test_no_intermediate_waypoints():
-    """Ruckig's intermediate waypoints call a remote service in the open-source build."""
-    src = inspect.getsource(retiming)
-    assert "intermediate_positions" not in src.split('"""', 2)[2]
+def _uses_intermediate_waypoints(source: str) -> list[int]:
+    """Lines of ``source`` that touch ruckig's ``intermediate_positions`` (an attribute, a
+    name, or the string a ``setattr``/``getattr`` would use); docstrings do not count."""
+    return [n.lineno for n in ast.walk(ast.parse(source))
+            if (isinstance(n, ast.Attribute) and n.attr == "intermediate_positions")
+            or (isinstance(n, ast.Name) and n.id == "intermediate_positions")
+            or (isinstance(n, ast.Constant) and n.value == "intermediate_positions")]
+
+
+def test_no_intermediate_waypoints(repo):
+    """Ruckig's intermediate waypoints call a remote service in the open-source build: no
+    module of the package sets them (ruckig is driven from timing/ruckig_law.py and others)."""
+    used = {str(p.relative_to(repo)): lines for p in sorted((repo / "regrasp_exec").rglob("*.py"))
+            if (lines := _uses_intermediate_waypoints(p.read_text()))}
+    assert not used, used
+    assert _uses_intermediate_waypoints("inp.intermediate_positions = [[0.0] * 7]") == [1]
+    assert _uses_intermediate_waypoints('setattr(inp, "intermediate_positions", [])') == [1]
+    assert _uses_intermediate_waypoints('"""intermediate_positions is never set."""') == []
 
 
 def test_sampling_matches_ruckig_at_time(panda_spec, limits):
