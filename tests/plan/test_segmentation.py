@@ -43,9 +43,20 @@ def test_tighter_tolerance_gives_more_segments():
 
 
 def test_quat_distance_double_cover():
+    """Zero between q and -q (the same rotation); between different rotations the smaller of
+    |a - b| and |a + b|, whichever sign either is given with."""
     q = np.array([0.5, 0.5, 0.5, 0.5])
     assert quat_distance(q, -q)[0] == pytest.approx(0.0)
     assert quat_distance(q, q)[0] == pytest.approx(0.0)
+    a = np.array([1.0, 0.0, 0.0, 0.0])
+    b = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])  # 90 deg about x
+    expected = np.sqrt(2.0 - np.sqrt(2.0))  # |a - b| = 2 sin(pi / 8), |a + b| = 2 cos(pi / 8)
+    for sa in (1.0, -1.0):
+        for sb in (1.0, -1.0):
+            assert quat_distance(sa * a, sb * b)[0] == pytest.approx(expected, abs=1e-12)
+    # batched, row by row
+    np.testing.assert_allclose(quat_distance(np.array([a, a, q]), np.array([b, -a, -q])),
+                               [expected, 0.0, 0.0], atol=1e-12)
 
 
 def test_segment_writes_a_valid_plan(tmp_path):
