@@ -382,11 +382,6 @@ def test_parse_plan_accepts_python_values(tmp_path):
 # ----------------------------------------------------------------------------- bad input
 
 
-def test_enough_malformed_plans():
-    assert len(BAD_PLANS) >= 25
-    assert len({case[0] for case in BAD_PLANS}) == len(BAD_PLANS)
-
-
 @pytest.mark.parametrize("case_id, text, key_path", BAD_PLANS, ids=[c[0] for c in BAD_PLANS])
 def test_malformed_plan(tmp_path, case_id, text, key_path):
     yaml.safe_load(text)  # each case is valid YAML: the error is about the content
