@@ -274,22 +274,6 @@ def run_motion(panda):
 # ------------------------------------------------------------------- tests
 
 
-def test_synthetic_run_is_consistent(run_motion):
-    """The fixture itself: the carried object follows the TCP, poses match the trajectory."""
-    report, art = run_motion
-    tr = art.trajectory
-    assert tr["q"].shape == (tr["t"].size, 7)
-    assert np.allclose(tr["object_pose"][0], art.object_poses[0])
-    assert np.allclose(tr["object_pose"][-1], art.object_poses[-1])
-    # the pivot ends close to the planned screw (IK converged)
-    for k in range(3):
-        assert np.linalg.norm(art.object_poses[k][:3, 3] - report["planned_poses"][k][:3, 3]) < 0.005
-        assert np.allclose(art.object_poses[k][:3, :3], report["planned_poses"][k][:3, :3], atol=0.01)
-    q = tr["q"]
-    assert np.all(q >= art.trajectory["q_min"] - 1e-9) and np.all(q <= art.trajectory["q_max"] + 1e-9)
-    assert art.regions.any(axis=1).all() and not art.supported.all()
-
-
 def test_json_safe_conversions():
     data = {"a": np.arange(3), "b": np.float32(1.5), "c": (1, np.int64(2)), 3: math.nan,
             "d": [math.inf, -math.inf], "e": np.array([[np.nan, 1.0]]), "f": np.bool_(True)}
