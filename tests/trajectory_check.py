@@ -78,10 +78,12 @@ __all__ = [
     "Clearance",
     "TrajectoryCheck",
     "World",
+    "arm_world",
     "build_world",
     "check_trajectory",
     "config_clearance",
     "load_run",
+    "tcp_poses",
 ]
 
 PARTS = ("limits", "collision", "screw", "rigid", "phases")
@@ -390,6 +392,14 @@ def build_world(report: dict, spec: RobotSpec | None = None,
     return _world_cached(spec, base_key, float(report["table_height"]), extents)
 
 
+def arm_world(spec: RobotSpec, oMbase: np.ndarray | None = None) -> World:
+    """The world of :func:`build_world` for a robot alone (its kinematics, limits and
+    self pairs; a table at z = 0 and a 5 cm object box that the caller places)."""
+    base = spec.base.matrix() if oMbase is None else oMbase
+    return build_world({"table_height": 0.0, "object": {"box_extents": [0.05, 0.05, 0.05]}},
+                       spec=spec, oMbase=base)
+
+
 # ----------------------------------------------------------------- geometry helpers
 
 
@@ -430,7 +440,9 @@ def _full_q(world: World, q_arm: np.ndarray, opening: float) -> np.ndarray:
     return q
 
 
-def _tcp_poses(world: World, q: np.ndarray) -> np.ndarray:
+def tcp_poses(world: World, q: np.ndarray) -> np.ndarray:
+    """TCP placements (N,4,4) at arm configurations ``q`` (N,7) by this module's own model."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
     model, data = world.model, world.model.createData()
     out = np.empty((len(q), 4, 4))
     for k in range(len(q)):
@@ -973,7 +985,7 @@ def check_trajectory(report: dict, traj: dict[str, np.ndarray], world: World | N
     dur = float(traj["t"][-1] - traj["t"][0]) if T else 0.0
     if _check_shapes(report, traj, fails):
         world = world or build_world(report)
-        tcp = _tcp_poses(world, traj["q"]) if {"collision", "rigid"} & set(parts) else None
+        tcp = tcp_poses(world, traj["q"]) if {"collision", "rigid"} & set(parts) else None
         if "limits" in parts:
             _check_limits(world, traj["q"], traj["t"], out, fails, traj.get("gripper"))
         kind = np.full(T, "", dtype=object)

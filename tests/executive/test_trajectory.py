@@ -25,10 +25,10 @@ from tests.trajectory_check import (
     _check_indices,
     _screw_fit,
     _screw_poses,
-    _tcp_poses,
     build_world,
     check_trajectory,
     load_run,
+    tcp_poses,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -282,7 +282,7 @@ def test_catches_the_arm_driven_into_the_table(base):
                      for b in np.linspace(world.q_min[3], world.q_max[3], 15)])
     cands = np.tile(traj["q"][mid], (len(grid), 1))
     cands[:, [1, 3]] = grid
-    z = _tcp_poses(world, cands)[:, 2, 3] - report["table_height"]
+    z = tcp_poses(world, cands)[:, 2, 3] - report["table_height"]
     inside = np.flatnonzero(z < -0.05)
     assert len(inside), f"no configuration below the table (lowest TCP z {z.min():.3f} m)"
     q_low = cands[inside[np.argmin(np.abs(cands[inside] - traj["q"][mid]).sum(axis=1))]]

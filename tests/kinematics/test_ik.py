@@ -1,4 +1,8 @@
-"""Tests of regrasp_exec.kinematics.ik: pose IK, resolved-rate path tracking, failures, determinism."""
+"""Tests of regrasp_exec.kinematics.ik: pose IK, resolved-rate path tracking, failures, determinism.
+
+The poses reached are measured with tests/trajectory_check.py's own Pinocchio model (built
+from the URDF there), not with the robot model whose kinematics the IK uses.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,8 @@ import pytest
 
 from regrasp_exec.exceptions import MotionFailure
 from regrasp_exec.kinematics import ik, ik_path
+
+from ..trajectory_check import arm_world, tcp_poses
 
 POS_TOL = ik.DEFAULT_SETTINGS.pos_tol
 ROT_TOL = ik.DEFAULT_SETTINGS.rot_tol
@@ -27,8 +33,10 @@ def sclerp_path(oMa: np.ndarray, oMb: np.ndarray, **kw) -> np.ndarray:
 
 
 def pose_error(robot, q: np.ndarray, oMt: np.ndarray) -> tuple[float, float]:
-    """Position (m) and rotation (rad) error of FK(q) w.r.t. oMt, computed independently."""
-    M = robot.tcp_pose(q)
+    """Position (m) and rotation (rad) error of FK(q) w.r.t. oMt, computed independently: the
+    forward kinematics of tests/trajectory_check.py's own model, not the robot's that the IK
+    uses."""
+    M = tcp_poses(arm_world(robot.spec, robot.oMbase), q)[0]
     dp = float(np.linalg.norm(M[:3, 3] - oMt[:3, 3]))
     dr = float(np.linalg.norm(pin.log3(M[:3, :3].T @ oMt[:3, :3])))
     return dp, dr

@@ -2,8 +2,9 @@
 
 Every path here is made from a joint-space curve of the real Panda (so it is known to be
 feasible) or leaves the arm's reach (so it is known not to be); the checks are
-independent of the planner: forward kinematics of its answer, the joint limits, the
-joint steps, and a stronger multi-start IK for where the reach ends.
+independent of the planner: forward kinematics of its answer (by tests/trajectory_check.py's
+own model of the robot), the joint limits, the joint steps, and a stronger multi-start IK for
+where the reach ends.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import pytest
 
 from regrasp_exec.kinematics import ik, ik_path
 from regrasp_exec.motion.carry import DEFAULT_CARRY, plan_carry
+
+from ..trajectory_check import arm_world, tcp_poses
 
 STEP_M, STEP_RAD = 0.01, 0.02  # path sampling plan_carry expects
 POS_TOL, ROT_TOL = 5e-4, 5e-3  # 0.5 mm / 0.005 rad
@@ -53,7 +56,8 @@ def assert_follows(robot, res, P: np.ndarray) -> None:
     assert res.ok, res.failure
     assert res.failure is None and res.failed_index is None
     assert res.q.shape == (len(P), 7)
-    err = np.array([pose_step(robot.tcp_pose(q), M) for q, M in zip(res.q, P)])
+    fk = tcp_poses(arm_world(robot.spec, robot.oMbase), res.q)  # not the planner's model
+    err = np.array([pose_step(F, M) for F, M in zip(fk, P)])
     assert err[:, 0].max() <= POS_TOL, f"position error {err[:, 0].max() * 1e3:.3f} mm"
     assert err[:, 1].max() <= ROT_TOL, f"rotation error {err[:, 1].max():.4f} rad"
     assert np.all(res.q >= robot.q_min) and np.all(res.q <= robot.q_max)

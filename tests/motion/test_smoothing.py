@@ -15,9 +15,13 @@ import pytest
 
 from regrasp_exec.motion.smoothing import KINK_RAD, kinks, smooth_self_motion, turn_angles
 
+from ..trajectory_check import arm_world, tcp_poses
+
 
 def pose_error(robot, q, M) -> tuple[float, float]:
-    T = robot.tcp_pose(q)
+    """Position (m) and rotation (rad) error of the TCP at ``q`` from ``M``, by the forward
+    kinematics of tests/trajectory_check.py's own model (not the robot's the smoother uses)."""
+    T = tcp_poses(arm_world(robot.spec, robot.oMbase), q)[0]
     return (float(np.linalg.norm(T[:3, 3] - M[:3, 3])),
             float(np.linalg.norm(pin.log3(T[:3, :3].T @ M[:3, :3]))))
 
