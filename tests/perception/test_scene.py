@@ -289,7 +289,8 @@ def test_clusters_of_separate_objects():
 
 def test_depth_image_round_trip_through_open3d(tmp_path):
     sc = ms.Scene("box", (0.1, 0.06, 0.2), ms.pose((0.5, 0.0, 0.1), 20.0))
-    raw = ms.raw_scene(sc, (1.0, 0.3, 0.6), (0.5, 0.0, 0.05), resolution=(64, 48), noise=0.0)
+    eye, target = np.array([1.0, 0.3, 0.6]), np.array([0.5, 0.0, 0.05])
+    raw = ms.raw_scene(sc, eye, target, resolution=(64, 48), noise=0.0)
     png = camera.write_depth_png(tmp_path / "d.png", raw.depth, 1000.0)
     spec = load_plan(write_plan(tmp_path / "p.yaml", {
         "shape": "cloud", "mass": 0.1, "camera_pose": camera_pose(raw.oMcam),
@@ -299,10 +300,14 @@ def test_depth_image_round_trip_through_open3d(tmp_path):
     ours = raw.points_cam[np.isfinite(raw.points_cam).all(axis=1)]
     assert len(pts) == len(ours)
     np.testing.assert_allclose(pts, ours, atol=0.0006)  # 1 mm depth steps
-    # look_at: a right-handed camera whose optical axis points at the target
+    # look_at: a right-handed camera at the eye whose optical axis points at the target,
+    # image down (camera y) pointing down in the world
     R = raw.oMcam[:3, :3]
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(raw.oMcam[:3, 3], eye, atol=1e-12)
+    np.testing.assert_allclose(R[:, 2], (target - eye) / np.linalg.norm(target - eye), atol=1e-12)
+    assert R[2, 1] < 0 and abs(R[2, 0]) < 1e-12  # image rows run down, image x level
 
 
 # ------------------------------------------------------------------------ errors (exit 2)
