@@ -189,13 +189,25 @@ def test_a_tilted_chain_with_no_common_positive_cell_is_certified(tmp_path):
     from regrasp_exec.motion.certificates import graspability_certificate
 
     r = _edge_then_pickup(tmp_path)
-    eta = np.array(r.stages.metric.eta, dtype=float)
+    assert r.feasible
+    eta0 = np.array(r.stages.metric.eta, dtype=float)
     assert graspability_certificate(r.stages) is None  # the task as planned: no certificate
+
+    def certificate(eta):
+        return graspability_certificate(
+            dataclasses.replace(r.stages, metric=dataclasses.replace(r.stages.metric, eta=eta)))
+
+    eta = eta0.copy()
     eta[2, eta[1] > 0] = -1.0
-    st = dataclasses.replace(r.stages, metric=dataclasses.replace(r.stages.metric, eta=eta))
-    text = graspability_certificate(st)
+    text = certificate(eta)
     assert text is not None and "neither let go nor put down" in text and "[1, 2]" in text
-    assert not np.any((eta[1] > 0) & (eta[2] > 0))  # true: no common positive cell
+    # it is about that condition: with one common positive cell back (the one the run's
+    # motion held the box through both segments with) there is no certificate
+    m = r.report["motion"]
+    cell = m["grasps_executed"][m["groups_executed"].index([1, 2])]["cand_index"]
+    eta[2, cell] = eta0[2, cell]
+    assert eta[1, cell] > 0 and eta[2, cell] > 0
+    assert certificate(eta) is None
 
 def test_grasp_choices_keep_the_fastest_motion():
     """With two feasible grasps compared per group, the motion is at most as long as with
