@@ -1,11 +1,18 @@
-"""Tests of regrasp_exec.execution.export: the ROS 2 and CSV exports, read back against trajectory.npz."""
+"""Tests of regrasp_exec.execution.export: the ROS 2 and CSV exports, read back against trajectory.npz.
+
+The files are read here as a robot's controller would (the CSV by its column names, the
+YAML as ROS messages), not only with the module's own readers.
+"""
 
 from __future__ import annotations
 
+import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from regrasp_exec.cli import main
 from regrasp_exec.exceptions import InputError
@@ -31,6 +38,46 @@ def run(tmp_path_factory):
         return result, out, {k: z[k] for k in z.files}
 
 
+def _csv_columns(path) -> dict:
+    """The CSV export read as a control loop would, by its header names (the module
+    docstring's format), with this file's own reader, not export.read_csv."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    names = [f"panda_joint{j}" for j in range(1, 8)]
+
+    def col(key, kind=float):
+        return np.array([kind(r[key]) for r in rows])
+
+    return {"t": col("t"), "q": np.stack([col(n) for n in names], axis=1),
+            "qd": np.stack([col(f"d_{n}") for n in names], axis=1),
+            "qdd": np.stack([col(f"dd_{n}") for n in names], axis=1),
+            "gripper": col("gripper_width"), "gripper_force": col("gripper_force"),
+            "phase": col("phase", int), "phase_name": [r["phase_name"] for r in rows],
+            "joint_names": [k for k in rows[0] if k in names]}
+
+
+def _ros2_points(path) -> dict:
+    """The arm's points of the ROS 2 export, read as a trajectory_msgs/JointTrajectory
+    (time_from_start = sec + nanosec * 1e-9 after the step's start), with this file's own
+    reader, not export.read_ros2."""
+    doc = yaml.safe_load(Path(path).read_text())
+    out = {"t": [], "q": [], "qd": [], "qdd": [], "phase": []}
+    for step in doc["steps"]:
+        if step["kind"] != "trajectory":
+            continue
+        assert step["trajectory"]["joint_names"] == doc["joint_names"]
+        for p in step["trajectory"]["points"]:
+            d = p["time_from_start"]
+            assert 0 <= d["nanosec"] < 1_000_000_000
+            out["t"].append(step["start_time_s"] + d["sec"] + d["nanosec"] / 1e9)
+            out["q"].append(p["positions"])
+            out["qd"].append(p["velocities"])
+            out["qdd"].append(p["accelerations"])
+            out["phase"].append(step["phase_index"])
+    return {k: np.array(v) for k, v in out.items()} | {"joint_names": doc["joint_names"],
+                                                         "steps": doc["steps"]}
+
+
 def _spans(phase):
     cut = np.concatenate([[0], np.flatnonzero(np.diff(phase)) + 1, [len(phase)]])
     return list(zip(phase[cut[:-1]], cut[:-1], cut[1:]))
@@ -38,7 +85,12 @@ def _spans(phase):
 
 def test_csv_reads_back_as_the_trajectory(run, panda_spec):
     result, out, npz = run
-    back = read_csv(export_dir(out, "csv"))
+    path = export_dir(out, "csv")
+    back = _csv_columns(path)
+    api = read_csv(path)  # the module's reader gives the same
+    for key in ("t", "q", "qd", "qdd", "gripper", "gripper_force", "phase"):
+        np.testing.assert_array_equal(api[key], back[key], err_msg=key)
+    assert api["phase_name"] == back["phase_name"] and api["joint_names"] == back["joint_names"]
     for key in ("t", "q", "gripper", "phase"):
         assert np.array_equal(back[key], npz[key]), key  # exact: shortest round-trip floats
     assert back["joint_names"] == list(panda_spec.arm_joints)
@@ -55,7 +107,12 @@ def test_csv_reads_back_as_the_trajectory(run, panda_spec):
 
 def test_ros2_reads_back_as_the_trajectory(run, panda_spec):
     result, out, npz = run
-    back = read_ros2(export_dir(out, "ros2"))
+    path = export_dir(out, "ros2")
+    back = _ros2_points(path)
+    api = read_ros2(path)  # the module's reader gives the same
+    np.testing.assert_allclose(api["t"], back["t"], rtol=0, atol=1e-12)
+    for key in ("q", "qd", "qdd", "phase"):
+        np.testing.assert_array_equal(api[key], back[key], err_msg=key)
     phases = result.report["motion"]["phases"]
     assert back["joint_names"] == list(panda_spec.arm_joints)
     assert [s["phase_index"] for s in back["steps"]] == list(range(len(phases)))
@@ -110,7 +167,7 @@ def test_ros2_gripper_moves_alongside_the_trajectory(run):
     start time, to where the opening comes to rest), and replaying every step's gripper
     commands gives the planned opening where each move ends."""
     result, out, npz = run
-    back = read_ros2(export_dir(out, "ros2"))
+    back = _ros2_points(export_dir(out, "ros2"))
     phases = result.report["motion"]["phases"]
     w = npz["gripper"]
     along = [(s["phase"], s["gripper"]) for s in back["steps"] if "gripper" in s]
