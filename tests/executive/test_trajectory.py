@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from tests.trajectory_check import (
+    DENSE,
     PARTS,
     _check_indices,
     _screw_fit,
@@ -111,16 +112,21 @@ def test_run_writes_a_consistent_trajectory(runs, name):
 
 
 @pytest.mark.parametrize("name", list(PLANS))
-def test_every_moving_phase_is_covered_between_its_samples(runs, name):
+def test_every_moving_phase_is_covered_between_its_samples(runs, checked, name):
     """The collision check of every moving phase covers the timed spline itself (its
-    deviation from the checked samples is in the swept bound), not only the samples."""
+    deviation from the checked samples is in the swept bound), not only the samples: the
+    report says so, and the independent check of the 1 kHz trajectory at its dense
+    resolution (1 mm / 0.005 rad between checks) finds no contact."""
     code, out, log = runs(name)
     assert code == 0, log[-3000:]
-    report, _ = load_run(out)
+    report, traj = load_run(out)
     for p in report["motion"]["phases"]:
         if p["name"] not in ("close", "open"):
             assert p["collision_coverage"] == "swept-bound", (p["name"], p["group"],
                                                               p["collision_coverage"])
+    dense = check_trajectory(report, traj, parts=("collision",), resolution=DENSE)
+    assert dense.ok, dense.summary()
+    assert dense.collision_checks > 2 * checked(name)[2].collision_checks  # denser than usual
 
 
 @pytest.mark.parametrize("part", PARTS)
