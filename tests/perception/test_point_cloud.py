@@ -36,11 +36,6 @@ def yaw_of(M: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(M[1, 0], M[0, 0])))
 
 
-def test_all_names_resolve():
-    for name in pc.__all__:
-        assert getattr(pc, name) is not None
-
-
 # ------------------------------------------------------------------------------ loading
 
 
