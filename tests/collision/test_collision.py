@@ -17,6 +17,8 @@ from regrasp_exec.collision.check import (
 )
 from regrasp_exec.exceptions import MotionFailure
 
+from ..trajectory_check import arm_world, tcp_poses
+
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down, closing direction along world -y
 SEED = np.array([0.0, 0.3, 0.0, -2.2, 0.0, 2.5, 0.785])
 
@@ -182,7 +184,7 @@ def test_interpolation_density(panda):
     assert np.allclose(q[0], qa) and np.allclose(q[-1], qb)
     assert np.all(np.diff(at) > 0) and at[0] == 0 and at[-1] == 1
     assert np.abs(np.diff(q, axis=0)).max() <= MAX_STEP_JOINT + 1e-12
-    M = np.array([panda.tcp_pose(qi) for qi in q])
+    M = tcp_poses(arm_world(panda.spec, panda.oMbase), q)  # the TCP by the tests' own model
     dp = np.linalg.norm(np.diff(M[:, :3, 3], axis=0), axis=1)
     dr = [np.linalg.norm(pin.log3(a[:3, :3].T @ b[:3, :3])) for a, b in zip(M[:-1], M[1:])]
     assert dp.max() <= MAX_STEP_M + 1e-9 and max(dr) <= MAX_STEP_RAD + 1e-9
