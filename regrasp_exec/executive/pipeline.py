@@ -79,9 +79,10 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
 
     motion = None
+    searches: list[dict] = []  # the planner's searches of the approach angle as a continuum
     if options.motion and stages.partition.feasible:
         t0 = time.perf_counter()
-        motion = plan_motion(stages, options)
+        motion = plan_motion(stages, options, searches=searches)
         # no cell of a failed segment's region follows it: cells of lower positive metric
         # that do, once more (executive/widen.py); at most once per segment
         for _ in stages.segments:
@@ -92,21 +93,33 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
             wide = widened(stages, motion)
             if wide is None:
                 break
-            stages, motion = wide, plan_motion(wide, options)
+            stages, motion = wide, plan_motion(wide, options, searches=searches)
         timings["motion"] = time.perf_counter() - t0
-    certificate = None
+    certificate, outcome = None, None
     if options.motion and (not stages.partition.feasible or not motion.feasible):
         t0 = time.perf_counter()
         from ..motion.certificates import certify_run
 
-        certificate = certify_run(stages, motion)
+        outcome = certify_run(stages, motion)
         timings["certify"] = time.perf_counter() - t0
+        if outcome.leads and motion is not None:
+            # the cross-check found grasps that follow a segment pointwise: the planner
+            # missed them, so it plans once more with them as leads
+            t0 = time.perf_counter()
+            motion = plan_motion(stages, options, leads=outcome.leads, searches=searches)
+            timings["motion_leads"] = time.perf_counter() - t0
+        certificate = outcome.text
     timings["total"] = time.perf_counter() - t_start
 
     from ..report.data import build_artifacts, build_report
 
     feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
     report = build_report(stages, motion, options, timings, feasible, certificate)
+    if outcome is not None:
+        report["certificate_check"] = dict(outcome.check or {}, not_certified=outcome.not_certified,
+                                           leads={str(i): len(g) for i, g in outcome.leads.items()})
+    if searches:
+        report["free_angle_searches"] = searches
     artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
     return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
@@ -139,9 +152,19 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str
     return paths
 
 
-def plan_motion(stages: Stages, options: RunOptions):
-    """Plan the robot motion of every grasp group (DESIGN.md section 6)."""
-    return _MotionPlanner(stages, options).run()
+def plan_motion(stages: Stages, options: RunOptions, leads: dict | None = None,
+                searches: list | None = None):
+    """Plan the robot motion of every grasp group (DESIGN.md section 6).
+
+    ``leads``: segment -> grasps that follow it pointwise (the certificate check's), tried
+    among a group's followers; ``searches`` (a list) gets the record of every search of the
+    approach angle as a continuum the planner made (:meth:`tries._Tries._free_angle_tries`).
+    """
+    planner = _MotionPlanner(stages, options, leads)
+    out = planner.run()
+    if searches is not None:
+        searches.extend(planner.free_angle_searches)
+    return out
 
 
 def dump_metric(result: RunResult, path: str | Path) -> Path:

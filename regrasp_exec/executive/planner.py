@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 class _MotionPlanner(_GroupLoop, _Attempts):
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
-    def __init__(self, stages: Stages, options: RunOptions):
+    def __init__(self, stages: Stages, options: RunOptions, leads: dict | None = None):
         from ..collision.check import build_scene
         from ..kinematics.robots import load_robot
 
@@ -61,3 +61,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.forked_tries = [0, 0]  # tries computed in a forked child: used, computed again
         self._token = register(self)  # for the checks a forked try sends back
         self.failure = None  # the evidence of an infeasible motion
+        # segment -> grasps that follow it pointwise, found by the certificate check: tried
+        # first among the followers of a group holding that segment
+        self.leads: dict[int, list] = dict(leads or {})
+        self.free_angle_searches: list[dict] = []  # the angle searches of the follower tries

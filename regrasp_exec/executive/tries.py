@@ -115,14 +115,17 @@ class _Tries:
         from .attempt import pregrasp_distance
 
         done = {_grasp_key(c) for c in tried}
-        todo = [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
-        if not todo:
-            return []
-        along: list = []  # per sample of the check, each grasp's solution
-        alive = follow_grasps(self.robot, self.segs, group, np.array([c.objMtcp for c in todo]),
-                              solutions=along)
-        along = np.stack(along, axis=1)  # (G, samples, 7)
-        todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
+        leads = [c for s in group for c in self.leads.get(s, ())]  # the certificate check's
+        todo = leads + [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
+        if todo:
+            along: list = []  # per sample of the check, each grasp's solution
+            alive = follow_grasps(self.robot, self.segs, group,
+                                  np.array([c.objMtcp for c in todo]), solutions=along)
+            along = np.stack(along, axis=1)  # (G, samples, 7)
+            todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
+        if len(todo) < FOLLOWER_TRIES and opts:
+            # the approach angles between the sampled ones (grasps/free_angle.py)
+            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(todo))
         # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
         # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
         # The first way in and out found is the one tried first, and its solutions and those
@@ -149,6 +152,36 @@ class _Tries:
             if len(out) == FOLLOWER_TRIES:
                 break
         return out
+
+    def _free_angle_tries(self, group, opts, want: int) -> list:
+        """``(grasp, its solutions along the group)`` of up to ``want`` grasps on the
+        group's contact pairs at approach angles between the sampled ones that follow the
+        group pointwise (:func:`free_angle.free_angle_leads`: the angle about the closing
+        line searched as a continuum, the hand kept out of the object and the scene's
+        table box), best contact pairs first."""
+        import time
+
+        from ..grasps.free_angle import STEP_DEG, free_angle_leads
+        from ..grasps.grasp_poses import grasp_from_pose
+        from ..motion.certificates import scene_table_box
+        from .attempt import pregrasp_distance
+
+        st = self.stages
+        ranked = list(dict.fromkeys(int(c.cand_index) for c in self._ordered(group, opts)))
+        score = {int(c.cand_index): float(c.score) for c in opts}
+        t0 = time.perf_counter()
+        leads = free_angle_leads(self.robot, self.segs, group, st.candidates, ranked,
+                                 st.obj.box.extents, scene_table_box(self.scene),
+                                 st.plan.robot.clearance_margin, want)
+        self.free_angle_searches.append({
+            "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
+            "step_deg": STEP_DEG, "solves": leads.solves, "found": len(leads.cells),
+            "time_s": round(time.perf_counter() - t0, 3)})
+        back = pregrasp_distance(opts[0])
+        return [(grasp_from_pose(st.candidates, cell, M, st.obj.box.extents, score.get(cell, 0.0),
+                                 back, ang), q)
+                for M, cell, ang, q in zip(leads.objMtcp, leads.cells, leads.angles,
+                                           leads.q_along)]
 
     def _some_way(self, oMtcp, cand) -> tuple[int, float, np.ndarray] | None:
         """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of

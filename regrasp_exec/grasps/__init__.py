@@ -4,7 +4,8 @@ can reach.
 Takes: a group's intersection of regions (contact pairs), the ``Robot``, the segments. Gives:
 the TCP frames and approaches of a contact pair (``approach_geometry``), the ranked grasps of a
 group (``grasp_poses``), the hand-against-table check (``hand_check``), the TCP path of a grasp
-along the screws (``grasp_order``), the batched reach screen and its certificate (``reach``)
+along the screws (``grasp_order``), the batched reach screen (``reach``), the approach angle as a continuous choice
+(``free_angle``)
 and the screen of a group's grasps before they are planned (``grasp_screen``).
 """
 
@@ -17,7 +18,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "approach_depth", "approach_geometry", "body_grasps", "closing_sign", "passes"
     ),
     "grasp_poses": (
-        "TILT_PENALTY", "GraspCandidate", "explain_ungraspable", "grasp_candidates",
+        "TILT_PENALTY", "GraspCandidate", "explain_ungraspable", "grasp_candidates", "grasp_from_pose",
         "graspable_mask", "neighbour_fraction", "reachable_by_fingers"
     ),
     "hand_check": (
@@ -26,7 +27,11 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "grasp_order": ("order_for_robot", "screw_tcp_path", "spread", "with_flips"),
     "reach": (
         "follow_grasps", "hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",
-        "screen_seeds", "unreachable_certificate"
+        "rotation_error", "screen_seeds", "unreachable_certificate"
+    ),
+    "free_angle": (
+        "STEP_DEG", "FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
+        "grasp_pose", "lead_poses", "palm_admissible", "solve_free_angle", "table_admissible"
     ),
     "grasp_screen": (
         "EXIT_WAYS", "SCREEN_FRACTIONS", "STRONG_ITERATIONS", "STRONG_SEEDS", "ScreenResult",

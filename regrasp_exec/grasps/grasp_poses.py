@@ -54,6 +54,7 @@ __all__ = [
     "approach_depth",
     "body_grasps",
     "explain_ungraspable",
+    "grasp_from_pose",
     "grasp_candidates",
     "graspable_mask",
     "neighbour_fraction",
@@ -328,3 +329,24 @@ def explain_ungraspable(
     if len(causes) == 1:
         return causes[0][1].removeprefix("with ").removeprefix("where ")
     return ", ".join(f"{n} {text}" for n, text in causes)
+
+
+def grasp_from_pose(candidates, cell: int, objMtcp: np.ndarray, extents, score: float = 0.0,
+                    pregrasp_distance: float = 0.1, approach_angle: float = 0.0
+                    ) -> GraspCandidate:
+    """The :class:`GraspCandidate` of contact pair ``cell`` held with TCP pose ``objMtcp``
+    (body frame; e.g. a lead of :func:`free_angle.free_angle_leads` at an angle between the
+    sampled ones): its pre-grasp ``pregrasp_distance`` back along the approach, its depth by
+    the bounding-box rule of :mod:`.approach_geometry` (for the record: such a grasp was
+    found with the hand's own geometry out of the object, not by that rule)."""
+    M = np.array(objMtcp, dtype=float)
+    z = M[:3, 2]
+    ext = 0.5 * np.asarray(extents, dtype=float)
+    mid = M[:3, 3]
+    depth = float(np.abs(z) @ ext + z @ mid)
+    pre = M.copy()
+    pre[:3, 3] -= pregrasp_distance * z
+    contacts = np.asarray(candidates.contacts_body, dtype=float)[int(cell)]
+    return GraspCandidate(cand_index=int(cell), contacts_body=contacts, objMtcp=M, objMpre=pre,
+                          approach_body=z.copy(), width=float(candidates.width[int(cell)]),
+                          score=float(score), depth=depth, approach_angle=float(approach_angle))

@@ -30,7 +30,7 @@ from ..kinematics.axis_ik import arm_chain, chain_fk
 from .hand_check import tcp_placements
 
 __all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
-           "reachable_poses", "screen_seeds", "unreachable_certificate"]
+           "reachable_poses", "rotation_error", "screen_seeds", "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -51,7 +51,7 @@ def screen_seeds(robot, n_random: int = 5, seed: int = 0) -> np.ndarray:
     return np.vstack([home, alt, rand])
 
 
-def _rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
+def rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """World-frame rotation error (B,3): the rotation vector ``theta * a`` of ``R_t R^T``.
 
     Its norm is the angle between the two orientations, zero only when they are equal. (The
@@ -132,7 +132,7 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
             break
         R, p, origins, axes = chain_fk(chain, q)
         e_p = p_t - p
-        e_r = _rotation_error(R, R_t)
+        e_r = rotation_error(R, R_t)
         n_p = np.sqrt(np.einsum("bi,bi->b", e_p, e_p))
         n_r = np.sqrt(np.einsum("bi,bi->b", e_r, e_r))
         err = n_p + 0.1 * n_r

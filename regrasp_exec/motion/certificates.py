@@ -16,52 +16,218 @@ and say their resolution. None found: the planner gave up (``certified: false``)
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from ..grasps.free_angle import STEP_DEG
 from ..metric.regions import GAMMA_ANY, positive_cells
 from ..plan.screws import rest_problem
 
-__all__ = ["certify_run", "graspability_certificate"]
+__all__ = ["CERT_RESTARTS", "CHECK_RESTARTS", "CHECK_STEP_DEG", "CertifyOutcome", "certify_run",
+           "graspability_certificate", "scene_table_box"]
+
+#: Random restarts per contact pair, sign and sample of the free-angle certificate.
+CERT_RESTARTS = 16
+#: The cross-check: bins half as wide, three times the restarts, another seed.
+CHECK_STEP_DEG = 1.25
+CHECK_RESTARTS = 48
 
 
+@dataclass(frozen=True, eq=False)
+class CertifyOutcome:
+    """What :func:`certify_run` found.
 
-def certify_run(stages, motion) -> str | None:
-    """The certificate that the task itself is infeasible, or None (the planner gave up).
+    Attributes:
+        text: The certificate (``certified: true``), or None.
+        not_certified: Why a would-be certificate was not issued (the cross-check found a
+            grasp, or a near miss), or None.
+        leads: Segment -> grasps (:class:`grasp_poses.GraspCandidate`) the cross-check found
+            to follow it pointwise: the planner tries them (they are what it missed).
+        check: ``certificate_check`` of report.json: what was searched, how long.
+    """
+
+    text: str | None
+    not_certified: str | None = None
+    leads: dict = field(default_factory=dict)
+    check: dict | None = None
+
+
+def scene_table_box(scene):
+    """The collision scene's table as a :class:`free_angle.TableBox` (world, axis-aligned),
+    read from the scene's geometry (its placement and half sides), not from a constant."""
+    from ..grasps.free_angle import TableBox
+
+    go = scene.geom_model.geometryObjects[scene.table_id]
+    R = np.asarray(go.placement.rotation)
+    half = np.abs(R) @ np.asarray(go.geometry.halfSide, dtype=float)  # an axis-aligned bound
+    if not np.allclose(np.abs(R), np.eye(3), atol=1e-9):
+        raise ValueError("the scene's table box is not axis-aligned")
+    return TableBox(tuple(float(v) for v in go.placement.translation),
+                    tuple(float(v) for v in half))
+
+
+def certify_run(stages, motion) -> CertifyOutcome:
+    """Whether a check shows the task infeasible (module docstring), every kinematic
+    certificate cross-checked by a denser search before it is said.
 
     A partition that does not exist is the grasp metric's verdict on the task (some
     segment has no grasp in its region): certified by the partition's reason. Else the
-    graspability checks, then the reach checks on every cell of positive metric of a
-    segment (:func:`reach.unreachable_certificate`, then :func:`certify.certify_task`): a
-    sample where none of them can be reached within the joint limits.
+    graspability checks, then the reach checks on every cell of positive metric of a failed
+    segment (:func:`_free_angle_certificate`: the approach angle about the closing line
+    covered as a continuum in bins, the hand out of the object and the scene's table box),
+    then the 5-D relaxation :func:`certify.certify_task`. A would-be reach certificate of
+    segment i is cross-checked (:func:`_cross_check`); when that finds a grasp that follows
+    the segment pointwise, the run is not certified and the grasp is a lead for the planner.
     """
     if not stages.partition.feasible:
-        return f"the grasp metric finds no partition: {stages.partition.reason}"
+        return CertifyOutcome(f"the grasp metric finds no partition: {stages.partition.reason}")
     text = graspability_certificate(stages)
     if text is not None:
-        return text
-    from ..grasps.reach import unreachable_certificate
+        return CertifyOutcome(text)
+    from ..collision.collision_scene import build_scene
     from ..kinematics.robots import load_robot
+    from ..plan.screws import box_vertices
     from .certify import certify_task
 
     plan = stages.plan
     robot = load_robot(plan.robot, plan.robot_base.matrix())
+    scene = build_scene(robot, stages.obj.table_height,
+                        box_vertices(np.eye(4), stages.obj.box.extents))
+    table = scene_table_box(scene)
     grip = plan.robot.gripper
-    failed = [i for i in (motion.failure.segments if motion.failure is not None else ())
-              if i < len(stages.segments)]
+    failed = [i for i in (motion.failure.segments if motion is not None
+                          and motion.failure is not None else ()) if i < len(stages.segments)]
     # every cell that resists a segment's task (positive metric), in its region or not: a
     # certificate on these holds for every grasp the metric allows
     regions = positive_cells(stages.metric.eta, stages.candidates.supported)
-    text = unreachable_certificate(
-        robot, stages.segments, stages.candidates, regions, cells_name="cells of positive metric",
-        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-        max_opening=grip.max_opening, table_height=stages.obj.table_height,
-        segment_indices=failed or None, margin=plan.robot.clearance_margin)
-    if text is not None:
-        return text
+    ctx = _Context(robot, stages, regions, table, plan.robot.clearance_margin, grip.max_opening)
+    checks: list[dict] = []
+    for i in sorted(set(failed)) or range(len(stages.segments)):
+        t0 = time.perf_counter()
+        follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0)
+        checks.append(_record("certificate", i, follow, STEP_DEG, CERT_RESTARTS, t0))
+        if follow is None or follow.alive.any():
+            continue
+        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
                         max_opening=grip.max_opening, cells_name="cells of positive metric")
-    return None if cert is None else cert.text
+    if cert is None:
+        return CertifyOutcome(None, check=_check_report(checks))
+    return _cross_checked(ctx, cert.segment, cert.text, checks)
+
+
+@dataclass(frozen=True, eq=False)
+class _Context:
+    """What the reach checks of one run share."""
+
+    robot: object
+    stages: object
+    regions: np.ndarray
+    table: object
+    margin: float
+    max_opening: float
+
+    def cells(self, i: int) -> np.ndarray:
+        c = self.stages.candidates
+        ok = (self.regions[i] & np.asarray(c.supported, dtype=bool)
+              & (np.asarray(c.width, dtype=float) <= self.max_opening + 1e-12))
+        return np.flatnonzero(ok)
+
+    def poses(self, i: int) -> np.ndarray:
+        from ..grasps.reach import CERT_FRACTIONS
+        from ..plan.screws import screw_displace
+
+        seg = self.stages.segments[i]
+        return np.array([screw_displace(seg.screw, seg.start_pose, float(f))
+                         for f in CERT_FRACTIONS])
+
+    def follow(self, i: int, step_deg: float, restarts: int, seed: int):
+        from ..grasps.free_angle import follow_free_angle
+
+        cells = self.cells(i)
+        if not len(cells):
+            return None
+        return follow_free_angle(self.robot, self.poses(i), self.stages.candidates, cells,
+                                 self.stages.obj.box.extents, self.table, self.margin,
+                                 step_deg=step_deg, restarts=restarts, seed=seed)
+
+
+def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float) -> dict:
+    return {"search": what, "segment": int(i), "step_deg": step_deg, "restarts": restarts,
+            "contact_pairs": 0 if follow is None else len(follow.cells) // 2,
+            "solves": 0 if follow is None else int(follow.solves),
+            "left": 0 if follow is None else int(follow.alive.sum()),
+            "exact": 0 if follow is None else int(follow.exact.sum()),
+            "time_s": round(time.perf_counter() - t0, 3)}
+
+
+def _check_report(checks: list[dict]) -> dict:
+    return {"searches": checks, "time_s": round(sum(c["time_s"] for c in checks), 3)}
+
+
+def _free_angle_text(ctx: _Context, i: int, follow) -> str:
+    from ..grasps.free_angle import AXIS_TOL, NEAR_POS, NEAR_ROT, POS_TOL
+    from ..grasps.reach import CERT_FRACTIONS
+
+    seg = ctx.stages.segments[i]
+    c, h = np.asarray(ctx.table.center), np.asarray(ctx.table.half)
+    return (f"no grasp can follow segment {i} ({seg.kind}): each of the {len(follow.cells) // 2} "
+            f"cells of positive metric no wider than the opening, in both closing directions, "
+            f"at every approach angle about its closing line (the whole circle in "
+            f"{follow.step_deg:g} deg bins, a bin ruled out only as a whole: a vertex of the "
+            f"hand, finger or last-link collision meshes inside the object's bounding box, or "
+            f"within {ctx.margin * 1e3:.0f} mm of the collision scene's table box (centre "
+            f"{c.round(3).tolist()} m, half sides {h.round(3).tolist()} m), at every angle of "
+            f"the bin at some sample) has no inverse kinematics within the joint limits at "
+            f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, all "
+            f"gone at sample {follow.last}; the angle free within the bins left; the previous "
+            f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
+            f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
+            f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)")
+
+
+def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict]) -> CertifyOutcome:
+    """``text``, a would-be certificate on segment ``i``, after the cross-check: a denser
+    search (bins of :data:`CHECK_STEP_DEG`, :data:`CHECK_RESTARTS` restarts, another seed)
+    with the angle free, then the angles its solutions took tried fixed
+    (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
+    own seeds). A grasp found: not certified, the grasp a lead. A near miss only: not
+    certified (undecided). Nothing: certified, the text saying so."""
+    from ..grasps.free_angle import free_angle_leads
+    from ..grasps.grasp_poses import grasp_from_pose
+
+    st = ctx.stages
+    t0 = time.perf_counter()
+    follow = ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7)
+    checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
+    if follow is None or not follow.alive.any():
+        what = (f"; cross-checked by a denser search that found none either ({CHECK_STEP_DEG:g} "
+                f"deg bins, {CHECK_RESTARTS} restarts, another seed)")
+        return CertifyOutcome(text + what, check=_check_report(checks))
+    t0 = time.perf_counter()
+    exact_cells = np.unique(follow.cells[follow.exact])
+    leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
+                             st.obj.box.extents, ctx.table, ctx.margin, want=8,
+                             restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
+    checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
+                   "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
+                   "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})
+    grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1, float(a))
+              for M, c, a in zip(leads.objMtcp, leads.cells, leads.angles)]
+    if grasps:
+        why = (f"the would-be certificate on segment {i} was refuted by the cross-check: "
+               f"{len(grasps)} grasps at one approach angle each follow the segment pointwise "
+               f"(e.g. contact pair {int(leads.cells[0])} at "
+               f"{np.degrees(leads.angles[0]):.0f} deg)")
+    else:
+        why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check "
+               f"left {int(follow.alive.sum())} contact pairs and signs reachable or nearly "
+               f"reachable at every sample ({int(follow.exact.sum())} converged), though none at "
+               f"one fixed angle it tried")
+    return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 
 def graspability_certificate(stages) -> str | None:

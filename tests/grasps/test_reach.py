@@ -46,7 +46,7 @@ def test_the_rotation_error_is_the_angle_up_to_a_half_turn():
     where the skew part of ``R_t R^T`` alone vanishes."""
     import pinocchio as pin
 
-    from regrasp_exec.grasps.reach import _rotation_error
+    from regrasp_exec.grasps.reach import rotation_error as _rotation_error
 
     rng = np.random.default_rng(7)
     R = np.array([pin.exp3(rng.normal(size=3)) for _ in range(400)])

@@ -1,0 +1,502 @@
+"""The grasp's rotation about its closing line as a continuous choice.
+
+A contact pair fixes the TCP position (the contacts' midpoint) and the direction of
+``y_tcp`` (the closing line, either sign); the approach ``z_tcp = cos(theta) e_b +
+sin(theta) e_c`` (:mod:`.approach_geometry`) is free on the whole circle. This module
+treats ``theta`` as a variable instead of a handful of samples:
+
+* :func:`admissible_angles`: for each contact pair, closing sign and bin of the circle
+  (``STEP_DEG`` wide), whether some angle of the bin can keep every vertex of the
+  geometry rigid with the TCP (:func:`reach.hand_points`: the last link, the hand, the
+  fingers; vertices of the collision meshes, whose hulls the collision scene uses)
+  outside the object's bounding box (the scene's object) and out of the collision
+  scene's table box (its top raised by the robot's clearance margin). A vertex moves by
+  at most ``r |dtheta|`` when the hand turns by ``dtheta`` about the closing line (``r``
+  its distance from that line), so a bin is ruled out only when one vertex is inside by
+  more than ``r`` times the half bin at the bin's centre: then it is inside at every
+  angle of the bin, and the planner's collision check (the object must not be touched,
+  the table kept at the margin) rejects every grasp there, on every inverse-kinematics
+  branch. No finger-depth rule: the real hand decides whether the palm clears the object.
+* :func:`solve_free_angle`: damped least squares on the TCP position and the closing
+  axis (5-D, the angle free) whose angle is held to the admissible bins: while the
+  current angle is in an admissible bin the error is the 5-D one, else the full 6-D error
+  toward the nearest admissible bin's centre. A configuration counts as converged at
+  1 mm / 0.01 rad in an admissible bin, and as a near miss within 5 mm / 0.05 rad of
+  the admissible set.
+* :func:`follow_free_angle`: each contact pair and sign followed along the samples of a
+  segment (warm-started from its previous solution, then the home configuration and
+  seeded random restarts); one that neither converges nor nearly does at some sample
+  cannot hold the object there at any angle. The angle may change from sample to sample
+  (a relaxation: a real grasp keeps it), so a pair that is left is a lead, not a motion.
+
+Units: m, rad. Deterministic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics.axis_ik import arm_chain, chain_fk
+from ..plan.screws import screw_displace
+from .reach import CERT_FRACTIONS, follow_grasps, hand_points, rotation_error
+
+__all__ = ["STEP_DEG", "FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
+           "grasp_pose", "lead_poses",
+           "palm_admissible", "solve_free_angle", "table_admissible"]
+
+#: Width of an angle bin (deg): a bin is ruled out only as a whole (interval bound).
+STEP_DEG = 2.5
+#: Converged: TCP within POS_TOL, closing axis within AXIS_TOL, angle in an admissible bin.
+POS_TOL = 1e-3
+AXIS_TOL = 0.01
+#: Near miss (undecided, never ruled out): within these of the admissible set.
+NEAR_POS = 5e-3
+NEAR_ROT = 0.05
+#: A vertex counts as inside the object or the table only beyond this depth (m).
+SLACK = 5e-4
+AXIS_WEIGHT = 0.1
+MAX_STEP = 0.5
+MAX_POS_STEP = 0.1
+MAX_ROT_STEP = 0.5
+DAMP_MIN, DAMP_GAIN = 1e-6, 0.05
+NULL_GAIN = 0.1
+STALL = 25
+PROBE_ITERATIONS = 60
+ITERATIONS = 120
+RESTARTS = 16
+CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class TableBox:
+    """The collision scene's table: an axis-aligned box (world frame, m)."""
+
+    center: tuple[float, float, float]
+    half: tuple[float, float, float]
+
+
+def _hull_points(robot, opening: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices rigid with the TCP (TCP frame) and their distance from the closing line."""
+    pts = hand_points(robot, opening)
+    return pts, np.sqrt(pts[:, 0] ** 2 + pts[:, 2] ** 2)
+
+
+def _bins(step_deg: float) -> np.ndarray:
+    K = int(round(360.0 / step_deg))
+    if K < 4 or abs(K * step_deg - 360.0) > 1e-6:
+        raise ValueError(f"step_deg must divide 360 degrees (got {step_deg!r})")
+    return np.arange(K) * (2.0 * np.pi / K)
+
+
+def _frames(candidates, cells):
+    """Body-frame midpoints (C,3), closing lines (C,3) and the axes e_b, e_c (C,3) each."""
+    c = np.asarray(candidates.contacts_body, dtype=float)[cells]
+    axis = np.asarray(candidates.axis, dtype=int)[cells]
+    eye = np.eye(3)
+    eb, ec = eye[np.where(axis == 0, 1, 0)], eye[np.where(axis == 2, 1, 2)]
+    y0 = c[:, 0] - c[:, 1]
+    y0 = y0 / np.linalg.norm(y0, axis=1, keepdims=True)
+    return c.mean(axis=1), y0, eb, ec
+
+
+def _sinusoids(mid, y, eb, ec, pts):
+    """Coordinates of TCP-frame points ``pts`` (V,3) with the TCP at ``mid``, ``y_tcp = y``,
+    ``z_tcp = cos(t) eb + sin(t) ec`` (each (C,3), one frame) as ``a + b cos(t) + c sin(t)``:
+    ``(a, b, c)``, each (C,V,3) (``x_tcp = y x z_tcp`` is a sinusoid of ``t`` too)."""
+    yb, yc = np.cross(y, eb), np.cross(y, ec)
+    px, py, pz = (pts[None, :, i, None] for i in range(3))
+    a = mid[:, None] + py * y[:, None]
+    b = px * yb[:, None] + pz * eb[:, None]
+    c = px * yc[:, None] + pz * ec[:, None]
+    return a, b, c
+
+
+def palm_admissible(candidates, cells, extents, robot, step_deg: float = STEP_DEG,
+                    half: float | None = None) -> np.ndarray:
+    """(C,2,K) bool: some angle of the bin keeps every vertex rigid with the TCP (fingers at
+    the cell's width) out of the object's bounding box; axis 1 is the closing sign (+, -)."""
+    th = _bins(step_deg)
+    cos, sin = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
+    half = np.radians(step_deg) / 2 if half is None else half
+    mid, y0, eb, ec = _frames(candidates, cells)
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    ext = 0.5 * np.asarray(extents, dtype=float)
+    out = np.ones((len(cells), 2, len(th)), dtype=bool)
+    for w in np.unique(widths):
+        pts, r = _hull_points(robot, float(w))
+        inner = (ext[None, :] - (r * half + SLACK)[:, None]).astype(np.float32)  # (V,3)
+        idx = np.flatnonzero(widths == w)
+        for s, sign in enumerate((1.0, -1.0)):
+            for a0 in range(0, len(idx), 32):
+                k = idx[a0:a0 + 32]
+                a, b, c = (v.astype(np.float32) for v in _sinusoids(mid[k], sign * y0[k], eb[k],
+                                                                      ec[k], pts))
+                inside = np.ones(a.shape[:2] + (len(th),), dtype=bool)
+                for d in range(3):
+                    coord = (a[..., d, None] + b[..., d, None] * cos + c[..., d, None] * sin)
+                    inside &= np.abs(coord) < inner[None, :, d, None]
+                out[k, s] &= ~inside.any(axis=1)
+    return out
+
+
+def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: float,
+                     step_deg: float = STEP_DEG, half: float | None = None) -> np.ndarray:
+    """(C,2,K) bool: some angle of the bin keeps every vertex rigid with the TCP out of the
+    table box with its top raised by ``margin``, the object at ``oMobj``."""
+    th = _bins(step_deg)
+    cos, sin = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
+    half = np.radians(step_deg) / 2 if half is None else half
+    mid, y0, eb, ec = _frames(candidates, cells)
+    R, t = np.asarray(oMobj)[:3, :3], np.asarray(oMobj)[:3, 3]
+    mid_w, y_w, eb_w, ec_w = mid @ R.T + t, y0 @ R.T, eb @ R.T, ec @ R.T
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    c0, h = np.asarray(table.center, dtype=float), np.asarray(table.half, dtype=float)
+    top, bottom = c0[2] + h[2], c0[2] - h[2]
+    out = np.ones((len(cells), 2, len(th)), dtype=bool)
+    for w in np.unique(widths):
+        pts, r = _hull_points(robot, float(w))
+        rh = (r * half).astype(np.float32)[None, :, None]
+        idx = np.flatnonzero(widths == w)
+        # only where the whole hand is above the table's footprint can a vertex be in the
+        # table (elsewhere nothing is ruled out: sound, if weaker)
+        reach = float(np.linalg.norm(pts, axis=1).max())
+        over = np.all(np.abs(mid_w[idx, :2] - c0[:2]) < h[:2] - reach, axis=1)
+        low = mid_w[idx, 2] - reach < top + margin
+        idx = idx[over & low]
+        for s, sign in enumerate((1.0, -1.0)):
+            for a0 in range(0, len(idx), 64):
+                k = idx[a0:a0 + 64]
+                a, b, c = (v[..., 2, None].astype(np.float32)
+                           for v in _sinusoids(mid_w[k], sign * y_w[k], eb_w[k], ec_w[k], pts))
+                z = a + b * cos + c * sin
+                hit = ((z + rh < top + margin - SLACK) & (z - rh > bottom)).any(axis=1)
+                out[k, s] &= ~hit
+    return out
+
+
+def _dls(J, e, z):
+    lam2 = DAMP_MIN + DAMP_GAIN * np.einsum("bi,bi->b", e, e)
+    A = J @ J.transpose(0, 2, 1) + lam2[:, None, None] * np.eye(J.shape[1])
+    r = e - np.einsum("bij,bj->bi", J, z)
+    return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
+
+
+def _angle_state(R, u, eb, ec, adm, th, step):
+    """Current angle's bin, whether admissible, the nearest admissible bin's centre and the
+    rotation error toward it (rows with no admissible bin get inf)."""
+    z = R[:, :, 2]
+    cur = np.arctan2(np.einsum("bi,bi->b", z, ec), np.einsum("bi,bi->b", z, eb))
+    K = len(th)
+    k_cur = np.round(np.mod(cur, 2 * np.pi) / step).astype(int) % K
+    ok = adm[np.arange(len(adm)), k_cur]
+    d = np.abs(((np.arange(K)[None, :] - k_cur[:, None]) + K // 2) % K - K // 2)
+    d = np.where(adm, d, K + 1)
+    k_near = np.argmin(d, axis=1)
+    tn = th[k_near]
+    zt = np.cos(tn)[:, None] * eb + np.sin(tn)[:, None] * ec
+    Rt = np.stack([np.cross(u, zt), u, zt], axis=2)
+    e_rot = rotation_error(R, Rt)
+    return ok, e_rot, np.linalg.norm(e_rot, axis=1)
+
+
+def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
+                     iterations: int = ITERATIONS, groups: np.ndarray | None = None):
+    """IK with the TCP at ``p``, ``y_tcp`` along ``u`` and ``z_tcp`` at an angle of an
+    admissible bin (``adm`` (B,K)) about it, ``z_tcp = cos(theta) eb + sin(theta) ec``.
+
+    Returns ``(q, pos_error, rot_error, converged, near)``: ``rot_error`` is the axis angle
+    in an admissible bin, else the rotation to the nearest admissible bin's centre less
+    half a bin (a lower bound of the distance to the admissible set)."""
+    th = _bins(step_deg)
+    step = 2 * np.pi / len(th)
+    lo, hi = chain.q_min, chain.q_max
+    midq, halfq = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    q_all = np.clip(np.array(q0, dtype=float, ndmin=2), lo, hi)
+    B = len(q_all)
+    pos_all, rot_all = np.full(B, np.inf), np.full(B, np.inf)
+    conv_all = np.zeros(B, dtype=bool)
+    alive = np.flatnonzero(np.asarray(adm).any(axis=1))
+    group = None if groups is None else np.asarray(groups, dtype=int)
+    settled = None if group is None else np.zeros(int(group.max(initial=-1)) + 1, dtype=bool)
+    best, since = np.full(B, np.inf), np.zeros(B, dtype=int)
+    q = q_all[alive]
+    for it in range(iterations + 1):
+        if not len(alive):
+            break
+        R, pc, origins, axes = chain_fk(chain, q)
+        P, U, Eb, Ec, A = p[alive], u[alive], eb[alive], ec[alive], adm[alive]
+        y = R[:, :, 1]
+        e_p = P - pc
+        pos = np.linalg.norm(e_p, axis=1)
+        cr = np.cross(y, U)
+        ang = np.arctan2(np.linalg.norm(cr, axis=1), np.einsum("bi,bi->b", y, U))
+        in_bin, e_rot, n_rot = _angle_state(R, U, Eb, Ec, A, th, step)
+        rot = np.where(in_bin, ang, np.maximum(n_rot - step / 2, 0.0))
+        conv = (pos < POS_TOL) & in_bin & (ang < AXIS_TOL)
+        q_all[alive], pos_all[alive], rot_all[alive], conv_all[alive] = q, pos, rot, conv
+        if it == iterations:
+            break
+        cost = pos + AXIS_WEIGHT * rot
+        better = cost < 0.99 * best[alive]
+        best[alive] = np.where(better, cost, best[alive])
+        since[alive] = np.where(better, 0, since[alive] + 1)
+        keep = ~conv & (since[alive] < STALL)
+        if group is not None:
+            settled[group[alive[conv]]] = True
+            keep &= ~settled[group[alive]]
+        if not keep.all():
+            alive, q = alive[keep], q[keep]
+            if not len(alive):
+                break
+            e_p, pos, y, U, in_bin, e_rot, n_rot = (e_p[keep], pos[keep], y[keep], U[keep],
+                                                   in_bin[keep], e_rot[keep], n_rot[keep])
+            cr, ang, pc, origins, axes = cr[keep], ang[keep], pc[keep], origins[keep], axes[keep]
+        Jv = np.cross(axes, pc[:, None, :] - origins).transpose(0, 2, 1)
+        Jw = axes.transpose(0, 2, 1)
+        Jw5 = Jw - y[:, :, None] * np.einsum("bi,bij->bj", y, Jw)[:, None, :]
+        Jr = np.where(in_bin[:, None, None], Jw5, Jw)
+        sn = np.linalg.norm(cr, axis=1)
+        e_a = cr / np.maximum(sn, 1e-12)[:, None] * ang[:, None]
+        e_r = np.where(in_bin[:, None], e_a, e_rot)
+        n_r = np.linalg.norm(e_r, axis=1)
+        e_p = e_p * np.minimum(1.0, MAX_POS_STEP / np.maximum(pos, 1e-300))[:, None]
+        e_r = e_r * np.minimum(1.0, MAX_ROT_STEP / np.maximum(n_r, 1e-300))[:, None]
+        J = np.concatenate([Jv, AXIS_WEIGHT * Jr], axis=1)
+        e = np.concatenate([e_p, AXIS_WEIGHT * e_r], axis=1)
+        zq = NULL_GAIN * (midq - q) / halfq
+        dq = _dls(J, e, zq)
+        blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
+        if blocked.any():
+            rows = blocked.any(axis=1)
+            Jb = J[rows] * (~blocked[rows])[:, None, :]
+            dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, zq[rows]))
+        big = np.abs(dq).max(axis=1, keepdims=True)
+        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
+        q = np.clip(q + dq, lo, hi)
+    near = (pos_all < NEAR_POS) & (rot_all < NEAR_ROT)
+    return q_all, pos_all, rot_all, conv_all, near
+
+
+def _random_starts(chain, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    span = chain.q_max - chain.q_min
+    return chain.q_min + 0.02 * span + rng.random((n, 7)) * 0.96 * span
+
+
+@dataclass(frozen=True, eq=False)
+class FreeFollow:
+    """Contact pairs and signs followed along a segment (:func:`follow_free_angle`).
+
+    Attributes:
+        cells: (T,) candidate index of each target; signs: (T,) its closing sign.
+        alive: (T,) converged or nearly at every sample (not ruled out).
+        exact: (T,) converged at every sample.
+        angles: (T,F) the angle of each sample's solution (nan where none).
+        q: (T,F,7) the solutions.
+        last: Index of the last pose looked at (where the last targets were lost).
+        restarts, step_deg: The resolution.
+        solves: Starting configurations solved in all.
+    """
+
+    cells: np.ndarray
+    signs: np.ndarray
+    alive: np.ndarray
+    exact: np.ndarray
+    angles: np.ndarray
+    q: np.ndarray
+    last: int
+    restarts: int
+    step_deg: float
+    solves: int
+
+
+def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
+                      margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
+                      seed: int = 0) -> FreeFollow:
+    """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
+    object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
+    through), its angle about the closing line free in the bins admissible at every pose
+    (module docstring): the angle is fixed in the object's frame while the object is held,
+    so a bin must keep the hand out of the object and out of the table at every pose; the
+    inverse kinematics may take a different angle of those bins at each pose (a relaxation).
+    """
+    chain = arm_chain(robot)
+    cells = np.asarray(cells, dtype=int)
+    C = len(cells)
+    _bins(step_deg)  # checks the step
+    mid, y0, eb, ec = _frames(candidates, cells)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    palm = palm_admissible(candidates, cells, extents, robot, step_deg)  # (C,2,K)
+    for oMobj in poses:
+        palm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg)
+    T = 2 * C
+    t_cell = np.repeat(cells, 2)
+    t_sign = np.tile([1.0, -1.0], C)
+    t_row = np.repeat(np.arange(C), 2)
+    alive = palm.reshape(T, -1).any(axis=1)
+    exact = alive.copy()
+    F = len(poses)
+    angles = np.full((T, F), np.nan)
+    qs = np.full((T, F, 7), np.nan)
+    warm = np.full((T, 7), np.nan)
+    rand = _random_starts(chain, restarts, seed)
+    solves = 0
+    last = 0
+    for j, oMobj in enumerate(poses):
+        last = j
+        a = np.flatnonzero(alive)
+        if not len(a):
+            break
+        R, t = oMobj[:3, :3], oMobj[:3, 3]
+        P = mid[t_row[a]] @ R.T + t
+        far = np.linalg.norm(P - chain.shoulder, axis=1) > chain.reach
+        adm = palm.reshape(T, -1)[a]
+        adm[far] = False
+        U = (y0[t_row[a]] * t_sign[a, None]) @ R.T
+        Eb, Ec = eb[t_row[a]] @ R.T, ec[t_row[a]] @ R.T
+        ok = np.zeros(len(a), dtype=bool)
+        ex = np.zeros(len(a), dtype=bool)
+        q_a = np.full((len(a), 7), np.nan)
+        # first the warm start (each target's previous solution) and home, then restarts
+        w = np.where(np.isnan(warm[a]), chain.q_home, warm[a])
+        for starts, its in ((None, PROBE_ITERATIONS), (rand, ITERATIONS)):
+            todo = np.flatnonzero(~ok & adm.any(axis=1))
+            if not len(todo):
+                break
+            if starts is None:
+                Q0 = np.concatenate([w[todo], np.broadcast_to(chain.q_home, (len(todo), 7))])
+                rows = np.concatenate([todo, todo])
+            else:
+                Q0 = np.tile(starts, (len(todo), 1))
+                rows = np.repeat(todo, len(starts))
+            step_rows = CHUNK
+            for b in range(0, len(rows), step_rows):
+                r = rows[b:b + step_rows]
+                q, pos, rot, conv, near = solve_free_angle(
+                    chain, P[r], U[r], Eb[r], Ec[r], adm[r], Q0[b:b + step_rows], step_deg,
+                    its, groups=r)
+                solves += len(r)
+                for k in np.flatnonzero(conv | near):
+                    i = r[k]
+                    if conv[k] and not ex[i]:
+                        ex[i], ok[i], q_a[i] = True, True, q[k]
+                    elif not ok[i]:
+                        ok[i], q_a[i] = True, q[k]
+        alive[a] = ok
+        exact[a] &= ex
+        exact[~alive] = False
+        warm[a[ok]] = q_a[ok]
+        if ok.any():
+            Rf, _, _, _ = chain_fk(chain, q_a[ok])
+            zt = Rf[:, :, 2]
+            angles[a[ok], j] = np.mod(np.arctan2(np.einsum("bi,bi->b", zt, Ec[ok]),
+                                                 np.einsum("bi,bi->b", zt, Eb[ok])), 2 * np.pi)
+            qs[a[ok], j] = q_a[ok]
+    return FreeFollow(t_cell, t_sign, alive, exact, angles, qs, last, restarts, step_deg, solves)
+
+
+def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:
+    """``objMtcp`` (4,4) of contact pair ``cell`` with closing sign ``sign`` at approach
+    angle ``theta`` (:mod:`.approach_geometry`'s convention)."""
+    mid, y0, eb, ec = _frames(candidates, np.array([int(cell)]))
+    z = np.cos(theta) * eb[0] + np.sin(theta) * ec[0]
+    y = sign * y0[0]
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(y, z), y, z, mid[0]
+    return M
+
+
+def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400):
+    """Fixed-angle grasps to try from a follow: for each target that converged at every
+    sample (the steadiest angle first), the angles its solutions took (to 1 deg), the
+    median first. Returns ``(objMtcp (G,4,4), cells (G,), signs (G,), angles (G,))``."""
+    rows = np.flatnonzero(ff.exact)
+    if not len(rows):
+        return np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros(0)
+    ang = ff.angles[rows]
+    c = np.exp(1j * ang)
+    spread = 1.0 - np.abs(np.nanmean(c, axis=1))
+    order = rows[np.argsort(spread, kind="stable")]
+    out = []
+    for t in order:
+        a = ff.angles[t]
+        a = a[np.isfinite(a)]
+        centre = np.angle(np.mean(np.exp(1j * a))) % (2 * np.pi)
+        cand = [centre] + list(a)
+        seen = []
+        for x in cand:
+            d = np.round(np.degrees(x)) % 360
+            if d not in seen:
+                seen.append(d)
+            if len(seen) == per_target:
+                break
+        out += [(int(ff.cells[t]), float(ff.signs[t]), float(np.radians(d))) for d in seen]
+        if len(out) >= most:
+            break
+    M = np.array([grasp_pose(candidates, c_, s_, a_) for c_, s_, a_ in out])
+    return M, np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
+
+@dataclass(frozen=True, eq=False)
+class Leads:
+    """Grasps at one fixed angle that follow a group pointwise (:func:`free_angle_leads`).
+
+    Attributes:
+        objMtcp: (G,4,4) TCP in the object's frame; cells: (G,) their contact pairs;
+        angles: (G,) their approach angles (rad).
+        q_along: (G,P,7) each grasp's solution at every sample of the group.
+        cells_searched: Contact pairs looked at; solves: starting configurations solved.
+    """
+
+    objMtcp: np.ndarray
+    cells: np.ndarray
+    angles: np.ndarray
+    q_along: np.ndarray
+    cells_searched: int
+    solves: int
+
+
+def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
+                     margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
+                     restarts: int = RESTARTS, step_deg: float = STEP_DEG,
+                     seed: int = 0) -> Leads:
+    """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
+    within the joint limits at every sample of the segments ``group`` (the check of
+    :func:`reach.follow_grasps`), with the hand out of the object and the table at every
+    angle of its bin: the contact pairs ``cells`` (best first) are followed with the angle
+    free (:func:`follow_free_angle`, ``chunk`` pairs at a time, stopping when enough are
+    found) and the angles their solutions took are tried fixed (:func:`lead_poses`)."""
+    poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
+                      for s in group for f in fractions])
+    cells = np.asarray(cells, dtype=int)
+    Ms, cs, angs, qs = [], [], [], []
+    solves, searched = 0, 0
+    for a in range(0, len(cells), chunk):
+        part = cells[a:a + chunk]
+        searched += len(part)
+        ff = follow_free_angle(robot, poses, candidates, part, extents, table, margin,
+                               step_deg=step_deg, restarts=restarts, seed=seed)
+        solves += ff.solves
+        M, c, _, ang = lead_poses(candidates, ff)
+        if not len(M):
+            continue
+        along: list = []
+        ok = follow_grasps(robot, segments, group, M, fractions, solutions=along)
+        if not ok.any():
+            continue
+        along = np.stack(along, axis=1)
+        # one grasp per contact pair and sign is enough to hand over
+        seen = set()
+        for k in np.flatnonzero(ok):
+            key = (int(c[k]), tuple(np.round(M[k, :3, 1], 6)))
+            if key in seen:
+                continue
+            seen.add(key)
+            Ms.append(M[k]), cs.append(int(c[k])), angs.append(float(ang[k])), qs.append(along[k])
+        if len(Ms) >= want:
+            break
+    n = min(len(Ms), want)
+    return Leads(np.array(Ms[:n]).reshape(-1, 4, 4), np.array(cs[:n], dtype=int),
+                 np.array(angs[:n]), np.array(qs[:n]).reshape(n, -1, 7), searched, solves)
