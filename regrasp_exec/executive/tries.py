@@ -172,7 +172,8 @@ class _Tries:
         t0 = time.perf_counter()
         leads = free_angle_leads(self.robot, self.segs, group, st.candidates, ranked,
                                  st.obj.box.extents, scene_table_box(self.scene),
-                                 st.plan.robot.clearance_margin, want)
+                                 st.plan.robot.clearance_margin, want,
+                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0]))
         self.free_angle_searches.append({
             "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
             "step_deg": STEP_DEG, "solves": leads.solves, "found": len(leads.cells),
@@ -182,6 +183,31 @@ class _Tries:
                                  back, ang), q)
                 for M, cell, ang, q in zip(leads.objMtcp, leads.cells, leads.angles,
                                            leads.q_along)]
+
+    def _hand_clear(self, group, objMtcp, cell: int, like) -> bool:
+        """Whether the hand (fingers open) clears the object and the table along some way
+        in to the grasp ``objMtcp`` at the group's start (of :data:`grasp_screen.EXIT_WAYS`,
+        the pre-grasp distance of ``like`` or :data:`SHORT_BACK_M`; :func:`hand_check.hand_path_hit`,
+        the check every try begins with)."""
+        from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
+        from ..grasps.hand_check import hand_path_hit
+        from ..plan.sclerp import sclerp_path
+        from ..timing.phases import OPEN_MARGIN_M
+        from .attempt import pregrasp_distance
+
+        oMobj0 = self.segs[group[0]].start_pose
+        oMgrasp = oMobj0 @ objMtcp
+        width = float(self.stages.candidates.width[cell])
+        open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
+        margin = self.stages.plan.robot.clearance_margin
+        full = pregrasp_distance(like)
+        for d in (full, min(full, SHORT_BACK_M)):
+            for w in range(len(EXIT_WAYS)):
+                path = sclerp_path(exit_pose(oMgrasp, d, w), oMgrasp)
+                if hand_path_hit(self.scene, path, open_w, oMobj0, margin, "approach",
+                                 group) is None:
+                    return True
+        return False
 
     def _some_way(self, oMtcp, cand) -> tuple[int, float, np.ndarray] | None:
         """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of

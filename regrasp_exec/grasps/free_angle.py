@@ -461,13 +461,15 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0) -> Leads:
+                     seed: int = 0, clear=None) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
     angle of its bin: the contact pairs ``cells`` (best first) are followed with the angle
     free (:func:`follow_free_angle`, ``chunk`` pairs at a time, stopping when enough are
-    found) and the angles their solutions took are tried fixed (:func:`lead_poses`)."""
+    found) and the angles their solutions took are tried fixed (:func:`lead_poses`).
+    ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
+    planner's hand check of some way in), asked before its reach is followed."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -480,6 +482,9 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
                                step_deg=step_deg, restarts=restarts, seed=seed)
         solves += ff.solves
         M, c, _, ang = lead_poses(candidates, ff)
+        if clear is not None and len(M):
+            keep = np.array([bool(clear(m, int(k))) for m, k in zip(M, c)], dtype=bool)
+            M, c, ang = M[keep], c[keep], ang[keep]
         if not len(M):
             continue
         along: list = []
@@ -498,5 +503,6 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
         if len(Ms) >= want:
             break
     n = min(len(Ms), want)
+    q_along = np.array(qs[:n]) if n else np.zeros((0, len(poses), 7))
     return Leads(np.array(Ms[:n]).reshape(-1, 4, 4), np.array(cs[:n], dtype=int),
-                 np.array(angs[:n]), np.array(qs[:n]).reshape(n, -1, 7), searched, solves)
+                 np.array(angs[:n]), q_along, searched, solves)

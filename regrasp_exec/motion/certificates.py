@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..grasps.free_angle import STEP_DEG
+from ..grasps.free_angle import NEAR_POS, NEAR_ROT, STEP_DEG
 from ..metric.regions import GAMMA_ANY, positive_cells
 from ..plan.screws import rest_problem
 
@@ -104,18 +104,24 @@ def certify_run(stages, motion) -> CertifyOutcome:
     regions = positive_cells(stages.metric.eta, stages.candidates.supported)
     ctx = _Context(robot, stages, regions, table, plan.robot.clearance_margin, grip.max_opening)
     checks: list[dict] = []
+    left: list[str] = []  # why the reach checks certify nothing
     for i in sorted(set(failed)) or range(len(stages.segments)):
         t0 = time.perf_counter()
         follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0)
         checks.append(_record("certificate", i, follow, STEP_DEG, CERT_RESTARTS, t0))
         if follow is None or follow.alive.any():
+            if follow is not None:
+                left.append(f"the reach check of segment {i} leaves {int(follow.alive.sum())} "
+                            f"contact pairs and signs reachable at every sample "
+                            f"({int(follow.exact.sum())} converged, the others within "
+                            f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad)")
             continue
         return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
                         max_opening=grip.max_opening, cells_name="cells of positive metric")
     if cert is None:
-        return CertifyOutcome(None, check=_check_report(checks))
+        return CertifyOutcome(None, "; ".join(left) or None, check=_check_report(checks))
     return _cross_checked(ctx, cert.segment, cert.text, checks)
 
 
