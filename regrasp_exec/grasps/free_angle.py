@@ -40,7 +40,7 @@ import numpy as np
 
 from ..kinematics.axis_ik import arm_chain, chain_fk
 from ..plan.screws import screw_displace
-from .reach import CERT_FRACTIONS, follow_grasps, hand_points, rotation_error
+from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table, hand_points, rotation_error
 
 __all__ = ["STEP_DEG", "FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
            "grasp_pose", "lead_poses",
@@ -439,6 +439,29 @@ def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400)
     return M, np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
+def _palm_clear(robot, objMtcp: np.ndarray, extents, opening: float) -> bool:
+    """Whether the collision meshes on the TCP's joint (the hand, the last link; not the
+    fingers, which touch the object) are apart from the object's bounding box (coal)."""
+    import coal
+
+    from .hand_check import tcp_placements
+
+    cm = robot.collision_model
+    j = robot.model.frames[robot.tcp_frame_id].parentJoint
+    box = coal.Box(*np.asarray(extents, dtype=float))
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    for k, tcpMg in tcp_placements(robot, cm, opening).items():
+        go = cm.geometryObjects[k]
+        if go.parentJoint != j:
+            continue
+        M = objMtcp @ tcpMg
+        res.clear()
+        if coal.distance(go.geometry, coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()), box,
+                         coal.Transform3s(), req, res) <= 0.0:
+            return False
+    return True
+
+
 @dataclass(frozen=True, eq=False)
 class Leads:
     """Grasps at one fixed angle that follow a group pointwise (:func:`free_angle_leads`).
@@ -482,6 +505,13 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
                                step_deg=step_deg, restarts=restarts, seed=seed)
         solves += ff.solves
         M, c, _, ang = lead_poses(candidates, ff)
+        if len(M):  # the meshes out of the box (their vertices alone do not say it)
+            top = float(table.center[2] + table.half[2])
+            keep = np.array([_palm_clear(robot, m, extents, float(candidates.width[k]))
+                             and hand_clears_table(hand_points(robot, float(candidates.width[k])),
+                                                   poses @ m, top, margin).all()
+                             for m, k in zip(M, c)], dtype=bool)
+            M, c, ang = M[keep], c[keep], ang[keep]
         if clear is not None and len(M):
             keep = np.array([bool(clear(m, int(k))) for m, k in zip(M, c)], dtype=bool)
             M, c, ang = M[keep], c[keep], ang[keep]
