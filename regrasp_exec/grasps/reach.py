@@ -12,12 +12,15 @@ grasp, points along the carry, retreat) all pass.
 A pass is necessary, not sufficient, for a carry (the branches between the key poses
 may not connect); a fail of the screen is a hint, not a proof (the seeds are few).
 
-:func:`unreachable_certificate` is the same solve made exhaustive to a stated
-resolution, for certified failures: at a sample of a segment, every grasp that could
-serve it (every cell of its region, every approach about the closing line every 15
-deg whose palm clears the object, both closing signs; no table, collision or
-pre-grasp condition, so a superset of what the executive may use) is tried from many
-seeds; when none reaches, no grasp can follow that segment. Deterministic.
+:func:`unreachable_certificate` is the same solve made exhaustive over a 15 deg grid of
+approaches: at a sample of a segment, every grasp that could serve it (every cell of its
+region, every approach about the closing line every 15 deg whose palm clears the object,
+both closing signs) is tried from many seeds. It is a *sampled* search (the approach grid,
+IK non-convergence, the table as a plane), so it is no certificate: grasps between the
+samples can follow a segment that it finds none for (issue 26). Certificates are
+:mod:`..motion.certificates`' check with the angle covered as a continuum
+(:mod:`.free_angle`); :func:`reachable_cells` (the executive's widening) and
+:func:`follow_grasps` (its follower tries) use this follow. Deterministic.
 """
 
 from __future__ import annotations
@@ -235,7 +238,9 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                             segment_indices=None, fractions=CERT_FRACTIONS,
                             cells_name: str = "region's cells",
                             margin: float = 0.0) -> str | None:
-    """A segment that no grasp of its region can follow within the joint limits, or None.
+    """A segment that no grasp of its region on the 15 deg approach grid can follow within
+    the joint limits, or None: a sampled search (module docstring), evidence, not a
+    certificate.
 
     Every grasp that could serve segment ``i`` (:func:`grasp_poses.body_grasps`: every
     cell of its region, every approach about the closing line every 15 deg that clears

@@ -5,13 +5,18 @@ metric finds no partition; a segment none of whose cells of positive metric (the
 that resist its task at all, in its grasping region or not) can be held where its grasp
 could close (:func:`graspability_certificate`); a chain of segments the object can be
 neither let go nor put down between, with no cell of positive metric in all of them; no
-partition with any common holdable cell of positive metric; no grasp of a failed
-segment's executed region keeps its hand out of the table and stays reachable over the
-segment (:func:`reach.unreachable_certificate`); the 5-D relaxation of
+partition with any common holdable cell of positive metric; no contact pair of positive
+metric of a failed segment, in either closing direction, at any approach angle about its
+closing line (the circle covered in bins, each ruled out as a whole by an interval bound:
+:mod:`..grasps.free_angle`), keeps the hand out of the object and the collision scene's
+table box and stays reachable over the segment; the 5-D relaxation of
 :func:`certify.certify_task`. The first three hold for every grasp the metric allows; the
-last two are relative to the executed regions (the plan's grasping regions, or for a
-segment whose region cannot be held, its best holdable cells: ``Stages.regions_executed``)
-and say their resolution. None found: the planner gave up (``certified: false``).
+last two hold for the cells of positive metric and say their resolution (bins, samples,
+restarts, near-miss margin). A kinematic certificate is said only after a second, denser
+search (finer bins, three times the restarts, another seed) finds no grasp either
+(:func:`_cross_checked`); one it finds is handed to the planner as a lead, and the run is not
+certified. None found: the planner gave up (``certified: false``, and
+``CertifyOutcome.not_certified`` says what the checks left).
 """
 
 from __future__ import annotations

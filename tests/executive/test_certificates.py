@@ -1,0 +1,56 @@
+"""Certificates that hold (issue 26): the two tasks once certified infeasible, whose
+grasps lie between the planner's 15 deg approach samples, are not certified; a motion that
+is found passes the independent trajectory check (tests/trajectory_check.py). Long: each
+plans a whole failing task."""
+
+from __future__ import annotations
+
+import yaml
+
+from tests.trajectory_check import check_trajectory, load_run
+
+from ..grasps.test_free_angle import CHEEZIT_XXY
+
+
+def _run(plan_path, out):
+    from regrasp_exec.executive import RunOptions, run_plan, write_outputs
+
+    r = run_plan(plan_path, RunOptions(workers=1))
+    write_outputs(r, out)
+    return r
+
+
+def _assert_held(r, out):
+    rep = r.report
+    assert rep["certified"] is not True, rep.get("certificate")
+    if r.feasible:
+        report, traj = load_run(out)
+        res = check_trajectory(report, traj)
+        assert res.ok, res.failures[:5]
+    else:  # the run says why it certifies nothing
+        assert "certificate_check" in rep and rep["certificate_check"]["searches"]
+
+
+def test_the_cheezit_pivots_about_x_x_y_are_not_certified(tmp_path):
+    """CheezIt 0.16 x 0.06 x 0.21 m at (0.5, 0, 0.105), yaw 0, pivots +x, +x, +y: a grasp
+    at an approach about 50 deg from straight down follows segment 0, and the planner now
+    finds one (the free-angle follower tries); the run is not certified."""
+    p = tmp_path / "cheezit_xxy.yaml"
+    p.write_text(yaml.safe_dump(CHEEZIT_XXY))
+    r = _run(p, tmp_path / "out")
+    _assert_held(r, tmp_path / "out")
+    # segment 0 is done by some grasp now (it was where the run used to stop)
+    groups = r.report["motion"]["groups_executed"]
+    assert any(0 in g for g in groups), groups
+
+
+def test_random_task_48_of_seed_31_is_not_certified(tmp_path):
+    """`regrasp tasks 100 --seed 31`, task t0048 (Pringles scan, pivot-slide-pivot-pivot-
+    pivot): once certified "no grasp can follow segment 2"; not any more."""
+    from regrasp_exec.suite.tasks import make_tasks, save_tasks
+
+    task = make_tasks(49, 31)[48]
+    assert task.name.startswith("t0048-pringles-cylinder-scan"), task.name
+    (p,) = save_tasks([task], tmp_path, 31)
+    r = _run(p, tmp_path / "out")
+    _assert_held(r, tmp_path / "out")
