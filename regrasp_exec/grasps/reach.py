@@ -12,12 +12,15 @@ grasp, points along the carry, retreat) all pass.
 A pass is necessary, not sufficient, for a carry (the branches between the key poses
 may not connect); a fail of the screen is a hint, not a proof (the seeds are few).
 
-:func:`unreachable_certificate` is the same solve made exhaustive to a stated
-resolution, for certified failures: at a sample of a segment, every grasp that could
-serve it (every cell of its region, every approach about the closing line every 15
-deg whose palm clears the object, both closing signs; no table, collision or
-pre-grasp condition, so a superset of what the executive may use) is tried from many
-seeds; when none reaches, no grasp can follow that segment. Deterministic.
+:func:`unreachable_certificate` is the same solve made exhaustive over a 15 deg grid of
+approaches: at a sample of a segment, every grasp that could serve it (every cell of its
+region, every approach about the closing line every 15 deg whose palm clears the object,
+both closing signs) is tried from many seeds. It is a *sampled* search (the approach grid,
+IK non-convergence, the table as a plane), so it is no certificate: grasps between the
+samples can follow a segment that it finds none for (issue 26). Certificates are
+:mod:`..motion.certificates`' check with the angle covered as a continuum
+(:mod:`.free_angle`); :func:`reachable_cells` (the executive's widening) and
+:func:`follow_grasps` (its follower tries) use this follow. Deterministic.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from ..kinematics.axis_ik import arm_chain, chain_fk
 from .hand_check import tcp_placements
 
 __all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
-           "reachable_poses", "screen_seeds", "unreachable_certificate"]
+           "reachable_poses", "rotation_error", "screen_seeds", "unreachable_certificate"]
 
 POS_TOL = 1e-3  # m
 ROT_TOL = 0.01  # rad
@@ -51,7 +54,7 @@ def screen_seeds(robot, n_random: int = 5, seed: int = 0) -> np.ndarray:
     return np.vstack([home, alt, rand])
 
 
-def _rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
+def rotation_error(R: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """World-frame rotation error (B,3): the rotation vector ``theta * a`` of ``R_t R^T``.
 
     Its norm is the angle between the two orientations, zero only when they are equal. (The
@@ -132,7 +135,7 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
             break
         R, p, origins, axes = chain_fk(chain, q)
         e_p = p_t - p
-        e_r = _rotation_error(R, R_t)
+        e_r = rotation_error(R, R_t)
         n_p = np.sqrt(np.einsum("bi,bi->b", e_p, e_p))
         n_r = np.sqrt(np.einsum("bi,bi->b", e_r, e_r))
         err = n_p + 0.1 * n_r
@@ -235,7 +238,9 @@ def unreachable_certificate(robot, segments, candidates, regions, *, extents,
                             segment_indices=None, fractions=CERT_FRACTIONS,
                             cells_name: str = "region's cells",
                             margin: float = 0.0) -> str | None:
-    """A segment that no grasp of its region can follow within the joint limits, or None.
+    """A segment that no grasp of its region on the 15 deg approach grid can follow within
+    the joint limits, or None: a sampled search (module docstring), evidence, not a
+    certificate.
 
     Every grasp that could serve segment ``i`` (:func:`grasp_poses.body_grasps`: every
     cell of its region, every approach about the closing line every 15 deg that clears
