@@ -94,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
     m.add_argument("--sim-friction", type=float, default=None, metavar="MU",
                    help="gripper friction in the simulation only (default: the plan's)")
+    m.add_argument("--sensitivity", action="store_true",
+                   help="also rerun with friction, torsion, grasp force, mass, centre of mass and "
+                        "table height varied (report.json simulation.sensitivity)")
 
     e = sub.add_parser("export", help="write a run's motion for a real robot (ROS 2 YAML or 1 kHz CSV)")
     e.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
@@ -223,7 +226,8 @@ def _print_simulation(sim) -> None:
     print(f"  max slip in the hand {sim.max_slip_m * 1000:.1f} mm / "
           f"{sim.max_slip_rad * 57.29577951308232:.1f} deg, dropped {sim.dropped}, TCP tracking "
           f"{sim.tracking_error_m * 1000:.2f} mm; {sim.t[-1]:.2f} s simulated in "
-          f"{sim.wall_time_s:.2f} s ({sim.realtime_factor:.0f}x real time)")
+          f"{sim.wall_time_s:.2f} s ({sim.realtime_factor:.0f}x real time); torques at most "
+          f"{sim.max_torque_ratio * 100:.0f} % of the limits")
 
 
 def _simulate_run(args, result, out: Path):
@@ -332,8 +336,16 @@ def _cmd_tasks(args) -> int:
 def _cmd_simulate(args) -> int:
     from .physics.simulate import simulate_dir
 
-    sim = simulate_dir(args.out_dir, _sim_params(args))
+    sim = simulate_dir(args.out_dir, _sim_params(args), sensitivity=args.sensitivity)
     _print_simulation(sim)
+    if args.sensitivity:
+        import json
+
+        sens = json.loads((args.out_dir / "report.json").read_text())["simulation"]["sensitivity"]
+        print(f"sensitivity: {sens['passed']}/{sens['total']} variations pass")
+        for r in sens["runs"]:
+            print(f"  {r['variation']}: {'ok' if r['ok'] else 'FAILED (' + r['cause'] + ')'}, "
+                  f"max slip {r['max_slip_m'] * 1000:.1f} mm / {r['max_slip_rad'] * 57.29577951308232:.1f} deg")
     print(f"report: {args.out_dir / 'report.json'} (simulation), {args.out_dir / 'simulation.png'}")
     return EXIT_OK if sim.ok else EXIT_INFEASIBLE
 

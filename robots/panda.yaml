@@ -17,11 +17,15 @@ q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]           # ra
 base: {xyz: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}                     # default base placement in the world
 gripper:
   max_opening: 0.08     # m
-  e_r: 0.2              # m, soft-finger torsion length
+  e_r: 0.2              # m, soft-finger torsion length of the metric (the paper's SOCP value, not the hand's pads)
   sigma: 0.6            # m, torsional friction coefficient
   f_max: 30.0           # N, per finger
   finger_depth: 0.04    # m, deepest contact below the approach face (TCP 0.045 m beyond the finger base)
   speed: 0.1            # m/s, largest opening rate when closing or opening (the Franka Hand's largest, 0.1 m/s)
   acceleration: 2.0     # m/s^2, of the opening rate (trapezoidal profile; assumed: the Franka Hand does not publish one)
+  # the hand as the physics check simulates it (regrasp_exec/physics), not the metric's model:
+  grasp_force: 30.0    # N per finger, the force a grasp presses with (Franka Hand datasheet: 70 N continuous, 140 N max)
+  pad_width: 0.0175    # m, the rubber fingertip pad across the finger (example-robot-data panda.urdf "rubber tip" box 17.5 x 15.2 x 18.5 mm; its finger.stl tip 17.5 x 17.7 mm)
+  pad_length: 0.0185   # m, the same pad along the approach
   settle_s: 0.1         # s, rest after the fingers move (grasp force builds up / vanishes)
 clearance_margin: 0.003   # m: robot links keep this far from the table and from each other (from the object: > 0, the open fingers pass it close)

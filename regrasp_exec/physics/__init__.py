@@ -8,9 +8,12 @@ robot, table and object (``sim_model``) and the ``simulation`` verdict with its 
 from .._lazy import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "sim_model": ("SimModel", "SimParams", "build_model"),
+    "sim_model": ("ContactParams", "SimModel", "SimParams", "build_model", "contact_params",
+                  "pad_mean_radius"),
+    "sensitivity": ("VARIATIONS", "Variation", "sensitivity"),
     "simulate": (
-        "SimulationResult", "grasp_commands", "plot_simulation", "simulate", "simulate_dir",
+        "CAUSES", "SimulationResult", "grasp_commands", "plot_simulation", "sim_params_record",
+        "simulate", "simulate_dir",
         "write_simulation"
     ),
 })

@@ -3,36 +3,41 @@
 Built at run time from what the project already has, nothing is downloaded:
 
 - the Panda URDF of example-robot-data (its ``package://`` paths resolved to the
-  installed share folder): 9 joints with their limits and effort limits (87 / 12 N m,
-  enforced by MuJoCo), the arm's STL collision meshes, four box pads per finger, and
-  the finger mimic as a joint equality (the Franka hand's fingers are coupled). The
-  ``.dae`` visuals are skipped;
-- the table: the plane ``z = table_height``;
+  installed share folder): 9 joints with their limits and effort limits (87 / 12 N m),
+  the arm's STL collision meshes, the finger boxes, and the finger mimic as a joint
+  equality (the Franka hand's fingers are coupled). The ``.dae`` visuals are skipped;
+- the table: the plane ``z = table_height`` (moved by ``SimParams.table_offset``);
 - the object: a free body, the bounding box of the plan (a cylinder's or a cloud's box,
-  as the metric models it), with the plan's mass spread uniformly (its centre of mass
-  is the box centre, as in the metric).
+  as the metric models it), with the plan's mass (times ``mass_scale``) and the inertia
+  of a uniform box, its centre of mass at the box centre (plus ``com_offset``).
 
-Contacts follow the metric's models (DESIGN.md section 4). Finger pad / object
-contacts have ``condim 4``: Coulomb friction ``mu`` (``environment.friction.gripper``,
-or ``--sim-friction``) and torsional friction ``mu * e_r`` in an elliptic cone, which is
-the soft-finger cone ``||(fx, fy, mz / e_r)|| <= mu fz`` exactly. Object / table
-contacts have ``condim 3`` and ``environment.friction.table``. The object also touches
-the hand and links (plain contacts); the robot never touches the table here (the
-planner keeps its clearance) nor itself. ``noslip`` iterations remove the creep of
+The contacts are the hand's, not the grasp metric's (:class:`ContactParams`): each
+finger touches the object through one soft contact at the centre of its rubber pad
+(``gripper.pad_width`` x ``gripper.pad_length`` of the robot file), ``condim 6``:
+Coulomb friction ``mu`` (``environment.friction.gripper``, or ``--sim-friction``), a
+torsional coefficient ``mu * r_pad`` (``r_pad``: the mean distance of the pad's area
+from its centre, the lever of uniform pressure: 6.9 mm for 17.5 x 18.5 mm) and a rolling
+coefficient of a sixth of the pad's size (the middle-third rule: the largest moment the
+pad carries with its whole face still pressed). Nothing comes from the metric's ``e_r``
+or ``sigma``. The finger's other boxes touch the object too (plain contacts: an
+object pressed against the finger's side). Object / table contacts have ``condim 3``
+and ``environment.friction.table``. The arm's links and the fingers collide with the
+table and the object (not with each other). ``noslip`` iterations remove the creep of
 MuJoCo's soft friction, which would otherwise let a held object drift by several
-millimetres over a few seconds (measured on ``spam_pour``: 7.7 degrees without them).
+millimetres over a few seconds.
 
-Actuators: a motor per arm joint (the torques come from :mod:`regrasp_exec.physics.simulate`'s
-computed-torque loop) and one force-limited position actuator on the first finger
-joint: through the mimic equality, its force ``2 f_max`` squeezes with ``f_max`` per
-finger (``gripper.f_max`` of the robot file).
+Actuators: a motor per arm joint (the torques come from :mod:`.simulate`'s computed-torque
+loop, clamped by MuJoCo to the effort limits) and one force-limited position actuator on
+the first finger joint: through the mimic equality, its force ``2 F`` squeezes with the
+grasp force ``F`` per finger (``gripper.grasp_force`` of the robot file, what the
+execution commands).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -42,43 +47,111 @@ from ..kinematics.robots import share_dir
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SimModel", "SimParams", "build_model"]
+__all__ = ["ContactParams", "SimModel", "SimParams", "build_model", "contact_params",
+           "pad_mean_radius"]
 
 FINGER_BODIES = ("panda_leftfinger", "panda_rightfinger")
+#: End-pose tolerance (m, rad) of a segment by kind, and for any other kind.
+END_TOL = {"pivot": (0.010, math.radians(5.0)), "slide": (0.010, math.radians(3.0)),
+           "pickup": (0.010, math.radians(5.0)), "pour": (0.015, math.radians(5.0))}
+END_TOL_OTHER = (0.010, math.radians(5.0))
 
 
 @dataclass(frozen=True)
 class SimParams:
-    """Settings of the physics check.
+    """Settings of the physics check (every one is recorded in ``simulation.params``).
 
     Attributes:
         timestep: Simulation step (s); the trajectory's 1 kHz.
         gripper_friction: Overrides the plan's gripper friction (``--sim-friction``).
-        joint_bandwidth: Natural frequency of the computed-torque loop (rad/s).
+        torsion: Overrides the pads' torsional coefficient (m; default ``mu * r_pad``).
+        grasp_force: Overrides the finger force (N per finger; default the robot file's).
+        mass_scale: The object's mass times this.
+        com_offset: (3,) the object's centre of mass moved this far from the box centre
+            (m, object frame).
+        table_offset: The table (and the object resting on it) this much higher (m)
+            than the plan says.
+        solver: MuJoCo solver (``Newton``, ``CG`` or ``PGS``).
+        iterations: Solver iterations.
         noslip_iterations: MuJoCo noslip post-solver iterations.
+        joint_bandwidth: Natural frequency of the computed-torque loop (rad/s).
         finger_kp, finger_kv: Finger position gains (N/m, N s/m).
         finger_armature: Reflected inertia of each finger drive (kg).
-        squeeze: While grasping, the finger target is this far (m, per finger) inside
-            the grasp: the actuator then saturates at its force limit.
-        mimic_timeconst: Time constant of the finger coupling (s): stiff, so that the
-            fingers centre the object as the coupled Franka fingers do.
-        pose_tol_m, pose_tol_rad: A segment ends within these of its planned pose;
-            more slip than these in the hand, or off the plan at rest, is a failure.
+        mimic_timeconst: Time constant of the finger coupling (s).
+        slip_tol_m, slip_tol_rad: More motion than these of the object in the hand while
+            carried is a slip (the size that changes a grasp: a sixth of the pad).
+        rest_tol_m, rest_tol_rad: Not held, the object stays within these of its plan.
+        end_tol: Per segment kind, (m, rad) within which a segment ends on its planned
+            pose (:data:`END_TOL`; other kinds :data:`END_TOL_OTHER`).
         contact_loss_s: A finger without contact for this long while carrying has lost it.
+        robot_contact_n: A robot link or finger pressing on the table with more than
+            this (N) touches it.
     """
 
     timestep: float = 0.001
     gripper_friction: float | None = None
-    joint_bandwidth: float = 200.0
+    torsion: float | None = None
+    grasp_force: float | None = None
+    mass_scale: float = 1.0
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    table_offset: float = 0.0
+    solver: str = "Newton"
+    iterations: int = 100
     noslip_iterations: int = 5
-    finger_kp: float = 2.0e4
+    joint_bandwidth: float = 200.0
+    finger_kp: float = 1.0e5
     finger_kv: float = 50.0
     finger_armature: float = 0.05
-    squeeze: float = 0.01
     mimic_timeconst: float = 0.002
-    pose_tol_m: float = 0.01
-    pose_tol_rad: float = math.radians(5.0)
+    slip_tol_m: float = 0.003
+    slip_tol_rad: float = math.radians(2.0)
+    rest_tol_m: float = 0.010
+    rest_tol_rad: float = math.radians(5.0)
+    end_tol: dict = field(default_factory=lambda: dict(END_TOL))
     contact_loss_s: float = 0.05
+    robot_contact_n: float = 1.0
+
+    def end_tolerance(self, kind: str) -> tuple[float, float]:
+        """(m, rad) end-pose tolerance of a segment of this kind."""
+        return tuple(self.end_tol.get(kind, END_TOL_OTHER))
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """The simulated hand's contact (per finger pad) and the forces.
+
+    Attributes:
+        mu: Sliding friction of the pads (Coulomb).
+        torsion: Torsional coefficient (m): ``|mz| <= torsion fz``.
+        rolling: Rolling coefficient (m).
+        pad_size: (width, length) of a pad (m).
+        grasp_force: Normal force of each finger (N).
+        mu_table: Object / table friction.
+    """
+
+    mu: float
+    torsion: float
+    rolling: float
+    pad_size: tuple[float, float]
+    grasp_force: float
+    mu_table: float
+
+
+def pad_mean_radius(width: float, length: float, n: int = 201) -> float:
+    """Mean distance of a ``width`` x ``length`` rectangle's area from its centre (m):
+    the torsion lever of a pad under uniform pressure."""
+    x = (np.arange(n) + 0.5) / n - 0.5
+    X, Y = np.meshgrid(width * x, length * x)
+    return float(np.hypot(X, Y).mean())
+
+
+def contact_params(gripper, mu: float, mu_table: float, params: SimParams) -> ContactParams:
+    """The contact parameters of a run from the robot file's hand and the plan's friction."""
+    w, ln = float(gripper.pad_width), float(gripper.pad_length)
+    torsion = mu * pad_mean_radius(w, ln) if params.torsion is None else float(params.torsion)
+    force = float(gripper.grasp_force if params.grasp_force is None else params.grasp_force)
+    return ContactParams(mu=float(mu), torsion=torsion, rolling=min(w, ln) / 6.0,
+                         pad_size=(w, ln), grasp_force=force, mu_table=float(mu_table))
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,8 +166,9 @@ class SimModel:
         tcp_site: Site id of the TCP.
         finger_geoms: Geom ids of the left and the right finger.
         object_geom: Geom id of the object.
-        friction: (gripper, table) coefficients used.
-        f_max: Finger force limit (N, per finger).
+        table_geom: Geom id of the table.
+        robot_bodies: Body ids of the robot (links and fingers).
+        contact: The contact parameters simulated.
         torque_limit: (7,) arm joint effort limits (N m) that MuJoCo enforces.
     """
 
@@ -106,8 +180,9 @@ class SimModel:
     tcp_site: int
     finger_geoms: tuple[tuple[int, ...], tuple[int, ...]]
     object_geom: int
-    friction: tuple[float, float]
-    f_max: float
+    table_geom: int
+    robot_bodies: frozenset
+    contact: ContactParams
     torque_limit: np.ndarray
 
 
@@ -126,30 +201,38 @@ def _robot_spec(robot_spec) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_string(text)
 
 
+def _pad_of(spec_geoms) -> int:
+    """Index (in the finger's geoms) of the box whose face is the pad: the one furthest
+    along the finger (the rubber tip)."""
+    return int(np.argmax([float(g.pos[2]) if g.type == mujoco.mjtGeom.mjGEOM_BOX else -np.inf
+                          for g in spec_geoms]))
+
+
 def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oMobj0: np.ndarray,
                 mass: float, friction_gripper: float, friction_table: float,
                 params: SimParams | None = None) -> SimModel:
     """Build and compile the model of a run.
 
     Args:
-        robot_spec: The robot (:class:`regrasp_exec.plan.parse.RobotSpec`).
+        robot_spec: The robot (:class:`regrasp_exec.plan.RobotSpec`).
         oMbase: Robot base in the world (4x4).
-        table_height: The table plane (m).
+        table_height: The table plane (m), as planned.
         extents: (3,) the object's bounding box (m).
-        oMobj0: The object's initial pose (4x4, box centre).
-        mass: Object mass (kg).
+        oMobj0: The object's initial pose (4x4, box centre), as planned.
+        mass: Object mass (kg), as planned.
         friction_gripper, friction_table: Coulomb coefficients (the plan's, or an override).
-        params: Settings.
+        params: Settings (and the varied quantities of a sensitivity run).
     """
     params = params or SimParams()
+    cp = contact_params(robot_spec.gripper, friction_gripper, friction_table, params)
     spec = _robot_spec(robot_spec)
     opt = spec.option
     opt.timestep = params.timestep
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{params.solver.upper()}")
+    opt.iterations = int(params.iterations)
     opt.noslip_iterations = params.noslip_iterations
-    mu, mu_t = float(friction_gripper), float(friction_table)
-    g = robot_spec.gripper
 
     bodies = {b.name: b for b in spec.bodies}
     base = bodies["panda_link0"]
@@ -159,16 +242,19 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     base.pos = R0 @ np.asarray(base.pos, float) + p0
     base.quat = _quat(R0 @ Rb.reshape(3, 3))
 
+    # contype / conaffinity: links 1 / 0, fingers 2 / 0 (their pads touch the object through
+    # explicit pairs only), table 0 / 3 (links and fingers), object 0 / 1 (links)
     finger_names: tuple[list[str], list[str]] = ([], [])
     for i, geom in enumerate(spec.geoms):
         geom.name = f"robot_geom{i}"
         side = FINGER_BODIES.index(geom.parent.name) if geom.parent.name in FINGER_BODIES else -1
-        if side >= 0:  # the pads touch the object through explicit pairs only
-            geom.contype, geom.conaffinity = 0, 0
+        if side >= 0:
+            geom.contype, geom.conaffinity = 2, 0
             finger_names[side].append(geom.name)
-        else:  # links touch the object, never each other nor the table
+        else:
             geom.contype, geom.conaffinity = 1, 0
-        geom.friction = [mu, 0.005, 0.0001]
+        geom.condim = 3
+        geom.friction = [cp.mu, 0.0, 0.0]
     if not all(finger_names):
         raise RobotFileError(robot_spec.path, "urdf", f"collision geometry on {FINGER_BODIES}",
                              [len(f) for f in finger_names])
@@ -177,25 +263,55 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     for j in spec.joints:
         if j.name in robot_spec.finger_joints:
             j.armature = params.finger_armature
+            # the URDF's finger effort (100 N) would cap the squeeze below 2 F; the
+            # actuator's force range is the hand's limit
+            j.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
     bodies[robot_spec.tcp_frame].add_site(name="tcp")
 
-    world = spec.worldbody
-    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
-                   pos=[0, 0, float(table_height)], contype=0, conaffinity=0)
-    M0 = np.asarray(oMobj0, float)
-    body = world.add_body(name="object", pos=M0[:3, 3], quat=_quat(M0[:3, :3]))
-    body.add_freejoint(name="object")
-    body.add_geom(name="object", type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=0.5 * np.asarray(extents, float), mass=float(mass), contype=0,
-                  conaffinity=1, friction=[mu, 0.005, 0.0001])
-    for name in finger_names[0] + finger_names[1]:
-        spec.add_pair(geomname1=name, geomname2="object", condim=4,
-                      friction=[mu, mu, mu * g.e_r, 0.0, 0.0])
-    spec.add_pair(geomname1="table", geomname2="object", condim=3,
-                  friction=[mu_t, mu_t, 0.0, 0.0, 0.0])
+    # one soft contact per pad: a sphere inside the rubber tip box whose pole is the
+    # centre of the pad's face (its radius the box's half thickness)
+    pad_names = []
+    for side, finger in enumerate(FINGER_BODIES):
+        geoms = [g for g in spec.geoms if g.parent.name == finger]
+        tip = geoms[_pad_of(geoms)]
+        r = float(tip.size[1])  # MuJoCo box sizes are half sizes
+        finger_names[side].remove(tip.name)  # it touches the table, the object the sphere
+        name = f"pad_{side}"
+        bodies[finger].add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
+                                pos=np.asarray(tip.pos, float), contype=0, conaffinity=0,
+                                mass=0.0, group=3)
+        pad_names.append(name)
+        finger_names[side].append(name)
 
-    # what the run records at every step, computed by MuJoCo: the TCP pose, and how many
-    # contacts each finger has with the object
+    world = spec.worldbody
+    table_z = float(table_height) + float(params.table_offset)
+    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
+                   pos=[0, 0, table_z], contype=0, conaffinity=3, friction=[cp.mu_table, 0, 0])
+    M0 = np.asarray(oMobj0, float).copy()
+    M0[2, 3] += float(params.table_offset)
+    ext = np.asarray(extents, float)
+    m_obj = float(mass) * float(params.mass_scale)
+    body = world.add_body(name="object", pos=M0[:3, 3], quat=_quat(M0[:3, :3]))
+    body.explicitinertial = True
+    body.mass = m_obj
+    body.ipos = np.asarray(params.com_offset, float)
+    body.inertia = m_obj / 12.0 * np.array([ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2,
+                                            ext[0] ** 2 + ext[1] ** 2])
+    body.add_freejoint(name="object")
+    body.add_geom(name="object", type=mujoco.mjtGeom.mjGEOM_BOX, size=0.5 * ext, contype=0,
+                  conaffinity=1, condim=3, friction=[cp.mu, 0.0, 0.0])
+    for name in finger_names[0] + finger_names[1]:
+        if name in pad_names:
+            spec.add_pair(geomname1=name, geomname2="object", condim=6,
+                          friction=[cp.mu, cp.mu, cp.torsion, cp.rolling, cp.rolling])
+        else:  # the finger's boxes: its sides and back (not its pad face, the sphere's)
+            spec.add_pair(geomname1=name, geomname2="object", condim=3,
+                          friction=[cp.mu, cp.mu, 0.0, 0.0, 0.0])
+    spec.add_pair(geomname1="table", geomname2="object", condim=3,
+                  friction=[cp.mu_table, cp.mu_table, 0.0, 0.0, 0.0])
+
+    # what the run records at every step, computed by MuJoCo: the TCP pose, how many
+    # contacts each finger has with the object, and the robot's contact with the table
     spec.add_sensor(name="tcp_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname="tcp")
     spec.add_sensor(name="tcp_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
@@ -204,6 +320,10 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         spec.add_sensor(name=f"{finger}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])
+    first = robot_spec_first_link(spec)
+    spec.add_sensor(name="robot_table", type=mujoco.mjtSensor.mjSENS_CONTACT,  # found, net force
+                    objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=first,
+                    reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="table", intprm=[3, 3, 1])
     for j in robot_spec.arm_joints:
         act = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()
@@ -211,11 +331,14 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
                             trntype=mujoco.mjtTrn.mjTRN_JOINT)
     act.set_to_position(kp=params.finger_kp, kv=params.finger_kv)
     act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    act.forcerange = [-2.0 * g.f_max, 2.0 * g.f_max]
+    act.forcerange = [-2.0 * cp.grasp_force, 2.0 * cp.grasp_force]
 
     model = spec.compile()
     arm = list(robot_spec.arm_joints)
     fingers = [model.geom(n).id for n in finger_names[0]], [model.geom(n).id for n in finger_names[1]]
+    root = model.body(first).id
+    robot = frozenset(b for b in range(model.nbody)
+                      if b == root or _descends(model, b, root))
     sim = SimModel(
         model=model,
         arm_qpos=np.array([model.joint(j).qposadr[0] for j in arm]),
@@ -225,10 +348,27 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         tcp_site=int(model.site("tcp").id),
         finger_geoms=(tuple(fingers[0]), tuple(fingers[1])),
         object_geom=int(model.geom("object").id),
-        friction=(mu, mu_t),
-        f_max=float(g.f_max),
+        table_geom=int(model.geom("table").id),
+        robot_bodies=robot,
+        contact=cp,
         torque_limit=np.array([model.jnt_actfrcrange[model.joint(j).id, 1] for j in arm]),
     )
     logger.debug("MuJoCo model: nq=%d nv=%d ngeom=%d npair=%d", model.nq, model.nv,
                  model.ngeom, model.npair)
     return sim
+
+
+def robot_spec_first_link(spec: mujoco.MjSpec) -> str:
+    """Name of the robot's first moving body (the child of its fixed base)."""
+    for b in spec.bodies:
+        if b.name != "world" and b.joints and b.name != "object":
+            return b.name
+    raise ValueError("the robot has no moving link")
+
+
+def _descends(model: mujoco.MjModel, b: int, root: int) -> bool:
+    while b > 0:
+        if b == root:
+            return True
+        b = int(model.body_parentid[b])
+    return False

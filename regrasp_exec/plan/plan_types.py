@@ -225,6 +225,10 @@ class GripperSpec:
             trapezoidal velocity profile, at most ``speed``, reached at this acceleration.
         settle_s: Time the fingers rest after moving (s): at the object, for the grasp
             force to build; open, for it to vanish before the arm moves.
+        grasp_force: Force each finger presses with when the hand grasps (N): what the
+            physics check simulates (``f_max`` is the grasp metric's bound).
+        pad_width, pad_length: The finger pad's face (m), across the finger and along the
+            approach: the simulated contact's torsion and rolling come from it.
     """
 
     max_opening: float = 0.08
@@ -235,6 +239,9 @@ class GripperSpec:
     speed: float = 0.1
     acceleration: float = 2.0
     settle_s: float = 0.1
+    grasp_force: float = 30.0
+    pad_width: float = 0.0175
+    pad_length: float = 0.0185
 
     def move_time(self, w0: float, w1: float) -> float:
         """Seconds of a close or an open from opening ``w0`` to ``w1`` (m): the fingers'

@@ -112,7 +112,7 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
     grip = c.mapping(data.get("gripper"), "gripper", GRIPPER_KEYS, "the gripper")
     gripper = GripperSpec(
         **{
-            k: c.number(v, join_key("gripper", k), "positive", "N" if k == "f_max" else "m")
+            k: c.number(v, join_key("gripper", k), "positive", "N" if k in ("f_max", "grasp_force") else "m")
             for k, v in grip.items()
         }
     )
