@@ -5,7 +5,7 @@ trajectory ``--runs`` times, each a fresh model build (URDF, meshes, compile) an
 1 kHz run of the whole trajectory with the computed-torque arm and the contacts. It
 prints the model build time and, per run, the simulated time, the wall time
 (``time.perf_counter``) and the real-time factor (simulated / wall), then the median.
-The issue asks for at least 1x on the 2-core machine and aims at 10x.
+The target (issue 28) is at least 10x real time on the 2-core machine.
 
 Usage: ``.venv/bin/python tools/bench_simulate.py [PLAN] [--runs 5]``
 """

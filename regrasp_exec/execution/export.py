@@ -10,7 +10,7 @@
   ``accelerations`` and ``time_from_start`` (``sec``, ``nanosec``, from the phase's start)
   every ``stride`` samples (default 10: 100 Hz, which a ``joint_trajectory_controller``
   interpolates with quintic splines) and at the phase's last sample. A gripper command
-  is ``grasp`` (closing onto the object: ``width``, ``speed``, ``force`` = ``f_max`` of the
+  is ``grasp`` (closing onto the object: ``width``, ``speed``, ``force`` = ``grasp_force`` of the
   robot file, as ``franka_msgs/action/Grasp`` takes them) or ``move`` (``width``,
   ``speed``); ``speed`` is the largest rate of the planned opening (the gripper's speed
   for a move long enough to reach it). Where the fingers move while the arm moves (they
@@ -155,7 +155,7 @@ def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 
             speed = _peak_rate(width, a, b)
             if grasp[b - 1] and width[b - 1] < width[a]:
                 cmd = (f"command: grasp, width: {_num(width[b - 1])}, speed: {_num(speed)}, "
-                       f"force: {_num(spec.gripper.f_max)}}}")
+                       f"force: {_num(spec.gripper.grasp_force)}}}")
             else:
                 cmd = f"command: move, width: {_num(width[b - 1])}, speed: {_num(speed)}}}"
             out.append(head + "kind: gripper, " + cmd)
@@ -216,7 +216,7 @@ def read_ros2(path: str | Path) -> dict:
 def export_csv(report: dict, trajectory: dict, path: str | Path) -> Path:
     """Write the 1 kHz CSV export (module docstring) of a run to ``path``."""
     spec, names, phases, t, q, phase, qd, qdd, width, grasp = _samples(report, trajectory)
-    force = np.where(grasp, spec.gripper.f_max, 0.0)
+    force = np.where(grasp, spec.gripper.grasp_force, 0.0)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["t"] + names + [f"d_{n}" for n in names] + [f"dd_{n}" for n in names]

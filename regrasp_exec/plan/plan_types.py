@@ -226,7 +226,8 @@ class GripperSpec:
         settle_s: Time the fingers rest after moving (s): at the object, for the grasp
             force to build; open, for it to vanish before the arm moves.
         grasp_force: Force each finger presses with when the hand grasps (N): what the
-            physics check simulates (``f_max`` is the grasp metric's bound).
+            execution commands (export) and the physics check simulates (``f_max`` is the
+            grasp metric's bound).
         pad_width, pad_length: The finger pad's face (m), across the finger and along the
             approach: the simulated contact's torsion and rolling come from it.
     """

@@ -48,7 +48,7 @@ def test_csv_reads_back_as_the_trajectory(run, panda_spec):
     assert np.allclose(back["qd"][inner], np.gradient(npz["q"], 1e-3, axis=0)[inner])
     assert not back["qd"][[0, -1]].any() and not back["qdd"][[0, -1]].any()  # at rest
     grasp = back["gripper_force"] > 0
-    assert set(back["gripper_force"][grasp]) == {panda_spec.gripper.f_max}
+    assert set(back["gripper_force"][grasp]) == {panda_spec.gripper.grasp_force}
     carry = np.isin(npz["phase"], [i for i, n in enumerate(names) if n == "carry"])
     assert grasp[carry].all() and not grasp[npz["phase"] == 0].any()
 
@@ -73,7 +73,7 @@ def test_ros2_reads_back_as_the_trajectory(run, panda_spec):
         assert mine[0] == a and mine[-1] == b - 1 and (np.diff(mine) <= 10).all()
     for s, g in zip([s for s in back["steps"] if s.get("command") == "grasp"],
                     result.report["motion"]["grasps_executed"]):
-        assert s["width"] == pytest.approx(g["width"]) and s["force"] == panda_spec.gripper.f_max
+        assert s["width"] == pytest.approx(g["width"]) and s["force"] == panda_spec.gripper.grasp_force
     # what a joint_trajectory_controller executes (quintic through position, velocity and
     # acceleration at each 10 ms point) is the 1 kHz trajectory within 0.1 mrad
     worst = 0.0
