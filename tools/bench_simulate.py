@@ -4,7 +4,9 @@ Plans a shipped plan once (default plans/cheezit_pivot3.yaml), then simulates it
 trajectory ``--runs`` times, each a fresh model build (URDF, meshes, compile) and a
 1 kHz run of the whole trajectory with the computed-torque arm and the contacts. It
 prints the model build time and, per run, the simulated time, the wall time
-(``time.perf_counter``) and the real-time factor (simulated / wall), then the median.
+(``time.perf_counter``, model build and verdict included), the process's CPU time
+(``time.process_time``: what the wall time is on an idle machine, where other processes do
+not share the cores) and both real-time factors (simulated time over each), then the medians.
 The target (issue 28) is at least 10x real time on the 2-core machine.
 
 Usage: ``.venv/bin/python tools/bench_simulate.py [PLAN] [--runs 5]``
@@ -45,20 +47,22 @@ def main(argv=None) -> int:
                 rep["object"]["box_extents"], result.trajectory["object_pose"][0],
                 rep["object"]["mass"], fr.gripper, fr.table)
     print(f"MuJoCo {mujoco.__version__}; model build {1e3 * (time.perf_counter() - t0):.1f} ms")
-    factors = []
+    factors, cpu_factors = [], []
     for k in range(args.runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sim = simulate(rep, result.trajectory, plan=plan)
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
         span = float(sim.t[-1] - sim.t[0])
-        factors.append(span / sim.wall_time_s)
-        print(f"run {k}: {span:.2f} s simulated ({len(sim.t)} steps of 1 ms) in "
-              f"{sim.wall_time_s:.3f} s stepping, {total:.3f} s with model and metrics: "
-              f"{factors[-1]:.1f}x real time ({span / total:.1f}x overall); ok {sim.ok}, "
-              f"max slip {1e3 * sim.max_slip_m:.2f} mm, TCP tracking "
+        factors.append(span / total)
+        cpu_factors.append(span / cpu)
+        print(f"run {k}: {span:.2f} s simulated ({len(sim.t)} steps of 1 ms) in {total:.3f} s "
+              f"wall ({sim.wall_time_s:.3f} s stepping), {cpu:.3f} s of CPU: {factors[-1]:.1f}x "
+              f"real time by the wall clock, {cpu_factors[-1]:.1f}x by this process's CPU time; "
+              f"ok {sim.ok}, max slip {1e3 * sim.max_slip_m:.2f} mm, TCP tracking "
               f"{1e3 * sim.tracking_error_m:.3f} mm")
-    print(f"{result.plan.name}: median {statistics.median(factors):.1f}x real time "
-          f"over {args.runs} runs")
+    print(f"{result.plan.name}: median {statistics.median(factors):.1f}x real time (wall clock, "
+          f"model and verdict included), {statistics.median(cpu_factors):.1f}x by CPU time, "
+          f"over {args.runs} runs; target 10x")
     return 0
 
 
