@@ -78,6 +78,11 @@ class SimParams:
         finger_kp, finger_kv: Finger position gains (N/m, N s/m).
         finger_armature: Reflected inertia of each finger drive (kg).
         mimic_timeconst: Time constant of the finger coupling (s).
+        pad_timeconst, table_timeconst: Time constant (s) of the finger / object and the
+            object / table contacts (MuJoCo ``solref``): 4 ms, twice the 2-step stability
+            bound of the 1 ms step. MuJoCo's default 20 ms lets a 30 N squeeze sink each pad
+            4.5 mm into the object (measured on ``cheezit_pivot3``), far softer than a
+            rubber pad on a box; 4 ms: 0.35 mm.
         slip_tol_m, slip_tol_rad: More motion than these of the object in the hand while
             carried is a slip (the size that changes a grasp: a sixth of the pad).
         rest_tol_m, rest_tol_rad: Not held, the object stays within these of its plan.
@@ -103,6 +108,8 @@ class SimParams:
     finger_kv: float = 50.0
     finger_armature: float = 0.05
     mimic_timeconst: float = 0.002
+    pad_timeconst: float = 0.004
+    table_timeconst: float = 0.004
     slip_tol_m: float = 0.003
     slip_tol_rad: float = math.radians(2.0)
     rest_tol_m: float = 0.010
@@ -302,13 +309,15 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
                   conaffinity=1, condim=3, friction=[cp.mu, 0.0, 0.0])
     for name in finger_names[0] + finger_names[1]:
         if name in pad_names:
-            spec.add_pair(geomname1=name, geomname2="object", condim=6,
-                          friction=[cp.mu, cp.mu, cp.torsion, cp.rolling, cp.rolling])
+            pair = spec.add_pair(geomname1=name, geomname2="object", condim=6,
+                                 friction=[cp.mu, cp.mu, cp.torsion, cp.rolling, cp.rolling])
         else:  # the finger's boxes: its sides and back (not its pad face, the sphere's)
-            spec.add_pair(geomname1=name, geomname2="object", condim=3,
-                          friction=[cp.mu, cp.mu, 0.0, 0.0, 0.0])
-    spec.add_pair(geomname1="table", geomname2="object", condim=3,
-                  friction=[cp.mu_table, cp.mu_table, 0.0, 0.0, 0.0])
+            pair = spec.add_pair(geomname1=name, geomname2="object", condim=3,
+                                 friction=[cp.mu, cp.mu, 0.0, 0.0, 0.0])
+        pair.solref = [params.pad_timeconst, 1.0]
+    pair = spec.add_pair(geomname1="table", geomname2="object", condim=3,
+                         friction=[cp.mu_table, cp.mu_table, 0.0, 0.0, 0.0])
+    pair.solref = [params.table_timeconst, 1.0]
 
     # what the run records at every step, computed by MuJoCo: the TCP pose, how many
     # contacts each finger has with the object, and the robot's contact with the table
