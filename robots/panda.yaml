@@ -24,7 +24,7 @@ gripper:
   speed: 0.1            # m/s, largest opening rate when closing or opening (the Franka Hand's largest, 0.1 m/s)
   acceleration: 2.0     # m/s^2, of the opening rate (trapezoidal profile; assumed: the Franka Hand does not publish one)
   # the hand as the physics check simulates it (regrasp_exec/physics), not the metric's model:
-  grasp_force: 30.0    # N per finger, the force a grasp is commanded (export) and simulated with (Franka Hand datasheet: 70 N continuous, 140 N max)
+  grasp_force: 70.0    # N per finger, the force a grasp is commanded (export) and simulated with: the Franka Hand's continuous force (datasheet: 70 N continuous, 140 N max)
   pad_width: 0.0175    # m, the rubber fingertip pad across the finger (example-robot-data panda.urdf "rubber tip" box 17.5 x 15.2 x 18.5 mm; its finger.stl tip 17.5 x 17.7 mm)
   pad_length: 0.0185   # m, the same pad along the approach
   settle_s: 0.1         # s, rest after the fingers move (grasp force builds up / vanishes)

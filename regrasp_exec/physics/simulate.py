@@ -386,17 +386,29 @@ def _evaluate(report, trajectory, params, S, tcp, contacts, tcp_err, ratio, tabl
         both = _runs(~contacts[idx].any(axis=1), n_loss)
         one = _runs(~contacts[idx].all(axis=1), n_loss)
         fell = both is not None and off[idx[both]:idx[-1] + 1].any()
+        # a slip is timed from its onset (a third of the tolerance, not crossed back before
+        # the tolerance is): what the arm feels of it (torque peaks) comes after, not before
+        onset = None
+        if bad.size:
+            small = (slip_m[idx[:bad[0] + 1]] > params.slip_tol_m / 3) | (
+                slip_r[idx[:bad[0] + 1]] > params.slip_tol_rad / 3)
+            onset = idx[int(np.flatnonzero(~small)[-1]) + 1 if (~small).any() else 0]
         if bad.size and not fell:  # a slip that ends in a fall is the fall
             k = idx[bad[0]]
-            events.append((t[k], "slip", f"the object slipped {slip_m[k] * 1e3:.1f} mm / "
-                           f"{np.degrees(slip_r[k]):.1f} deg in the hand at t = {t[k]:.3f} s "
-                           f"({what}; at most {slip_m[idx].max() * 1e3:.1f} mm / "
-                           f"{np.degrees(slip_r[idx].max()):.1f} deg)", k))
+            events.append((t[onset], "slip", f"the object slipped {slip_m[k] * 1e3:.1f} mm / "
+                           f"{np.degrees(slip_r[k]):.1f} deg in the hand at t = {t[k]:.3f} s, "
+                           f"from t = {t[onset]:.3f} s ({what}; at most "
+                           f"{slip_m[idx].max() * 1e3:.1f} mm / {np.degrees(slip_r[idx].max()):.1f}"
+                           " deg)", onset))
         if fell:
             dropped = True
             k = idx[both]
-            events.append((t[k], "drop", f"both fingers lost contact at t = {t[k]:.3f} s ({what})"
-                           f" and the object fell {pos_err[idx[-1]] * 1e3:.0f} mm from the plan", k))
+            k0 = k if onset is None else min(k, onset)
+            events.append((t[k0], "drop", f"both fingers lost contact at t = {t[k]:.3f} s ({what}"
+                           + ("" if onset is None or onset >= k else
+                              f", slipping from t = {t[onset]:.3f} s")
+                           + f") and the object fell {pos_err[idx[-1]] * 1e3:.0f} mm from the plan",
+                           k0))
         elif one is not None:
             k = idx[one]
             events.append((t[k], "lost_contact", f"a finger lost contact for at least "

@@ -138,7 +138,7 @@ def test_low_friction_slip_is_bracketed_by_mg_against_2_mu_f(pickup):
     assert "overridden: friction_gripper, torsion" in slip.detail
     k = carry[0] + int(np.flatnonzero(slip.slip_m[carry] > 0.003)[0])  # it slipped here
     assert carry[0] < k <= carry[-1] and slip.failure_segments == (0,)
-    assert slip.t[k] <= slip.failure_time <= slip.t[carry[-1]]  # a slip, or a fall after it
+    assert slip.t[carry[0]] < slip.failure_time <= slip.t[k]  # timed from its onset
     assert slip.contacts[carry[0]:k].all()  # both fingers touched it until it slipped
     assert slip.max_slip_m > 0.01  # it slid down between the pads
     rise = [s.object_pose[carry[-1], 2, 3] - s.object_pose[carry[0], 2, 3] for s in (hold, slip)]
@@ -255,11 +255,11 @@ def test_sensitivity_reports_each_variation(pickup, capsys):
 
 def test_cli_simulate_exit_codes(pickup, capsys):
     _, out = pickup
-    assert main(["simulate", str(out), "--sim-friction", "0.03"]) == 1
+    assert main(["simulate", str(out), "--sim-friction", "0.01"]) == 1
     assert "FAILED (drop)" in capsys.readouterr().out  # it slides out between the pads
     rep = json.loads((out / "report.json").read_text())["simulation"]
     assert rep["cause"] == "drop" and rep["overridden"] == ["friction_gripper"]
-    assert rep["params"]["friction_gripper"] == 0.03
+    assert rep["params"]["friction_gripper"] == 0.01
     assert main(["simulate", str(out)]) == 0
     assert "physics (MuJoCo): ok" in capsys.readouterr().out
     assert main(["simulate", str(out / "missing")]) == 2
