@@ -127,8 +127,10 @@ def _physics_failures(records: list[dict]) -> list[str]:
              r["physics"].get("detail", "")]
             for r in sims if not r["physics"]["ok"]]
     head = (f"## Physics (MuJoCo)\n\n{sum(r['physics']['ok'] for r in sims)} of {len(sims)} "
-            "feasible motions pass (every segment ends within 1 cm and 5 deg of its planned "
-            "pose, nothing slips more, nothing falls).")
+            "feasible motions pass (with the hand's own contact parameters: every segment ends "
+            "within its kind's tolerance of its planned pose, nothing slips more than 3 mm / 2 deg "
+            "in the hand, falls, touches the table with the robot or needs more than the joints' "
+            "effort limits; `physics.params` of each trial lists them).")
     return [head + ("\n\n" + _markdown(
         ["trial", "cause", "max slip (mm / deg)", "worst end error (mm / deg)",
          "grasp eta_n (min per grasp)", "grasp eta (min per grasp)", "what happened"], rows)
