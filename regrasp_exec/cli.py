@@ -336,12 +336,14 @@ def _cmd_tasks(args) -> int:
 def _cmd_simulate(args) -> int:
     from .physics.simulate import simulate_dir
 
-    sim = simulate_dir(args.out_dir, _sim_params(args), sensitivity=args.sensitivity)
-    _print_simulation(sim)
     if args.sensitivity:
-        import json
+        from .physics.sensitivity import sensitivity_dir
 
-        sens = json.loads((args.out_dir / "report.json").read_text())["simulation"]["sensitivity"]
+        sim, sens = sensitivity_dir(args.out_dir, _sim_params(args))
+    else:
+        sim, sens = simulate_dir(args.out_dir, _sim_params(args)), None
+    _print_simulation(sim)
+    if sens is not None:
         print(f"sensitivity: {sens['passed']}/{sens['total']} variations pass")
         for r in sens["runs"]:
             print(f"  {r['variation']}: {'ok' if r['ok'] else 'FAILED (' + r['cause'] + ')'}, "

@@ -10,9 +10,10 @@ from .._lazy import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "sim_model": ("ContactParams", "SimModel", "SimParams", "build_model", "contact_params",
                   "pad_mean_radius"),
-    "sensitivity": ("VARIATIONS", "Variation", "sensitivity"),
+    "sensitivity": ("VARIATIONS", "Variation", "sensitivity", "sensitivity_dir"),
     "simulate": (
-        "CAUSES", "SimulationResult", "grasp_commands", "plot_simulation", "sim_params_record",
+        "CAUSES", "SimulationResult", "grasp_commands", "plot_simulation", "read_run",
+        "sim_params_record",
         "simulate", "simulate_dir",
         "write_simulation"
     ),

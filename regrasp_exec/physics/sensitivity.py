@@ -16,15 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from pathlib import Path
 
 import numpy as np
 
 from .sim_model import SimParams, contact_params
-from .simulate import simulate
+from .simulate import SimulationResult, read_run, simulate, write_simulation
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["VARIATIONS", "Variation", "sensitivity"]
+__all__ = ["VARIATIONS", "Variation", "sensitivity", "sensitivity_dir"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,3 +86,18 @@ def sensitivity(report: dict, trajectory: dict, plan, params: SimParams | None =
                      "max_slip_rad": round(sim.max_slip_rad, 7), "detail": sim.detail})
         logger.info("sensitivity %s: %s", v.label, "ok" if sim.ok else sim.cause)
     return {"runs": runs, "passed": sum(r["ok"] for r in runs), "total": len(runs)}
+
+
+def sensitivity_dir(out_dir: str | Path, params: SimParams | None = None
+                    ) -> tuple[SimulationResult, dict]:
+    """``regrasp simulate OUT_DIR --sensitivity``: the run simulated as it is and with
+    each variation; written to the folder (``simulation`` with its ``sensitivity``)."""
+    from ..plan.parse import load_plan
+
+    out = Path(out_dir)
+    report, trajectory = read_run(out)
+    plan = load_plan(report["plan_file"])
+    result = simulate(report, trajectory, plan=plan, params=params)
+    sens = sensitivity(report, trajectory, plan, params)
+    write_simulation(out, result, trajectory, sens)
+    return result, sens

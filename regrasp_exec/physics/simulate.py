@@ -48,7 +48,7 @@ from .sim_model import ContactParams, SimParams, build_model
 logger = logging.getLogger(__name__)
 
 __all__ = ["CAUSES", "SimParams", "SimulationResult", "grasp_commands", "plot_simulation",
-           "sim_params_record", "simulate", "simulate_dir", "write_simulation"]
+           "read_run", "sim_params_record", "simulate", "simulate_dir", "write_simulation"]
 
 CAUSES = ("torque_limit", "robot_table", "slip", "drop", "lost_contact", "table")
 GRASP_WIDTH_TOL = 1e-4  # m: the planned opening is at the grasp width
@@ -476,7 +476,8 @@ def _evaluate(report, trajectory, params, S, tcp, contacts, tcp_err, ratio, tabl
         wall_time_s=wall)
 
 
-def _read_run(out_dir: Path) -> tuple[dict, dict]:
+def read_run(out_dir: Path) -> tuple[dict, dict]:
+    """``report.json`` and ``trajectory.npz`` of a run's folder (bad input: InputError)."""
     rep_path, traj_path = out_dir / "report.json", out_dir / "trajectory.npz"
     if not rep_path.is_file():
         raise InputError(str(out_dir), "report.json", "the folder of a `regrasp run`", "missing")
@@ -489,23 +490,14 @@ def _read_run(out_dir: Path) -> tuple[dict, dict]:
     return report, trajectory
 
 
-def simulate_dir(out_dir: str | Path, params: SimParams | None = None,
-                 sensitivity: bool = False) -> SimulationResult:
-    """``regrasp simulate OUT_DIR [--sensitivity]``: simulate a run's ``report.json`` and
-    ``trajectory.npz`` (and the variations of :mod:`.sensitivity`) and write the results
-    there (:func:`write_simulation`)."""
-    from ..plan.parse import load_plan
-
+def simulate_dir(out_dir: str | Path, params: SimParams | None = None) -> SimulationResult:
+    """``regrasp simulate OUT_DIR``: simulate a run's ``report.json`` and ``trajectory.npz``
+    and write the results there (:func:`write_simulation`; with the variations:
+    :func:`.sensitivity.sensitivity_dir`)."""
     out = Path(out_dir)
-    report, trajectory = _read_run(out)
-    plan = load_plan(report["plan_file"])
-    result = simulate(report, trajectory, plan=plan, params=params)
-    sens = None
-    if sensitivity:
-        from .sensitivity import sensitivity as run_sensitivity
-
-        sens = run_sensitivity(report, trajectory, plan, params)
-    write_simulation(out, result, trajectory, sens)
+    report, trajectory = read_run(out)
+    result = simulate(report, trajectory, params=params)
+    write_simulation(out, result, trajectory)
     return result
 
 
