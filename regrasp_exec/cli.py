@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes that try a group's grasps (default: 2 on a machine with 2 "
                         "or more cores, else 1; the motion is the same for any number)")
+    r.add_argument("--hand-metric", action="store_true",
+                   help="rank the grasps with the Franka Hand's pads (gripper.pad_*, grasp_force) in the "
+                        "grasp metric instead of the paper's soft finger (e_r, f_max)")
     r.add_argument("--relax", action="store_true",
                    help="relax each grasp's joint path along the arm's self-motion: faster "
                         "carries, but in MuJoCo more objects slip on pivots (DESIGN.md)")
@@ -81,6 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                         "regrasp run compares 2)")
     w.add_argument("--last-grasp-choices", type=int, default=None, metavar="N",
                    help="the same for the last group (default 2; regrasp run compares 3)")
+    w.add_argument("--hand-metric", action="store_true",
+                   help="grasps by the hand's pads in the metric (regrasp run --hand-metric)")
     w.add_argument("--relax", action="store_true",
                    help="relax each grasp's joint path along the arm's self-motion (regrasp run --relax)")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
@@ -187,7 +192,8 @@ def _cmd_run(args) -> int:
 
         result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
                                                 metric_solver=args.metric_solver,
-                                                workers=workers, relax=args.relax), pool=pool)
+                                                workers=workers, relax=args.relax,
+                                                hand_metric=args.hand_metric), pool=pool)
         out = args.out or Path("out") / result.plan.name
         paths = write_outputs(result, out, pool=pool)
     sim = None
@@ -309,6 +315,7 @@ def _cmd_sweep(args) -> int:
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
         out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, relax=args.relax,
+        hand_metric=args.hand_metric,
         **choices,
     ), progress=sys.stderr)
     print(summary.table)

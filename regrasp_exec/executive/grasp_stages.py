@@ -23,9 +23,27 @@ def object_geometry(plan: Plan):
     return obj, segments
 
 
+def metric_params(plan: Plan, options: RunOptions):
+    """The grasp metric's parameters: the paper's soft finger (``gripper.e_r``, ``sigma``,
+    ``f_max``), or with ``options.hand_metric`` the hand's pads (``e_r`` the pads' torsion
+    lever, ``f_max`` the grasp force; ``sigma`` stays, its bound then slack)."""
+    from ..metric.grasp_metric import MetricParams
+
+    grip = plan.robot.gripper
+    hand = bool(getattr(options, "hand_metric", False))
+    return MetricParams(
+        mass=plan.object.mass,
+        mu=plan.environment.friction.gripper,
+        e_r=grip.pad_radius if hand else grip.e_r,
+        sigma=grip.sigma,
+        f_max=grip.grasp_force if hand else grip.f_max,
+        mu_env=plan.environment.friction.table,
+    )
+
+
 def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from ..grasps.grasp_poses import explain_ungraspable, graspable_mask
-    from ..metric.grasp_metric import MetricParams, evaluate_segments, make_candidates
+    from ..metric.grasp_metric import evaluate_segments, make_candidates
     from ..metric.partition import explain_partition_difference, minimal_partition
     from ..metric.regions import GAMMA_ANY, grasping_regions, holdable_regions
 
@@ -38,14 +56,7 @@ def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     )
     timings["geometry"] = time.perf_counter() - t0
 
-    params = MetricParams(
-        mass=plan.object.mass,
-        mu=plan.environment.friction.gripper,
-        e_r=grip.e_r,
-        sigma=grip.sigma,
-        f_max=grip.f_max,
-        mu_env=plan.environment.friction.table,
-    )
+    params = metric_params(plan, options)
     t0 = time.perf_counter()
     metric = evaluate_segments(cands, obj, segments, params, solver=options.metric_solver)
     timings["metric"] = time.perf_counter() - t0

@@ -32,10 +32,11 @@ class _GroupLoop(_Tries):
             put down this way (tilted: it would not rest on a face).
         """
         from ..grasps.grasp_poses import graspable_mask
-        from ..metric.grasp_metric import MetricParams, evaluate_segments
+        from ..metric.grasp_metric import evaluate_segments
         from ..metric.regions import normalize
         from ..plan.parse import Motion
         from ..plan.screws import box_vertices, plan_segments
+        from .grasp_stages import metric_params
 
         self.put_down_after.add(after)
 
@@ -56,9 +57,7 @@ class _GroupLoop(_Tries):
         place = dataclasses.replace(place, kind="place")
         plan = st.plan
         grip = plan.robot.gripper
-        params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,
-                              e_r=grip.e_r, sigma=grip.sigma, f_max=grip.f_max,
-                              mu_env=plan.environment.friction.table)
+        params = metric_params(plan, self.options)
         eta = evaluate_segments(st.candidates, st.obj, [place, lift], params,
                                 solver=self.options.metric_solver).eta
         held = np.isfinite(eta) & (eta > 0) & np.asarray(st.candidates.supported)[None]

@@ -37,6 +37,12 @@ class RunOptions:
             first: faster carries (the 48-trial sweep's median task 5.38 -> 5.18 s), but in
             MuJoCo the faster pivots make more objects slip in the hand (35 of its 48
             motions pass instead of 47), so it is not the default (DESIGN.md).
+        hand_metric: Rank and hold the grasps with the Franka Hand's own contact in the
+            grasp metric (``e_r`` the pads' torsion lever ``gripper.pad_radius``, 6.9 mm,
+            ``f_max`` the hand's ``gripper.grasp_force``) instead of the paper's soft finger
+            (``gripper.e_r``, ``f_max``): every motion of the README sweep then holds in the
+            physics check, but 2 of its 48 trials find none and the median robot time grows
+            by about a quarter, so it is not the default (DESIGN.md).
     """
 
     motion: bool = True
@@ -48,6 +54,7 @@ class RunOptions:
     last_choice_tries: int = 2
     workers: int = 1
     relax: bool = False
+    hand_metric: bool = False
 
 
 @dataclass(frozen=True, eq=False)

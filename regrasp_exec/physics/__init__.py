@@ -8,8 +8,7 @@ robot, table and object (``sim_model``) and the ``simulation`` verdict with its 
 from .._lazy import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "sim_model": ("ContactParams", "SimModel", "SimParams", "build_model", "contact_params",
-                  "pad_mean_radius"),
+    "sim_model": ("ContactParams", "SimModel", "SimParams", "build_model", "contact_params"),
     "sensitivity": ("VARIATIONS", "Variation", "sensitivity", "sensitivity_dir"),
     "simulate": (
         "CAUSES", "SimulationResult", "grasp_commands", "plot_simulation", "read_run",

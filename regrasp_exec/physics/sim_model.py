@@ -47,8 +47,7 @@ from ..kinematics.robots import share_dir
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ContactParams", "SimModel", "SimParams", "build_model", "contact_params",
-           "pad_mean_radius"]
+__all__ = ["ContactParams", "SimModel", "SimParams", "build_model", "contact_params"]
 
 FINGER_BODIES = ("panda_leftfinger", "panda_rightfinger")
 #: End-pose tolerance (m, rad) of a segment by kind, and for any other kind.
@@ -144,18 +143,10 @@ class ContactParams:
     mu_table: float
 
 
-def pad_mean_radius(width: float, length: float, n: int = 201) -> float:
-    """Mean distance of a ``width`` x ``length`` rectangle's area from its centre (m):
-    the torsion lever of a pad under uniform pressure."""
-    x = (np.arange(n) + 0.5) / n - 0.5
-    X, Y = np.meshgrid(width * x, length * x)
-    return float(np.hypot(X, Y).mean())
-
-
 def contact_params(gripper, mu: float, mu_table: float, params: SimParams) -> ContactParams:
     """The contact parameters of a run from the robot file's hand and the plan's friction."""
     w, ln = float(gripper.pad_width), float(gripper.pad_length)
-    torsion = mu * pad_mean_radius(w, ln) if params.torsion is None else float(params.torsion)
+    torsion = mu * gripper.pad_radius if params.torsion is None else float(params.torsion)
     force = float(gripper.grasp_force if params.grasp_force is None else params.grasp_force)
     return ContactParams(mu=float(mu), torsion=torsion, rolling=min(w, ln) / 6.0,
                          pad_size=(w, ln), grasp_force=force, mu_table=float(mu_table))

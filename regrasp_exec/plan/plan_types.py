@@ -210,6 +210,14 @@ class Motion:
     pose: PoseSpec | None = None
 
 
+def pad_mean_radius(width: float, length: float, n: int = 201) -> float:
+    """Mean distance of a ``width`` x ``length`` rectangle's area from its centre (m): the
+    torsion lever of a flat pad under uniform pressure (a square's: 0.3826 of its side)."""
+    x = (np.arange(n) + 0.5) / n - 0.5
+    X, Y = np.meshgrid(width * x, length * x)
+    return float(np.hypot(X, Y).mean())
+
+
 @dataclass(frozen=True)
 class GripperSpec:
     """Parallel gripper and soft-finger contact model (robot file ``gripper``).
@@ -243,6 +251,12 @@ class GripperSpec:
     grasp_force: float = 30.0
     pad_width: float = 0.0175
     pad_length: float = 0.0185
+
+    @property
+    def pad_radius(self) -> float:
+        """The pads' torsion lever (m): the mean distance of the pad's face from its centre
+        (:func:`pad_mean_radius`), 6.9 mm for the Franka Hand's 17.5 x 18.5 mm."""
+        return pad_mean_radius(self.pad_width, self.pad_length)
 
     def move_time(self, w0: float, w1: float) -> float:
         """Seconds of a close or an open from opening ``w0`` to ``w1`` (m): the fingers'

@@ -67,6 +67,7 @@ class SweepOptions:
             comparison is a third of its planning time (DESIGN.md, "The robot motion");
             2 and 3 give the trials of ``regrasp run``.
         relax: :class:`executive.RunOptions` ``relax`` of each trial.
+        hand_metric: :class:`executive.RunOptions` ``hand_metric`` of each trial.
     """
 
     poses: int = 4
@@ -81,6 +82,7 @@ class SweepOptions:
     grasp_choices: int = 1
     last_grasp_choices: int = 2
     relax: bool = False
+    hand_metric: bool = False
 
     def run_options(self):
         """The :class:`executive.RunOptions` of each trial."""
@@ -89,7 +91,8 @@ class SweepOptions:
         return RunOptions(motion=self.motion, grasp_choices=self.grasp_choices,
                           choice_tries=self.grasp_choices,
                           last_grasp_choices=self.last_grasp_choices,
-                          last_choice_tries=self.last_grasp_choices - 1, relax=self.relax)
+                          last_choice_tries=self.last_grasp_choices - 1, relax=self.relax,
+                          hand_metric=self.hand_metric)
 
 
 @dataclass(frozen=True)
@@ -477,7 +480,8 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
         f"# Sweep summary\n\n{len(records)} trials ({what}, motion "
         f"{'on' if options.motion else 'off'}; feasible grasps compared per group "
         f"{options.grasp_choices}, for the last {options.last_grasp_choices}"
-        f"{'; joint paths relaxed (--relax)' if options.relax else ''})\n\n"
+        f"{'; joint paths relaxed (--relax)' if options.relax else ''}"
+        f"{'; grasps by the hand metric (--hand-metric)' if options.hand_metric else ''})\n\n"
         f"{summary_tables(records)}\n")
     buf = io.StringIO()
     csv.writer(buf).writerows(rows)

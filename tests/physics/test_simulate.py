@@ -21,8 +21,8 @@ from regrasp_exec import visualization as V
 from regrasp_exec.cli import main
 from regrasp_exec.exceptions import InputError
 from regrasp_exec.physics.sensitivity import VARIATIONS
-from regrasp_exec.physics.sim_model import pad_mean_radius
 from regrasp_exec.physics.simulate import SimParams, grasp_commands, simulate, simulate_dir
+from regrasp_exec.plan.plan_types import pad_mean_radius
 
 from ..conftest import REPO
 
