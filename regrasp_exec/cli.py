@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes that try a group's grasps (default: 2 on a machine with 2 "
                         "or more cores, else 1; the motion is the same for any number)")
+    r.add_argument("--hand-metric", action="store_true",
+                   help="rank the grasps with the Franka Hand's pads (gripper.pad_*, grasp_force) in the "
+                        "grasp metric instead of the paper's soft finger (e_r, f_max)")
     r.add_argument("--relax", action="store_true",
                    help="relax each grasp's joint path along the arm's self-motion: faster "
                         "carries, but in MuJoCo more objects slip on pivots (DESIGN.md)")
@@ -81,6 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                         "regrasp run compares 2)")
     w.add_argument("--last-grasp-choices", type=int, default=None, metavar="N",
                    help="the same for the last group (default 2; regrasp run compares 3)")
+    w.add_argument("--hand-metric", action="store_true",
+                   help="grasps by the hand's pads in the metric (regrasp run --hand-metric)")
     w.add_argument("--relax", action="store_true",
                    help="relax each grasp's joint path along the arm's self-motion (regrasp run --relax)")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
@@ -94,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
     m.add_argument("--sim-friction", type=float, default=None, metavar="MU",
                    help="gripper friction in the simulation only (default: the plan's)")
+    m.add_argument("--sensitivity", action="store_true",
+                   help="also rerun with friction, torsion, grasp force, mass, centre of mass and "
+                        "table height varied (report.json simulation.sensitivity)")
 
     e = sub.add_parser("export", help="write a run's motion for a real robot (ROS 2 YAML or 1 kHz CSV)")
     e.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
@@ -184,7 +192,8 @@ def _cmd_run(args) -> int:
 
         result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
                                                 metric_solver=args.metric_solver,
-                                                workers=workers, relax=args.relax), pool=pool)
+                                                workers=workers, relax=args.relax,
+                                                hand_metric=args.hand_metric), pool=pool)
         out = args.out or Path("out") / result.plan.name
         paths = write_outputs(result, out, pool=pool)
     sim = None
@@ -223,7 +232,8 @@ def _print_simulation(sim) -> None:
     print(f"  max slip in the hand {sim.max_slip_m * 1000:.1f} mm / "
           f"{sim.max_slip_rad * 57.29577951308232:.1f} deg, dropped {sim.dropped}, TCP tracking "
           f"{sim.tracking_error_m * 1000:.2f} mm; {sim.t[-1]:.2f} s simulated in "
-          f"{sim.wall_time_s:.2f} s ({sim.realtime_factor:.0f}x real time)")
+          f"{sim.wall_time_s:.2f} s ({sim.realtime_factor:.0f}x real time); torques at most "
+          f"{sim.max_torque_ratio * 100:.0f} % of the limits")
 
 
 def _simulate_run(args, result, out: Path):
@@ -305,6 +315,7 @@ def _cmd_sweep(args) -> int:
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
         out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, relax=args.relax,
+        hand_metric=args.hand_metric,
         **choices,
     ), progress=sys.stderr)
     print(summary.table)
@@ -332,8 +343,18 @@ def _cmd_tasks(args) -> int:
 def _cmd_simulate(args) -> int:
     from .physics.simulate import simulate_dir
 
-    sim = simulate_dir(args.out_dir, _sim_params(args))
+    if args.sensitivity:
+        from .physics.sensitivity import sensitivity_dir
+
+        sim, sens = sensitivity_dir(args.out_dir, _sim_params(args))
+    else:
+        sim, sens = simulate_dir(args.out_dir, _sim_params(args)), None
     _print_simulation(sim)
+    if sens is not None:
+        print(f"sensitivity: {sens['passed']}/{sens['total']} variations pass")
+        for r in sens["runs"]:
+            print(f"  {r['variation']}: {'ok' if r['ok'] else 'FAILED (' + r['cause'] + ')'}, "
+                  f"max slip {r['max_slip_m'] * 1000:.1f} mm / {r['max_slip_rad'] * 57.29577951308232:.1f} deg")
     print(f"report: {args.out_dir / 'report.json'} (simulation), {args.out_dir / 'simulation.png'}")
     return EXIT_OK if sim.ok else EXIT_INFEASIBLE
 
