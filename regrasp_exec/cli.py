@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--random-tasks", type=int, default=None, metavar="N",
                    help="run N generated tasks (written to OUT/tasks/) once each instead of plans")
     w.add_argument("--seed", type=int, default=0, help="seed of the poses or of the task suite")
+    w.add_argument("--clutter", type=int, default=0, metavar="K",
+                   help="with --random-tasks: K boxes and cylinders around each task's object")
     w.add_argument("--workers", type=int, default=1)
     w.add_argument("--backend", choices=["process", "ray"], default="process")
     w.add_argument("--ray-address", default=None, help="address of an existing Ray cluster")
@@ -88,6 +90,8 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tasks", help="write a random task suite (plan files)")
     t.add_argument("n", type=int, metavar="N", help="number of tasks")
     t.add_argument("--seed", type=int, default=0, help="suite seed (same seed, same files)")
+    t.add_argument("--clutter", type=int, default=0, metavar="K",
+                   help="K boxes and cylinders around each task's object (default 0)")
     t.add_argument("-o", "--output", type=Path, required=True, help="folder to write the plans to")
 
     m = sub.add_parser("simulate", help="check a run's motion in MuJoCo physics (OUT_DIR of regrasp run)")
@@ -131,7 +135,9 @@ def _print_summary(result, paths: dict) -> None:
             print(f"  {rep['partition_difference']}")
     m = rep.get("motion")
     if m is None:
-        if rep["alpha"] is not None:
+        if rep.get("certified"):
+            print("motion: not planned: the plan's own object motion cannot be done")
+        elif rep["alpha"] is not None:
             print("motion: not planned (--no-motion)")
     elif m["feasible"]:
         worst = [p for p in m["phases"] if p.get("min_joint_margin") is not None]
@@ -143,6 +149,11 @@ def _print_summary(result, paths: dict) -> None:
               f"{m['regrasps_executed']} regrasps; min joint margin {margin:.3f} rad, "
               f"min clearance {min(clear) * 1000 if clear else float('nan'):.1f} mm, "
               f"carry path error {max(perr) * 1000 if perr else float('nan'):.2f} mm")
+        closest = (rep.get("scene") or {}).get("min_clearance")
+        if closest is not None:
+            print(f"  obstacles: {len(rep['scene']['obstacles'])}, closest "
+                  f"{closest['distance'] * 1000:.1f} mm (obstacle {closest['obstacle']} and "
+                  f"{closest['body']})")
         if m.get("holds_object_at_end"):
             print("  the robot keeps holding the object at the end (it would not rest stably)")
         for sp in m["splits"]:
@@ -298,6 +309,9 @@ def _cmd_sweep(args) -> int:
     if args.random_tasks is not None and args.poses is not None:
         raise InputError("--poses", "", "no --poses with --random-tasks (each task runs once, "
                          "where the generator placed its object)", args.poses)
+    if args.clutter and args.random_tasks is None:
+        raise InputError("--clutter", "", "--clutter only with --random-tasks (a plan file "
+                         "declares its obstacles in environment.obstacles)", args.clutter)
     choices = {k: v for k, v in (("grasp_choices", args.grasp_choices),
                                  ("last_grasp_choices", args.last_grasp_choices))
                if v is not None}  # else SweepOptions' defaults
@@ -305,6 +319,7 @@ def _cmd_sweep(args) -> int:
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
         out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, relax=args.relax,
+        clutter=args.clutter,
         **choices,
     ), progress=sys.stderr)
     print(summary.table)
@@ -324,8 +339,12 @@ def _cmd_tasks(args) -> int:
 
     if args.n < 1:
         raise InputError("N", "", "a positive number of tasks", args.n)
-    paths = write_tasks(args.n, args.seed, args.output)
-    print(f"{len(paths)} tasks (seed {args.seed}) in {args.output}/")
+    if args.clutter < 0:
+        raise InputError("--clutter", "", "a non-negative number of obstacles per task",
+                         args.clutter)
+    paths = write_tasks(args.n, args.seed, args.output, args.clutter)
+    each = f", {args.clutter} obstacles each" if args.clutter else ""
+    print(f"{len(paths)} tasks (seed {args.seed}{each}) in {args.output}/")
     return EXIT_OK
 
 

@@ -20,6 +20,13 @@ GEOMETRY_BAD = [
     # a motion into the table
     ("into_table", "object: {shape: box, size: [0.16, 0.06, 0.21], mass: 0.4, pose: {xyz: [0.5, 0, 0.105]}}\n"
      "motions:\n  - translate: {direction: [0, 0, -1], distance: 0.05}\n", "motions[0]"),
+    # an obstacle where the object stands, or in the robot's base
+    ("obstacle_in_the_object", "object: {shape: box, size: [0.16, 0.06, 0.21], mass: 0.4, pose: {xyz: [0.5, 0, 0.105]}}\n"
+     "environment: {obstacles: [{box: {size: [0.1, 0.1, 0.1], pose: {xyz: [0.55, 0, 0.05]}}}]}\n"
+     "motions:\n  - pickup: {height: 0.1}\n", "environment.obstacles[0].box"),
+    ("obstacle_in_the_base", "object: {shape: box, size: [0.16, 0.06, 0.21], mass: 0.4, pose: {xyz: [0.5, 0, 0.105]}}\n"
+     "environment: {obstacles: [{cylinder: {radius: 0.05, height: 0.1, pose: {xyz: [0, 0, 0.05]}}}]}\n"
+     "motions:\n  - pickup: {height: 0.1}\n", "environment.obstacles[0].cylinder"),
 ]
 
 

@@ -23,6 +23,11 @@ and the object box, and checks ``trajectory.npz`` against ``report.json``:
     the table while it rests on the table (lowest corner within 1 mm of the
     table plane) or during a pivot/slide carry. The object must never sink more
     than 1 mm into the table.
+    Obstacles (``environment.obstacles`` of the plan file, read here with
+    ``yaml.safe_load``: boxes, cylinders, meshes read with open3d; and the camera clusters'
+    hulls that ``report.json`` ``scene.obstacles`` lists with their vertices): every robot
+    link except the base and the object (held or not) must keep a signed distance > 0 to
+    each, at the same samples; the report must list every obstacle of the plan.
 (c) ``screw``: every carry sample's object pose lies on the constant screw of
     one of the phase's segments (from ``segments[i].start_pose``): the screw
     parameter is estimated in closed form and refined by a golden-section
@@ -53,6 +58,7 @@ Entry points: :func:`load_run`, :func:`check_trajectory` (returns a frozen
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import logging
@@ -142,6 +148,9 @@ class TrajectoryCheck:
         closest_pair: Its two geometry names.
         closest_time_s: When it happens (s).
         max_table_penetration: Largest depth of the object below the table plane (m).
+        obstacles: Number of obstacles checked.
+        min_obstacle_clearance: Smallest signed distance of a robot link or the object to
+            an obstacle (m); ``closest_obstacle`` the two names.
         carry_samples: Number of carry samples checked against the screws.
         max_screw_error_m: Largest distance of a carried object pose from its screw (m).
         max_screw_error_rad: Same, rotation (rad).
@@ -174,6 +183,9 @@ class TrajectoryCheck:
     closest_pair: tuple[str, str] = ("", "")
     closest_time_s: float = 0.0
     max_table_penetration: float = 0.0
+    obstacles: int = 0
+    min_obstacle_clearance: float = math.inf
+    closest_obstacle: tuple[str, str] = ("", "")
     carry_samples: int = 0
     max_screw_error_m: float = 0.0
     max_screw_error_rad: float = 0.0
@@ -203,6 +215,8 @@ class TrajectoryCheck:
             f"collision: {self.collision_checks} checks (max TCP step {self.max_check_step_m:.4f} m), "
             f"min clearance {self.min_clearance:.4f} m {self.closest_pair} at "
             f"{self.closest_time_s:.3f} s, table penetration {self.max_table_penetration:.5f} m",
+            f"obstacles: {self.obstacles}, min clearance {self.min_obstacle_clearance:.4f} m "
+            f"{self.closest_obstacle}",
             f"screw: {self.carry_samples} carry samples, error {self.max_screw_error_m:.2e} m "
             f"{self.max_screw_error_rad:.2e} rad",
             f"rigid: {self.max_rigid_error_m:.2e} m {self.max_rigid_error_rad:.2e} rad, grip "
@@ -278,6 +292,8 @@ class World:
     obj: coal.Box
     extents: np.ndarray
     convex: tuple[str, ...] = field(default_factory=tuple)
+    #: (name, coal shape, coal.Transform3s) per obstacle of the plan and of the report
+    obstacles: tuple = ()
 
 
 def _srdf_disabled(path: Path) -> set[frozenset[str]]:
@@ -383,7 +399,66 @@ def build_world(report: dict, spec: RobotSpec | None = None,
         oMbase = plan.robot_base.matrix() if oMbase is None else oMbase
     base_key = tuple(np.round(np.asarray(oMbase, float), 12).ravel().tolist())
     extents = tuple(float(e) for e in report["object"]["box_extents"])
-    return _world_cached(spec, base_key, float(report["table_height"]), extents)
+    world = _world_cached(spec, base_key, float(report["table_height"]), extents)
+    return dataclasses.replace(world, obstacles=build_obstacles(report))
+
+
+def _rotation_deg(rpy_deg) -> np.ndarray:
+    """Fixed-axis x, y, z rotation (degrees), as the plan files write it (scipy's)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("xyz", np.asarray(rpy_deg, float), degrees=True).as_matrix()
+
+
+def _pose_tf(pose: dict) -> coal.Transform3s:
+    return coal.Transform3s(np.ascontiguousarray(_rotation_deg(pose.get("rpy_deg", [0, 0, 0]))),
+                            np.asarray(pose["xyz"], float))
+
+
+def build_obstacles(report: dict) -> tuple:
+    """The run's obstacles, built here: the plan file's ``environment.obstacles`` (its YAML
+    read again) and the camera clusters' hulls listed in ``report.json``.
+
+    Raises:
+        ValueError: The report does not list every obstacle of the plan file.
+    """
+    import yaml
+
+    plan_file = Path(report["plan_file"])
+    data = yaml.safe_load(plan_file.read_text()) if plan_file.is_file() else {}
+    entries = ((data or {}).get("environment") or {}).get("obstacles") or []
+    out = []
+    for i, entry in enumerate(entries):
+        ((kind, p),) = entry.items()
+        tf = _pose_tf(p["pose"])
+        if kind == "box":
+            shape = coal.Box(*[float(v) for v in p["size"]])
+        elif kind == "cylinder":
+            shape = coal.Cylinder(float(p["radius"]), float(p["height"]))
+        else:
+            import open3d as o3d
+
+            mesh = o3d.io.read_triangle_mesh(str(plan_file.parent / p["path"]))
+            shape = coal.BVHModelOBBRSS()
+            V = np.asarray(mesh.vertices, float) * float(p.get("scale", 1.0))
+            F = np.asarray(mesh.triangles, np.int64)
+            shape.beginModel(len(F), len(V))
+            shape.addVertices(V)
+            shape.addTriangles(F)
+            shape.endModel()
+        out.append((f"plan obstacle {i} ({kind})", shape, tf))
+    listed = (report.get("scene") or {}).get("obstacles") or []
+    n_plan = sum(str(o.get("source", "")).startswith("plan") for o in listed)
+    if n_plan != len(entries):
+        raise ValueError(f"report.json lists {n_plan} plan obstacles, the plan file has "
+                         f"{len(entries)}")
+    for o in listed:
+        if o["kind"] == "hull":
+            pts = coal.StdVec_Vec3s()
+            pts.extend([np.asarray(v, float) for v in o["vertices"]])
+            out.append((f"{o['source']} (hull)", coal.Convex.convexHull(pts, False, None),
+                        _pose_tf(o["pose"])))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------- geometry helpers
@@ -620,6 +695,7 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
         return float(coal.distance(s1, t1, s2, t2, req, res))
 
     best = (math.inf, ("", ""), 0.0)
+    best_obstacle = (math.inf, ("", ""), 0.0)
     max_pen = 0.0
     reported: set[tuple[str, str, str]] = set()
     for k in idx:
@@ -643,6 +719,14 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
                 reported.add(key)
                 fails.append(f"collision: the object is {-low * 1000:.1f} mm below the table at "
                              f"t={t[k]:.3f} s ({pname})")
+        robot_geoms = [a for a in range(len(gnames)) if world.links[a] not in BASE_LINKS]
+        for name, shape, tf in world.obstacles:
+            near = [(a, name, dist(world.shapes[a], tfs[a], shape, tf)) for a in robot_geoms]
+            near.append(("object", name, dist(world.obj, otf, shape, tf)))
+            checks += near
+            for a, b, d in near:
+                if d < best_obstacle[0]:
+                    best_obstacle = (d, (a if isinstance(a, str) else gnames[a], b), float(t[k]))
         resting = abs(low) <= REST_TOL_M
         table_ok = pname != "carry" or carry_kind[k] in ("pivot", "slide") or resting
         if not table_ok:
@@ -659,6 +743,8 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
                     fails.append(f"collision: {na} with {nb} at t={t[k]:.3f} s ({pname}, "
                                  f"distance {d * 1000:.2f} mm)")
     out["min_clearance"], out["closest_pair"], out["closest_time_s"] = best
+    out["obstacles"] = len(world.obstacles)
+    out["min_obstacle_clearance"], out["closest_obstacle"], _ = best_obstacle
     out["max_table_penetration"] = max_pen
 
 

@@ -18,6 +18,11 @@ Pairs (all registered once; :mod:`.collision` activates them per check):
 - ``object-table``: allowed during pivot/slide and while the object rests on
   the table (the caller says so with ``object_table_allowed``); otherwise the
   object may touch the table within ``object_table_tolerance`` (lift-off).
+- ``robot-obstacle``: every robot link except the base link (it never moves: an
+  obstacle in it is refused as input, :func:`base_overlap`) with every obstacle
+  (:mod:`.obstacles`: the plan's and the camera's clutter), always checked, with the
+  robot's clearance margin like the table;
+- ``object-obstacle``: the object with every obstacle, always checked (held or not).
 """
 
 from __future__ import annotations
@@ -34,13 +39,19 @@ from ..kinematics.robots import Robot
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["OBJECT_NAME", "TABLE_NAME", "CollisionScene", "build_scene"]
+__all__ = ["OBJECT_NAME", "TABLE_NAME", "CollisionScene", "base_overlap", "build_scene",
+           "obstacle_name"]
 
 TABLE_NAME = "table"
 OBJECT_NAME = "object"
 _HELD_LINK_PREFIXES = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 _BASE_LINKS = ("panda_link0",)
 _TOUCH_LINKS = ("panda_link1",)
+
+
+def obstacle_name(index: int) -> str:
+    """The geometry name of obstacle ``index`` in the scene: ``obstacle1``."""
+    return f"obstacle{index}"
 
 
 def _link_name(geom_name: str) -> str:
@@ -92,6 +103,10 @@ class CollisionScene:
         object_table_pair: Pair index object vs table.
         table_allowed_links: Links whose contact with the table is always allowed.
         build_time_s: Time to build the scene (s).
+        obstacles: The :class:`obstacles.Obstacle` s in the scene.
+        obstacle_ids: Their geometry ids (attached to the universe at their placement).
+        robot_obstacle_pairs: Pair indices robot link vs obstacle (always checked).
+        object_obstacle_pairs: Pair indices object vs obstacle (always checked).
     """
 
     robot: Robot
@@ -109,13 +124,18 @@ class CollisionScene:
     table_allowed_links: tuple[str, ...]
     build_time_s: float = 0.0
     _robot_geom_ids: tuple[int, ...] = field(default=(), repr=False)
+    obstacles: tuple = ()
+    obstacle_ids: tuple[int, ...] = ()
+    robot_obstacle_pairs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    object_obstacle_pairs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     def active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
         """Indices of the pairs that must not touch in this situation."""
         robot_object = self.robot_object_pairs
         if held:
             robot_object = np.setdiff1d(robot_object, self.held_pairs)
-        parts = [self.self_pairs, self.robot_table_pairs, robot_object]
+        parts = [self.self_pairs, self.robot_table_pairs, robot_object,
+                 self.robot_obstacle_pairs, self.object_obstacle_pairs]
         if not object_table_allowed:
             parts.append(np.array([self.object_table_pair]))
         return np.sort(np.concatenate(parts)).astype(int)
@@ -128,6 +148,7 @@ def build_scene(
     object_vertices_body: np.ndarray,
     table_size: tuple[float, float, float] = (1.6, 1.6, 0.1),
     table_center_xy: tuple[float, float] | None = None,
+    obstacles: tuple = (),
 ) -> CollisionScene:
     """Build the collision scene.
 
@@ -141,6 +162,7 @@ def build_scene(
         table_center_xy: Table centre in the world (m); default 0.3 m in front of
             the robot base (along the base's x axis), so that the table lies
             under the workspace.
+        obstacles: :class:`obstacles.Obstacle` s (their coal shapes as they are).
 
     Returns:
         The scene.
@@ -165,6 +187,10 @@ def build_scene(
     table_id = gm.addGeometryObject(pin.GeometryObject(TABLE_NAME, 0, oMtable, coal.Box(sx, sy, sz)))
     hull = coal.Convex.convexHull(_vec3s(verts), False, None)
     object_id = gm.addGeometryObject(pin.GeometryObject(OBJECT_NAME, 0, pin.SE3.Identity(), hull))
+    obstacle_ids = tuple(
+        gm.addGeometryObject(pin.GeometryObject(obstacle_name(ob.index), 0, pin.SE3(ob.oMo),
+                                                ob.geometry))
+        for ob in obstacles)
 
     n_self = len(gm.collisionPairs)
     # Links whose contact with the table is always allowed: the base, and the
@@ -197,6 +223,15 @@ def build_scene(
             pairs_held.append(k)
     gm.addCollisionPair(pin.CollisionPair(table_id, object_id))
     pair_ot = len(gm.collisionPairs) - 1
+    pairs_rob, pairs_oob = [], []
+    for oid_ in obstacle_ids:
+        for gid in robot_ids:
+            if _link_name(gm.geometryObjects[gid].name) in _BASE_LINKS:
+                continue  # never moves: see base_overlap
+            gm.addCollisionPair(pin.CollisionPair(gid, oid_))
+            pairs_rob.append(len(gm.collisionPairs) - 1)
+        gm.addCollisionPair(pin.CollisionPair(object_id, oid_))
+        pairs_oob.append(len(gm.collisionPairs) - 1)
     names = tuple(
         (gm.geometryObjects[p.first].name, gm.geometryObjects[p.second].name)
         for p in gm.collisionPairs
@@ -217,12 +252,37 @@ def build_scene(
         table_allowed_links=tuple(dict.fromkeys(allowed)),
         build_time_s=time.perf_counter() - t0,
         _robot_geom_ids=robot_ids,
+        obstacles=tuple(obstacles),
+        obstacle_ids=obstacle_ids,
+        robot_obstacle_pairs=np.array(pairs_rob, dtype=int),
+        object_obstacle_pairs=np.array(pairs_oob, dtype=int),
     )
     logger.debug(
         "scene: %d geometries, %d pairs, table at %.3f m (allowed: %s), object hull of %d points",
         gm.ngeoms, len(names), table_height, scene.table_allowed_links, len(verts),
     )
     return scene
+
+
+def base_overlap(robot: Robot, obstacles) -> tuple[object, float] | None:
+    """``(obstacle, depth m)`` of the first obstacle that overlaps the robot's base link (it
+    never moves, so no motion could avoid it: bad input), or None."""
+    cm = robot.collision_model
+    data = robot.model.createData()
+    gd = pin.GeometryData(cm)
+    pin.updateGeometryPlacements(robot.model, data, cm, gd, pin.neutral(robot.model))
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    for ob in obstacles:
+        for gid, go in enumerate(cm.geometryObjects):
+            if _link_name(go.name) not in _BASE_LINKS:
+                continue
+            M = gd.oMg[gid]
+            res.clear()
+            d = coal.distance(_robot_hull(cm, gid), coal.Transform3s(M.rotation, M.translation),
+                              ob.geometry, ob.transform, req, res)
+            if d < 0.0:
+                return ob, -float(d)
+    return None
 
 
 def _distance(gm: pin.GeometryModel, gd: pin.GeometryData, a: int, b: int) -> float:

@@ -10,7 +10,7 @@ import numpy as np
 from ..plan.parse import Plan
 from .options import RunOptions, Stages
 
-__all__ = ["object_geometry", "grasp_stages", "group_grasps"]
+__all__ = ["cell_obstacles", "object_geometry", "grasp_stages", "group_grasps"]
 
 def object_geometry(plan: Plan):
     from ..perception.point_cloud import build_object
@@ -23,6 +23,46 @@ def object_geometry(plan: Plan):
     return obj, segments
 
 
+def cell_obstacles(plan: Plan, obj) -> tuple:
+    """The cell's obstacles: ``environment.obstacles``, then (``object.clutter: obstacles``)
+    one per camera cluster that is not the object, each its hull from the table up.
+
+    Raises:
+        PlanError: A mesh that cannot be read, or a plan obstacle that overlaps the object
+            at its start pose or the robot's base link (``environment.obstacles[i]``).
+    """
+    import coal
+
+    from ..collision.object_sweep import SWEEP_TOL_M
+    from ..exceptions import PlanError
+    from ..perception.obstacles import cluster_obstacles, plan_obstacles
+
+    obs = plan_obstacles(plan.environment.obstacles, str(plan.path))
+    if plan.object.clutter == "obstacles" and obj.clutter:
+        obs = obs + cluster_obstacles(obj.clutter, obj.table_height, len(obs))
+    box = coal.Box(*np.asarray(obj.box.extents, dtype=float))
+    M = obj.box.oMb
+    tf = coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy())
+    for spec, ob in zip(plan.environment.obstacles, obs):
+        d = coal.distance(box, tf, ob.geometry, ob.transform, coal.DistanceRequest(),
+                          coal.DistanceResult())
+        if d < -SWEEP_TOL_M:
+            raise PlanError(plan.path, spec.key_path, "an obstacle clear of the object at its "
+                            "start pose (object.pose)", f"they overlap by {-d * 1e3:.1f} mm")
+    if plan.environment.obstacles:
+        from ..collision.collision_scene import base_overlap
+        from ..kinematics.robots import load_robot
+
+        hit = base_overlap(load_robot(plan.robot, plan.robot_base.matrix()),
+                           obs[:len(plan.environment.obstacles)])
+        if hit is not None:
+            ob, depth = hit
+            raise PlanError(plan.path, plan.environment.obstacles[ob.index].key_path,
+                            "an obstacle clear of the robot's base link (it never moves)",
+                            f"they overlap by {depth * 1e3:.1f} mm")
+    return obs
+
+
 def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     from ..grasps.grasp_poses import explain_ungraspable, graspable_mask
     from ..metric.grasp_metric import MetricParams, evaluate_segments, make_candidates
@@ -31,6 +71,7 @@ def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
 
     t0 = time.perf_counter()
     obj, segments = object_geometry(plan)
+    obstacles = cell_obstacles(plan, obj)
     grip = plan.robot.gripper
     cands = make_candidates(
         obj.box.extents, obj.points_body, grip.max_opening, plan.grid,
@@ -108,7 +149,8 @@ def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
               if executed.feasible else ())
     timings["grasps"] = time.perf_counter() - t0
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
-                  tuple(grasps), graspable, executed, difference, from_below, held_regions)
+                  tuple(grasps), graspable, executed, difference, from_below, held_regions,
+                  obstacles)
 
 
 def group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below) -> tuple:

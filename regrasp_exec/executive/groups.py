@@ -29,7 +29,8 @@ class _GroupLoop(_Tries):
 
         Returns:
             The indices of the two inserted segments, or None when the object cannot be
-            put down this way (tilted: it would not rest on a face).
+            put down this way (tilted: it would not rest on a face; or lowering it would
+            move it into an obstacle).
         """
         from ..grasps.grasp_poses import graspable_mask
         from ..metric.grasp_metric import MetricParams, evaluate_segments
@@ -54,6 +55,14 @@ class _GroupLoop(_Tries):
         import dataclasses
 
         place = dataclasses.replace(place, kind="place")
+        if self.scene.obstacles:
+            # the placement must be free: the object lowered onto the table clear of them
+            from ..collision.object_sweep import object_sweep_hit
+
+            if object_sweep_hit([place], ext, self.scene.obstacles,
+                                box_object=st.plan.object.shape == "box",
+                                points_body=st.obj.points_body) is not None:
+                return None
         plan = st.plan
         grip = plan.robot.gripper
         params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,

@@ -70,6 +70,9 @@ class Stages:
     #: (S,N) the regions ``executed`` uses: the paper's, or for a segment none of whose
     #: region's cells can be held, its best holdable cells (:func:`regions.holdable_regions`)
     regions_executed: np.ndarray | None = None
+    #: the cell's obstacles (:class:`perception.obstacles.Obstacle`): the plan's, then the
+    #: camera's clutter
+    obstacles: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..plan.parse import Plan, load_plan
-from .grasp_stages import grasp_stages, object_geometry
+from .grasp_stages import cell_obstacles, grasp_stages, object_geometry
 from .options import METRIC_SOLVERS, RunOptions, RunResult, Stages
 from .planner import _MotionPlanner
 
@@ -36,6 +36,7 @@ def check_plan(plan: Plan | str | Path) -> Plan:
     """
     plan = _as_plan(plan)
     obj, segments = object_geometry(plan)
+    cell_obstacles(plan, obj)
     from ..metric.grasp_metric import make_candidates
 
     make_candidates(
@@ -79,7 +80,16 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
 
     motion = None
-    if options.motion and stages.partition.feasible:
+    certificate = None
+    sweep = None
+    if stages.obstacles:
+        # the plan's own object motion into an obstacle: impossible whatever the robot does
+        t0 = time.perf_counter()
+        sweep = object_sweep(stages)
+        timings["object_sweep"] = time.perf_counter() - t0
+        if sweep is not None:
+            certificate = sweep.text
+    if options.motion and stages.partition.feasible and sweep is None:
         t0 = time.perf_counter()
         motion = plan_motion(stages, options)
         # no cell of a failed segment's region follows it: cells of lower positive metric
@@ -94,8 +104,8 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
                 break
             stages, motion = wide, plan_motion(wide, options)
         timings["motion"] = time.perf_counter() - t0
-    certificate = None
-    if options.motion and (not stages.partition.feasible or not motion.feasible):
+    if options.motion and sweep is None and (not stages.partition.feasible
+                                             or not motion.feasible):
         t0 = time.perf_counter()
         from ..motion.certificates import certify_run
 
@@ -105,11 +115,63 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
 
     from ..report.data import build_artifacts, build_report
 
-    feasible = bool(stages.partition.feasible) and (motion is None or motion.feasible)
+    feasible = (bool(stages.partition.feasible) and (motion is None or motion.feasible)
+                and sweep is None)
     report = build_report(stages, motion, options, timings, feasible, certificate)
+    if sweep is not None and report.get("reason") is None:
+        report["reason"] = sweep.text
+    t0 = time.perf_counter()
+    report["scene"] = scene_report(stages, motion)
+    for ph, c in zip((report.get("motion") or {}).get("phases", ()),
+                     report["scene"].get("per_phase", ())):
+        ph["obstacle_clearance"] = c
+    if stages.obstacles:
+        report["timings_s"]["obstacle_clearance"] = round(time.perf_counter() - t0, 4)
     artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
     return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
+
+
+def scene_report(stages: Stages, motion) -> dict:
+    """``report.json`` ``scene``: the obstacles (kind, pose, size, source) and, with a
+    feasible motion, the smallest distance of the robot and the object to any of them
+    (also per phase, ``motion.phases[k].obstacle_clearance``)."""
+    from ..perception.obstacles import obstacle_entry
+
+    out = {"obstacles": [obstacle_entry(ob) for ob in stages.obstacles],
+           "clutter": stages.plan.object.clutter if stages.plan.object.shape == "cloud"
+           else None, "min_clearance": None}
+    if not stages.obstacles or motion is None or not motion.feasible:
+        return out
+    from ..collision.clearance import CLEARANCE_STRIDE, obstacle_clearances
+    from ..collision.collision_scene import build_scene
+    from ..kinematics.robots import load_robot
+    from ..plan.screws import box_vertices
+
+    plan = stages.plan
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    scene = build_scene(robot, stages.obj.table_height,
+                        box_vertices(np.eye(4), stages.obj.box.extents),
+                        obstacles=stages.obstacles)
+    per_phase = obstacle_clearances(scene, motion.trajectory, len(motion.phases))
+    out["per_phase"] = per_phase
+    known = [c for c in per_phase if c is not None]
+    if known:
+        out["min_clearance"] = min(known, key=lambda c: c["distance"])
+    out["clearance_note"] = (f"signed distance (m) at every {CLEARANCE_STRIDE}th trajectory "
+                             "sample of each phase and its last, robot links (the base "
+                             "excepted) and the object")
+    return out
+
+
+def object_sweep(stages: Stages):
+    """:func:`collision.object_sweep.object_sweep_hit` of the plan's segments (a box object
+    is its box, any other its points)."""
+    from ..collision.object_sweep import object_sweep_hit
+
+    return object_sweep_hit(stages.segments, stages.obj.box.extents, stages.obstacles,
+                            box_object=stages.plan.object.shape == "box",
+                            points_body=stages.obj.points_body)
 
 
 def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str, Path]:

@@ -33,7 +33,8 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         from ..plan.screws import box_vertices
 
         corners_body = box_vertices(np.eye(4), stages.obj.box.extents)
-        self.scene = build_scene(self.robot, stages.obj.table_height, corners_body)
+        self.scene = build_scene(self.robot, stages.obj.table_height, corners_body,
+                                 obstacles=stages.obstacles)
         self.q_home = np.array(plan.robot.q_home)
         self.grip = plan.robot.gripper
         # Segments, regions, eta_n and the graspable mask as the motion uses them: the plan's,

@@ -43,7 +43,7 @@ class _Tries:
             res = screen_grasps(self.robot, self.segs, group, part, self.q_home,
                                 self.stages.obj.table_height,
                                 self.stages.plan.robot.clearance_margin, release=release,
-                                strong=strong)
+                                strong=strong, obstacles=self.scene.obstacles)
             index = {id(g): i for i, g in enumerate(part)}
             return [index[id(g)] for g in res.passed], list(res.hints), list(res.ways)
 

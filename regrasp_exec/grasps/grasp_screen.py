@@ -3,7 +3,7 @@
 A group has a few hundred grasp candidates and the carry planner (:mod:`carry`) costs a
 tenth of a second or more per candidate, so the executive first screens them all, in
 batches (:mod:`reach`): the hand must stay out of the table at every key pose of the carry
-(no IK needed), then every key pose - the grasp, every fifth of each segment of the group,
+and out of every obstacle at every key pose (no IK needed: :func:`hand_clears_obstacles`), then every key pose - the grasp, every fifth of each segment of the group,
 a way in at the start and a way out at the end - must be reachable within the joint
 limits. The solutions found seed the carry planner. Deterministic.
 """
@@ -18,7 +18,7 @@ from ..plan.screws import screw_displace
 from .reach import hand_clears_table, hand_points, reachable_poses, screen_seeds
 
 __all__ = ["EXIT_WAYS", "SCREEN_FRACTIONS", "STRONG_ITERATIONS", "STRONG_SEEDS", "ScreenResult",
-           "exit_pose", "screen_grasps"]
+           "exit_pose", "hand_clears_obstacles", "screen_grasps"]
 
 SCREEN_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # key poses of a segment in the reach screen
 STRONG_SEEDS = 16  # seeds of every solve of a strong screen
@@ -66,9 +66,33 @@ def exit_pose(M: np.ndarray, d: float, way: int) -> np.ndarray:
 
 
 
+def hand_clears_obstacles(points_tcp: np.ndarray, oMtcp: np.ndarray, obstacles) -> np.ndarray:
+    """(P,) bool: at each TCP pose (P,4,4) no hand point (:func:`reach.hand_points`, vertices
+    of the geometry rigid with the TCP) lies inside an obstacle (:meth:`Obstacle.contains`).
+
+    A vertex of the hand inside an obstacle is a collision whatever the arm does; a pose
+    that passes is not thereby free (the collision checks decide).
+    """
+    oMtcp = np.asarray(oMtcp, dtype=float).reshape(-1, 4, 4)
+    ok = np.ones(len(oMtcp), dtype=bool)
+    if not len(points_tcp) or not obstacles:
+        return ok
+    reach = float(np.linalg.norm(points_tcp, axis=1).max())
+    for ob in obstacles:
+        near = np.flatnonzero(np.linalg.norm(oMtcp[:, :3, 3] - ob.centre, axis=1)
+                              <= reach + ob.radius)
+        if not len(near):
+            continue
+        P = np.einsum("pij,vj->pvi", oMtcp[near, :3, :3], points_tcp) + oMtcp[near, None, :3, 3]
+        inside = ob.contains(P.reshape(-1, 3)).reshape(len(near), -1).any(axis=1)
+        ok[near[inside]] = False
+    return ok
+
+
 def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home: np.ndarray,
                   table_height: float, clearance_margin: float,
-                  release: bool = True, strong: bool = False) -> ScreenResult:
+                  release: bool = True, strong: bool = False,
+                  obstacles: tuple = ()) -> ScreenResult:
     """The grasps of ``group`` split into those whose key poses all pass and the others.
 
     First, without any IK, a grasp whose hand (:func:`reach.hand_points`, fingers closed on
@@ -82,7 +106,8 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
     grasp's solution at the key pose before; a grasp out at one pose is not solved
     further. The grasps that pass keep their order (the screen's seeds are few, so a
     fail is only a hint). With ``release`` False (the robot keeps holding at the end) no
-    way out is needed. ``strong``: every key pose and way from :data:`STRONG_SEEDS`
+    way out is needed. ``obstacles``: a grasp with a hand point inside one at any key pose
+    (the grasp itself included) is out too. ``strong``: every key pose and way from :data:`STRONG_SEEDS`
     seeds (and the grasp's own solution before) with :data:`STRONG_ITERATIONS` iterations,
     for a group whose screened grasps all failed.
     """
@@ -107,6 +132,8 @@ def screen_grasps(robot, segments, group: tuple[int, ...], grasps: list, q_home:
         hand = hand_points(robot, w)
         for poses in keys[1:]:
             alive[sel] &= hand_clears_table(hand, poses[sel], table, margin)
+        for poses in keys:
+            alive[sel] &= hand_clears_obstacles(hand, poses[sel], obstacles)
     q_prev = np.full((len(grasps), 7), np.nan)
     hints = np.full((len(grasps), len(keys) + 2, 7), np.nan)
     strong_seeds = screen_seeds(robot, n_random=STRONG_SEEDS - 2, seed=1) if strong else None

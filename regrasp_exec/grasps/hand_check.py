@@ -58,7 +58,7 @@ def tcp_placements(robot, geom_model, opening: float) -> dict[int, np.ndarray]:
 
 
 def hand_pairs(scene, opening: float) -> list[tuple[int, int, np.ndarray]]:
-    """The pairs of the geometry rigid with the TCP with the object or the table.
+    """The pairs of the geometry rigid with the TCP with the object, the table or an obstacle.
 
     Args:
         scene: A :class:`collision_scene.CollisionScene`.
@@ -74,7 +74,7 @@ def hand_pairs(scene, opening: float) -> list[tuple[int, int, np.ndarray]]:
         return cache[key]
     gm = scene.geom_model
     rigid = tcp_placements(scene.robot, gm, opening)
-    others = (scene.object_id, scene.table_id)
+    others = (scene.object_id, scene.table_id, *getattr(scene, "obstacle_ids", ()))
     out = []
     for k in scene.active_pairs(held=False, object_table_allowed=True):
         cp = gm.collisionPairs[int(k)]
@@ -95,7 +95,8 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
         oMtcp: (T,4,4) TCP poses of the path (world).
         opening: The finger opening (m).
         oMobj: The object's pose (4x4, at rest).
-        margin: The clearance the table pairs must keep (m); the object pairs need > 0.
+        margin: The clearance the table and obstacle pairs must keep (m); the object pairs
+            need > 0.
         phase, segments: Named in the failure.
         slack: A pair is a collision when it misses its requirement by more than this (m).
 
@@ -117,8 +118,13 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
         cp = gm.collisionPairs[k]
         g = cp.first if cp.second == o else cp.second
         is_obj = o == scene.object_id
+        if is_obj or o == scene.table_id:
+            other_tf = obj_tf if is_obj else tab_tf
+        else:  # an obstacle, where it stands
+            P = gm.geometryObjects[o].placement
+            other_tf = coal.Transform3s(P.rotation, P.translation)
         checks.append((k, gm.geometryObjects[g].geometry, tcpMg, gm.geometryObjects[o].geometry,
-                       obj_tf if is_obj else tab_tf, 0.0 if is_obj else margin))
+                       other_tf, 0.0 if is_obj else margin))
     for i, M in enumerate(np.asarray(oMtcp, dtype=float)):
         for k, geom, tcpMg, other, other_tf, need in checks:
             oMg = M @ tcpMg

@@ -95,6 +95,8 @@ class ObjectModel:
             DESIGN.md section 7); None for a primitive.
         colors: (N, 3) RGB of ``points_world`` in [0, 1] (a depth image with ``rgb``),
             else None.
+        clutter: A raw scene's other clusters: ``(cluster number, (N,3) world points)``
+            each (:attr:`scene.SceneCut.others`); () otherwise.
     """
 
     points_world: np.ndarray
@@ -105,6 +107,7 @@ class ObjectModel:
     time_s: float = 0.0
     segmentation: dict | None = None
     colors: np.ndarray | None = None
+    clutter: tuple = ()
 
     @property
     def points_body(self) -> np.ndarray:
@@ -299,7 +302,8 @@ def _cloud_object(spec: ObjectSpec, table_height: float | None, key_path: str, t
     log.info("object %s: %d of %d points kept, box extents %s m", source, len(kept), n_in,
              np.round(box.extents, 4).tolist())
     cols = None if cut.colors is None else cut.colors[keep]
-    return ObjectModel(kept, box, th, source, n_in, time.perf_counter() - t0, rep, cols)
+    return ObjectModel(kept, box, th, source, n_in, time.perf_counter() - t0, rep, cols,
+                       cut.others)
 
 
 def build_object(

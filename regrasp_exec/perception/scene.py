@@ -267,12 +267,15 @@ class SceneCut:
         table_height: World z of the table plane below the object (m), or None when no
             plane was searched.
         report: The counts of each step (``report.json`` ``object.segmentation``).
+        others: ``(cluster number in report["clusters"]["list"] order, (N,3) world points)``
+            of every cluster of a raw scene that is not the object (the clutter).
     """
 
     points: np.ndarray
     colors: np.ndarray | None
     table_height: float | None
     report: dict
+    others: tuple = ()
 
 
 def is_raw_scene(spec) -> bool:
@@ -392,7 +395,8 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     }
     log.info("scene: table at z %.4f (%d inliers), %d clusters, chose %d (%s, %d points)",
              th, len(plane.inliers), len(big), chosen, rep["clusters"]["chosen_by"], len(pts))
-    return SceneCut(pts, cols, th if table_height is None else float(table_height), rep)
+    others = tuple((n, obj_pts[labels == i]) for n, (_, i) in enumerate(big) if n != chosen)
+    return SceneCut(pts, cols, th if table_height is None else float(table_height), rep, others)
 
 
 def check_fits_gripper(box: BoundingBox, cut: SceneCut, max_width: float | None,

@@ -13,7 +13,7 @@ from .._lazy import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "plan_types": (
         "MOTION_KINDS", "SHAPES", "EDGES", "rpy_to_matrix", "matrix_to_rpy", "PoseSpec",
-        "ScanSpec", "CropSpec", "DepthImageSpec", "ObjectSpec", "Friction", "Environment",
+        "ScanSpec", "CropSpec", "DepthImageSpec", "ObjectSpec", "Friction", "ObstacleSpec", "Environment",
         "Thresholds", "Motion", "GripperSpec", "RobotSpec", "Plan"
     ),
     "yaml_input": ("join_key", "Checker", "suggest", "read_yaml", "DuplicateKey", "StrictLoader"),
@@ -21,7 +21,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "ROBOT_KEYS", "LIMIT_KEYS", "GRIPPER_KEYS", "ROBOTS_DIR", "load_robot_spec",
         "available_robots"
     ),
-    "parse": ("CLOUD_EXTENSIONS", "load_plan", "parse_plan"),
+    "parse": ("CLOUD_EXTENSIONS", "MESH_EXTENSIONS", "load_plan", "parse_plan"),
     "screws": (
         "Screw", "Segment", "box_vertices", "exp_se3", "log_se3", "plan_segments",
         "screw_displace", "screw_from_poses", "screw_from_twist", "screw_twist"

@@ -34,6 +34,7 @@ from .plan_types import (
     GripperSpec,
     Motion,
     ObjectSpec,
+    ObstacleSpec,
     Plan,
     PoseSpec,
     RobotSpec,
@@ -50,6 +51,7 @@ from .yaml_input import suggest as _suggest
 
 __all__ = [
     "CLOUD_EXTENSIONS",
+    "MESH_EXTENSIONS",
     "CropSpec",
     "DepthImageSpec",
     "EDGES",
@@ -61,6 +63,7 @@ __all__ = [
     "GripperSpec",
     "Motion",
     "ObjectSpec",
+    "ObstacleSpec",
     "Plan",
     "PoseSpec",
     "RobotSpec",
@@ -85,13 +88,22 @@ PLAN_KEYS = (
     "motions",
 )
 OBJECT_KEYS = ("shape", "size", "cloud", "scan", "mass", "pose",
-               "depth_image", "camera_pose", "near", "crop", "voxel")
+               "depth_image", "camera_pose", "near", "crop", "voxel", "clutter")
 #: Keys of a shape-cloud object about the camera and the raw scene (DESIGN.md section 3).
-SCENE_KEYS = ("depth_image", "camera_pose", "near", "crop", "voxel")
+SCENE_KEYS = ("depth_image", "camera_pose", "near", "crop", "voxel", "clutter")
+#: What a raw scene's clusters other than the object are (``object.clutter``).
+CLUTTER = ("obstacles", "ignore")
 SCAN_KEYS = ("camera", "resolution", "noise", "seed")
 DEPTH_IMAGE_KEYS = ("path", "fx", "fy", "cx", "cy", "depth_scale", "rgb")
 MAX_VOXEL = 0.05  # m: a coarser voxel would erase the object
-ENVIRONMENT_KEYS = ("table_height", "friction")
+ENVIRONMENT_KEYS = ("table_height", "friction", "obstacles")
+#: Obstacle kinds of ``environment.obstacles`` and their keys: (required, optional).
+OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "box": (("size", "pose"), ()),
+    "cylinder": (("radius", "height", "pose"), ()),
+    "mesh": (("path", "pose"), ("scale",)),
+}
+MESH_EXTENSIONS = (".stl", ".obj", ".ply")
 FRICTION_KEYS = ("gripper", "table")
 THRESHOLD_KEYS = ("eta", "gamma")
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".xyz", ".npy")
@@ -255,6 +267,8 @@ def _cloud_object(c: _Checker, node: dict, mass: float, gripper_opening) -> Obje
     else:
         cloud = _cloud_file(c, node)
     camera_pose = near = crop = voxel = None
+    clutter = c.choice(node.get("clutter", CLUTTER[0]), "object.clutter", CLUTTER,
+                       "what the raw scene's other clusters are")
     if "camera_pose" in node:
         camera_pose = c.pose(node["camera_pose"], "object.camera_pose")
     if "near" in node:
@@ -269,7 +283,7 @@ def _cloud_object(c: _Checker, node: dict, mass: float, gripper_opening) -> Obje
                    node["voxel"])
     return ObjectSpec(shape="cloud", mass=mass, cloud=cloud, depth_image=depth,
                       camera_pose=camera_pose, near=near, crop=crop, voxel=voxel,
-                      gripper_opening=gripper_opening)
+                      gripper_opening=gripper_opening, clutter=clutter)
 
 
 def _crop(c: _Checker, node: object) -> CropSpec:
@@ -361,7 +375,56 @@ def _environment(c: _Checker, node: object) -> Environment:
         gripper=c.number(fr.get("gripper", d.gripper), "environment.friction.gripper", "positive"),
         table=c.number(fr.get("table", d.table), "environment.friction.table", "nonneg"),
     )
-    return Environment(table_height=table_height, friction=friction)
+    obstacles = _obstacles(c, node.get("obstacles"))
+    return Environment(table_height=table_height, friction=friction, obstacles=obstacles)
+
+
+def _obstacles(c: _Checker, node: object) -> tuple[ObstacleSpec, ...]:
+    """``environment.obstacles``: a list of one-key mappings ``{box|cylinder|mesh: {...}}``."""
+    kp = "environment.obstacles"
+    if node is None:
+        return ()
+    kinds = tuple(OBSTACLE_KEYS)
+    what = (f"a list of obstacles, each a one-key mapping {{kind: {{parameters}}}} with kind "
+            f"one of {', '.join(kinds)}, e.g. [{{box: {{size: [0.1, 0.1, 0.2], pose: "
+            f"{{xyz: [0.6, 0.2, 0.1]}}}}}}]")
+    if not isinstance(node, list):
+        c.fail(kp, what, node)
+    out = []
+    for i, entry in enumerate(node):
+        ekp = f"{kp}[{i}]"
+        if not isinstance(entry, dict) or len(entry) != 1:
+            c.fail(ekp, what.replace("a list of obstacles, each ", ""), entry)
+        (kind,) = entry
+        if not isinstance(kind, str) or kind not in OBSTACLE_KEYS:
+            hint = _suggest(str(kind), kinds)
+            c.fail(_join(ekp, str(kind)), f"unknown obstacle kind: one of {', '.join(kinds)}"
+                   + (f"; {hint}" if hint else ""))
+        okp = _join(ekp, kind)
+        required, optional = OBSTACLE_KEYS[kind]
+        p = c.mapping(entry[kind], okp, required + optional, f"the {kind}'s parameters")
+        pose = c.pose(c.required(p, okp, "pose", "its pose {xyz: [..], rpy_deg: [..]} in the "
+                                 "robot base frame (a box's or cylinder's centre, a mesh's "
+                                 "origin)"), _join(okp, "pose"))
+        size = mesh = None
+        scale = 1.0
+        if kind == "box":
+            w = "box extents [x, y, z] (m), all positive"
+            size = c.vector(c.required(p, okp, "size", w), _join(okp, "size"), 3, w,
+                            "positive", "m")
+        elif kind == "cylinder":
+            size = tuple(c.number(c.required(p, okp, key, f"the cylinder's {key} (m)"),
+                                  _join(okp, key), "positive", "m")
+                         for key in ("radius", "height"))
+        else:
+            w = (f"a mesh file ({', '.join(MESH_EXTENSIONS)}), path relative to the plan "
+                 "file")
+            scale = c.number(p.get("scale", 1.0), _join(okp, "scale"), "positive",
+                             "the mesh's units times scale are metres")
+            mesh = _existing_file(c, c.required(p, okp, "path", w), _join(okp, "path"), w,
+                                  MESH_EXTENSIONS, "mesh file")
+        out.append(ObstacleSpec(kind, okp, pose, size, mesh, scale))
+    return tuple(out)
 
 
 def _motions(c: _Checker, node: object) -> tuple[Motion, ...]:

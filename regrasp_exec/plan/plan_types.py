@@ -132,6 +132,8 @@ class ObjectSpec:
             default (:data:`scene.VOXEL_DEFAULT` on clouds over :data:`scene.VOXEL_AUTO_POINTS`).
         gripper_opening: The plan robot's largest opening (m), so that a raw scene whose
             chosen cluster does not fit the gripper names that cluster; None: not checked.
+        clutter: Shape ``cloud`` only: what a raw scene's other clusters are:
+            ``obstacles`` (each its convex hull from the table up) or ``ignore``.
     """
 
     shape: str
@@ -146,6 +148,7 @@ class ObjectSpec:
     crop: CropSpec | None = None
     voxel: float | None = None
     gripper_opening: float | None = None
+    clutter: str = "obstacles"
 
 
 @dataclass(frozen=True)
@@ -157,16 +160,40 @@ class Friction:
 
 
 @dataclass(frozen=True)
+class ObstacleSpec:
+    """One obstacle of ``environment.obstacles``, in the robot base frame.
+
+    Attributes:
+        kind: ``box``, ``cylinder`` or ``mesh``.
+        key_path: Where it is in the YAML, e.g. ``environment.obstacles[1].box``.
+        pose: The box's or cylinder's centre (the cylinder's axis along its z), a mesh's
+            own origin.
+        size: box ``(x, y, z)`` extents; cylinder ``(radius, height)`` (m); mesh None.
+        mesh: Absolute path of the mesh file (STL, OBJ or PLY), kind mesh only.
+        scale: The mesh's scale factor (its file's units times this are metres).
+    """
+
+    kind: str
+    key_path: str
+    pose: PoseSpec
+    size: tuple[float, ...] | None = None
+    mesh: Path | None = None
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
 class Environment:
-    """The table (``environment``).
+    """The table and what stands on it (``environment``).
 
     Attributes:
         table_height: Height of the table plane (m); None: the bottom of the object's box.
         friction: Friction coefficients.
+        obstacles: The plan's obstacles (a raw scene's clutter comes on top, at run time).
     """
 
     table_height: float | None = None
     friction: Friction = field(default_factory=Friction)
+    obstacles: tuple[ObstacleSpec, ...] = ()
 
 
 @dataclass(frozen=True)

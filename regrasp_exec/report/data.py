@@ -80,6 +80,9 @@ class RunArtifacts:
     #: the grasp poses are those the motion executed (False: the best-ranked candidates of
     #: the partition's groups, the motion having split or put down some of them, or failed)
     grasps_executed: bool = True
+    #: the cell's obstacles, each ``{"index", "kind", "oMo" (4,4), "size", "vertices" (V,3)
+    #: and "faces" (F,3) in its frame (mesh and hull; else None), "source"}``
+    obstacles: tuple = ()
 
     @property
     def n_segments(self) -> int:
@@ -322,4 +325,8 @@ def build_artifacts(stages, motion):
         robot_spec=robot_spec,
         oMbase=oMbase,
         grasps_executed=bool(executed),
+        obstacles=tuple(
+            {"index": ob.index, "kind": ob.kind, "oMo": np.asarray(ob.oMo), "size": ob.size,
+             "vertices": ob.vertices if ob.faces is not None else None, "faces": ob.faces,
+             "source": ob.source} for ob in getattr(stages, "obstacles", ())),
     )

@@ -147,6 +147,21 @@ def report_blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path
         b.append(("table", ["grasp", "segments", "width (m)", "contacts (m)", "TCP position (m)"],
                   rows))
 
+    scene = report.get("scene") or {}
+    obstacles = scene.get("obstacles") or []
+    if obstacles:
+        closest = {}
+        for c in scene.get("per_phase") or []:
+            if c is not None and (c["obstacle"] not in closest
+                                  or c["distance"] < closest[c["obstacle"]]["distance"]):
+                closest[c["obstacle"]] = c
+        rows = [[str(o["index"]), o["kind"], _fmt(o["pose"]["xyz"]), _fmt(o["pose"]["rpy_deg"], 1),
+                 _fmt(o["size"]), o["source"],
+                 (f"{_fmt(closest[o['index']]['distance'])} ({closest[o['index']]['body']})"
+                  if o["index"] in closest else "-")] for o in obstacles]
+        b.append(("h2", "Obstacles"))
+        b.append(("table", ["#", "kind", "position (m)", "rpy (deg)", "size (m)", "source",
+                            "closest approach (m)"], rows))
     motion = report.get("motion")
     if motion:
         b.append(("h2", "Motion"))
@@ -172,9 +187,15 @@ def report_blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path
             rows = [[str(k), str(p.get("name", "")), _fmt(p.get("segments")), _fmt(p.get("ok")),
                      _fmt(durs[k]), _fmt(p.get("min_joint_margin")), _fmt(p.get("min_clearance")),
                      _fmt(p.get("max_path_error"), 4)] for k, p in enumerate(phases)]
-            b.append(("table", ["#", "phase", "segments", "ok", "duration (s)",
-                                "min joint margin (rad)", "min clearance (m)",
-                                "max path error (m)"], rows))
+            head = ["#", "phase", "segments", "ok", "duration (s)", "min joint margin (rad)",
+                    "min clearance (m)", "max path error (m)"]
+            if obstacles:
+                head.append("nearest obstacle (m)")
+                for row, p in zip(rows, phases):
+                    c = p.get("obstacle_clearance")
+                    row.append("-" if c is None else f"{_fmt(c['distance'])} (obstacle "
+                               f"{c['obstacle']}, {c['body']})")
+            b.append(("table", head, rows))
     timings = report.get("timings_s") or {}
     if timings:
         b.append(("h2", "Timings"))

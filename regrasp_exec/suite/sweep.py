@@ -67,6 +67,7 @@ class SweepOptions:
             comparison is a third of its planning time (DESIGN.md, "The robot motion");
             2 and 3 give the trials of ``regrasp run``.
         relax: :class:`executive.RunOptions` ``relax`` of each trial.
+        clutter: With ``random_tasks``: obstacles per task (:func:`tasks.draw_clutter`).
     """
 
     poses: int = 4
@@ -81,6 +82,7 @@ class SweepOptions:
     grasp_choices: int = 1
     last_grasp_choices: int = 2
     relax: bool = False
+    clutter: int = 0
 
     def run_options(self):
         """The :class:`executive.RunOptions` of each trial."""
@@ -225,6 +227,9 @@ def _category(report: dict) -> str | None:
     """A short failure reason for counting (None when feasible)."""
     if report.get("feasible"):
         return None
+    if report.get("motion") is None and report.get("certified") and \
+            "into obstacle" in str(report.get("certificate")):
+        return "object motion into an obstacle"
     if report.get("alpha") is None:
         return "no grasp partition: " + str(report.get("reason", ""))[:60]
     m = report.get("motion") or {}
@@ -284,6 +289,11 @@ def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False) -> di
             "certificate": certificate,
             "duration_s": (rep.get("motion") or {}).get("duration_s"),
             "regrasps_executed": (rep.get("motion") or {}).get("regrasps_executed"),
+            "obstacles": len((rep.get("scene") or {}).get("obstacles") or ()),
+            # certified by an obstacle: the plan's own object motion runs into one
+            "obstacle_certified": bool(certified) and "into obstacle" in str(certificate),
+            "obstacle_clearance": ((rep.get("scene") or {}).get("min_clearance") or {}).get(
+                "distance"),
             "error": None,
         })
         if simulate:
@@ -435,11 +445,14 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
                              options.random_tasks)
         from .tasks import make_tasks, save_tasks
 
-        tasks = make_tasks(options.random_tasks, options.seed)
+        if options.clutter < 0:
+            raise InputError("--clutter", "", "a non-negative number of obstacles per task",
+                             options.clutter)
+        tasks = make_tasks(options.random_tasks, options.seed, options.clutter)
         trials = make_task_trials(tasks, save_tasks(tasks, out / "tasks", options.seed),
                                   options.seed)
-        what = (f"{len(trials)} random tasks (seed {options.seed}, plans in "
-                f"{out / 'tasks'}), one trial each")
+        what = (f"{len(trials)} random tasks (seed {options.seed}, "
+                f"{options.clutter} obstacles each, plans in {out / 'tasks'}), one trial each")
     else:
         if not plan_paths:
             raise InputError("plans", "", "at least one plan file (or --random-tasks N)")

@@ -33,11 +33,24 @@ def _simulated(records: list[dict]) -> bool:
     return any("physics" in r for r in records)
 
 
+#: With obstacles: after ``certified infeasible``, how many of those an obstacle in the
+#: object's own way certified, and the feasible fraction of the trials not certified.
+OBSTACLE_COLUMNS = ["of which by an obstacle", "feasible of not certified"]
+
+
+def _cluttered(records: list[dict]) -> bool:
+    return any(r.get("obstacles") for r in records)
+
+
 def _columns(records: list[dict]) -> list[str]:
-    """SUMMARY_COLUMNS, with ``physics`` before the failure causes when trials were simulated."""
+    """SUMMARY_COLUMNS, with ``physics`` before the failure causes when trials were simulated,
+    and :data:`OBSTACLE_COLUMNS` after the certified ones when trials had obstacles."""
+    cols = list(SUMMARY_COLUMNS)
+    if _cluttered(records):
+        cols[3:3] = OBSTACLE_COLUMNS
     if _simulated(records):
-        return SUMMARY_COLUMNS[:-1] + ["physics"] + SUMMARY_COLUMNS[-1:]
-    return SUMMARY_COLUMNS
+        return cols[:-1] + ["physics"] + cols[-1:]
+    return cols
 
 
 def _physics_cell(recs: list[dict]) -> str:
@@ -48,8 +61,9 @@ def _physics_cell(recs: list[dict]) -> str:
     return text + "".join(f"; {k} x{v}" for k, v in causes.most_common())
 
 
-def _row(recs: list[dict], physics: bool = False) -> list:
-    """The summary columns of a group of trial records (with ``physics``, its column too)."""
+def _row(recs: list[dict], physics: bool = False, obstacles: bool = False) -> list:
+    """The summary columns of a group of trial records (with ``physics``, its column too;
+    with ``obstacles``, :data:`OBSTACLE_COLUMNS`)."""
     feasible = sum(bool(r.get("feasible")) for r in recs)
     certified = sum(r.get("certified") is True for r in recs if not r.get("feasible"))
     alphas = [r["alpha"] for r in recs if r.get("alpha") is not None]
@@ -58,16 +72,23 @@ def _row(recs: list[dict], physics: bool = False) -> list:
     causes = Counter(r["failure"] for r in recs if r.get("failure"))
     physics = [_physics_cell(recs)] if physics else []
     t = median_robot_time(recs)
-    return [len(recs), feasible, certified, len(recs) - feasible - certified, alpha,
+    extra = []
+    if obstacles:
+        by_obstacle = sum(bool(r.get("obstacle_certified")) for r in recs if not r.get("feasible"))
+        free = len(recs) - certified
+        extra = [by_obstacle, f"{feasible}/{free} ({100.0 * feasible / free:.0f} %)" if free
+                 else "-"]
+    return [len(recs), feasible, certified, *extra, len(recs) - feasible - certified, alpha,
             "-" if t is None else f"{t:.2f}", *physics,
             "; ".join(f"{k} x{v}" for k, v in causes.most_common()) or "-"]
 
 
-def _group(records: list[dict], key, physics: bool = False) -> list[list]:
+def _group(records: list[dict], key, physics: bool = False,
+           obstacles: bool = False) -> list[list]:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
         groups[key(r)].append(r)
-    return [list(k) + _row(v, physics) for k, v in sorted(groups.items())]
+    return [list(k) + _row(v, physics, obstacles) for k, v in sorted(groups.items())]
 
 
 def _markdown(header: list[str], rows: list[list]) -> str:
@@ -85,18 +106,18 @@ def summarize(records: list[dict]) -> tuple[str, list[list]]:
 
     The object is the record's ``kind`` (the object itself for plan sweeps)."""
     header = ["object", "skeleton"] + _columns(records)
-    sim = _simulated(records)
-    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))), sim)
-    total = ["all", ""] + _row(records, sim)[:-1] + [""]
+    sim, obs = _simulated(records), _cluttered(records)
+    rows = _group(records, lambda r: (_kind(r), str(r.get("skeleton", "?"))), sim, obs)
+    total = ["all", ""] + _row(records, sim, obs)[:-1] + [""]
     return _markdown(header, rows + [total]), [header] + rows + [total]
 
 
 def summary_tables(records: list[dict]) -> str:
     """summary.md's tables: per (object, skeleton), per skeleton, per object, per failure cause."""
-    sim = _simulated(records)
-    total = ["all"] + _row(records, sim)[:-1] + [""]
-    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),), sim)
-    by_kind = _group(records, lambda r: (_kind(r),), sim)
+    sim, obs = _simulated(records), _cluttered(records)
+    total = ["all"] + _row(records, sim, obs)[:-1] + [""]
+    by_skeleton = _group(records, lambda r: (str(r.get("skeleton", "?")),), sim, obs)
+    by_kind = _group(records, lambda r: (_kind(r),), sim, obs)
     causes: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         if not r.get("feasible"):

@@ -12,6 +12,17 @@ scan's). The object stands upright anywhere in the band in front of the robot
 distances and lift heights (0.05-0.12 m); a pour is a rotation of 60-110 deg
 about a horizontal axis through the top edge (rim) of the lifted object.
 
+With ``clutter`` K > 0 (``regrasp sweep --random-tasks N --clutter K``), each task gets K
+obstacles on the table (``environment.obstacles``, :func:`draw_clutter`): boxes and
+cylinders of random sizes (sides 4-12 cm, radii 2-5 cm, heights 5-25 cm), each either
+near the object's start (2-20 cm from its footprint: the arm has to mind it) or, with
+probability :data:`IN_THE_WAY`, next to a later pose of the object (where it may be in
+the object's way: such a task may be certified infeasible), never overlapping the
+object's start footprint or each other, and at least :data:`BASE_CLEARANCE` from the
+robot's base axis. They are drawn from their own stream ``default_rng([s, i, 1])``
+after the task itself, so the task is the same with any K (``--clutter 0`` is the suite
+without obstacles).
+
 Task ``i`` of seed ``s`` draws from ``np.random.default_rng([s, i])`` only, so a
 suite is reproducible byte for byte and a task does not depend on how many
 were asked for. A draw is rejected and redrawn from the same stream when it is
@@ -76,6 +87,15 @@ REACH_R = (0.30, 0.80)
 #: the object rests on the table (one finger would go between the object and the table).
 GRIP_MAX_VERTICAL = math.cos(math.radians(25.0))
 MAX_ATTEMPTS = 200
+#: Clutter (``--clutter K``): obstacle sizes (m), where they go, how far apart.
+CLUTTER_BOX_SIDE = (0.04, 0.12)
+CLUTTER_RADIUS = (0.02, 0.05)
+CLUTTER_HEIGHT = (0.05, 0.25)
+CLUTTER_NEAR = (0.02, 0.20)  # m from the object's start footprint
+IN_THE_WAY = 0.25  # probability that an obstacle is put by a later object pose
+CLUTTER_GAP = 0.01  # m between obstacles, and from the object's start footprint
+BASE_CLEARANCE = 0.25  # m from the robot's base axis
+CLUTTER_TRIES = 100
 RESTING_TOL = 0.005  # m, as screws.RESTING_TOL: the object touches the table
 EZ = np.array([0.0, 0.0, 1.0])
 
@@ -311,7 +331,8 @@ def _template():
     return parse_plan(d, Path("template.yaml"))
 
 
-def _draw_task(index: int, seed: int, reals: list[str], template, models: dict) -> Task:
+def _draw_task(index: int, seed: int, reals: list[str], template, models: dict,
+               clutter: int = 0) -> Task:
     rng = np.random.default_rng([seed, index])
     skeleton = str(rng.choice(SKELETONS))
     u_real = rng.random()
@@ -346,6 +367,11 @@ def _draw_task(index: int, seed: int, reals: list[str], template, models: dict) 
             continue
         why, model = _check(plan, template, models)
         if why is None:
+            if clutter:
+                _, _, segments = _geometry(plan, template, models)
+                obstacles = draw_clutter(model, segments, clutter,
+                                         np.random.default_rng([seed, index, 1]))
+                plan.setdefault("environment", {})["obstacles"] = obstacles
             M = model.box.oMb
             return Task(index, name, f"{kind} {label}", skeleton, tuple(seq), plan,
                         _r(M[0, 3], 4), _r(M[1, 3], 4),
@@ -355,34 +381,89 @@ def _draw_task(index: int, seed: int, reals: list[str], template, models: dict) 
                        f"in {MAX_ATTEMPTS} draws")
 
 
+def draw_clutter(model, segments, k: int, rng: np.random.Generator) -> list[dict]:
+    """``k`` obstacles (``environment.obstacles`` entries) around the object (see the
+    module docstring); fewer when no free place is found in :data:`CLUTTER_TRIES` draws."""
+    table = float(model.table_height)
+    ext = np.asarray(model.box.extents, dtype=float)
+
+    def footprint(M):
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        xy = (0.5 * corners * ext) @ M[:3, :3].T[:, :2] + M[:2, 3]
+        c = xy.mean(axis=0)
+        return c, float(np.linalg.norm(xy - c, axis=1).max())
+
+    c0, r0 = footprint(segments[0].start_pose)
+    later = [footprint(s.end_pose) for s in segments]
+    placed: list[tuple[np.ndarray, float]] = []
+    out = []
+    for _ in range(k):
+        box = bool(rng.random() < 0.5)
+        h = float(rng.uniform(*CLUTTER_HEIGHT))
+        if box:
+            sx, sy = rng.uniform(*CLUTTER_BOX_SIDE, 2)
+            yaw = float(rng.uniform(0.0, 180.0))
+            r = 0.5 * float(np.hypot(sx, sy))
+        else:
+            rad = float(rng.uniform(*CLUTTER_RADIUS))
+            r = rad
+        for _try in range(CLUTTER_TRIES):
+            if rng.random() < IN_THE_WAY:
+                cp, rp = later[int(rng.integers(len(later)))]
+                a, d = rng.uniform(0.0, 2 * math.pi), rng.uniform(0.0, rp + r)
+            else:
+                cp, rp = c0, r0
+                a, d = rng.uniform(0.0, 2 * math.pi), r0 + r + rng.uniform(*CLUTTER_NEAR)
+            c = cp + d * np.array([math.cos(a), math.sin(a)])
+            if (np.linalg.norm(c - c0) < r0 + r + CLUTTER_GAP
+                    or np.hypot(*c) < BASE_CLEARANCE + r
+                    or any(np.linalg.norm(c - q) < r + rq + CLUTTER_GAP for q, rq in placed)):
+                continue
+            placed.append((c, r))
+            pose = {"xyz": _r([c[0], c[1], table + 0.5 * h], 4)}
+            if box:
+                out.append({"box": {"size": _r([sx, sy, h], 4),
+                                    "pose": {**pose, "rpy_deg": [0, 0, _r(yaw, 1)]}}})
+            else:
+                out.append({"cylinder": {"radius": _r(rad, 4), "height": _r(h, 4),
+                                         "pose": pose}})
+            break
+    return out
+
+
 def _real_scans() -> list[str]:
     return [f for f in REAL_SCANS if (REAL_SCANS_DIR / f).is_file()]
 
 
-def make_tasks(n: int, seed: int) -> list[Task]:
-    """The first ``n`` tasks of suite ``seed`` (deterministic; task i does not depend on n)."""
+def make_tasks(n: int, seed: int, clutter: int = 0) -> list[Task]:
+    """The first ``n`` tasks of suite ``seed`` (deterministic; task i does not depend on n),
+    each with ``clutter`` obstacles (:func:`draw_clutter`)."""
     if n < 0:
         raise ValueError(f"a non-negative number of tasks (got {n})")
+    if clutter < 0:
+        raise ValueError(f"a non-negative number of obstacles (got {clutter})")
     reals, template = _real_scans(), _template()
     models: dict = {}
     tasks = []
     for i in range(n):
-        tasks.append(_draw_task(i, int(seed), reals, template, models))
+        tasks.append(_draw_task(i, int(seed), reals, template, models, int(clutter)))
         models = {k: v for k, v in models.items() if k[0].shape == "cloud"}  # keep the real scans
     return tasks
 
 
-def random_tasks(n: int, seed: int) -> list[dict]:
+def random_tasks(n: int, seed: int, clutter: int = 0) -> list[dict]:
     """The plan dicts of :func:`make_tasks` (each valid for :func:`regrasp_exec.plan.parse.parse_plan`)."""
-    return [t.plan for t in make_tasks(n, seed)]
+    return [t.plan for t in make_tasks(n, seed, clutter)]
 
 
 def task_yaml(task: Task, seed: int | None = None) -> str:
     """The plan file text of a task, with a comment saying what it is."""
     head = (f"# Random task {task.index}{'' if seed is None else f' of seed {seed}'} "
             f"(regrasp tasks): {task.kind}, {task.skeleton} ({', '.join(task.motions)}).\n"
-            f"# Object centre ({task.x}, {task.y}) m, yaw {task.yaw_deg} deg. Generated; "
-            "regenerate rather than edit.\n")
+            f"# Object centre ({task.x}, {task.y}) m, yaw {task.yaw_deg} deg"
+            + (f", {len(task.plan['environment']['obstacles'])} obstacles"
+               if (task.plan.get("environment") or {}).get("obstacles") else "")
+            + ". Generated; regenerate rather than edit.\n")
     return head + yaml.safe_dump(task.plan, sort_keys=False, default_flow_style=None, width=100)
 
 
@@ -400,6 +481,7 @@ def save_tasks(tasks: list[Task], out_dir: str | Path, seed: int | None = None) 
     return paths
 
 
-def write_tasks(n: int, seed: int, out_dir: str | Path) -> list[Path]:
-    """Generate ``n`` tasks of suite ``seed`` and write them as plan files in ``out_dir``."""
-    return save_tasks(make_tasks(n, seed), out_dir, seed)
+def write_tasks(n: int, seed: int, out_dir: str | Path, clutter: int = 0) -> list[Path]:
+    """Generate ``n`` tasks of suite ``seed`` (``clutter`` obstacles each) and write them as
+    plan files in ``out_dir``."""
+    return save_tasks(make_tasks(n, seed, clutter), out_dir, seed)

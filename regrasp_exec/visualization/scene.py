@@ -26,6 +26,7 @@ __all__ = ["build_scene", "camera_view", "write_static_html"]
 FPS = 25
 CLOUD_GREY = 0xBFBFBF
 OBJECT_COLOR = 0xD08C4A
+OBSTACLE_COLOR = 0xB05A3C  # brick: what else stands on the table
 TABLE_COLOR = 0xC9B38F
 #: The object as simulated in MuJoCo (a wire box beside the planned one).
 SIMULATED_COLOR = 0xD62728
@@ -247,6 +248,24 @@ def build_scene(vis, art: RunArtifacts, fps: int = FPS, animate: bool = True,
     vis["table"].set_transform(_translation([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]),
                                              art.table_height - 0.5 * thick - 0.0005]))
     info["paths"].append("table")
+
+    # obstacles (the plan's and the camera's clutter)
+    for ob in art.obstacles:
+        path = f"obstacles/{ob['index']}"
+        mat = mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=0.8, transparent=True)
+        M = np.asarray(ob["oMo"], dtype=float)
+        if ob["kind"] == "box":
+            vis[path].set_object(mg.Box([float(v) for v in ob["size"]]), mat)
+        elif ob["kind"] == "cylinder":  # meshcat's cylinder stands along its y axis
+            r, h = (float(v) for v in ob["size"])
+            vis[path].set_object(mg.Cylinder(h, r), mat)
+            M = M @ np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+        else:
+            vis[path].set_object(mg.TriangularMeshGeometry(
+                np.asarray(ob["vertices"], dtype=float), np.asarray(ob["faces"], dtype=int)),
+                mat)
+        vis[path].set_transform(M)
+        info["paths"].append(path)
 
     # clouds at each segment's start pose and at the end
     size = 0.004

@@ -157,6 +157,20 @@ BAD_PLANS: list[tuple[str, str, str]] = [
     ("scan_noise_negative", _obj(scan="{camera: [0.9, 0.5, 0.6], noise: -0.001}") + _MOT, "object.scan.noise"),
     ("scan_seed_bool", _obj(scan="{camera: [0.9, 0.5, 0.6], seed: false}") + _MOT, "object.scan.seed"),
     ("object_not_mapping", "object: box\n" + _MOT, "object"),
+    # obstacles (environment.obstacles)
+    ("obstacles_not_a_list", VALID_PLAN + "environment: {obstacles: {box: {}}}\n", "environment.obstacles"),
+    ("obstacle_unknown_kind", VALID_PLAN + "environment: {obstacles: [{sphere: {radius: 0.1}}]}\n", "environment.obstacles[0].sphere"),
+    ("obstacle_two_kinds", VALID_PLAN + "environment: {obstacles: [{box: {}, cylinder: {}}]}\n", "environment.obstacles[0]"),
+    ("obstacle_unknown_key", VALID_PLAN + "environment: {obstacles: [{box: {size: [0.1, 0.1, 0.1], pose: {xyz: [0.8, 0, 0.05]}, colour: red}}]}\n", "environment.obstacles[0].box.colour"),
+    ("obstacle_box_size_two", VALID_PLAN + "environment: {obstacles: [{box: {size: [0.1, 0.1], pose: {xyz: [0.8, 0, 0.05]}}}]}\n", "environment.obstacles[0].box.size"),
+    ("obstacle_box_size_negative", VALID_PLAN + "environment: {obstacles: [{box: {size: [0.1, -0.1, 0.1], pose: {xyz: [0.8, 0, 0.05]}}}]}\n", "environment.obstacles[0].box.size[1]"),
+    ("obstacle_pose_missing", VALID_PLAN + "environment: {obstacles: [{box: {size: [0.1, 0.1, 0.1]}}]}\n", "environment.obstacles[0].box.pose"),
+    ("obstacle_pose_xyz_missing", VALID_PLAN + "environment: {obstacles: [{box: {size: [0.1, 0.1, 0.1], pose: {rpy_deg: [0, 0, 10]}}}]}\n", "environment.obstacles[0].box.pose.xyz"),
+    ("obstacle_cylinder_radius_missing", VALID_PLAN + "environment: {obstacles: [{cylinder: {height: 0.2, pose: {xyz: [0.8, 0, 0.1]}}}]}\n", "environment.obstacles[0].cylinder.radius"),
+    ("obstacle_cylinder_height_bool", VALID_PLAN + "environment: {obstacles: [{cylinder: {radius: 0.03, height: true, pose: {xyz: [0.8, 0, 0.1]}}}]}\n", "environment.obstacles[0].cylinder.height"),
+    ("obstacle_mesh_missing_file", VALID_PLAN + "environment: {obstacles: [{mesh: {path: data/bin.stl, pose: {xyz: [0.8, 0, 0]}}}]}\n", "environment.obstacles[0].mesh.path"),
+    ("obstacle_mesh_extension", VALID_PLAN + "environment: {obstacles: [{mesh: {path: bin.step, pose: {xyz: [0.8, 0, 0]}}}]}\n", "environment.obstacles[0].mesh.path"),
+    ("obstacle_mesh_scale_zero", VALID_PLAN + "environment: {obstacles: [{mesh: {path: bin.stl, scale: 0, pose: {xyz: [0.8, 0, 0]}}}]}\n", "environment.obstacles[0].mesh.scale"),
 ]
 # fmt: on
 

@@ -1,0 +1,233 @@
+"""What else stands in the cell: the plan's obstacles and the camera's clutter as coal shapes.
+
+An :class:`Obstacle` is a static shape in the world (the robot base frame): a ``box``
+(``coal.Box``), a ``cylinder`` (``coal.Cylinder``, its axis along its own z), a ``mesh``
+(a ``coal.BVHModelOBBRSS`` of the file's triangles, read with open3d: STL, OBJ, PLY; its
+surface, so a bin can be reached into) or a ``hull`` (``coal.Convex``, the convex hull of a
+camera cluster's points and of their footprint on the table: the cluster "from the table
+up", since the camera sees only its top and one side).
+
+:func:`plan_obstacles` builds those of ``environment.obstacles`` (:class:`plan.ObstacleSpec`),
+:func:`cluster_obstacles` those of a raw scene's other clusters (``object.clutter:
+obstacles``). Every check of the later stages takes them as they are here.
+
+:meth:`Obstacle.contains` tells which world points lie inside (box, cylinder, hull; a
+mesh is a surface: none): a point of the hand or of the object inside an obstacle is a
+collision for certain, the cheap test of the reach screen and of the object's own motion.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+
+from ..exceptions import PlanError
+from ..plan.plan_types import matrix_to_rpy
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["OBSTACLE_KINDS", "Obstacle", "cluster_obstacles", "obstacle_entry", "plan_obstacles",
+           "read_mesh"]
+
+OBSTACLE_KINDS = ("box", "cylinder", "mesh", "hull")
+HULL_MIN_POINTS = 4
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A static obstacle.
+
+    Attributes:
+        index: Its index in the run's obstacles (plan's first, then the clusters').
+        kind: One of :data:`OBSTACLE_KINDS`.
+        oMo: (4,4) placement of its frame in the world (box/cylinder: the centre; mesh: the
+            file's origin; hull: identity rotation at the points' centroid).
+        size: box (x, y, z) extents; cylinder (radius, height); mesh and hull: the extents
+            of the axis-aligned box of its vertices in its own frame (m).
+        source: ``plan environment.obstacles[i]`` or ``camera cluster k``.
+        geometry: The coal shape, in its own frame.
+        vertices: (V,3) vertices in its own frame (box corners, mesh vertices, hull points;
+            for a cylinder none: a (0,3) array).
+        faces: (F,3) triangles of a mesh or hull (drawing), else None.
+        mesh: The mesh file (kind mesh), else None; ``scale`` its scale.
+    """
+
+    index: int
+    kind: str
+    oMo: np.ndarray
+    size: tuple[float, ...]
+    source: str
+    geometry: coal.CollisionGeometry
+    vertices: np.ndarray
+    faces: np.ndarray | None = None
+    mesh: str | None = None
+    scale: float = 1.0
+
+    @property
+    def centre(self) -> np.ndarray:
+        """The world position of its frame (m)."""
+        return self.oMo[:3, 3]
+
+    @property
+    def radius(self) -> float:
+        """A bound of the distance from :attr:`centre` to any of its points (m)."""
+        if self.kind == "cylinder":
+            r, h = self.size
+            return float(np.hypot(r, 0.5 * h))
+        return float(np.linalg.norm(self.vertices, axis=1).max()) if len(self.vertices) else 0.0
+
+    @property
+    def name(self) -> str:
+        """``obstacle 1 (box at [0.62, 0.20, 0.10])``."""
+        c = ", ".join(f"{v:.2f}" for v in self.centre)
+        return f"obstacle {self.index} ({self.kind} at [{c}])"
+
+    @property
+    def transform(self) -> coal.Transform3s:
+        return coal.Transform3s(self.oMo[:3, :3].copy(), self.oMo[:3, 3].copy())
+
+    def contains(self, points_world: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """(N,) bool: the points lie inside by more than ``tol`` (m); a mesh contains none."""
+        P = np.asarray(points_world, dtype=float).reshape(-1, 3)
+        p = (P - self.oMo[:3, 3]) @ self.oMo[:3, :3]  # in its frame
+        if self.kind == "box":
+            return np.all(np.abs(p) < 0.5 * np.asarray(self.size) - tol, axis=1)
+        if self.kind == "cylinder":
+            r, h = self.size
+            return (np.hypot(p[:, 0], p[:, 1]) < r - tol) & (np.abs(p[:, 2]) < 0.5 * h - tol)
+        if self.kind == "hull":
+            eq = _hull_equations(self)
+            return np.all(p @ eq[:, :3].T + eq[:, 3] < -tol, axis=1)
+        return np.zeros(len(P), dtype=bool)
+
+
+_EQUATIONS: dict[int, tuple[Obstacle, np.ndarray]] = {}
+
+
+def _hull_equations(ob: Obstacle) -> np.ndarray:
+    """(F,4) outward facet planes ``n . p + d <= 0`` of a hull obstacle (cached)."""
+    hit = _EQUATIONS.get(id(ob))
+    if hit is None:
+        from scipy.spatial import ConvexHull
+
+        hit = _EQUATIONS[id(ob)] = (ob, ConvexHull(ob.vertices).equations)
+    return hit[1]
+
+
+def _vec3s(points: np.ndarray) -> coal.StdVec_Vec3s:
+    out = coal.StdVec_Vec3s()
+    out.extend([np.asarray(p, dtype=float) for p in points])
+    return out
+
+
+def _box_corners(size) -> np.ndarray:
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return signs * 0.5 * np.asarray(size, dtype=float)
+
+
+def read_mesh(path, scale: float, file: str, key_path: str) -> tuple[np.ndarray, np.ndarray]:
+    """(V,3) vertices (scaled, m) and (F,3) triangles of a mesh file, read with open3d.
+
+    Raises:
+        PlanError: The file is not a readable mesh with triangles.
+    """
+    import open3d as o3d
+
+    mesh = o3d.io.read_triangle_mesh(str(path))
+    V = np.asarray(mesh.vertices, dtype=float) * float(scale)
+    F = np.asarray(mesh.triangles, dtype=np.int64)
+    if len(V) < 3 or len(F) == 0 or not np.all(np.isfinite(V)):
+        raise PlanError(file, key_path, "a mesh file with triangles (STL, OBJ or PLY)",
+                        f"{path.name}: {len(V)} vertices, {len(F)} triangles")
+    return V, F
+
+
+def _bvh(V: np.ndarray, F: np.ndarray) -> coal.BVHModelOBBRSS:
+    m = coal.BVHModelOBBRSS()
+    m.beginModel(len(F), len(V))
+    m.addVertices(np.ascontiguousarray(V))
+    m.addTriangles(np.ascontiguousarray(F))
+    m.endModel()
+    return m
+
+
+def plan_obstacles(specs, file: str) -> tuple[Obstacle, ...]:
+    """The obstacles of ``environment.obstacles`` (:class:`plan.ObstacleSpec`), in order."""
+    out = []
+    for i, s in enumerate(specs):
+        oMo = s.pose.matrix()
+        source = f"plan {s.key_path}"
+        if s.kind == "box":
+            geom, V, F = coal.Box(*s.size), _box_corners(s.size), None
+            size = s.size
+        elif s.kind == "cylinder":
+            geom, V, F = coal.Cylinder(*s.size), np.zeros((0, 3)), None
+            size = s.size
+        else:
+            V, F = read_mesh(s.mesh, s.scale, file, f"{s.key_path}.path")
+            geom = _bvh(V, F)
+            size = tuple(float(e) for e in V.max(axis=0) - V.min(axis=0))
+        out.append(Obstacle(i, s.kind, oMo, tuple(float(v) for v in size), source, geom, V, F,
+                            mesh=None if s.mesh is None else str(s.mesh), scale=s.scale))
+    return tuple(out)
+
+
+def cluster_obstacles(clusters, table_height: float, first_index: int) -> tuple[Obstacle, ...]:
+    """One hull obstacle per camera cluster: the convex hull of its points and of their
+    footprint on the table plane (from the table up).
+
+    Args:
+        clusters: ``(cluster number, (N,3) world points)`` per cluster that is not the object.
+        table_height: The table plane's height (m).
+        first_index: Index of the first one (after the plan's obstacles).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    out = []
+    for k, pts in clusters:
+        pts = np.asarray(pts, dtype=float)
+        if len(pts) < HULL_MIN_POINTS:
+            continue
+        foot = pts.copy()
+        foot[:, 2] = table_height
+        P = np.vstack([pts, foot])
+        c = P.mean(axis=0)
+        try:
+            hull = ConvexHull(P - c)
+        except QhullError:  # flat or degenerate: nothing a hand could hit as a volume
+            logger.debug("cluster %d: degenerate hull, no obstacle", k)
+            continue
+        V = (P - c)[hull.vertices]
+        # re-index the facets onto V (hull.simplices index P)
+        remap = {int(v): n for n, v in enumerate(hull.vertices)}
+        F = np.array([[remap[int(a)] for a in tri] for tri in hull.simplices], dtype=np.int64)
+        oMo = np.eye(4)
+        oMo[:3, 3] = c
+        geom = coal.Convex.convexHull(_vec3s(V), False, None)
+        size = tuple(float(e) for e in V.max(axis=0) - V.min(axis=0))
+        out.append(Obstacle(first_index + len(out), "hull", oMo, size, f"camera cluster {k}",
+                            geom, V, F))
+    return tuple(out)
+
+
+def obstacle_entry(ob: Obstacle) -> dict:
+    """An obstacle as ``report.json`` ``scene.obstacles`` lists it."""
+    rpy = np.degrees(matrix_to_rpy(ob.oMo[:3, :3]))
+    entry = {
+        "index": ob.index,
+        "kind": ob.kind,
+        "name": ob.name,
+        "pose": {"xyz": [round(float(v), 5) for v in ob.centre],
+                 "rpy_deg": [round(float(v), 4) for v in rpy]},
+        "size": [round(float(v), 5) for v in ob.size],
+        "source": ob.source,
+    }
+    if ob.kind == "mesh":
+        entry["mesh"] = ob.mesh
+        entry["scale"] = ob.scale
+    if ob.kind == "hull":
+        entry["vertices"] = np.round(ob.vertices, 5).tolist()  # in its frame
+    return entry
