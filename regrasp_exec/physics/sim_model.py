@@ -8,6 +8,11 @@ Built at run time from what the project already has, nothing is downloaded:
   the finger mimic as a joint equality (the Franka hand's fingers are coupled). The
   ``.dae`` visuals are skipped;
 - the table: the plane ``z = table_height``;
+- the obstacles (``report.json`` ``scene.obstacles``, :func:`add_obstacles`): static geoms
+  of the world (boxes, cylinders; meshes and camera hulls as MuJoCo meshes, which collide
+  as their convex hulls) that the links, the fingers and the object touch, each with a
+  contact sensor (:mod:`regrasp_exec.physics.simulate` fails a run that touches one with
+  cause ``obstacle``);
 - the object: a free body, the bounding box of the plan (a cylinder's or a cloud's box,
   as the metric models it), with the plan's mass spread uniformly (its centre of mass
   is the box centre, as in the metric).
@@ -33,6 +38,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -126,9 +132,44 @@ def _robot_spec(robot_spec) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_string(text)
 
 
+def add_obstacles(spec: mujoco.MjSpec, obstacles, finger_geoms, mu: float) -> None:
+    """Static geoms ``obstacle<i>`` in the world, one per ``scene.obstacles`` entry: a box,
+    a cylinder (its axis along its z), or (mesh, camera hull) a MuJoCo mesh of its vertices.
+    The links (contype 1) and the object (conaffinity 1) touch them, and the fingers through
+    explicit pairs, as they touch the object."""
+    for i, ob in enumerate(obstacles):
+        pose = ob["pose"]
+        from ..plan.plan_types import rpy_to_matrix
+
+        R = rpy_to_matrix(tuple(np.radians(pose.get("rpy_deg", [0.0, 0.0, 0.0]))))
+        kw = dict(name=f"obstacle{i}", pos=np.asarray(pose["xyz"], float), quat=_quat(R),
+                  contype=1, conaffinity=1, friction=[mu, 0.005, 0.0001])
+        if ob["kind"] == "box":
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX,
+                                    size=0.5 * np.asarray(ob["size"], float), **kw)
+        elif ob["kind"] == "cylinder":
+            r, h = (float(v) for v in ob["size"])
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, 0.5 * h, 0],
+                                    **kw)
+        else:
+            if ob["kind"] == "mesh":
+                from ..perception.obstacles import read_mesh
+
+                V, _ = read_mesh(Path(ob["mesh"]), float(ob.get("scale", 1.0)), ob["mesh"],
+                                 ob["source"])
+            else:
+                V = np.asarray(ob["vertices"], float)
+            spec.add_mesh(name=f"obstacle{i}_mesh", uservert=V.ravel().tolist())
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH,
+                                    meshname=f"obstacle{i}_mesh", **kw)
+        for name in finger_geoms:
+            spec.add_pair(geomname1=name, geomname2=f"obstacle{i}", condim=3,
+                          friction=[mu, mu, 0.0, 0.0, 0.0])
+
+
 def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oMobj0: np.ndarray,
                 mass: float, friction_gripper: float, friction_table: float,
-                params: SimParams | None = None) -> SimModel:
+                params: SimParams | None = None, obstacles=()) -> SimModel:
     """Build and compile the model of a run.
 
     Args:
@@ -140,6 +181,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         mass: Object mass (kg).
         friction_gripper, friction_table: Coulomb coefficients (the plan's, or an override).
         params: Settings.
+        obstacles: ``report.json`` ``scene.obstacles`` entries (:func:`add_obstacles`).
     """
     params = params or SimParams()
     spec = _robot_spec(robot_spec)
@@ -193,6 +235,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
                       friction=[mu, mu, mu * g.e_r, 0.0, 0.0])
     spec.add_pair(geomname1="table", geomname2="object", condim=3,
                   friction=[mu_t, mu_t, 0.0, 0.0, 0.0])
+    add_obstacles(spec, obstacles, finger_names[0] + finger_names[1], mu)
 
     # what the run records at every step, computed by MuJoCo: the TCP pose, and how many
     # contacts each finger has with the object
@@ -204,6 +247,10 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         spec.add_sensor(name=f"{finger}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])
+    for i in range(len(obstacles)):  # after the finger sensors: see simulate.obstacle_contact
+        spec.add_sensor(name=f"obstacle{i}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"obstacle{i}",
+                        intprm=[1, 0, 1])
     for j in robot_spec.arm_joints:
         act = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()

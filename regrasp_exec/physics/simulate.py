@@ -27,6 +27,7 @@ moves to the planned opening. An edited trajectory that opens mid-carry drops th
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
@@ -55,7 +56,9 @@ class SimulationResult:
     Attributes:
         ok: Every segment ended within the tolerance of its planned pose, and nothing
             slipped, fell or lost contact.
-        cause: None, or the first failure in time: ``slip``, ``drop``, ``table``, ``lost_contact``.
+        cause: None, or the first failure in time: ``slip``, ``drop``, ``table``, ``lost_contact``;
+            ``obstacle`` when the robot or the object touched an obstacle (and nothing
+            else failed before: :func:`obstacle_contact`).
         detail: The failure (or the pass) in a sentence, with its numbers.
         end_errors: (S, 2) per segment, the object's end-pose error (m, rad).
         end_samples: (S,) trajectory sample where each segment ends.
@@ -183,9 +186,10 @@ def simulate(report: dict, trajectory: dict, plan=None, params: SimParams | None
     fr = plan.environment.friction
     mu = fr.gripper if params.gripper_friction is None else params.gripper_friction
     P = np.asarray(trajectory["object_pose"], float)
+    obstacles = (report.get("scene") or {}).get("obstacles") or ()
     sim = build_model(plan.robot, plan.robot_base.matrix(), report["table_height"],
                       report["object"]["box_extents"], P[0], report["object"]["mass"], mu,
-                      fr.table, params)
+                      fr.table, params, obstacles=obstacles)
     m = sim.model
     d = mujoco.MjData(m)
     dt = params.timestep
@@ -238,8 +242,24 @@ def simulate(report: dict, trajectory: dict, plan=None, params: SimParams | None
     tracking = float(np.max(np.linalg.norm(np.array(planned_tcp) - tcp[::step, :3, 3], axis=1)))
     logger.info("simulated %.2f s in %.2f s (%.1fx real time), TCP tracking %.3f mm",
                 t[-1] - t[0], wall, (t[-1] - t[0]) / max(wall, 1e-9), tracking * 1e3)
-    return _evaluate(report, trajectory, params, S, tcp, contacts, tracking, tau_ratio,
-                     sim.friction, wall)
+    result = _evaluate(report, trajectory, params, S, tcp, contacts, tracking, tau_ratio,
+                       sim.friction, wall)
+    return obstacle_contact(result, rec[:, 9:9 + len(obstacles)] > 0, t, obstacles)
+
+
+def obstacle_contact(result: SimulationResult, touching: np.ndarray, t: np.ndarray,
+                     obstacles) -> SimulationResult:
+    """``result``, failed with cause ``obstacle`` when anything touched an obstacle
+    (``touching`` (T,K): its contact sensors) and nothing else failed; with another
+    failure, the contact is added to its detail."""
+    if not touching.size or not touching.any():
+        return result
+    k, i = np.argwhere(touching)[0]
+    what = (f"{obstacles[i].get('name', f'obstacle {i}')} ({obstacles[i].get('source', '')}) "
+            f"was touched at t={t[k]:.3f} s")
+    if result.ok:
+        return dataclasses.replace(result, ok=False, cause="obstacle", detail=what)
+    return dataclasses.replace(result, detail=f"{result.detail}; {what}")
 
 
 def _evaluate(report, trajectory, params, S, tcp, contacts, tracking, tau_ratio, friction,

@@ -223,3 +223,27 @@ def test_trajectory_check_sees_an_obstacle_in_the_way(cell_run):
     check = check_trajectory(report, traj, world=dataclasses.replace(
         world, obstacles=world.obstacles + (wall,)), parts=("collision",))
     assert not check.ok and any("test wall" in f for f in check.failures)
+
+
+def test_physics_check_includes_the_obstacles(cell_run):
+    """MuJoCo gets the obstacles as static bodies: the planned run touches none of them; a
+    box added where the hand passes mid-run is touched, and the run fails (cause
+    ``obstacle``, or another failure first with the contact in its detail)."""
+    import copy
+
+    from regrasp_exec.physics.simulate import simulate
+
+    from ..trajectory_check import _tcp_poses, build_world, load_run
+
+    _, out = cell_run
+    report, traj = load_run(out)
+    sim = simulate(report, traj)
+    assert sim.ok, sim.detail
+    M = _tcp_poses(build_world(report), traj["q"][len(traj["q"]) // 3][None])[0]
+    blocked = copy.deepcopy(report)
+    blocked["scene"]["obstacles"].append(
+        {"index": 9, "kind": "box", "name": "test box", "source": "test",
+         "pose": {"xyz": M[:3, 3].tolist(), "rpy_deg": [0, 0, 0]}, "size": [0.06, 0.06, 0.06]})
+    hit = simulate(blocked, traj)
+    assert not hit.ok
+    assert hit.cause == "obstacle" or "test box" in hit.detail, hit.detail
