@@ -15,11 +15,12 @@ about a horizontal axis through the top edge (rim) of the lifted object.
 With ``clutter`` K > 0 (``regrasp sweep --random-tasks N --clutter K``), each task gets K
 obstacles on the table (``environment.obstacles``, :func:`draw_clutter`): boxes and
 cylinders of random sizes (sides 4-12 cm, radii 2-5 cm, heights 5-25 cm), each either
-near the object's start (2-20 cm from its footprint: the arm has to mind it) or, with
-probability :data:`IN_THE_WAY`, next to a later pose of the object (where it may be in
-the object's way: such a task may be certified infeasible), never overlapping the
-object's start footprint or each other, and at least :data:`BASE_CLEARANCE` from the
-robot's base axis. They are drawn from their own stream ``default_rng([s, i, 1])``
+near the object's start (2-20 cm from its footprint, and clear of the object's whole
+motion at 5 mm samples, :func:`collision.object_sweep.object_sweep_hit`: the arm has to mind
+it) or, with
+probability :data:`IN_THE_WAY`, by a later pose of the object (where it is likely in the
+object's way: such a task is certified infeasible), never overlapping the object's start
+footprint or each other, and at least :data:`BASE_CLEARANCE` from the robot's base axis. They are drawn from their own stream ``default_rng([s, i, 1])``
 after the task itself, so the task is the same with any K (``--clutter 0`` is the suite
 without obstacles).
 
@@ -92,7 +93,7 @@ CLUTTER_BOX_SIDE = (0.04, 0.12)
 CLUTTER_RADIUS = (0.02, 0.05)
 CLUTTER_HEIGHT = (0.05, 0.25)
 CLUTTER_NEAR = (0.02, 0.20)  # m from the object's start footprint
-IN_THE_WAY = 0.25  # probability that an obstacle is put by a later object pose
+IN_THE_WAY = 0.1  # probability that an obstacle is put by a later object pose
 CLUTTER_GAP = 0.01  # m between obstacles, and from the object's start footprint
 BASE_CLEARANCE = 0.25  # m from the robot's base axis
 CLUTTER_TRIES = 100
@@ -408,7 +409,8 @@ def draw_clutter(model, segments, k: int, rng: np.random.Generator) -> list[dict
             rad = float(rng.uniform(*CLUTTER_RADIUS))
             r = rad
         for _try in range(CLUTTER_TRIES):
-            if rng.random() < IN_THE_WAY:
+            in_the_way = bool(rng.random() < IN_THE_WAY)
+            if in_the_way:
                 cp, rp = later[int(rng.integers(len(later)))]
                 a, d = rng.uniform(0.0, 2 * math.pi), rng.uniform(0.0, rp + r)
             else:
@@ -419,16 +421,32 @@ def draw_clutter(model, segments, k: int, rng: np.random.Generator) -> list[dict
                     or np.hypot(*c) < BASE_CLEARANCE + r
                     or any(np.linalg.norm(c - q) < r + rq + CLUTTER_GAP for q, rq in placed)):
                 continue
-            placed.append((c, r))
             pose = {"xyz": _r([c[0], c[1], table + 0.5 * h], 4)}
             if box:
-                out.append({"box": {"size": _r([sx, sy, h], 4),
-                                    "pose": {**pose, "rpy_deg": [0, 0, _r(yaw, 1)]}}})
+                entry = {"box": {"size": _r([sx, sy, h], 4),
+                                 "pose": {**pose, "rpy_deg": [0, 0, _r(yaw, 1)]}}}
             else:
-                out.append({"cylinder": {"radius": _r(rad, 4), "height": _r(h, 4),
-                                         "pose": pose}})
+                entry = {"cylinder": {"radius": _r(rad, 4), "height": _r(h, 4), "pose": pose}}
+            if not in_the_way and _in_the_way(entry, segments, ext):
+                continue
+            placed.append((c, r))
+            out.append(entry)
             break
     return out
+
+
+def _in_the_way(entry: dict, segments, extents) -> bool:
+    """Whether the object's box, along the segments, runs into the obstacle ``entry``."""
+    from ..collision.object_sweep import object_sweep_hit
+    from ..perception.obstacles import plan_obstacles
+    from ..plan.plan_types import ObstacleSpec, PoseSpec
+
+    ((kind, p),) = entry.items()
+    size = tuple(p["size"]) if kind == "box" else (p["radius"], p["height"])
+    rpy = tuple(math.radians(a) for a in p["pose"].get("rpy_deg", (0, 0, 0)))
+    spec = ObstacleSpec(kind, kind, PoseSpec(tuple(p["pose"]["xyz"]), rpy), size)
+    return object_sweep_hit(segments, extents, plan_obstacles([spec], ""), box_object=True,
+                            resolution=0.005) is not None
 
 
 def _real_scans() -> list[str]:

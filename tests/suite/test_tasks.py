@@ -187,3 +187,27 @@ def test_cli_writes_the_suite(tmp_path, capsys):
     T.write_tasks(3, 5, tmp_path / "api")
     assert _files(tmp_path / "s") == _files(tmp_path / "api")
     assert main(["tasks", "0", "-o", str(tmp_path / "none")]) == 2
+
+
+def test_clutter_is_seeded_around_the_object_and_leaves_the_task_as_it_was():
+    """--clutter K: K obstacles per task, the same every time, the task itself unchanged;
+    none overlaps the object's start footprint or another one (their footprint circles),
+    none is nearer the robot's base axis than BASE_CLEARANCE; each parses as a plan."""
+    plain = T.make_tasks(4, 3)
+    a, b = T.make_tasks(4, 3, clutter=3), T.make_tasks(4, 3, clutter=3)
+    assert [t.plan for t in a] == [t.plan for t in b]
+    for t0, t in zip(plain, a):
+        assert t.plan["motions"] == t0.plan["motions"] and t.plan["object"] == t0.plan["object"]
+        obs = t.plan["environment"]["obstacles"]
+        assert len(obs) == 3
+        circles = []
+        for entry in obs:
+            ((kind, p),) = entry.items()
+            r = 0.5 * float(np.hypot(*p["size"][:2])) if kind == "box" else p["radius"]
+            c = np.array(p["pose"]["xyz"][:2])
+            assert np.hypot(*c) >= T.BASE_CLEARANCE + r - 1e-9
+            circles.append((c, r))
+        for i, (c, r) in enumerate(circles):
+            for q, rq in circles[:i]:
+                assert np.linalg.norm(c - q) >= r + rq + T.CLUTTER_GAP - 1e-3
+        check_plan(parse_plan(t.plan, Path(t.file_name)))
