@@ -23,13 +23,16 @@ CLEARANCE_STRIDE = 10
 
 
 def obstacle_clearances(scene: CollisionScene, trajectory: dict, n_phases: int,
-                        stride: int = CLEARANCE_STRIDE) -> list[dict | None]:
-    """Per phase, ``{"distance": m, "obstacle": index, "body": geometry name}`` of the
-    smallest distance to any obstacle, or None without obstacles or samples."""
+                        stride: int = CLEARANCE_STRIDE) -> tuple[list, list]:
+    """Per phase, ``{"distance": m, "obstacle": index, "body": geometry name, "samples"}`` of
+    the smallest distance to any obstacle (None for a phase without samples); and per
+    obstacle (in ``scene.obstacles`` order), ``{"distance", "body", "phase"}`` of the
+    smallest distance of anything to it over the whole trajectory."""
     pairs = np.concatenate([scene.robot_obstacle_pairs, scene.object_obstacle_pairs])
     out: list[dict | None] = [None] * n_phases
+    per_ob: list[dict | None] = [None] * len(scene.obstacles)
     if not len(pairs):
-        return out
+        return out, per_ob
     robot, gm = scene.robot, scene.geom_model
     model = robot.model
     data, gd = model.createData(), pin.GeometryData(gm)
@@ -37,6 +40,10 @@ def obstacle_clearances(scene: CollisionScene, trajectory: dict, n_phases: int,
     for k in pairs:
         gd.activateCollisionPair(int(k))
     index = {gid: ob.index for gid, ob in zip(scene.obstacle_ids, scene.obstacles)}
+    slot = {gid: n for n, gid in enumerate(scene.obstacle_ids)}
+    gm_pairs = [gm.collisionPairs[int(k)] for k in pairs]
+    sides = [(cp.second, cp.first) if cp.second in index else (cp.first, cp.second)
+             for cp in gm_pairs]
     q, grip = np.asarray(trajectory["q"]), np.asarray(trajectory["gripper"])
     obj, phase = np.asarray(trajectory["object_pose"]), np.asarray(trajectory["phase"])
     top = robot.spec.gripper.max_opening
@@ -51,12 +58,18 @@ def obstacle_clearances(scene: CollisionScene, trajectory: dict, n_phases: int,
                                          robot.full_q(q[i], float(np.clip(grip[i], 0.0, top))))
             gd.oMg[scene.object_id] = pin.SE3(obj[i])
             pin.computeDistances(gm, gd)
-            for k in pairs:
-                d = gd.distanceResults[int(k)].min_distance
+            for n, k in enumerate(pairs):
+                d = float(gd.distanceResults[int(k)].min_distance)
+                o, b = sides[n]
                 if d < best:
-                    best, best_pair = float(d), int(k)
-        cp = gm.collisionPairs[best_pair]
-        o, b = (cp.second, cp.first) if cp.second in index else (cp.first, cp.second)
+                    best, best_pair = d, n
+                s = slot[o]
+                if per_ob[s] is None or d < per_ob[s]["distance"]:
+                    per_ob[s] = {"distance": d, "body": gm.geometryObjects[b].name, "phase": p}
+        o, b = sides[best_pair]
         out[p] = {"distance": round(best, 5), "obstacle": index[o],
                   "body": gm.geometryObjects[b].name, "samples": int(len(idx))}
-    return out
+    for c in per_ob:
+        if c is not None:
+            c["distance"] = round(c["distance"], 5)
+    return out, per_ob

@@ -153,8 +153,9 @@ def scene_report(stages: Stages, motion) -> dict:
     scene = build_scene(robot, stages.obj.table_height,
                         box_vertices(np.eye(4), stages.obj.box.extents),
                         obstacles=stages.obstacles)
-    per_phase = obstacle_clearances(scene, motion.trajectory, len(motion.phases))
+    per_phase, per_obstacle = obstacle_clearances(scene, motion.trajectory, len(motion.phases))
     out["per_phase"] = per_phase
+    out["per_obstacle"] = per_obstacle
     known = [c for c in per_phase if c is not None]
     if known:
         out["min_clearance"] = min(known, key=lambda c: c["distance"])

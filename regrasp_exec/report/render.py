@@ -150,11 +150,8 @@ def report_blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path
     scene = report.get("scene") or {}
     obstacles = scene.get("obstacles") or []
     if obstacles:
-        closest = {}
-        for c in scene.get("per_phase") or []:
-            if c is not None and (c["obstacle"] not in closest
-                                  or c["distance"] < closest[c["obstacle"]]["distance"]):
-                closest[c["obstacle"]] = c
+        closest = {o["index"]: c for o, c in zip(obstacles, scene.get("per_obstacle") or [])
+                   if c is not None}
         rows = [[str(o["index"]), o["kind"], _fmt(o["pose"]["xyz"]), _fmt(o["pose"]["rpy_deg"], 1),
                  _fmt(o["size"]), o["source"],
                  (f"{_fmt(closest[o['index']]['distance'])} ({closest[o['index']]['body']})"

@@ -167,6 +167,11 @@ def _legend_html(art: RunArtifacts) -> str:
         col = GROUP_COLORS[g % len(GROUP_COLORS)]
         rows.append(f'<span class="sw" style="background:{col}"></span>grasp {g}: segments '
                     f"{list(members)} (intersection, gripper, TCP frame)")
+    if art.obstacles:
+        sources = sorted({"camera" if o["source"].startswith("camera") else "plan"
+                          for o in art.obstacles})
+        rows.append(f'<span class="sw" style="background:#{OBSTACLE_COLOR:06x}"></span>'
+                    f"{len(art.obstacles)} obstacle(s) ({', '.join(sources)})")
     if art.trajectory is not None:
         dur = float(art.trajectory["t"][-1] - art.trajectory["t"][0])
         rows.append(f"robot: the whole task, {dur:.1f} s (Open Controls / Animations to replay)")
