@@ -7,6 +7,11 @@ Built at run time from what the project already has, nothing is downloaded:
   the arm's STL collision meshes, the finger boxes, and the finger mimic as a joint
   equality (the Franka hand's fingers are coupled). The ``.dae`` visuals are skipped;
 - the table: the plane ``z = table_height`` (moved by ``SimParams.table_offset``);
+- the obstacles (``report.json`` ``scene.obstacles``, :func:`add_obstacles`): static geoms
+  of the world (boxes, cylinders; meshes and camera hulls as MuJoCo meshes, which collide
+  as their convex hulls) that the links, the fingers and the object touch, each with a
+  contact sensor (:mod:`regrasp_exec.physics.simulate` fails a run that touches one with
+  cause ``obstacle``);
 - the object: a free body, the bounding box of the plan (a cylinder's or a cloud's box,
   as the metric models it), with the plan's mass (times ``mass_scale``) and the inertia
   of a uniform box, its centre of mass at the box centre (plus ``com_offset``).
@@ -38,6 +43,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -206,9 +212,41 @@ def _pad_of(spec_geoms) -> int:
                           for g in spec_geoms]))
 
 
+def add_obstacles(spec: mujoco.MjSpec, obstacles, mu: float) -> None:
+    """Static geoms ``obstacle<i>`` in the world, one per ``scene.obstacles`` entry: a box,
+    a cylinder (its axis along its z), or (mesh, camera hull) a MuJoCo mesh of its vertices.
+    The links and the fingers touch them as they touch the table (conaffinity 3), and so
+    does the object (contype 1)."""
+    for i, ob in enumerate(obstacles):
+        pose = ob["pose"]
+        from ..plan.plan_types import rpy_to_matrix
+
+        R = rpy_to_matrix(tuple(np.radians(pose.get("rpy_deg", [0.0, 0.0, 0.0]))))
+        kw = dict(name=f"obstacle{i}", pos=np.asarray(pose["xyz"], float), quat=_quat(R),
+                  contype=1, conaffinity=3, friction=[mu, 0.005, 0.0001])
+        if ob["kind"] == "box":
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX,
+                                    size=0.5 * np.asarray(ob["size"], float), **kw)
+        elif ob["kind"] == "cylinder":
+            r, h = (float(v) for v in ob["size"])
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, 0.5 * h, 0],
+                                    **kw)
+        else:
+            if ob["kind"] == "mesh":
+                from ..perception.obstacles import read_mesh
+
+                V, _ = read_mesh(Path(ob["mesh"]), float(ob.get("scale", 1.0)), ob["mesh"],
+                                 ob["source"])
+            else:
+                V = np.asarray(ob["vertices"], float)
+            spec.add_mesh(name=f"obstacle{i}_mesh", uservert=V.ravel().tolist())
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH,
+                                    meshname=f"obstacle{i}_mesh", **kw)
+
+
 def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oMobj0: np.ndarray,
                 mass: float, friction_gripper: float, friction_table: float,
-                params: SimParams | None = None) -> SimModel:
+                params: SimParams | None = None, obstacles=()) -> SimModel:
     """Build and compile the model of a run.
 
     Args:
@@ -220,6 +258,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         mass: Object mass (kg), as planned.
         friction_gripper, friction_table: Coulomb coefficients (the plan's, or an override).
         params: Settings (and the varied quantities of a sensitivity run).
+        obstacles: ``report.json`` ``scene.obstacles`` entries (:func:`add_obstacles`).
     """
     params = params or SimParams()
     cp = contact_params(robot_spec.gripper, friction_gripper, friction_table, params)
@@ -309,6 +348,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     pair = spec.add_pair(geomname1="table", geomname2="object", condim=3,
                          friction=[cp.mu_table, cp.mu_table, 0.0, 0.0, 0.0])
     pair.solref = [params.table_timeconst, 1.0]
+    add_obstacles(spec, obstacles, cp.mu)
 
     # what the run records at every step, computed by MuJoCo: the TCP pose, how many
     # contacts each finger has with the object, and the robot's contact with the table
@@ -324,6 +364,10 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     spec.add_sensor(name="robot_table", type=mujoco.mjtSensor.mjSENS_CONTACT,  # found, net force
                     objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=first,
                     reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="table", intprm=[3, 3, 1])
+    for i in range(len(obstacles)):  # after the finger sensors: see simulate.obstacle_contact
+        spec.add_sensor(name=f"obstacle{i}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"obstacle{i}",
+                        intprm=[1, 0, 1])
     for j in robot_spec.arm_joints:
         act = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()

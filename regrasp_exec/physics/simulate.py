@@ -50,7 +50,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["CAUSES", "SimParams", "SimulationResult", "grasp_commands", "plot_simulation",
            "read_run", "sim_params_record", "simulate", "simulate_dir", "write_simulation"]
 
-CAUSES = ("torque_limit", "robot_table", "slip", "drop", "lost_contact", "table")
+CAUSES = ("torque_limit", "robot_table", "slip", "drop", "lost_contact", "table", "obstacle")
 GRASP_WIDTH_TOL = 1e-4  # m: the planned opening is at the grasp width
 
 
@@ -60,7 +60,8 @@ class SimulationResult:
 
     Attributes:
         ok: Every segment ended within its kind's tolerance of its planned pose, and
-            nothing slipped, fell, lost contact, hit the table or saturated a joint.
+            nothing slipped, fell, lost contact, hit the table, touched an obstacle
+            or saturated a joint.
         cause: None, or the first failure in time (one of :data:`CAUSES`).
         detail: The failure (or the pass) in a sentence, with its numbers.
         failure_time: Time (s) of that failure (nan when ok).
@@ -256,9 +257,10 @@ def simulate(report: dict, trajectory: dict, plan=None, params: SimParams | None
     fr = plan.environment.friction
     mu = fr.gripper if params.gripper_friction is None else params.gripper_friction
     P = np.asarray(trajectory["object_pose"], float)
+    obstacles = (report.get("scene") or {}).get("obstacles") or ()
     sim = build_model(plan.robot, plan.robot_base.matrix(), report["table_height"],
                       report["object"]["box_extents"], P[0], report["object"]["mass"], mu,
-                      fr.table, params)
+                      fr.table, params, obstacles=obstacles)
     m = sim.model
     d = mujoco.MjData(m)
     dt = params.timestep
@@ -326,8 +328,32 @@ def simulate(report: dict, trajectory: dict, plan=None, params: SimParams | None
         trajectory = dict(trajectory, object_pose=P)
         report = dict(report, segments=[dict(s, end_pose=_lift(s["end_pose"], params.table_offset))
                                         for s in report["segments"]])
-    return _evaluate(report, trajectory, params, S, tcp, contacts, tcp_err, ratio, table_force,
-                     record, over, wall)
+    result = _evaluate(report, trajectory, params, S, tcp, contacts, tcp_err, ratio, table_force,
+                       record, over, wall)
+    touching = np.stack([rec[:, m.sensor_adr[m.sensor(f"obstacle{i}_contacts").id]] > 0
+                         for i in range(len(obstacles))], axis=1) if obstacles else np.zeros((T, 0), bool)
+    return obstacle_contact(result, touching, t, obstacles, trajectory, report)
+
+
+def obstacle_contact(result: SimulationResult, touching: np.ndarray, t: np.ndarray,
+                     obstacles, trajectory=None, report=None) -> SimulationResult:
+    """``result``, failed with cause ``obstacle`` when anything touched an obstacle
+    (``touching`` (T,K): its contact sensors) and nothing else failed; with another
+    failure, the contact is added to its detail. With ``trajectory`` and ``report`` the
+    failure's phase and segments are those of the first touching sample."""
+    if not touching.size or not touching.any():
+        return result
+    k, i = np.argwhere(touching)[0]
+    what = (f"{obstacles[i].get('name', f'obstacle {i}')} ({obstacles[i].get('source', '')}) "
+            f"was touched at t={t[k]:.3f} s")
+    if result.ok:
+        when = {"failure_time": float(t[k])}
+        if trajectory is not None and report is not None:
+            ph = int(np.asarray(trajectory["phase"])[k])
+            when.update(failure_phase=ph, failure_segments=tuple(
+                report["motion"]["phases"][ph].get("segments") or ()))
+        return dataclasses.replace(result, ok=False, cause="obstacle", detail=what, **when)
+    return dataclasses.replace(result, detail=f"{result.detail}; {what}")
 
 
 def _lift(M, dz: float) -> list:
