@@ -83,6 +83,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="the same for the last group (default 2; regrasp run compares 3)")
     w.add_argument("--relax", action="store_true",
                    help="relax each grasp's joint path along the arm's self-motion (regrasp run --relax)")
+    w.add_argument("--robot", default=None, metavar="NAME",
+                   help="run every plan or task on robots/NAME.yaml (e.g. fr3) instead of its own")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
 
     t = sub.add_parser("tasks", help="write a random task suite (plan files)")
@@ -305,7 +307,7 @@ def _cmd_sweep(args) -> int:
         poses=4 if args.poses is None else args.poses, seed=args.seed, workers=args.workers,
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
         out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, relax=args.relax,
-        **choices,
+        robot=args.robot, **choices,
     ), progress=sys.stderr)
     print(summary.table)
     print(f"trials: {summary.done} done ({summary.skipped} already in {args.out / 'trials.jsonl'}), "

@@ -7,6 +7,12 @@ tcp_frame: panda_hand_tcp        # z: approach (out of the hand), y: finger clos
 hand_frame: panda_hand
 arm_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
 finger_joints: [panda_finger_joint1, panda_finger_joint2]
+links:
+  base: panda_link0               # fixed to the world
+  shoulder: panda_link1           # may touch a table above the base
+  held: [panda_hand, panda_leftfinger, panda_rightfinger]   # may touch the held object
+  fingers: [panda_leftfinger, panda_rightfinger]
+  flange: panda_link8             # the payload's centre is given in this frame
 limits:
   q_min: [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]   # rad
   q_max: [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]         # rad

@@ -10,11 +10,11 @@ distance. The hull contains the mesh, so the replacement is conservative.
 Pairs (all registered once; :mod:`.collision` activates them per check):
 
 - ``self``: the robot's own pairs (SRDF-filtered);
-- ``robot-table``: every robot link except the base link (``panda_link0``,
-  always in contact) and ``panda_link1`` when it touches the table at build
-  time (a table above the base);
+- ``robot-table``: every robot link except the base link (robot file
+  ``links.base``, always in contact) and the shoulder (``links.shoulder``) when it
+  touches the table at build time (a table above the base);
 - ``robot-object``: every robot link with the object; the hand and finger
-  links are allowed while the object is held;
+  links (``links.held``) are allowed while the object is held;
 - ``object-table``: allowed during pivot/slide and while the object rests on
   the table (the caller says so with ``object_table_allowed``); otherwise the
   object may touch the table within ``object_table_tolerance`` (lift-off).
@@ -38,13 +38,10 @@ __all__ = ["OBJECT_NAME", "TABLE_NAME", "CollisionScene", "build_scene"]
 
 TABLE_NAME = "table"
 OBJECT_NAME = "object"
-_HELD_LINK_PREFIXES = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-_BASE_LINKS = ("panda_link0",)
-_TOUCH_LINKS = ("panda_link1",)
 
 
 def _link_name(geom_name: str) -> str:
-    """``panda_link5_0`` -> ``panda_link5`` (Pinocchio appends the geometry index)."""
+    """``fr3_link5_0`` -> ``fr3_link5`` (Pinocchio appends the geometry index)."""
     head, _, tail = geom_name.rpartition("_")
     return head if tail.isdigit() else geom_name
 
@@ -174,13 +171,14 @@ def build_scene(
     pin.updateGeometryPlacements(robot.model, data, gm, gd, pin.neutral(robot.model))
     allowed: list[str] = []
     robot_table: list[int] = []
+    links = robot.spec.links
     for gid in robot_ids:
         name = gm.geometryObjects[gid].name
         link = _link_name(name)
-        if link in _BASE_LINKS:
+        if link == links.base:
             allowed.append(link)
             continue
-        if link in _TOUCH_LINKS and _distance(gm, gd, gid, table_id) <= 0.0:
+        if link == links.shoulder and _distance(gm, gd, gid, table_id) <= 0.0:
             allowed.append(link)
             continue
         robot_table.append(gid)
@@ -193,7 +191,7 @@ def build_scene(
         gm.addCollisionPair(pin.CollisionPair(gid, object_id))
         k = len(gm.collisionPairs) - 1
         pairs_ro.append(k)
-        if gm.geometryObjects[gid].name.startswith(_HELD_LINK_PREFIXES):
+        if _link_name(gm.geometryObjects[gid].name) in links.held:
             pairs_held.append(k)
     gm.addCollisionPair(pin.CollisionPair(table_id, object_id))
     pair_ot = len(gm.collisionPairs) - 1

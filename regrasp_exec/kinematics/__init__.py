@@ -8,7 +8,7 @@ along a TCP path (``ik_path``) and the batched closing-axis IK of the reach scre
 from .._lazy import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "robots": ("share_dir", "Robot", "load_robot"),
+    "robots": ("share_dir", "robot_files", "Robot", "load_robot"),
     "ik_step": (
         "DEFAULT_SETTINGS", "ArmKinematics", "IKSettings", "as_se3", "classify_failure",
         "joint_margins", "reach_bound", "smallest_singular_value", "svd_thin"

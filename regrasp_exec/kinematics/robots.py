@@ -1,4 +1,5 @@
-"""Robot models: the Panda from example-robot-data through Pinocchio.
+"""Robot models from a robot file's URDF and SRDF through Pinocchio (the Panda of
+example-robot-data, the FR3 of franka_description in ``robots/fr3/``).
 
 Builds the kinematic model, the visual and collision geometry models (coal),
 removes the self-collision pairs the SRDF disables, and places the base in the
@@ -37,6 +38,22 @@ def share_dir() -> Path:
     raise RobotFileError(
         "example-robot-data", "", "package example-robot-data installed (pip install example-robot-data)"
     )
+
+
+def robot_files(spec: RobotSpec) -> tuple[Path, Path, Path]:
+    """The URDF, the SRDF and the folder their ``package://`` and relative mesh paths
+    resolve in: example-robot-data's ``share`` folder, or the robot file's own folder
+    (robot file ``files: robot-file``).
+
+    Raises:
+        RobotFileError: A file is missing.
+    """
+    root = share_dir() if spec.files_root is None else Path(spec.files_root)
+    urdf, srdf = root / spec.urdf, root / spec.srdf
+    for p, key in ((urdf, "urdf"), (srdf, "srdf")):
+        if not p.is_file():
+            raise RobotFileError(spec.path, key, f"a file inside {root}", str(p))
+    return urdf, srdf, root
 
 
 def _site_dirs() -> list[str]:
@@ -119,15 +136,11 @@ def _place_base(model: pin.Model, geoms: list[pin.GeometryModel], oMbase: pin.SE
 @functools.lru_cache(maxsize=8)
 def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
     oMbase = np.array(base_key, dtype=float).reshape(4, 4)
-    share = share_dir()
-    urdf = share / spec.urdf
-    srdf = share / spec.srdf
-    for p, key in ((urdf, "urdf"), (srdf, "srdf")):
-        if not p.is_file():
-            raise RobotFileError(spec.path, key, f"a file inside {share}", str(p))
+    urdf, srdf, share = robot_files(spec)
     model = pin.buildModelFromUrdf(str(urdf))
     collision_model = pin.buildGeomFromUrdf(
-        model, str(urdf), pin.GeometryType.COLLISION, package_dirs=[str(share)]
+        model, str(urdf), pin.GeometryType.COLLISION,
+        package_dirs=[str(share), str(Path(urdf).parent)]
     )
     _place_base(model, [collision_model], pin.SE3(oMbase))
     collision_model.addAllCollisionPairs()
@@ -136,7 +149,13 @@ def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
     missing = [j for j in spec.arm_joints + spec.finger_joints if j not in names]
     if missing:
         raise RobotFileError(spec.path, "arm_joints", f"joint names in {names[1:]}", missing)
-    for key, frame in (("tcp_frame", spec.tcp_frame), ("hand_frame", spec.hand_frame)):
+    named = [("tcp_frame", spec.tcp_frame), ("hand_frame", spec.hand_frame)]
+    if spec.links is not None:
+        lk = spec.links
+        named += [("links.base", lk.base), ("links.shoulder", lk.shoulder),
+                  ("links.flange", lk.flange)]
+        named += [("links.held", n) for n in lk.held] + [("links.fingers", n) for n in lk.fingers]
+    for key, frame in named:
         if not model.existFrame(frame):
             raise RobotFileError(
                 spec.path, key, f"a frame in {[f.name for f in model.frames]}", frame
@@ -169,10 +188,11 @@ def _load_cached(spec: RobotSpec, base_key: tuple[float, ...]) -> Robot:
 
 @functools.lru_cache(maxsize=8)
 def _load_visual(spec: RobotSpec, base_key: tuple[float, ...]) -> pin.GeometryModel:
-    share = share_dir()
-    urdf = str(share / spec.urdf)
+    urdf_path, _, share = robot_files(spec)
+    urdf = str(urdf_path)
     model = pin.buildModelFromUrdf(urdf)
-    visual = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.VISUAL, package_dirs=[str(share)])
+    visual = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.VISUAL,
+                                   package_dirs=[str(share), str(Path(urdf).parent)])
     _place_base(model, [visual], pin.SE3(np.array(base_key, dtype=float).reshape(4, 4)))
     return visual
 

@@ -1,10 +1,11 @@
-"""The MuJoCo model of a planned run: the Panda, the table and the object.
+"""The MuJoCo model of a planned run: the robot, the table and the object.
 
 Built at run time from what the project already has, nothing is downloaded:
 
-- the Panda URDF of example-robot-data (its ``package://`` paths resolved to the
-  installed share folder): 9 joints with their limits and effort limits (87 / 12 N m,
-  enforced by MuJoCo), the arm's STL collision meshes, four box pads per finger, and
+- the robot file's URDF (the Panda of example-robot-data, its ``package://`` paths
+  resolved to the installed share folder; the FR3's relative mesh paths to its folder;
+  the base and finger bodies named by the robot file's ``links``): 9 joints with their
+  limits and effort limits (87 / 12 N m, enforced by MuJoCo), the arm's STL collision meshes, four box pads per finger, and
   the finger mimic as a joint equality (the Franka hand's fingers are coupled). The
   ``.dae`` visuals are skipped;
 - the table: the plane ``z = table_height``;
@@ -32,19 +33,18 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from ..exceptions import RobotFileError
-from ..kinematics.robots import share_dir
+from ..kinematics.robots import robot_files
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["SimModel", "SimParams", "build_model"]
-
-FINGER_BODIES = ("panda_leftfinger", "panda_rightfinger")
 
 
 @dataclass(frozen=True)
@@ -118,11 +118,10 @@ def _quat(R: np.ndarray) -> np.ndarray:
 
 
 def _robot_spec(robot_spec) -> mujoco.MjSpec:
-    share = share_dir()
-    urdf = share / robot_spec.urdf
-    if not urdf.is_file():
-        raise RobotFileError(robot_spec.path, "urdf", f"a file inside {share}", str(urdf))
-    text = urdf.read_text().replace("package://", str(share) + "/")
+    urdf, _, root = robot_files(robot_spec)
+    text = urdf.read_text().replace("package://", str(root) + "/")
+    # mesh paths relative to the URDF (franka_description's) made absolute
+    text = re.sub(r'filename="(?![/])', f'filename="{urdf.parent}/', text)
     return mujoco.MjSpec.from_string(text)
 
 
@@ -152,7 +151,8 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     g = robot_spec.gripper
 
     bodies = {b.name: b for b in spec.bodies}
-    base = bodies["panda_link0"]
+    finger_bodies = tuple(robot_spec.links.fingers)
+    base = bodies[robot_spec.links.base]
     R0, p0 = np.asarray(oMbase, float)[:3, :3], np.asarray(oMbase, float)[:3, 3]
     Rb = np.zeros(9)
     mujoco.mju_quat2Mat(Rb, np.asarray(base.quat, float))
@@ -162,7 +162,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     finger_names: tuple[list[str], list[str]] = ([], [])
     for i, geom in enumerate(spec.geoms):
         geom.name = f"robot_geom{i}"
-        side = FINGER_BODIES.index(geom.parent.name) if geom.parent.name in FINGER_BODIES else -1
+        side = finger_bodies.index(geom.parent.name) if geom.parent.name in finger_bodies else -1
         if side >= 0:  # the pads touch the object through explicit pairs only
             geom.contype, geom.conaffinity = 0, 0
             finger_names[side].append(geom.name)
@@ -170,7 +170,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
             geom.contype, geom.conaffinity = 1, 0
         geom.friction = [mu, 0.005, 0.0001]
     if not all(finger_names):
-        raise RobotFileError(robot_spec.path, "urdf", f"collision geometry on {FINGER_BODIES}",
+        raise RobotFileError(robot_spec.path, "urdf", f"collision geometry on {finger_bodies}",
                              [len(f) for f in finger_names])
     for eq in spec.equalities:  # the finger mimic
         eq.solref = [params.mimic_timeconst, 1.0]
@@ -200,7 +200,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname="tcp")
     spec.add_sensor(name="tcp_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname="tcp")
-    for finger in FINGER_BODIES:  # data "found", reduce "none", one value
+    for finger in finger_bodies:  # data "found", reduce "none", one value
         spec.add_sensor(name=f"{finger}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])

@@ -14,7 +14,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "plan_types": (
         "MOTION_KINDS", "SHAPES", "EDGES", "rpy_to_matrix", "matrix_to_rpy", "PoseSpec",
         "ScanSpec", "CropSpec", "DepthImageSpec", "ObjectSpec", "Friction", "Environment",
-        "Thresholds", "Motion", "GripperSpec", "RobotSpec", "Plan"
+        "Thresholds", "Motion", "GripperSpec", "RobotLinks", "RobotSpec", "Plan"
     ),
     "yaml_input": ("join_key", "Checker", "suggest", "read_yaml", "DuplicateKey", "StrictLoader"),
     "robot_file": (

@@ -262,13 +262,33 @@ class GripperSpec:
 
 
 @dataclass(frozen=True)
+class RobotLinks:
+    """Links the planner and the simulator treat specially (robot file ``links``).
+
+    Attributes:
+        base: The link fixed to the world: it always touches what the robot stands on.
+        shoulder: The first moving link: it may touch a table above the base (it only
+            turns about the vertical there).
+        held: Links that may touch the object while it is held (the hand, the fingers).
+        fingers: The two finger links (left, right), whose pads grasp.
+        flange: The frame of the arm's flange (the payload's centre is given in it).
+    """
+
+    base: str
+    shoulder: str
+    held: tuple[str, ...]
+    fingers: tuple[str, str]
+    flange: str
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """A robot description file (``robots/<name>.yaml``), as plain numbers.
 
     Attributes:
         name: Robot name (file stem).
         path: The YAML file.
-        urdf: URDF path relative to example-robot-data's ``share`` folder.
+        urdf: URDF path relative to ``files_root``.
         srdf: SRDF path relative to the same folder.
         tcp_frame: Tool centre point frame name.
         hand_frame: Hand frame name.
@@ -281,6 +301,9 @@ class RobotSpec:
         gripper: Gripper and contact parameters.
         clearance_margin: Safety distance (m): robot links closer than this to the table, the
             object (when not held) or each other count as a collision.
+        links: The links of :class:`RobotLinks`.
+        files_root: Folder the URDF, the SRDF and their meshes are relative to; None:
+            example-robot-data's ``share`` folder (robot file ``files``).
     """
 
     name: str
@@ -300,6 +323,8 @@ class RobotSpec:
     base: PoseSpec
     gripper: GripperSpec
     clearance_margin: float = 0.0
+    links: RobotLinks | None = None
+    files_root: Path | None = None
 
 
 @dataclass(frozen=True)

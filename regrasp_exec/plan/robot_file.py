@@ -10,7 +10,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from ..exceptions import RobotFileError
-from .plan_types import GripperSpec, RobotSpec
+from .plan_types import GripperSpec, RobotLinks, RobotSpec
 from .yaml_input import Checker, join_key, read_yaml
 
 ROBOT_KEYS = (
@@ -26,7 +26,12 @@ ROBOT_KEYS = (
     "base",
     "gripper",
     "clearance_margin",
+    "links",
+    "files",
 )
+LINK_KEYS = ("base", "shoulder", "held", "fingers", "flange")
+#: Where a robot file's ``urdf`` and ``srdf`` (and the meshes they name) are found.
+FILES = ("example-robot-data", "robot-file")
 LIMIT_KEYS = ("q_min", "q_max", "v_max", "a_max", "j_max")
 GRIPPER_KEYS = tuple(f.name for f in fields(GripperSpec))
 
@@ -38,12 +43,15 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
     """Load and validate a robot description file (``robots/<name>.yaml``).
 
     Required keys: ``urdf``, ``srdf``, ``tcp_frame``, ``hand_frame``, ``arm_joints``,
-    ``finger_joints``, ``limits`` (``q_min``, ``q_max`` in rad, ``v_max`` rad/s,
+    ``finger_joints``, ``links`` (``base``, ``shoulder``, ``flange``: link names;
+    ``held``: link names; ``fingers``: the two finger links), ``limits`` (``q_min``, ``q_max`` in rad, ``v_max`` rad/s,
     ``a_max`` rad/s^2, ``j_max`` rad/s^3, one number per arm joint) and ``q_home``
     (rad, within the limits). Optional: ``name`` (default: the file stem), ``base``
     (``{xyz, rpy_deg}``, default the origin), ``gripper`` (fields of
     :class:`GripperSpec`, positive, in m / N; defaults as there) and
-    ``clearance_margin`` (m, >= 0, default 0).
+    ``clearance_margin`` (m, >= 0, default 0) and ``files``: ``example-robot-data``
+    (default: ``urdf`` and ``srdf`` are relative to its ``share`` folder) or
+    ``robot-file`` (relative to the robot file's folder, where its meshes are too).
 
     Args:
         path: The robot YAML file.
@@ -73,12 +81,29 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
         return c.text(c.required(data, "", key, what), key, what)
 
     name = c.text(data.get("name", path.stem), "name", "a robot name")
-    urdf = strings("urdf", "a URDF path relative to example-robot-data's share/ folder")
-    srdf = strings("srdf", "an SRDF path relative to example-robot-data's share/ folder")
+    files = data.get("files", FILES[0])
+    if files not in FILES:
+        c.fail("files", f"one of {', '.join(FILES)}", files)
+    rel = "example-robot-data's share/ folder" if files == FILES[0] else "the robot file's folder"
+    urdf = strings("urdf", f"a URDF path relative to {rel}")
+    srdf = strings("srdf", f"an SRDF path relative to {rel}")
     tcp_frame = strings("tcp_frame", "a frame name")
     hand_frame = strings("hand_frame", "a frame name")
     arm = names("arm_joints")
     fingers = names("finger_joints")
+    lk = c.mapping(c.required(data, "", "links", "the special links"), "links", LINK_KEYS,
+                   "links")
+    link = {}
+    for key in LINK_KEYS:
+        kp = join_key("links", key)
+        if key in ("held", "fingers"):
+            what = "two link names (left, right)" if key == "fingers" else "a list of link names"
+            v = c.required(lk, "links", key, what)
+            if not isinstance(v, list) or not v or (key == "fingers" and len(v) != 2):
+                c.fail(kp, what, v)
+            link[key] = tuple(c.text(x, join_key(kp, i), "a link name") for i, x in enumerate(v))
+        else:
+            link[key] = c.text(c.required(lk, "links", key, "a link name"), kp, "a link name")
     n = len(arm)
     lim = c.mapping(
         c.required(data, "", "limits", "the joint limits"), "limits", LIMIT_KEYS, "limits"
@@ -135,6 +160,8 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
         gripper=gripper,
         clearance_margin=c.number(data.get("clearance_margin", 0.0), "clearance_margin", "nonneg",
                                   "m"),
+        links=RobotLinks(**link),
+        files_root=None if files == FILES[0] else path.resolve().parent,
     )
 
 

@@ -67,6 +67,8 @@ class SweepOptions:
             comparison is a third of its planning time (DESIGN.md, "The robot motion");
             2 and 3 give the trials of ``regrasp run``.
         relax: :class:`executive.RunOptions` ``relax`` of each trial.
+        robot: Run every plan (or task) on this robot (``robots/<name>.yaml``) instead of
+            its own; None: the plan's.
     """
 
     poses: int = 4
@@ -81,6 +83,7 @@ class SweepOptions:
     grasp_choices: int = 1
     last_grasp_choices: int = 2
     relax: bool = False
+    robot: str | None = None
 
     def run_options(self):
         """The :class:`executive.RunOptions` of each trial."""
@@ -109,6 +112,7 @@ class Trial:
     perturb: bool = True
     kind: str | None = None
     skeleton: str | None = None
+    robot: str | None = None
 
 
 @dataclass(frozen=True)
@@ -130,8 +134,10 @@ def _rng(seed: int, plan: Path, index: int) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(plan.name.encode()), index])
 
 
-def make_trials(plan_paths: list[Path], poses: int, seed: int) -> list[Trial]:
-    """The trials of a sweep, deterministic in (plans, poses, seed)."""
+def make_trials(plan_paths: list[Path], poses: int, seed: int, robot: str | None = None
+                ) -> list[Trial]:
+    """The trials of a sweep, deterministic in (plans, poses, seed); ``robot`` replaces
+    each plan's robot."""
     if poses < 1:
         raise InputError("--poses", "", "a positive number of poses", poses)
     trials = []
@@ -142,14 +148,37 @@ def make_trials(plan_paths: list[Path], poses: int, seed: int) -> list[Trial]:
             x, y = rng.uniform(*REACH_X), rng.uniform(*REACH_Y)
             dyaw = rng.uniform(*YAW)
             trials.append(Trial(f"{p.stem}#{k}", str(p), k, round(float(x), 4),
-                                round(float(y), 4), round(float(dyaw), 4)))
+                                round(float(y), 4), round(float(dyaw), 4), robot=robot))
     return trials
 
 
-def make_task_trials(tasks, paths: list[Path], seed: int) -> list[Trial]:
+def make_task_trials(tasks, paths: list[Path], seed: int, robot: str | None = None
+                     ) -> list[Trial]:
     """One unperturbed trial per generated task (:class:`regrasp_exec.suite.tasks.Task`) and its file."""
     return [Trial(f"{p.stem}#s{seed}", str(p), 0, t.x, t.y, 0.0, perturb=False, kind=t.kind,
-                  skeleton=t.skeleton) for t, p in zip(tasks, paths)]
+                  skeleton=t.skeleton, robot=robot) for t, p in zip(tasks, paths)]
+
+
+def _robot_spec(name: str):
+    """The robot file ``robots/<name>.yaml``.
+
+    Raises:
+        InputError: No such robot file (naming the ones there are).
+    """
+    from ..plan.parse import ROBOTS_DIR, available_robots, load_robot_spec
+
+    names = available_robots(ROBOTS_DIR)
+    if name not in names:
+        raise InputError("--robot", "", f"a robot name, one of {', '.join(names)}", name)
+    return load_robot_spec(ROBOTS_DIR / f"{name}.yaml")
+
+
+def with_robot(plan, name: str):
+    """The plan on another robot: its robot file, and that file's base unless the plan
+    places the base itself (its ``robot_base`` differs from its robot file's)."""
+    spec = _robot_spec(name)
+    base = spec.base if plan.robot_base == plan.robot.base else plan.robot_base
+    return dataclasses.replace(plan, robot=spec, robot_base=base)
 
 
 def describe_object(spec) -> str:
@@ -264,6 +293,8 @@ def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False) -> di
     rec = dataclasses.asdict(trial)
     try:
         plan = load_plan(trial.plan)
+        if trial.robot is not None:
+            plan = with_robot(plan, trial.robot)
         rec["object"] = describe_object(plan.object)
         rec["kind"] = trial.kind or rec["object"]
         rec["motions"] = ",".join(m.kind for m in plan.motions)
@@ -425,6 +456,8 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
                    ("--last-grasp-choices", options.last_grasp_choices)):
         if n < 1:
             raise InputError(key, "", "at least 1 grasp compared", n)
+    if options.robot is not None:
+        _robot_spec(options.robot)  # a bad name stops the sweep before it starts
     out = Path(options.out)
     if options.random_tasks is not None:
         if plan_paths:
@@ -437,7 +470,7 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
 
         tasks = make_tasks(options.random_tasks, options.seed)
         trials = make_task_trials(tasks, save_tasks(tasks, out / "tasks", options.seed),
-                                  options.seed)
+                                  options.seed, options.robot)
         what = (f"{len(trials)} random tasks (seed {options.seed}, plans in "
                 f"{out / 'tasks'}), one trial each")
     else:
@@ -445,7 +478,8 @@ def run_sweep(plan_paths: list[Path], options: SweepOptions, progress=None) -> S
             raise InputError("plans", "", "at least one plan file (or --random-tasks N)")
         for p in plan_paths:
             load_plan(p)  # bad input stops the sweep before it starts, with its message
-        trials = make_trials([Path(p) for p in plan_paths], options.poses, options.seed)
+        trials = make_trials([Path(p) for p in plan_paths], options.poses, options.seed,
+                             options.robot)
         what = f"{len(plan_paths)} plans x {options.poses} poses, seed {options.seed}"
     out.mkdir(parents=True, exist_ok=True)
     jsonl = out / "trials.jsonl"

@@ -199,7 +199,7 @@ def test_shipped_plan_loads(path):
     plan = load_plan(path)
     assert isinstance(plan, Plan)
     assert plan.path == path.resolve()
-    assert plan.robot.name == "panda"
+    assert plan.robot.name == ("fr3" if path.stem.endswith("_fr3") else "panda")
     assert len(plan.motions) >= 2
     if plan.object.shape == "cloud":
         src = plan.object.cloud or plan.object.depth_image.path  # a cloud file or a depth image
@@ -505,6 +505,11 @@ BAD_ROBOTS = [
     ("gripper_unknown", lambda d: _set(d, "gripper.opening", 0.08), "gripper.opening"),
     ("base_rpy_short", lambda d: _set(d, "base.rpy_deg", [0, 0]), "base.rpy_deg"),
     ("urdf_not_text", lambda d: _set(d, "urdf", 3), "urdf"),
+    ("missing_links", lambda d: _drop(d, "links"), "links"),
+    ("links_unknown", lambda d: _set(d, "links.palm", "panda_hand"), "links.palm"),
+    ("one_finger", lambda d: _set(d, "links.fingers", ["panda_leftfinger"]), "links.fingers"),
+    ("flange_not_text", lambda d: _set(d, "links.flange", 8), "links.flange"),
+    ("files_unknown", lambda d: _set(d, "files", "here"), "files"),
 ]
 
 

@@ -259,3 +259,23 @@ def test_sweep_rejects_zero_grasp_choices(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "--last-grasp-choices" in r.stderr and "at least 1 grasp compared" in r.stderr
+
+
+def test_sweep_robot_option_runs_each_plan_on_that_robot(tmp_path):
+    """``--robot fr3``: every trial's plan gets the FR3's robot file (and its base, the plan
+    not placing one); a name without a robot file stops the sweep before it starts."""
+    from regrasp_exec.cli import main
+    from regrasp_exec.plan.parse import load_plan
+    from regrasp_exec.suite.sweep import make_trials, with_robot
+
+    plan_path = REPO / "plans" / "cheezit_pivot3.yaml"
+    trials = make_trials([plan_path], 2, 0, robot="fr3")
+    assert [t.robot for t in trials] == ["fr3", "fr3"]
+    plan = load_plan(plan_path)
+    moved = with_robot(plan, "fr3")
+    assert plan.robot.name == "panda" and moved.robot.name == "fr3"
+    assert moved.robot.arm_joints[0] == "fr3_joint1" and moved.robot_base == moved.robot.base
+    assert moved.object == plan.object and moved.motions == plan.motions
+    code = main(["sweep", str(plan_path), "--poses", "1", "--robot", "ur5",
+                 "--out", str(tmp_path / "s")])
+    assert code == 2 and not (tmp_path / "s" / "trials.jsonl").exists()
