@@ -1,10 +1,12 @@
-"""Command line: ``regrasp run | check | segment | sweep | tasks | simulate | export``.
+"""Command line: ``regrasp run | check | segment | sweep | tasks | simulate | export | execute``.
 
 Only parses arguments and prints; the work is done by :mod:`regrasp_exec.executive`
 (and :mod:`regrasp_exec.plan.segmentation`, :mod:`regrasp_exec.suite.sweep`,
-:mod:`regrasp_exec.suite.tasks`, :mod:`regrasp_exec.physics.simulate`, :mod:`regrasp_exec.execution.export`).
+:mod:`regrasp_exec.suite.tasks`, :mod:`regrasp_exec.physics.simulate`, :mod:`regrasp_exec.execution.export`,
+:mod:`regrasp_exec.execution.execute`).
 Exit codes: 0 feasible, 1 infeasible (report still written; with ``--simulate``, or for
-``simulate``, also when the physics check fails), 2 bad input (one clear line on stderr,
+``simulate``, also when the physics check fails; for ``execute``, when the run stopped
+early: execution.json says where and why), 2 bad input (one clear line on stderr,
 never a traceback).
 """
 
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -104,6 +107,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="file to write (default OUT_DIR/trajectory_ros2.yaml or trajectory.csv)")
     e.add_argument("--stride", type=int, default=10,
                    help="ros2: a trajectory point every STRIDE 1 kHz samples (default 10)")
+
+    x = sub.add_parser("execute", help="run a planned motion on a Franka arm and hand through "
+                       "franky (OUT_DIR of regrasp run)")
+    x.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder with report.json and trajectory.npz")
+    x.add_argument("--host", required=True,
+                   help="the robot's address (franky-sim: 127.0.0.1); nothing else is contacted")
+    x.add_argument("--move-to-start", action="store_true",
+                   help="if the robot is not at the plan's start, move it there slowly first")
+    x.add_argument("--max-joint-error", type=float, default=0.05, metavar="RAD",
+                   help="stop when a joint is farther than this from its planned sample "
+                        "(default 0.05 rad)")
+    x.add_argument("--realtime", action="store_true",
+                   help="require a realtime kernel (libfranka's default; not for a simulator)")
     return p
 
 
@@ -348,6 +364,33 @@ def _cmd_export(args) -> int:
     return EXIT_OK
 
 
+def _cmd_execute(args) -> int:
+    from .exceptions import InputError
+    from .execution.execute import ExecParams, execute
+
+    if not args.max_joint_error > 0:
+        raise InputError("--max-joint-error", "", "a positive angle (rad)", args.max_joint_error)
+    res = execute(args.out_dir, args.host, ExecParams(
+        move_to_start=args.move_to_start, max_joint_error_rad=args.max_joint_error,
+        realtime=args.realtime))
+    if res.ok:
+        print(f"executed: every step ran and every grasp held; {res.duration_s:.2f} s "
+              f"(planned {res.planned_duration_s:.2f} s)")
+    else:
+        at = res.stopped_at or {}
+        print(f"stopped ({res.cause}) in phase {at.get('phase')} ({at.get('phase_name')}, plan "
+              f"time {at.get('plan_time_s')} s): {res.detail}")
+    if math.isfinite(res.max_tcp_error_m):
+        worst = max((p for p in res.phases if p.get("max_tcp_error_m") is not None),
+                    key=lambda p: p["max_tcp_error_m"])
+        print(f"tracking: largest error {res.max_tcp_error_m * 1000:.2f} mm at the TCP "
+              f"(phase {worst['phase']} {worst['name']}), "
+              f"{res.max_joint_error_rad * 1000:.2f} mrad in a joint")
+    print(f"execution: {Path(args.out_dir) / 'execution.json'}, "
+          f"{Path(args.out_dir) / 'execution.png'}")
+    return EXIT_OK if res.ok else EXIT_INFEASIBLE
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``regrasp`` console script."""
     args = _parser().parse_args(argv)
@@ -356,7 +399,8 @@ def main(argv: list[str] | None = None) -> int:
     from .exceptions import InputError, RegraspError
 
     commands = {"run": _cmd_run, "check": _cmd_check, "segment": _cmd_segment, "sweep": _cmd_sweep,
-                "tasks": _cmd_tasks, "simulate": _cmd_simulate, "export": _cmd_export}
+                "tasks": _cmd_tasks, "simulate": _cmd_simulate, "export": _cmd_export,
+                "execute": _cmd_execute}
     try:
         return commands[args.command](args)
     except InputError as e:

@@ -1,35 +1,41 @@
-"""Export a planned run for a real robot: ROS 2 trajectories or a 1 kHz CSV.
+"""Export a planned run for a real robot: ROS 2 trajectories and gripper goals, or a 1 kHz CSV.
 
 ``regrasp export OUT_DIR --format ros2|csv`` reads ``report.json`` and
 ``trajectory.npz`` and writes one of:
 
-- ``ros2`` (``trajectory_ros2.yaml``): the phases in execution order, each either a
-  ``trajectory_msgs/JointTrajectory`` (the arm moves: transit, approach, carry, retreat)
-  or a gripper command (the arm rests and the fingers move: close, open). A trajectory
-  has the arm's joint names (the URDF's), and points with ``positions``, ``velocities``,
-  ``accelerations`` and ``time_from_start`` (``sec``, ``nanosec``, from the phase's start)
-  every ``stride`` samples (default 10: 100 Hz, which a ``joint_trajectory_controller``
-  interpolates with quintic splines) and at the phase's last sample. A gripper command
-  is ``grasp`` (closing onto the object: ``width``, ``speed``, ``force`` = ``f_max`` of the
-  robot file, as ``franka_msgs/action/Grasp`` takes them) or ``move`` (``width``,
-  ``speed``); ``speed`` is the largest rate of the planned opening (the gripper's speed
-  for a move long enough to reach it). Where the fingers move while the arm moves (they
-  open on during a retreat, move to the next grasp's opening in a transit, close most of
-  the way during an approach), the trajectory step in which such a move starts has a
-  ``gripper`` entry too: a ``move`` (``width``: where that move ends, perhaps in a later
-  step; ``speed``) to send at its ``start_time_s``, alongside the trajectory.
+- ``ros2`` (``trajectory_ros2.yaml``, written with PyYAML): ``steps`` to run in order, cut
+  as :mod:`.steps` cuts the run (where the arm rests for a gripper step, not per phase):
+
+  1. ``move_to_start``: the plan's first joint positions and opening, to reach slowly
+     (with any planner) before the first trajectory;
+  2. per stretch of arm motion, a ``trajectory``: one ``trajectory_msgs/JointTrajectory``
+     (the robot file's arm joint names, FR3 names for ``robot: fr3``) with points every
+     ``stride`` samples (default 10: 100 Hz, which a ``joint_trajectory_controller``
+     interpolates with quintic splines) and at its last sample; ``positions``,
+     ``velocities``, ``accelerations``, ``time_from_start`` (``sec``, ``nanosec``). Every
+     stretch starts and ends at rest: its last point's velocities and accelerations are
+     zero, so the controller's default ``allow_nonzero_velocity_at_trajectory_end: false``
+     takes it (the step says which value it needs). ``gripper_moves``: the fingers' moves
+     during the stretch, ``franka_msgs/action/Move`` goals (``width``, ``speed``) to send
+     at ``time_from_start_s`` of the trajectory;
+  3. per gripper step (the arm rests), a ``gripper`` step: a ``franka_msgs/action/Grasp``
+     goal closing onto the object (``width``: the object's, ``epsilon``: ``inner`` and
+     ``outer`` (m), ``speed``, ``force``: ``gripper.f_max`` of the robot file) or a
+     ``franka_msgs/action/Move`` goal (``width``, ``speed``).
+
+  ``speed`` is the largest rate of the planned opening (the gripper's speed for a move
+  long enough to reach it). ``start_time_s`` and ``duration_s`` say when each step runs
+  in the plan; a step starts when the one before it has ended (the gripper's action
+  result, the trajectory controller's goal result).
 - ``csv`` (``trajectory.csv``): every 1 kHz sample, as a libfranka-style control loop
   reads them, one line per 1 ms tick: ``t``, the 7 joint positions, velocities and
   accelerations (named after the joints), the planned ``gripper_width`` (m), the
   ``gripper_force`` to grasp with there (N; 0 where the gripper only moves), the
-  phase index and name.
+  phase index and name. Velocities and accelerations are central differences of the
+  1 kHz positions, zero where the motion starts and ends.
 
-Velocities and accelerations are central differences of the 1 kHz positions (the
-trajectory is jerk-limited, they are smooth), zero where the motion starts and ends.
-Where a phase hands over to the next one without stopping, its last point has a
-velocity: send the next trajectory to start at its ``start_time_s`` and the controller
-goes on without a stop. Numbers are written with Python's shortest round-trip form, so
-reading a file back gives the same floats.
+Numbers are Python floats, which PyYAML and the csv module write in their shortest
+round-trip form: reading a file back gives the same floats.
 """
 
 from __future__ import annotations
@@ -45,39 +51,23 @@ import yaml
 
 from ..exceptions import InputError
 from ..physics.simulate import grasp_commands
+from .steps import DT, GRASP_EPSILON_M, derivatives, run_steps
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FORMATS", "export_csv", "export_dir", "export_ros2", "read_csv", "read_ros2"]
+__all__ = ["FORMATS", "export_csv", "export_dir", "export_ros2", "load_run", "read_csv",
+           "read_ros2"]
 
 FORMATS = ("ros2", "csv")
-DT = 0.001
 
 
-def _num(x) -> str:
-    """A float in YAML 1.1 form (a dot before any exponent, so PyYAML reads a float)."""
-    s = repr(float(x))
-    return s.replace("e", ".0e") if "e" in s and "." not in s else s
+def load_run(out_dir: str | Path) -> tuple[dict, dict]:
+    """``report.json`` and ``trajectory.npz`` of a ``regrasp run`` folder.
 
-
-def _flow(v) -> str:
-    return "[" + ", ".join(_num(x) for x in v) + "]"
-
-
-def _derivatives(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Velocities and accelerations: central differences of the 1 kHz positions (across
-    phase changes too: a phase may hand over to the next one moving), zero at the first
-    and the last sample, where the robot is at rest."""
-    if len(q) < 3:
-        return np.zeros_like(q), np.zeros_like(q)
-    qd = np.gradient(q, DT, axis=0)
-    qd[[0, -1]] = 0.0
-    qdd = np.gradient(qd, DT, axis=0)
-    qdd[[0, -1]] = 0.0
-    return qd, qdd
-
-
-def _load(out_dir: Path) -> tuple[dict, dict]:
+    Raises:
+        InputError: Not a feasible run's folder.
+    """
+    out_dir = Path(out_dir)
     rep, traj = out_dir / "report.json", out_dir / "trajectory.npz"
     if not rep.is_file():
         raise InputError(str(out_dir), "report.json", "the folder of a `regrasp run`", "missing")
@@ -100,122 +90,106 @@ def _robot(report: dict):
     return plan.robot, names
 
 
-def _spans(phase: np.ndarray) -> list[tuple[int, int, int]]:
-    """(phase index, first sample, last sample + 1) in execution order."""
-    cut = np.concatenate([[0], np.flatnonzero(np.diff(phase)) + 1, [len(phase)]])
-    return [(int(phase[a]), int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
+def _floats(v) -> list[float]:
+    return [float(x) for x in v]
 
 
-def _samples(report: dict, trajectory: dict):
-    """What both exports read: the robot, the phases, the samples, their derivatives and
-    the gripper commands (width, grasping) per sample."""
-    spec, names = _robot(report)
-    phases = report["motion"]["phases"]
-    t, q = np.asarray(trajectory["t"], float), np.asarray(trajectory["q"], float)
-    phase = np.asarray(trajectory["phase"], int)
-    qd, qdd = _derivatives(q)
-    width, grasp = grasp_commands(report, trajectory)
-    return spec, names, phases, t, q, phase, qd, qdd, width, grasp
+def _stamp(seconds: float) -> dict:
+    ns = int(round(seconds * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _move_goal(width: float, speed: float) -> dict:
+    return {"action": "franka_msgs/action/Move", "goal": {"width": float(width),
+                                                          "speed": float(speed)}}
 
 
 def export_ros2(report: dict, trajectory: dict, path: str | Path, stride: int = 10) -> Path:
     """Write the ROS 2 export (module docstring) of a run to ``path``."""
     if stride < 1:
         raise InputError("--stride", "", "a positive number of samples", stride)
-    spec, names, phases, t, q, phase, qd, qdd, width, grasp = _samples(report, trajectory)
-    out = [f"# regrasp-exec export of {report['plan']} for ROS 2 (from report.json and "
-           "trajectory.npz); steps run in order",
-           f"plan: {json.dumps(report['plan'])}", f"robot: {spec.name}",
-           f"joint_names: [{', '.join(names)}]",
-           f"finger_joints: [{', '.join(spec.finger_joints)}]",
-           f"sample_period_s: {_num(DT)}", f"stride: {stride}", "steps:"]
-    arm_moves = _arm_moves(q, phase)
-    moves = _finger_moves(t, width, arm_moves)
-    for pid, a, b in _spans(phase):
-        ph = phases[pid]
-        duration = t[min(b, len(t) - 1)] - t[a]  # to the next phase's first sample
-        head = (f"  - {{phase: {ph['name']}, phase_index: {pid}, group: {ph['group']}, "
-                f"segments: [{', '.join(str(s) for s in ph['segments'])}], "
-                f"start_time_s: {_num(t[a])}, duration_s: {_num(round(duration, 9))}, ")
-        if arm_moves[a]:
-            idx = sorted(set(range(a, b, stride)) | {b - 1})
-            # the fingers may move alongside (a gripper move sent during the trajectory)
-            along = "".join(m + ", " for k0, m in moves if a <= k0 < b)
-            out.append(head + "kind: trajectory, " + along)
-            out.append("     trajectory: {header: {frame_id: ''}, joint_names: "
-                       f"[{', '.join(names)}], points: [")
-            for k in idx:
-                ns = int(round((t[k] - t[a]) * 1e9))
-                out.append(f"       {{positions: {_flow(q[k])}, velocities: {_flow(qd[k])}, "
-                           f"accelerations: {_flow(qdd[k])}, time_from_start: "
-                           f"{{sec: {ns // 1_000_000_000}, nanosec: {ns % 1_000_000_000}}}}},")
-            out.append("     ]}}")
+    spec, names = _robot(report)
+    rs = run_steps(report, trajectory)
+    phases = report["motion"]["phases"]
+    t = rs.t
+    steps: list[dict] = [{
+        "kind": "move_to_start",
+        "joint_positions": _floats(rs.q[0]),
+        "gripper": _move_goal(rs.width[0], spec.gripper.speed),
+        "note": "reach these joints slowly before the first trajectory (it starts there at rest)",
+    }]
+    for i, s in enumerate(rs.steps):
+        if s.kind == "arm":
+            idx = sorted(set(range(s.a, s.b, stride)) | {s.b - 1})
+            points = [{"positions": _floats(rs.q[k]), "velocities": _floats(rs.qd[k]),
+                       "accelerations": _floats(rs.qdd[k]),
+                       "time_from_start": _stamp(t[k] - t[s.a])} for k in idx]
+            end_moving = bool(np.any(rs.qd[s.b - 1] != 0.0) or np.any(rs.qdd[s.b - 1] != 0.0))
+            steps.append({
+                "kind": "trajectory", "step": i,
+                "phases": [phases[p]["name"] for p in s.phases], "phase_indices": list(s.phases),
+                "point_phase_indices": [int(rs.phase[k]) for k in idx],
+                "start_time_s": float(t[s.a]), "duration_s": round(float(t[s.b - 1] - t[s.a]), 9),
+                "ends_at_rest": not end_moving,
+                "allow_nonzero_velocity_at_trajectory_end": end_moving,
+                "trajectory": {"header": {"frame_id": ""}, "joint_names": list(names),
+                               "points": points},
+                "gripper_moves": [{"time_from_start_s": round(float(t[m.sample] - t[s.a]), 9),
+                                   **_move_goal(m.width, m.speed)} for m in s.finger_moves],
+            })
             continue
-        if np.ptp(width[a:b]) > 0.0:
-            speed = _peak_rate(width, a, b)
-            if grasp[b - 1] and width[b - 1] < width[a]:
-                cmd = (f"command: grasp, width: {_num(width[b - 1])}, speed: {_num(speed)}, "
-                       f"force: {_num(spec.gripper.f_max)}}}")
-            else:
-                cmd = f"command: move, width: {_num(width[b - 1])}, speed: {_num(speed)}}}"
-            out.append(head + "kind: gripper, " + cmd)
+        head = {"kind": "gripper", "step": i, "phase": phases[s.phase]["name"],
+                "phase_index": s.phase, "group": s.group, "start_time_s": float(t[s.a]),
+                "duration_s": round(float(t[min(s.b, len(t) - 1)] - t[s.a]), 9)}
+        if s.command == "grasp":
+            steps.append({**head, "action": "franka_msgs/action/Grasp", "goal": {
+                "width": float(s.width),
+                "epsilon": {"inner": GRASP_EPSILON_M, "outer": GRASP_EPSILON_M},
+                "speed": float(s.speed), "force": float(spec.gripper.f_max)}})
+        else:
+            steps.append({**head, **_move_goal(s.width, s.speed)})
+    doc = {"format": "regrasp-exec ros2 export, steps in order",
+           "plan": report["plan"], "robot": spec.name, "joint_names": list(names),
+           "finger_joints": list(spec.finger_joints), "sample_period_s": DT, "stride": stride,
+           "steps": steps}
     path = Path(path)
-    path.write_text("\n".join(out) + "\n")
+    path.write_text(f"# regrasp-exec export of {report['plan']} for ROS 2 (from report.json and "
+                    "trajectory.npz)\n" + yaml.safe_dump(doc, sort_keys=False,
+                                                         default_flow_style=None, width=100))
     logger.info("wrote %s (%.1f MB)", path, path.stat().st_size / 1e6)
     return path
 
 
-def _peak_rate(width: np.ndarray, a: int, b: int) -> float:
-    """The largest rate of change of the opening over samples ``a`` to ``b`` (m/s)."""
-    return round(float(np.abs(np.diff(width[max(a - 1, 0):b])).max(initial=0.0)) / DT, 9)
-
-
-def _arm_moves(q: np.ndarray, phase: np.ndarray) -> np.ndarray:
-    """Per sample, whether it is in a phase where the arm moves (a trajectory step)."""
-    out = np.zeros(len(q), dtype=bool)
-    for _, a, b in _spans(phase):
-        out[a:b] = np.ptp(q[a:b], axis=0).max(initial=0.0) > 0.0
-    return out
-
-
-def _finger_moves(t: np.ndarray, width: np.ndarray, moving: np.ndarray) -> list[tuple[int, str]]:
-    """Every move of the fingers while the arm moves (a run of samples of trajectory steps
-    whose opening changes; a gripper step's own move is its command) as ``(its first
-    sample, its gripper entry)``: to the width where it ends, at its largest rate."""
-    step = (np.abs(np.diff(width)) > 0.0) & moving[1:] & moving[:-1]
-    changing = np.concatenate([[False], step, [False]])
-    edges = np.flatnonzero(np.diff(changing.astype(int)))
-    out = []
-    for a, b in zip(edges[::2], edges[1::2]):  # samples a..b: the opening changes a -> b
-        a, b = int(a), int(b)
-        out.append((a, f"gripper: {{command: move, width: {_num(width[b])}, speed: "
-                       f"{_num(_peak_rate(width, a + 1, b + 1))}, start_time_s: {_num(t[a])}}}"))
-    return out
-
-
 def read_ros2(path: str | Path) -> dict:
     """Read a ROS 2 export back: ``joint_names``, ``steps`` (the YAML's), and the arm's
-    samples ``t``, ``q``, ``qd``, ``qdd``, ``phase`` of every trajectory point (absolute time)."""
+    samples ``t``, ``q``, ``qd``, ``qdd``, ``phase``, ``stretch`` of every trajectory point
+    (absolute plan time)."""
     doc = yaml.safe_load(Path(path).read_text())
-    t, q, qd, qdd, phase = [], [], [], [], []
+    t, q, qd, qdd, phase, stretch = [], [], [], [], [], []
     for step in doc["steps"]:
         if step["kind"] != "trajectory":
             continue
-        for p in step["trajectory"]["points"]:
+        for p, pid in zip(step["trajectory"]["points"], step["point_phase_indices"]):
             tf = p["time_from_start"]
             t.append(step["start_time_s"] + tf["sec"] + tf["nanosec"] * 1e-9)
             q.append(p["positions"])
             qd.append(p["velocities"])
             qdd.append(p["accelerations"])
-            phase.append(step["phase_index"])
-    return {"joint_names": doc["joint_names"], "steps": doc["steps"], "t": np.array(t),
-            "q": np.array(q), "qd": np.array(qd), "qdd": np.array(qdd),
-            "phase": np.array(phase, int)}
+            phase.append(pid)
+            stretch.append(step["step"])
+    return {"doc": doc, "joint_names": doc["joint_names"], "steps": doc["steps"],
+            "t": np.array(t), "q": np.array(q), "qd": np.array(qd), "qdd": np.array(qdd),
+            "phase": np.array(phase, int), "stretch": np.array(stretch, int)}
 
 
 def export_csv(report: dict, trajectory: dict, path: str | Path) -> Path:
     """Write the 1 kHz CSV export (module docstring) of a run to ``path``."""
-    spec, names, phases, t, q, phase, qd, qdd, width, grasp = _samples(report, trajectory)
+    spec, names = _robot(report)
+    phases = report["motion"]["phases"]
+    t, q = np.asarray(trajectory["t"], float), np.asarray(trajectory["q"], float)
+    phase = np.asarray(trajectory["phase"], int)
+    qd, qdd = derivatives(q)
+    width, grasp = grasp_commands(report, trajectory)
     force = np.where(grasp, spec.gripper.f_max, 0.0)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -252,7 +226,7 @@ def export_dir(out_dir: str | Path, fmt: str, output: str | Path | None = None,
     if fmt not in FORMATS:
         raise InputError("--format", "", f"one of {', '.join(FORMATS)}", fmt)
     out = Path(out_dir)
-    report, trajectory = _load(out)
+    report, trajectory = load_run(out)
     if fmt == "ros2":
         return export_ros2(report, trajectory, output or out / "trajectory_ros2.yaml", stride)
     return export_csv(report, trajectory, output or out / "trajectory.csv")

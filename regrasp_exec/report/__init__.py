@@ -18,5 +18,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     ),
     "pool": ("PlotPool", "draw_call"),
     "render": ("render_html", "render_md", "report_blocks"),
-    "write": ("add_simulation_section", "segment_plot_calls", "write_reports"),
+    "write": ("add_section", "add_simulation_section", "segment_plot_calls", "write_reports"),
 })

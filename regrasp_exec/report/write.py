@@ -47,8 +47,8 @@ from .render import render_html, render_md, report_blocks
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["GROUP_COLORS", "REGION_COLOR", "PlotPool", "RunArtifacts", "add_simulation_section",
-           "json_safe", "plot_group", "plot_joints", "plot_segment_metric", "plot_segmentation",
+__all__ = ["GROUP_COLORS", "REGION_COLOR", "PlotPool", "RunArtifacts", "add_section",
+           "add_simulation_section", "json_safe", "plot_group", "plot_joints", "plot_segment_metric", "plot_segmentation",
            "segment_plot_calls", "write_reports"]
 
 
@@ -142,8 +142,8 @@ _EMPTY = RunArtifacts(
 
 # ------------------------------------------------------------ simulation
 
-_SIM_MARKS = {"html": ("<!-- simulation -->", "<!-- /simulation -->"),
-              "md": ("<!-- simulation -->", "<!-- /simulation -->")}
+def _marks(name: str) -> tuple[str, str]:
+    return f"<!-- {name} -->", f"<!-- /{name} -->"
 
 
 def add_simulation_section(out_dir: str | Path, items: list[str], heads: list[str],
@@ -151,10 +151,17 @@ def add_simulation_section(out_dir: str | Path, items: list[str], heads: list[st
     """Add (or replace) the physics-simulation section of ``report.html`` and ``report.md``
     in ``out_dir`` (:mod:`regrasp_exec.physics.simulate` writes it after the run's reports):
     a list of facts, a table and the figure, between marker comments."""
+    return add_section(out_dir, "simulation", "Physics simulation (MuJoCo)", items, heads, rows,
+                       figure, "Object pose error against the plan and slip in the hand")
+
+
+def add_section(out_dir: str | Path, name: str, title: str, items: list[str], heads: list[str],
+                rows: list[list[str]], figure: str | Path, caption: str) -> dict[str, Path]:
+    """Add (or replace) the section ``name`` of ``report.html`` and ``report.md`` in
+    ``out_dir`` (written after the run's reports: the physics check, an execution): a
+    title, a list of facts, a table and a figure, between marker comments."""
     out = Path(out_dir)
-    blocks = [("h2", "Physics simulation (MuJoCo)"), ("ul", items), ("table", heads, rows),
-              ("img", "Object pose error against the plan and slip in the hand",
-               Path(figure))]
+    blocks = [("h2", title), ("ul", items), ("table", heads, rows), ("img", caption, Path(figure))]
     page = render_html(blocks)
     fragments = {"html": page[page.index("<body>") + len("<body>"):page.rindex("</body>")],
                  "md": render_md(blocks)}
@@ -163,7 +170,7 @@ def add_simulation_section(out_dir: str | Path, items: list[str], heads: list[st
         path = out / f"report.{key}"
         if not path.is_file():
             continue
-        begin, end = _SIM_MARKS[key]
+        begin, end = _marks(name)
         text = path.read_text()
         if begin in text and end in text:
             text = text[:text.index(begin)] + text[text.index(end) + len(end):].lstrip("\n")

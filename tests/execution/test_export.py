@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from regrasp_exec.cli import main
 from regrasp_exec.exceptions import InputError
@@ -54,30 +55,54 @@ def test_csv_reads_back_as_the_trajectory(run, panda_spec):
 
 
 def test_ros2_reads_back_as_the_trajectory(run, panda_spec):
+    """One JointTrajectory per stretch of arm motion between gripper steps (not per
+    phase), each starting and ending at rest; the gripper steps as franka_msgs goals; the
+    move to the start first. Read back with PyYAML."""
     result, out, npz = run
-    back = read_ros2(export_dir(out, "ros2"))
+    path = export_dir(out, "ros2")
+    back = read_ros2(path)
+    assert yaml.safe_load(path.read_text()) == back["doc"]
     phases = result.report["motion"]["phases"]
+    names = [p["name"] for p in phases]
     assert back["joint_names"] == list(panda_spec.arm_joints)
-    assert [s["phase_index"] for s in back["steps"]] == list(range(len(phases)))
-    kinds = [(s["phase"], s["kind"], s.get("command")) for s in back["steps"]]
-    assert kinds == [(p["name"], "gripper", "grasp" if p["name"] == "close" else "move")
-                     if p["name"] in ("close", "open") else (p["name"], "trajectory", None)
-                     for p in phases]
+    steps = back["steps"]
+    assert steps[0]["kind"] == "move_to_start"
+    assert steps[0]["joint_positions"] == npz["q"][0].tolist()
+    # trajectories and gripper steps alternate; every phase is in exactly one step
+    kinds = [s["kind"] for s in steps[1:]]
+    assert all(a != b for a, b in zip(kinds, kinds[1:])) and kinds[0] == "trajectory"
+    covered = [i for s in steps[1:] for i in (s["phase_indices"] if s["kind"] == "trajectory"
+                                               else [s["phase_index"]])]
+    assert covered == list(range(len(phases)))
+    gripper = [s for s in steps if s["kind"] == "gripper"]
+    assert [names[s["phase_index"]] for s in gripper] == [n for n in names if n in ("close", "open")]
+    assert any(len(s["phases"]) > 1 for s in steps if s["kind"] == "trajectory")  # not per phase
+    for s in steps:
+        if s["kind"] != "trajectory":
+            continue
+        pts = s["trajectory"]["points"]
+        assert s["trajectory"]["joint_names"] == list(panda_spec.arm_joints)
+        for p in (pts[0], pts[-1]):  # at rest at both ends: the controller's default takes it
+            assert not any(p["velocities"]) and not any(p["accelerations"])
+        assert s["ends_at_rest"] and s["allow_nonzero_velocity_at_trajectory_end"] is False
+    for s, g in zip([s for s in gripper if s["action"] == "franka_msgs/action/Grasp"],
+                    result.report["motion"]["grasps_executed"]):
+        goal = s["goal"]
+        assert goal["width"] == pytest.approx(g["width"]) and goal["force"] == panda_spec.gripper.f_max
+        assert goal["epsilon"]["inner"] > 0 and goal["epsilon"]["outer"] > 0
+    for s in gripper:
+        if s["action"] == "franka_msgs/action/Move":
+            assert set(s["goal"]) == {"width", "speed"}
     k = np.round(back["t"] * 1000).astype(int)
     assert np.allclose(back["t"], npz["t"][k], atol=1e-9)
     assert np.array_equal(back["q"], npz["q"][k]) and np.array_equal(back["phase"], npz["phase"][k])
-    for pid, a, b in _spans(npz["phase"]):
-        if phases[pid]["name"] in ("close", "open"):
-            continue
-        mine = k[back["phase"] == pid]
-        assert mine[0] == a and mine[-1] == b - 1 and (np.diff(mine) <= 10).all()
-    for s, g in zip([s for s in back["steps"] if s.get("command") == "grasp"],
-                    result.report["motion"]["grasps_executed"]):
-        assert s["width"] == pytest.approx(g["width"]) and s["force"] == panda_spec.gripper.f_max
+    for st in np.unique(back["stretch"]):  # each stretch's points: every 10 samples, to its end
+        mine = k[back["stretch"] == st]
+        assert (np.diff(mine) <= 10).all() and (np.diff(mine) > 0).all()
     # what a joint_trajectory_controller executes (quintic through position, velocity and
     # acceleration at each 10 ms point) is the 1 kHz trajectory within 0.1 mrad
     worst = 0.0
-    for i in np.flatnonzero(back["phase"][1:] == back["phase"][:-1]):
+    for i in np.flatnonzero(back["stretch"][1:] == back["stretch"][:-1]):
         h = back["t"][i + 1] - back["t"][i]
         ks = np.arange(k[i], k[i + 1] + 1)
         s = ((npz["t"][ks] - back["t"][i]) / h)[:, None]
@@ -106,29 +131,45 @@ def test_cli_export_and_bad_input(run, tmp_path, capsys):
 
 def test_ros2_gripper_moves_alongside_the_trajectory(run):
     """The fingers close most of the way while approaching and open on while retreating:
-    the trajectory step where such a move starts carries it (a gripper move sent at its
-    start time, to where the opening comes to rest), and replaying every step's gripper
-    commands gives the planned opening where each move ends."""
+    the stretch carries such a move (a Move goal sent at its time in the trajectory, to
+    where the opening comes to rest), and the close that follows an approach starts
+    within 2 mm of the grasp width."""
     result, out, npz = run
     back = read_ros2(export_dir(out, "ros2"))
     phases = result.report["motion"]["phases"]
     w = npz["gripper"]
-    along = [(s["phase"], s["gripper"]) for s in back["steps"] if "gripper" in s]
-    assert {"approach", "retreat"} <= {p for p, _ in along} or {"transit", "retreat"} <= {
-        p for p, _ in along}, along
-    for _, g in along:
-        assert g["command"] == "move" and 0.0 < g["speed"] <= 0.1 + 1e-9
-        k = int(round(g["start_time_s"] * 1000))
+    moves = [(s, m) for s in back["steps"] if s["kind"] == "trajectory" for m in s["gripper_moves"]]
+    assert len(moves) >= 2
+    static = np.isin(npz["phase"], [i for i, p in enumerate(phases) if p["name"] in ("close", "open")])
+    for s, m in moves:
+        assert m["action"] == "franka_msgs/action/Move" and 0.0 < m["goal"]["speed"] <= 0.1 + 1e-9
+        k = int(round((s["start_time_s"] + m["time_from_start_s"]) * 1000))
         assert w[k + 1] != w[k]  # the fingers start moving there
-        # it ends where the opening stops changing or a gripper step (close, open) takes over
-        static = np.isin(npz["phase"], [i for i, p in enumerate(phases)
-                                        if p["name"] in ("close", "open")])
         stop = (np.diff(w) == 0.0) | static[1:]
         end = k + 1 + int(np.flatnonzero(stop[k + 1:])[0])
-        assert g["width"] == pytest.approx(w[end], abs=1e-12)
-    # the close that follows an approach starts within 2 mm of the grasp width
+        # (within 1 um: the stretch's move ends at its last sample, the gripper step's
+        # first, where the planned opening may still change by a micrometre)
+        assert m["goal"]["width"] == pytest.approx(w[end], abs=2e-6)
     for i, p in enumerate(phases):
         if p["name"] == "close":
             first = int(np.flatnonzero(npz["phase"] == i)[0])
-            width = next(s for s in back["steps"] if s["phase_index"] == i)["width"]
+            width = next(s for s in back["steps"] if s.get("phase_index") == i)["goal"]["width"]
             assert w[first] - width <= 0.002 + 1e-9
+
+
+def test_ros2_export_of_an_fr3_plan_has_the_fr3_joint_names(tmp_path):
+    """robot: fr3 -> the FR3's joint names in every trajectory (from its robot file)."""
+    from regrasp_exec.execution.export import export_ros2
+
+    plan = REPO / "plans" / "cheezit_pivot3_fr3.yaml"
+    t = np.arange(0.0, 0.2, 0.001)
+    q = np.tile(np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]), (len(t), 1))
+    q[:, 0] = 0.1 * (t / t[-1]) ** 3
+    report = {"plan": "fr3", "plan_file": str(plan),
+              "motion": {"phases": [{"name": "transit", "group": 0, "segments": [0]}],
+                         "grasps_executed": []}}
+    traj = {"t": t, "q": q, "gripper": np.full(len(t), 0.08), "phase": np.zeros(len(t), int)}
+    doc = yaml.safe_load(export_ros2(report, traj, tmp_path / "x.yaml").read_text())
+    names = [f"fr3_joint{i}" for i in range(1, 8)]
+    assert doc["robot"] == "fr3" and doc["joint_names"] == names
+    assert [s["trajectory"]["joint_names"] for s in doc["steps"] if s["kind"] == "trajectory"] == [names]

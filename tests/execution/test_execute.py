@@ -1,0 +1,161 @@
+"""``regrasp execute`` against franky-sim in this process, on loopback addresses only.
+
+A planned FR3 pivot (transit, approach, close, carry, open, retreat) runs on franky-sim's
+MuJoCo FR3 with the table and the object as MuJoCo bodies at the plan's start; the
+object's pose is read from the simulator's state, not from anything the executor says.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("franky")
+pytest.importorskip("franky_sim")
+
+from regrasp_exec.cli import main  # noqa: E402
+from regrasp_exec.execution.execute import ExecParams, execute  # noqa: E402
+from regrasp_exec.execution.sim_scene import SimScene  # noqa: E402
+from regrasp_exec.report.write import json_safe  # noqa: E402
+
+PLAN = """\
+name: fr3-pivot1
+robot: fr3
+object:
+  shape: box
+  size: [0.158, 0.06, 0.21]
+  mass: 0.411
+  pose: {xyz: [0.50, -0.15, 0.105], rpy_deg: [0, 0, 90]}
+environment:
+  table_height: 0.0
+motions:
+  - pivot: {edge: +y, angle_deg: 90}
+"""
+
+# a loopback address per simulator (franky-sim's ports are fixed): none is reused
+_HOSTS = (f"127.29.{i}.{j}" for i, j in itertools.product(range(1, 250), range(1, 250)))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A feasible FR3 run's folder (report.json, trajectory.npz), planned once."""
+    from regrasp_exec.executive import RunOptions, run_plan
+
+    d = tmp_path_factory.mktemp("fr3_run")
+    plan = d / "fr3_pivot1.yaml"
+    plan.write_text(PLAN)
+    result = run_plan(plan, RunOptions())
+    assert result.feasible
+    (d / "report.json").write_text(json.dumps(json_safe(result.report)))
+    np.savez_compressed(d / "trajectory.npz", **{k: result.trajectory[k] for k in
+                                                  ("t", "q", "gripper", "phase", "object_pose")})
+    with np.load(d / "trajectory.npz") as z:
+        return d, {k: z[k] for k in z.files}, result.report
+
+
+def _pose_error(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
+    c = 0.5 * (np.trace(A[:3, :3].T @ B[:3, :3]) - 1.0)
+    return float(np.linalg.norm(A[:3, 3] - B[:3, 3])), math.degrees(math.acos(np.clip(c, -1, 1)))
+
+
+def _quiet(*_):
+    pass
+
+
+def test_execute_moves_the_object_where_the_plan_puts_it(run, capsys):
+    out, traj, report = run
+    with SimScene(out, next(_HOSTS)) as scene:
+        code = main(["execute", str(out), "--host", scene.hostname])
+        time.sleep(0.3)  # the object settles
+        end = scene.object_pose()
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    assert "every step ran and every grasp held" in printed
+    dp, da = _pose_error(end, traj["object_pose"][-1])
+    assert dp < 0.01 and da < 5.0, (dp, da)
+    rep = json.loads((out / "execution.json").read_text())
+    assert rep["ok"] and rep["cause"] is None and rep["stopped_at"] is None
+    assert rep["max_joint_error_rad"] < ExecParams().max_joint_error_rad
+    assert rep["max_tcp_error_m"] < 0.005
+    phases = report["motion"]["phases"]
+    assert [p["name"] for p in rep["phases"]] == [p["name"] for p in phases]
+    for p in rep["phases"]:
+        assert p["max_tcp_error_m"] is not None and p["final_tcp_error_m"] <= p["max_tcp_error_m"]
+        if p["kind"] == "arm":  # every arm phase ran in its planned time, sample by sample
+            assert p["complete"] and p["duration_s"] == pytest.approx(p["planned_duration_s"])
+    grasp = next(p for p in rep["phases"] if p.get("command") == "grasp")
+    assert grasp["held"] and abs(grasp["measured_width_m"] - grasp["width_m"]) < 0.01
+    measured = np.load(out / "execution.npz")
+    assert len(measured["k"]) >= len(traj["t"])  # a record per control cycle at least
+    assert (out / "execution.png").stat().st_size > 10_000
+
+
+def test_a_start_far_from_the_plan_is_refused(run, capsys):
+    out, traj, _ = run
+    home = (0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785)
+    with SimScene(out, next(_HOSTS), initial_q=home) as scene:
+        code = main(["execute", str(out), "--host", scene.hostname])
+        q_after = np.array([scene.sim.data.qpos[scene.sim.model.joint(f"robot0_fr3_joint{i}")
+                                                 .qposadr[0]] for i in range(1, 8)])
+    printed = capsys.readouterr().out
+    assert code == 1 and "start_far" in printed and "--move-to-start" in printed
+    rep = json.loads((out / "execution.json").read_text())
+    assert not rep["ok"] and rep["cause"] == "start_far" and rep["start"]["distance_rad"] > 0.5
+    assert rep["stopped_at"]["plan_time_s"] == 0.0
+    assert np.abs(q_after - np.array(home)).max() < 0.01  # it did not move
+
+
+def test_a_grasp_on_nothing_stops_the_run(run):
+    out, traj, report = run
+    with SimScene(out, next(_HOSTS), with_object=False) as scene:
+        res = execute(out, scene.hostname, say=_quiet)
+    assert not res.ok and res.cause == "grasp_failed", res.detail
+    close = next(i for i, p in enumerate(report["motion"]["phases"]) if p["name"] == "close")
+    assert res.stopped_at["phase"] == close and res.stopped_at["phase_name"] == "close"
+    assert "does not hold" in res.detail
+    rows = {p["phase"]: p for p in res.phases}
+    assert rows[close]["held"] is False
+    assert all(p["kind"] == "not_run" for p in res.phases if p["phase"] > close)
+    rep = json.loads((out / "execution.json").read_text())
+    assert rep["cause"] == "grasp_failed" and rep["stopped_at"]["phase"] == close
+
+
+def test_a_connection_lost_mid_carry_stops_with_a_clear_report(run):
+    """franky-sim stops serving (no more robot state) once the object has moved 2 cm in the
+    carry: the run ends with a connection error, never a traceback, and execution.json says
+    it stopped in the carry."""
+    out, traj, report = run
+    P0 = traj["object_pose"][0]
+    with SimScene(out, next(_HOSTS)) as scene:
+        def drop():
+            while scene.server.running:
+                if np.linalg.norm(scene.object_pose()[:3, 3] - P0[:3, 3]) > 0.02:
+                    scene.server.running = False
+                time.sleep(0.002)
+
+        threading.Thread(target=drop, daemon=True).start()
+        res = execute(out, scene.hostname, say=_quiet)
+    assert not res.ok and res.cause == "connection", (res.cause, res.detail)
+    # the arm's state or the hand's, whichever is missed first
+    assert "connection error" in res.detail and ("no robot state" in res.detail
+                                                 or "Timeout" in res.detail), res.detail
+    assert res.stopped_at["phase_name"] == "carry"
+    carry = res.stopped_at["phase"]
+    row = next(p for p in res.phases if p["phase"] == carry)
+    assert row["kind"] == "arm" and not row["complete"]
+    rep = json.loads((out / "execution.json").read_text())
+    assert rep["cause"] == "connection" and rep["stopped_at"]["phase_name"] == "carry"
+
+
+def test_execute_bad_input(tmp_path, capsys):
+    assert main(["execute", str(tmp_path), "--host", "127.0.0.1"]) == 2
+    assert "report.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["execute", str(tmp_path)])  # --host is required
+    assert e.value.code == 2
