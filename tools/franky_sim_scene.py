@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -35,19 +36,20 @@ def main() -> int:
         ap.error("--hostname: a loopback address (127.x.y.z)")
     _, traj = load_run(args.out_dir)
     q0 = (0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785) if args.home else None
-    with SimScene(args.out_dir, args.hostname, initial_q=q0) as scene:
-        print(f"franky-sim serving {args.out_dir}'s scene on {scene.hostname}; Ctrl-C to stop",
-              flush=True)
-        try:
-            while True:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
-        M, P = scene.object_pose(), np.asarray(traj["object_pose"], float)[-1]
-        c = 0.5 * (np.trace(P[:3, :3].T @ M[:3, :3]) - 1.0)
-        print(f"object: {np.linalg.norm(M[:3, 3] - P[:3, 3]) * 1000:.1f} mm and "
-              f"{math.degrees(math.acos(max(-1.0, min(1.0, c)))):.2f} deg from the plan's "
-              "final pose")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    scene = SimScene(args.out_dir, args.hostname, initial_q=q0).__enter__()
+    print(f"franky-sim serving {args.out_dir}'s scene on {scene.hostname}; Ctrl-C to stop",
+          flush=True)
+    while not stop.wait(0.2):
+        pass
+    M, P = scene.object_pose(), np.asarray(traj["object_pose"], float)[-1]
+    c = 0.5 * (np.trace(P[:3, :3].T @ M[:3, :3]) - 1.0)
+    print(f"object: {np.linalg.norm(M[:3, 3] - P[:3, 3]) * 1000:.1f} mm and "
+          f"{math.degrees(math.acos(max(-1.0, min(1.0, c)))):.2f} deg from the plan's "
+          "final pose", flush=True)
+    scene.server.running = False  # the serving threads are daemons: no join needed
     return 0
 
 

@@ -194,6 +194,11 @@ class _Run:
             self.say(f"moving to the plan's start: {d.max():.3f} rad at {j}, at "
                      f"{p.start_speed_factor:.0%} of the robot's limits")
             link.move_to(rs.q[0], p.start_speed_factor)
+            # the joint motion ends within a few mrad (the robot's own controller): the
+            # tracker then holds the start until it is there, as each stretch ends
+            rest = np.tile(rs.q[0], (2, 1))
+            link.track(rest, np.zeros_like(rest), np.zeros_like(rest), p.track,
+                       p.max_joint_error_rad)
             d2 = float(np.abs(link.joints() - rs.q[0]).max())
             self.start.update(moved=True, distance_after_rad=r7(d2))
             if d2 > p.start_tol_rad:

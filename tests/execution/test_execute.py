@@ -159,3 +159,30 @@ def test_execute_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["execute", str(tmp_path)])  # --host is required
     assert e.value.code == 2
+
+
+def test_ctrl_c_mid_carry_stops_the_robot_and_reports(run):
+    """Ctrl-C (KeyboardInterrupt in the main thread) once the object moves: the arm is
+    stopped with franky's stop motion, the report says where, no traceback."""
+    import _thread
+
+    out, traj, _ = run
+    P0 = traj["object_pose"][0]
+    with SimScene(out, next(_HOSTS)) as scene:
+        fired = threading.Event()
+
+        def interrupt():
+            while not fired.is_set():
+                if np.linalg.norm(scene.object_pose()[:3, 3] - P0[:3, 3]) > 0.02:
+                    fired.set()
+                    _thread.interrupt_main()
+                time.sleep(0.002)
+
+        threading.Thread(target=interrupt, daemon=True).start()
+        res = execute(out, scene.hostname, say=_quiet)
+        fired.set()
+        time.sleep(0.5)
+        m, d = scene.sim.model, scene.sim.data
+        dq = [d.qvel[m.joint(f"robot0_fr3_joint{i}").dofadr[0]] for i in range(1, 8)]
+    assert not res.ok and res.cause == "interrupted" and res.stopped_at["phase_name"] == "carry"
+    assert np.abs(dq).max() < 0.05  # at rest after the stop
