@@ -124,6 +124,26 @@ class _Model:
         return out
 
 
+def _check_fr3_limits(out: Path, robot: str, q: np.ndarray) -> None:
+    """franky (libfranka 0.10 and later) drives the FR3 only: a plan for another robot
+    runs only if its joints stay within the FR3's limits (robots/fr3.yaml).
+
+    Raises:
+        InputError: A joint leaves them (where and by how much).
+    """
+    from ..plan.parse import ROBOTS_DIR, load_robot_spec
+
+    fr3 = load_robot_spec(ROBOTS_DIR / "fr3.yaml")
+    lo, hi = np.asarray(fr3.q_min), np.asarray(fr3.q_max)
+    over = np.maximum(lo - q, q - hi)
+    if over.max() > 0.0:
+        k, j = np.unravel_index(int(np.argmax(over)), over.shape)
+        raise InputError(str(out), "trajectory.npz", f"a motion within the FR3's joint limits "
+                         f"(franky drives the FR3; this plan is for robot: {robot}; plan it with "
+                         f"robot: fr3)", f"joint {j + 1} {over[k, j]:.3f} rad beyond them at "
+                         f"sample {k}")
+
+
 def _box_inertia(mass: float, extents) -> np.ndarray:
     x, y, z = (float(v) for v in extents)
     return mass / 12.0 * np.diag([y * y + z * z, x * x + z * z, x * x + y * y])
@@ -142,6 +162,8 @@ class _Run:
                              "a feasible run with a motion (regrasp run without --no-motion)")
         self.plan = load_plan(self.report["plan_file"])
         self.spec = self.plan.robot
+        if self.spec.name != "fr3":
+            _check_fr3_limits(out, self.spec.name, np.asarray(trajectory["q"], float))
         self.model = _Model(self.plan)
         self.rs = run_steps(self.report, trajectory)
         self.phases = self.report["motion"]["phases"]

@@ -142,13 +142,17 @@ def _plot(path: Path, result: ExecutionResult, rs, joint_names) -> None:
     arm = ~m["hand_step"] if len(m["k"]) else np.zeros(0, bool)
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True,
                              gridspec_kw={"height_ratios": [3, 1]})
+    for st in rs.steps:  # the gripper steps, shaded
+        if st.kind == "gripper":
+            for a in axes:
+                a.axvspan(rs.t[st.a], rs.t[st.b - 1], color="0.9", lw=0)
     ax = axes[0]
     for j in range(rs.q.shape[1]):
         line, = ax.plot(rs.t, rs.q[:, j], lw=1.0, label=joint_names[j])
         if arm.any():
             ax.plot(rs.t[m["k"][arm]], m["q"][arm, j], ".", ms=1.0, color=line.get_color())
     ax.set_ylabel("joint (rad)")
-    ax.set_title("planned (lines) and measured (dots) joints against plan time"
+    ax.set_title("planned (lines) and measured (dots) joints against plan time; grey: gripper"
                  + ("" if result.ok else f"; stopped: {result.cause}"))
     ax.legend(fontsize=7, ncol=7, loc="upper center")
     ax = axes[1]

@@ -186,3 +186,21 @@ def test_ctrl_c_mid_carry_stops_the_robot_and_reports(run):
         dq = [d.qvel[m.joint(f"robot0_fr3_joint{i}").dofadr[0]] for i in range(1, 8)]
     assert not res.ok and res.cause == "interrupted" and res.stopped_at["phase_name"] == "carry"
     assert np.abs(dq).max() < 0.05  # at rest after the stop
+
+
+def test_a_plan_beyond_the_fr3_limits_is_refused_before_connecting(tmp_path, capsys):
+    """A Panda plan whose joint 6 goes below the FR3's 0.5445 rad: exit 2, nothing contacted
+    (the host does not exist)."""
+    from ..conftest import REPO
+
+    t = np.arange(0.0, 0.1, 0.001)
+    q = np.tile([0.0, -0.785398, 0.0, -2.356194, 0.0, 0.2, 0.785398], (len(t), 1))
+    report = {"plan": "p", "plan_file": str(REPO / "plans" / "cheezit_pivot3.yaml"),
+              "motion": {"phases": [{"name": "transit", "group": 0, "segments": [0]}]}}
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    np.savez(tmp_path / "trajectory.npz", t=t, q=q, gripper=np.full(len(t), 0.08),
+             phase=np.zeros(len(t), int), object_pose=np.tile(np.eye(4), (len(t), 1, 1)))
+    assert main(["execute", str(tmp_path), "--host", "127.29.255.255"]) == 2
+    err = capsys.readouterr().err
+    assert "FR3's joint limits" in err and "joint 6" in err and "robot: fr3" in err
+    assert not (tmp_path / "execution.json").exists()
