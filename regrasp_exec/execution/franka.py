@@ -175,6 +175,7 @@ class FrankaLink:
             KeyboardInterrupt: Ctrl-C (the robot is stopped first).
         """
         f = self.franky
+        self.last_log = None
         N = len(Q)
         hold = int(round(params.hold_s * 1000))
         log = StretchLog(N + hold + 2000)
