@@ -176,7 +176,9 @@ def _report_section(out: Path, result: ExecutionResult, figure: Path) -> None:
                                              else f"stopped ({result.cause}): {result.detail}"),
              f"largest tracking error: {mm(r7(result.max_tcp_error_m))} mm at the TCP, "
              f"{mm(r7(result.max_joint_error_rad))} mrad in a joint",
-             f"duration {result.duration_s:.2f} s (planned {result.planned_duration_s:.2f} s)"]
+             f"duration {result.duration_s:.2f} s by the wall clock (planned "
+             f"{result.planned_duration_s:.2f} s; the arm phases below in the robot's time, one "
+             "sample per 1 ms control cycle, the gripper steps as long as the hand took)"]
     heads = ["phase", "kind", "max TCP error (mm)", "final TCP error (mm)",
              "max joint error (mrad)", "duration (s)", "planned (s)", "grasp"]
     rows = []
