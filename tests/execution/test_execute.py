@@ -204,3 +204,40 @@ def test_a_plan_beyond_the_fr3_limits_is_refused_before_connecting(tmp_path, cap
     err = capsys.readouterr().err
     assert "FR3's joint limits" in err and "joint 6" in err and "robot: fr3" in err
     assert not (tmp_path / "execution.json").exists()
+
+
+_OFFLINE = """
+import subprocess, sys, socket
+subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+try:
+    s.connect(("192.0.2.1", 9))  # TEST-NET-1: no route in this namespace, nothing is sent
+    sys.exit("a route beyond the loopback exists")
+except OSError:
+    pass
+from regrasp_exec.execution.execute import execute
+from regrasp_exec.execution.sim_scene import SimScene
+with SimScene(sys.argv[1], "127.29.250.1") as scene:
+    res = execute(sys.argv[1], scene.hostname, say=lambda *a: None)
+print("ok" if res.ok else res.detail)
+"""
+
+
+def test_execute_needs_only_the_loopback(run):
+    """In a network namespace with the loopback only (unshare -n), the simulator and the
+    executor still run the whole plan: nothing reaches any other address."""
+    import shutil
+    import subprocess
+    import sys
+
+    from ..conftest import REPO
+
+    unshare, ip = shutil.which("unshare"), shutil.which("ip")
+    if unshare is None or ip is None:
+        pytest.skip("unshare (util-linux) and ip (iproute2) are needed")
+    if subprocess.run([unshare, "-n", "true"], capture_output=True, timeout=30).returncode:
+        pytest.skip("unshare -n cannot create a network namespace here")
+    out, _, _ = run
+    proc = subprocess.run([unshare, "-n", sys.executable, "-c", _OFFLINE, str(out)], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stdout + proc.stderr
