@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="regrasp", description="Grasp/regrasp planner and executive for "
-                "constant-screw manipulation plans (Franka Panda).")
+                "constant-screw manipulation plans (Franka Panda or Research 3).")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
