@@ -471,8 +471,8 @@ def arm_world(spec: RobotSpec, oMbase: np.ndarray | None = None) -> World:
     """The world of :func:`build_world` for a robot alone (its kinematics, limits and
     self pairs; a table at z = 0 and a 5 cm object box that the caller places)."""
     base = spec.base.matrix() if oMbase is None else oMbase
-    return build_world({"table_height": 0.0, "object": {"box_extents": [0.05, 0.05, 0.05]}},
-                       spec=spec, oMbase=base)
+    base_key = tuple(np.round(np.asarray(base, float), 12).ravel().tolist())
+    return _world_cached(spec, base_key, 0.0, (0.05, 0.05, 0.05))  # no obstacles
 
 
 # ----------------------------------------------------------------- geometry helpers

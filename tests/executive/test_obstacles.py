@@ -214,9 +214,9 @@ def test_trajectory_check_sees_an_obstacle_in_the_way(cell_run):
     world = build_world(report)
     import coal
 
-    from ..trajectory_check import _tcp_poses, _tf
+    from ..trajectory_check import _tf, tcp_poses
 
-    M = _tcp_poses(world, traj["q"][len(traj["q"]) // 2][None])[0]
+    M = tcp_poses(world, traj["q"][len(traj["q"]) // 2][None])[0]
     wall = ("test wall", coal.Box(0.05, 0.05, 0.05), _tf(M))
     import dataclasses
 
@@ -233,13 +233,13 @@ def test_physics_check_includes_the_obstacles(cell_run):
 
     from regrasp_exec.physics.simulate import simulate
 
-    from ..trajectory_check import _tcp_poses, build_world, load_run
+    from ..trajectory_check import build_world, load_run, tcp_poses
 
     _, out = cell_run
     report, traj = load_run(out)
     sim = simulate(report, traj)
     assert sim.ok, sim.detail
-    M = _tcp_poses(build_world(report), traj["q"][len(traj["q"]) // 3][None])[0]
+    M = tcp_poses(build_world(report), traj["q"][len(traj["q"]) // 3][None])[0]
     blocked = copy.deepcopy(report)
     blocked["scene"]["obstacles"].append(
         {"index": 9, "kind": "box", "name": "test box", "source": "test",
