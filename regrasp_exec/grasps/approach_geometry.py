@@ -152,8 +152,13 @@ def approach_geometry(candidates, idx: np.ndarray, extents, K: int) -> ApproachG
 
 
 def approach_checks(geo: ApproachGeometry, oMobj: np.ndarray, table_height: float, finger_depth: float,
-            max_opening: float) -> dict[str, np.ndarray]:
-    """Each filter of the module docstring, (..., M, K) bool, for one pose (4,4) or many (S,4,4)."""
+            max_opening: float, half_bin: float = 0.0) -> dict[str, np.ndarray]:
+    """Each filter of the module docstring, (..., M, K) bool, for one pose (4,4) or many (S,4,4).
+
+    ``half_bin`` (rad) > 0: ``table`` says whether *some* angle within ``half_bin`` of each
+    sampled one keeps the finger tips above the table (the contacts do not move with the
+    angle and ``x_tcp`` turns at unit rate, so ``|x_up|`` changes by at most ``half_bin``):
+    with bins covering the circle, a cell that fails everywhere fails at every angle."""
     oMobj = np.asarray(oMobj, dtype=float)
     r2 = oMobj[..., 2, :3]  # world z row of the rotation
     pz = oMobj[..., 2, 3]
@@ -161,7 +166,7 @@ def approach_checks(geo: ApproachGeometry, oMobj: np.ndarray, table_height: floa
     z_up = np.einsum("mkj,...j->...mk", geo.z, r2)
     tips = np.einsum("mtj,...j->...mt", geo.contacts, r2).min(axis=-1) + pz[..., None]
     x_up = np.abs(np.einsum("mkj,...j->...mk", geo.x, r2))
-    lowest = tips[..., :, None] - FINGER_HALF_WIDTH * x_up
+    lowest = tips[..., :, None] - FINGER_HALF_WIDTH * np.maximum(x_up - half_bin, 0.0)
     shape = lead + geo.depth.shape
     return {
         "width": np.broadcast_to((geo.width <= max_opening + 1e-12)[:, None], shape),

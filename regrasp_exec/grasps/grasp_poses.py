@@ -240,6 +240,7 @@ def graspable_mask(
     max_opening: float,
     approach_step_deg: float = APPROACH_STEP_DEG,
     physical_only: bool = False,
+    continuous: bool = False,
 ) -> np.ndarray:
     """Which cells can be grasped at each segment's start pose.
 
@@ -258,6 +259,9 @@ def graspable_mask(
         physical_only: Drop the not-from-below preference (:data:`MAX_APPROACH_UP`) and keep
             only the physical limits (width, finger depth, finger tips above the table):
             a cell that fails these cannot be held at that pose at all (used to certify).
+        continuous: Each sampled approach stands for the angles within half a step of it
+            (:func:`approach_checks` ``half_bin``): a cell is False only when no approach
+            angle of the circle passes (the certificates' reading).
 
     Returns:
         (S,N) bool.
@@ -265,7 +269,8 @@ def graspable_mask(
     K = approach_angles(approach_step_deg).size
     poses = np.asarray(start_poses, dtype=float).reshape(-1, 4, 4)
     geo = approach_geometry(candidates, np.arange(len(candidates.axis)), extents, K)
-    checks = approach_checks(geo, poses, table_height, finger_depth, max_opening)
+    half = np.radians(approach_step_deg) / 2 if continuous else 0.0
+    checks = approach_checks(geo, poses, table_height, finger_depth, max_opening, half)
     if physical_only:
         return (checks["width"] & checks["depth"] & checks["table"]).any(axis=-1)
     return passes(checks).any(axis=-1)

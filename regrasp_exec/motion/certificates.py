@@ -250,8 +250,9 @@ def graspability_certificate(stages) -> str | None:
     cells: :func:`regions.holdable_regions`). The grasp that serves segment i is closed
     at the start of some segment j <= i (where its group begins). A cell that at every
     such start pose is wider than the opening, deeper than the fingers reach along every
-    approach about its closing line (sampled every 15 deg), or puts a finger tip into
-    the table at every such approach, cannot serve segment i. When that holds for every
+    approach about its closing line, or puts a finger tip into the table at every
+    approach angle (the 15 deg samples each standing for the angles within 7.5 deg of it:
+    ``graspable_mask(..., continuous=True)``), cannot serve segment i. When that holds for every
     useful cell of some segment, no grasp can do the task. The chain and partition
     checks below use the useful cells in the same way.
     """
@@ -262,7 +263,7 @@ def graspability_certificate(stages) -> str | None:
     starts = np.stack([s.start_pose for s in stages.segments])
     ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
                         stages.obj.table_height, grip.finger_depth, grip.max_opening,
-                        physical_only=True)
+                        physical_only=True, continuous=True)
     ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
     useful = positive_cells(stages.metric.eta, stages.candidates.supported)
     for i, seg in enumerate(stages.segments):
@@ -273,8 +274,8 @@ def graspability_certificate(stages) -> str | None:
                     f"start pose of any segment 0..{i}: "
                     f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
                     f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
-                    f"into the table, at every approach about its closing line (sampled every "
-                    f"{APPROACH_STEP_DEG:.0f} deg)")
+                    f"into the table, at every approach angle about its closing line (bins of "
+                    f"{APPROACH_STEP_DEG:.0f} deg, each bounded as a whole)")
     # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
     # the air), one grasp must hold it across the boundary: the segments on both sides
     # form a chain that one grasp serves, so their regions must share a cell.
@@ -300,6 +301,7 @@ def graspability_certificate(stages) -> str | None:
     if not phys.feasible:
         return (f"no partition of the segments into groups that share a cell of positive "
                 f"metric that the fingers can hold at the group's first start pose (finger depth "
-                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table, approaches "
-                f"every {APPROACH_STEP_DEG:.0f} deg, any gamma > 0): {phys.reason}")
+                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table at some approach "
+                f"angle (bins of {APPROACH_STEP_DEG:.0f} deg, each bounded as a whole), any "
+                f"gamma > 0): {phys.reason}")
     return None
