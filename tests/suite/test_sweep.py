@@ -259,3 +259,21 @@ def test_sweep_rejects_zero_grasp_choices(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "--last-grasp-choices" in r.stderr and "at least 1 grasp compared" in r.stderr
+
+
+def test_summary_counts_obstacle_certificates_apart_with_clutter():
+    """With obstacles in the trials, the tables say how many certificates an obstacle in
+    the object's own way gave, and the feasible share of the trials not certified."""
+    recs = [_rec("cheezit box", "pivot3", True, duration=6.0),
+            _rec("cheezit box", "pivot3", False, True, 2, "object motion into an obstacle"),
+            _rec("cheezit box", "pivot3", False, False, 3, "collision in approach"),
+            _rec("cheezit box", "pivot3", True, duration=5.0)]
+    for r in recs:
+        r["obstacles"] = 3
+    recs[1]["obstacle_certified"] = True
+    md = summary_tables(recs)
+    assert ("trials | feasible | certified infeasible | of which by an obstacle | "
+            "feasible of not certified | planner failures |") in md
+    assert "| pivot3 | 4 | 2 | 1 | 1 | 2/3 (67 %) | 1 | 1-3 | 5.50 |" in md
+    plain = summary_tables([{**r, "obstacles": 0} for r in recs])
+    assert "of which by an obstacle" not in plain
