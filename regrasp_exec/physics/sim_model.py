@@ -320,7 +320,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
         spec.add_sensor(name=f"{finger}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])
-    first = robot_spec_first_link(spec)
+    first = _first_link(spec)
     spec.add_sensor(name="robot_table", type=mujoco.mjtSensor.mjSENS_CONTACT,  # found, net force
                     objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=first,
                     reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="table", intprm=[3, 3, 1])
@@ -358,7 +358,7 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     return sim
 
 
-def robot_spec_first_link(spec: mujoco.MjSpec) -> str:
+def _first_link(spec: mujoco.MjSpec) -> str:
     """Name of the robot's first moving body (the child of its fixed base)."""
     for b in spec.bodies:
         if b.name != "world" and b.joints and b.name != "object":
