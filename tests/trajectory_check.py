@@ -109,8 +109,6 @@ REST_VELOCITY = 5e-3
 jerk-limited arm is this slow only within about a millisecond of a stop."""
 FRACTION_SLACK = 0.02
 """How far a reported peak limit fraction may fall below the finite-difference one."""
-HELD_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-BASE_LINKS = ("panda_link0",)
 HELD_PHASES = ("carry", "close", "open")
 TABLE_SIZE = (3.0, 3.0, 0.1)
 """Table box (m): x, y around the robot base, thickness below the table plane."""
@@ -302,10 +300,12 @@ def _hull_or_mesh(geometry) -> tuple[object, bool]:
 @functools.lru_cache(maxsize=8)
 def _world_cached(spec: RobotSpec, base_key: tuple, table_height: float,
                   extents_key: tuple) -> World:
-    share = share_dir()
+    # the robot file's files (example-robot-data's share folder, or the robot file's own)
+    share = share_dir() if spec.files_root is None else Path(spec.files_root)
     urdf, srdf = share / spec.urdf, share / spec.srdf
     model = pin.buildModelFromUrdf(str(urdf))
-    geom = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION, package_dirs=[str(share)])
+    geom = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION,
+                                 package_dirs=[str(share), str(urdf.parent)])
     oMbase = pin.SE3(np.array(base_key, dtype=float).reshape(4, 4))
     for j in range(1, model.njoints):
         if model.parents[j] == 0:
@@ -330,7 +330,7 @@ def _world_cached(spec: RobotSpec, base_key: tuple, table_height: float,
         (a, b) for a in range(n) for b in range(a + 1, n)
         if links[a] != links[b] and frozenset((links[a], links[b])) not in disabled
     )
-    table_geoms = tuple(i for i in range(n) if links[i] not in BASE_LINKS)
+    table_geoms = tuple(i for i in range(n) if links[i] != spec.links.base)
 
     arm_q = np.array([model.idx_qs[model.getJointId(j)] for j in spec.arm_joints])
     finger_q = np.array([model.idx_qs[model.getJointId(j)] for j in spec.finger_joints])
@@ -341,7 +341,8 @@ def _world_cached(spec: RobotSpec, base_key: tuple, table_height: float,
 
     tx, ty, tz = TABLE_SIZE
     centre = np.array([oMbase.translation[0], oMbase.translation[1], table_height - tz / 2])
-    # panda_link1 only turns about the base's vertical axis: where the table top is above
+    # the shoulder (panda_link1, fr3_link1: the robot file's links.shoulder) only turns about
+    # the base's vertical axis: where the table top is above
     # the base, it is in the table whatever the arm does (the robot is mounted in it), so
     # its contact is allowed like the base's
     data, gdata = model.createData(), pin.GeometryData(geom)
@@ -349,7 +350,7 @@ def _world_cached(spec: RobotSpec, base_key: tuple, table_height: float,
     table_box, table_tf = coal.Box(tx, ty, tz), coal.Transform3s(np.eye(3), centre)
     mounted = set()
     for i in table_geoms:
-        if links[i] == "panda_link1":
+        if links[i] == spec.links.shoulder:
             M = gdata.oMg[i]
             req, res = coal.DistanceRequest(), coal.DistanceResult()
             d = coal.distance(shapes[i], coal.Transform3s(M.rotation, M.translation), table_box,
@@ -610,7 +611,7 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
     model, data = world.model, world.model.createData()
     gdata = pin.GeometryData(world.geom)
     gnames = [g.name for g in world.geom.geometryObjects]
-    held = [i for i, link in enumerate(world.links) if link in HELD_LINKS]
+    held = [i for i, link in enumerate(world.links) if link in world.spec.links.held]
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) \
         * world.extents / 2
     req, res = coal.DistanceRequest(), coal.DistanceResult()
