@@ -746,7 +746,7 @@ def config_clearance(world: World, q_arm: np.ndarray, opening: float, oMobj: np.
     table = worst((dist(world.shapes[a], tfs[a], world.table, world.table_tf), (names[a], "table"))
                   for a in world.table_geoms)
     obj = worst((dist(world.shapes[a], tfs[a], world.obj, otf), (names[a], "object"))
-                for a in range(len(names)) if not (held and world.links[a] in HELD_LINKS))
+                for a in range(len(names)) if not (held and world.links[a] in world.spec.links.held))
     ot = (math.inf, ("", "")) if object_table_allowed else (
         dist(world.obj, otf, world.table, world.table_tf), ("object", "table"))
     closest = min((self_, table, obj, ot), key=lambda p: p[0])[1]
@@ -800,7 +800,7 @@ def _check_collisions(world: World, report: dict, traj: dict, tcp: np.ndarray,
                 reported.add(key)
                 fails.append(f"collision: the object is {-low * 1000:.1f} mm below the table at "
                              f"t={t[k]:.3f} s ({pname})")
-        robot_geoms = [a for a in range(len(gnames)) if world.links[a] not in BASE_LINKS]
+        robot_geoms = [a for a in range(len(gnames)) if world.links[a] != world.spec.links.base]
         for name, shape, tf in world.obstacles:
             near = [(a, name, dist(world.shapes[a], tfs[a], shape, tf)) for a in robot_geoms]
             near.append(("object", name, dist(world.obj, otf, shape, tf)))
