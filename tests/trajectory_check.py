@@ -424,15 +424,16 @@ def _pose_tf(pose: dict) -> coal.Transform3s:
 
 def build_obstacles(report: dict) -> tuple:
     """The run's obstacles, built here: the plan file's ``environment.obstacles`` (its YAML
-    read again) and the camera clusters' hulls listed in ``report.json``.
+    read again) and the camera clusters' hulls listed in ``report.json`` (a report without a
+    ``plan_file``, the world of a test, has only the latter).
 
     Raises:
         ValueError: The report does not list every obstacle of the plan file.
     """
     import yaml
 
-    plan_file = Path(report["plan_file"])
-    data = yaml.safe_load(plan_file.read_text()) if plan_file.is_file() else {}
+    plan_file = Path(report["plan_file"]) if report.get("plan_file") else None  # a bare world: none
+    data = yaml.safe_load(plan_file.read_text()) if plan_file and plan_file.is_file() else {}
     entries = ((data or {}).get("environment") or {}).get("obstacles") or []
     out = []
     for i, entry in enumerate(entries):
