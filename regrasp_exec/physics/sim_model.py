@@ -22,7 +22,8 @@ pad carries with its whole face still pressed). Nothing comes from the metric's 
 or ``sigma``. The finger's other boxes touch the object too (plain contacts: an
 object pressed against the finger's side). Object / table contacts have ``condim 3``
 and ``environment.friction.table``. The arm's links and the fingers collide with the
-table and the object (not with each other). ``noslip`` iterations remove the creep of
+table and the object (not with each other; the first link, mounted at the base, not with
+the table either). ``noslip`` iterations remove the creep of
 MuJoCo's soft friction, which would otherwise let a held object drift by several
 millimetres over a few seconds.
 
@@ -321,6 +322,9 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
                         objtype=mujoco.mjtObj.mjOBJ_BODY, objname=finger,
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname="object", intprm=[1, 0, 1])
     first = _first_link(spec)
+    # the first link turns about the base's vertical axis, at the base: it touches a table
+    # above the base (a real scan's, 18 cm up) all the time, as mounted, never otherwise
+    spec.add_exclude(bodyname1="world", bodyname2=first)
     spec.add_sensor(name="robot_table", type=mujoco.mjtSensor.mjSENS_CONTACT,  # found, net force
                     objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=first,
                     reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="table", intprm=[3, 3, 1])

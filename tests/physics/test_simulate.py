@@ -202,6 +202,17 @@ def test_arm_pushed_onto_the_table_touches_it(pickup):
     assert simulate(result.report, _traj(result), plan=result.plan).robot_table_n == 0.0
 
 
+def test_a_table_above_the_base_does_not_touch_the_mounted_first_link(pickup):
+    """A real scan's table is 18 cm above the robot's base: the first link, turning at the
+    base, passes through it as mounted; nothing else of the arm at rest touches it."""
+    result, _ = pickup
+    traj = {k: v[:200] for k, v in _traj(result).items()}
+    report = dict(result.report, motion=dict(result.report["motion"],
+                                             phases=result.report["motion"]["phases"][:1]))
+    sim = simulate(report, traj, plan=result.plan, params=SimParams(table_offset=0.18))
+    assert sim.robot_table_n == 0.0 and sim.cause != "robot_table", sim.detail
+
+
 def test_released_mid_pivot_the_box_falls_on_the_table(shipped):
     """The gripper opened half-way through the pivot (the samples after it relabelled as
     the group's opening): not held, the box falls over on the table."""
