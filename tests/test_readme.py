@@ -46,7 +46,7 @@ def test_usage_example_runs(command, tmp_path):
 
 def test_physics_and_export_examples_run_in_order(tmp_path):
     """The physics-check block: a run with --simulate, then simulate and export on its folder.
-    Slippery fingers (--sim-friction 0.02) make the physics fail: exit 1, as documented."""
+    Slippery fingers (--sim-friction 0.01) make the physics fail: exit 1, as documented."""
     codes = []
     for command in _commands("### Physics check and export"):
         argv = shlex.split(command)
