@@ -52,6 +52,11 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["ExecParams", "ExecutionResult", "execute", "execute_dir"]
 
+#: The hand's opening is read this often during an arm stretch (s): a read waits for the
+#: hand's next state (about 1.4 ms on franky-sim) in the thread that shares the interpreter
+#: with the control callback.
+WIDTH_PERIOD_S = 0.02
+
 
 @dataclass(frozen=True)
 class ExecParams:
@@ -248,11 +253,17 @@ class _Run:
         TAU = self.model.feedforward(Q, QDD) if p.feedforward else np.zeros_like(Q)
         moves = list(s.finger_moves)
 
+        next_width = [0.0]
+
         def on_poll(k: int) -> None:  # every few ms of the stretch, ``k``: its sample
             self.k_now = s.a + k
             while moves and moves[0].sample - s.a <= k:
                 m = moves.pop(0)
                 link.move_fingers_async(m.width, min(m.speed, g.speed) if m.speed > 0 else g.speed)
+            now = time.monotonic()
+            if now < next_width[0]:
+                return
+            next_width[0] = now + WIDTH_PERIOD_S
             w = self._width()
             if self.holding is not None and w < self.holding - p.grasp_epsilon_m:
                 raise _Stop("grasp_lost", f"the opening fell to {w * 1000:.1f} mm while carrying "

@@ -111,11 +111,14 @@ class FrankaLink:
         except _errors() as e:
             raise RobotLinkError("connect to the hand", _kind(e), str(e)) from None
         #: No control cycle for this long (s) is a lost connection.
-        self.state_timeout_s = 0.25
+        self.state_timeout_s = 1.0
         #: The measurement of the last stretch, also when it stopped early.
         self.last_log: dict | None = None
         #: Whether an arm motion of ours runs (a stretch not yet ended or stopped).
         self.moving = False
+        #: How often (s) this thread looks at a running stretch or hand command: it shares
+        #: the interpreter with the control callback (and, in tests, with franky-sim).
+        self.poll_s = 0.005
 
     # --- state -------------------------------------------------------------------------
     def joints(self) -> np.ndarray:
@@ -214,7 +217,7 @@ class FrankaLink:
         last_n, last_change = 0, time.monotonic()
         try:
             while True:
-                time.sleep(0.002)
+                time.sleep(self.poll_s)
                 try:  # raises what went wrong in the control loop (its flag is not used:
                     self.robot.poll_motion()  # it is False for a running tracking motion)
                 except _errors() as e:
@@ -282,7 +285,7 @@ class FrankaLink:
                                     float(eps_outer))
             else:
                 fut = g.move_async(float(width), float(speed))
-            while not fut.wait(0.002):
+            while not fut.wait(self.poll_s):
                 if on_poll is not None:
                     try:
                         on_poll()

@@ -11,6 +11,7 @@ coefficient of two touching geoms).
 
 from __future__ import annotations
 
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -75,6 +76,10 @@ class SimScene:
         self.with_object = with_object
 
     def __enter__(self) -> SimScene:
+        # the simulator's 1 kHz loop is a Python thread: let it take the interpreter back
+        # within 0.5 ms (Python's default is 5 ms) from the executor in the same process
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(5e-4)
         self.server.__enter__()
         self.server.run_async()
         return self
@@ -82,6 +87,7 @@ class SimScene:
     def __exit__(self, *exc) -> None:
         self.server.cleanup()
         self.sim.__exit__(None, None, None)
+        sys.setswitchinterval(self._switch)
 
     def object_pose(self) -> np.ndarray:
         """The object's pose now (4x4, world)."""
