@@ -466,6 +466,22 @@ def build_obstacles(report: dict) -> tuple:
             pts.extend([np.asarray(v, float) for v in o["vertices"]])
             out.append((f"{o['source']} (hull)", coal.Convex.convexHull(pts, False, None),
                         _pose_tf(o["pose"])))
+        elif o["kind"] == "octree":  # the camera's stray points: one mesh of its cells' cubes
+            cells = np.asarray(o["cells"], float)
+            corner = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5)
+                               for z in (-0.5, 0.5)])
+            V = (cells[:, None, :3] + cells[:, None, 3:] * corner[None]).reshape(-1, 3)
+            # each cube as its 12 triangles (corner index bits: x 4, y 2, z 1)
+            quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4),
+                     (1, 5, 7, 3)]
+            tri = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+            F = (tri[None] + 8 * np.arange(len(cells))[:, None, None]).reshape(-1, 3)
+            shape = coal.BVHModelOBBRSS()
+            shape.beginModel(len(F), len(V))
+            shape.addVertices(np.ascontiguousarray(V))
+            shape.addTriangles(np.ascontiguousarray(F, dtype=np.int64))
+            shape.endModel()
+            out.append((f"{o['source']} (cells)", shape, _pose_tf(o["pose"])))
     return tuple(out)
 
 

@@ -13,7 +13,7 @@ from .._lazy import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "collision_scene": (
         "OBJECT_NAME", "TABLE_NAME", "CollisionScene", "base_overlap", "build_scene",
-        "obstacle_name"
+        "link_overlaps", "obstacle_name", "points_near_links"
     ),
     "object_sweep": ("SWEEP_RESOLUTION_M", "SWEEP_TOL_M", "SweepHit", "object_sweep_hit"),
     "clearance": ("CLEARANCE_STRIDE", "obstacle_clearances"),

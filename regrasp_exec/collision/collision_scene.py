@@ -40,7 +40,7 @@ from ..kinematics.robots import Robot
 logger = logging.getLogger(__name__)
 
 __all__ = ["OBJECT_NAME", "TABLE_NAME", "CollisionScene", "base_overlap", "build_scene",
-           "obstacle_name"]
+           "link_overlaps", "obstacle_name", "points_near_links"]
 
 TABLE_NAME = "table"
 OBJECT_NAME = "object"
@@ -262,25 +262,60 @@ def build_scene(
     return scene
 
 
-def base_overlap(robot: Robot, obstacles) -> tuple[object, float] | None:
-    """``(obstacle, depth m)`` of the first obstacle that overlaps the robot's base link (it
-    never moves, so no motion could avoid it: bad input), or None."""
+def link_overlaps(robot: Robot, obstacles, q: np.ndarray, links=None) -> list:
+    """``(obstacle, link name, depth m)`` of every obstacle that overlaps one of the robot's
+    links (their convex hulls, as the scene checks them) at the full configuration ``q``,
+    deepest link per obstacle; ``links`` restricts the links looked at (names)."""
     cm = robot.collision_model
     data = robot.model.createData()
     gd = pin.GeometryData(cm)
-    pin.updateGeometryPlacements(robot.model, data, cm, gd, pin.neutral(robot.model))
+    pin.updateGeometryPlacements(robot.model, data, cm, gd, np.asarray(q, dtype=float))
     req, res = coal.DistanceRequest(), coal.DistanceResult()
+    out = []
     for ob in obstacles:
+        worst = None
         for gid, go in enumerate(cm.geometryObjects):
-            if _link_name(go.name) != robot.spec.links.base:
+            name = _link_name(go.name)
+            if links is not None and name not in links:
                 continue
             M = gd.oMg[gid]
             res.clear()
             d = coal.distance(_robot_hull(cm, gid), coal.Transform3s(M.rotation, M.translation),
                               ob.geometry, ob.transform, req, res)
-            if d < 0.0:
-                return ob, -float(d)
-    return None
+            if d < 0.0 and (worst is None or -d > worst[2]):
+                worst = (ob, name, -float(d))
+        if worst is not None:
+            out.append(worst)
+    return out
+
+
+def points_near_links(robot: Robot, q: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) bool: the world point lies within ``radius`` (m) of a robot link (its convex hull)
+    at the full configuration ``q``."""
+    cm = robot.collision_model
+    data = robot.model.createData()
+    gd = pin.GeometryData(cm)
+    pin.updateGeometryPlacements(robot.model, data, cm, gd, np.asarray(q, dtype=float))
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    near = np.zeros(len(P), dtype=bool)
+    point = coal.Sphere(1e-6)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    eye = np.eye(3)
+    for gid in range(len(cm.geometryObjects)):
+        M = gd.oMg[gid]
+        hull = _robot_hull(cm, gid)
+        tf = coal.Transform3s(M.rotation, M.translation)
+        for k in np.flatnonzero(~near):
+            res.clear()
+            near[k] = coal.distance(hull, tf, point, coal.Transform3s(eye, P[k]), req, res) < radius
+    return near
+
+
+def base_overlap(robot: Robot, obstacles) -> tuple[object, float] | None:
+    """``(obstacle, depth m)`` of the first obstacle that overlaps the robot's base link (it
+    never moves, so no motion could avoid it: bad input), or None."""
+    hits = link_overlaps(robot, obstacles, pin.neutral(robot.model), {robot.spec.links.base})
+    return (hits[0][0], hits[0][2]) if hits else None
 
 
 def _distance(gm: pin.GeometryModel, gd: pin.GeometryData, a: int, b: int) -> float:

@@ -41,23 +41,40 @@ def metric_params(plan: Plan, options: RunOptions):
     )
 
 
-def cell_obstacles(plan: Plan, obj) -> tuple:
+HOME_SELF_MARGIN_M = 0.01
+"""Camera points this close to the robot's links at its home configuration are the robot's own
+(a camera sees the arm), not an obstacle."""
+
+
+def cell_obstacles(plan: Plan, obj, removed: list | None = None) -> tuple:
     """The cell's obstacles: ``environment.obstacles``, then (``object.clutter: obstacles``)
-    one per camera cluster that is not the object, each its hull from the table up.
+    one per camera cluster that is not the object, each its hull from the table up, and an
+    octree of the camera's stray points (with the points of clusters whose hull is flat).
+
+    The motion starts at the robot's home configuration (``q_home``, fingers open): a camera
+    obstacle that overlaps the robot there is the robot seen by the camera and is left out
+    (a stray octree loses only its connected pieces that come within :data:`HOME_SELF_MARGIN_M`
+    of a link); each one
+    left out is appended to ``removed`` (``{"source", "reason"}``, ``report.json``
+    ``scene.removed``).
 
     Raises:
         PlanError: A mesh that cannot be read, or a plan obstacle that overlaps the object
-            at its start pose or the robot's base link (``environment.obstacles[i]``).
+            at its start pose, the robot's base link, or the robot at its home configuration
+            (``environment.obstacles[i]``).
     """
     import coal
 
+    from ..collision.collision_scene import base_overlap, link_overlaps
     from ..collision.object_sweep import SWEEP_TOL_M
     from ..exceptions import PlanError
-    from ..perception.obstacles import cluster_obstacles, plan_obstacles
+    from ..kinematics.robots import load_robot
+    from ..perception.obstacles import cluster_obstacles, plan_obstacles, stray_obstacle
+    from ..perception.scene import STRAY_CELL
 
+    removed = [] if removed is None else removed
     obs = plan_obstacles(plan.environment.obstacles, str(plan.path))
-    if plan.object.clutter == "obstacles" and obj.clutter:
-        obs = obs + cluster_obstacles(obj.clutter, obj.table_height, len(obs))
+    n_plan = len(obs)
     box = coal.Box(*np.asarray(obj.box.extents, dtype=float))
     M = obj.box.oMb
     tf = coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy())
@@ -67,18 +84,75 @@ def cell_obstacles(plan: Plan, obj) -> tuple:
         if d < -SWEEP_TOL_M:
             raise PlanError(plan.path, spec.key_path, "an obstacle clear of the object at its "
                             "start pose (object.pose)", f"they overlap by {-d * 1e3:.1f} mm")
-    if plan.environment.obstacles:
-        from ..collision.collision_scene import base_overlap
-        from ..kinematics.robots import load_robot
-
-        hit = base_overlap(load_robot(plan.robot, plan.robot_base.matrix()),
-                           obs[:len(plan.environment.obstacles)])
+    camera = ()
+    if plan.object.clutter == "obstacles" and (obj.clutter or len(obj.stray)):
+        flat: list = []
+        camera = cluster_obstacles(obj.clutter, obj.table_height, n_plan, flat)
+        stray_pts = np.vstack([np.asarray(obj.stray, dtype=float).reshape(-1, 3)] + flat)
+        stray = stray_obstacle(stray_pts, STRAY_CELL, n_plan + len(camera))
+        camera = camera + ((stray,) if stray is not None else ())
+    if not obs and not camera:
+        return obs
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    if obs:
+        hit = base_overlap(robot, obs)
         if hit is not None:
             ob, depth = hit
             raise PlanError(plan.path, plan.environment.obstacles[ob.index].key_path,
                             "an obstacle clear of the robot's base link (it never moves)",
                             f"they overlap by {depth * 1e3:.1f} mm")
-    return obs
+    q_home = robot.full_q(np.asarray(plan.robot.q_home, dtype=float),
+                          plan.robot.gripper.max_opening)
+    for ob, link, depth in link_overlaps(robot, obs, q_home):
+        raise PlanError(plan.path, plan.environment.obstacles[ob.index].key_path,
+                        "an obstacle clear of the robot at its home configuration (the "
+                        f"motion starts there: robot q_home of {plan.robot.name})",
+                        f"it overlaps link {link} by {depth * 1e3:.1f} mm")
+    kept = []
+    hits = {id(ob): (link, depth) for ob, link, depth in link_overlaps(robot, camera, q_home)}
+    for ob in camera:
+        if id(ob) not in hits:
+            kept.append(ob)
+            continue
+        link, depth = hits[id(ob)]
+        if ob.kind == "octree":
+            ob2, n_out = _octree_off_robot(robot, ob, q_home, stray_pts, STRAY_CELL)
+            removed.append({"source": ob.source, "reason": f"{n_out} of its points, in pieces "
+                            f"that come within {HOME_SELF_MARGIN_M * 1e3:g} mm of the robot at "
+                            f"q_home (link {link}, {depth * 1e3:.1f} mm deep): the robot itself"})
+            if ob2 is not None:
+                kept.append(ob2)
+            continue
+        removed.append({"source": ob.source, "reason": f"overlaps the robot at q_home (link "
+                        f"{link} by {depth * 1e3:.1f} mm): the robot itself"})
+    from dataclasses import replace
+
+    camera = tuple(replace(ob, index=n_plan + k) for k, ob in enumerate(kept))
+    return obs + camera
+
+
+def _octree_off_robot(robot, ob, q, points: np.ndarray, resolution: float):
+    """The stray octree ``ob`` rebuilt without the connected pieces of its points (points
+    within 1.5 ``resolution`` of each other) that come within :data:`HOME_SELF_MARGIN_M` of a
+    robot link at ``q`` (the robot seen by the camera): ``(obstacle or None, points left out)``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from ..collision.collision_scene import points_near_links
+    from ..perception.obstacles import stray_obstacle
+
+    P = np.asarray(points, dtype=float)
+    pairs = cKDTree(P).query_pairs(1.5 * resolution, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(P),) * 2)
+    _, piece = connected_components(graph, directed=False)
+    keys, first, inv = np.unique(np.floor(P / resolution).astype(np.int64), axis=0,
+                                 return_index=True, return_inverse=True)
+    near = points_near_links(robot, q, (keys + 0.5) * resolution,
+                             HOME_SELF_MARGIN_M + 0.5 * np.sqrt(3.0) * resolution)
+    robot_pieces = np.unique(piece[np.isin(inv.ravel(), np.flatnonzero(near))])
+    out = np.isin(piece, robot_pieces)
+    return stray_obstacle(P[~out], resolution, ob.index), int(out.sum())
 
 
 def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
@@ -89,7 +163,8 @@ def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
 
     t0 = time.perf_counter()
     obj, segments = object_geometry(plan)
-    obstacles = cell_obstacles(plan, obj)
+    removed: list = []
+    obstacles = cell_obstacles(plan, obj, removed)
     grip = plan.robot.gripper
     cands = make_candidates(
         obj.box.extents, obj.points_body, grip.max_opening, plan.grid,
@@ -161,7 +236,7 @@ def grasp_stages(plan: Plan, options: RunOptions, timings: dict) -> Stages:
     timings["grasps"] = time.perf_counter() - t0
     return Stages(plan, obj, tuple(segments), cands, metric, eta_n, regions, partition,
                   tuple(grasps), graspable, executed, difference, from_below, held_regions,
-                  obstacles)
+                  obstacles, tuple(removed))
 
 
 def group_grasps(cands, executed, eta_n, segments, ext, table, grip, from_below) -> tuple:

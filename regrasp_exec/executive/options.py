@@ -80,6 +80,8 @@ class Stages:
     #: the cell's obstacles (:class:`perception.obstacles.Obstacle`): the plan's, then the
     #: camera's clutter
     obstacles: tuple = ()
+    #: camera obstacles left out, each ``{"source", "reason"}`` (the robot seen by the camera)
+    obstacles_removed: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)

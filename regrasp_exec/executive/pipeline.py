@@ -154,7 +154,8 @@ def scene_report(stages: Stages, motion) -> dict:
 
     out = {"obstacles": [obstacle_entry(ob) for ob in stages.obstacles],
            "clutter": stages.plan.object.clutter if stages.plan.object.shape == "cloud"
-           else None, "min_clearance": None}
+           else None, "min_clearance": None,
+           "removed": [dict(r) for r in getattr(stages, "obstacles_removed", ())]}
     if not stages.obstacles or motion is None or not motion.feasible:
         return out
     from ..collision.clearance import CLEARANCE_STRIDE, obstacle_clearances

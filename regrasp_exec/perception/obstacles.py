@@ -5,11 +5,14 @@ An :class:`Obstacle` is a static shape in the world (the robot base frame): a ``
 (a ``coal.BVHModelOBBRSS`` of the file's triangles, read with open3d: STL, OBJ, PLY; its
 surface, so a bin can be reached into) or a ``hull`` (``coal.Convex``, the convex hull of a
 camera cluster's points and of their footprint on the table: the cluster "from the table
-up", since the camera sees only its top and one side).
+up", since the camera sees only its top and one side) or an ``octree`` (``coal.OcTree`` of
+``coal.makeOctree``: the camera's stray points, those above the table that no cluster took,
+in occupied cells of :data:`perception.scene.STRAY_CELL`, as octomap keeps a depth camera's
+view).
 
 :func:`plan_obstacles` builds those of ``environment.obstacles`` (:class:`plan.ObstacleSpec`),
 :func:`cluster_obstacles` those of a raw scene's other clusters (``object.clutter:
-obstacles``). Every check of the later stages takes them as they are here.
+obstacles``) and :func:`stray_obstacle` the one of its stray points. Every check of the later stages takes them as they are here.
 
 :meth:`Obstacle.contains` tells which world points lie inside (box, cylinder, hull; a
 mesh is a surface: none): a point of the hand or of the object inside an obstacle is a
@@ -30,10 +33,13 @@ from ..plan.plan_types import matrix_to_rpy
 logger = logging.getLogger(__name__)
 
 __all__ = ["OBSTACLE_KINDS", "Obstacle", "cluster_obstacles", "obstacle_entry", "plan_obstacles",
-           "read_mesh"]
+           "read_mesh", "stray_obstacle"]
 
-OBSTACLE_KINDS = ("box", "cylinder", "mesh", "hull")
+OBSTACLE_KINDS = ("box", "cylinder", "mesh", "hull", "octree")
 HULL_MIN_POINTS = 4
+STANDING_GAP = 0.02
+"""A camera cluster whose lowest point is this close (m) to the table stands on it (the camera
+cannot see its foot; its hull is made from the table up)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,6 +59,8 @@ class Obstacle:
             for a cylinder none: a (0,3) array).
         faces: (F,3) triangles of a mesh or hull (drawing), else None.
         mesh: The mesh file (kind mesh), else None; ``scale`` its scale.
+        cells: (K,4) occupied boxes of an octree in its own frame (centre x, y, z, side), else
+            None.
     """
 
     index: int
@@ -65,6 +73,7 @@ class Obstacle:
     faces: np.ndarray | None = None
     mesh: str | None = None
     scale: float = 1.0
+    cells: np.ndarray | None = None
 
     @property
     def centre(self) -> np.ndarray:
@@ -101,6 +110,10 @@ class Obstacle:
         if self.kind == "hull":
             eq = _hull_equations(self)
             return np.all(p @ eq[:, :3].T + eq[:, 3] < -tol, axis=1)
+        if self.kind == "octree":
+            c, half = self.cells[:, :3], 0.5 * self.cells[:, 3]
+            inside = np.all(np.abs(p[:, None, :] - c[None]) < (half - tol)[None, :, None], axis=2)
+            return inside.any(axis=1)
         return np.zeros(len(P), dtype=bool)
 
 
@@ -175,14 +188,19 @@ def plan_obstacles(specs, file: str) -> tuple[Obstacle, ...]:
     return tuple(out)
 
 
-def cluster_obstacles(clusters, table_height: float, first_index: int) -> tuple[Obstacle, ...]:
-    """One hull obstacle per camera cluster: the convex hull of its points and of their
-    footprint on the table plane (from the table up).
+def cluster_obstacles(clusters, table_height: float, first_index: int,
+                      flat: list | None = None) -> tuple[Obstacle, ...]:
+    """One hull obstacle per camera cluster that stands on the table (its lowest point within
+    :data:`STANDING_GAP` of it): the convex hull of its points and of their footprint on the
+    table plane (from the table up). A cluster that does not (a shelf board, an overhang: what
+    is under it was not seen as filled), or whose hull is flat, is no hull: its points go to
+    ``flat``, for the octree of the stray points.
 
     Args:
         clusters: ``(cluster number, (N,3) world points)`` per cluster that is not the object.
         table_height: The table plane's height (m).
         first_index: Index of the first one (after the plan's obstacles).
+        flat: Where the points of the clusters that are no hull go (for :func:`stray_obstacle`).
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -191,14 +209,22 @@ def cluster_obstacles(clusters, table_height: float, first_index: int) -> tuple[
         pts = np.asarray(pts, dtype=float)
         if len(pts) < HULL_MIN_POINTS:
             continue
+        if float(pts[:, 2].min()) - table_height > STANDING_GAP:
+            logger.debug("cluster %d: %.3f m above the table, its points go to the octree", k,
+                         float(pts[:, 2].min()) - table_height)
+            if flat is not None:
+                flat.append(pts)
+            continue
         foot = pts.copy()
         foot[:, 2] = table_height
         P = np.vstack([pts, foot])
         c = P.mean(axis=0)
         try:
             hull = ConvexHull(P - c)
-        except QhullError:  # flat or degenerate: nothing a hand could hit as a volume
-            logger.debug("cluster %d: degenerate hull, no obstacle", k)
+        except QhullError:  # flat: a wire or a pole and its footprint; cells of points instead
+            logger.debug("cluster %d: flat hull, its points go to the octree", k)
+            if flat is not None:
+                flat.append(pts)
             continue
         V = (P - c)[hull.vertices]
         # re-index the facets onto V (hull.simplices index P)
@@ -211,6 +237,36 @@ def cluster_obstacles(clusters, table_height: float, first_index: int) -> tuple[
         out.append(Obstacle(first_index + len(out), "hull", oMo, size, f"camera cluster {k}",
                             geom, V, F))
     return tuple(out)
+
+
+def _cube_mesh(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(8K,3) corners and (12K,3) triangles of the K boxes ``(x, y, z, side)`` (drawing)."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    tris = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                     [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    V = (cells[:, None, :3] + 0.5 * cells[:, None, 3:4] * signs[None]).reshape(-1, 3)
+    F = (tris[None] + 8 * np.arange(len(cells))[:, None, None]).reshape(-1, 3)
+    return V, F.astype(np.int64)
+
+
+def stray_obstacle(points: np.ndarray, resolution: float, index: int) -> Obstacle | None:
+    """The octree obstacle of a raw scene's stray points (world, m), or None without points.
+
+    Its frame is the world's, moved to the points' centroid; ``cells`` are the octree's
+    occupied boxes (``coal.OcTree.toBoxes``: leaves of ``resolution``, merged where full)."""
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(P) == 0:
+        return None
+    c = P.mean(axis=0)
+    geom = coal.makeOctree(np.ascontiguousarray(P - c), float(resolution))
+    boxes = np.asarray(geom.toBoxes(), dtype=float).reshape(-1, 6)
+    cells = boxes[:, :4].copy()
+    V, F = _cube_mesh(cells)
+    oMo = np.eye(4)
+    oMo[:3, 3] = c
+    size = tuple(float(e) for e in V.max(axis=0) - V.min(axis=0))
+    return Obstacle(index, "octree", oMo, size, f"camera stray points ({len(P)} in "
+                    f"{len(cells)} cells of {resolution * 1e3:g} mm)", geom, V, F, cells=cells)
 
 
 def obstacle_entry(ob: Obstacle) -> dict:
@@ -230,4 +286,6 @@ def obstacle_entry(ob: Obstacle) -> dict:
         entry["scale"] = ob.scale
     if ob.kind == "hull":
         entry["vertices"] = np.round(ob.vertices, 5).tolist()  # in its frame
+    if ob.kind == "octree":
+        entry["cells"] = np.round(ob.cells, 5).tolist()  # (x, y, z, side) in its frame
     return entry

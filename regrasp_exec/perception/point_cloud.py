@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +97,8 @@ class ObjectModel:
             else None.
         clutter: A raw scene's other clusters: ``(cluster number, (N,3) world points)``
             each (:attr:`scene.SceneCut.others`); () otherwise.
+        stray: A raw scene's stray points that can be an obstacle (:attr:`scene.SceneCut.stray`,
+            (M,3) world), else a (0,3) array.
     """
 
     points_world: np.ndarray
@@ -108,6 +110,7 @@ class ObjectModel:
     segmentation: dict | None = None
     colors: np.ndarray | None = None
     clutter: tuple = ()
+    stray: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def points_body(self) -> np.ndarray:
@@ -303,7 +306,7 @@ def _cloud_object(spec: ObjectSpec, table_height: float | None, key_path: str, t
              np.round(box.extents, 4).tolist())
     cols = None if cut.colors is None else cut.colors[keep]
     return ObjectModel(kept, box, th, source, n_in, time.perf_counter() - t0, rep, cols,
-                       cut.others)
+                       cut.others, cut.stray)
 
 
 def build_object(

@@ -26,7 +26,7 @@ gripper cannot hold) is a :class:`~regrasp_exec.exceptions.CloudError` (exit 2).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,6 +45,7 @@ __all__ = [
     "drop_non_finite",
     "find_table",
     "is_raw_scene",
+    "stray_points",
     "voxel_downsample",
 ]
 
@@ -74,6 +75,15 @@ TABLE_MISMATCH = 0.01
 CLUSTERS_REPORTED = 12
 FOOTPRINT_GRID = 0.005
 """Cell (m) the footprints in the report are drawn on (their hulls' vertices are rounded to it)."""
+STRAY_CELL = 0.01
+"""Cell (m) of the occupancy grid of the stray points (those above the table that no cluster of
+``min_points`` took: a wire, a pole, the edge of a shelf seen at a grazing angle)."""
+STRAY_MIN_POINTS = 3
+"""A stray cell is occupied when it holds at least this many points (a lone flying pixel of the
+depth camera fills none)."""
+STRAY_OBJECT_MARGIN = 0.02
+"""Stray points within this (m) of the chosen object's points are its own (mixed pixels at its
+edges, the points outlier removal drops), not an obstacle."""
 
 
 def _o3d():
@@ -269,6 +279,8 @@ class SceneCut:
         report: The counts of each step (``report.json`` ``object.segmentation``).
         others: ``(cluster number in report["clusters"]["list"] order, (N,3) world points)``
             of every cluster of a raw scene that is not the object (the clutter).
+        stray: (M,3) world points of a raw scene above the table that no cluster took, in
+            occupied cells (:func:`stray_points`), or a (0,3) array.
     """
 
     points: np.ndarray
@@ -276,6 +288,38 @@ class SceneCut:
     table_height: float | None
     report: dict
     others: tuple = ()
+    stray: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+def stray_points(points: np.ndarray, object_points: np.ndarray) -> tuple[np.ndarray, dict]:
+    """The stray points of a raw scene that can be an obstacle, and their counts.
+
+    Of ``points`` (above the table, in no cluster of the object's size), those within
+    :data:`STRAY_OBJECT_MARGIN` of the object's points are dropped (its own edge pixels), then
+    those in cells of :data:`STRAY_CELL` holding fewer than :data:`STRAY_MIN_POINTS` (lone
+    flying pixels).
+
+    Returns:
+        ``((M,3) points kept, {"points", "near_object", "sparse", "kept", "cells"})``.
+    """
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    counts = {"points": int(len(points)), "near_object": 0, "sparse": 0, "kept": 0, "cells": 0}
+    if len(points) == 0:
+        return points, counts
+    near = cKDTree(object_points).query(points, distance_upper_bound=STRAY_OBJECT_MARGIN)[0]
+    far = points[~np.isfinite(near) | (near > STRAY_OBJECT_MARGIN)]
+    counts["near_object"] = int(len(points) - len(far))
+    if len(far) == 0:
+        return far, counts
+    cell = np.floor(far / STRAY_CELL).astype(np.int64)
+    _, inv, n = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
+    dense = n[inv.ravel()] >= STRAY_MIN_POINTS
+    counts["sparse"] = int((~dense).sum())
+    counts["kept"] = int(dense.sum())
+    counts["cells"] = int((n >= STRAY_MIN_POINTS).sum())
+    return far[dense], counts
 
 
 def is_raw_scene(spec) -> bool:
@@ -396,7 +440,10 @@ def cut_scene(points: np.ndarray, colors: np.ndarray | None, spec, table_height:
     log.info("scene: table at z %.4f (%d inliers), %d clusters, chose %d (%s, %d points)",
              th, len(plane.inliers), len(big), chosen, rep["clusters"]["chosen_by"], len(pts))
     others = tuple((n, obj_pts[labels == i]) for n, (_, i) in enumerate(big) if n != chosen)
-    return SceneCut(pts, cols, th if table_height is None else float(table_height), rep, others)
+    in_big = np.isin(labels, [i for _, i in big])
+    stray, rep["clusters"]["stray"] = stray_points(obj_pts[~in_big], obj_pts[pick])
+    return SceneCut(pts, cols, th if table_height is None else float(table_height), rep, others,
+                    stray)
 
 
 def check_fits_gripper(box: BoundingBox, cut: SceneCut, max_width: float | None,

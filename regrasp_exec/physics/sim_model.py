@@ -216,7 +216,8 @@ def _pad_of(spec_geoms) -> int:
 
 def add_obstacles(spec: mujoco.MjSpec, obstacles, mu: float) -> None:
     """Static geoms ``obstacle<i>`` in the world, one per ``scene.obstacles`` entry: a box,
-    a cylinder (its axis along its z), or (mesh, camera hull) a MuJoCo mesh of its vertices.
+    a cylinder (its axis along its z), (mesh, camera hull) a MuJoCo mesh of its vertices, or
+    (the camera's stray octree) a body of one box per occupied cell.
     The links and the fingers touch them as they touch the table (conaffinity 3), and so
     does the object (contype 1)."""
     for i, ob in enumerate(obstacles):
@@ -233,6 +234,13 @@ def add_obstacles(spec: mujoco.MjSpec, obstacles, mu: float) -> None:
             r, h = (float(v) for v in ob["size"])
             spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, 0.5 * h, 0],
                                     **kw)
+        elif ob["kind"] == "octree":  # one box per occupied cell (a MuJoCo mesh is convex)
+            body = spec.worldbody.add_body(name=f"obstacle{i}", pos=kw.pop("pos"),
+                                           quat=kw.pop("quat"))
+            kw.pop("name")
+            for k, (x, y, z, side) in enumerate(np.asarray(ob["cells"], float)):
+                body.add_geom(name=f"obstacle{i}_cell{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                              pos=[x, y, z], size=[0.5 * side] * 3, **kw)
         else:
             if ob["kind"] == "mesh":
                 from ..perception.obstacles import read_mesh
@@ -370,10 +378,11 @@ def build_model(robot_spec, oMbase: np.ndarray, table_height: float, extents, oM
     spec.add_sensor(name="robot_table", type=mujoco.mjtSensor.mjSENS_CONTACT,  # found, net force
                     objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=first,
                     reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="table", intprm=[3, 3, 1])
-    for i in range(len(obstacles)):  # after the finger sensors: see simulate.obstacle_contact
+    for i, ob in enumerate(obstacles):  # after the finger sensors: see simulate.obstacle_contact
+        cells = ob.get("kind") == "octree"  # a body of boxes, not one geom
         spec.add_sensor(name=f"obstacle{i}_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT,
-                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"obstacle{i}",
-                        intprm=[1, 0, 1])
+                        objtype=mujoco.mjtObj.mjOBJ_BODY if cells else mujoco.mjtObj.mjOBJ_GEOM,
+                        objname=f"obstacle{i}", intprm=[1, 0, 1])
     for j in robot_spec.arm_joints:
         act = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()

@@ -247,3 +247,103 @@ def test_physics_check_includes_the_obstacles(cell_run):
     hit = simulate(blocked, traj)
     assert not hit.ok
     assert hit.cause == "obstacle" or "test box" in hit.detail, hit.detail
+
+
+def test_plan_obstacle_at_the_robots_home_is_bad_input(tmp_path, panda):
+    """The motion starts at the robot's home configuration: a plan obstacle where the hand is
+    there is an error naming the obstacle and the link, before any planning."""
+    from regrasp_exec.executive import check_plan
+
+    c = panda.tcp_pose(np.asarray(panda.spec.q_home, dtype=float))[:3, 3]
+    xyz = ", ".join(f"{v:.3f}" for v in c)
+    p = _plan(tmp_path, f"    - box: {{size: [0.12, 0.12, 0.12], pose: {{xyz: [{xyz}]}}}}\n"
+              "    - box: {size: [0.05, 0.05, 0.05], pose: {xyz: [0.8, 0.4, 0.025]}}\n")
+    with pytest.raises(PlanError) as e:
+        check_plan(p)
+    msg = str(e.value)
+    assert "environment.obstacles[0].box" in msg and "home configuration" in msg
+    assert "link panda_" in msg
+    # 15 cm in front of the fingers it is clear of the robot
+    p = _plan(tmp_path, f"    - box: {{size: [0.12, 0.12, 0.12], pose: {{xyz: [{c[0] + 0.15:.3f}, "
+              f"{c[1]:.3f}, {c[2]:.3f}]}}}}\n")
+    check_plan(p)
+
+
+def test_stray_points_flying_pixels_and_the_objects_edge_are_not_obstacles():
+    from regrasp_exec.perception.scene import STRAY_CELL, STRAY_OBJECT_MARGIN, stray_points
+
+    rng = np.random.default_rng(3)
+    obj = rng.uniform([0.45, -0.03, 0.0], [0.55, 0.03, 0.1], (500, 3))
+    pole = np.column_stack([np.full(150, 0.705), np.full(150, 0.205),
+                            (np.arange(150) + 0.5) * 0.002])  # 5 points per 1 cm cell
+    lone = np.array([[0.3, 0.3, 0.2], [0.3, -0.3, 0.25], [0.8, 0.0, 0.1]])  # one per cell
+    edge = obj[:20] + [0.0, 0.0, 0.5 * STRAY_OBJECT_MARGIN]  # within the margin of the object
+    pts, counts = stray_points(np.vstack([pole, lone, edge]), obj)
+    assert counts["near_object"] >= 20 and counts["sparse"] == 3
+    assert len(pts) == 150 and np.allclose(np.sort(pts[:, 2]), np.sort(pole[:, 2]))
+    assert counts["cells"] == len(np.unique(np.floor(pole / STRAY_CELL), axis=0))
+
+
+@pytest.fixture(scope="module")
+def stray_scene(tmp_path_factory, panda):
+    """A camera scene with the object, a box standing beside it, a shelf board above the table
+    (30 cm up) and a box where the robot's hand is at home (as a camera sees the arm)."""
+    import importlib.util
+    import sys
+
+    import yaml
+
+    from regrasp_exec.executive.grasp_stages import cell_obstacles, object_geometry
+    from regrasp_exec.perception import camera
+    from regrasp_exec.plan.parse import matrix_to_rpy
+
+    spec = importlib.util.spec_from_file_location("make_scene", REPO / "tools" / "make_scene.py")
+    ms = importlib.util.module_from_spec(spec)
+    sys.modules["make_scene"] = ms
+    spec.loader.exec_module(ms)
+    hand = panda.tcp_pose(np.asarray(panda.spec.q_home, dtype=float))[:3, 3] + [0, 0, 0.05]
+    parts = {"standing": ((0.10, 0.08, 0.12), ms.pose((0.52, -0.42, 0.06), 25.0)),
+             "shelf": ((0.30, 0.20, 0.01), ms.pose((0.45, 0.25, 0.30), 0.0)),
+             "at_hand": ((0.06, 0.06, 0.06), ms.pose(tuple(hand), 0.0))}
+    centre = (0.5, -0.15, 0.105)
+    sc = ms.Scene("box", (0.158, 0.06, 0.21), ms.pose(centre, 90.0),
+                  clutter=tuple(parts.values()))
+    raw = ms.raw_scene(sc, (1.15, 0.2, 0.75), (0.42, -0.05, 0.25), noise=0.001, seed=1)
+    assert min(int((raw.mesh == i).sum()) for i in range(5)) > 300  # all in view
+    world = camera.backproject(raw.depth, raw.intr) @ raw.oMcam[:3, :3].T + raw.oMcam[:3, 3]
+    seen = {name: world.reshape(-1, 3)[raw.mesh.ravel() == 2 + k]
+            for k, name in enumerate(parts)}
+    tmp = tmp_path_factory.mktemp("stray")
+    np.save(tmp / "raw.npy", raw.points_cam)
+    rpy = np.degrees(matrix_to_rpy(raw.oMcam[:3, :3]))
+    doc = {"name": "stray", "robot": "panda",
+           "object": {"shape": "cloud", "mass": 0.4, "cloud": "raw.npy", "near": list(centre),
+                      "camera_pose": {"xyz": [float(v) for v in raw.oMcam[:3, 3]],
+                                      "rpy_deg": [float(v) for v in rpy]}},
+           "motions": [{"pivot": {"edge": "+y"}}]}
+    (tmp / "plan.yaml").write_text(yaml.safe_dump(doc))
+    plan = load_plan(tmp / "plan.yaml")
+    obj, _ = object_geometry(plan)
+    removed: list = []
+    return parts, seen, obj, cell_obstacles(plan, obj, removed), removed, hand
+
+
+def test_camera_clutter_standing_floating_and_the_robot_itself(stray_scene):
+    """A cluster standing on the table is its hull from the table up; a shelf board above the
+    table is no hull down to the table but cells of its points (the octree); what the camera
+    saw of the robot at its home configuration is left out, and the report says why."""
+    parts, seen, obj, obs, removed, hand = stray_scene
+    kinds = [o.kind for o in obs]
+    assert kinds.count("hull") == 1 and kinds.count("octree") == 1
+    hull, tree = obs[kinds.index("hull")], obs[kinds.index("octree")]
+    assert hull.contains(parts["standing"][1][:3, 3][None]).all()
+    # the shelf's points are in the octree's cells, the space under the shelf is not
+    assert tree.contains(seen["shelf"]).mean() > 0.95
+    below = seen["shelf"] - [0.0, 0.0, 0.1]
+    assert not tree.contains(below).any() and not hull.contains(below).any()
+    # the object's own points are in no obstacle
+    assert not any(o.contains(obj.points_world).any() for o in obs)
+    # the box at the hand: left out as the robot itself
+    assert not any(o.contains(seen["at_hand"]).any() for o in obs)
+    assert len(removed) == 1 and "the robot itself" in removed[0]["reason"]
+    assert [o.index for o in obs] == list(range(len(obs)))
