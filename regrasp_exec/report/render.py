@@ -159,6 +159,11 @@ def report_blocks(report: dict, art: RunArtifacts, figures: list[tuple[str, Path
         b.append(("h2", "Obstacles"))
         b.append(("table", ["#", "kind", "position (m)", "rpy (deg)", "size (m)", "source",
                             "closest approach (m)"], rows))
+    removed = scene.get("removed") or []
+    if removed:
+        if not obstacles:
+            b.append(("h2", "Obstacles"))
+        b.append(("ul", [f"Left out: {r['source']}: {r['reason']}" for r in removed]))
     motion = report.get("motion")
     if motion:
         b.append(("h2", "Motion"))

@@ -287,7 +287,7 @@ def test_stray_points_flying_pixels_and_the_objects_edge_are_not_obstacles():
 @pytest.fixture(scope="module")
 def stray_scene(tmp_path_factory, panda):
     """A camera scene with the object, a box standing beside it, a shelf board above the table
-    (30 cm up) and a box where the robot's hand is at home (as a camera sees the arm)."""
+    (35 cm up) and a box where the robot's hand is at home (as a camera sees the arm)."""
     import importlib.util
     import sys
 
@@ -303,7 +303,7 @@ def stray_scene(tmp_path_factory, panda):
     spec.loader.exec_module(ms)
     hand = panda.tcp_pose(np.asarray(panda.spec.q_home, dtype=float))[:3, 3] + [0, 0, 0.05]
     parts = {"standing": ((0.10, 0.08, 0.12), ms.pose((0.52, -0.42, 0.06), 25.0)),
-             "shelf": ((0.30, 0.20, 0.01), ms.pose((0.45, 0.25, 0.30), 0.0)),
+             "shelf": ((0.30, 0.20, 0.01), ms.pose((0.55, 0.40, 0.35), 0.0)),
              "at_hand": ((0.06, 0.06, 0.06), ms.pose(tuple(hand), 0.0))}
     centre = (0.5, -0.15, 0.105)
     sc = ms.Scene("box", (0.158, 0.06, 0.21), ms.pose(centre, 90.0),
@@ -325,14 +325,14 @@ def stray_scene(tmp_path_factory, panda):
     plan = load_plan(tmp / "plan.yaml")
     obj, _ = object_geometry(plan)
     removed: list = []
-    return parts, seen, obj, cell_obstacles(plan, obj, removed), removed, hand
+    return parts, seen, obj, cell_obstacles(plan, obj, removed), removed, tmp / "plan.yaml"
 
 
 def test_camera_clutter_standing_floating_and_the_robot_itself(stray_scene):
     """A cluster standing on the table is its hull from the table up; a shelf board above the
     table is no hull down to the table but cells of its points (the octree); what the camera
     saw of the robot at its home configuration is left out, and the report says why."""
-    parts, seen, obj, obs, removed, hand = stray_scene
+    parts, seen, obj, obs, removed, _ = stray_scene
     kinds = [o.kind for o in obs]
     assert kinds.count("hull") == 1 and kinds.count("octree") == 1
     hull, tree = obs[kinds.index("hull")], obs[kinds.index("octree")]
@@ -347,3 +347,26 @@ def test_camera_clutter_standing_floating_and_the_robot_itself(stray_scene):
     assert not any(o.contains(seen["at_hand"]).any() for o in obs)
     assert len(removed) == 1 and "the robot itself" in removed[0]["reason"]
     assert [o.index for o in obs] == list(range(len(obs)))
+
+
+def test_camera_octree_run_is_clear_by_the_independent_check_and_in_physics(stray_scene,
+                                                                            tmp_path):
+    """The plan of that scene: feasible, its trajectory clear of the standing box's hull and of
+    the shelf's cells by the independent check (its own coal mesh of the report's cells), and
+    MuJoCo (one box per cell) sees no contact with them."""
+    from regrasp_exec.executive import run_plan, write_outputs
+    from regrasp_exec.physics.simulate import simulate
+
+    from ..trajectory_check import check_trajectory, load_run
+
+    result = run_plan(stray_scene[-1])
+    assert result.feasible, result.report["reason"]
+    write_outputs(result, tmp_path)
+    report, traj = load_run(tmp_path)
+    assert [o["kind"] for o in report["scene"]["obstacles"]] == ["hull", "octree"]
+    assert len(report["scene"]["removed"]) == 1
+    check = check_trajectory(report, traj, parts=("collision",))
+    assert check.ok, check.summary()
+    assert check.obstacles == 2 and check.min_obstacle_clearance > 0.0
+    sim = simulate(report, traj)
+    assert sim.cause != "obstacle", sim.detail
