@@ -49,7 +49,8 @@ HOME_SELF_MARGIN_M = 0.01
 def cell_obstacles(plan: Plan, obj, removed: list | None = None) -> tuple:
     """The cell's obstacles: ``environment.obstacles``, then (``object.clutter: obstacles``)
     one per camera cluster that is not the object, each its hull from the table up, and an
-    octree of the camera's stray points (with the points of clusters whose hull is flat).
+    octree of the camera's stray points (with the points of clusters whose hull is flat, or
+    that do not stand on the table; none within the margin of the object's fitted box).
 
     The motion starts at the robot's home configuration (``q_home``, fingers open): a camera
     obstacle that overlaps the robot there is the robot seen by the camera and is left out
@@ -70,7 +71,7 @@ def cell_obstacles(plan: Plan, obj, removed: list | None = None) -> tuple:
     from ..exceptions import PlanError
     from ..kinematics.robots import load_robot
     from ..perception.obstacles import cluster_obstacles, plan_obstacles, stray_obstacle
-    from ..perception.scene import STRAY_CELL
+    from ..perception.scene import STRAY_CELL, STRAY_OBJECT_MARGIN
 
     removed = [] if removed is None else removed
     obs = plan_obstacles(plan.environment.obstacles, str(plan.path))
@@ -89,6 +90,11 @@ def cell_obstacles(plan: Plan, obj, removed: list | None = None) -> tuple:
         flat: list = []
         camera = cluster_obstacles(obj.clutter, obj.table_height, n_plan, flat)
         stray_pts = np.vstack([np.asarray(obj.stray, dtype=float).reshape(-1, 3)] + flat)
+        # nor inside the object's fitted box (its unseen side) or within the margin of it
+        local = (stray_pts - M[:3, 3]) @ M[:3, :3]
+        inside = np.all(np.abs(local) <= 0.5 * np.asarray(obj.box.extents) + STRAY_OBJECT_MARGIN,
+                        axis=1)
+        stray_pts = stray_pts[~inside]
         stray = stray_obstacle(stray_pts, STRAY_CELL, n_plan + len(camera))
         camera = camera + ((stray,) if stray is not None else ())
     if not obs and not camera:
