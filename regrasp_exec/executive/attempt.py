@@ -109,6 +109,7 @@ class _Attempts:
         from ..plan.sclerp import sclerp_path
         from ..timing.phase_timing import retimed_path, screw_breaks, static_phase
         from ..timing.phases import CLOSE_FROM_M, OPEN_MARGIN_M
+        from ..timing.torque import Payload
         from ..timing.transit_timing import Lead, retimed_transit
 
         segs, robot = self.segs, self.robot
@@ -230,7 +231,9 @@ class _Attempts:
                 return way_there  # the fingers cannot change their opening for this grasp
             carry = retimed_path(robot, "carry", gi, group, carry_q, width, None,
                                  clear_carry or None, carry_tcp, cand.objMtcp,
-                                 recheck=check_carry)
+                                 recheck=check_carry, payload=Payload.box(
+                                     self.stages.plan.object.mass, self.stages.obj.box.extents,
+                                     cand.objMtcp))
             off = self._timed_carry_off(carry, group)
             if off is not None:
                 return off

@@ -4,7 +4,8 @@ Takes: joint paths and the robot's limits. Gives: ``Trajectory`` (``trajectory``
 TOPP-RA-style time-optimal law (``topp``) with its path geometry (``path_geometry``),
 ``retime_path`` and point-to-point moves (``retiming``, ruckig; ``ruckig_law`` kept for
 comparison), the motion's ``Phase``s (``phases``), their time laws (``phase_timing``), the
-finger schedules (``fingers``) and the timed transits (``transit_timing``).
+finger schedules (``fingers``), the timed transits (``transit_timing``) and the
+inverse-dynamics torque bound every time law keeps (``torque``).
 """
 
 from .._lazy import lazy_exports
@@ -13,6 +14,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "topp": ("CubicPath", "Profile", "TimeLaw", "time_optimal", "topp_grid"),
     "path_geometry": ("PathGeometry", "blended_polyline", "polyline_distance", "simplify"),
     "trajectory": ("Trajectory",),
+    "torque": ("TORQUE_SHARE", "Payload", "TorqueBound", "torque_bound"),
     "ruckig_law": (),
     "retiming": ("CORNER_RAD", "corners", "retime_path", "retime_point_to_point"),
     "phases": (

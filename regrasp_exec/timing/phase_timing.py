@@ -99,7 +99,7 @@ def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
 
 
 def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp,
-                 recheck=None, fingers=None):
+                 recheck=None, fingers=None, payload=None):
     """A joint path retimed along itself; the object follows the TCP when ``objMtcp`` is given.
 
     The robot stops where the reference TCP path ``tcp_ref`` changes screw
@@ -117,15 +117,22 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     while the arm does; the path is then always checked again, by ``recheck(deviation,
     opening=...)`` at the opening each sample has when the timed arm passes it, and its
     failure is returned instead of a phase when that check fails.
+
+    ``payload`` (:class:`.torque.Payload`): the object held in the hand; the time law keeps
+    the inverse-dynamics torques of the arm with it (or without anything held) within
+    :data:`.torque.TORQUE_SHARE` of the effort limits.
     """
     from .retiming import CORNER_RAD, retime_path
+    from .torque import torque_bound
 
     r = robot
     aligned = tcp_ref is not None and len(tcp_ref) == len(q_path)
     breaks = screw_breaks(tcp_ref) if aligned else ()
     # with the screws known, a kink of the joint path inside one screw is not a stop
+    bound = torque_bound(r, payload)
     tr = retime_path(q_path, r.v_max, r.a_max, r.j_max, breaks=breaks,
-                     corner=None if aligned else CORNER_RAD, q_limits=(r.q_min, r.q_max))
+                     corner=None if aligned else CORNER_RAD, q_limits=(r.q_min, r.q_max),
+                     torque=bound)
     tcp = fk_tcp(r, tr.q)
     err = path_error(tcp, tcp_ref)
     if objMtcp is None:
@@ -156,4 +163,6 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     return make_phase(robot, name, gi, group, tr.t, tr.q, width, obj, c, err, stops=_stops(tr),
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=coverage_label(reps, uncovered),
-                      path_deviation=float(tr.deviation.max()))
+                      path_deviation=float(tr.deviation.max()),
+                      torque_fraction=bound.effort_fraction(tr.q, tr.qd, tr.qdd))
+

@@ -78,6 +78,8 @@ class Phase:
             from the checked path than the clearance guarantees), ``static`` (the arm does
             not move; its configuration is checked with the neighbouring phases).
         path_deviation: Largest distance of the executed joint path from the checked one (rad).
+        torque_fraction: Peak planned (inverse-dynamics) |tau| / effort limit over its
+            joints, as the time law bounded it (:mod:`.torque`); None when not computed.
     """
 
     name: str
@@ -96,6 +98,7 @@ class Phase:
     limit_fractions: tuple[float, float, float] | None = None
     coverage: str = ""
     path_deviation: float | None = None
+    torque_fraction: float | None = None
 
     @property
     def duration(self) -> float:
@@ -123,6 +126,7 @@ class Phase:
             "peak_jerk_fraction": r_(lf[2], 4) if lf else None,
             "collision_coverage": self.coverage,
             "path_deviation_rad": r_(self.path_deviation, 7),
+            "peak_torque_fraction": r_(self.torque_fraction, 4),
         }
         if self.failure is not None:
             d["failure"] = failure_dict(self.failure)

@@ -55,7 +55,7 @@ def _spline_ok(path, q_limits) -> bool:
                 and (q_limits is None or _within(path, *q_limits)))
 
 
-def _piece_paths(P, lo, hi, q_limits, v, a, j, dt) -> list[tuple]:
+def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None) -> list[tuple]:
     """The geometry of the piece ``P[lo..hi]``: ``[(lo, hi, path, deviation)]``.
 
     The spline through the samples, unless it strays more than ``SPLINE_TOL`` from them or
@@ -76,8 +76,8 @@ def _piece_paths(P, lo, hi, q_limits, v, a, j, dt) -> list[tuple]:
         sp = CubicPath.through(P[a0 : b0 + 1])
         cutp.append((a0, b0, sp, sp.chord_deviation()) if _spline_ok(sp, q_limits)
                     else (a0, b0, *blended_polyline(P[a0 : b0 + 1], POLYLINE_TOL)))
-    t_whole = time_optimal(whole[0], v, a, j, dt).t[-1]
-    t_cut = sum(time_optimal(g, v, a, j, dt).t[-1] for _, _, g, _ in cutp)
+    t_whole = time_optimal(whole[0], v, a, j, dt, torque=torque).t[-1]
+    t_cut = sum(time_optimal(g, v, a, j, dt, torque=torque).t[-1] for _, _, g, _ in cutp)
     return cutp if t_cut < t_whole else best
 
 
@@ -111,6 +111,7 @@ def retime_path(
     tol: float = 1e-4,
     split_ratio: float = 0.3,
     q_limits: tuple[np.ndarray, np.ndarray] | None = None,
+    torque=None,
 ) -> Trajectory:
     """Time-parameterize a geometric joint path, from rest to rest, time-optimally.
 
@@ -128,6 +129,8 @@ def retime_path(
         q_limits: ``(q_min, q_max)``: a piece whose spline leaves them (or strays more
             than ``SPLINE_TOL`` from its polyline) follows its polyline, blended within
             ``POLYLINE_TOL``, instead.
+        torque: A :class:`.torque.TorqueBound`: the inverse-dynamics torques stay within its
+            ``tau_max`` too (``topp`` only).
 
     Returns:
         The trajectory; ``stops`` are the input indices where it stops, ``deviation`` how
@@ -158,16 +161,19 @@ def retime_path(
     ends = [0, *cut, len(P) - 1]
     pieces = []  # (lo, hi, path, deviation)
     for lo, hi in zip(ends[:-1], ends[1:]):
-        pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt)
+        pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque)
     cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
     parts = []
+    t_ratio = 0.0
     dev = np.zeros(n)
     dev_p = np.zeros((len(P) - 1, n))  # per interval of the distinct samples
     for lo, hi, path, d in pieces:
         dev = np.maximum(dev, d)
         through = isinstance(path, CubicPath) and len(path.P) == hi - lo + 1
         dev_p[lo:hi] = path.interval_deviation() if through else d
-        law = time_optimal(path, v, a, j, dt)
+        law = time_optimal(path, v, a, j, dt, torque=torque)
+        if law.torque_ratio is not None:
+            t_ratio = max(t_ratio, law.torque_ratio)
         q, d1, d2, d3 = path.evaluate(law.s)
         sd, sdd, sddd = law.sd[:, None], law.sdd[:, None], law.sddd[:, None]
         qd = d1 * sd
@@ -181,7 +187,8 @@ def retime_path(
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
                       dt=dt, stops=tuple(int(idx[c]) for c in cut), time_s=time.perf_counter() - t0,
                       s=s, knots=knots, ratios=_ratios(qd, qdd, qddd, v, a, j), deviation=dev,
-                      method="topp", interval_deviation=_input_intervals(dev_p, idx, len(q_path)))
+                      method="topp", interval_deviation=_input_intervals(dev_p, idx, len(q_path)),
+                      torque_ratio=t_ratio if torque is not None else None)
 
 
 def _input_intervals(dev_p: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:

@@ -135,27 +135,34 @@ class CubicPath:
         return np.abs(q - lin).max(axis=1)
 
 
-def _lines(e, f, a):
-    """Constraints ``-a <= e u + f x <= a`` as ``u in [max(alo + beta x), min(ahi + beta x)]``.
+def _lines(e, f, lo, hi):
+    """Constraints ``lo <= e u + f x <= hi`` as ``u in [max(alo + beta x), min(ahi + beta x)]``.
 
-    ``e, f`` (N,m) per interval and constraint row; ``a`` (m,). Rows with ``e = 0`` only
-    bound ``x`` (returned as ``xmax`` (N,), with the bound that keeps the interval non-empty).
+    ``e, f`` (N,m) per interval and constraint row; ``lo, hi`` broadcast to (N,m), ``lo < 0 <
+    hi`` (rest is feasible). Rows with ``e = 0`` only bound ``x`` (returned as ``xmax`` (N,),
+    with the bound that keeps the interval non-empty). Returns ``alo, ahi, beta, xmax``.
     """
+    lo, hi = np.broadcast_to(lo, e.shape), np.broadcast_to(hi, e.shape)
     ae = np.abs(e)
     small = ae < 1e-9
     with np.errstate(divide="ignore", invalid="ignore"):
-        beta = np.where(small, 0.0, -f / np.where(small, 1.0, e))
-        ahi = np.where(small, np.inf, a / np.where(small, 1.0, ae))
-        af = np.abs(f)
-        x0 = np.where(small & (af > 1e-12), a / np.where(af > 1e-12, af, 1.0), np.inf).min(axis=1)
-        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows (alo = -ahi)
+        es = np.where(small, 1.0, e)
+        beta = np.where(small, 0.0, -f / es)
+        # e > 0: u in [lo/e, hi/e]; e < 0: u in [hi/e, lo/e] (plus beta x)
+        ahi = np.where(small, np.inf, np.where(e > 0, hi, lo) / es)
+        alo = np.where(small, -np.inf, np.where(e > 0, lo, hi) / es)
+        fs = np.where(np.abs(f) > 1e-12, f, 1.0)
+        x0 = np.where(small & (f > 1e-12), hi / fs,
+                      np.where(small & (f < -1e-12), lo / fs, np.inf)).min(axis=1)
+        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows
         db = beta[:, :, None] - beta[:, None, :]
-        rhs = ahi[:, None, :] + ahi[:, :, None]
+        rhs = ahi[:, None, :] - alo[:, :, None]
         xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
-    return -ahi, ahi, beta, np.minimum(x0, xp)
+    return alo, ahi, beta, np.minimum(x0, xp)
 
 
-def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None) -> np.ndarray:
+def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
+              torque=None) -> np.ndarray:
     """Time-optimal ``x = sd^2`` (N+1,) on a grid, from rest to rest (step 1 of the module doc).
 
     Args:
@@ -164,6 +171,8 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None) -> 
         v, a, j: Joint limits (n,).
         share: Share of ``j`` for ``|q'''| sd^3``.
         xcap: Optional extra upper bound on ``x`` per grid point (N+1,).
+        torque: Optional ``(A, B, C, tau_max)``: ``|A u + B x + C| <= tau_max`` at the grid
+            points (A, B, C (N+1,n), :mod:`.torque`; tau_max (n,)).
     """
     ad1, ad3 = np.abs(d1), np.abs(d3)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -174,7 +183,19 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None) -> 
     two = 2.0 * ds
     e = np.concatenate([d1[:-1], d1[1:] + two[:, None] * d2[1:]], axis=1)
     f = np.concatenate([d2[:-1], d2[1:]], axis=1)
-    alo, ahi, beta, xa = _lines(e, f, np.concatenate([a, a]))
+    lo = -np.concatenate([a, a])
+    hi = -lo
+    if torque is not None:
+        tA, tB, tC, tmax = torque
+        # the bound around the static torque: rest stays feasible where gravity alone
+        # would exceed it (then only motion that lowers the torque there is bounded)
+        t_hi = np.maximum(tmax - tC, 0.02 * tmax)
+        t_lo = np.minimum(-tmax - tC, -0.02 * tmax)
+        e = np.concatenate([e, tA[:-1], tA[1:] + two[:, None] * tB[1:]], axis=1)
+        f = np.concatenate([f, tB[:-1], tB[1:]], axis=1)
+        lo = np.concatenate([np.broadcast_to(lo, (len(ds), len(lo))), t_lo[:-1], t_lo[1:]], axis=1)
+        hi = np.concatenate([np.broadcast_to(hi, (len(ds), len(hi))), t_hi[:-1], t_hi[1:]], axis=1)
+    alo, ahi, beta, xa = _lines(e, f, lo, hi)
     xmax = np.minimum(np.minimum(xv, xj), np.append(xa, np.inf))
     if xcap is not None:
         xmax = np.minimum(xmax, xcap)
@@ -183,7 +204,7 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None) -> 
     # Python floats: these loops are sequential and the rows few (2 n per interval)
     c = 1.0 + two[:, None] * beta
     with np.errstate(divide="ignore", invalid="ignore"):
-        pa = np.where(c > 0, two[:, None] * ahi / c, np.inf)  # x <= k_{i+1} / c + pa
+        pa = np.where(c > 0, -two[:, None] * alo / c, np.inf)  # x <= k_{i+1} / c + pa
         ia = np.where(c > 0, 1.0 / c, 0.0)
         cb = np.where(c < 0, two[:, None] * ahi / -c, np.inf).min(axis=1)
     cap = np.minimum(xmax[:-1], cb).tolist()
@@ -283,6 +304,8 @@ class TimeLaw:
         ratios: Peak fraction of the velocity, acceleration and jerk limits (3,).
         scale: The final time dilation ``lambda`` (<= 1).
         iterations: Rounds of step 3 that lowered the velocity bound.
+        torque_ratio: With a torque bound, the peak |tau| / tau_max over the samples and
+            joints (the feed-forward torque, interpolated from the grid's coefficients).
     """
 
     t: np.ndarray
@@ -293,21 +316,56 @@ class TimeLaw:
     ratios: tuple[float, float, float]
     scale: float
     iterations: int
+    torque_ratio: float | None = None
 
 
-def _joint_ratios(path, prof: Profile, t, v, a, j):
-    """Per time sample: the largest velocity, acceleration and jerk ratios over the joints."""
+def _joint_ratios(path, prof: Profile, t, v, a, j, tq=None):
+    """Per time sample: the largest velocity, acceleration and jerk ratios over the joints,
+    and (``tq``, :func:`_torque_grid`) the torque's: the factor ``r`` such that slowing the
+    motion down by ``lambda`` (``tau = lambda^2 (A sdd + B sd^2) + C``) keeps the bound when
+    ``lambda^2 r <= 1``."""
     s, sd, sdd, sddd = prof.state(t)
     _, d1, d2, d3 = path.evaluate(s)
     sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
     rv = np.abs(d1 * sd_) / v
     ra = np.abs(d2 * sd_**2 + d1 * sdd_) / a
     rj = np.abs(d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_) / j
-    return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1)
+    rt = None
+    if tq is not None:
+        D, C, tmax = _torque_parts(tq, s, sd, sdd)
+        hi, lo = _torque_room(C, tmax)
+        rt = np.where(D > 0, D / hi, -D / lo).max(axis=1)
+    return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt
+
+
+def _torque_room(C, tmax):
+    """The room (both > 0) for the dynamic torque above and below the static one ``C``,
+    as :func:`topp_grid` bounds it."""
+    return np.maximum(tmax - C, 0.02 * tmax), np.maximum(tmax + C, 0.02 * tmax)
+
+
+def _torque_grid(torque, path, sg):
+    """``(sg, A, B, C, tau_max)`` of a :class:`.torque.TorqueBound` on the grid ``sg``."""
+    q, d1, d2, _ = path.evaluate(sg)
+    A, B, C = torque.coefficients(q, d1, d2)
+    return sg, A, B, C, np.asarray(torque.tau_max, dtype=float)
+
+
+def _torque_parts(tq, s, sd, sdd):
+    """Dynamic and static torque (T,n) at path points ``s`` (interpolated linearly from the
+    grid) and the bound (n,)."""
+    sg, A, B, C, tmax = tq
+    i = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(sg) - 2)
+    f = ((s - sg[i]) / np.maximum(sg[i + 1] - sg[i], 1e-300))[:, None]
+
+    def at(X):
+        return X[i] + f * (X[i + 1] - X[i])
+
+    return at(A) * sdd[:, None] + at(B) * (sd**2)[:, None], at(C), tmax
 
 
 def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
-                 max_rounds: int = 1) -> TimeLaw:
+                 max_rounds: int = 1, torque=None) -> TimeLaw:
     """The time-optimal jerk-limited time law along ``path``, rest to rest, sampled at ``dt``.
 
     Args:
@@ -316,6 +374,9 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         dt: Sample period (s).
         grid_step: Largest grid interval in ``s`` (rad); at least 20 and at most 2000 intervals.
         max_rounds: Rounds of local slow-down before the uniform dilation.
+        torque: A :class:`.torque.TorqueBound`: the joint torques of the motion (inverse
+            dynamics) stay within its ``tau_max`` too (linear constraints on the grid,
+            checked on the samples like the other limits).
     """
     L = path.length
     n_uni = int(min(2000, max(20, math.ceil(L / grid_step))))
@@ -329,18 +390,21 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     N = len(sg) - 1
     _, d1, d2, d3 = path.evaluate(sg)
     ds = np.diff(sg)
+    tq = None if torque is None else _torque_grid(torque, path, sg)
+    rows = None if tq is None else tq[1:]
     xcap = None
     share = WINDOW_SHARE
     for rounds in range(max_rounds + 1):
-        x = topp_grid(d1, d2, d3, ds, v, a, j, xcap=xcap)
+        x = topp_grid(d1, d2, d3, ds, v, a, j, xcap=xcap, torque=rows)
         prof0 = Profile.from_grid(sg, x, 0.0)
         spread = float(prof0.u.max() - prof0.u.min()) if len(prof0.u) else 0.0
         w = float(np.max(np.abs(d1).max(axis=0) * spread / (share * j)))
         w = max(w, 2.0 * dt)
         prof = Profile.from_grid(sg, x, w)
         tf = np.linspace(0.0, prof.duration, int(math.ceil(prof.duration / (0.5 * dt))) + 1)
-        s, rv, ra, rj = _joint_ratios(path, prof, tf, v, a, j)
-        worst = np.maximum.reduce([rv, np.sqrt(ra), np.cbrt(rj)])
+        s, rv, ra, rj, rt = _joint_ratios(path, prof, tf, v, a, j, tq)
+        worst = np.maximum.reduce([rv, np.sqrt(ra), np.cbrt(rj)]
+                                  + ([] if rt is None else [np.sqrt(np.maximum(rt, 0.0))]))
         over = worst > TARGET
         if not np.any(over) or rounds == max_rounds:
             break
@@ -352,12 +416,13 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
             np.minimum.at(cap, np.clip(idx + lo, 0, N), f * x[np.clip(idx + lo, 0, N)])
         xcap = cap if xcap is None else np.minimum(xcap, cap)
     lam = float(min(1.0, TARGET / max(float(worst.max()), 1e-300)))
-    for _ in range(4):  # the samples themselves must keep the limits too
+    for _ in range(6):  # the samples themselves must keep the limits too
         n = max(int(math.ceil(prof.duration / (lam * dt) - 1e-9)), 1)
         lam = prof.duration / (n * dt)
         t = np.arange(n + 1) * dt
-        _, sv, sa, sj = _joint_ratios(path, prof, t * lam, v, a, j)
-        peak = max(float(sv.max()) * lam, float(sa.max()) * lam**2, float(sj.max()) * lam**3)
+        _, sv, sa, sj, st = _joint_ratios(path, prof, t * lam, v, a, j, tq)
+        peak = max(float(sv.max()) * lam, float(sa.max()) * lam**2, float(sj.max()) * lam**3,
+                   0.0 if st is None else float(np.sqrt(max(float(st.max()), 0.0))) * lam)
         if peak <= TARGET:
             break
         lam *= (TARGET / peak) ** (1.0 / 3.0) * (1.0 - 1e-6)
@@ -366,8 +431,12 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     ratios = (max(float(rv.max()), float(sv.max())) * lam,
               max(float(ra.max()), float(sa.max())) * lam**2,
               max(float(rj.max()), float(sj.max())) * lam**3)
+    t_ratio = None
+    if tq is not None:
+        D, C, tmax = _torque_parts(tq, s, sd * lam, sdd * lam**2)
+        t_ratio = float((np.abs(D + C) / tmax).max())
     logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "
-                 "lambda %.4f, %.3f s, peak %.3f", L, N + 1, w * 1e3, rounds, lam, n * dt,
-                 max(ratios))
+                 "lambda %.4f, %.3f s, peak %.3f, torque %s", L, N + 1, w * 1e3, rounds, lam,
+                 n * dt, max(ratios), t_ratio)
     return TimeLaw(t=t, s=s, sd=sd * lam, sdd=sdd * lam**2, sddd=sddd * lam**3,
-                   ratios=ratios, scale=lam, iterations=rounds)
+                   ratios=ratios, scale=lam, iterations=rounds, torque_ratio=t_ratio)

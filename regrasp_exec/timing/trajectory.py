@@ -35,6 +35,8 @@ class Trajectory:
         interval_deviation: The same per interval between consecutive input samples
             (M-1,n) (a repeated sample's empty interval takes its neighbours'); None for
             point-to-point moves and the ruckig method.
+        torque_ratio: Timed with a torque bound: the peak planned |tau| / tau_max (the
+            bound's share of the effort limits); else None.
     """
 
     t: np.ndarray
@@ -52,6 +54,7 @@ class Trajectory:
     deviation: np.ndarray | None = None
     method: str = "ruckig"
     interval_deviation: np.ndarray | None = None
+    torque_ratio: float | None = None
 
 
 def _sanitize(q_path: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:

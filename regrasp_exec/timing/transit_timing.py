@@ -30,6 +30,7 @@ from .phases import (
     make_phase,
     path_error,
 )
+from .torque import torque_bound
 
 __all__ = ["BLEND_TOLERANCES", "ENTRY_RAD", "Lead", "retimed_transit"]
 
@@ -211,6 +212,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     from .retiming import retime_path
 
     r = robot
+    bound = torque_bound(r)  # nothing held: the fingers are open from the retreat on
     grip = r.spec.gripper
     opening = float(opening)
     w_prev = opening if lead is None else float(lead.opening)  # the retreat's, fully open
@@ -227,7 +229,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
         path = np.vstack([head, pts, A[1:]])
         k_pre = k_lead + len(pts) - 1
         tr = retime_path(path, r.v_max, r.a_max, r.j_max, corner=None,
-                         q_limits=(r.q_min, r.q_max))
+                         q_limits=(r.q_min, r.q_max), torque=bound)
         if np.any(tr.q < r.q_min) or np.any(tr.q > r.q_max):
             attempts.append(f"rounded {tol:.3g} rad: leaves the joint limits")
             continue
@@ -273,7 +275,7 @@ def retimed_transit(robot, gi, group, qs, opening, oMobj, check, transit_clearan
     # on the checked polyline, the fingers open while approaching.
     path = np.vstack([W, A[1:]])
     tr = retime_path(path, r.v_max, r.a_max, r.j_max, breaks=range(1, len(W)), corner=None,
-                     q_limits=(r.q_min, r.q_max))
+                     q_limits=(r.q_min, r.q_max), torque=bound)
     import logging
 
     logging.getLogger(__name__).debug("transit stops at its via points (%s)", "; ".join(attempts))
@@ -359,5 +361,6 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
         out.append(make_phase(r, name, g_i, grp, t, q, width,
                               np.broadcast_to(oM, (len(t), 4, 4)), c, err, stops=stops,
                               limit_fractions=lf, coverage=coverage_label(reps, uncovered),
-                              path_deviation=float(np.max(deviation))))
+                              path_deviation=float(np.max(deviation)),
+                              torque_fraction=torque_bound(r).effort_fraction(q, qd, qdd)))
     return out
