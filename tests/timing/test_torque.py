@@ -1,0 +1,94 @@
+"""The time law's torque bound (timing/torque.py, topp.py): a fast joint-2 swing of the
+stretched-out arm with a 1 kg box in the hand needs more than the effort limit when timed
+by velocity, acceleration and jerk alone, and stays under the bound when timed with it.
+The torques are recomputed here with Pinocchio's RNEA on the robot's own model with the
+box's inertia added at the TCP, not with the module's coefficients."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from regrasp_exec.timing.retiming import retime_path
+from regrasp_exec.timing.torque import TORQUE_SHARE, Payload, torque_bound
+
+from ..conftest import REPO
+
+MASS = 1.0
+EXTENTS = (0.10, 0.08, 0.20)
+# the box's centre 8 cm beyond the TCP along its approach axis, turned about it
+objMtcp = np.eye(4)
+objMtcp[:3, :3] = pin.rpy.rpyToMatrix(0.0, 0.0, 0.4)
+objMtcp[:3, 3] = objMtcp[:3, :3] @ np.array([0.0, 0.0, -0.08])
+
+
+def _rnea_with_box(robot, q, qd, qdd):
+    """Arm torques (T,7) of the samples, the box a rigid body at the TCP (Pinocchio here)."""
+    model = pin.Model(robot.model)
+    tcp = robot.model.frames[robot.tcp_frame_id]
+    tcpMobj = pin.SE3(np.linalg.inv(objMtcp))
+    ex = np.asarray(EXTENTS)
+    body = pin.Inertia.FromBox(MASS, *ex)  # about the box centre, box axes
+    model.appendBodyToJoint(tcp.parentJoint, body, tcp.placement * tcpMobj)
+    data = model.createData()
+    out = np.empty_like(q)
+    for k in range(len(q)):
+        qf, vf, af = pin.neutral(model), np.zeros(model.nv), np.zeros(model.nv)
+        qf[robot.arm_q_idx], vf[robot.arm_v_idx], af[robot.arm_v_idx] = q[k], qd[k], qdd[k]
+        out[k] = pin.rnea(model, data, qf, vf, af)[robot.arm_v_idx]
+    return out
+
+
+@pytest.fixture(scope="module")
+def fr3():
+    from regrasp_exec.kinematics.robots import load_robot
+    from regrasp_exec.plan.parse import load_robot_spec
+
+    return load_robot(load_robot_spec(REPO / "robots" / "fr3.yaml"))
+
+
+@pytest.mark.parametrize("which", ["panda", "fr3"])
+def test_torque_bound_keeps_rnea_under_the_effort_limit(which, panda, fr3):
+    robot = panda if which == "panda" else fr3
+    effort = np.asarray(robot.model.effortLimit)[robot.arm_v_idx]
+    np.testing.assert_allclose(effort, [87, 87, 87, 87, 12, 12, 12])  # both URDFs
+    qa = np.array([0.0, -0.3, 0.0, -0.5, 0.0, 1.6, 0.78])
+    qb = qa + np.array([0.8, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    P = np.linspace(qa, qb, 30)
+    lim = (robot.v_max, robot.a_max, robot.j_max)
+    free = retime_path(P, *lim)
+    payload = Payload.box(MASS, EXTENTS, objMtcp)
+    bounded = retime_path(P, *lim, torque=torque_bound(robot, payload))
+    r_free = np.abs(_rnea_with_box(robot, free.q, free.qd, free.qdd)) / effort
+    r_bound = np.abs(_rnea_with_box(robot, bounded.q, bounded.qd, bounded.qdd)) / effort
+    # without the bound joint 2 needs more than its 87 N m; with it, at most 90 % + 0.5 %
+    assert r_free[:, 1].max() > 1.0, r_free.max(axis=0)
+    assert r_bound.max() <= TORQUE_SHARE * 1.005, r_bound.max(axis=0)
+    # the samples' own finite differences give the same torques (the law is what is executed)
+    qd_fd = np.gradient(bounded.q, bounded.dt, axis=0)
+    qdd_fd = np.gradient(qd_fd, bounded.dt, axis=0)
+    r_fd = np.abs(_rnea_with_box(robot, bounded.q, qd_fd, qdd_fd)) / effort
+    assert r_fd[2:-2].max() <= TORQUE_SHARE * 1.01, r_fd.max(axis=0)
+    # slower only where it must be: faster than the free law slowed down uniformly until
+    # it keeps the same bound (tau = lambda^2 (tau_free - g) + g)
+    tau_free = _rnea_with_box(robot, free.q, free.qd, free.qdd)
+    g = _rnea_with_box(robot, free.q, 0 * free.qd, 0 * free.qdd)
+    D, room_hi, room_lo = tau_free - g, TORQUE_SHARE * effort - g, TORQUE_SHARE * effort + g
+    lam2 = np.min(np.where(D > 0, room_hi / np.maximum(D, 1e-12), room_lo / np.maximum(-D, 1e-12)))
+    uniform = free.duration / np.sqrt(min(lam2, 1.0))
+    assert free.duration < bounded.duration < uniform, (free.duration, bounded.duration, uniform)
+    assert bounded.torque_ratio == pytest.approx(r_bound.max() / TORQUE_SHARE, abs=0.01)
+    # the other limits still hold
+    for d, lim_k in ((bounded.qd, lim[0]), (bounded.qdd, lim[1]), (bounded.qddd, lim[2])):
+        assert np.all(np.abs(d) <= lim_k * 1.001)
+
+
+def test_torque_bound_without_payload_is_the_arm_alone(panda):
+    """Without a payload the bound is the arm's own; the box only adds torque in a static pose."""
+    q = np.array([[0.0, 0.9, 0.0, -0.4, 0.0, 1.6, 0.78]])
+    z = np.zeros_like(q)
+    alone = torque_bound(panda).torques(q, z, z)[0]
+    held = torque_bound(panda, Payload.box(MASS, EXTENTS, objMtcp)).torques(q, z, z)[0]
+    np.testing.assert_allclose(held, _rnea_with_box(panda, q, z, z)[0], atol=1e-9)
+    assert abs(held[1]) > abs(alone[1]) + 0.5 * MASS * 9.81 * 0.3  # the box's weight on joint 2
