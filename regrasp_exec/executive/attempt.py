@@ -103,6 +103,7 @@ class _Attempts:
         from ..grasps.grasp_order import screw_tcp_path
         from ..grasps.grasp_screen import exit_pose
         from ..grasps.hand_check import hand_path_hit
+        from ..grasps.torsion import torsion_capacity
         from ..motion.carry import plan_carry
         from ..motion.relax import relax_self_motion
         from ..motion.smoothing import smooth_self_motion
@@ -229,11 +230,15 @@ class _Attempts:
                 close_to=min(open_w, width + CLOSE_FROM_M), late=late)
             if isinstance(way_there, MotionFailure):
                 return way_there  # the fingers cannot change their opening for this grasp
+            fric = self.stages.plan.environment.friction
             carry = retimed_path(robot, "carry", gi, group, carry_q, width, None,
                                  clear_carry or None, carry_tcp, cand.objMtcp,
                                  recheck=check_carry, payload=Payload.box(
                                      self.stages.plan.object.mass, self.stages.obj.box.extents,
-                                     cand.objMtcp))
+                                     cand.objMtcp, torsion_capacity(
+                                         fric.gripper, self.grip.pad_radius,
+                                         self.grip.grasp_force),
+                                     (fric.table, self.stages.obj.table_height)))
             off = self._timed_carry_off(carry, group)
             if off is not None:
                 return off

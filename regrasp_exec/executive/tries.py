@@ -76,13 +76,22 @@ class _Tries:
         """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
         each followed by its turned twin."""
         from ..grasps.grasp_order import order_for_robot, with_flips
+        from ..grasps.torsion import prefer_holding, torsion_capacity
         from ..plan.screws import screw_displace
 
         carry_poses = [self.segs[group[0]].start_pose] + [
             screw_displace(self.segs[s].screw, self.segs[s].start_pose, f)
             for s in group for f in (0.5, 1.0)]
-        return with_flips(order_for_robot(opts, self.segs[group[0]].start_pose,
-                                          self.robot.oMbase, carry_poses))
+        ordered = order_for_robot(opts, self.segs[group[0]].start_pose, self.robot.oMbase,
+                                  carry_poses)
+        # those whose pads' torsion would not hold the object against the table's friction
+        # and its weight, behind the others (grasps/torsion.py)
+        st, fric = self.stages, self.stages.plan.environment.friction
+        ordered, _ = prefer_holding(ordered, carry_poses, st.obj.box.extents,
+                                    st.plan.object.mass, fric.table, st.obj.table_height,
+                                    torsion_capacity(fric.gripper, self.grip.pad_radius,
+                                                     self.grip.grasp_force))
+        return with_flips(ordered)
 
     def _grasps_to_try(self, group, opts, release: bool, can_split: bool) -> list:
         """The group's grasps in the order to try them, as many as may be tried

@@ -164,5 +164,6 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=coverage_label(reps, uncovered),
                       path_deviation=float(tr.deviation.max()),
-                      torque_fraction=bound.effort_fraction(tr.q, tr.qd, tr.qdd))
+                      torque_fraction=bound.effort_fraction(tr.q, tr.qd, tr.qdd),
+                      grip_fraction=bound.grip_fraction(tr.q, tr.qd, tr.qdd))
 

@@ -80,6 +80,8 @@ class Phase:
         path_deviation: Largest distance of the executed joint path from the checked one (rad).
         torque_fraction: Peak planned (inverse-dynamics) |tau| / effort limit over its
             joints, as the time law bounded it (:mod:`.torque`); None when not computed.
+        grip_fraction: Carrying: peak planned torque about the closing line (the held
+            object's gravity and inertia) / the pads' torsional capacity; else None.
     """
 
     name: str
@@ -99,6 +101,7 @@ class Phase:
     coverage: str = ""
     path_deviation: float | None = None
     torque_fraction: float | None = None
+    grip_fraction: float | None = None
 
     @property
     def duration(self) -> float:
@@ -127,6 +130,7 @@ class Phase:
             "collision_coverage": self.coverage,
             "path_deviation_rad": r_(self.path_deviation, 7),
             "peak_torque_fraction": r_(self.torque_fraction, 4),
+            "peak_grip_torsion_fraction": r_(self.grip_fraction, 4),
         }
         if self.failure is not None:
             d["failure"] = failure_dict(self.failure)

@@ -171,8 +171,9 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
         v, a, j: Joint limits (n,).
         share: Share of ``j`` for ``|q'''| sd^3``.
         xcap: Optional extra upper bound on ``x`` per grid point (N+1,).
-        torque: Optional ``(A, B, C, tau_max)``: ``|A u + B x + C| <= tau_max`` at the grid
-            points (A, B, C (N+1,n), :mod:`.torque`; tau_max (n,)).
+        torque: Optional ``(A, B, C, L, floor)``: ``|A u + B x + C| <= L`` at the grid
+            points (A, B, C, L (N+1,m), :mod:`.torque`; floor (m,)); where ``|C|`` alone
+            leaves less than ``floor`` of room, the room is ``floor``.
     """
     ad1, ad3 = np.abs(d1), np.abs(d3)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -186,11 +187,11 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
     lo = -np.concatenate([a, a])
     hi = -lo
     if torque is not None:
-        tA, tB, tC, tmax = torque
+        tA, tB, tC, tmax, floor = torque
         # the bound around the static torque: rest stays feasible where gravity alone
-        # would exceed it (then only motion that lowers the torque there is bounded)
-        t_hi = np.maximum(tmax - tC, 0.02 * tmax)
-        t_lo = np.minimum(-tmax - tC, -0.02 * tmax)
+        # would exceed it (then the dynamic torque keeps within ``floor``)
+        room_hi, room_lo = _torque_room(tC, tmax, floor)
+        t_hi, t_lo = room_hi, -room_lo
         e = np.concatenate([e, tA[:-1], tA[1:] + two[:, None] * tB[1:]], axis=1)
         f = np.concatenate([f, tB[:-1], tB[1:]], axis=1)
         lo = np.concatenate([np.broadcast_to(lo, (len(ds), len(lo))), t_lo[:-1], t_lo[1:]], axis=1)
@@ -333,35 +334,35 @@ def _joint_ratios(path, prof: Profile, t, v, a, j, tq=None):
     rt = None
     if tq is not None:
         D, C, tmax = _torque_parts(tq, s, sd, sdd)
-        hi, lo = _torque_room(C, tmax)
+        hi, lo = _torque_room(C, tmax, tq[5])
         rt = np.where(D > 0, D / hi, -D / lo).max(axis=1)
     return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt
 
 
-def _torque_room(C, tmax):
+def _torque_room(C, tmax, floor):
     """The room (both > 0) for the dynamic torque above and below the static one ``C``,
-    as :func:`topp_grid` bounds it."""
-    return np.maximum(tmax - C, 0.02 * tmax), np.maximum(tmax + C, 0.02 * tmax)
+    at least ``floor``, as :func:`topp_grid` bounds it."""
+    return np.maximum(tmax - C, floor), np.maximum(tmax + C, floor)
 
 
 def _torque_grid(torque, path, sg):
-    """``(sg, A, B, C, tau_max)`` of a :class:`.torque.TorqueBound` on the grid ``sg``."""
+    """``(sg, A, B, C, L, floor)`` of a :class:`.torque.TorqueBound` on the grid ``sg``."""
     q, d1, d2, _ = path.evaluate(sg)
-    A, B, C = torque.coefficients(q, d1, d2)
-    return sg, A, B, C, np.asarray(torque.tau_max, dtype=float)
+    A, B, C, L = torque.coefficients(q, d1, d2)
+    return sg, A, B, C, L, np.asarray(torque.floor, dtype=float)
 
 
 def _torque_parts(tq, s, sd, sdd):
-    """Dynamic and static torque (T,n) at path points ``s`` (interpolated linearly from the
-    grid) and the bound (n,)."""
-    sg, A, B, C, tmax = tq
+    """Dynamic torque, static torque and bound (T,m) each at path points ``s`` (interpolated
+    linearly from the grid)."""
+    sg, A, B, C, L, _ = tq
     i = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(sg) - 2)
     f = ((s - sg[i]) / np.maximum(sg[i + 1] - sg[i], 1e-300))[:, None]
 
     def at(X):
         return X[i] + f * (X[i + 1] - X[i])
 
-    return at(A) * sdd[:, None] + at(B) * (sd**2)[:, None], at(C), tmax
+    return at(A) * sdd[:, None] + at(B) * (sd**2)[:, None], at(C), at(L)
 
 
 def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
@@ -434,7 +435,7 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     t_ratio = None
     if tq is not None:
         D, C, tmax = _torque_parts(tq, s, sd * lam, sdd * lam**2)
-        t_ratio = float((np.abs(D + C) / tmax).max())
+        t_ratio = float((np.abs(D + C) / np.maximum(tmax, 1e-12)).max())  # the grip's too
     logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "
                  "lambda %.4f, %.3f s, peak %.3f, torque %s", L, N + 1, w * 1e3, rounds, lam,
                  n * dt, max(ratios), t_ratio)
