@@ -92,3 +92,55 @@ def test_torque_bound_without_payload_is_the_arm_alone(panda):
     held = torque_bound(panda, Payload.box(MASS, EXTENTS, objMtcp)).torques(q, z, z)[0]
     np.testing.assert_allclose(held, _rnea_with_box(panda, q, z, z)[0], atol=1e-9)
     assert abs(held[1]) > abs(alone[1]) + 0.5 * MASS * 9.81 * 0.3  # the box's weight on joint 2
+
+
+def _hand_torque_about_closing_line(robot, q, tcpMobj, mass, I_obj, dt):
+    """Newton-Euler of the held box from its own motion (finite differences of the forward
+    kinematics): the hand's torque on it about the closing line (the TCP's y axis), (T,)."""
+    from regrasp_exec.timing.phases import fk_tcp
+
+    T = fk_tcp(robot, q)
+    oMobj = T @ tcpMobj
+    c = oMobj[:, :3, 3]
+    a = np.gradient(np.gradient(c, dt, axis=0), dt, axis=0)
+    R = oMobj[:, :3, :3]
+    dR = np.gradient(R, dt, axis=0)
+    W = dR @ np.swapaxes(R, 1, 2)  # skew(omega), world
+    w = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+    alpha = np.gradient(w, dt, axis=0)
+    Iw = R @ I_obj @ np.swapaxes(R, 1, 2)
+    M_c = np.einsum("tij,tj->ti", Iw, alpha) + np.cross(w, np.einsum("tij,tj->ti", Iw, w))
+    F = mass * (a - np.array([0.0, 0.0, -9.81]))
+    M_p = M_c + np.cross(c - T[:, :3, 3], F)
+    return np.einsum("ti,ti->t", M_p, T[:, :3, 1])
+
+
+def test_grip_bound_keeps_the_torque_about_the_closing_line(panda):
+    """A box hanging 12 cm below the TCP of the hand pointing down, swung about the base
+    by joint 1: the torque the pads must hold about the closing line (Newton-Euler of the
+    box in the test, from the forward kinematics) exceeds the grip's bound when timed
+    without it, and stays under it when timed with it."""
+    from regrasp_exec.timing.torque import GRIP_SHARE
+
+    ex = (0.06, 0.06, 0.12)
+    objMtcp_ = np.eye(4)
+    objMtcp_[:3, 3] = [0.0, 0.0, -0.12]  # the box 12 cm below the TCP, along its approach
+    tcpMobj = np.linalg.inv(objMtcp_)
+    mass = 0.5
+    I_obj = np.diag([ex[1] ** 2 + ex[2] ** 2, ex[0] ** 2 + ex[2] ** 2, ex[0] ** 2 + ex[1] ** 2])
+    I_obj = I_obj * mass / 12.0
+    # the hand pointing down, its closing line radial: the swing's acceleration turns the box
+    qa = np.array([-0.8, -0.785, 0.0, -2.356, 0.0, 1.571, 2.356])
+    qb = qa + np.array([1.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    P = np.linspace(qa, qb, 30)
+    lim = (panda.v_max, panda.a_max, panda.j_max)
+    free = retime_path(P, *lim)
+    tau_free = _hand_torque_about_closing_line(panda, free.q, tcpMobj, mass, I_obj, free.dt)
+    cap = 1.0 * np.abs(tau_free).max()  # the bound (half of it) is half the free law's peak
+    bounded = retime_path(P, *lim, torque=torque_bound(
+        panda, Payload.box(mass, ex, objMtcp_, grip_torsion=cap)))
+    tau_b = _hand_torque_about_closing_line(panda, bounded.q, tcpMobj, mass, I_obj, bounded.dt)
+    assert np.abs(tau_free).max() > 1.9 * GRIP_SHARE * cap
+    assert np.abs(tau_b[3:-3]).max() <= GRIP_SHARE * cap * 1.03, (np.abs(tau_b).max(), cap)
+    # half the torque: slower where it accelerates (at most sqrt(2) there), not elsewhere
+    assert free.duration < bounded.duration < np.sqrt(2.0) * free.duration
