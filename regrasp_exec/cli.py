@@ -280,9 +280,10 @@ def _simulate_run(args, result, out: Path):
 
 def _after_run(args, result, paths: dict, sim=None) -> int:
     if args.dump_metric is not None:
-        from .executive import dump_metric
+        from .executive import RunOptions, dump_metric
 
-        dump_metric(result, args.dump_metric)
+        dump_metric(result, args.dump_metric,
+                    RunOptions(hand_metric=bool(getattr(args, "hand_metric", False))))
         paths["metric"] = args.dump_metric
     if args.html is not None:
         from .visualization import write_static_html

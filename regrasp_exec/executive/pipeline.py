@@ -15,7 +15,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..plan.parse import Plan, load_plan
-from .grasp_stages import cell_obstacles, grasp_stages, object_geometry
+from .grasp_stages import cell_obstacles, grasp_stages, metric_params, object_geometry
 from .options import METRIC_SOLVERS, RunOptions, RunResult, Stages
 from .planner import _MotionPlanner
 
@@ -231,17 +231,13 @@ def plan_motion(stages: Stages, options: RunOptions, leads: dict | None = None,
     return out
 
 
-def dump_metric(result: RunResult, path: str | Path) -> Path:
-    """Write the metric's inputs and raw eta per segment (DESIGN.md section 7, ``--dump-metric``)."""
-    from ..metric.grasp_metric import MetricParams
+def dump_metric(result: RunResult, path: str | Path, options: RunOptions | None = None) -> Path:
+    """Write the metric's inputs and raw eta per segment (DESIGN.md section 7, ``--dump-metric``),
+    with the parameters the run's metric used (``options.hand_metric``: the hand's pads)."""
     from ..metric.grasp_metric import dump_metric as _dump
 
     st = result.stages
-    plan = st.plan
-    grip = plan.robot.gripper
-    params = MetricParams(mass=plan.object.mass, mu=plan.environment.friction.gripper,
-                          e_r=grip.e_r, sigma=grip.sigma, f_max=grip.f_max,
-                          mu_env=plan.environment.friction.table)
+    params = metric_params(st.plan, options or RunOptions())
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     _dump(path, st.candidates, st.obj, st.segments, params, st.metric)
