@@ -281,11 +281,15 @@ def _physics(result, plan) -> dict | None:
     sim = simulate(result.report, result.trajectory, plan=plan)
     eta, eta_n = result.stages.metric.eta, result.stages.eta_n
     used = (result.report.get("motion") or {}).get("grasps_executed") or []
+
+    def smallest(values, g):
+        # segments the executive added (a pour's way back) have no metric row
+        rows = [s for s in g["segments"] if s < len(values)]
+        return round(float(min(values[s, g["cand_index"]] for s in rows)), 4) if rows else None
+
     return {**sim.to_report(), "detail": sim.detail,
-            "grasp_eta_n": [round(float(min(eta_n[s, g["cand_index"]] for s in g["segments"])), 4)
-                            for g in used],
-            "grasp_eta": [round(float(min(eta[s, g["cand_index"]] for s in g["segments"])), 4)
-                          for g in used],
+            "grasp_eta_n": [smallest(eta_n, g) for g in used],
+            "grasp_eta": [smallest(eta, g) for g in used],
             "tracking_error_m": round(sim.tracking_error_m, 6),
             "wall_time_s": round(sim.wall_time_s, 3)}
 
