@@ -25,7 +25,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "HAND_SLACK_M", "hand_pairs", "hand_path_hit", "rigid_with_tcp", "tcp_placements"
     ),
     "grasp_order": ("order_for_robot", "screw_tcp_path", "spread", "with_flips"),
-    "torsion": ("HOLD_SHARE", "prefer_holding", "table_torque", "torsion_capacity",
+    "torsion": ("HOLD_SHARE", "prefer_holding", "table_torques", "torsion_capacity",
                 "torsion_demand"),
     "reach": (
         "follow_grasps", "hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",

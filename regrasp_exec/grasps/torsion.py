@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HOLD_SHARE", "CONTACT_M", "prefer_holding", "table_torque", "torsion_capacity",
+__all__ = ["HOLD_SHARE", "CONTACT_M", "prefer_holding", "table_torques", "torsion_capacity",
            "torsion_demand"]
 
 HOLD_SHARE = 0.25
@@ -44,32 +44,36 @@ def _corners(extents) -> np.ndarray:
     return signs * 0.5 * np.asarray(extents, dtype=float)
 
 
-def table_torque(oMtcp: np.ndarray, oMobj: np.ndarray, extents, mass: float,
-                 mu_table: float, table_z: float) -> float:
+def table_torques(oMtcp: np.ndarray, oMobj: np.ndarray, extents, mass: float,
+                  mu_table: float, table_z: float) -> np.ndarray:
     """The largest torque (N m) the table's friction ``mu_table m g`` may put about the
-    closing line of the TCP ``oMtcp`` on the object at ``oMobj`` (a box of ``extents``, its
-    centre the object frame's origin): at the centre of its points within ``CONTACT_M`` of
-    the table, times their distance from the line; 0 where it does not touch the table."""
-    P = _corners(extents) @ oMobj[:3, :3].T + oMobj[:3, 3]
-    low = float(P[:, 2].min())
-    if low - table_z > CONTACT_M:
-        return 0.0
-    k = P[P[:, 2] <= low + CONTACT_M].mean(axis=0)
-    return mu_table * mass * G * float(np.linalg.norm(np.cross(oMtcp[:3, 1], k - oMtcp[:3, 3])))
+    closing line of each TCP ``oMtcp`` (K,4,4) on the object at ``oMobj`` (K,4,4; a box of
+    ``extents``, its centre the object frame's origin): at the centre of its corners within
+    ``CONTACT_M`` of the table, times their distance from the line; 0 where it does not
+    touch the table. (K,)"""
+    oMtcp, oMobj = np.asarray(oMtcp, dtype=float), np.asarray(oMobj, dtype=float)
+    P = np.einsum("kij,cj->kci", oMobj[:, :3, :3], _corners(extents)) + oMobj[:, None, :3, 3]
+    z = P[:, :, 2]
+    low = z.min(axis=1)
+    near = z <= low[:, None] + CONTACT_M
+    k = (P * near[..., None]).sum(axis=1) / near.sum(axis=1)[:, None]
+    lever = np.linalg.norm(np.cross(oMtcp[:, :3, 1], k - oMtcp[:, :3, 3]), axis=1)
+    return np.where(low - table_z <= CONTACT_M, mu_table * mass * G * lever, 0.0)
 
 
 def torsion_demand(objMtcp: np.ndarray, oMobjs, extents, mass: float, mu_table: float,
                    table_z: float) -> float:
     """The largest quasi-static torque (N m) about the closing line of the grasp ``objMtcp``
-    (4,4) over the object poses ``oMobjs`` (K,4,4): :func:`table_torque` plus the weight's
+    (4,4) over the object poses ``oMobjs`` (K,4,4): :func:`table_torques` plus the weight's
     torque about the line."""
-    worst = 0.0
-    for oMobj in np.asarray(oMobjs, dtype=float):
-        oMtcp = oMobj @ objMtcp
-        p, y = oMtcp[:3, 3], oMtcp[:3, 1]
-        weight = abs(float(np.cross(oMobj[:3, 3] - p, [0.0, 0.0, -mass * G]) @ y))
-        worst = max(worst, weight + table_torque(oMtcp, oMobj, extents, mass, mu_table, table_z))
-    return worst
+    oMobj = np.asarray(oMobjs, dtype=float)
+    if len(oMobj) == 0:
+        return 0.0
+    oMtcp = oMobj @ np.asarray(objMtcp, dtype=float)
+    r = oMobj[:, :3, 3] - oMtcp[:, :3, 3]
+    weight = np.abs(np.einsum("ki,ki->k", np.cross(r, [0.0, 0.0, -mass * G]), oMtcp[:, :3, 1]))
+    table = table_torques(oMtcp, oMobj, extents, mass, mu_table, table_z)
+    return float((weight + table).max())
 
 
 def prefer_holding(cands: list, oMobjs, extents, mass: float, mu_table: float, table_z: float,

@@ -160,10 +160,10 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
             uncovered = np.zeros_like(tr.deviation)
         # else: the bound with the deviation is too weak somewhere (a finger sliding out
         # a fraction of a millimetre from the object): the phase says it is not covered
+    effort, grip = bound.fractions(tr.q, tr.qd, tr.qdd)
     return make_phase(robot, name, gi, group, tr.t, tr.q, width, obj, c, err, stops=_stops(tr),
                       limit_fractions=limit_fraction_peaks(r, tr.q, tr.qd, tr.qdd, tr.qddd),
                       coverage=coverage_label(reps, uncovered),
                       path_deviation=float(tr.deviation.max()),
-                      torque_fraction=bound.effort_fraction(tr.q, tr.qd, tr.qdd),
-                      grip_fraction=bound.grip_fraction(tr.q, tr.qd, tr.qdd))
+                      torque_fraction=effort, grip_fraction=grip)
 

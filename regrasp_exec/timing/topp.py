@@ -191,6 +191,15 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
         # the bound around the static torque: rest stays feasible where gravity alone
         # would exceed it (then the dynamic torque keeps within ``floor``)
         room_hi, room_lo = _torque_room(tC, tmax, floor)
+        # rows the velocity and acceleration limits alone keep under the bound everywhere
+        # are left out (|u| <= (a + |q''| x) / |q'| for every joint, x <= the velocity's)
+        xhi = np.minimum(xv, xj)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uhi = np.where(ad1 > 1e-12, (a + np.abs(d2) * xhi[:, None]) / np.where(
+                ad1 > 1e-12, ad1, 1.0), np.inf).min(axis=1)
+            reach = np.abs(tA) * uhi[:, None] + np.abs(tB) * xhi[:, None]
+        keep = np.any(~(reach < 0.99 * np.minimum(room_hi, room_lo)), axis=0)
+        tA, tB, room_hi, room_lo = tA[:, keep], tB[:, keep], room_hi[:, keep], room_lo[:, keep]
         t_hi, t_lo = room_hi, -room_lo
         e = np.concatenate([e, tA[:-1], tA[1:] + two[:, None] * tB[1:]], axis=1)
         f = np.concatenate([f, tB[:-1], tB[1:]], axis=1)

@@ -157,35 +157,30 @@ class TorqueBound:
 
     def table_torque(self, q: np.ndarray) -> np.ndarray:
         """Per configuration (N,): the largest torque about the closing line that the
-        table's friction may put on the held object (:func:`grasps.torsion.table_torque`)."""
+        table's friction may put on the held object (:func:`grasps.torsion.table_torques`)."""
         import pinocchio as pin
 
-        from ..grasps.torsion import table_torque
+        from ..grasps.torsion import table_torques
 
         mu_t, table_z, extents, tcpMobj = self.table
         data = self.model.createData()
         qf = np.tile(self.q_full, (len(q), 1))
         qf[:, self.arm_q_idx] = q
-        out = np.zeros(len(q))
+        oMtcp = np.empty((len(q), 4, 4))
         for k in range(len(q)):
             pin.forwardKinematics(self.model, data, qf[k])
-            oMtcp = pin.updateFramePlacement(self.model, data, self.tcp_frame).homogeneous
-            out[k] = table_torque(oMtcp, oMtcp @ tcpMobj, extents, self.mass, mu_t, table_z)
-        return out
+            oMtcp[k] = pin.updateFramePlacement(self.model, data, self.tcp_frame).homogeneous
+        return table_torques(oMtcp, oMtcp @ tcpMobj, extents, self.mass, mu_t, table_z)
 
-    def effort_fraction(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
-        """Peak |tau| / effort limit of the motion over its samples and arm joints."""
+    def fractions(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+                  ) -> tuple[float, float | None]:
+        """The motion's peak |tau| / effort limit over its samples and arm joints, and its
+        peak torque about the closing line / ``grip_torsion`` (None without one)."""
+        n = len(self.arm_v_idx)
         if len(q) == 0:
-            return 0.0
-        n = len(self.arm_v_idx)
-        return float((np.abs(self.torques(q, qd, qdd)[:, :n]) / self.effort[:n]).max())
-
-    def grip_fraction(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float | None:
-        """Peak torque about the closing line / ``grip_torsion``; None without one."""
-        n = len(self.arm_v_idx)
-        if len(self.out_v_idx) == n or len(q) == 0:
-            return None
-        return float((np.abs(self.torques(q, qd, qdd)[:, n]) / self.effort[n]).max())
+            return 0.0, None
+        r = np.abs(self.torques(q, qd, qdd)) / self.effort
+        return float(r[:, :n].max()), (float(r[:, n].max()) if r.shape[1] > n else None)
 
 
 def torque_bound(robot, payload: Payload | None = None, opening: float = 0.0,

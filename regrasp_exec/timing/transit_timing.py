@@ -362,5 +362,5 @@ def _split_transit(r, gi, group, tr, k_lead, k_pre, opening, oMobj, rep_t, rep_a
                               np.broadcast_to(oM, (len(t), 4, 4)), c, err, stops=stops,
                               limit_fractions=lf, coverage=coverage_label(reps, uncovered),
                               path_deviation=float(np.max(deviation)),
-                              torque_fraction=torque_bound(r).effort_fraction(q, qd, qdd)))
+                              torque_fraction=torque_bound(r).fractions(q, qd, qdd)[0]))
     return out
