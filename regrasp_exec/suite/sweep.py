@@ -271,6 +271,14 @@ def _category(report: dict) -> str | None:
     return str(m.get("reason") or report.get("reason") or "infeasible")[:60]
 
 
+def grasp_metric_of(values: np.ndarray, grasp: dict) -> float | None:
+    """The smallest of ``values`` (S,N) (the metric per segment and candidate) over the
+    segments of an executed grasp (``report.json`` ``grasps_executed`` entry); segments the
+    executive added (a pour's way back) have no metric row and are left out (None: none)."""
+    rows = [s for s in grasp["segments"] if s < len(values)]
+    return round(float(min(values[s, grasp["cand_index"]] for s in rows)), 4) if rows else None
+
+
 def _physics(result, plan) -> dict | None:
     """The MuJoCo check of a feasible trial (None without a trajectory), with the metric of
     the grasps it used (smallest eta_n and raw eta over each group's segments)."""
@@ -281,15 +289,9 @@ def _physics(result, plan) -> dict | None:
     sim = simulate(result.report, result.trajectory, plan=plan)
     eta, eta_n = result.stages.metric.eta, result.stages.eta_n
     used = (result.report.get("motion") or {}).get("grasps_executed") or []
-
-    def smallest(values, g):
-        # segments the executive added (a pour's way back) have no metric row
-        rows = [s for s in g["segments"] if s < len(values)]
-        return round(float(min(values[s, g["cand_index"]] for s in rows)), 4) if rows else None
-
     return {**sim.to_report(), "detail": sim.detail,
-            "grasp_eta_n": [smallest(eta_n, g) for g in used],
-            "grasp_eta": [smallest(eta, g) for g in used],
+            "grasp_eta_n": [grasp_metric_of(eta_n, g) for g in used],
+            "grasp_eta": [grasp_metric_of(eta, g) for g in used],
             "tracking_error_m": round(sim.tracking_error_m, 6),
             "wall_time_s": round(sim.wall_time_s, 3)}
 

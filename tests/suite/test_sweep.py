@@ -297,3 +297,17 @@ def test_summary_counts_obstacle_certificates_apart_with_clutter():
     assert "| pivot3 | 4 | 2 | 1 | 1 | 2/3 (67 %) | 1 | 1-3 | 5.50 |" in md
     plain = summary_tables([{**r, "obstacles": 0} for r in recs])
     assert "of which by an obstacle" not in plain
+
+
+def test_grasp_metric_of_leaves_out_the_segments_the_executive_added():
+    """A pickup-pour's motion has one more segment (the way back) than the metric has rows:
+    the sweep's physics record takes the smallest over the segments that have one (it
+    crashed with an IndexError on every pour task of the held-out sweeps)."""
+    import numpy as np
+
+    from regrasp_exec.suite.sweep import grasp_metric_of
+
+    eta = np.array([[0.5, 0.9], [0.7, 0.2]])  # 2 segments x 2 candidates
+    assert grasp_metric_of(eta, {"segments": [0, 1, 2], "cand_index": 0}) == 0.5
+    assert grasp_metric_of(eta, {"segments": [1, 2], "cand_index": 1}) == 0.2
+    assert grasp_metric_of(eta, {"segments": [2], "cand_index": 1}) is None
