@@ -13,6 +13,7 @@ never a traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import sys
@@ -39,6 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=None, help="output folder (default out/<plan name>/)")
     r.add_argument("--no-motion", action="store_true", help="stop after the grasp partition")
     r.add_argument("--html", type=Path, default=None, help="write a self-contained 3-D HTML page")
+    r.add_argument("--no-report", action="store_true",
+                   help="write report.json and trajectory.npz only: no Markdown/HTML report, "
+                        "no plots (nothing waits for them)")
     r.add_argument("--view", action="store_true", help="serve the meshcat 3-D view on 127.0.0.1")
     r.add_argument("--port", type=int, default=7000, help="meshcat port for --view (default 7000)")
     r.add_argument("--dump-metric", type=Path, default=None, metavar="FILE.npz",
@@ -215,8 +219,9 @@ def _cmd_run(args) -> int:
         _sim_params(args)  # bad input stops the run before it is planned
     workers = _run_workers(args.workers)
 
-    # Started first: the plot workers import matplotlib while the plan is computed.
-    with PlotPool(2) as pool:
+    # Started first: the plot workers import matplotlib while the plan is computed
+    # (none with --no-report: no plot is drawn).
+    with contextlib.nullcontext() if args.no_report else PlotPool(2) as pool:
         from .executive import RunOptions, run_plan, write_outputs
 
         result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
@@ -224,7 +229,7 @@ def _cmd_run(args) -> int:
                                                 workers=workers, relax=args.relax,
                                                 hand_metric=args.hand_metric), pool=pool)
         out = args.out or Path("out") / result.plan.name
-        paths = write_outputs(result, out, pool=pool)
+        paths = write_outputs(result, out, pool=pool, human=not args.no_report)
     sim = None
     if args.simulate:
         sim = _simulate_run(args, result, out)

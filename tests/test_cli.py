@@ -94,3 +94,19 @@ def test_run_no_motion_report(tmp_path, capsys):
     for k in ("mass", "mu", "e_r", "sigma", "f_max", "mu_env", "screw_0", "translation_0",
               "env_points_0", "env_sliding_0", "com_0", "normals_0"):
         assert k in m
+
+
+def test_run_no_report_writes_json_only(tmp_path, capsys):
+    """--no-report: report.json (the same keys) and no human report, no plot; the human
+    report of an earlier run in the folder is removed (it would describe another run)."""
+    out = tmp_path / "o"
+    plan = str(REPO / "plans" / "cheezit_pivot3.yaml")
+    assert main(["run", plan, "--no-motion", "--out", str(out)]) == 0
+    assert (out / "report.md").is_file() and list(out.glob("metric_seg*.png"))
+    full = json.loads((out / "report.json").read_text())
+    capsys.readouterr()
+    assert main(["run", plan, "--no-motion", "--no-report", "--out", str(out)]) == 0
+    assert "report: " in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
+    rep = json.loads((out / "report.json").read_text())
+    assert set(rep) == set(full) and rep["partition"] == full["partition"]

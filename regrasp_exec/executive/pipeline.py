@@ -189,23 +189,33 @@ def object_sweep(stages: Stages):
                             points_body=stages.obj.points_body)
 
 
-def write_outputs(result: RunResult, out_dir: str | Path, pool=None) -> dict[str, Path]:
+def write_outputs(result: RunResult, out_dir: str | Path, pool=None,
+                  human: bool = True) -> dict[str, Path]:
     """Write report.json, the human report (Markdown, HTML, PNGs) and trajectory.npz into ``out_dir``.
 
     Args:
         result: The run.
         out_dir: Output folder (created).
         pool: A :class:`report.PlotPool` to draw the plots in parallel (optional).
+        human: Write the human report; False: report.json and trajectory.npz only (no
+            plot is drawn), and the human report of an earlier run in ``out_dir`` is
+            removed (it would not describe this one).
     """
-    from ..report.write import write_reports
+    from ..report.write import HUMAN_FILES, write_json, write_reports
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    pre = None
-    if pool is not None and result.early_plots is not None:
-        ticket, n = result.early_plots
-        pre = {f"metric_seg{s}.png": png for s, png in zip(range(n), pool.collect(ticket))}
-    paths = write_reports(out, result.report, result.artifacts, pool=pool, prerendered=pre)
+    if human:
+        pre = None
+        if pool is not None and result.early_plots is not None:
+            ticket, n = result.early_plots
+            pre = {f"metric_seg{s}.png": png for s, png in zip(range(n), pool.collect(ticket))}
+        paths = write_reports(out, result.report, result.artifacts, pool=pool, prerendered=pre)
+    else:
+        paths = {"json": write_json(out, result.report)}
+        for pattern in HUMAN_FILES:
+            for stale in out.glob(pattern):
+                stale.unlink()
     traj_path = out / "trajectory.npz"
     if result.trajectory is not None:
         keys = ("t", "q", "gripper", "phase", "object_pose")

@@ -114,6 +114,8 @@ class PlotPool:
 
     def __init__(self, workers: int = 2):
         import multiprocessing as mp
+        import queue
+        import threading
 
         ctx = mp.get_context("fork")
         self._conn, child = ctx.Pipe()
@@ -122,19 +124,44 @@ class PlotPool:
         self._proc.start()
         child.close()
         self._tickets = 0
+        # The batches go out on a thread of this process: the worker reads them only once
+        # matplotlib is imported, and a batch (the run's arrays, about 2 MB) is larger than
+        # the pipe's buffer, so a send from the caller would wait for that import.
+        self._outbox: queue.Queue = queue.Queue()
+        self._sent: list[BaseException] = []
+        self._sender = threading.Thread(target=self._send_all, daemon=True)
+        self._sender.start()
+
+    def _send_all(self) -> None:
+        while True:
+            msg = self._outbox.get()
+            if msg is None:
+                return
+            try:
+                self._conn.send(msg)
+            except BaseException as e:  # raised in the caller by collect
+                self._sent.append(e)
+                return
 
     def submit(self, art: RunArtifacts, calls: list[tuple[str, tuple]]) -> int:
         """Start drawing ``calls`` (plot function name, arguments); returns a ticket.
 
-        The pool draws while the caller goes on; :meth:`collect` waits for the results.
-        Tickets must be collected in the order they were submitted.
+        Returns at once: the batch is sent and drawn while the caller goes on;
+        :meth:`collect` waits for the results. Tickets must be collected in the order
+        they were submitted.
         """
-        self._conn.send((art, list(calls)))
+        self._outbox.put((art, list(calls)))
         self._tickets += 1
         return self._tickets
 
     def collect(self, ticket: int) -> list:
         """The results of a :meth:`submit` (paths, or PNG bytes for calls without a path), in order."""
+        while not self._conn.poll(0.05):
+            if self._sent:
+                raise RuntimeError("the plots could not be sent to the plot worker") \
+                    from self._sent[0]
+            if not self._proc.is_alive():
+                raise RuntimeError("the plot worker ended before it drew the plots")
         status, value = self._conn.recv()
         if status == "error":
             err, trace = value
@@ -146,6 +173,8 @@ class PlotPool:
         return self.collect(self.submit(art, calls))
 
     def close(self) -> None:
+        self._outbox.put(None)
+        self._sender.join(timeout=10)
         try:
             self._conn.send(None)
             self._conn.close()

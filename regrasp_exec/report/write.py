@@ -49,7 +49,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["GROUP_COLORS", "REGION_COLOR", "PlotPool", "RunArtifacts", "add_section",
            "add_simulation_section", "json_safe", "plot_group", "plot_joints", "plot_segment_metric", "plot_segmentation",
-           "segment_plot_calls", "write_reports"]
+           "segment_plot_calls", "write_json", "write_reports", "HUMAN_FILES"]
 
 
 def _target(call: tuple[str, tuple]) -> Path:
@@ -82,10 +82,8 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
-    safe = json_safe(report)
-    files["json"] = out / "report.json"
-    files["json"].write_text(json.dumps(safe, indent=2, allow_nan=False) + "\n")
     figures: list[tuple[str, Path]] = []
+    ticket = None
     if artifacts is not None:
         art = artifacts
         gam = report.get("gamma") or []
@@ -113,7 +111,7 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
         pre = prerendered or {}
         todo = [call for _, _, call in jobs if _target(call).name not in pre]
         if pool is not None:
-            pool.render(art, todo)
+            ticket = pool.submit(art, todo)  # drawn while report.json is written
         else:
             for call in todo:
                 draw_call(art, call)
@@ -123,6 +121,10 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
                 target.write_bytes(pre[target.name])
             files[key] = target
             figures.append((caption, target))
+    safe = json_safe(report)
+    files["json"] = _dump_json(out, safe)
+    if ticket is not None:
+        pool.collect(ticket)
     blocks = report_blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)
     files["md"] = out / "report.md"
     files["md"].write_text(render_md(blocks))
@@ -130,6 +132,23 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     files["html"].write_text(render_html(blocks))
     logger.info("wrote %d report files into %s", len(files), out)
     return files
+
+
+def write_json(out_dir: str | Path, report: dict) -> Path:
+    """Write ``report.json`` (the report made JSON-safe by :func:`json_safe`) into
+    ``out_dir``; returns its path."""
+    return _dump_json(Path(out_dir), json_safe(report))
+
+
+def _dump_json(out: Path, safe: dict) -> Path:
+    path = out / "report.json"
+    path.write_text(json.dumps(safe, indent=2, allow_nan=False) + "\n")
+    return path
+
+
+#: The files of the human report (:func:`write_reports`), beside report.json.
+HUMAN_FILES = ("report.md", "report.html", "metric_seg*.png", "group*.png", "joints*.png",
+               "segmentation.png")
 
 
 _EMPTY = RunArtifacts(
