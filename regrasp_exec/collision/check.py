@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import logging
 import math
+import operator
 import time
 from dataclasses import dataclass
 
@@ -61,6 +62,9 @@ __all__ = [
 
 SWEEP_DEPTH = 10
 """Bisections of an interval the swept bound may take before the path fails there."""
+_MIN_DISTANCE = operator.attrgetter("min_distance")
+CACHED_ROWS = 20000
+"""Configurations whose pair distances a scene keeps per set of pairs (about 0.6 kB each)."""
 COVERAGE = "swept-bound"
 """What :func:`check_path` guarantees between samples (see the module doc)."""
 
@@ -228,15 +232,31 @@ def check_path(
     req_pts = req_at(np.asarray(ats, dtype=float))
     reach = Rp.max(axis=0) if P else np.zeros(Rp.shape[1])
     n_act = len(active)
+    act_idx = np.asarray(pairs[:n_act], dtype=int)
+    n_results = len(results)
     q0_full = pin.neutral(model)
 
+    # The distances of a configuration computed before (by this check or an earlier one of
+    # the scene with the same pairs) are taken as they are.
+    known = scene.distance_rows.setdefault((bool(held), ot_active), {})
+
     def distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
+        key = qf.tobytes() + np.ascontiguousarray(oMo).tobytes()
+        row = known.get(key)
+        if row is not None:
+            return row
+        row = _distances(qf, oMo)
+        if len(known) < CACHED_ROWS:
+            known[key] = row
+        return row
+
+    def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
         pin.updateGeometryPlacements(model, data, gm, gd, qf)
         gd.oMg[oid] = pin.SE3(oMo)
         pin.computeDistances(gm, gd)
         out = np.empty(P)
-        for n, j in enumerate(pairs[:n_act]):
-            out[n] = results[j].min_distance
+        # every result read in one pass (faster than one index each), the active ones kept
+        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, results), float, n_results)[act_idx]
         if ot_active:
             ot_res.clear()
             out[-1] = coal.distance(object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]),

@@ -104,6 +104,7 @@ class CollisionScene:
         obstacle_ids: Their geometry ids (attached to the universe at their placement).
         robot_obstacle_pairs: Pair indices robot link vs obstacle (always checked).
         object_obstacle_pairs: Pair indices object vs obstacle (always checked).
+        distance_rows: The pair distances computed so far (see :func:`check.check_path`).
     """
 
     robot: Robot
@@ -125,6 +126,10 @@ class CollisionScene:
     obstacle_ids: tuple[int, ...] = ()
     robot_obstacle_pairs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     object_obstacle_pairs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    #: the pair distances :func:`check.check_path` computed, by the pairs checked and the
+    #: configuration (the planner checks many configurations again: a path with another
+    #: deviation, the same approach for another transit)
+    distance_rows: dict = field(default_factory=dict, repr=False, compare=False)
 
     def active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
         """Indices of the pairs that must not touch in this situation."""

@@ -301,3 +301,29 @@ def test_deviation_per_interval_counts_only_where_it_is(panda, scene):
     assert up.ok and up.swept_slack >= 0.0
     with pytest.raises(ValueError, match="per interval"):
         check_path(scene, path, 0.08, FAR, False, True, deviation=np.zeros((3, 7)))
+
+
+def test_distances_computed_before_are_reused_unchanged(panda):
+    """A path checked again on the same scene (another deviation, as the retiming does)
+    takes the pair distances of its configurations from the scene's rows: the same report
+    as the first check and as a fresh scene's, no configuration computed twice."""
+    zs = np.linspace(0.12, 0.03, 10)
+    path = np.array([ik(panda, pose([0.5, 0.05, z]), SEED) for z in zs])
+    scene_a = build_scene(panda, 0.0, box_corners([0.03, 0.06, 0.03]))
+    first = check_path(scene_a, path, 0.08, FAR, False, True, margin=0.002)
+    rows = sum(len(r) for r in scene_a.distance_rows.values())
+    assert rows == first.checked
+    again = check_path(scene_a, path, 0.08, FAR, False, True, margin=0.002, deviation=0.001)
+    # only the configurations the first check did not have (more bisections) are new
+    assert again.checked >= first.checked
+    assert sum(len(r) for r in scene_a.distance_rows.values()) == (
+        rows + again.checked - first.checked)
+    fresh = check_path(build_scene(panda, 0.0, box_corners([0.03, 0.06, 0.03])), path, 0.08,
+                       FAR, False, True, margin=0.002, deviation=0.001)
+    for rep in (first, again):
+        assert rep.ok and rep.min_clearance == fresh.min_clearance
+        assert rep.closest_pair == fresh.closest_pair
+    assert again.swept_slack == fresh.swept_slack and again.checked == fresh.checked
+    # other pairs (the object held): rows of their own
+    held = check_path(scene_a, path, 0.08, FAR, True, True, margin=0.002)
+    assert held.ok and len(scene_a.distance_rows) == 2
