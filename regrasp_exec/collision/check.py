@@ -128,6 +128,7 @@ def check_path(
     stop_at_first: bool = True,
     margin: float = 0.0,
     deviation: np.ndarray | float = 0.0,
+    reuse: bool = True,
 ) -> CollisionReport:
     """Check a joint path against self collision, the table and the object.
 
@@ -149,6 +150,11 @@ def check_path(
             the checked joint-space line; every requirement grows by the swept bound of it.
             A (T-1,7) array gives it per interval between consecutive input samples (a
             configuration at an input sample takes the larger of its two intervals).
+        reuse: Take the distances of a configuration from ``scene.distance_rows`` when an
+            earlier check computed them (and keep those computed here). coal's distances
+            depend on the queries before them by up to about 1e-6 m (the solver's warm
+            start), so a planner that must compute the same in a forked child clears the
+            rows where the child's work begins (``executive/attempt.py``).
 
     Returns:
         The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
@@ -238,7 +244,7 @@ def check_path(
 
     # The distances of a configuration computed before (by this check or an earlier one of
     # the scene with the same pairs) are taken as they are.
-    known = scene.distance_rows.setdefault((bool(held), ot_active), {})
+    known = scene.distance_rows.setdefault((bool(held), ot_active), {}) if reuse else {}
 
     def distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
         key = qf.tobytes() + np.ascontiguousarray(oMo).tobytes()

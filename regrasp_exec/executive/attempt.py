@@ -43,9 +43,11 @@ class SceneCheck:
 
     def __call__(self, qs, opening=None, **kwargs):
         opening = self.opening if opening is None else opening  # or one per sample
+        # not from the scene's distance rows: a retreat is checked again in a later try or
+        # after the last one, where those rows depend on which process computed which try
         return self.planner._check(np.asarray(qs), opening, self.oMobj, held=False,
                                    object_table_allowed=True, phase=self.phase,
-                                   segments=self.group, **kwargs)
+                                   segments=self.group, reuse=False, **kwargs)
 
     def __reduce__(self):
         return (_scene_check, (self.planner._token, self.opening, self.oMobj, self.phase,
@@ -111,6 +113,10 @@ class _Attempts:
         from ..timing.phases import CLOSE_FROM_M, OPEN_MARGIN_M
         from ..timing.transit_timing import Lead, retimed_transit
 
+        # A try reuses the pair distances of the configurations it checks again
+        # (collision.check_path ``reuse``), none of another try's: so it computes the same
+        # in this process and in a forked child (tries._Tries._speculate).
+        self.scene.distance_rows.clear()
         segs, robot = self.segs, self.robot
         width = float(cand.width)
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
