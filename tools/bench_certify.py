@@ -55,8 +55,7 @@ def _certify(st, robot, **kw):
 
     g = st.plan.robot.gripper
     return certify_task(robot, st.segments, st.candidates, st.regions,
-                        extents=st.obj.box.extents, finger_depth=g.finger_depth,
-                        max_opening=g.max_opening, **kw)
+                        extents=st.obj.box.extents, max_opening=g.max_opening, **kw)
 
 
 def _timed(st, robot, **kw):
@@ -209,7 +208,7 @@ def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
         if cert.kind == "unreachable" and cert.restarts:
             g = st.plan.robot.gripper
             chk = _Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
-                           g.finger_depth, g.max_opening, heavy, 1000 + k)
+                           g.max_opening, heavy, 1000 + k)
             found, near, best = _recheck(chk, cert.segment, cert.fraction, heavy, 1000 + k)
             refuted += found > 0
             close += found == 0 and near > 0
@@ -219,7 +218,7 @@ def suite(n: int, seed: int, heavy: int, shift: float = 0.0) -> None:
         if cert.kind == "unreachable_throughout":
             g = st.plan.robot.gripper
             chk = _Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
-                           g.finger_depth, g.max_opening, heavy, 1000 + k)
+                           g.max_opening, heavy, 1000 + k)
             held = _recheck_throughout(chk, cert.segment, np.linspace(0, 1, 5), heavy, 1000 + k)
             refuted += held > 0
             note = (f" [{'REFUTED' if held else 'holds'}: {heavy} restarts per cell, sign and "

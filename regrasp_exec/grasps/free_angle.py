@@ -43,7 +43,7 @@ from ..plan.screws import screw_displace
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table, hand_points, rotation_error
 
 __all__ = ["STEP_DEG", "FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
-           "grasp_pose", "lead_poses",
+           "grasp_pose", "holdable_cells", "lead_poses",
            "palm_admissible", "solve_free_angle", "table_admissible"]
 
 #: Width of an angle bin (deg): a bin is ruled out only as a whole (interval bound).
@@ -173,6 +173,32 @@ def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: f
                 z = a + b * cos + c * sin
                 hit = ((z + rh < top + margin - SLACK) & (z - rh > bottom)).any(axis=1)
                 out[k, s] &= ~hit
+    return out
+
+
+def holdable_cells(candidates, cells, extents, robot, poses, table: TableBox, margin: float,
+                   max_opening: float, step_deg: float = STEP_DEG,
+                   palm: np.ndarray | None = None) -> np.ndarray:
+    """(S,C) bool, a necessary condition for holding contact pair ``cells[c]`` with the object
+    at ``poses[s]`` (S,4,4): the pair is no wider than ``max_opening`` and some closing sign
+    and bin of approach angles about its closing line is admissible both for the object
+    (:func:`palm_admissible`) and for the table at that pose (:func:`table_admissible`).
+    Each bin is ruled out only as a whole, by a vertex of the hand's own collision meshes,
+    so a False is a collision of every grasp of the pair there, at every angle; no
+    finger-depth rule (the bounding-box depth is not a necessary condition: issue 26).
+    ``palm``: :func:`palm_admissible` of ``cells`` at ``step_deg``, when already known."""
+    cells = np.asarray(cells, dtype=int)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    out = np.zeros((len(poses), len(cells)), dtype=bool)
+    fits = np.asarray(candidates.width, dtype=float)[cells] <= max_opening + 1e-12
+    if not fits.any():
+        return out
+    sel = np.flatnonzero(fits)
+    adm = (palm_admissible(candidates, cells[sel], extents, robot, step_deg) if palm is None
+           else np.asarray(palm, dtype=bool)[sel])
+    for s, oMobj in enumerate(poses):
+        out[s, sel] = (adm & table_admissible(candidates, cells[sel], oMobj, robot, table, margin,
+                                              step_deg)).any(axis=(1, 2))
     return out
 
 

@@ -88,26 +88,15 @@ def certify_run(stages, motion) -> CertifyOutcome:
     """
     if not stages.partition.feasible:
         return CertifyOutcome(f"the grasp metric finds no partition: {stages.partition.reason}")
-    text = graspability_certificate(stages)
-    if text is not None:
-        return CertifyOutcome(text)
-    from ..collision.collision_scene import build_scene
-    from ..kinematics.robots import load_robot
-    from ..plan.screws import box_vertices
     from .certify import certify_task
 
-    plan = stages.plan
-    robot = load_robot(plan.robot, plan.robot_base.matrix())
-    scene = build_scene(robot, stages.obj.table_height,
-                        box_vertices(np.eye(4), stages.obj.box.extents))
-    table = scene_table_box(scene)
-    grip = plan.robot.gripper
+    ctx = _context(stages)
+    robot, grip, regions = ctx.robot, stages.plan.robot.gripper, ctx.regions
+    text = graspability_certificate(stages, ctx)
+    if text is not None:
+        return CertifyOutcome(text)
     failed = [i for i in (motion.failure.segments if motion is not None
                           and motion.failure is not None else ()) if i < len(stages.segments)]
-    # every cell that resists a segment's task (positive metric), in its region or not: a
-    # certificate on these holds for every grasp the metric allows
-    regions = positive_cells(stages.metric.eta, stages.candidates.supported)
-    ctx = _Context(robot, stages, regions, table, plan.robot.clearance_margin, grip.max_opening)
     checks: list[dict] = []
     left: list[str] = []  # why the reach checks certify nothing
     for i in sorted(set(failed)) or range(len(stages.segments)):
@@ -123,11 +112,28 @@ def certify_run(stages, motion) -> CertifyOutcome:
             continue
         return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
-                        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-                        max_opening=grip.max_opening, cells_name="cells of positive metric")
+                        extents=stages.obj.box.extents, max_opening=grip.max_opening,
+                        cells_name="cells of positive metric", holdable=ctx.holdable())
     if cert is None:
         return CertifyOutcome(None, "; ".join(left) or None, check=_check_report(checks))
     return _cross_checked(ctx, cert.segment, cert.text, checks)
+
+
+def _context(stages) -> _Context:
+    """The robot, the collision scene's table box and the cells of positive metric of a run."""
+    from ..collision.collision_scene import build_scene
+    from ..kinematics.robots import load_robot
+    from ..plan.screws import box_vertices
+
+    plan = stages.plan
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    scene = build_scene(robot, stages.obj.table_height,
+                        box_vertices(np.eye(4), stages.obj.box.extents))
+    # every cell that resists a segment's task (positive metric), in its region or not: a
+    # certificate on these holds for every grasp the metric allows
+    regions = positive_cells(stages.metric.eta, stages.candidates.supported)
+    return _Context(robot, stages, regions, scene_table_box(scene), plan.robot.clearance_margin,
+                    plan.robot.gripper.max_opening, {})
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,6 +146,31 @@ class _Context:
     table: object
     margin: float
     max_opening: float
+    _palm: dict  # cell -> its (2,K) palm_admissible at STEP_DEG, computed once
+
+    def palm(self, cells=None) -> np.ndarray:
+        """:func:`free_angle.palm_admissible` (C,2,K) of ``cells`` (default all) at
+        :data:`free_angle.STEP_DEG`: pose independent, so computed once per cell."""
+        from ..grasps.free_angle import palm_admissible
+
+        c = self.stages.candidates
+        cells = np.arange(len(c.axis)) if cells is None else np.asarray(cells, dtype=int)
+        new = np.array([k for k in cells.tolist() if k not in self._palm], dtype=int)
+        if len(new):
+            for k, a in zip(new.tolist(), palm_admissible(c, new, self.stages.obj.box.extents,
+                                                          self.robot, STEP_DEG)):
+                self._palm[k] = a
+        return np.array([self._palm[k] for k in cells.tolist()]).reshape(len(cells), 2, -1)
+
+    def holdable(self) -> np.ndarray:
+        """(N,) bool: the cells of positive metric of some segment no wider than the opening
+        that some bin keeps the hand out of the object's box at (pose independent)."""
+        c = self.stages.candidates
+        out = np.zeros(len(c.axis), dtype=bool)
+        cols = np.flatnonzero(self.regions.any(axis=0) & (np.asarray(c.width, dtype=float)
+                                                          <= self.max_opening + 1e-12))
+        out[cols] = self.palm(cols).any(axis=(1, 2))
+        return out
 
     def cells(self, i: int) -> np.ndarray:
         c = self.stages.candidates
@@ -241,7 +272,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict]) -> Cert
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 
-def graspability_certificate(stages) -> str | None:
+def graspability_certificate(stages, ctx: _Context | None = None) -> str | None:
     """A segment none of whose useful cells can be held where a grasp could begin.
 
     A cell is useful for segment i when its metric is positive: the grasp resists the
@@ -249,33 +280,40 @@ def graspability_certificate(stages) -> str | None:
     those, and a segment whose region cannot be held is executed with other useful
     cells: :func:`regions.holdable_regions`). The grasp that serves segment i is closed
     at the start of some segment j <= i (where its group begins). A cell that at every
-    such start pose is wider than the opening, deeper than the fingers reach along every
-    approach about its closing line, or puts a finger tip into the table at every
-    approach angle (the 15 deg samples each standing for the angles within 7.5 deg of it:
-    ``graspable_mask(..., continuous=True)``), cannot serve segment i. When that holds for every
-    useful cell of some segment, no grasp can do the task. The chain and partition
-    checks below use the useful cells in the same way.
+    such start pose is wider than the opening, or at every approach angle about its
+    closing line, with either closing sign, has a vertex of the hand's, fingers' or last
+    link's collision meshes inside the object's box or within the clearance margin of the
+    collision scene's table box (:func:`free_angle.holdable_cells`: bins of
+    :data:`free_angle.STEP_DEG`, each ruled out only as a whole), cannot serve segment i.
+    When that holds for every useful cell of some segment, no grasp can do the task. The
+    chain and partition checks below use the useful cells in the same way. (No
+    finger-depth rule: the bounding-box depth of :mod:`..grasps.approach_geometry` is the
+    planner's preference, not a necessary condition; issue 26.)
     """
-    from ..grasps.grasp_poses import APPROACH_STEP_DEG, graspable_mask
+    from ..grasps.free_angle import holdable_cells
     from ..metric.partition import minimal_partition
 
+    ctx = _context(stages) if ctx is None else ctx
     grip = stages.plan.robot.gripper
     starts = np.stack([s.start_pose for s in stages.segments])
-    ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
-                        stages.obj.table_height, grip.finger_depth, grip.max_opening,
-                        physical_only=True, continuous=True)
-    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
     useful = positive_cells(stages.metric.eta, stages.candidates.supported)
+    cols = np.flatnonzero(useful.any(axis=0))
+    ok = np.zeros(useful.shape, dtype=bool)
+    ok[:, cols] = holdable_cells(stages.candidates, cols, stages.obj.box.extents, ctx.robot,
+                                 starts, ctx.table, ctx.margin, grip.max_opening, STEP_DEG,
+                                 palm=ctx.palm(cols))
+    how = (f"wider than {grip.max_opening * 100:.0f} cm, or at every approach angle about its "
+           f"closing line, in both closing directions ({STEP_DEG:g} deg bins, each ruled out as "
+           f"a whole), puts a vertex of the hand, finger or last-link collision meshes inside "
+           f"the object's box or within {ctx.margin * 1e3:.0f} mm of the collision scene's "
+           f"table box")
+    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
     for i, seg in enumerate(stages.segments):
         region = useful[i]
         if region.any() and not (region & ever[i]).any():
             return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells whose "
                     f"metric is positive (that resist the task at all) can be held at the "
-                    f"start pose of any segment 0..{i}: "
-                    f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
-                    f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
-                    f"into the table, at every approach angle about its closing line (bins of "
-                    f"{APPROACH_STEP_DEG:.0f} deg, each bounded as a whole)")
+                    f"start pose of any segment 0..{i}: each is {how}")
     # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
     # the air), one grasp must hold it across the boundary: the segments on both sides
     # form a chain that one grasp serves, so their regions must share a cell.
@@ -300,8 +338,6 @@ def graspability_certificate(stages) -> str | None:
     phys = minimal_partition(useful, GAMMA_ANY, start_mask=ok)
     if not phys.feasible:
         return (f"no partition of the segments into groups that share a cell of positive "
-                f"metric that the fingers can hold at the group's first start pose (finger depth "
-                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table at some approach "
-                f"angle (bins of {APPROACH_STEP_DEG:.0f} deg, each bounded as a whole), any "
-                f"gamma > 0): {phys.reason}")
+                f"metric that can be held at the group's first start pose (a cell cannot "
+                f"when it is {how}; any gamma > 0): {phys.reason}")
     return None

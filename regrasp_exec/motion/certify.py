@@ -18,14 +18,14 @@ The relaxation, for a segment ``i`` and a sample ``f`` of it (the object at
   finger-depth-per-approach constraint is asked. So each cell and sign is a 5-D target
   (3 position, 2 axis);
 * the seven joints stay within ``[q_min, q_max]``;
-* the cell is reachable by the fingers at *some* approach perpendicular to the
-  contact line and is not wider than the gripper opens
-  (:func:`grasp_poses.reachable_by_fingers`, pose independent: the palm-clearance depth
-  ``h(-z) + z . mid`` below the bounding box, ``h`` its support function, is
-  non-negative and a sum of sinusoids of the approach angle between the angles where
-  a component of ``z`` changes sign, so concave there: its minimum over the continuum
-  of approaches is at one of those angles, the face normals for the axis-aligned
-  contact lines of :func:`grasp_metric.make_candidates`).
+* the cell is not wider than the gripper opens, and at *some* approach angle about the
+  contact line, with some closing sign, no vertex of the hand's, fingers' or last link's
+  collision meshes is inside the object's bounding box (:func:`free_angle.palm_admissible`,
+  pose independent: the circle in bins, each ruled out only as a whole). A cell that
+  fails this collides with the object at every approach, whatever the arm does. (Not
+  the bounding-box finger-depth rule of :mod:`..grasps.approach_geometry`: that is the
+  planner's preference, not a necessary condition; a grasp deeper than it can clear the
+  box, issue 26.)
 
 A sample is *certified* when no cell passes: every cell is either farther from the
 shoulder than a true bound of the arm's reach (:func:`arm_chain`, the triangle
@@ -38,8 +38,8 @@ is slow: such a sample is left undecided rather than certified). A *segment* is
 certified when every sample has a reachable cell but no cell with one closing sign is
 reachable at all of them: the grasp that holds the object through a segment keeps its
 cell and sign (the rotation about the line is still left free per sample). Also
-certified, without any kinematics: a segment whose region is empty, and one whose
-cells are all beyond the fingers' depth.
+certified, without any kinematics: a segment whose region is empty, and one none of whose
+cells can be held at any approach (too wide, or the hand in the box at every angle).
 
 The forward kinematics and the 5-D solver are :mod:`.axis_ik`'s (re-exported here):
 a batched numpy product over the arm's revolute chain taken from the Pinocchio model,
@@ -54,7 +54,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..grasps.grasp_poses import reachable_by_fingers
 from ..kinematics.axis_ik import (
     AXIS_TOL,
     CHUNK,
@@ -75,6 +74,9 @@ from ..plan.screws import screw_displace
 
 logger = logging.getLogger(__name__)
 
+#: Bins of the approach angle of the holdable-cell bound (deg).
+HOLD_STEP_DEG = 2.5
+
 __all__ = [
     "AXIS_TOL",
     "POS_TOL",
@@ -83,6 +85,7 @@ __all__ = [
     "Certificate",
     "arm_chain",
     "certify_task",
+    "holdable_anywhere",
     "chain_fk",
     "solve_axis",
     "solve_axis_batch",
@@ -128,21 +131,23 @@ class _Hit:
 class _Checker:
     """The samples of one task; remembers what it found (warm starts, candidates to track)."""
 
-    def __init__(self, robot, segments, candidates, regions, extents, finger_depth, max_opening,
-                 restarts, seed, cells_name="grasping region"):
+    def __init__(self, robot, segments, candidates, regions, extents, max_opening,
+                 restarts, seed, cells_name="grasping region", holdable=None):
         self.cells_name = cells_name
         self.chain = arm_chain(robot)
         self.segments = tuple(segments)
         self.regions = np.atleast_2d(np.asarray(regions, dtype=bool))
         supported = np.asarray(candidates.supported, dtype=bool)
-        self.fingers = reachable_by_fingers(candidates, extents, finger_depth, max_opening)
         self.region = self.regions & supported
+        self.fingers = (holdable_anywhere(robot, candidates, np.flatnonzero(self.region.any(axis=0)),
+                                          extents, max_opening)
+                        if holdable is None else np.asarray(holdable, dtype=bool))
         self.cells = self.region & self.fingers
         c = np.asarray(candidates.contacts_body, dtype=float)
         self.mid = 0.5 * (c[:, 0] + c[:, 1])
         u = c[:, 0] - c[:, 1]
         self.line = u / np.linalg.norm(u, axis=1, keepdims=True)
-        self.finger_depth, self.max_opening = finger_depth, max_opening
+        self.max_opening = max_opening
         self.restarts = int(restarts)
         self.random = _random_starts(self.chain, self.restarts, seed)
         self.warm: np.ndarray | None = None
@@ -159,9 +164,11 @@ class _Checker:
         if not self.cells[i].any():
             return Certificate(i, 0.0, "fingers", n_region, 0, (
                 f"segment {i} ({seg.kind}): none of the {n_region} cells of its {self.cells_name} "
-                f"is within the fingers' depth ({self.finger_depth * 1e3:.0f} mm below the "
-                "bounding box, from any approach perpendicular to the contact line) and the "
-                f"gripper's opening ({self.max_opening * 1e3:.0f} mm)"))
+                f"can be held: each is wider than the gripper's opening "
+                f"({self.max_opening * 1e3:.0f} mm) or, at every approach angle about its "
+                f"contact line in both closing directions ({HOLD_STEP_DEG:g} deg bins, each ruled "
+                "out as a whole), puts a vertex of the hand, finger or last-link collision "
+                "meshes inside the object's bounding box"))
         return None
 
     def _world(self, i: int, f: float, cells: np.ndarray):
@@ -192,8 +199,8 @@ class _Checker:
         n, n_region = int(self.cells[i].sum()), int(self.region[i].sum())
         if n == n_region:
             return f"the {n} contact lines of the segment's {self.cells_name}"
-        return (f"the {n} contact lines of the segment's {self.cells_name} that the fingers reach "
-                f"(of {n_region})")
+        return (f"the {n} contact lines of the segment's {self.cells_name} that the hand can "
+                f"hold at some approach (of {n_region})")
 
     def sample(self, i: int, f: float) -> Certificate | None:
         """Certificate for segment ``i`` at fraction ``f``, or None when some cell is reachable."""
@@ -298,10 +305,27 @@ class _Checker:
         return None
 
 
-def certify_task(robot, segments, candidates, regions, *, extents, finger_depth: float,
-                 max_opening: float, samples_per_segment: int = 5, restarts: int = 16,
+def holdable_anywhere(robot, candidates, cells, extents, max_opening: float) -> np.ndarray:
+    """(N,) bool over all candidates: True for the ``cells`` no wider than ``max_opening``
+    that some approach angle and closing sign keeps the hand's collision-mesh vertices out of
+    the object's box at (:func:`free_angle.palm_admissible`, bins of :data:`HOLD_STEP_DEG`):
+    pose independent, a necessary condition for holding the cell at all."""
+    from ..grasps.free_angle import palm_admissible
+
+    out = np.zeros(len(candidates.axis), dtype=bool)
+    cells = np.asarray(cells, dtype=int)
+    cells = cells[np.asarray(candidates.width, dtype=float)[cells] <= max_opening + 1e-12]
+    if len(cells):
+        out[cells] = palm_admissible(candidates, cells, extents, robot,
+                                     HOLD_STEP_DEG).any(axis=(1, 2))
+    return out
+
+
+def certify_task(robot, segments, candidates, regions, *, extents, max_opening: float,
+                 samples_per_segment: int = 5, restarts: int = 16,
                  hint: tuple[int, float] | None = None, seed: int = 0,
-                 cells_name: str = "grasping region") -> Certificate | None:
+                 cells_name: str = "grasping region",
+                 holdable: np.ndarray | None = None) -> Certificate | None:
     """An exhaustive check, to a stated resolution, that the task is infeasible for the robot.
 
     Every segment is checked (a failed carry of a group does not say which of its segments
@@ -316,7 +340,6 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
         candidates: The :class:`grasp_metric.Candidates` (body frame).
         regions: (S,N) bool grasping regions (:func:`regions.grasping_regions`).
         extents: (3,) the object's bounding-box extents (m).
-        finger_depth: Deepest contact below the approach face the fingers reach (m).
         max_opening: Largest gripper opening (m).
         samples_per_segment: Fractions ``linspace(0, 1, n)`` checked per segment.
         restarts: Seeded random restarts per cell and sign (the home configuration and the
@@ -324,6 +347,8 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
         hint: ``(segment, fraction)`` where the planner failed, checked first.
         seed: Seed of the random restarts.
         cells_name: What ``regions`` holds, for the certificate's text.
+        holdable: (N,) bool, the cells that can be held at some approach
+            (:func:`holdable_anywhere`, the default); a caller that has it passes it.
 
     Returns:
         The first :class:`Certificate` found, or None when some cell of every segment is
@@ -334,8 +359,8 @@ def certify_task(robot, segments, candidates, regions, *, extents, finger_depth:
         ValueError: A ``hint`` outside the segments or outside [0, 1].
     """
     t0 = time.perf_counter()
-    chk = _Checker(robot, segments, candidates, regions, extents, finger_depth, max_opening,
-                   restarts, seed, cells_name)
+    chk = _Checker(robot, segments, candidates, regions, extents, max_opening,
+                   restarts, seed, cells_name, holdable)
     S = len(chk.segments)
     fractions = [float(f) for f in np.linspace(0.0, 1.0, max(2, int(samples_per_segment)))]
     todo = [(i, f) for i in range(S) for f in fractions]

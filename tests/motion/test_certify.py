@@ -18,7 +18,6 @@ import pytest
 import yaml
 
 from regrasp_exec.executive import RunOptions, run_plan
-from regrasp_exec.grasps.grasp_poses import reachable_by_fingers
 from regrasp_exec.kinematics.ik import IKSettings, reach_bound, solve_pose
 from regrasp_exec.kinematics.robots import load_robot
 from regrasp_exec.motion import certify
@@ -58,14 +57,16 @@ def certify_stages(st, robot, **kw):
     g = st.plan.robot.gripper
     return certify.certify_task(
         robot, st.segments, st.candidates, st.regions, extents=st.obj.box.extents,
-        finger_depth=g.finger_depth, max_opening=g.max_opening, **kw)
+        max_opening=g.max_opening, **kw)
 
 
-def region_cells(st, segment: int) -> np.ndarray:
-    """The cells a certificate of ``segment`` covers: its region, supported, the fingers reach."""
+def region_cells(st, segment: int, robot) -> np.ndarray:
+    """The cells a certificate of ``segment`` covers: its region, supported, holdable at some
+    approach (the hand's vertices out of the box)."""
     g = st.plan.robot.gripper
-    return np.flatnonzero(st.regions[segment] & st.candidates.supported & reachable_by_fingers(
-        st.candidates, st.obj.box.extents, g.finger_depth, g.max_opening))
+    sel = st.regions[segment] & st.candidates.supported
+    return np.flatnonzero(sel & certify.holdable_anywhere(
+        robot, st.candidates, np.flatnonzero(sel), st.obj.box.extents, g.max_opening))
 
 
 def line_poses(st, segment: int, fraction: float, cell: int, signs=(1.0, -1.0),
@@ -88,10 +89,10 @@ def line_poses(st, segment: int, fraction: float, cell: int, signs=(1.0, -1.0),
     return np.array(out)
 
 
-def cell_poses(st, cert) -> np.ndarray:
-    """Full TCP poses (T,4,4) at the certified sample: every cell of the region the fingers
-    reach, the approach every 5 degrees about the closing line, both flips."""
-    cells = region_cells(st, cert.segment)
+def cell_poses(st, cert, robot) -> np.ndarray:
+    """Full TCP poses (T,4,4) at the certified sample: every cell of the region the hand can
+    hold, the approach every 5 degrees about the closing line, both flips."""
+    cells = region_cells(st, cert.segment, robot)
     assert len(cells) == cert.cells
     return np.concatenate([line_poses(st, cert.segment, cert.fraction, i) for i in cells])
 
@@ -165,7 +166,7 @@ def assert_no_motion(st, robot, cert, n_seeds: int = 20):
     5 degrees about the closing line and both flips, ``n_seeds`` + 1 starts each (72 x that
     many per cell and sign instead of the certificate's restarts + 1), then ``ik.solve_pose``
     with 200 random seeds at the cell nearest to the shoulder (two approaches per flip)."""
-    targets = cell_poses(st, cert)
+    targets = cell_poses(st, cert, robot)
     chain = certify.arm_chain(robot)
     found, q = dense_pose_search(chain, targets, n_seeds)
     for k in np.flatnonzero(found):  # a find would refute the certificate: show it with Pinocchio
@@ -231,28 +232,71 @@ def test_5d_ik_rejects_a_target_beyond_reach(panda):
     assert not sol.ok and sol.pos_error > 0.05
 
 
-def test_fingers_filter_is_exact_over_the_continuum_of_approaches():
-    """grasp_poses.reachable_by_fingers (the certificate's finger filter) equals a brute-force
-    sweep of the approach about the closing line every 0.5 degree: it dismisses no cell that
-    some approach reaches."""
-    from regrasp_exec.metric.grasp_metric import make_candidates
+def test_the_certificates_drop_no_cell_by_the_finger_depth_rule(panda, tmp_path):
+    """Issue 26's CheezIt witness grasp (contacts (0.435, +-0.03, 0.065), approach 50 deg
+    from straight down) clears the box by coal with this file's own placement of the hand,
+    yet its contacts are 15 mm below the nearest face: with the fingers' depth set to 5 mm
+    the bounding-box rule (``reachable_by_fingers``, ``graspable_mask``) drops the cell at
+    every start pose (the certificates used to). The certificates' cell filters
+    (certify_task's, graspability's) keep it."""
+    import dataclasses
 
-    ext = np.array([0.158, 0.06, 0.21])
-    cands = make_candidates(ext, np.zeros((0, 3)), 0.08, 0.01)
-    c = cands.contacts_body
-    mid, y = c.mean(axis=1), (c[:, 0] - c[:, 1]) / cands.width[:, None]
-    t = np.deg2rad(np.arange(0.0, 360.0, 0.5))[:, None]
-    depth = np.empty(len(c))
-    for i in range(len(c)):
-        a = np.eye(3)[int(np.argmin(np.abs(y[i])))]
-        z0 = np.cross(y[i], a) / np.linalg.norm(np.cross(y[i], a))
-        z = np.cos(t) * z0 + np.sin(t) * np.cross(y[i], z0)
-        depth[i] = (np.abs(z) @ (ext / 2) + z @ mid[i]).min()
-    for fd in (0.005, 0.02, 0.04):
-        got = reachable_by_fingers(cands, ext, fd, 0.08)
-        assert np.array_equal(got, depth <= fd + 1e-9)
-        assert 0 < got.sum() < len(got) or fd == 0.04
-    assert not reachable_by_fingers(cands, ext, 0.04, 0.05).any()  # 60 mm > 50 mm opening
+    import coal
+
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.grasps.grasp_poses import graspable_mask, reachable_by_fingers
+    from regrasp_exec.metric.regions import positive_cells
+    from regrasp_exec.motion import certificates
+    from regrasp_exec.plan.parse import load_plan
+
+    from ..grasps.test_free_angle import CHEEZIT_XXY, _hand_geometries, _tcp
+
+    p = tmp_path / "xxy.yaml"
+    p.write_text(yaml.safe_dump(CHEEZIT_XXY))
+    st = grasp_stages(load_plan(p), RunOptions(), {})
+    robot = st.plan.robot
+    st = dataclasses.replace(st, plan=dataclasses.replace(st.plan, robot=dataclasses.replace(
+        robot, gripper=dataclasses.replace(robot.gripper, finger_depth=0.005))))
+    c, ext, g = st.candidates, st.obj.box.extents, st.plan.robot.gripper
+    mid = np.asarray(c.contacts_body).mean(axis=1)
+    k = int(np.flatnonzero(np.all(np.abs(mid - [-0.065, 0.0, -0.04]) < 1e-6, axis=1)
+                           & (np.asarray(c.axis) == 1))[0])
+    # the witness: hand (not the fingers, which touch) apart from the box; every mesh of
+    # the hand and fingers 3 mm above the table (a 1.6 x 1.6 m slab under z = 0)
+    theta = np.arctan2(-0.643, 0.766) % (2 * np.pi)  # z_tcp = (0.766, 0, -0.643)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    table = coal.Transform3s(np.eye(3), np.array([0.3, 0.0, -0.05]))
+    clear = []
+    for sign in (1.0, -1.0):
+        M = st.segments[0].start_pose @ _tcp(c, k, sign, theta)
+        d_box, d_table = np.inf, np.inf
+        for geo, tMg, on_tcp in _hand_geometries(panda, float(c.width[k])):
+            G = M @ tMg
+            tf = coal.Transform3s(G[:3, :3].copy(), G[:3, 3].copy())
+            if on_tcp:
+                res.clear()
+                d_box = min(d_box, coal.distance(geo, tf, coal.Box(*ext), coal.Transform3s(
+                    st.segments[0].start_pose[:3, :3].copy(),
+                    st.segments[0].start_pose[:3, 3].copy()), req, res))
+            res.clear()
+            d_table = min(d_table, coal.distance(geo, tf, coal.Box(1.6, 1.6, 0.1), table, req,
+                                                 res))
+        clear.append(d_box > 0.0 and d_table > 0.003)
+    assert any(clear)
+    starts = np.stack([s.start_pose for s in st.segments])
+    useful = positive_cells(st.metric.eta, st.candidates.supported)
+    assert useful[0, k]
+    # the old rule: the cell dropped, and no useful cell of segment 0 left
+    assert not reachable_by_fingers(c, ext, g.finger_depth, g.max_opening)[k]
+    old = graspable_mask(c, starts, ext, st.obj.table_height, g.finger_depth, g.max_opening,
+                         physical_only=True, continuous=True)
+    assert not old[:, k].any()
+    # the certificates' filters keep it, and certify nothing on it
+    chk = certify._Checker(panda, st.segments, c, useful, ext, g.max_opening, 16, 0)
+    assert chk.cells[0, k]
+    ctx = certificates._context(st)
+    assert ctx.holdable()[k]
+    assert certificates.graspability_certificate(st, ctx) is None
 
 
 # ----------------------------------------------------------------------------- certified tasks
@@ -264,7 +308,7 @@ def test_far_away_task_is_certified_and_no_pose_is_reachable():
     cert = certify_stages(st, robot)
     assert cert is not None and cert.kind == "unreachable" and cert.segment == 0
     assert cert.restarts == 0 and "farther from the shoulder than the arm's reach" in cert.text
-    targets = cell_poses(st, cert)
+    targets = cell_poses(st, cert, robot)
     chain = certify.arm_chain(robot)
     assert np.all(np.linalg.norm(targets[:, :3, 3] - chain.shoulder, axis=1) > chain.reach)
     settings = IKSettings(n_random_seeds=200)
@@ -289,7 +333,7 @@ def test_pivot_that_tips_the_grasp_out_of_reach_is_certified_and_has_no_motion()
     # the start is reachable: the certificate is about the pivot, not about the place
     g = st.plan.robot.gripper
     chk = certify._Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
-                           g.finger_depth, g.max_opening, 16, 0)
+                           g.max_opening, 16, 0)
     assert chk.sample(0, 0.0) is None
     assert_no_motion(st, robot, cert)
     assert not run_plan(st.plan, RunOptions()).feasible
@@ -317,12 +361,12 @@ def test_slide_along_the_edge_of_the_workspace_no_cell_held_throughout():
     assert "0%, 25%, 50%, 75%, 100%" in cert.text
     g = st.plan.robot.gripper
     chk = certify._Checker(robot, st.segments, st.candidates, st.regions, st.obj.box.extents,
-                           g.finger_depth, g.max_opening, 16, 0)
+                           g.max_opening, 16, 0)
     fractions = np.linspace(0.0, 1.0, 5)
     assert all(chk.sample(0, f) is None for f in fractions)  # each sample alone is feasible
     # dense confirmation: every cell and flip has a sample where no pose is reached
     chain = certify.arm_chain(robot)
-    cells = region_cells(st, 0)
+    cells = region_cells(st, 0, robot)
     assert len(cells) == cert.cells
     for cell in cells:
         for sign in (1.0, -1.0):
@@ -338,12 +382,11 @@ def test_empty_region_and_unreachable_fingers_are_certified_without_kinematics(p
     regions[1] = False
     g = st.plan.robot.gripper
     kw = dict(extents=st.obj.box.extents, max_opening=g.max_opening)
-    cert = certify.certify_task(robot, st.segments, st.candidates, regions,
-                                finger_depth=g.finger_depth, **kw)
+    cert = certify.certify_task(robot, st.segments, st.candidates, regions, **kw)
     assert (cert.kind, cert.segment, cert.restarts) == ("no_region", 1, 0)
     assert "empty grasping region" in cert.text
-    cert = certify.certify_task(robot, st.segments, st.candidates, st.regions,
-                                finger_depth=0.001, **kw)
+    kw["max_opening"] = 0.001  # every cell wider than the opening
+    cert = certify.certify_task(robot, st.segments, st.candidates, st.regions, **kw)
     assert (cert.kind, cert.segment) == ("fingers", 0)
     assert f"none of the {int(st.regions[0].sum())} cells" in cert.text
 
