@@ -116,64 +116,131 @@ def _sinusoids(mid, y, eb, ec, pts):
 def palm_admissible(candidates, cells, extents, robot, step_deg: float = STEP_DEG,
                     half: float | None = None) -> np.ndarray:
     """(C,2,K) bool: some angle of the bin keeps every vertex rigid with the TCP (fingers at
-    the cell's width) out of the object's bounding box; axis 1 is the closing sign (+, -)."""
+    the cell's width) out of the object's bounding box; axis 1 is the closing sign (+, -).
+
+    The closing line is a body axis ``a`` through the box's faces, so a vertex's coordinate
+    along ``a`` does not change with the angle: a vertex farther than the half extent along
+    ``a`` is never inside; the others turn in the plane of the two other axes by at most
+    ``r`` times the half bin (``r`` their distance from the closing line)."""
     th = _bins(step_deg)
     cos, sin = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
     half = np.radians(step_deg) / 2 if half is None else half
+    cells = np.asarray(cells, dtype=int)
     mid, y0, eb, ec = _frames(candidates, cells)
     widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    axis = np.asarray(candidates.axis, dtype=int)[cells]
     ext = 0.5 * np.asarray(extents, dtype=float)
     out = np.ones((len(cells), 2, len(th)), dtype=bool)
-    for w in np.unique(widths):
-        pts, r = _hull_points(robot, float(w))
-        inner = (ext[None, :] - (r * half + SLACK)[:, None]).astype(np.float32)  # (V,3)
-        idx = np.flatnonzero(widths == w)
+    for w, ax in {(float(w_), int(a_)) for w_, a_ in zip(widths, axis)}:
+        pts_all, r_all = _hull_points(robot, w)
+        idx = np.flatnonzero((widths == w) & (axis == ax))
         for s, sign in enumerate((1.0, -1.0)):
+            # the coordinate along the closing axis: mid_a + sign * p_y, whatever the angle
+            along = mid[idx, ax][:, None] + sign * (y0[idx, ax][:, None] * pts_all[None, :, 1])
+            can = np.abs(along) < ext[ax] - SLACK  # (C,V)
+            keep = np.flatnonzero(can.any(axis=0))
+            if not len(keep):
+                continue
+            pts, r = pts_all[keep], r_all[keep]
+            inner = (ext[None, :] - (r * half + SLACK)[:, None]).astype(np.float32)  # (V,3)
             for a0 in range(0, len(idx), 32):
                 k = idx[a0:a0 + 32]
                 a, b, c = (v.astype(np.float32) for v in _sinusoids(mid[k], sign * y0[k], eb[k],
                                                                       ec[k], pts))
-                inside = np.ones(a.shape[:2] + (len(th),), dtype=bool)
+                inside = can[a0:a0 + 32][:, keep][..., None]
                 for d in range(3):
+                    if d == ax:
+                        continue
                     coord = (a[..., d, None] + b[..., d, None] * cos + c[..., d, None] * sin)
-                    inside &= np.abs(coord) < inner[None, :, d, None]
+                    inside = inside & (np.abs(coord) < inner[None, :, d, None])
                 out[k, s] &= ~inside.any(axis=1)
     return out
 
 
+_LOW: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _hull_vertices(robot, opening: float) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices of :func:`_hull_points` farthest along one of 500 directions (vertices of
+    their convex hull; the lowest point at any orientation is one, or near one): a subset
+    of the mesh vertices, each a point of the hand, so ruling a bin out by fewer points is
+    only weaker. And their distance from the closing line."""
+    key = (id(robot), round(float(opening), 4))
+    if key not in _LOW:
+        pts, r = _hull_points(robot, opening)
+        d = np.random.default_rng(0).normal(size=(500, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        v = np.unique(np.argmax(pts @ d.T, axis=0)) if len(pts) else np.zeros(0, int)
+        _LOW[key] = (pts[v], r[v])
+    return _LOW[key]
+
+
 def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: float,
-                     step_deg: float = STEP_DEG, half: float | None = None) -> np.ndarray:
+                     step_deg: float = STEP_DEG, half: float | None = None,
+                     need: np.ndarray | None = None) -> np.ndarray:
     """(C,2,K) bool: some angle of the bin keeps every vertex rigid with the TCP out of the
-    table box with its top raised by ``margin``, the object at ``oMobj``."""
+    table box with its top raised by ``margin``, the object at ``oMobj``. A vertex's height
+    is ``a + rho cos(theta - phi)``: it moves by at most ``rho`` times the half bin.
+    ``need`` (C,2) bool: only those rows are computed (the others are left True)."""
     th = _bins(step_deg)
-    cos, sin = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
+    cs = np.stack([np.cos(th), np.sin(th)]).astype(np.float32)  # (2,K)
     half = np.radians(step_deg) / 2 if half is None else half
+    cells = np.asarray(cells, dtype=int)
     mid, y0, eb, ec = _frames(candidates, cells)
     R, t = np.asarray(oMobj)[:3, :3], np.asarray(oMobj)[:3, 3]
     mid_w, y_w, eb_w, ec_w = mid @ R.T + t, y0 @ R.T, eb @ R.T, ec @ R.T
     widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
     c0, h = np.asarray(table.center, dtype=float), np.asarray(table.half, dtype=float)
-    top, bottom = c0[2] + h[2], c0[2] - h[2]
+    top, bottom = c0[2] + h[2] + margin - SLACK, c0[2] - h[2]
     out = np.ones((len(cells), 2, len(th)), dtype=bool)
+    need = np.ones((len(cells), 2), dtype=bool) if need is None else np.asarray(need, bool)
     for w in np.unique(widths):
-        pts, r = _hull_points(robot, float(w))
-        rh = (r * half).astype(np.float32)[None, :, None]
+        pts, _ = _hull_vertices(robot, float(w))
         idx = np.flatnonzero(widths == w)
         # only where the whole hand is above the table's footprint can a vertex be in the
         # table (elsewhere nothing is ruled out: sound, if weaker)
         reach = float(np.linalg.norm(pts, axis=1).max())
         over = np.all(np.abs(mid_w[idx, :2] - c0[:2]) < h[:2] - reach, axis=1)
-        low = mid_w[idx, 2] - reach < top + margin
+        low = mid_w[idx, 2] - reach < top
         idx = idx[over & low]
         for s, sign in enumerate((1.0, -1.0)):
-            for a0 in range(0, len(idx), 64):
-                k = idx[a0:a0 + 64]
-                a, b, c = (v[..., 2, None].astype(np.float32)
-                           for v in _sinusoids(mid_w[k], sign * y_w[k], eb_w[k], ec_w[k], pts))
-                z = a + b * cos + c * sin
-                hit = ((z + rh < top + margin - SLACK) & (z - rh > bottom)).any(axis=1)
-                out[k, s] &= ~hit
+            k = idx[need[idx, s]]
+            if not len(k):
+                continue
+            y = sign * y_w[k]
+            # height of TCP-frame point p: mid_z + p_y y_z + cos (p_x (y x eb)_z + p_z eb_z)
+            #                                             + sin (p_x (y x ec)_z + p_z ec_z)
+            yb, yc = np.cross(y, eb_w[k])[:, 2], np.cross(y, ec_w[k])[:, 2]
+            a = mid_w[k, 2][:, None] + y[:, 2][:, None] * pts[None, :, 1]
+            b = pts[None, :, 0] * yb[:, None] + pts[None, :, 2] * eb_w[k, 2][:, None]
+            c = pts[None, :, 0] * yc[:, None] + pts[None, :, 2] * ec_w[k, 2][:, None]
+            dz = (np.sqrt(b * b + c * c) * half).astype(np.float32)[..., None]
+            z = a.astype(np.float32)[..., None] + np.stack([b, c], -1).astype(np.float32) @ cs
+            hit = ((z + dz < top) & (z - dz > bottom)).any(axis=1)
+            out[k, s] &= ~hit
     return out
+
+
+def wrist_admissible(chain, P, U, Eb, Ec, step_deg: float = STEP_DEG) -> np.ndarray:
+    """(T,K) bool: some angle of the bin puts the last joint's origin within the arm's reach
+    of it from the shoulder (the sum of the joint offsets before it, the triangle
+    inequality). That origin is rigid with the TCP at ``o`` (TCP frame), so it turns on a
+    circle about the closing line and moves by at most its radius times the half bin."""
+    th = _bins(step_deg)
+    half = np.radians(step_deg) / 2
+    tcp = np.asarray(chain.tcp, dtype=float)
+    o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
+    reach7 = float(sum(np.linalg.norm(chain.placements[k, :3, 3])
+                       for k in range(1, len(chain.placements))))
+    U = np.asarray(U, dtype=float)
+    # origin(t) = P + o_y U + o_x x(t) + o_z z(t), z = cos eb + sin ec, x = U x z
+    base = np.asarray(P, dtype=float) + o[1] * U - chain.shoulder
+    vb = o[0] * np.cross(U, Eb) + o[2] * Eb
+    vc = o[0] * np.cross(U, Ec) + o[2] * Ec
+    pos = (base[:, None, :] + np.cos(th)[None, :, None] * vb[:, None, :]
+           + np.sin(th)[None, :, None] * vc[:, None, :])
+    rho = float(np.hypot(o[0], o[2]))
+    return np.linalg.norm(pos, axis=2) - rho * half <= reach7 + 1e-9
 
 
 def holdable_cells(candidates, cells, extents, robot, poses, table: TableBox, margin: float,
@@ -324,6 +391,9 @@ class FreeFollow:
         last: Index of the last pose looked at (where the last targets were lost).
         restarts, step_deg: The resolution.
         solves: Starting configurations solved in all.
+        by_bounds: (T,) ruled out by the bounds alone (the hand in the object or the table
+            at every angle of every bin left, or the arm out of reach), before any
+            inverse kinematics: a denser angle search would rule them out too.
     """
 
     cells: np.ndarray
@@ -336,32 +406,55 @@ class FreeFollow:
     restarts: int
     step_deg: float
     solves: int
+    by_bounds: np.ndarray | None = None
 
 
 def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
-                      seed: int = 0) -> FreeFollow:
+                      seed: int = 0, palm: np.ndarray | None = None) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
     (module docstring): the angle is fixed in the object's frame while the object is held,
-    so a bin must keep the hand out of the object and out of the table at every pose; the
+    so a bin must keep the hand out of the object and out of the table, and the last
+    joint's origin within the arm's reach (:func:`wrist_admissible`), at every pose; the
     inverse kinematics may take a different angle of those bins at each pose (a relaxation).
+    These bounds are checked at every pose first (the last pose first: a motion usually
+    ends farthest from where a grasp began), so a target they rule out costs no inverse
+    kinematics (``FreeFollow.by_bounds``). ``palm``: :func:`palm_admissible` of ``cells``
+    at ``step_deg`` when already known.
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
     C = len(cells)
-    _bins(step_deg)  # checks the step
+    K = len(_bins(step_deg))  # checks the step
     mid, y0, eb, ec = _frames(candidates, cells)
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
-    palm = palm_admissible(candidates, cells, extents, robot, step_deg)  # (C,2,K)
-    for oMobj in poses:
-        palm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg)
+    adm = (palm_admissible(candidates, cells, extents, robot, step_deg) if palm is None
+           else np.array(palm, dtype=bool).reshape(C, 2, K))  # (C,2,K)
     T = 2 * C
     t_cell = np.repeat(cells, 2)
     t_sign = np.tile([1.0, -1.0], C)
     t_row = np.repeat(np.arange(C), 2)
-    alive = palm.reshape(T, -1).any(axis=1)
+    adm = adm.reshape(T, K)
+    for j in [len(poses) - 1] + list(range(len(poses) - 1)):
+        need = adm.any(axis=1)
+        if not need.any():
+            break
+        oMobj = poses[j]
+        adm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg,
+                                need=need.reshape(C, 2)).reshape(T, K)
+        a = np.flatnonzero(adm.any(axis=1))
+        R, t = oMobj[:3, :3], oMobj[:3, 3]
+        P = mid[t_row[a]] @ R.T + t
+        U = (y0[t_row[a]] * t_sign[a, None]) @ R.T
+        far = np.linalg.norm(P - chain.shoulder, axis=1) > chain.reach
+        adm[a[far]] = False
+        ok = ~far
+        adm[a[ok]] &= wrist_admissible(chain, P[ok], U[ok], eb[t_row[a[ok]]] @ R.T,
+                                       ec[t_row[a[ok]]] @ R.T, step_deg)
+    alive = adm.any(axis=1)
+    by_bounds = ~alive
     exact = alive.copy()
     F = len(poses)
     angles = np.full((T, F), np.nan)
@@ -377,9 +470,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
             break
         R, t = oMobj[:3, :3], oMobj[:3, 3]
         P = mid[t_row[a]] @ R.T + t
-        far = np.linalg.norm(P - chain.shoulder, axis=1) > chain.reach
-        adm = palm.reshape(T, -1)[a]
-        adm[far] = False
+        bins = adm[a]
         U = (y0[t_row[a]] * t_sign[a, None]) @ R.T
         Eb, Ec = eb[t_row[a]] @ R.T, ec[t_row[a]] @ R.T
         ok = np.zeros(len(a), dtype=bool)
@@ -388,7 +479,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         # first the warm start (each target's previous solution) and home, then restarts
         w = np.where(np.isnan(warm[a]), chain.q_home, warm[a])
         for starts, its in ((None, PROBE_ITERATIONS), (rand, ITERATIONS)):
-            todo = np.flatnonzero(~ok & adm.any(axis=1))
+            todo = np.flatnonzero(~ok & bins.any(axis=1))
             if not len(todo):
                 break
             if starts is None:
@@ -401,7 +492,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
             for b in range(0, len(rows), step_rows):
                 r = rows[b:b + step_rows]
                 q, pos, rot, conv, near = solve_free_angle(
-                    chain, P[r], U[r], Eb[r], Ec[r], adm[r], Q0[b:b + step_rows], step_deg,
+                    chain, P[r], U[r], Eb[r], Ec[r], bins[r], Q0[b:b + step_rows], step_deg,
                     its, groups=r)
                 solves += len(r)
                 for k in np.flatnonzero(conv | near):
@@ -420,7 +511,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
             angles[a[ok], j] = np.mod(np.arctan2(np.einsum("bi,bi->b", zt, Ec[ok]),
                                                  np.einsum("bi,bi->b", zt, Eb[ok])), 2 * np.pi)
             qs[a[ok], j] = q_a[ok]
-    return FreeFollow(t_cell, t_sign, alive, exact, angles, qs, last, restarts, step_deg, solves)
+    return FreeFollow(t_cell, t_sign, alive, exact, angles, qs, last, restarts, step_deg, solves,
+                      by_bounds)
 
 
 def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:

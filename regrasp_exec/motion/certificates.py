@@ -110,7 +110,7 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"({int(follow.exact.sum())} converged, the others within "
                             f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad)")
             continue
-        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks)
+        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, max_opening=grip.max_opening,
                         cells_name="cells of positive metric", holdable=ctx.holdable())
@@ -186,15 +186,65 @@ class _Context:
         return np.array([screw_displace(seg.screw, seg.start_pose, float(f))
                          for f in CERT_FRACTIONS])
 
-    def follow(self, i: int, step_deg: float, restarts: int, seed: int):
+    def follow(self, i: int, step_deg: float, restarts: int, seed: int, cells=None):
         from ..grasps.free_angle import follow_free_angle
 
-        cells = self.cells(i)
+        cells = self.cells(i) if cells is None else np.asarray(cells, dtype=int)
         if not len(cells):
             return None
+        palm = self.palm(cells) if step_deg == STEP_DEG else None
         return follow_free_angle(self.robot, self.poses(i), self.stages.candidates, cells,
                                  self.stages.obj.box.extents, self.table, self.margin,
-                                 step_deg=step_deg, restarts=restarts, seed=seed)
+                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm)
+
+    def follow_shifted(self, i: int, restarts: int, seed: int):
+        """The follow of the contact pairs moved by a quarter cell along both face axes
+        from each cell of :meth:`cells` (4 per cell: pairs the grid does not hold), and
+        those pairs (:class:`_Pairs`)."""
+        from ..grasps.free_angle import follow_free_angle
+
+        pairs = _shifted_pairs(self.stages.candidates, self.cells(i), self.stages.obj.box.extents)
+        if not len(pairs.axis):
+            return None, pairs
+        return follow_free_angle(self.robot, self.poses(i), pairs, np.arange(len(pairs.axis)),
+                                 self.stages.obj.box.extents, self.table, self.margin,
+                                 step_deg=STEP_DEG, restarts=restarts, seed=seed), pairs
+
+
+@dataclass(frozen=True, eq=False)
+class _Pairs:
+    """Contact pairs as :func:`free_angle.follow_free_angle` reads them (body frame)."""
+
+    contacts_body: np.ndarray  # (N,2,3)
+    axis: np.ndarray  # (N,)
+    width: np.ndarray  # (N,)
+    of_cell: np.ndarray  # (N,) the candidate each was moved from
+
+
+def _shifted_pairs(candidates, cells, extents) -> _Pairs:
+    """Each contact pair of ``cells`` moved, both contacts together, by a quarter of the
+    cell's size along each of its face's two axes (4 pairs per cell: the grid's other
+    pairs within the cell, still on the two faces)."""
+    cells = np.asarray(cells, dtype=int)
+    ext = np.asarray(extents, dtype=float)
+    c = np.asarray(candidates.contacts_body, dtype=float)[cells]
+    axis = np.asarray(candidates.axis, dtype=int)[cells]
+    out = []
+    for a in np.unique(axis):
+        b, cc = [d for d in range(3) if d != a]
+        nb, nc = candidates.shape[int(a)]
+        sel = np.flatnonzero(axis == a)
+        for sb in (-1.0, 1.0):
+            for sc in (-1.0, 1.0):
+                d = np.zeros(3)
+                d[b], d[cc] = sb * ext[b] / nb / 4, sc * ext[cc] / nc / 4
+                out.append((c[sel] + d, np.full(len(sel), a), sel))
+    if not out:
+        return _Pairs(np.zeros((0, 2, 3)), np.zeros(0, int), np.zeros(0), np.zeros(0, int))
+    cb = np.concatenate([o[0] for o in out])
+    sel = np.concatenate([o[2] for o in out])
+    return _Pairs(cb, np.concatenate([o[1] for o in out]),
+                  np.asarray(candidates.width, dtype=float)[cells][sel], cells[sel])
 
 
 def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float) -> dict:
@@ -216,6 +266,11 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
 
     seg = ctx.stages.segments[i]
     c, h = np.asarray(ctx.table.center), np.asarray(ctx.table.half)
+    n_b = int(follow.by_bounds.sum()) if follow.by_bounds is not None else 0
+    gone = (f"{n_b} of the {len(follow.cells)} contact pairs and signs ruled out by the "
+            f"bounds before any inverse kinematics, a bin also when the last joint's origin is "
+            f"beyond the arm's reach from the shoulder at every angle of it"
+            + (f", the others gone at sample {follow.last}" if n_b < len(follow.cells) else ""))
     return (f"no grasp can follow segment {i} ({seg.kind}): each of the {len(follow.cells) // 2} "
             f"cells of positive metric no wider than the opening, in both closing directions, "
             f"at every approach angle about its closing line (the whole circle in "
@@ -224,51 +279,87 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
             f"within {ctx.margin * 1e3:.0f} mm of the collision scene's table box (centre "
             f"{c.round(3).tolist()} m, half sides {h.round(3).tolist()} m), at every angle of "
             f"the bin at some sample) has no inverse kinematics within the joint limits at "
-            f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, all "
-            f"gone at sample {follow.last}; the angle free within the bins left; the previous "
+            f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, "
+            f"{gone}; the angle free within the bins left; the previous "
             f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
             f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
             f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)")
 
 
-def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict]) -> CertifyOutcome:
-    """``text``, a would-be certificate on segment ``i``, after the cross-check: a denser
-    search (bins of :data:`CHECK_STEP_DEG`, :data:`CHECK_RESTARTS` restarts, another seed)
-    with the angle free, then the angles its solutions took tried fixed
+def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
+                   first=None) -> CertifyOutcome:
+    """``text``, a would-be certificate on segment ``i``, after the cross-check, a second
+    search the first did not do:
+
+    * the targets (contact pair and sign) the first search (``first``, a
+      :class:`free_angle.FreeFollow`; None: every target) ruled out only by the inverse
+      kinematics not converging, searched again with bins of :data:`CHECK_STEP_DEG`,
+      :data:`CHECK_RESTARTS` restarts and another seed (a target the bounds ruled out is
+      ruled out at any finer bin too: the bound of a sub-bin is only tighter);
+    * other contact pairs: each cell's pair moved by a quarter cell along both face axes
+      (:func:`_shifted_pairs`), followed like the first search (another seed);
+
+    then the angles the dense search's solutions took tried fixed
     (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
-    own seeds). A grasp found: not certified, the grasp a lead. A near miss only: not
-    certified (undecided). Nothing: certified, the text saying so."""
+    own seeds). A grasp found: not certified, the grasp a lead. A near miss, or a moved
+    pair left: not certified (undecided). Nothing: certified, the text saying so."""
     from ..grasps.free_angle import free_angle_leads
     from ..grasps.grasp_poses import grasp_from_pose
 
     st = ctx.stages
     t0 = time.perf_counter()
-    follow = ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7)
-    checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
-    if follow is None or not follow.alive.any():
-        what = (f"; cross-checked by a denser search that found none either ({CHECK_STEP_DEG:g} "
-                f"deg bins, {CHECK_RESTARTS} restarts, another seed)")
-        return CertifyOutcome(text + what, check=_check_report(checks))
-    t0 = time.perf_counter()
-    exact_cells = np.unique(follow.cells[follow.exact])
-    leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
-                             st.obj.box.extents, ctx.table, ctx.margin, want=8,
-                             restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
-    checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
-                   "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
-                   "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})
-    grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1, float(a))
-              for M, c, a in zip(leads.objMtcp, leads.cells, leads.angles)]
-    if grasps:
-        why = (f"the would-be certificate on segment {i} was refuted by the cross-check: "
-               f"{len(grasps)} grasps at one approach angle each follow the segment pointwise "
-               f"(e.g. contact pair {int(leads.cells[0])} at "
-               f"{np.degrees(leads.angles[0]):.0f} deg)")
+    if first is None:
+        redo = ctx.cells(i)
     else:
-        why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check "
-               f"left {int(follow.alive.sum())} contact pairs and signs reachable or nearly "
-               f"reachable at every sample ({int(follow.exact.sum())} converged), though none at "
-               f"one fixed angle it tried")
+        by_bounds = (first.by_bounds if first.by_bounds is not None
+                     else np.zeros(len(first.cells), dtype=bool))
+        redo = np.unique(first.cells[~first.alive & ~by_bounds])
+    follow = (ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7, cells=redo) if len(redo)
+              else None)
+    checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
+    t0 = time.perf_counter()
+    moved, pairs = ctx.follow_shifted(i, CERT_RESTARTS, seed=11)
+    checks.append(dict(_record("other pairs", i, moved, STEP_DEG, CERT_RESTARTS, t0),
+                       contact_pairs=len(pairs.axis)))
+    dense_left = follow is not None and follow.alive.any()
+    moved_left = moved is not None and moved.alive.any()
+    if not dense_left and not moved_left:
+        n_ik = 0 if follow is None else len(follow.cells)
+        what = (f"; cross-checked by a second search that found none either: the {n_ik} "
+                f"contact pairs and signs only the inverse kinematics had ruled out again "
+                f"({CHECK_STEP_DEG:g} deg bins, {CHECK_RESTARTS} restarts, another seed), and "
+                f"{len(pairs.axis)} other contact pairs (each cell's moved by a quarter cell "
+                f"along both face axes; {STEP_DEG:g} deg bins, {CERT_RESTARTS} restarts, "
+                f"another seed)")
+        return CertifyOutcome(text + what, check=_check_report(checks))
+    grasps = []
+    if dense_left:
+        t0 = time.perf_counter()
+        exact_cells = np.unique(follow.cells[follow.exact])
+        leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
+                                 st.obj.box.extents, ctx.table, ctx.margin, want=8,
+                                 restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
+        checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
+                       "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
+                       "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})
+        grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1,
+                                  float(a))
+                  for M, c, a in zip(leads.objMtcp, leads.cells, leads.angles)]
+        if grasps:
+            why = (f"the would-be certificate on segment {i} was refuted by the cross-check: "
+                   f"{len(grasps)} grasps at one approach angle each follow the segment "
+                   f"pointwise (e.g. contact pair {int(leads.cells[0])} at "
+                   f"{np.degrees(leads.angles[0]):.0f} deg)")
+        else:
+            why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check "
+                   f"left {int(follow.alive.sum())} contact pairs and signs reachable or nearly "
+                   f"reachable at every sample ({int(follow.exact.sum())} converged), though "
+                   f"none at one fixed angle it tried")
+    else:
+        why = (f"the would-be certificate on segment {i} was not confirmed: of the "
+               f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
+               f"searched, {int(moved.alive.sum())} (with a sign) stay reachable or nearly "
+               f"reachable at every sample ({int(moved.exact.sum())} converged)")
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 
