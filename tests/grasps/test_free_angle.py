@@ -96,6 +96,86 @@ def test_a_bin_ruled_out_by_the_object_collides_at_every_angle_of_it(panda, xxy_
         assert hit, (cells[r], s, np.degrees(theta))
 
 
+def test_a_bin_ruled_out_by_the_table_is_in_the_table_at_every_angle_of_it(panda, xxy_stages):
+    """table_admissible rules a bin out only when some point of the hand is in the table box
+    (its top raised by the margin) at every angle of it: coal finds the hand's or a
+    finger's mesh within the margin of the table box at angles drawn anywhere in such
+    bins, with the object tipped onto its edge (the end of segment 0's pivot)."""
+    from regrasp_exec.grasps.free_angle import TableBox, table_admissible
+
+    st = xxy_stages
+    c = st.candidates
+    oMobj = st.segments[0].end_pose
+    rng = np.random.default_rng(8)
+    low = np.flatnonzero((np.asarray(c.width) <= 0.08)
+                         & ((np.asarray(c.contacts_body).mean(axis=1) @ oMobj[:3, :3].T
+                             + oMobj[:3, 3])[:, 2] < 0.06))
+    cells = rng.choice(low, 12, replace=False)
+    step, margin = 10.0, 0.003
+    table = TableBox((0.3, 0.0, -0.05), (0.8, 0.8, 0.05))
+    adm = table_admissible(c, cells, oMobj, panda, table, margin, step_deg=step)
+    out = np.argwhere(~adm)
+    assert 0 < len(out) < adm.size
+    slab = coal.Box(1.6, 1.6, 0.1)
+    tf = coal.Transform3s(np.eye(3), np.array([0.3, 0.0, -0.05]))
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    geoms = {}
+    for r, s, k in out[rng.choice(len(out), min(40, len(out)), replace=False)]:
+        w = float(c.width[cells[r]])
+        hand = geoms.setdefault(w, _hand_geometries(panda, w))
+        theta = np.radians(step * k + rng.uniform(-step / 2, step / 2))
+        M = oMobj @ _tcp(c, cells[r], (1.0, -1.0)[s], theta)
+        d = np.inf
+        for g, tcpMg, _ in hand:
+            oMg = M @ tcpMg
+            res.clear()
+            d = min(d, coal.distance(g, coal.Transform3s(oMg[:3, :3], oMg[:3, 3]), slab, tf,
+                                     req, res))
+        assert d < margin, (cells[r], s, np.degrees(theta), d)
+
+
+def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
+    """wrist_admissible rules a bin out only when the last joint's origin (placed here from
+    Pinocchio's TCP frame placement) is farther from the first joint than the sum of the
+    joint offsets (Pinocchio's joint placements) at angles anywhere in the bin; and a bin
+    holding a configuration's own TCP orientation (Pinocchio's FK) is never ruled out."""
+    from regrasp_exec.grasps.free_angle import wrist_admissible
+    from regrasp_exec.kinematics.axis_ik import arm_chain
+
+    model = panda.model
+    jids = [model.getJointId(n) for n in panda.arm_joint_names]
+    reach7 = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in jids[1:])
+    shoulder = np.array(model.jointPlacements[jids[0]].translation)
+    j7Mtcp = model.frames[panda.tcp_frame_id].placement.homogeneous
+    rng = np.random.default_rng(3)
+    n, step = 60, 5.0
+    # targets: TCP points 0.6-1.1 m from the shoulder, random closing lines
+    d = rng.normal(size=(n, 3))
+    P = shoulder + d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.6, 1.1, (n, 1))
+    U = rng.normal(size=(n, 3))
+    U /= np.linalg.norm(U, axis=1, keepdims=True)
+    Eb = np.cross(U, rng.normal(size=(n, 3)))
+    Eb /= np.linalg.norm(Eb, axis=1, keepdims=True)
+    Ec = np.cross(U, Eb)
+    adm = wrist_admissible(arm_chain(panda), P, U, Eb, Ec, step)
+    out = np.argwhere(~adm)
+    assert 0 < len(out) < adm.size
+    for r, k in out[rng.choice(len(out), 50, replace=False)]:
+        t = np.radians(step * k + rng.uniform(-step / 2, step / 2))
+        z = np.cos(t) * Eb[r] + np.sin(t) * Ec[r]
+        M = np.eye(4)
+        M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(U[r], z), U[r], z, P[r]
+        o7 = (M @ np.linalg.inv(j7Mtcp))[:3, 3]
+        assert np.linalg.norm(o7 - shoulder) > reach7
+    lo, hi = panda.q_min, panda.q_max
+    qs = lo + rng.random((40, 7)) * (hi - lo)
+    T = np.array([panda.tcp_pose(q) for q in qs])
+    z = T[:, :3, 2]
+    adm = wrist_admissible(arm_chain(panda), T[:, :3, 3], T[:, :3, 1], z, np.cross(T[:, :3, 1], z),
+                           step)
+    assert adm[:, 0].all()  # theta = 0 is the configuration's own approach
+
+
 def test_the_table_box_comes_from_the_collision_scene(panda):
     """The certificate's table is the scene's (a table moved in the scene moves it)."""
     from regrasp_exec.collision.collision_scene import build_scene
