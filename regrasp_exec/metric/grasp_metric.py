@@ -284,10 +284,24 @@ def _evaluate_fast(
                 params=params,
             )
         )
+    from .metric_fast import FAILED
+
     sols = solve_batches(problems)
     for s, sol in enumerate(sols):
-        raise_on_failure(sol, f" of segment {s}")
         eta[s, idx] = sol.eta
+        bad = np.flatnonzero(sol.status == FAILED)
+        if bad.size:
+            # the batched interior point lost a few candidates (a step it could not take):
+            # those are solved again by the reference solver (IPOPT), one at a time
+            log.warning("fast metric failed on %d of %d candidates of segment %d: solved "
+                        "again with ipopt", bad.size, idx.size, s)
+            prob = problems[s]
+            try:
+                eta[s, idx[bad]] = solve_eta(
+                    prob["contacts"][bad], prob["normals"][bad], segments[s].screw, prob["com"],
+                    prob["env_points"], prob["env_sliding"], params, solver="ipopt")
+            except MetricError:
+                raise_on_failure(sol, f" of segment {s}")
     return eta, np.array([sol.time_s for sol in sols])
 
 
