@@ -12,10 +12,16 @@ closing line (the circle covered in bins, each ruled out as a whole by an interv
 table box and stays reachable over the segment; the 5-D relaxation of
 :func:`certify.certify_task`. The first three hold for every grasp the metric allows; the
 last two hold for the cells of positive metric and say their resolution (bins, samples,
-restarts, near-miss margin). A kinematic certificate is said only after a second, denser
-search (finer bins, three times the restarts, another seed) finds no grasp either
-(:func:`_cross_checked`); one it finds is handed to the planner as a lead, and the run is not
-certified. None found: the planner gave up (``certified: false``, and
+restarts, near-miss margin). The free-angle check rules a target out by sound bounds
+first (the hand in the object's box or the table box at every angle of a bin, the last
+joint's origin out of the arm's reach), then by inverse kinematics on what is left. A
+kinematic certificate is said only after a second search finds no grasp either
+(:func:`_cross_checked`): the targets only the inverse kinematics ruled out, again with
+finer bins, three times the restarts and another seed (a target the bounds ruled out is
+ruled out by any finer bin too), and other contact pairs (each cell's moved by a quarter
+cell along both face axes); a grasp it finds is handed to the planner as a lead, and the
+run is not certified. No check drops a cell by the bounding-box finger-depth rule (the
+planner's preference, not a necessary condition: issue 26). None found: the planner gave up (``certified: false``, and
 ``CertifyOutcome.not_certified`` says what the checks left).
 """
 
