@@ -179,14 +179,12 @@ def refute(plan_path: Path, segment: int, step_deg: float, n_seeds: int, seed: i
     rng = np.random.default_rng(seed)
     contacts = np.asarray(c.contacts_body, dtype=float)[cells]
     axis = np.asarray(c.axis)[cells]
-    box = coal.Box(*ext)
-    req, res = coal.DistanceRequest(), coal.DistanceResult()
     grasps, widths = [], []
     hands: dict = {}
     K = int(round(360.0 / step_deg))
     for m in range(len(cells)):
-        w = float(c.width[cells[m]])
-        geoms, _ = hands.setdefault(round(w, 4), _hand(robot, w))
+        w = round(float(c.width[cells[m]]), 4)
+        hands.setdefault(w, _hand(robot, w))
         y0 = (contacts[m, 0] - contacts[m, 1]) / np.linalg.norm(contacts[m, 0] - contacts[m, 1])
         b, cc = [k for k in range(3) if k != axis[m]]
         for sign in (1.0, -1.0):
@@ -196,51 +194,60 @@ def refute(plan_path: Path, segment: int, step_deg: float, n_seeds: int, seed: i
                 M = np.eye(4)
                 M[:3, 0], M[:3, 1], M[:3, 2] = np.cross(sign * y0, z), sign * y0, z
                 M[:3, 3] = contacts[m].mean(axis=0)
-                clear = True
-                for g, tMg, on_last in geoms:
-                    if not on_last:
-                        continue
-                    G = M @ tMg
-                    res.clear()
-                    if coal.distance(g, coal.Transform3s(G[:3, :3].copy(), G[:3, 3].copy()), box,
-                                     coal.Transform3s(), req, res) <= 0.0:
-                        clear = False
-                        break
-                if clear:
-                    grasps.append(M)
-                    widths.append(round(w, 4))
-    n_grasps = len(grasps)
+                grasps.append(M)
+                widths.append(w)
     grasps, widths = np.array(grasps).reshape(-1, 4, 4), np.array(widths)
+    seg = st.segments[segment]
+    oMobj = [screw_displace(seg.screw, seg.start_pose, float(f)) for f in np.linspace(0, 1, 11)]
+    # 1. the table at every sample (what needs no arm configuration)
     alive = np.ones(len(grasps), dtype=bool)
+    for oMo in oMobj:
+        oM = oMo @ grasps
+        for w, (_, v) in hands.items():
+            for s0 in range(0, len(grasps), 2000):
+                sel = np.flatnonzero(alive[s0:s0 + 2000] & (widths[s0:s0 + 2000] == w)) + s0
+                if not len(sel):
+                    continue
+                P = np.einsum("gij,vj->gvi", oM[sel, :3, :3], v) + oM[sel, None, :3, 3]
+                over = np.all(np.abs(P[..., :2] - t_c[:2]) <= t_h[:2], axis=2)
+                low = (P[..., 2] < top + margin) & (P[..., 2] > t_c[2] - t_h[2])
+                alive[sel] = ~(over & low).any(axis=1)
+    n_table = int(alive.sum())
+    # 2. the palm (the meshes on the last joint) apart from the object's box (coal)
+    box = coal.Box(*ext)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    for k in np.flatnonzero(alive):
+        for g, tMg, on_last in hands[widths[k]][0]:
+            if not on_last:
+                continue
+            G = grasps[k] @ tMg
+            res.clear()
+            if coal.distance(g, coal.Transform3s(G[:3, :3].copy(), G[:3, 3].copy()), box,
+                             coal.Transform3s(), req, res) <= 0.0:
+                alive[k] = False
+                break
+    n_palm = int(alive.sum())
+    # 3. the arm at every sample, the angle fixed, warm-started along the segment
     chain = _chain(robot)
     lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
     rand = lo + 0.02 * (hi - lo) + rng.random((n_seeds, 7)) * 0.96 * (hi - lo)
     warm = np.full((len(grasps), 7), np.nan)
-    seg = st.segments[segment]
-    for f in np.linspace(0.0, 1.0, 11):
-        oM = screw_displace(seg.screw, seg.start_pose, float(f)) @ grasps
-        for w, (_, v) in hands.items():
-            sel = np.flatnonzero(alive & (widths == w))
-            if not len(sel):
-                continue
-            P = np.einsum("gij,vj->gvi", oM[sel, :3, :3], v) + oM[sel, None, :3, 3]
-            over = np.all(np.abs(P[..., :2] - t_c[:2]) <= t_h[:2], axis=2)
-            low = (P[..., 2] < top + margin) & (P[..., 2] > t_c[2] - t_h[2])
-            alive[sel] = ~(over & low).any(axis=1)
+    for oMo in oMobj:
         a = np.flatnonzero(alive)
-        if len(a):
-            w0 = np.where(np.isnan(warm[a]), robot.spec.q_home, warm[a])
-            starts = np.concatenate([w0[:, None], np.broadcast_to(robot.spec.q_home, (len(a), 1, 7)),
-                                     np.broadcast_to(rand, (len(a),) + rand.shape)], axis=1)
-            ok = np.zeros(len(a), dtype=bool)
-            for s0 in range(0, len(a), 400):
-                part = slice(s0, s0 + 400)
-                ok[part], q = _ik(chain, oM[a[part]], starts[part], lo, hi)
-                warm[a[part][ok[part]]] = q[ok[part]]
-            alive[a] = ok
-        if not alive.any():
+        if not len(a):
             break
-    return {"pairs": len(cells), "grasps_palm_clear": n_grasps, "survivors": int(alive.sum()),
+        oM = oMo @ grasps[a]
+        w0 = np.where(np.isnan(warm[a]), robot.spec.q_home, warm[a])
+        starts = np.concatenate([w0[:, None], np.broadcast_to(robot.spec.q_home, (len(a), 1, 7)),
+                                 np.broadcast_to(rand, (len(a),) + rand.shape)], axis=1)
+        ok = np.zeros(len(a), dtype=bool)
+        for s0 in range(0, len(a), 400):
+            part = slice(s0, s0 + 400)
+            ok[part], q = _ik(chain, oM[part], starts[part], lo, hi)
+            warm[a[part][ok[part]]] = q[ok[part]]
+        alive[a] = ok
+    return {"pairs": len(cells), "grasps": len(grasps), "clear_of_table": n_table,
+            "palm_clear": n_palm, "survivors": int(alive.sum()),
             "seconds": round(time.perf_counter() - t0, 1)}
 
 
@@ -275,8 +282,9 @@ def main(argv=None) -> int:
         r = refute(plan, int(m.group(1)), a.step, a.seeds, 5)
         checked += 1
         refuted += r["survivors"] > 0
-        print(f"{plan.name[:55]:55s} segment {m.group(1)}: {r['pairs']} pairs, "
-              f"{r['grasps_palm_clear']} grasps with the palm clear, {r['survivors']} follow the "
+        print(f"{plan.name[:55]:55s} segment {m.group(1)}: {r['pairs']} pairs, {r['grasps']} "
+              f"grasps, {r['clear_of_table']} clear of the table at every sample, "
+              f"{r['palm_clear']} with the palm clear too, {r['survivors']} follow the "
               f"segment ({'REFUTED' if r['survivors'] else 'holds'}; {r['seconds']} s)", flush=True)
     print(f"{checked} free-angle certificates searched, {refuted} refuted")
     return 0
