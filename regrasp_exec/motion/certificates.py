@@ -258,6 +258,8 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
             "contact_pairs": 0 if follow is None else len(follow.cells) // 2,
             "solves": 0 if follow is None else int(follow.solves),
             "left": 0 if follow is None else int(follow.alive.sum()),
+            "ruled_out_by_bounds": (0 if follow is None or follow.by_bounds is None
+                                    else int(follow.by_bounds.sum())),
             "exact": 0 if follow is None else int(follow.exact.sum()),
             "time_s": round(time.perf_counter() - t0, 3)}
 
