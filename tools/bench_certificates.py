@@ -66,6 +66,8 @@ def main(argv=None) -> int:
               f"{rep.get('certified')!s:5s} certify {cost:7.2f} s (searches "
               f"{rows[-1][4]:6.2f} s) planner angle searches {rows[-1][5]:6.2f} s{again}",
               flush=True)
+        if not rep.get("certified") and check.get("not_certified"):
+            print(f"    not certified: {check['not_certified'][:200]}", flush=True)
     if costs:
         print(f"{len(costs)} certificates: mean {statistics.mean(costs):.2f} s, median "
               f"{statistics.median(costs):.2f} s, max {max(costs):.2f} s (wall, in the run)")
