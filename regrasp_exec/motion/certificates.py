@@ -12,10 +12,16 @@ closing line (the circle covered in bins, each ruled out as a whole by an interv
 table box and stays reachable over the segment; the 5-D relaxation of
 :func:`certify.certify_task`. The first three hold for every grasp the metric allows; the
 last two hold for the cells of positive metric and say their resolution (bins, samples,
-restarts, near-miss margin). A kinematic certificate is said only after a second, denser
-search (finer bins, three times the restarts, another seed) finds no grasp either
-(:func:`_cross_checked`); one it finds is handed to the planner as a lead, and the run is not
-certified. None found: the planner gave up (``certified: false``, and
+restarts, near-miss margin). The free-angle check rules a target out by sound bounds
+first (the hand in the object's box or the table box at every angle of a bin, the last
+joint's origin out of the arm's reach), then by inverse kinematics on what is left. A
+kinematic certificate is said only after a second search finds no grasp either
+(:func:`_cross_checked`): the targets only the inverse kinematics ruled out, again with
+finer bins, three times the restarts and another seed (a target the bounds ruled out is
+ruled out by any finer bin too), and other contact pairs (each cell's moved by a quarter
+cell along both face axes); a grasp it finds is handed to the planner as a lead, and the
+run is not certified. No check drops a cell by the bounding-box finger-depth rule (the
+planner's preference, not a necessary condition: issue 26). None found: the planner gave up (``certified: false``, and
 ``CertifyOutcome.not_certified`` says what the checks left).
 """
 
@@ -88,26 +94,15 @@ def certify_run(stages, motion) -> CertifyOutcome:
     """
     if not stages.partition.feasible:
         return CertifyOutcome(f"the grasp metric finds no partition: {stages.partition.reason}")
-    text = graspability_certificate(stages)
-    if text is not None:
-        return CertifyOutcome(text)
-    from ..collision.collision_scene import build_scene
-    from ..kinematics.robots import load_robot
-    from ..plan.screws import box_vertices
     from .certify import certify_task
 
-    plan = stages.plan
-    robot = load_robot(plan.robot, plan.robot_base.matrix())
-    scene = build_scene(robot, stages.obj.table_height,
-                        box_vertices(np.eye(4), stages.obj.box.extents))
-    table = scene_table_box(scene)
-    grip = plan.robot.gripper
+    ctx = _context(stages)
+    robot, grip, regions = ctx.robot, stages.plan.robot.gripper, ctx.regions
+    text = graspability_certificate(stages, ctx)
+    if text is not None:
+        return CertifyOutcome(text)
     failed = [i for i in (motion.failure.segments if motion is not None
                           and motion.failure is not None else ()) if i < len(stages.segments)]
-    # every cell that resists a segment's task (positive metric), in its region or not: a
-    # certificate on these holds for every grasp the metric allows
-    regions = positive_cells(stages.metric.eta, stages.candidates.supported)
-    ctx = _Context(robot, stages, regions, table, plan.robot.clearance_margin, grip.max_opening)
     checks: list[dict] = []
     left: list[str] = []  # why the reach checks certify nothing
     for i in sorted(set(failed)) or range(len(stages.segments)):
@@ -121,13 +116,30 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"({int(follow.exact.sum())} converged, the others within "
                             f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad)")
             continue
-        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks)
+        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
-                        extents=stages.obj.box.extents, finger_depth=grip.finger_depth,
-                        max_opening=grip.max_opening, cells_name="cells of positive metric")
+                        extents=stages.obj.box.extents, max_opening=grip.max_opening,
+                        cells_name="cells of positive metric", holdable=ctx.holdable())
     if cert is None:
         return CertifyOutcome(None, "; ".join(left) or None, check=_check_report(checks))
     return _cross_checked(ctx, cert.segment, cert.text, checks)
+
+
+def _context(stages) -> _Context:
+    """The robot, the collision scene's table box and the cells of positive metric of a run."""
+    from ..collision.collision_scene import build_scene
+    from ..kinematics.robots import load_robot
+    from ..plan.screws import box_vertices
+
+    plan = stages.plan
+    robot = load_robot(plan.robot, plan.robot_base.matrix())
+    scene = build_scene(robot, stages.obj.table_height,
+                        box_vertices(np.eye(4), stages.obj.box.extents))
+    # every cell that resists a segment's task (positive metric), in its region or not: a
+    # certificate on these holds for every grasp the metric allows
+    regions = positive_cells(stages.metric.eta, stages.candidates.supported)
+    return _Context(robot, stages, regions, scene_table_box(scene), plan.robot.clearance_margin,
+                    plan.robot.gripper.max_opening, {})
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,6 +152,31 @@ class _Context:
     table: object
     margin: float
     max_opening: float
+    _palm: dict  # cell -> its (2,K) palm_admissible at STEP_DEG, computed once
+
+    def palm(self, cells=None) -> np.ndarray:
+        """:func:`free_angle.palm_admissible` (C,2,K) of ``cells`` (default all) at
+        :data:`free_angle.STEP_DEG`: pose independent, so computed once per cell."""
+        from ..grasps.free_angle import palm_admissible
+
+        c = self.stages.candidates
+        cells = np.arange(len(c.axis)) if cells is None else np.asarray(cells, dtype=int)
+        new = np.array([k for k in cells.tolist() if k not in self._palm], dtype=int)
+        if len(new):
+            for k, a in zip(new.tolist(), palm_admissible(c, new, self.stages.obj.box.extents,
+                                                          self.robot, STEP_DEG)):
+                self._palm[k] = a
+        return np.array([self._palm[k] for k in cells.tolist()]).reshape(len(cells), 2, -1)
+
+    def holdable(self) -> np.ndarray:
+        """(N,) bool: the cells of positive metric of some segment no wider than the opening
+        that some bin keeps the hand out of the object's box at (pose independent)."""
+        c = self.stages.candidates
+        out = np.zeros(len(c.axis), dtype=bool)
+        cols = np.flatnonzero(self.regions.any(axis=0) & (np.asarray(c.width, dtype=float)
+                                                          <= self.max_opening + 1e-12))
+        out[cols] = self.palm(cols).any(axis=(1, 2))
+        return out
 
     def cells(self, i: int) -> np.ndarray:
         c = self.stages.candidates
@@ -155,15 +192,65 @@ class _Context:
         return np.array([screw_displace(seg.screw, seg.start_pose, float(f))
                          for f in CERT_FRACTIONS])
 
-    def follow(self, i: int, step_deg: float, restarts: int, seed: int):
+    def follow(self, i: int, step_deg: float, restarts: int, seed: int, cells=None):
         from ..grasps.free_angle import follow_free_angle
 
-        cells = self.cells(i)
+        cells = self.cells(i) if cells is None else np.asarray(cells, dtype=int)
         if not len(cells):
             return None
+        palm = self.palm(cells) if step_deg == STEP_DEG else None
         return follow_free_angle(self.robot, self.poses(i), self.stages.candidates, cells,
                                  self.stages.obj.box.extents, self.table, self.margin,
-                                 step_deg=step_deg, restarts=restarts, seed=seed)
+                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm)
+
+    def follow_shifted(self, i: int, restarts: int, seed: int):
+        """The follow of the contact pairs moved by a quarter cell along both face axes
+        from each cell of :meth:`cells` (4 per cell: pairs the grid does not hold), and
+        those pairs (:class:`_Pairs`)."""
+        from ..grasps.free_angle import follow_free_angle
+
+        pairs = _shifted_pairs(self.stages.candidates, self.cells(i), self.stages.obj.box.extents)
+        if not len(pairs.axis):
+            return None, pairs
+        return follow_free_angle(self.robot, self.poses(i), pairs, np.arange(len(pairs.axis)),
+                                 self.stages.obj.box.extents, self.table, self.margin,
+                                 step_deg=STEP_DEG, restarts=restarts, seed=seed), pairs
+
+
+@dataclass(frozen=True, eq=False)
+class _Pairs:
+    """Contact pairs as :func:`free_angle.follow_free_angle` reads them (body frame)."""
+
+    contacts_body: np.ndarray  # (N,2,3)
+    axis: np.ndarray  # (N,)
+    width: np.ndarray  # (N,)
+    of_cell: np.ndarray  # (N,) the candidate each was moved from
+
+
+def _shifted_pairs(candidates, cells, extents) -> _Pairs:
+    """Each contact pair of ``cells`` moved, both contacts together, by a quarter of the
+    cell's size along each of its face's two axes (4 pairs per cell: the grid's other
+    pairs within the cell, still on the two faces)."""
+    cells = np.asarray(cells, dtype=int)
+    ext = np.asarray(extents, dtype=float)
+    c = np.asarray(candidates.contacts_body, dtype=float)[cells]
+    axis = np.asarray(candidates.axis, dtype=int)[cells]
+    out = []
+    for a in np.unique(axis):
+        b, cc = [d for d in range(3) if d != a]
+        nb, nc = candidates.shape[int(a)]
+        sel = np.flatnonzero(axis == a)
+        for sb in (-1.0, 1.0):
+            for sc in (-1.0, 1.0):
+                d = np.zeros(3)
+                d[b], d[cc] = sb * ext[b] / nb / 4, sc * ext[cc] / nc / 4
+                out.append((c[sel] + d, np.full(len(sel), a), sel))
+    if not out:
+        return _Pairs(np.zeros((0, 2, 3)), np.zeros(0, int), np.zeros(0), np.zeros(0, int))
+    cb = np.concatenate([o[0] for o in out])
+    sel = np.concatenate([o[2] for o in out])
+    return _Pairs(cb, np.concatenate([o[1] for o in out]),
+                  np.asarray(candidates.width, dtype=float)[cells][sel], cells[sel])
 
 
 def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float) -> dict:
@@ -171,6 +258,8 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
             "contact_pairs": 0 if follow is None else len(follow.cells) // 2,
             "solves": 0 if follow is None else int(follow.solves),
             "left": 0 if follow is None else int(follow.alive.sum()),
+            "ruled_out_by_bounds": (0 if follow is None or follow.by_bounds is None
+                                    else int(follow.by_bounds.sum())),
             "exact": 0 if follow is None else int(follow.exact.sum()),
             "time_s": round(time.perf_counter() - t0, 3)}
 
@@ -185,6 +274,11 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
 
     seg = ctx.stages.segments[i]
     c, h = np.asarray(ctx.table.center), np.asarray(ctx.table.half)
+    n_b = int(follow.by_bounds.sum()) if follow.by_bounds is not None else 0
+    gone = (f"{n_b} of the {len(follow.cells)} contact pairs and signs ruled out by the "
+            f"bounds before any inverse kinematics, a bin also when the last joint's origin is "
+            f"beyond the arm's reach from the shoulder at every angle of it"
+            + (f", the others gone at sample {follow.last}" if n_b < len(follow.cells) else ""))
     return (f"no grasp can follow segment {i} ({seg.kind}): each of the {len(follow.cells) // 2} "
             f"cells of positive metric no wider than the opening, in both closing directions, "
             f"at every approach angle about its closing line (the whole circle in "
@@ -193,55 +287,91 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
             f"within {ctx.margin * 1e3:.0f} mm of the collision scene's table box (centre "
             f"{c.round(3).tolist()} m, half sides {h.round(3).tolist()} m), at every angle of "
             f"the bin at some sample) has no inverse kinematics within the joint limits at "
-            f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, all "
-            f"gone at sample {follow.last}; the angle free within the bins left; the previous "
+            f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, "
+            f"{gone}; the angle free within the bins left; the previous "
             f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
             f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
             f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)")
 
 
-def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict]) -> CertifyOutcome:
-    """``text``, a would-be certificate on segment ``i``, after the cross-check: a denser
-    search (bins of :data:`CHECK_STEP_DEG`, :data:`CHECK_RESTARTS` restarts, another seed)
-    with the angle free, then the angles its solutions took tried fixed
+def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
+                   first=None) -> CertifyOutcome:
+    """``text``, a would-be certificate on segment ``i``, after the cross-check, a second
+    search the first did not do:
+
+    * the targets (contact pair and sign) the first search (``first``, a
+      :class:`free_angle.FreeFollow`; None: every target) ruled out only by the inverse
+      kinematics not converging, searched again with bins of :data:`CHECK_STEP_DEG`,
+      :data:`CHECK_RESTARTS` restarts and another seed (a target the bounds ruled out is
+      ruled out at any finer bin too: the bound of a sub-bin is only tighter);
+    * other contact pairs: each cell's pair moved by a quarter cell along both face axes
+      (:func:`_shifted_pairs`), followed like the first search (another seed);
+
+    then the angles the dense search's solutions took tried fixed
     (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
-    own seeds). A grasp found: not certified, the grasp a lead. A near miss only: not
-    certified (undecided). Nothing: certified, the text saying so."""
+    own seeds). A grasp found: not certified, the grasp a lead. A near miss, or a moved
+    pair left: not certified (undecided). Nothing: certified, the text saying so."""
     from ..grasps.free_angle import free_angle_leads
     from ..grasps.grasp_poses import grasp_from_pose
 
     st = ctx.stages
     t0 = time.perf_counter()
-    follow = ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7)
-    checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
-    if follow is None or not follow.alive.any():
-        what = (f"; cross-checked by a denser search that found none either ({CHECK_STEP_DEG:g} "
-                f"deg bins, {CHECK_RESTARTS} restarts, another seed)")
-        return CertifyOutcome(text + what, check=_check_report(checks))
-    t0 = time.perf_counter()
-    exact_cells = np.unique(follow.cells[follow.exact])
-    leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
-                             st.obj.box.extents, ctx.table, ctx.margin, want=8,
-                             restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
-    checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
-                   "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
-                   "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})
-    grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1, float(a))
-              for M, c, a in zip(leads.objMtcp, leads.cells, leads.angles)]
-    if grasps:
-        why = (f"the would-be certificate on segment {i} was refuted by the cross-check: "
-               f"{len(grasps)} grasps at one approach angle each follow the segment pointwise "
-               f"(e.g. contact pair {int(leads.cells[0])} at "
-               f"{np.degrees(leads.angles[0]):.0f} deg)")
+    if first is None:
+        redo = ctx.cells(i)
     else:
-        why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check "
-               f"left {int(follow.alive.sum())} contact pairs and signs reachable or nearly "
-               f"reachable at every sample ({int(follow.exact.sum())} converged), though none at "
-               f"one fixed angle it tried")
+        by_bounds = (first.by_bounds if first.by_bounds is not None
+                     else np.zeros(len(first.cells), dtype=bool))
+        redo = np.unique(first.cells[~first.alive & ~by_bounds])
+    follow = (ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7, cells=redo) if len(redo)
+              else None)
+    checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
+    t0 = time.perf_counter()
+    moved, pairs = ctx.follow_shifted(i, CERT_RESTARTS, seed=11)
+    checks.append(dict(_record("other pairs", i, moved, STEP_DEG, CERT_RESTARTS, t0),
+                       contact_pairs=len(pairs.axis)))
+    dense_left = follow is not None and follow.alive.any()
+    moved_left = moved is not None and moved.alive.any()
+    if not dense_left and not moved_left:
+        n_ik = 0 if follow is None else len(follow.cells)
+        what = (f"; cross-checked by a second search that found none either: the {n_ik} "
+                f"contact pairs and signs only the inverse kinematics had ruled out again "
+                f"({CHECK_STEP_DEG:g} deg bins, {CHECK_RESTARTS} restarts, another seed), and "
+                f"{len(pairs.axis)} other contact pairs (each cell's moved by a quarter cell "
+                f"along both face axes; {STEP_DEG:g} deg bins, {CERT_RESTARTS} restarts, "
+                f"another seed)")
+        return CertifyOutcome(text + what, check=_check_report(checks))
+    grasps = []
+    if dense_left:
+        t0 = time.perf_counter()
+        exact_cells = np.unique(follow.cells[follow.exact])
+        leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
+                                 st.obj.box.extents, ctx.table, ctx.margin, want=8,
+                                 restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
+        checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
+                       "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
+                       "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})
+        grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1,
+                                  float(a))
+                  for M, c, a in zip(leads.objMtcp, leads.cells, leads.angles)]
+        if grasps:
+            why = (f"the would-be certificate on segment {i} was refuted by the cross-check: "
+                   f"{len(grasps)} grasps at one approach angle each follow the segment "
+                   f"pointwise (e.g. contact pair {int(leads.cells[0])} at "
+                   f"{np.degrees(leads.angles[0]):.0f} deg)")
+        else:
+            why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check "
+                   f"left {int(follow.alive.sum())} contact pairs and signs reachable or nearly "
+                   f"reachable at every sample ({int(follow.exact.sum())} converged), though "
+                   f"none at one fixed angle it tried")
+    else:
+        why = (f"the would-be certificate on segment {i} was not confirmed: of the "
+               f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
+               f"searched, {int(moved.alive.sum())} (with a sign) stay reachable or nearly "
+               f"reachable at every sample ({int(moved.exact.sum())} converged)")
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 
-def graspability_certificate(stages) -> str | None:
+def graspability_certificate(stages, ctx: _Context | None = None) -> str | None:
     """A segment none of whose useful cells can be held where a grasp could begin.
 
     A cell is useful for segment i when its metric is positive: the grasp resists the
@@ -249,33 +379,40 @@ def graspability_certificate(stages) -> str | None:
     those, and a segment whose region cannot be held is executed with other useful
     cells: :func:`regions.holdable_regions`). The grasp that serves segment i is closed
     at the start of some segment j <= i (where its group begins). A cell that at every
-    such start pose is wider than the opening, deeper than the fingers reach along every
-    approach about its closing line, or puts a finger tip into the table at every
-    approach angle (the 15 deg samples each standing for the angles within 7.5 deg of it:
-    ``graspable_mask(..., continuous=True)``), cannot serve segment i. When that holds for every
-    useful cell of some segment, no grasp can do the task. The chain and partition
-    checks below use the useful cells in the same way.
+    such start pose is wider than the opening, or at every approach angle about its
+    closing line, with either closing sign, has a vertex of the hand's, fingers' or last
+    link's collision meshes inside the object's box or within the clearance margin of the
+    collision scene's table box (:func:`free_angle.holdable_cells`: bins of
+    :data:`free_angle.STEP_DEG`, each ruled out only as a whole), cannot serve segment i.
+    When that holds for every useful cell of some segment, no grasp can do the task. The
+    chain and partition checks below use the useful cells in the same way. (No
+    finger-depth rule: the bounding-box depth of :mod:`..grasps.approach_geometry` is the
+    planner's preference, not a necessary condition; issue 26.)
     """
-    from ..grasps.grasp_poses import APPROACH_STEP_DEG, graspable_mask
+    from ..grasps.free_angle import holdable_cells
     from ..metric.partition import minimal_partition
 
+    ctx = _context(stages) if ctx is None else ctx
     grip = stages.plan.robot.gripper
     starts = np.stack([s.start_pose for s in stages.segments])
-    ok = graspable_mask(stages.candidates, starts, stages.obj.box.extents,
-                        stages.obj.table_height, grip.finger_depth, grip.max_opening,
-                        physical_only=True, continuous=True)
-    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
     useful = positive_cells(stages.metric.eta, stages.candidates.supported)
+    cols = np.flatnonzero(useful.any(axis=0))
+    ok = np.zeros(useful.shape, dtype=bool)
+    ok[:, cols] = holdable_cells(stages.candidates, cols, stages.obj.box.extents, ctx.robot,
+                                 starts, ctx.table, ctx.margin, grip.max_opening, STEP_DEG,
+                                 palm=ctx.palm(cols))
+    how = (f"wider than {grip.max_opening * 100:.0f} cm, or at every approach angle about its "
+           f"closing line, in both closing directions ({STEP_DEG:g} deg bins, each ruled out as "
+           f"a whole), puts a vertex of the hand, finger or last-link collision meshes inside "
+           f"the object's box or within {ctx.margin * 1e3:.0f} mm of the collision scene's "
+           f"table box")
+    ever = np.logical_or.accumulate(ok, axis=0)  # held at some start pose j <= i
     for i, seg in enumerate(stages.segments):
         region = useful[i]
         if region.any() and not (region & ever[i]).any():
             return (f"segment {i} ({seg.kind}): none of the {int(region.sum())} cells whose "
                     f"metric is positive (that resist the task at all) can be held at the "
-                    f"start pose of any segment 0..{i}: "
-                    f"each is wider than {grip.max_opening * 100:.0f} cm, deeper than the "
-                    f"fingers reach ({grip.finger_depth * 100:.0f} cm) or puts a finger tip "
-                    f"into the table, at every approach angle about its closing line (bins of "
-                    f"{APPROACH_STEP_DEG:.0f} deg, each bounded as a whole)")
+                    f"start pose of any segment 0..{i}: each is {how}")
     # Where the object can be neither let go nor put down (tilted on an edge, or tilted in
     # the air), one grasp must hold it across the boundary: the segments on both sides
     # form a chain that one grasp serves, so their regions must share a cell.
@@ -300,8 +437,6 @@ def graspability_certificate(stages) -> str | None:
     phys = minimal_partition(useful, GAMMA_ANY, start_mask=ok)
     if not phys.feasible:
         return (f"no partition of the segments into groups that share a cell of positive "
-                f"metric that the fingers can hold at the group's first start pose (finger depth "
-                f"{grip.finger_depth * 100:.0f} cm, finger tips above the table at some approach "
-                f"angle (bins of {APPROACH_STEP_DEG:.0f} deg, each bounded as a whole), any "
-                f"gamma > 0): {phys.reason}")
+                f"metric that can be held at the group's first start pose (a cell cannot "
+                f"when it is {how}; any gamma > 0): {phys.reason}")
     return None
