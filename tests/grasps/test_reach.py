@@ -147,20 +147,25 @@ def test_a_follow_of_the_same_cells_is_computed_once(panda, monkeypatch):
     assert len(calls) == 3
 
 
-def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
-    """A box pivoted away from the robot lies at x = 0.77 m: the reach check says no grasp of
-    segment 1's grasping region stays reachable over the segment. An independent solver
-    (ik.solve_pose, Gauss-Newton with continuation, 48 random seeds), on grasps with
-    approaches every 7.5 deg (twice as fine), confirms: none of them is reachable at both
-    samples where the check drops every grasp (0 % and 10 % of the segment). The task itself
-    is not impossible: cells of lower positive metric do follow the segment, and the run
-    plans its motion with them (it was once certified infeasible on the region alone)."""
+def test_the_sampled_reach_check_is_no_certificate(tmp_path):
+    """A box pivoted away from the robot lies at x = 0.77 m. The sampled reach check (15 deg
+    approaches) says no grasp of segment 1's grasping region follows the segment, and an
+    independent solver (ik.solve_pose, Gauss-Newton with continuation, 48 random seeds) on
+    grasps with approaches every 7.5 deg agrees at both samples where the check drops them all
+    (0 % and 10 % of the segment). Yet a grasp of that region does follow it, between the
+    samples: the planner's free-angle search (the approach angle as a continuum) finds it and
+    the run carries segment 1 with a cell of its region (this task was once certified
+    infeasible, then planned with cells outside the region). So the sampled check certifies
+    nothing (issue 26), and the motion passes the independent trajectory check."""
     import yaml
 
-    from regrasp_exec.executive import RunOptions, run_plan
+    from regrasp_exec.executive import RunOptions, run_plan, write_outputs
     from regrasp_exec.grasps.grasp_poses import body_grasps
+    from regrasp_exec.grasps.reach import unreachable_certificate
     from regrasp_exec.kinematics.robots import load_robot
     from regrasp_exec.plan.screws import screw_displace
+
+    from ..trajectory_check import check_trajectory, load_run
 
     plan = {"name": "far-pivot", "object": {
         "shape": "box", "size": [0.1525, 0.0648, 0.1908], "mass": 0.389,
@@ -172,19 +177,24 @@ def test_a_certificate_holds_under_a_denser_independent_search(tmp_path):
     p.write_text(yaml.safe_dump(plan))
     r = run_plan(p, RunOptions(motion=True))
     rep = r.report
-    assert r.feasible and "segment 1's region" in rep["partition_difference"]
-    assert "exhaustive reach check" in rep["partition_difference"]
+    assert r.feasible, rep["reason"]
     st = r.stages
     robot = load_robot(st.plan.robot, st.plan.robot_base.matrix())
     grip = st.plan.robot.gripper
-    from regrasp_exec.grasps.reach import unreachable_certificate
-
     cert = unreachable_certificate(
         robot, st.segments, st.candidates, st.regions, extents=st.obj.box.extents,
         finger_depth=grip.finger_depth, max_opening=grip.max_opening,
         table_height=st.obj.table_height, segment_indices=[1])
     assert cert is not None and cert.startswith("no grasp can follow segment 1"), cert
-    assert not np.any(st.regions_executed[1] & st.regions[1])  # executed with other cells
+    # segment 1 is carried with a cell of its own region, found by the free-angle search
+    (g1,) = [g for g in rep["motion"]["grasps_executed"] if 1 in g["segments"]]
+    assert st.regions[1][g1["cand_index"]]
+    assert any(s["group"] == [1] and s["found"] > 0 for s in rep["free_angle_searches"])
+    write_outputs(r, tmp_path / "out")
+    report, traj = load_run(tmp_path / "out")
+    check = check_trajectory(report, traj)
+    assert check.ok, check.summary()
+    # the grasps at 7.5 deg steps of the region: none reachable at both samples
     seg = st.segments[1]
     starts = np.stack([st.segments[j].start_pose for j in range(2)])
     G, _ = body_grasps(st.candidates, st.regions[1] & st.candidates.supported,
