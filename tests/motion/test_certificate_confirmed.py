@@ -1,48 +1,29 @@
 """A certificate of the free-angle reach check, confirmed by a search that shares no code
-with it: its own forward kinematics (the joint placements read from the Pinocchio model,
-composed here), its own damped least squares, its own random approach angles, its own
+with it: the outside search's forward kinematics (tools/refute_certificates.py: the joint
+placements read from the Pinocchio model, composed there), its own damped least squares, its own random approach angles, its own
 hand and table test (the collision meshes' vertices placed by Pinocchio here)."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pinocchio as pin
 
-
-def _chain(robot):
-    model = robot.model
-    jids = [model.getJointId(n) for n in robot.arm_joint_names]
-    placements = np.array([model.jointPlacements[j].homogeneous for j in jids])
-    axes = []
-    for j in jids:
-        name = model.joints[j].shortname()
-        axes.append({"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}[name])
-    tcp = model.frames[robot.tcp_frame_id].placement.homogeneous
-    return placements, np.array(axes), tcp
+from ..conftest import REPO
 
 
-def _rot(axis, q):
-    c, s = np.cos(q), np.sin(q)
-    R = np.zeros(q.shape + (3, 3))
-    i, j = (axis + 1) % 3, (axis + 2) % 3
-    R[..., axis, axis] = 1.0
-    R[..., i, i], R[..., i, j], R[..., j, i], R[..., j, j] = c, -s, s, c
-    return R
+def _tool(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def _fk(chain, q):
-    """TCP pose (B,4,4) and each joint's world axis (B,7,3) and origin (B,7,3)."""
-    placements, axes, tcp = chain
-    B = len(q)
-    T = np.broadcast_to(np.eye(4), (B, 4, 4)).copy()
-    ax, org = np.zeros((B, 7, 3)), np.zeros((B, 7, 3))
-    for k in range(7):
-        T = T @ placements[k]
-        ax[:, k], org[:, k] = T[:, :3, axes[k]], T[:, :3, 3]
-        J = np.broadcast_to(np.eye(4), (B, 4, 4)).copy()
-        J[:, :3, :3] = _rot(axes[k], q[:, k])
-        T = T @ J
-    return T @ tcp, ax, org
+# the forward kinematics of the outside search (tools/refute_certificates.py): the joint
+# placements read from the Pinocchio model and composed there, no code of the package's
+_outside = _tool("refute_certificates")
+_chain, _fk = _outside._chain, _outside._fk
 
 
 def _log(R):
