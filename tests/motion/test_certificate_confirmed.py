@@ -1,7 +1,7 @@
 """A certificate of the free-angle reach check, confirmed by a search that shares no code
-with it: the outside search's forward kinematics (tools/refute_certificates.py: the joint
-placements read from the Pinocchio model, composed there), its own damped least squares, its own random approach angles, its own
-hand and table test (the collision meshes' vertices placed by Pinocchio here)."""
+with it: the outside search's forward kinematics and hand placement
+(tools/refute_certificates.py: read from the Pinocchio model, composed there), its own damped
+least squares, its own random approach angles, its own hand and table test."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def _tool(name: str):
     return module
 
 
-# the forward kinematics of the outside search (tools/refute_certificates.py): the joint
+# the forward kinematics and hand placement of the outside search (tools/refute_certificates.py): the joint
 # placements read from the Pinocchio model and composed there, no code of the package's
 _outside = _tool("refute_certificates")
 _chain, _fk = _outside._chain, _outside._fk
@@ -61,31 +61,8 @@ def _ik(chain, targets, seeds, lo, hi, iterations=80):
 
 def _hand_vertices(robot, opening):
     """Vertices (V,3) in the TCP frame of the meshes and boxes on the last joint and the
-    fingers, placed by Pinocchio here."""
-    import coal
-
-    model, cm = robot.model, robot.collision_model
-    data, gdata = model.createData(), pin.GeometryData(cm)
-    q = pin.neutral(model)
-    q[:7] = robot.spec.q_home
-    for name in robot.spec.finger_joints:
-        q[model.joints[model.getJointId(name)].idx_q] = opening / 2
-    pin.forwardKinematics(model, data, q)
-    pin.updateGeometryPlacements(model, data, cm, gdata)
-    last = model.frames[robot.tcp_frame_id].parentJoint
-    tcpMo = pin.updateFramePlacement(model, data, robot.tcp_frame_id).inverse()
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
-    pts = []
-    for k, go in enumerate(cm.geometryObjects):
-        j = go.parentJoint
-        if not (j == last or (j > 0 and model.parents[j] == last)):
-            continue
-        g = go.geometry
-        v = (np.asarray(g.vertices()) if isinstance(g, coal.BVHModelBase)
-             else signs * np.asarray(g.halfSide))
-        M = (tcpMo * gdata.oMg[k]).homogeneous
-        pts.append(v @ M[:3, :3].T + M[:3, 3])
-    return np.concatenate(pts)
+    fingers, as the outside search places them (Pinocchio, no code of the package's)."""
+    return _outside._hand(robot, opening)[1]
 
 
 def test_a_free_angle_certificate_is_confirmed_by_an_independent_search(panda, tmp_path):
