@@ -11,6 +11,13 @@ and the CPU time: wall time grows with the load, CPU time much less.
 project) in turn with this one (A B A B ...), and prints the ratios A/B pair by pair, so that
 a comparison holds while the machine's load drifts.
 
+The project's modules run from their bytecode cache, as in an installed copy (pip compiles
+the modules it installs; an editable checkout writes ``__pycache__`` on its first run): the
+runs get ``PYTHONPYCACHEPREFIX`` (a folder of this benchmark's under the system's temporary
+folder, one per checkout, filled by the warm-up) and not ``PYTHONDONTWRITEBYTECODE``, which
+would compile every module of the project again in every run (about 0.3 s of CPU per process
+on the shipped example). ``--no-bytecode-cache`` measures that way instead.
+
 Usage::
 
     python tools/bench_run.py                       # plans/cheezit_pivot3.yaml, 5 runs
@@ -24,6 +31,7 @@ The issue's target (issue 30): median wall time at most 1.5 s, the robot time wi
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -38,10 +46,21 @@ TARGET_WALL_S = 1.5
 REFERENCE_ROBOT_S = 6.29  # cheezit_pivot3's robot time before the speed-ups (issue 30)
 
 
-def run_once(python: str, pythonpath: Path, plan: Path, extra: list[str]) -> dict:
+def _env(pythonpath: Path, bytecode_cache: bool) -> dict:
+    """The environment of a run of the checkout ``pythonpath`` (see the module's text)."""
+    env = dict(os.environ, PYTHONPATH=str(pythonpath))
+    if bytecode_cache:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        key = hashlib.sha1(str(pythonpath.resolve()).encode()).hexdigest()[:12]
+        env["PYTHONPYCACHEPREFIX"] = str(Path(tempfile.gettempdir()) / "regrasp_bench_pyc" / key)
+    return env
+
+
+def run_once(python: str, pythonpath: Path, plan: Path, extra: list[str],
+             bytecode_cache: bool = True) -> dict:
     """One ``regrasp run`` as a child process: wall, user, sys (s), its robot time and total."""
     with tempfile.TemporaryDirectory(prefix="bench_run_") as tmp:
-        env = dict(os.environ, PYTHONPATH=str(pythonpath))
+        env = _env(pythonpath, bytecode_cache)
         cmd = [python, "-m", "regrasp_exec.cli", "run", str(plan), "--out", tmp, *extra]
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, env=env, cwd=str(pythonpath), stdout=subprocess.DEVNULL,
@@ -77,19 +96,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--python", default=sys.executable, help="the interpreter (default this one)")
     ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
                     help="another checkout, run in turn with this one (A/B ratios)")
+    ap.add_argument("--no-bytecode-cache", dest="bytecode_cache", action="store_false",
+                    help="keep PYTHONDONTWRITEBYTECODE if set (every run compiles the project)")
     args = ap.parse_args(argv)
     plan = args.plan if args.plan.is_absolute() else (REPO / args.plan)
     sides = [("A", REPO)] + ([("B", args.baseline.resolve())] if args.baseline else [])
     for _ in range(args.warmup):
         for _, path in sides:
-            run_once(args.python, path, plan, extra)
+            run_once(args.python, path, plan, extra, args.bytecode_cache)
     runs: dict[str, list[dict]] = {name: [] for name, _ in sides}
     for _ in range(args.n):
         for name, path in sides:
-            runs[name].append(run_once(args.python, path, plan, extra))
+            runs[name].append(run_once(args.python, path, plan, extra, args.bytecode_cache))
     print(f"regrasp run {plan.relative_to(REPO) if plan.is_relative_to(REPO) else plan}"
           f"{' ' + ' '.join(extra) if extra else ''}: {args.n} runs after {args.warmup} "
-          f"warm-up, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+          f"warm-up, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}, "
+          f"bytecode cache {'on' if args.bytecode_cache else 'as the environment says'}")
     for name, path in sides:
         rs = runs[name]
         print(f"{name} = {path}")
