@@ -19,6 +19,7 @@ RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the 
 FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
 SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
+SCREEN_CHUNK = 48  # grasps screened first when only the first few that pass are needed
 
 
 def _cancel(ahead: dict) -> None:
@@ -33,8 +34,14 @@ class _Tries:
 
     # -- which grasps to try first -----------------------------------------
     def _screen(self, group: tuple[int, ...], grasps: list, release: bool = True,
-                strong: bool = False) -> list:
-        """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways."""
+                strong: bool = False, enough: int | None = None) -> list:
+        """:func:`grasp_screen.screen_grasps` on this group; keeps the hints and ways.
+
+        Returns the grasps that pass, in their order, then the others. With ``enough``, the
+        grasps are screened in order, :data:`SCREEN_CHUNK` first, then twice as many each
+        time, until ``enough`` of them pass (a grasp's screen does not depend on the others
+        screened with it): the passed ones are then the first ``enough`` of the whole
+        screen's, and those not screened come after them."""
         from ..grasps.grasp_screen import screen_grasps
         from .forked import Forked, can_fork
 
@@ -47,27 +54,38 @@ class _Tries:
             index = {id(g): i for i, g in enumerate(part)}
             return [index[id(g)] for g in res.passed], list(res.hints), list(res.ways)
 
-        grasps = list(grasps)
-        # Each grasp's screen is independent of the others in the batch: with 2 workers
-        # the second half is screened in a forked child meanwhile (the same result).
-        half = len(grasps) // 2 if self.options.workers > 1 and can_fork() else 0
-        job = Forked(lambda: screen(grasps[half:])) if half >= SPLIT_SCREEN_AT else None
-        try:
-            passed, hints, ways = screen(grasps[:half] if job is not None else grasps)
-        except BaseException:
+        def split(part: list) -> tuple[list, list, list]:
+            # Each grasp's screen is independent of the others in the batch: with 2 workers
+            # the second half is screened in a forked child meanwhile (the same result).
+            half = len(part) // 2 if self.options.workers > 1 and can_fork() else 0
+            job = Forked(lambda: screen(part[half:])) if half >= SPLIT_SCREEN_AT else None
+            try:
+                passed, hints, ways = screen(part[:half] if job is not None else part)
+            except BaseException:
+                if job is not None:
+                    job.cancel()
+                raise
             if job is not None:
-                job.cancel()
-            raise
-        if job is not None:
-            ok, rest = job.result()
-            rest = rest if ok else screen(grasps[half:])
-            passed += [half + i for i in rest[0]]
-            hints += rest[1]
-            ways += rest[2]
+                ok, rest = job.result()
+                rest = rest if ok else screen(part[half:])
+                passed += [half + i for i in rest[0]]
+                hints += rest[1]
+                ways += rest[2]
+            return passed, hints, ways
+
+        grasps = list(grasps)
+        passed, hints, ways = [], [], []
+        done, size = 0, len(grasps) if enough is None else SCREEN_CHUNK
+        while done < len(grasps) and (enough is None or len(passed) < enough):
+            p, h, w = split(grasps[done:done + size])
+            passed += [done + i for i in p]
+            hints += h
+            ways += w
+            done, size = min(len(grasps), done + size), 2 * size
         for i, q, w in zip(passed, hints, ways):
             self.hints[id(grasps[i])] = q
             self.exits[id(grasps[i])] = w
-        self.screened.append({"group": list(group), "grasps": len(grasps),
+        self.screened.append({"group": list(group), "grasps": len(grasps), "screened": done,
                               "reachable": len(passed), "strong": strong})
         keep = set(passed)
         return [grasps[i] for i in passed] + [g for i, g in enumerate(grasps) if i not in keep]
@@ -98,7 +116,8 @@ class _Tries:
         (:meth:`_ordered`), those the reach screen passed first. Grasps the screen failed
         are tried only a few times (its seeds are few), and not at all in a group that can
         still be split (the parts are easier)."""
-        tries = self._screen(group, self._ordered(group, opts), release=release)
+        tries = self._screen(group, self._ordered(group, opts), release=release,
+                             enough=self.options.max_grasp_tries)
         n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
         budget = min(self.options.max_grasp_tries,
                      n_pass + (0 if can_split else UNSCREENED_TRIES))
