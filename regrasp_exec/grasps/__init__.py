@@ -26,7 +26,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     ),
     "grasp_order": ("order_for_robot", "screw_tcp_path", "spread", "with_flips"),
     "torsion": ("HOLD_SHARE", "prefer_holding", "table_torques", "torsion_capacity",
-                "torsion_demand"),
+                "torsion_demand", "torsion_demands"),
     "reach": (
         "follow_grasps", "hand_clears_table", "hand_points", "reachable_cells", "reachable_poses",
         "rotation_error", "screen_seeds", "unreachable_certificate"

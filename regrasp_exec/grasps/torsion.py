@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["HOLD_SHARE", "CONTACT_M", "prefer_holding", "table_torques", "torsion_capacity",
-           "torsion_demand"]
+           "torsion_demand", "torsion_demands"]
 
 HOLD_SHARE = 0.25
 """The quasi-static torque about the closing line a preferred grasp needs, at most, as a
@@ -66,14 +66,24 @@ def torsion_demand(objMtcp: np.ndarray, oMobjs, extents, mass: float, mu_table: 
     """The largest quasi-static torque (N m) about the closing line of the grasp ``objMtcp``
     (4,4) over the object poses ``oMobjs`` (K,4,4): :func:`table_torques` plus the weight's
     torque about the line."""
-    oMobj = np.asarray(oMobjs, dtype=float)
-    if len(oMobj) == 0:
-        return 0.0
-    oMtcp = oMobj @ np.asarray(objMtcp, dtype=float)
+    return float(torsion_demands(np.asarray(objMtcp, dtype=float)[None], oMobjs, extents, mass,
+                                 mu_table, table_z)[0])
+
+
+def torsion_demands(objMtcp: np.ndarray, oMobjs, extents, mass: float, mu_table: float,
+                    table_z: float) -> np.ndarray:
+    """:func:`torsion_demand` of each grasp ``objMtcp`` (C,4,4), in one batch. (C,)"""
+    objMtcp = np.asarray(objMtcp, dtype=float).reshape(-1, 4, 4)
+    oMobj = np.asarray(oMobjs, dtype=float).reshape(-1, 4, 4)
+    C, K = len(objMtcp), len(oMobj)
+    if K == 0 or C == 0:
+        return np.zeros(C)
+    oMtcp = (oMobj[None] @ objMtcp[:, None]).reshape(C * K, 4, 4)
+    oMobj = np.broadcast_to(oMobj, (C, K, 4, 4)).reshape(C * K, 4, 4)
     r = oMobj[:, :3, 3] - oMtcp[:, :3, 3]
     weight = np.abs(np.einsum("ki,ki->k", np.cross(r, [0.0, 0.0, -mass * G]), oMtcp[:, :3, 1]))
     table = table_torques(oMtcp, oMobj, extents, mass, mu_table, table_z)
-    return float((weight + table).max())
+    return (weight + table).reshape(C, K).max(axis=1)
 
 
 def prefer_holding(cands: list, oMobjs, extents, mass: float, mu_table: float, table_z: float,
@@ -81,8 +91,11 @@ def prefer_holding(cands: list, oMobjs, extents, mass: float, mu_table: float, t
     """``cands`` (each with ``objMtcp``) with those whose :func:`torsion_demand` over
     ``oMobjs`` exceeds ``share * capacity`` moved behind the others, each part in its order;
     and how many were moved."""
-    ok, weak = [], []
-    for c in cands:
-        d = torsion_demand(c.objMtcp, oMobjs, extents, mass, mu_table, table_z)
-        (ok if d <= share * capacity else weak).append(c)
+    if not len(cands):
+        return list(cands), 0
+    d = torsion_demands(np.array([c.objMtcp for c in cands]), oMobjs, extents, mass, mu_table,
+                        table_z)
+    holds = d <= share * capacity
+    ok = [c for c, h in zip(cands, holds) if h]
+    weak = [c for c, h in zip(cands, holds) if not h]
     return ok + weak, len(weak)
