@@ -217,15 +217,21 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
         pa = np.where(c > 0, -two[:, None] * alo / c, np.inf)  # x <= k_{i+1} / c + pa
         ia = np.where(c > 0, 1.0 / c, 0.0)
         cb = np.where(c < 0, two[:, None] * ahi / -c, np.inf).min(axis=1)
-    cap = np.minimum(xmax[:-1], cb).tolist()
-    rows = [list(zip(r1, r2)) for r1, r2 in zip(ia.tolist(), pa.tolist())]
+    cap = np.minimum(xmax[:-1], cb)
+    # Each pass takes, per interval, the least of affine functions of a state >= 0: a row
+    # that another row's slope and offset both bound from below is never below it (also
+    # in floating point: rounding is monotonic), so only the others are evaluated. The
+    # state stays finite when the caps are (no NaN from inf * 0); otherwise all rows are.
+    prune = bool(np.isfinite(cap).all())
+    rows = _lower_rows(ia, pa, prune)
+    cap = cap.tolist()
     k = [0.0] * (N + 1)
     kn = 0.0
     for i in range(N - 1, -1, -1):
         kn = max(0.0, min(cap[i], min(kn * w + p for w, p in rows[i])))
         k[i] = kn
     x = [0.0] * (N + 1)
-    lines = [list(zip(r1, r2)) for r1, r2 in zip(ahi.tolist(), beta.tolist())]
+    lines = _lower_rows(beta, ahi, prune, swap=True)
     twol = two.tolist()
     xi = 0.0
     for i in range(N):
@@ -233,6 +239,30 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
         xi = min(max(xi + twol[i] * u, 0.0), k[i + 1])
         x[i + 1] = xi
     return np.array(x)
+
+
+def _lower_rows(W: np.ndarray, P: np.ndarray, prune: bool, swap: bool = False) -> list:
+    """Per row ``i`` of ``W, P`` (N,m): the pairs ``(W[i, r], P[i, r])`` (``(P, W)`` with
+    ``swap``) as Python floats, for ``min(w * y + p)`` over them at a ``y >= 0``; with
+    ``prune`` only those not bounded from below by another pair: ``r`` goes when some
+    ``r'`` has ``W <= `` and ``P <= `` (one of them strictly, or the same pair at a lower
+    index), or when its ``P`` is +inf and another's is not. The least value is the same
+    for every finite ``y >= 0``, bit for bit."""
+    if not prune or np.isnan(W).any() or np.isnan(P).any():
+        A, B = (P, W) if swap else (W, P)
+        return [list(zip(a, b)) for a, b in zip(A.tolist(), B.tolist())]
+    m = W.shape[1]
+    le = (W[:, :, None] <= W[:, None, :]) & (P[:, :, None] <= P[:, None, :])
+    lt = (W[:, :, None] < W[:, None, :]) | (P[:, :, None] < P[:, None, :])
+    lt |= np.arange(m)[:, None] < np.arange(m)[None, :]
+    gone = (le & lt).any(axis=1)
+    inf = np.isposinf(P)
+    gone |= inf & (~inf).any(axis=1, keepdims=True)
+    keep = ~gone
+    A, B = (P[keep], W[keep]) if swap else (W[keep], P[keep])  # row by row, in order
+    pairs = list(zip(A.tolist(), B.tolist()))
+    ends = np.cumsum(keep.sum(axis=1)).tolist()
+    return [pairs[a:b] for a, b in zip([0] + ends[:-1], ends)]
 
 
 @dataclass(frozen=True, eq=False)
