@@ -12,7 +12,10 @@ from pathlib import Path
 from .data import RunArtifacts
 from .plots import plot_group, plot_joints, plot_segment_metric, plot_segmentation
 
-__all__ = ["PlotPool", "draw_call"]
+__all__ = ["PLOT_NICE", "PlotPool", "draw_call"]
+
+#: Niceness added to the plot processes (:func:`_plot_worker`, its helpers inherit it).
+PLOT_NICE = 10
 
 _PLOTS = {"plot_group": plot_group, "plot_segment_metric": plot_segment_metric,
           "plot_joints": plot_joints, "plot_segmentation": plot_segmentation}
@@ -54,7 +57,15 @@ def _plot_worker(conn, helpers: int) -> None:
     split over itself and its helpers.
     """
     import multiprocessing as mp
+    import os
 
+    # Below the planner in the scheduler's order: the plots drawn while the plan is
+    # computed take the cores the planner leaves idle, not its share (its speculative
+    # tries need the second core); at the end nothing else runs.
+    try:
+        os.nice(PLOT_NICE)
+    except (AttributeError, OSError):  # no nice on this platform
+        pass
     try:
         import matplotlib.backends.backend_agg  # noqa: F401
         import matplotlib.figure  # noqa: F401
