@@ -66,3 +66,26 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         # first among the followers of a group holding that segment
         self.leads: dict[int, list] = dict(leads or {})
         self.free_angle_searches: list[dict] = []  # the angle searches of the follower tries
+        if options.workers > 1:
+            _import_try_modules()
+
+
+#: What a grasp try imports on first use: with forked tries, imported before the first
+#: fork, else the parent and each child would import them (and numpy's lazy submodules)
+#: each on its own (about 0.1-0.3 s of CPU on the example).
+TRY_MODULES = (
+    "numpy.ma", "numpy.random", "regrasp_exec.collision.check", "regrasp_exec.grasps.grasp_screen",
+    "regrasp_exec.grasps.hand_check", "regrasp_exec.grasps.grasp_order", "regrasp_exec.grasps.reach",
+    "regrasp_exec.kinematics.ik", "regrasp_exec.motion.carry", "regrasp_exec.motion.relax",
+    "regrasp_exec.motion.smoothing", "regrasp_exec.motion.transit", "regrasp_exec.plan.sclerp",
+    "regrasp_exec.timing.fingers", "regrasp_exec.timing.phase_timing", "regrasp_exec.timing.phases",
+    "regrasp_exec.timing.retiming", "regrasp_exec.timing.topp", "regrasp_exec.timing.torque",
+    "regrasp_exec.timing.transit_timing",
+)
+
+
+def _import_try_modules() -> None:
+    import importlib
+
+    for name in TRY_MODULES:
+        importlib.import_module(name)
