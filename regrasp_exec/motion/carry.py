@@ -144,6 +144,7 @@ class _Layers:
         self.solves = 0
         self.valid = None
         self.rejected = [0] * len(self.idx)
+        self._jacobians: dict = {}  # (layer, q bytes) -> J at q, from a continuation
         self.start = robot.q_min * 0.0  # set by build: the first seed
 
     # -- single solves -------------------------------------------------------
@@ -155,7 +156,9 @@ class _Layers:
         return cs.w_margin * pm * pm + cs.w_sigma * ps * ps
 
     def _sigma(self, q: np.ndarray, lay: int) -> float:
-        _, J, _, _ = self.kin.evaluate(q, self.targets[lay])
+        J = self._jacobians.pop((lay, q.tobytes()), None)
+        if J is None:
+            _, J, _, _ = self.kin.evaluate(q, self.targets[lay])
         return smallest_singular_value(J)
 
     def _continue(self, q0: np.ndarray, lay: int) -> np.ndarray | None:
@@ -171,6 +174,9 @@ class _Layers:
             err, J, pos, rot = kin.evaluate(q, oMt)
         self.solves += 1
         if kin.within(pos, rot):
+            # the Jacobian at q, as _sigma would evaluate it again (the same kinematics,
+            # configuration and target)
+            self._jacobians[(lay, q.tobytes())] = J
             return q
         self._note_fail(lay, q, pos, rot, blocked, sigma)
         return None
