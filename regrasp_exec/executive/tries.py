@@ -19,6 +19,7 @@ RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the 
 FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
 SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
+SMOOTH_STEP_RAD = 0.6  # rad: a follower's joints move at most this between check samples
 
 
 def _cancel(ahead: dict) -> None:
@@ -126,15 +127,25 @@ class _Tries:
         done = {_grasp_key(c) for c in tried}
         leads = [c for s in group for c in self.leads.get(s, ())]  # the certificate check's
         todo = leads + [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
+        # the hand (fingers closed on the grasp) through the table at a sample of the carry
+        # holds nothing on any branch: such grasps would only crowd out the others
+        todo = [c for c, ok in zip(todo, self._hand_above_table(group, todo)) if ok]
         if todo:
             along: list = []  # per sample of the check, each grasp's solution
             alive = follow_grasps(self.robot, self.segs, group,
                                   np.array([c.objMtcp for c in todo]), solutions=along)
             along = np.stack(along, axis=1)  # (G, samples, 7)
             todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
-        if len(todo) < FOLLOWER_TRIES and opts:
-            # the approach angles between the sampled ones (grasps/free_angle.py)
-            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(todo))
+        # Reached pointwise is not yet followed: where the solutions at two samples of the
+        # check are far apart in joint space the arm may have to change its branch there
+        # (a wrist flip), which the carry's layers cannot join. Grasps whose solutions move
+        # less are tried first, and when fewer than FOLLOWER_TRIES move at most
+        # SMOOTH_STEP_RAD between samples, the approach angles between the sampled ones
+        # (grasps/free_angle.py) are searched too.
+        smooth = sum(_largest_step(q) <= SMOOTH_STEP_RAD for _, q in todo)
+        if smooth < FOLLOWER_TRIES and opts:
+            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - smooth)
+        todo.sort(key=lambda cq: _largest_step(cq[1]) > SMOOTH_STEP_RAD)
         # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
         # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
         # The first way in and out found is the one tried first, and its solutions and those
@@ -162,12 +173,62 @@ class _Tries:
                 break
         return out
 
+    def _hand_above_table(self, group, grasps: list) -> np.ndarray:
+        """(G,) bool: the hand, fingers closed on each grasp, keeps the robot's clearance
+        margin above the table at every sample of the group's carry
+        (:data:`reach.CERT_FRACTIONS` of each segment; :func:`reach.hand_clears_table`, the
+        screen's test)."""
+        from ..grasps.reach import CERT_FRACTIONS, hand_clears_table, hand_points
+        from ..plan.screws import screw_displace
+
+        ok = np.ones(len(grasps), dtype=bool)
+        if not grasps:
+            return ok
+        objs = np.array([screw_displace(self.segs[s].screw, self.segs[s].start_pose, float(f))
+                         for s in group for f in CERT_FRACTIONS])
+        widths = np.round([float(c.width) for c in grasps], 4)
+        tcp = np.array([c.objMtcp for c in grasps])
+        table, margin = self.stages.obj.table_height, self.stages.plan.robot.clearance_margin
+        for w in np.unique(widths):
+            sel = np.flatnonzero(widths == w)
+            hand = hand_points(self.robot, float(w))
+            for M in objs:
+                ok[sel] &= hand_clears_table(hand, M[None] @ tcp[sel], table, margin)
+        return ok
+
     def _free_angle_tries(self, group, opts, want: int) -> list:
         """``(grasp, its solutions along the group)`` of up to ``want`` grasps on the
         group's contact pairs at approach angles between the sampled ones that follow the
         group pointwise (:func:`free_angle.free_angle_leads`: the angle about the closing
         line searched as a continuum, the hand kept out of the object and the scene's
-        table box), best contact pairs first."""
+        table box), best contact pairs first; when the group's own cells give fewer, the
+        other cells of positive metric in every segment of the group, best metric first
+        (they resist each task too, below the region's threshold: :mod:`.widen` reasons
+        the same way, there with the 15 deg samples of :func:`reach.reachable_cells`)."""
+        ranked = list(dict.fromkeys(int(c.cand_index) for c in self._ordered(group, opts)))
+        score = {int(c.cand_index): float(c.score) for c in opts}
+        out = self._free_angle_search(group, ranked, want, opts[0], score, "region")
+        if len(out) < want:
+            out += self._free_angle_search(group, self._useful_cells(group, set(ranked)),
+                                           want - len(out), opts[0], score,
+                                           "positive metric")
+        return out
+
+    def _useful_cells(self, group, exclude: set) -> list[int]:
+        """The cells of positive metric in every segment of ``group`` no wider than the
+        opening, not in ``exclude``, the best smallest normalized metric over the group
+        first."""
+        rows = list(group)
+        useful = np.asarray(self.useful, dtype=bool)[rows].all(axis=0)
+        useful &= np.asarray(self.stages.candidates.width, dtype=float) <= self.grip.max_opening
+        eta = np.nan_to_num(np.asarray(self.eta_n, dtype=float)[rows], nan=-np.inf).min(axis=0)
+        cells = [int(k) for k in np.flatnonzero(useful) if int(k) not in exclude]
+        return sorted(cells, key=lambda k: -eta[k])
+
+    def _free_angle_search(self, group, cells: list, want: int, like, score: dict,
+                           what: str) -> list:
+        """:meth:`_free_angle_tries` on the contact pairs ``cells`` (best first), recorded in
+        ``free_angle_searches`` with ``what`` cells they are."""
         import time
 
         from ..grasps.free_angle import STEP_DEG, free_angle_leads
@@ -175,19 +236,20 @@ class _Tries:
         from ..motion.certificates import scene_table_box
         from .attempt import pregrasp_distance
 
+        if not cells or want <= 0:
+            return []
         st = self.stages
-        ranked = list(dict.fromkeys(int(c.cand_index) for c in self._ordered(group, opts)))
-        score = {int(c.cand_index): float(c.score) for c in opts}
         t0 = time.perf_counter()
-        leads = free_angle_leads(self.robot, self.segs, group, st.candidates, ranked,
+        leads = free_angle_leads(self.robot, self.segs, group, st.candidates, cells,
                                  st.obj.box.extents, scene_table_box(self.scene),
                                  st.plan.robot.clearance_margin, want,
-                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0]))
+                                 clear=lambda M, cell: self._hand_clear(group, M, cell, like))
         self.free_angle_searches.append({
-            "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
-            "step_deg": STEP_DEG, "solves": leads.solves, "found": len(leads.cells),
+            "group": list(group), "cells": len(cells), "of": what,
+            "cells_searched": leads.cells_searched, "step_deg": STEP_DEG,
+            "solves": leads.solves, "found": len(leads.cells),
             "time_s": round(time.perf_counter() - t0, 3)})
-        back = pregrasp_distance(opts[0])
+        back = pregrasp_distance(like)
         return [(grasp_from_pose(st.candidates, cell, M, st.obj.box.extents, score.get(cell, 0.0),
                                  back, ang), q)
                 for M, cell, ang, q in zip(leads.objMtcp, leads.cells, leads.angles,
@@ -384,6 +446,13 @@ class _Tries:
         self.exits[id(cand)] = (w_in, w_out)
         self.backs.pop(id(cand), None)
         return failure
+
+
+def _largest_step(q_along: np.ndarray) -> float:
+    """The largest change of any joint between consecutive samples of a grasp's solutions
+    along a group (rad; 0 for one sample)."""
+    q = np.asarray(q_along, dtype=float)
+    return float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
 
 
 def _grasp_key(c) -> tuple:

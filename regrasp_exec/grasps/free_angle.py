@@ -394,6 +394,7 @@ class FreeFollow:
         by_bounds: (T,) ruled out by the bounds alone (the hand in the object or the table
             at every angle of every bin left, or the arm out of reach), before any
             inverse kinematics: a denser angle search would rule them out too.
+        bins: (T,K) the bins the bounds left of each target (those the angle was held to).
     """
 
     cells: np.ndarray
@@ -407,11 +408,13 @@ class FreeFollow:
     step_deg: float
     solves: int
     by_bounds: np.ndarray | None = None
+    bins: np.ndarray | None = None
 
 
 def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
-                      seed: int = 0, palm: np.ndarray | None = None) -> FreeFollow:
+                      seed: int = 0, palm: np.ndarray | None = None,
+                      polish_near: bool = False, bounds_only: bool = False) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
@@ -422,7 +425,11 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     These bounds are checked at every pose first (the last pose first: a motion usually
     ends farthest from where a grasp began), so a target they rule out costs no inverse
     kinematics (``FreeFollow.by_bounds``). ``palm``: :func:`palm_admissible` of ``cells``
-    at ``step_deg`` when already known.
+    at ``step_deg`` when already known. ``polish_near``: a target whose warm start or home
+    ends only near (not converged) gets the random restarts too, which may converge
+    (``exact``: leads); otherwise a near miss is enough to keep it (``alive``).
+    ``bounds_only``: no inverse kinematics (``alive``: the targets the bounds leave,
+    ``exact`` none).
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -455,7 +462,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                                        ec[t_row[a[ok]]] @ R.T, step_deg)
     alive = adm.any(axis=1)
     by_bounds = ~alive
-    exact = alive.copy()
+    bins_left = adm.copy()
+    exact = alive.copy() & (not bounds_only)
     F = len(poses)
     angles = np.full((T, F), np.nan)
     qs = np.full((T, F, 7), np.nan)
@@ -463,7 +471,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     rand = _random_starts(chain, restarts, seed)
     solves = 0
     last = 0
-    for j, oMobj in enumerate(poses):
+    for j, oMobj in enumerate(() if bounds_only else poses):
         last = j
         a = np.flatnonzero(alive)
         if not len(a):
@@ -479,7 +487,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         # first the warm start (each target's previous solution) and home, then restarts
         w = np.where(np.isnan(warm[a]), chain.q_home, warm[a])
         for starts, its in ((None, PROBE_ITERATIONS), (rand, ITERATIONS)):
-            todo = np.flatnonzero(~ok & bins.any(axis=1))
+            todo = np.flatnonzero(~(ex if polish_near else ok) & bins.any(axis=1))
             if not len(todo):
                 break
             if starts is None:
@@ -512,7 +520,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                                                  np.einsum("bi,bi->b", zt, Eb[ok])), 2 * np.pi)
             qs[a[ok], j] = q_a[ok]
     return FreeFollow(t_cell, t_sign, alive, exact, angles, qs, last, restarts, step_deg, solves,
-                      by_bounds)
+                      by_bounds, bins_left)
 
 
 def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:
@@ -526,11 +534,25 @@ def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:
     return M
 
 
-def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400):
+#: Steps of the follow's bins by which :func:`lead_poses` ``around`` widens the arc of the
+#: angles a target's solutions took.
+AROUND_STEPS = 3
+
+
+def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400,
+               around: bool = False, skip=()):
     """Fixed-angle grasps to try from a follow: for each target that converged at every
     sample (the steadiest angle first), the angles its solutions took (to 1 deg), the
-    median first. Returns ``(objMtcp (G,4,4), cells (G,), signs (G,), angles (G,))``."""
-    rows = np.flatnonzero(ff.exact)
+    median first. ``around``: instead, the angles of a grid of the follow's bin width
+    (``ff.step_deg``) over the arc those angles span widened by :data:`AROUND_STEPS` bins on
+    both sides, nearest the median first, the ones taken left out: a relaxed solve stops
+    at the edge of the angles that work at its sample (it starts elsewhere), so an angle
+    that works at every sample may lie between or just beyond the ones taken. ``skip``:
+    ``(cell, sign)`` of targets left out. Returns ``(objMtcp (G,4,4), cells (G,),
+    signs (G,), angles (G,))``."""
+    skip = set(skip)
+    rows = np.array([t for t in np.flatnonzero(ff.exact)
+                     if (int(ff.cells[t]), float(ff.signs[t])) not in skip], dtype=int)
     if not len(rows):
         return np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros(0)
     ang = ff.angles[rows]
@@ -542,10 +564,21 @@ def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400)
         a = ff.angles[t]
         a = a[np.isfinite(a)]
         centre = np.angle(np.mean(np.exp(1j * a))) % (2 * np.pi)
-        cand = [centre] + list(a)
+        taken = [np.round(np.degrees(x)) % 360 for x in [centre] + list(a)]
+        if around:
+            off = np.degrees(np.angle(np.exp(1j * (a - centre))))  # (-180, 180]
+            step = float(ff.step_deg)
+            lo, hi = off.min() - AROUND_STEPS * step, off.max() + AROUND_STEPS * step
+            grid = np.arange(np.floor(lo / step), np.ceil(hi / step) + 1) * step
+            grid = grid[(grid > -180.0) & (grid <= 180.0)]
+            cand = [np.round(np.degrees(centre) + g) % 360
+                    for g in sorted(grid, key=lambda g: (abs(g), g))]
+            taken = set(taken)
+            cand = [d for d in cand if d not in taken]
+        else:
+            cand = taken
         seen = []
-        for x in cand:
-            d = np.round(np.degrees(x)) % 360
+        for d in cand:
             if d not in seen:
                 seen.append(d)
             if len(seen) == per_target:
@@ -553,6 +586,8 @@ def lead_poses(candidates, ff: FreeFollow, per_target: int = 6, most: int = 400)
         out += [(int(ff.cells[t]), float(ff.signs[t]), float(np.radians(d))) for d in seen]
         if len(out) >= most:
             break
+    if not out:
+        return np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros(0)
     M = np.array([grasp_pose(candidates, c_, s_, a_) for c_, s_, a_ in out])
     return M, np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
@@ -608,46 +643,52 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
     angle of its bin: the contact pairs ``cells`` (best first) are followed with the angle
     free (:func:`follow_free_angle`, ``chunk`` pairs at a time, stopping when enough are
-    found) and the angles their solutions took are tried fixed (:func:`lead_poses`).
+    found) and the angles their solutions took are tried fixed, then, for the targets none
+    of those serves, the angles around them (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
-    planner's hand check of some way in), asked before its reach is followed."""
+    planner's hand check of some way in), asked of the grasps that follow the group."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
     Ms, cs, angs, qs = [], [], [], []
     solves, searched = 0, 0
+    top = float(table.center[2] + table.half[2])
     for a in range(0, len(cells), chunk):
         part = cells[a:a + chunk]
         searched += len(part)
         ff = follow_free_angle(robot, poses, candidates, part, extents, table, margin,
-                               step_deg=step_deg, restarts=restarts, seed=seed)
+                               step_deg=step_deg, restarts=restarts, seed=seed,
+                               polish_near=True)
         solves += ff.solves
-        M, c, _, ang = lead_poses(candidates, ff)
-        if len(M):  # the meshes out of the box (their vertices alone do not say it)
-            top = float(table.center[2] + table.half[2])
-            keep = np.array([_palm_clear(robot, m, extents, float(candidates.width[k]))
-                             and hand_clears_table(hand_points(robot, float(candidates.width[k])),
-                                                   poses @ m, top, margin).all()
-                             for m, k in zip(M, c)], dtype=bool)
-            M, c, ang = M[keep], c[keep], ang[keep]
-        if clear is not None and len(M):
-            keep = np.array([bool(clear(m, int(k))) for m, k in zip(M, c)], dtype=bool)
-            M, c, ang = M[keep], c[keep], ang[keep]
-        if not len(M):
-            continue
-        along: list = []
-        ok = follow_grasps(robot, segments, group, M, fractions, solutions=along)
-        if not ok.any():
-            continue
-        along = np.stack(along, axis=1)
-        # one grasp per contact pair and sign is enough to hand over
-        seen = set()
-        for k in np.flatnonzero(ok):
-            key = (int(c[k]), tuple(np.round(M[k, :3, 1], 6)))
-            if key in seen:
+        found: set = set()  # (cell, sign) handed over: one grasp each is enough
+        # the angles the solutions took first, then those around them for the targets
+        # with none (:func:`lead_poses`)
+        for around, per_target in ((False, 6), (True, 24)):
+            M, c, sg, ang = lead_poses(candidates, ff, per_target=per_target, around=around,
+                                       skip=found)
+            if len(M):  # the meshes out of the box (their vertices alone do not say it)
+                keep = np.array([_palm_clear(robot, m, extents, float(candidates.width[k]))
+                                 and hand_clears_table(hand_points(robot,
+                                                                   float(candidates.width[k])),
+                                                       poses @ m, top, margin).all()
+                                 for m, k in zip(M, c)], dtype=bool)
+                M, c, sg, ang = M[keep], c[keep], sg[keep], ang[keep]
+            if not len(M):
                 continue
-            seen.add(key)
-            Ms.append(M[k]), cs.append(int(c[k])), angs.append(float(ang[k])), qs.append(along[k])
+            along: list = []
+            ok = follow_grasps(robot, segments, group, M, fractions, solutions=along)
+            if not ok.any():
+                continue
+            along = np.stack(along, axis=1)
+            for k in np.flatnonzero(ok):
+                key = (int(c[k]), float(sg[k]))
+                if key in found or (clear is not None and not clear(M[k], int(c[k]))):
+                    continue
+                found.add(key)
+                Ms.append(M[k]), cs.append(int(c[k])), angs.append(float(ang[k]))
+                qs.append(along[k])
+            if len(Ms) >= want:
+                break
         if len(Ms) >= want:
             break
     n = min(len(Ms), want)
