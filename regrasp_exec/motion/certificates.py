@@ -9,7 +9,8 @@ partition with any common holdable cell of positive metric; no contact pair of p
 metric of a failed segment, in either closing direction, at any approach angle about its
 closing line (the circle covered in bins, each ruled out as a whole by an interval bound:
 :mod:`..grasps.free_angle`), keeps the hand out of the object and the collision scene's
-table box and stays reachable over the segment; the 5-D relaxation of
+table box and stays reachable over the segment (the failed segments; every other segment
+of the plan by the bounds alone, which need no inverse kinematics); the 5-D relaxation of
 :func:`certify.certify_task`. The first three hold for every grasp the metric allows; the
 last two hold for the cells of positive metric and say their resolution (bins, samples,
 restarts, near-miss margin). The free-angle check rules a target out by sound bounds
@@ -117,6 +118,19 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad)")
             continue
         return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
+    # The segments the planner did not get to (or that failed in another way) are
+    # searched by the bounds alone (no inverse kinematics): one that no contact pair of
+    # positive metric can follow at any angle makes the task impossible too, whichever
+    # grasps serve the others
+    for i in range(len(stages.segments)) if failed else ():
+        if i in failed:
+            continue
+        t0 = time.perf_counter()
+        follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0, bounds_only=True)
+        if follow is None or follow.alive.any():
+            continue
+        checks.append(_record("certificate (bounds)", i, follow, STEP_DEG, CERT_RESTARTS, t0))
+        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, max_opening=grip.max_opening,
                         cells_name="cells of positive metric", holdable=ctx.holdable())
@@ -192,7 +206,8 @@ class _Context:
         return np.array([screw_displace(seg.screw, seg.start_pose, float(f))
                          for f in CERT_FRACTIONS])
 
-    def follow(self, i: int, step_deg: float, restarts: int, seed: int, cells=None):
+    def follow(self, i: int, step_deg: float, restarts: int, seed: int, cells=None,
+               bounds_only: bool = False):
         from ..grasps.free_angle import follow_free_angle
 
         cells = self.cells(i) if cells is None else np.asarray(cells, dtype=int)
@@ -201,7 +216,8 @@ class _Context:
         palm = self.palm(cells) if step_deg == STEP_DEG else None
         return follow_free_angle(self.robot, self.poses(i), self.stages.candidates, cells,
                                  self.stages.obj.box.extents, self.table, self.margin,
-                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm)
+                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm,
+                                 bounds_only=bounds_only)
 
     def follow_shifted(self, i: int, restarts: int, seed: int):
         """The follow of the contact pairs moved by a quarter cell along both face axes
