@@ -19,6 +19,7 @@ RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the 
 FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
 SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
+LOOK_AHEAD = 60  # grasps whose ways in and out are looked at, at most, to find the tries
 
 
 def _cancel(ahead: dict) -> None:
@@ -100,9 +101,87 @@ class _Tries:
         still be split (the parts are easier)."""
         tries = self._screen(group, self._ordered(group, opts), release=release)
         n_pass = self.screened[-1]["reachable"] if self.screened and tries else 0
-        budget = min(self.options.max_grasp_tries,
-                     n_pass + (0 if can_split else UNSCREENED_TRIES))
-        return tries[:budget]
+        passed = self._with_clear_ways(group, tries[:n_pass], release,
+                                       self.options.max_grasp_tries)
+        rest = [] if can_split else self._with_clear_ways(group, tries[n_pass:], release,
+                                                          UNSCREENED_TRIES)
+        return (passed + rest)[:self.options.max_grasp_tries]
+
+    def _with_clear_ways(self, group, grasps: list, release: bool, most: int | None = None,
+                         look: int = LOOK_AHEAD) -> list:
+        """The grasps of ``grasps`` (in order, at most ``most``, of the first ``look``
+        looked at) that have a way in, and with ``release`` a way out, whose hand path
+        the hand check passes (:meth:`_clear_way`); each one's ways set to those. A grasp
+        without one fails on every way the tries would give it, on every branch."""
+        out = []
+        for c in grasps[:look]:
+            if most is not None and len(out) >= most:
+                break
+            ways = self._clear_ways(group, c, release)
+            if ways is not None:
+                self.exits[id(c)], self.backs[id(c)] = ways
+                out.append(c)
+        self.way_checks.append({"group": list(group), "looked_at": min(len(grasps), look),
+                                "kept": len(out)})
+        return out
+
+    def _clear_ways(self, group, cand, release: bool):
+        """``((way in, way out), (distance in, distance out))`` of ``cand``: the screen's way
+        in and out when the hand check passes them, else the first of the others that it
+        passes (:meth:`_clear_way`); None when no way in (or, with ``release``, out) passes."""
+        from ..plan.screws import screw_displace
+        from .attempt import pregrasp_distance
+
+        full = pregrasp_distance(cand)
+        w_in, w_out = self.exits.get(id(cand), (0, 0))
+        d_in, d_out = self.backs.get(id(cand), (full, full))
+        oMobj0 = self.segs[group[0]].start_pose
+        way_in = self._clear_way(oMobj0, cand, "approach", (w_in, d_in), group)
+        if way_in is None:
+            return None
+        if not release:
+            return (way_in[0], w_out), (way_in[1], d_out)
+        last = self.segs[group[-1]]
+        way_out = self._clear_way(screw_displace(last.screw, last.start_pose, 1.0), cand,
+                                  "retreat", (w_out, d_out), group)
+        if way_out is None:
+            return None
+        return (way_in[0], way_out[0]), (way_in[1], way_out[1])
+
+    def _clear_way(self, oMobj, cand, phase: str, first: tuple[int, float], group):
+        """``(way, distance)``: the first of ``first`` (the screen's: its end reachable),
+        then the ways of :data:`grasp_screen.EXIT_WAYS` after it at the pre-grasp distance,
+        every way at :data:`SHORT_BACK_M`, the ways before it, whose straight path to (an
+        ``approach``) or from (a ``retreat``) the grasp at ``oMobj @ cand.objMtcp`` keeps the
+        hand (the geometry rigid with the TCP, fingers open) clear of the object at rest at
+        ``oMobj``, the table and the obstacles (:func:`hand_check.hand_path_hit`, the check
+        every try begins with); None when none does."""
+        from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
+        from ..grasps.hand_check import hand_path_hit
+        from ..plan.sclerp import sclerp_path
+        from ..timing.phases import OPEN_MARGIN_M
+        from .attempt import pregrasp_distance
+
+        full = pregrasp_distance(cand)
+        short = min(full, SHORT_BACK_M)
+        w0, d0 = first
+        order = [(w0, d0)] + [(w, full) for w in range(w0 + 1, len(EXIT_WAYS))]
+        order += [(w, short) for w in range(len(EXIT_WAYS))]
+        order += [(w, full) for w in range(w0)]
+        oMtcp = oMobj @ cand.objMtcp
+        open_w = min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M)
+        margin = self.stages.plan.robot.clearance_margin
+        seen = set()
+        for w, d in order:
+            key = (w, round(float(d), 6))
+            if key in seen:
+                continue
+            seen.add(key)
+            end = exit_pose(oMtcp, d, w)
+            path = sclerp_path(end, oMtcp) if phase == "approach" else sclerp_path(oMtcp, end)
+            if hand_path_hit(self.scene, path, open_w, oMobj, margin, phase, group) is None:
+                return w, float(d)
+        return None
 
     def _rescue_tries(self, group, opts, release: bool, tried: list) -> list:
         """When every grasp tried failed in a group that cannot be split: the grasps a
@@ -112,7 +191,8 @@ class _Tries:
         done = {_grasp_key(c) for c in tried}
         passed = self._screen(group, self._ordered(group, opts), release=release, strong=True)
         passed = passed[: self.screened[-1]["reachable"]]
-        return [c for c in passed if _grasp_key(c) not in done][:RESCUE_TRIES]
+        return self._with_clear_ways(group, [c for c in passed if _grasp_key(c) not in done],
+                                     release, RESCUE_TRIES)
 
     def _follower_tries(self, group, opts, tried: list, release: bool) -> list:
         """When the screened and the rescue grasps all failed in a group that cannot be
@@ -156,6 +236,10 @@ class _Tries:
             if not release:
                 w_out, d_out = 0, pregrasp_distance(c)
             self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
+            clear = self._clear_ways(group, c, release)
+            if clear is None:
+                continue  # no way in or out clears the hand: every try of it fails
+            self.exits[id(c)], self.backs[id(c)] = clear
             self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
             out.append(c)
             if len(out) == FOLLOWER_TRIES:
@@ -182,7 +266,8 @@ class _Tries:
         leads = free_angle_leads(self.robot, self.segs, group, st.candidates, ranked,
                                  st.obj.box.extents, scene_table_box(self.scene),
                                  st.plan.robot.clearance_margin, want,
-                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0]))
+                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0]),
+                                 obstacles=self.scene.obstacles)
         self.free_angle_searches.append({
             "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
             "step_deg": STEP_DEG, "solves": leads.solves, "found": len(leads.cells),

@@ -411,7 +411,8 @@ class FreeFollow:
 
 def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
-                      seed: int = 0, palm: np.ndarray | None = None) -> FreeFollow:
+                      seed: int = 0, palm: np.ndarray | None = None,
+                      obstacles: tuple = ()) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
@@ -422,7 +423,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     These bounds are checked at every pose first (the last pose first: a motion usually
     ends farthest from where a grasp began), so a target they rule out costs no inverse
     kinematics (``FreeFollow.by_bounds``). ``palm``: :func:`palm_admissible` of ``cells``
-    at ``step_deg`` when already known.
+    at ``step_deg`` when already known. ``obstacles``: a bin must also keep the hand
+    ``margin`` from each of them at every pose (:func:`obstacle_bins.obstacle_admissible`).
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -444,6 +446,12 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         oMobj = poses[j]
         adm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg,
                                 need=need.reshape(C, 2)).reshape(T, K)
+        if obstacles:
+            from .obstacle_bins import obstacle_admissible
+
+            adm &= obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin,
+                                       step_deg, need=adm.any(axis=1).reshape(C, 2)
+                                       ).reshape(T, K)
         a = np.flatnonzero(adm.any(axis=1))
         R, t = oMobj[:3, :3], oMobj[:3, 3]
         P = mid[t_row[a]] @ R.T + t
@@ -602,7 +610,7 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0, clear=None) -> Leads:
+                     seed: int = 0, clear=None, obstacles: tuple = ()) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
@@ -610,7 +618,8 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     free (:func:`follow_free_angle`, ``chunk`` pairs at a time, stopping when enough are
     found) and the angles their solutions took are tried fixed (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
-    planner's hand check of some way in), asked before its reach is followed."""
+    planner's hand check of some way in), asked before its reach is followed.
+    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`)."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -620,7 +629,8 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
         part = cells[a:a + chunk]
         searched += len(part)
         ff = follow_free_angle(robot, poses, candidates, part, extents, table, margin,
-                               step_deg=step_deg, restarts=restarts, seed=seed)
+                               step_deg=step_deg, restarts=restarts, seed=seed,
+                               obstacles=obstacles)
         solves += ff.solves
         M, c, _, ang = lead_poses(candidates, ff)
         if len(M):  # the meshes out of the box (their vertices alone do not say it)

@@ -139,7 +139,7 @@ def _context(stages) -> _Context:
     # certificate on these holds for every grasp the metric allows
     regions = positive_cells(stages.metric.eta, stages.candidates.supported)
     return _Context(robot, stages, regions, scene_table_box(scene), plan.robot.clearance_margin,
-                    plan.robot.gripper.max_opening, {})
+                    plan.robot.gripper.max_opening, {}, tuple(getattr(stages, "obstacles", ())))
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +153,7 @@ class _Context:
     margin: float
     max_opening: float
     _palm: dict  # cell -> its (2,K) palm_admissible at STEP_DEG, computed once
+    obstacles: tuple = ()  # the cell's obstacles: a bin must keep the hand margin from them
 
     def palm(self, cells=None) -> np.ndarray:
         """:func:`free_angle.palm_admissible` (C,2,K) of ``cells`` (default all) at
@@ -201,7 +202,8 @@ class _Context:
         palm = self.palm(cells) if step_deg == STEP_DEG else None
         return follow_free_angle(self.robot, self.poses(i), self.stages.candidates, cells,
                                  self.stages.obj.box.extents, self.table, self.margin,
-                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm)
+                                 step_deg=step_deg, restarts=restarts, seed=seed, palm=palm,
+                                 obstacles=self.obstacles)
 
     def follow_shifted(self, i: int, restarts: int, seed: int):
         """The follow of the contact pairs moved by a quarter cell along both face axes
@@ -214,7 +216,8 @@ class _Context:
             return None, pairs
         return follow_free_angle(self.robot, self.poses(i), pairs, np.arange(len(pairs.axis)),
                                  self.stages.obj.box.extents, self.table, self.margin,
-                                 step_deg=STEP_DEG, restarts=restarts, seed=seed), pairs
+                                 step_deg=STEP_DEG, restarts=restarts, seed=seed,
+                                 obstacles=self.obstacles), pairs
 
 
 @dataclass(frozen=True, eq=False)
@@ -285,13 +288,27 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
             f"{follow.step_deg:g} deg bins, a bin ruled out only as a whole: a vertex of the "
             f"hand, finger or last-link collision meshes inside the object's bounding box, or "
             f"within {ctx.margin * 1e3:.0f} mm of the collision scene's table box (centre "
-            f"{c.round(3).tolist()} m, half sides {h.round(3).tolist()} m), at every angle of "
+            f"{c.round(3).tolist()} m, half sides {h.round(3).tolist()} m)"
+            f"{_obstacles_text(ctx)}, at every angle of "
             f"the bin at some sample) has no inverse kinematics within the joint limits at "
             f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, "
             f"{gone}; the angle free within the bins left; the previous "
             f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
             f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
             f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)")
+
+
+def _obstacles_text(ctx: _Context) -> str:
+    """How the free-angle check's bins minded the cell's obstacles (empty without any)."""
+    if not ctx.obstacles:
+        return ""
+    names = ", ".join(ob.name for ob in ctx.obstacles)
+    weak = [ob.name for ob in ctx.obstacles if ob.kind in ("mesh", "hull")]
+    return (f", or within {ctx.margin * 1e3:.0f} mm of one of the {len(ctx.obstacles)} "
+            f"obstacles ({names}; by an upper bound of its signed distance, exact for a box, "
+            f"a cylinder and an octree's cells"
+            + (f", none outside a hull or near a mesh surface: {', '.join(weak)} rule out only "
+               "what is inside a hull" if weak else "") + ")")
 
 
 def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
@@ -346,7 +363,8 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         exact_cells = np.unique(follow.cells[follow.exact])
         leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
                                  st.obj.box.extents, ctx.table, ctx.margin, want=8,
-                                 restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7)
+                                 restarts=CHECK_RESTARTS, step_deg=CHECK_STEP_DEG, seed=7,
+                                 obstacles=ctx.obstacles)
         checks.append({"search": "leads", "segment": int(i), "step_deg": CHECK_STEP_DEG,
                        "contact_pairs": int(leads.cells_searched), "solves": int(leads.solves),
                        "found": len(leads.cells), "time_s": round(time.perf_counter() - t0, 3)})

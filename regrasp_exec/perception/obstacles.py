@@ -116,6 +116,65 @@ class Obstacle:
             return inside.any(axis=1)
         return np.zeros(len(P), dtype=bool)
 
+    def distance_bound(self, points_world: np.ndarray) -> np.ndarray:
+        """(N,) an upper bound of each point's signed distance to the obstacle (m, negative
+        inside): a point whose bound is below ``d`` is nearer than ``d`` (or inside).
+
+        Exact for a box and a cylinder (their signed distance functions); an octree's is the
+        smallest over its cells' boxes (the union is at least as near as each cell); a
+        hull's is exact inside (the largest of its facet planes' signed distances) and
+        ``inf`` outside (the planes only bound it from below there); a mesh (a surface)
+        has none (``inf``). Each is 1-Lipschitz where finite: a point moved by ``e`` changes
+        it by at most ``e`` (so a bound below ``d - e`` keeps the moved point nearer than ``d``).
+        """
+        P = np.asarray(points_world, dtype=float).reshape(-1, 3)
+        return self.local_distance_bound((P - self.oMo[:3, 3]) @ self.oMo[:3, :3])
+
+    def local_distance_bound(self, p: np.ndarray) -> np.ndarray:
+        """:meth:`distance_bound` of points ``p`` (N,3) given in the obstacle's own frame."""
+        if self.kind == "box":
+            return _box_sdf(p, 0.5 * np.asarray(self.size, dtype=float))
+        if self.kind == "cylinder":
+            r, h = (p.dtype.type(v) for v in self.size)
+            d = np.stack([np.hypot(p[:, 0], p[:, 1]) - r, np.abs(p[:, 2]) - h / 2], axis=1)
+            return (np.linalg.norm(np.maximum(d, 0.0), axis=1)
+                    + np.minimum(d.max(axis=1), 0.0))
+        if self.kind == "hull":
+            eq = _hull_equations(self)
+            s = (p @ eq[:, :3].T + eq[:, 3]).max(axis=1)
+            return np.where(s <= 0.0, s, np.inf)
+        if self.kind == "octree":
+            out = np.full(len(p), np.inf)
+            c, half = self.cells[:, :3], 0.5 * self.cells[:, 3]
+            for k0 in range(0, len(c), 256):
+                q = (np.abs(p[:, None, :] - c[None, k0:k0 + 256])
+                     - half[None, k0:k0 + 256, None])
+                d = (np.linalg.norm(np.maximum(q, 0.0), axis=2)
+                     + np.minimum(q.max(axis=2), 0.0))
+                out = np.minimum(out, d.min(axis=1))
+            return out
+        return np.full(len(p), np.inf)
+
+
+    @property
+    def local_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` (3,) each: an axis-aligned box of the obstacle in its own frame (m)."""
+        if self.kind in ("box", "cylinder"):
+            h = (0.5 * np.asarray(self.size, dtype=float) if self.kind == "box" else
+                 np.array([self.size[0], self.size[0], 0.5 * self.size[1]], dtype=float))
+            return -h, h
+        if self.kind == "octree":
+            c, half = self.cells[:, :3], 0.5 * self.cells[:, 3:4]
+            return (c - half).min(axis=0), (c + half).max(axis=0)
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+
+def _box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(N,) the signed distance of points ``p`` (N,3) to the box of half sides ``half`` at
+    the origin (its axes the frame's)."""
+    q = np.abs(p) - np.asarray(half, dtype=p.dtype)
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
 
 _EQUATIONS: dict[int, tuple[Obstacle, np.ndarray]] = {}
 
