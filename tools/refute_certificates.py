@@ -12,6 +12,9 @@ segment i pointwise, with its own model of everything the certificate bounds:
   mesh on the last joint (placed here with Pinocchio, the fingers not counted: they touch);
 * the table: every vertex of the hand's, fingers' and last link's meshes (placed here)
   3 mm above the table's top wherever it is over the table's footprint;
+* the plan's obstacles (boxes and cylinders): coal shapes made here from the plan's keys, each
+  collision mesh of the hand and fingers at least the clearance margin from each at every
+  sample (a grasp the arm reaches is checked against them last);
 * the arm: its own forward kinematics (the joint placements read from the Pinocchio model,
   composed here) and its own 6-D damped least squares from home and ``--seeds`` random
   configurations, warm-started along the segment, within the joint limits, at every 10 %
@@ -246,9 +249,49 @@ def refute(plan_path: Path, segment: int, step_deg: float, n_seeds: int, seed: i
             ok[part], q = _ik(chain, oM[part], starts[part], lo, hi)
             warm[a[part][ok[part]]] = q[ok[part]]
         alive[a] = ok
+    n_arm = int(alive.sum())
+    # 4. the plan's obstacles (coal shapes made here from the plan's own keys): every mesh
+    # of the hand and fingers at least the clearance margin from each at every sample
+    shapes = _plan_obstacles(plan)
+    for k in np.flatnonzero(alive) if shapes else ():
+        for oMo in oMobj:
+            G = oMo @ grasps[k]
+            near = [(sh, tf) for sh, tf, c, r in shapes
+                    if np.linalg.norm(G[:3, 3] - c) <= r + 0.25 + margin]
+            for g, tMg, _ in hands[widths[k]][0] if near else ():
+                H = G @ tMg
+                tfh = coal.Transform3s(H[:3, :3].copy(), H[:3, 3].copy())
+                for sh, tf in near:
+                    res.clear()
+                    if coal.distance(g, tfh, sh, tf, req, res) < margin:
+                        alive[k] = False
+                        break
+                if not alive[k]:
+                    break
+            if not alive[k]:
+                break
     return {"pairs": len(cells), "grasps": len(grasps), "clear_of_table": n_table,
-            "palm_clear": n_palm, "survivors": int(alive.sum()),
-            "seconds": round(time.perf_counter() - t0, 1)}
+            "palm_clear": n_palm, "reached": n_arm, "obstacles": len(shapes),
+            "survivors": int(alive.sum()), "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def _plan_obstacles(plan) -> list:
+    """``(coal shape, its placement, centre, bounding radius)`` of each box and cylinder of
+    the plan's ``environment.obstacles``, made here from their keys (a mesh is left out: a
+    grasp near one may then count as a refutation, never the other way round)."""
+    import coal
+
+    out = []
+    for ob in getattr(plan.environment, "obstacles", ()) or ():
+        M = ob.pose.matrix()
+        if ob.kind == "box":
+            sh, r = coal.Box(*ob.size), 0.5 * float(np.linalg.norm(ob.size))
+        elif ob.kind == "cylinder":
+            sh, r = coal.Cylinder(*ob.size), float(np.hypot(ob.size[0], ob.size[1] / 2))
+        else:
+            continue
+        out.append((sh, coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()), M[:3, 3], r))
+    return out
 
 
 def main(argv=None) -> int:
@@ -284,8 +327,10 @@ def main(argv=None) -> int:
         refuted += r["survivors"] > 0
         print(f"{plan.name[:55]:55s} segment {m.group(1)}: {r['pairs']} pairs, {r['grasps']} "
               f"grasps, {r['clear_of_table']} clear of the table at every sample, "
-              f"{r['palm_clear']} with the palm clear too, {r['survivors']} follow the "
-              f"segment ({'REFUTED' if r['survivors'] else 'holds'}; {r['seconds']} s)", flush=True)
+              f"{r['palm_clear']} with the palm clear too, {r['reached']} reached at every "
+              f"sample, {r['survivors']} of them also the clearance margin from the "
+              f"{r['obstacles']} obstacles: they follow the segment "
+              f"({'REFUTED' if r['survivors'] else 'holds'}; {r['seconds']} s)", flush=True)
     print(f"{checked} free-angle certificates searched, {refuted} refuted")
     return 0
 

@@ -202,6 +202,9 @@ class _GroupLoop(_Tries):
                 executed.append(group)
                 gi += 1
                 continue
+            if not failures and self.no_way.get(group):
+                # no grasp tried: none has a way in (or out) that clears the hand
+                failures = list(self.no_way[group])
             if failures:
                 evidence = _summarize(failures)
             else:

@@ -55,6 +55,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
         self.backs: dict[int, tuple[float, float]] = {}  # id(grasp) -> their lengths (m)
         self.way_checks: list[dict] = []  # grasps whose ways the hand check looked at
+        self.no_way: dict[tuple, list] = {}  # group -> hand-check failures of grasps not tried
         self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
         self.other_ways: list[dict] = []  # grasps that worked on another way in or out

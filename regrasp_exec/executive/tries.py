@@ -19,7 +19,7 @@ RESCUE_TRIES = 6  # grasps tried that only a strong screen passes, when all the 
 FOLLOWER_TRIES = 8  # grasps tried that the exhaustive reach check keeps, when all else failed
 SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fails
 SPLIT_SCREEN_AT = 16  # grasps in each half, at least, for the screen to be split in two
-LOOK_AHEAD = 60  # grasps whose ways in and out are looked at, at most, to find the tries
+LOOK_AHEAD = 200  # grasps whose ways in and out are looked at, at most, to find the tries
 
 
 def _cancel(ahead: dict) -> None:
@@ -113,17 +113,35 @@ class _Tries:
         looked at) that have a way in, and with ``release`` a way out, whose hand path
         the hand check passes (:meth:`_clear_way`); each one's ways set to those. A grasp
         without one fails on every way the tries would give it, on every branch."""
-        out = []
+        out, hit = [], []  # with obstacles: hints clear of them first, then the others
         for c in grasps[:look]:
             if most is not None and len(out) >= most:
                 break
             ways = self._clear_ways(group, c, release)
-            if ways is not None:
-                self.exits[id(c)], self.backs[id(c)] = ways
-                out.append(c)
+            if ways is None:
+                continue
+            self.exits[id(c)], self.backs[id(c)] = ways
+            (out if self._hints_free(c) else hit).append(c)
         self.way_checks.append({"group": list(group), "looked_at": min(len(grasps), look),
-                                "kept": len(out)})
-        return out
+                                "kept": len(out) + len(hit), "hints_in_collision": len(hit)})
+        out += hit
+        return out if most is None else out[:most]
+
+    def _hints_free(self, cand) -> bool:
+        """Whether the screen's solutions of ``cand`` (its hints, one per key pose) keep the
+        arm clear of the obstacles, the table and itself; True without obstacles (then the
+        order is the screen's). Near an obstacle the arm's other links decide: a grasp
+        whose screen solutions hit one is tried after those whose solutions do not (other
+        branches may clear it: an order, not a verdict)."""
+        if not self.scene.obstacles:
+            return True
+        q = self.hints.get(id(cand))
+        if q is None:
+            return True
+        q = np.atleast_2d(q)
+        q = q[np.isfinite(q).all(axis=1)]
+        free = self._arm_free(float(cand.width))
+        return all(free(x) for x in q)
 
     def _clear_ways(self, group, cand, release: bool):
         """``((way in, way out), (distance in, distance out))`` of ``cand``: the screen's way
@@ -136,6 +154,9 @@ class _Tries:
         w_in, w_out = self.exits.get(id(cand), (0, 0))
         d_in, d_out = self.backs.get(id(cand), (full, full))
         oMobj0 = self.segs[group[0]].start_pose
+        if self.scene.obstacles and not self._carry_clear(group, cand.objMtcp,
+                                                          float(cand.width)):
+            return None
         way_in = self._clear_way(oMobj0, cand, "approach", (w_in, d_in), group)
         if way_in is None:
             return None
@@ -171,7 +192,7 @@ class _Tries:
         oMtcp = oMobj @ cand.objMtcp
         open_w = min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M)
         margin = self.stages.plan.robot.clearance_margin
-        seen = set()
+        seen, first_hit = set(), None
         for w, d in order:
             key = (w, round(float(d), 6))
             if key in seen:
@@ -179,8 +200,12 @@ class _Tries:
             seen.add(key)
             end = exit_pose(oMtcp, d, w)
             path = sclerp_path(end, oMtcp) if phase == "approach" else sclerp_path(oMtcp, end)
-            if hand_path_hit(self.scene, path, open_w, oMobj, margin, phase, group) is None:
+            hit = hand_path_hit(self.scene, path, open_w, oMobj, margin, phase, group)
+            if hit is None:
                 return w, float(d)
+            first_hit = first_hit or hit
+        # the evidence of a grasp not tried (the first way's collision)
+        self.no_way.setdefault(tuple(group), []).append(first_hit)
         return None
 
     def _rescue_tries(self, group, opts, release: bool, tried: list) -> list:
@@ -201,29 +226,61 @@ class _Tries:
         at most ``FOLLOWER_TRIES`` (the screens' seeds are few and their key poses far
         apart, so they can miss the few grasps that do follow the group)."""
         from ..grasps.reach import follow_grasps
-        from .attempt import pregrasp_distance
 
         done = {_grasp_key(c) for c in tried}
         leads = [c for s in group for c in self.leads.get(s, ())]  # the certificate check's
         todo = leads + [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
+        todo = self._hand_clear_of_obstacles(group, todo)
         if todo:
             along: list = []  # per sample of the check, each grasp's solution
             alive = follow_grasps(self.robot, self.segs, group,
                                   np.array([c.objMtcp for c in todo]), solutions=along)
             along = np.stack(along, axis=1)  # (G, samples, 7)
             todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
-        if len(todo) < FOLLOWER_TRIES and opts:
+        out = self._with_some_way(group, todo, release)
+        if len(out) < FOLLOWER_TRIES and opts:
             # the approach angles between the sampled ones (grasps/free_angle.py)
-            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(todo))
-        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
-        # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
-        # The first way in and out found is the one tried first, and its solutions and those
-        # of the check along the group seed the carry's layers (hints: a fresh solve at a
-        # layer may miss a pose near the edge of the reach or of the joint limits).
+            more = self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(out), release)
+            out += self._with_some_way(group, more, release, FOLLOWER_TRIES - len(out))
+        return out
+
+    def _hand_clear_of_obstacles(self, group, grasps: list) -> list:
+        """The grasps whose hand (:func:`reach.hand_points`, fingers closed on the grasp)
+        has no vertex inside an obstacle at any sample of the group's carry
+        (:data:`reach.CERT_FRACTIONS` of each segment; :func:`grasp_screen.hand_clears_obstacles`):
+        a vertex inside one is a collision on every branch."""
+        if not self.scene.obstacles or not grasps:
+            return grasps
+        from ..grasps.grasp_screen import hand_clears_obstacles
+        from ..grasps.reach import CERT_FRACTIONS, hand_points
+        from ..plan.screws import screw_displace
+
+        objs = [screw_displace(self.segs[i].screw, self.segs[i].start_pose, float(f))
+                for i in group for f in CERT_FRACTIONS]
+        keep = []
+        for c in grasps:
+            hand = hand_points(self.robot, float(c.width))
+            if hand_clears_obstacles(hand, np.array([M @ c.objMtcp for M in objs]),
+                                     self.scene.obstacles).all():
+                keep.append(c)
+        return keep
+
+    def _with_some_way(self, group, todo: list, release: bool,
+                       most: int = FOLLOWER_TRIES) -> list:
+        """Of ``(grasp, its solutions along the group)``, the first ``most`` that have some
+        way in (and out) of :meth:`_other_ways` that the arm reaches (:meth:`_some_way`)
+        and one that clears the hand (:meth:`_clear_ways`); the rest are not looked at.
+        The first way in and out found is the one tried first, and its solutions and those
+        of the check along the group seed the carry's layers (hints: a fresh solve at a
+        layer may miss a pose near the edge of the reach or of the joint limits)."""
+        from .attempt import pregrasp_distance
+
         ends = [oMobj for oMobj, needed in ((self.segs[group[0]].start_pose, True),
                                             (self.segs[group[-1]].end_pose, release)) if needed]
         out = []
         for c, q_along in todo:
+            if len(out) >= most:
+                break
             found = []
             for oMobj in ends:
                 way = self._some_way(oMobj @ c.objMtcp, c)
@@ -242,11 +299,9 @@ class _Tries:
             self.exits[id(c)], self.backs[id(c)] = clear
             self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
             out.append(c)
-            if len(out) == FOLLOWER_TRIES:
-                break
         return out
 
-    def _free_angle_tries(self, group, opts, want: int) -> list:
+    def _free_angle_tries(self, group, opts, want: int, release: bool = True) -> list:
         """``(grasp, its solutions along the group)`` of up to ``want`` grasps on the
         group's contact pairs at approach angles between the sampled ones that follow the
         group pointwise (:func:`free_angle.free_angle_leads`: the angle about the closing
@@ -266,7 +321,8 @@ class _Tries:
         leads = free_angle_leads(self.robot, self.segs, group, st.candidates, ranked,
                                  st.obj.box.extents, scene_table_box(self.scene),
                                  st.plan.robot.clearance_margin, want,
-                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0]),
+                                 clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0],
+                                                                        release),
                                  obstacles=self.scene.obstacles)
         self.free_angle_searches.append({
             "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
@@ -278,30 +334,58 @@ class _Tries:
                 for M, cell, ang, q in zip(leads.objMtcp, leads.cells, leads.angles,
                                            leads.q_along)]
 
-    def _hand_clear(self, group, objMtcp, cell: int, like) -> bool:
+    def _hand_clear(self, group, objMtcp, cell: int, like, release: bool = True) -> bool:
         """Whether the hand (fingers open) clears the object and the table along some way
         in to the grasp ``objMtcp`` at the group's start (of :data:`grasp_screen.EXIT_WAYS`,
         the pre-grasp distance of ``like`` or :data:`SHORT_BACK_M`; :func:`hand_check.hand_path_hit`,
-        the check every try begins with)."""
+        the check every try begins with); with obstacles, also the carry
+        (:meth:`_carry_clear`) and, with ``release``, some way out at the group's end."""
         from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
         from ..grasps.hand_check import hand_path_hit
         from ..plan.sclerp import sclerp_path
+        from ..plan.screws import screw_displace
         from ..timing.phases import OPEN_MARGIN_M
         from .attempt import pregrasp_distance
 
         oMobj0 = self.segs[group[0]].start_pose
-        oMgrasp = oMobj0 @ objMtcp
         width = float(self.stages.candidates.width[cell])
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
         margin = self.stages.plan.robot.clearance_margin
         full = pregrasp_distance(like)
-        for d in (full, min(full, SHORT_BACK_M)):
-            for w in range(len(EXIT_WAYS)):
-                path = sclerp_path(exit_pose(oMgrasp, d, w), oMgrasp)
-                if hand_path_hit(self.scene, path, open_w, oMobj0, margin, "approach",
-                                 group) is None:
-                    return True
-        return False
+        ends = [(oMobj0, "approach")]
+        if self.scene.obstacles:
+            # near obstacles, also the carry and some way out (the end's object pose)
+            if not self._carry_clear(group, objMtcp, width):
+                return False
+            if release:
+                last = self.segs[group[-1]]
+                ends.append((screw_displace(last.screw, last.start_pose, 1.0), "retreat"))
+        for oMobj, phase in ends:
+            oMg = oMobj @ objMtcp
+            if not any(hand_path_hit(self.scene, sclerp_path(exit_pose(oMg, d, w), oMg)
+                                     if phase == "approach" else
+                                     sclerp_path(oMg, exit_pose(oMg, d, w)), open_w, oMobj,
+                                     margin, phase, group) is None
+                       for d in (full, min(full, SHORT_BACK_M))
+                       for w in range(len(EXIT_WAYS))):
+                return False
+        return True
+
+    def _carry_clear(self, group, objMtcp, width: float) -> bool:
+        """Whether the hand (fingers closed at ``width``) keeps the clearance margin from the
+        table and the obstacles at every sample of the group's carry (:data:`reach.CERT_FRACTIONS`
+        of each segment; :func:`hand_check.hand_path_hit` with the object left out): where it
+        does not, every branch fails the carry's collision check."""
+        from ..grasps.hand_check import hand_path_hit
+        from ..grasps.reach import CERT_FRACTIONS
+        from ..plan.screws import screw_displace
+
+        poses = np.array([screw_displace(self.segs[i].screw, self.segs[i].start_pose, float(f))
+                          @ objMtcp for i in group for f in CERT_FRACTIONS])
+        away = np.eye(4)
+        away[2, 3] = -100.0  # the held object is not the hand's obstacle
+        return hand_path_hit(self.scene, poses, width, away,
+                             self.stages.plan.robot.clearance_margin, "carry", group) is None
 
     def _some_way(self, oMtcp, cand) -> tuple[int, float, np.ndarray] | None:
         """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of
