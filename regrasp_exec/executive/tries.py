@@ -154,8 +154,10 @@ class _Tries:
         w_in, w_out = self.exits.get(id(cand), (0, 0))
         d_in, d_out = self.backs.get(id(cand), (full, full))
         oMobj0 = self.segs[group[0]].start_pose
-        if self.scene.obstacles and not self._carry_clear(group, cand.objMtcp,
-                                                          float(cand.width)):
+        hit = (self._carry_hit(group, cand.objMtcp, float(cand.width))
+               if self.scene.obstacles else None)
+        if hit is not None:
+            self.no_way.setdefault(tuple(group), []).append(hit)
             return None
         way_in = self._clear_way(oMobj0, cand, "approach", (w_in, d_in), group)
         if way_in is None:
@@ -339,7 +341,7 @@ class _Tries:
         in to the grasp ``objMtcp`` at the group's start (of :data:`grasp_screen.EXIT_WAYS`,
         the pre-grasp distance of ``like`` or :data:`SHORT_BACK_M`; :func:`hand_check.hand_path_hit`,
         the check every try begins with); with obstacles, also the carry
-        (:meth:`_carry_clear`) and, with ``release``, some way out at the group's end."""
+        (:meth:`_carry_hit`) and, with ``release``, some way out at the group's end."""
         from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
         from ..grasps.hand_check import hand_path_hit
         from ..plan.sclerp import sclerp_path
@@ -355,7 +357,7 @@ class _Tries:
         ends = [(oMobj0, "approach")]
         if self.scene.obstacles:
             # near obstacles, also the carry and some way out (the end's object pose)
-            if not self._carry_clear(group, objMtcp, width):
+            if self._carry_hit(group, objMtcp, width) is not None:
                 return False
             if release:
                 last = self.segs[group[-1]]
@@ -371,11 +373,12 @@ class _Tries:
                 return False
         return True
 
-    def _carry_clear(self, group, objMtcp, width: float) -> bool:
-        """Whether the hand (fingers closed at ``width``) keeps the clearance margin from the
-        table and the obstacles at every sample of the group's carry (:data:`reach.CERT_FRACTIONS`
-        of each segment; :func:`hand_check.hand_path_hit` with the object left out): where it
-        does not, every branch fails the carry's collision check."""
+    def _carry_hit(self, group, objMtcp, width: float):
+        """The hand's collision (a :class:`MotionFailure`) at the first sample of the group's
+        carry (:data:`reach.CERT_FRACTIONS` of each segment) where the hand (fingers closed at
+        ``width``) misses the clearance margin from the table or an obstacle
+        (:func:`hand_check.hand_path_hit` with the object left out), else None: where it
+        does, every branch fails the carry's collision check."""
         from ..grasps.hand_check import hand_path_hit
         from ..grasps.reach import CERT_FRACTIONS
         from ..plan.screws import screw_displace
@@ -385,7 +388,7 @@ class _Tries:
         away = np.eye(4)
         away[2, 3] = -100.0  # the held object is not the hand's obstacle
         return hand_path_hit(self.scene, poses, width, away,
-                             self.stages.plan.robot.clearance_margin, "carry", group) is None
+                             self.stages.plan.robot.clearance_margin, "carry", group)
 
     def _some_way(self, oMtcp, cand) -> tuple[int, float, np.ndarray] | None:
         """``(way, distance, q)`` of the first way in or out of a grasp at ``oMtcp`` (of

@@ -370,3 +370,32 @@ def test_camera_octree_run_is_clear_by_the_independent_check_and_in_physics(stra
     assert check.obstacles == 2 and check.min_obstacle_clearance > 0.0
     sim = simulate(report, traj)
     assert sim.cause != "obstacle", sim.detail
+
+
+_TUNNEL = ("    - box: {size: [0.4, 0.05, 0.16], pose: {xyz: [0.55, 0.06, 0.08]}}\n"
+           "    - box: {size: [0.4, 0.05, 0.16], pose: {xyz: [0.55, -0.06, 0.08]}}\n"
+           "    - box: {size: [0.4, 0.17, 0.05], pose: {xyz: [0.55, 0.0, 0.13]}}\n")
+
+
+def test_a_slide_through_a_tunnel_no_hand_fits_is_certified_by_the_obstacles(tmp_path):
+    """The box slides 10 cm along a tunnel 5 mm wider than it on each side and 5 mm above it:
+    the object is clear (no object-sweep certificate), but no hand fits. The free-angle check
+    rules every contact pair, sign and bin out by the bounds (the hand within the margin of
+    a wall or the roof at every angle of the bin), and says which obstacles; the same slide
+    without the tunnel is not certified (grasps follow it)."""
+    from regrasp_exec.executive.pipeline import object_sweep
+    from regrasp_exec.motion.certificates import certify_run
+
+    st = _stages(_plan(tmp_path, _TUNNEL))
+    assert len(st.obstacles) == 3 and object_sweep(st) is None
+    out = certify_run(st, None)
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 0 (slide)")
+    assert "within 3 mm of one of the 3 obstacles (obstacle 0 (box at [0.55, 0.06, 0.08])" \
+        in out.text
+    search = out.check["searches"][0]
+    assert search["left"] == 0 and search["ruled_out_by_bounds"] == 2 * search["contact_pairs"]
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(_BOX + "environment: {table_height: 0.0}\nmotions:\n"
+                    "  - slide: {direction: [1, 0, 0], distance: 0.1}\n")
+    out = certify_run(_stages(bare), None)
+    assert out.text is None
