@@ -14,7 +14,7 @@ segment i pointwise, with its own model of everything the certificate bounds:
   3 mm above the table's top wherever it is over the table's footprint;
 * the plan's obstacles (boxes and cylinders): coal shapes made here from the plan's keys, each
   collision mesh of the hand and fingers at least the clearance margin from each at every
-  sample (a grasp the arm reaches is checked against them last);
+  sample;
 * the arm: its own forward kinematics (the joint placements read from the Pinocchio model,
   composed here) and its own 6-D damped least squares from home and ``--seeds`` random
   configurations, warm-started along the segment, within the joint limits, at every 10 %
@@ -230,27 +230,7 @@ def refute(plan_path: Path, segment: int, step_deg: float, n_seeds: int, seed: i
                 alive[k] = False
                 break
     n_palm = int(alive.sum())
-    # 3. the arm at every sample, the angle fixed, warm-started along the segment
-    chain = _chain(robot)
-    lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
-    rand = lo + 0.02 * (hi - lo) + rng.random((n_seeds, 7)) * 0.96 * (hi - lo)
-    warm = np.full((len(grasps), 7), np.nan)
-    for oMo in oMobj:
-        a = np.flatnonzero(alive)
-        if not len(a):
-            break
-        oM = oMo @ grasps[a]
-        w0 = np.where(np.isnan(warm[a]), robot.spec.q_home, warm[a])
-        starts = np.concatenate([w0[:, None], np.broadcast_to(robot.spec.q_home, (len(a), 1, 7)),
-                                 np.broadcast_to(rand, (len(a),) + rand.shape)], axis=1)
-        ok = np.zeros(len(a), dtype=bool)
-        for s0 in range(0, len(a), 400):
-            part = slice(s0, s0 + 400)
-            ok[part], q = _ik(chain, oM[part], starts[part], lo, hi)
-            warm[a[part][ok[part]]] = q[ok[part]]
-        alive[a] = ok
-    n_arm = int(alive.sum())
-    # 4. the plan's obstacles (coal shapes made here from the plan's own keys): every mesh
+    # 3. the plan's obstacles (coal shapes made here from the plan's own keys): every mesh
     # of the hand and fingers at least the clearance margin from each at every sample
     shapes = _plan_obstacles(plan)
     for k in np.flatnonzero(alive) if shapes else ():
@@ -270,8 +250,28 @@ def refute(plan_path: Path, segment: int, step_deg: float, n_seeds: int, seed: i
                     break
             if not alive[k]:
                 break
+    n_obst = int(alive.sum())
+    # 4. the arm at every sample, the angle fixed, warm-started along the segment
+    chain = _chain(robot)
+    lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
+    rand = lo + 0.02 * (hi - lo) + rng.random((n_seeds, 7)) * 0.96 * (hi - lo)
+    warm = np.full((len(grasps), 7), np.nan)
+    for oMo in oMobj:
+        a = np.flatnonzero(alive)
+        if not len(a):
+            break
+        oM = oMo @ grasps[a]
+        w0 = np.where(np.isnan(warm[a]), robot.spec.q_home, warm[a])
+        starts = np.concatenate([w0[:, None], np.broadcast_to(robot.spec.q_home, (len(a), 1, 7)),
+                                 np.broadcast_to(rand, (len(a),) + rand.shape)], axis=1)
+        ok = np.zeros(len(a), dtype=bool)
+        for s0 in range(0, len(a), 400):
+            part = slice(s0, s0 + 400)
+            ok[part], q = _ik(chain, oM[part], starts[part], lo, hi)
+            warm[a[part][ok[part]]] = q[ok[part]]
+        alive[a] = ok
     return {"pairs": len(cells), "grasps": len(grasps), "clear_of_table": n_table,
-            "palm_clear": n_palm, "reached": n_arm, "obstacles": len(shapes),
+            "palm_clear": n_palm, "obstacle_clear": n_obst, "obstacles": len(shapes),
             "survivors": int(alive.sum()), "seconds": round(time.perf_counter() - t0, 1)}
 
 
@@ -327,9 +327,9 @@ def main(argv=None) -> int:
         refuted += r["survivors"] > 0
         print(f"{plan.name[:55]:55s} segment {m.group(1)}: {r['pairs']} pairs, {r['grasps']} "
               f"grasps, {r['clear_of_table']} clear of the table at every sample, "
-              f"{r['palm_clear']} with the palm clear too, {r['reached']} reached at every "
-              f"sample, {r['survivors']} of them also the clearance margin from the "
-              f"{r['obstacles']} obstacles: they follow the segment "
+              f"{r['palm_clear']} with the palm clear too, {r['obstacle_clear']} also the "
+              f"clearance margin from the {r['obstacles']} obstacles, {r['survivors']} of "
+              f"them reached at every sample: they follow the segment "
               f"({'REFUTED' if r['survivors'] else 'holds'}; {r['seconds']} s)", flush=True)
     print(f"{checked} free-angle certificates searched, {refuted} refuted")
     return 0
