@@ -202,9 +202,13 @@ class _GroupLoop(_Tries):
                 executed.append(group)
                 gi += 1
                 continue
+            tried = f"{len(failures)} tried"
             if not failures and self.no_way.get(group):
-                # no grasp tried: none has a way in (or out) that clears the hand
+                # no grasp tried: none keeps the hand clear along the carry and some way
+                # in (and out); their hand-check failures are the evidence
                 failures = list(self.no_way[group])
+                tried = (f"none tried: the hand check fails along the carry or on every way "
+                         f"in or out of each grasp looked at ({len(failures)} checks)")
             if failures:
                 evidence = _summarize(failures)
             else:
@@ -254,7 +258,7 @@ class _GroupLoop(_Tries):
                 queue[:0] = [head + (place,), (lift,) + tail]
                 continue
             reason = f"group {list(group)}: no feasible grasp among {len(opts)} candidates " \
-                     f"({len(failures)} tried): {evidence}"
+                     f"({tried}): {evidence}"
             if any(m["into"] == list(group) for m in merges):
                 reason += ("; the object cannot be let go inside this group, so one grasp must "
                            "serve all of it")
