@@ -414,7 +414,8 @@ class FreeFollow:
 def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
                       seed: int = 0, palm: np.ndarray | None = None,
-                      polish_near: bool = False, bounds_only: bool = False) -> FreeFollow:
+                      polish_near: bool = False, bounds_only: bool = False,
+                      obstacles: tuple = ()) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
@@ -429,7 +430,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     ends only near (not converged) gets the random restarts too, which may converge
     (``exact``: leads); otherwise a near miss is enough to keep it (``alive``).
     ``bounds_only``: no inverse kinematics (``alive``: the targets the bounds leave,
-    ``exact`` none).
+    ``exact`` none). ``obstacles``: a bin must also keep the hand ``margin`` from each of
+    them at every pose (:func:`obstacle_bins.obstacle_admissible`).
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -451,6 +453,12 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         oMobj = poses[j]
         adm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg,
                                 need=need.reshape(C, 2)).reshape(T, K)
+        if obstacles:
+            from .obstacle_bins import obstacle_admissible
+
+            adm &= obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin,
+                                       step_deg, need=adm.any(axis=1).reshape(C, 2)
+                                       ).reshape(T, K)
         a = np.flatnonzero(adm.any(axis=1))
         R, t = oMobj[:3, :3], oMobj[:3, 3]
         P = mid[t_row[a]] @ R.T + t
@@ -637,7 +645,7 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0, clear=None) -> Leads:
+                     seed: int = 0, clear=None, obstacles: tuple = ()) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
@@ -646,7 +654,8 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     found) and the angles their solutions took are tried fixed, then, for the targets none
     of those serves, the angles around them (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
-    planner's hand check of some way in), asked of the grasps that follow the group."""
+    planner's hand check of some way in), asked of the grasps that follow the group.
+    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`)."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -658,7 +667,7 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
         searched += len(part)
         ff = follow_free_angle(robot, poses, candidates, part, extents, table, margin,
                                step_deg=step_deg, restarts=restarts, seed=seed,
-                               polish_near=True)
+                               polish_near=True, obstacles=obstacles)
         solves += ff.solves
         found: set = set()  # (cell, sign) handed over: one grasp each is enough
         # the angles the solutions took first, then those around them for the targets
