@@ -135,6 +135,29 @@ class TorqueBound:
             out[k] = pin.rnea(model, data, qf[k], vf, af)[io]
         return out
 
+    def _rnea3(self, q, d1, d2):
+        """``_rnea(q, 0, 0)``, ``_rnea(q, 0, d1)`` and ``_rnea(q, d1, d2)`` in one pass over
+        the configurations (each call is a function of its inputs alone: the same numbers)."""
+        import pinocchio as pin
+
+        model, data = self.model, self.model.createData()
+        qf = np.tile(self.q_full, (len(q), 1))
+        qf[:, self.arm_q_idx] = q
+        nv = model.nv
+        zero, a1, v2, a2 = np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv)
+        outs = [np.empty((len(q), len(self.out_v_idx))) for _ in range(3)]
+        iv, io = self.arm_v_idx, self.out_v_idx
+        rnea = pin.rnea
+        for k in range(len(q)):
+            qk = qf[k]
+            a1[iv] = d1[k]
+            v2[iv] = d1[k]
+            a2[iv] = d2[k]
+            outs[0][k] = rnea(model, data, qk, zero, zero)[io]
+            outs[1][k] = rnea(model, data, qk, zero, a1)[io]
+            outs[2][k] = rnea(model, data, qk, v2, a2)[io]
+        return outs
+
     def torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Arm joint torques (T,n) of the motion ``q, qd, qdd`` (T,n) each (then the grip's
         about the closing line, with a ``grip_torsion``)."""
@@ -146,10 +169,8 @@ class TorqueBound:
         (module doc); ``L`` the bound at each point: ``tau_max``, the grip's lowered by
         :meth:`table_torque` where the object touches the table."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        z = np.zeros_like(q)
-        C = self._rnea(q, z, z)
-        A = self._rnea(q, z, d1) - C
-        B = self._rnea(q, d1, d2) - C
+        C, A, B = self._rnea3(q, np.atleast_2d(d1), np.atleast_2d(d2))
+        A, B = A - C, B - C
         L = np.tile(self.tau_max, (len(q), 1))
         if self.table is not None and len(self.out_v_idx) > len(self.arm_v_idx):
             L[:, -1] = np.maximum(L[:, -1] - self.table_torque(q), 0.0)
