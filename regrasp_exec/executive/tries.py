@@ -127,6 +127,14 @@ class _Tries:
         out += hit
         return out if most is None else out[:most]
 
+    def _along_free(self, q_along, cell: int) -> bool:
+        """Whether the solutions ``q_along`` (P,7) of a grasp on contact pair ``cell`` along
+        its group keep the arm (fingers at the pair's width) clear of the obstacles, the
+        table and itself at every sample (the angle search's leads near obstacles)."""
+        free = self._arm_free(float(self.stages.candidates.width[cell]))
+        q = np.atleast_2d(q_along)
+        return all(free(x) for x in q[np.isfinite(q).all(axis=1)])
+
     def _hints_free(self, cand) -> bool:
         """Whether the screen's solutions of ``cand`` (its hints, one per key pose) keep the
         arm clear of the obstacles, the table and itself; True without obstacles (then the
@@ -239,6 +247,8 @@ class _Tries:
                                   np.array([c.objMtcp for c in todo]), solutions=along)
             along = np.stack(along, axis=1)  # (G, samples, 7)
             todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
+            if self.scene.obstacles:  # those whose solutions clear the obstacles first
+                todo.sort(key=lambda t: not self._along_free(t[1], int(t[0].cand_index)))
         out = self._with_some_way(group, todo, release)
         if len(out) < FOLLOWER_TRIES and opts:
             # the approach angles between the sampled ones (grasps/free_angle.py)
@@ -325,7 +335,8 @@ class _Tries:
                                  st.plan.robot.clearance_margin, want,
                                  clear=lambda M, cell: self._hand_clear(group, M, cell, opts[0],
                                                                         release),
-                                 obstacles=self.scene.obstacles)
+                                 obstacles=self.scene.obstacles,
+                                 valid=self._along_free if self.scene.obstacles else None)
         self.free_angle_searches.append({
             "group": list(group), "cells": len(ranked), "cells_searched": leads.cells_searched,
             "step_deg": STEP_DEG, "solves": leads.solves, "found": len(leads.cells),

@@ -610,7 +610,8 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0, clear=None, obstacles: tuple = ()) -> Leads:
+                     seed: int = 0, clear=None, obstacles: tuple = (),
+                     valid=None) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
@@ -619,7 +620,9 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     found) and the angles their solutions took are tried fixed (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
     planner's hand check of some way in), asked before its reach is followed.
-    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`)."""
+    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`).
+    ``valid(q_along (P,7), cell) -> bool``, optional: a grasp is kept only when its solutions
+    along the group pass it (e.g. the arm clear of the obstacles at every sample)."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -650,6 +653,8 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
         if not ok.any():
             continue
         along = np.stack(along, axis=1)
+        if valid is not None:
+            ok &= np.array([bool(valid(q, int(k))) for q, k in zip(along, c)], dtype=bool)
         # one grasp per contact pair and sign is enough to hand over
         seen = set()
         for k in np.flatnonzero(ok):

@@ -456,8 +456,8 @@ def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):
         lay = empty[0]
         return MotionFailure(phase, "collision", segments, None,
                              f"sample {idx[lay]} of {T}: every inverse-kinematics solution "
-                             f"found ({layers.rejected[lay]}) puts the arm into itself or the "
-                             "table"), int(idx[lay])
+                             f"found ({layers.rejected[lay]}) puts the arm into itself, the "
+                             "table or an obstacle"), int(idx[lay])
     if empty:
         lay = empty[0]
         bf = layers.best_fail[lay]
