@@ -109,11 +109,16 @@ class _Tries:
 
     def _with_clear_ways(self, group, grasps: list, release: bool, most: int | None = None,
                          look: int = LOOK_AHEAD) -> list:
-        """The grasps of ``grasps`` (in order, at most ``most``, of the first ``look``
-        looked at) that have a way in, and with ``release`` a way out, whose hand path
-        the hand check passes (:meth:`_clear_way`); each one's ways set to those. A grasp
-        without one fails on every way the tries would give it, on every branch."""
-        out, hit = [], []  # with obstacles: hints clear of them first, then the others
+        """With obstacles, the grasps of ``grasps`` (in order, at most ``most``, of the first
+        ``look`` looked at) that have a way in, and with ``release`` a way out, whose hand
+        path the hand check passes (:meth:`_clear_way`), and whose hand clears the obstacles
+        along the carry (:meth:`_carry_hit`); each one's ways set to those. A grasp without
+        them fails on every way the tries would give it, on every branch. Without obstacles
+        the first ``most`` as they are (the screen's ways; :meth:`_other_ways` when one
+        fails)."""
+        if not self.scene.obstacles:  # the screen's ways and order as they are
+            return list(grasps) if most is None else list(grasps[:most])
+        out, hit = [], []  # hints clear of the obstacles first, then the others
         for c in grasps[:look]:
             if most is not None and len(out) >= most:
                 break
@@ -305,10 +310,11 @@ class _Tries:
             if not release:
                 w_out, d_out = 0, pregrasp_distance(c)
             self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
-            clear = self._clear_ways(group, c, release)
-            if clear is None:
-                continue  # no way in or out clears the hand: every try of it fails
-            self.exits[id(c)], self.backs[id(c)] = clear
+            if self.scene.obstacles:
+                clear = self._clear_ways(group, c, release)
+                if clear is None:
+                    continue  # no way in or out clears the hand: every try of it fails
+                self.exits[id(c)], self.backs[id(c)] = clear
             self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
             out.append(c)
         return out
