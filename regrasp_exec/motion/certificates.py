@@ -105,7 +105,13 @@ def certify_run(stages, motion) -> CertifyOutcome:
                           and motion.failure is not None else ()) if i < len(stages.segments)]
     checks: list[dict] = []
     left: list[str] = []  # why the reach checks certify nothing
-    for i in sorted(set(failed)) or range(len(stages.segments)):
+    # the failed segments first, then the others: each must be carried by some grasp, so a
+    # segment none can follow makes the task impossible wherever the planner stopped (with
+    # obstacles it may stop earlier than without, before a segment certified without them)
+    order = sorted(set(failed))
+    if stages.obstacles or not order:
+        order += [i for i in range(len(stages.segments)) if i not in order]
+    for i in order:
         t0 = time.perf_counter()
         follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0)
         checks.append(_record("certificate", i, follow, STEP_DEG, CERT_RESTARTS, t0))
