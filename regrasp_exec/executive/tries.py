@@ -129,11 +129,16 @@ class _Tries:
 
     def _with_clear_ways(self, group, grasps: list, release: bool, most: int | None = None,
                          look: int = LOOK_AHEAD) -> list:
-        """The grasps of ``grasps`` (in order, at most ``most``, of the first ``look``
-        looked at) that have a way in, and with ``release`` a way out, whose hand path
-        the hand check passes (:meth:`_clear_way`); each one's ways set to those. A grasp
-        without one fails on every way the tries would give it, on every branch."""
-        out, hit = [], []  # with obstacles: hints clear of them first, then the others
+        """With obstacles, the grasps of ``grasps`` (in order, at most ``most``, of the first
+        ``look`` looked at) that have a way in, and with ``release`` a way out, whose hand
+        path the hand check passes (:meth:`_clear_way`), and whose hand clears the obstacles
+        along the carry (:meth:`_carry_hit`); each one's ways set to those. A grasp without
+        them fails on every way the tries would give it, on every branch. Without obstacles
+        the first ``most`` as they are (the screen's ways; :meth:`_other_ways` when one
+        fails)."""
+        if not self.scene.obstacles:  # the screen's ways and order as they are
+            return list(grasps) if most is None else list(grasps[:most])
+        out, hit = [], []  # hints clear of the obstacles first, then the others
         for c in grasps[:look]:
             if most is not None and len(out) >= most:
                 break
@@ -146,6 +151,14 @@ class _Tries:
                                 "kept": len(out) + len(hit), "hints_in_collision": len(hit)})
         out += hit
         return out if most is None else out[:most]
+
+    def _along_free(self, q_along, cell: int) -> bool:
+        """Whether the solutions ``q_along`` (P,7) of a grasp on contact pair ``cell`` along
+        its group keep the arm (fingers at the pair's width) clear of the obstacles, the
+        table and itself at every sample (the angle search's leads near obstacles)."""
+        free = self._arm_free(float(self.stages.candidates.width[cell]))
+        q = np.atleast_2d(q_along)
+        return all(free(x) for x in q[np.isfinite(q).all(axis=1)])
 
     def _hints_free(self, cand) -> bool:
         """Whether the screen's solutions of ``cand`` (its hints, one per key pose) keep the
@@ -266,15 +279,18 @@ class _Tries:
         # Reached pointwise is not yet followed: where the solutions at two samples of the
         # check are far apart in joint space the arm may have to change its branch there
         # (a wrist flip), which the carry's layers cannot join. Grasps whose solutions move
-        # less are tried first, and when fewer than FOLLOWER_TRIES move at most
-        # SMOOTH_STEP_RAD between samples, the approach angles between the sampled ones
-        # (grasps/free_angle.py) are searched too; and when fewer than FOLLOWER_TRIES have
-        # a way in and out (:meth:`_with_some_way`), so are they if not yet.
+        # less are tried first (with obstacles, after those whose solutions clear them), and
+        # when fewer than FOLLOWER_TRIES move at most SMOOTH_STEP_RAD between samples, the
+        # approach angles between the sampled ones (grasps/free_angle.py) are searched too;
+        # and when fewer than FOLLOWER_TRIES have a way in and out (:meth:`_with_some_way`),
+        # so are they if not yet.
         smooth = sum(_largest_step(q) <= SMOOTH_STEP_RAD for _, q in todo)
         searched = smooth < FOLLOWER_TRIES and bool(opts)
         if searched:
             todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - smooth, release)
-        todo.sort(key=lambda cq: _largest_step(cq[1]) > SMOOTH_STEP_RAD)
+        obstacles = bool(self.scene.obstacles)
+        todo.sort(key=lambda cq: (obstacles and not self._along_free(cq[1], int(cq[0].cand_index)),
+                                  _largest_step(cq[1]) > SMOOTH_STEP_RAD))
         out = self._with_some_way(group, todo, release)
         if len(out) < FOLLOWER_TRIES and opts and not searched:
             more = self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(out), release)
@@ -330,10 +346,11 @@ class _Tries:
             if not release:
                 w_out, d_out = 0, pregrasp_distance(c)
             self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
-            clear = self._clear_ways(group, c, release)
-            if clear is None:
-                continue  # no way in or out clears the hand: every try of it fails
-            self.exits[id(c)], self.backs[id(c)] = clear
+            if self.scene.obstacles:
+                clear = self._clear_ways(group, c, release)
+                if clear is None:
+                    continue  # no way in or out clears the hand: every try of it fails
+                self.exits[id(c)], self.backs[id(c)] = clear
             self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
             out.append(c)
         return out
@@ -410,7 +427,8 @@ class _Tries:
                                  st.plan.robot.clearance_margin, want,
                                  clear=lambda M, cell: self._hand_clear(group, M, cell, like,
                                                                         release),
-                                 obstacles=self.scene.obstacles)
+                                 obstacles=self.scene.obstacles,
+                                 valid=self._along_free if self.scene.obstacles else None)
         self.free_angle_searches.append({
             "group": list(group), "cells": len(cells), "of": what,
             "cells_searched": leads.cells_searched, "step_deg": STEP_DEG,

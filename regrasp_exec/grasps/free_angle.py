@@ -645,7 +645,8 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0, clear=None, obstacles: tuple = ()) -> Leads:
+                     seed: int = 0, clear=None, obstacles: tuple = (),
+                     valid=None) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
@@ -655,7 +656,9 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     of those serves, the angles around them (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
     planner's hand check of some way in), asked of the grasps that follow the group.
-    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`)."""
+    ``obstacles``: the bins must keep the hand from them too (:func:`follow_free_angle`).
+    ``valid(q_along (P,7), cell) -> bool``, optional: a grasp is kept only when its solutions
+    along the group pass it (e.g. the arm clear of the obstacles at every sample)."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -689,6 +692,8 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
             if not ok.any():
                 continue
             along = np.stack(along, axis=1)
+            if valid is not None:
+                ok &= np.array([bool(valid(q, int(k))) for q, k in zip(along, c)], dtype=bool)
             for k in np.flatnonzero(ok):
                 key = (int(c[k]), float(sg[k]))
                 if key in found or (clear is not None and not clear(M[k], int(c[k]))):
