@@ -105,6 +105,13 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
                 break
             stages, motion = wide, plan_motion(wide, options, searches=searches)
         timings["motion"] = time.perf_counter() - t0
+        if not motion.feasible:
+            # once more, the follower tries' angle search also on the cells of positive
+            # metric outside the regions (after the widening: it may find a partition
+            # with fewer regrasps, which this search would pre-empt)
+            t0 = time.perf_counter()
+            motion = plan_motion(stages, options, searches=searches, beyond_regions=True)
+            timings["motion_beyond_regions"] = time.perf_counter() - t0
     outcome = None
     if options.motion and sweep is None and (not stages.partition.feasible
                                              or not motion.feasible):
@@ -117,7 +124,8 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
             # the cross-check found grasps that follow a segment pointwise: the planner
             # missed them, so it plans once more with them as leads
             t0 = time.perf_counter()
-            motion = plan_motion(stages, options, leads=outcome.leads, searches=searches)
+            motion = plan_motion(stages, options, leads=outcome.leads, searches=searches,
+                                 beyond_regions=True)
             timings["motion_leads"] = time.perf_counter() - t0
         certificate = outcome.text
     timings["total"] = time.perf_counter() - t_start
@@ -228,14 +236,16 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None,
 
 
 def plan_motion(stages: Stages, options: RunOptions, leads: dict | None = None,
-                searches: list | None = None):
+                searches: list | None = None, beyond_regions: bool = False):
     """Plan the robot motion of every grasp group (DESIGN.md section 6).
 
     ``leads``: segment -> grasps that follow it pointwise (the certificate check's), tried
     among a group's followers; ``searches`` (a list) gets the record of every search of the
-    approach angle as a continuum the planner made (:meth:`tries._Tries._free_angle_tries`).
+    approach angle as a continuum the planner made (:meth:`tries._Tries._free_angle_tries`);
+    ``beyond_regions``: that search also on the cells of positive metric outside the
+    regions when the group's own give too few grasps.
     """
-    planner = _MotionPlanner(stages, options, leads)
+    planner = _MotionPlanner(stages, options, leads, beyond_regions)
     out = planner.run()
     if searches is not None:
         searches.extend(planner.free_angle_searches)

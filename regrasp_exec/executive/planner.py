@@ -22,7 +22,8 @@ if TYPE_CHECKING:
 class _MotionPlanner(_GroupLoop, _Attempts):
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
-    def __init__(self, stages: Stages, options: RunOptions, leads: dict | None = None):
+    def __init__(self, stages: Stages, options: RunOptions, leads: dict | None = None,
+                 beyond_regions: bool = False):
         from ..collision.check import build_scene
         from ..kinematics.robots import load_robot
 
@@ -66,3 +67,6 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         # first among the followers of a group holding that segment
         self.leads: dict[int, list] = dict(leads or {})
         self.free_angle_searches: list[dict] = []  # the angle searches of the follower tries
+        # the follower tries' angle search also on the cells of positive metric outside the
+        # regions (tries._Tries._free_angle_tries): the run's last plan, after the widening
+        self.beyond_regions = bool(beyond_regions)

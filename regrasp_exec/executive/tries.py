@@ -208,7 +208,7 @@ class _Tries:
         ranked = list(dict.fromkeys(int(c.cand_index) for c in self._ordered(group, opts)))
         score = {int(c.cand_index): float(c.score) for c in opts}
         out = self._free_angle_search(group, ranked, want, opts[0], score, "region")
-        if len(out) < want:
+        if len(out) < want and self.beyond_regions:
             out += self._free_angle_search(group, self._useful_cells(group, set(ranked)),
                                            want - len(out), opts[0], score,
                                            "positive metric")
