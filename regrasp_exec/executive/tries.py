@@ -129,7 +129,8 @@ class _Tries:
         todo = leads + [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
         # the hand (fingers closed on the grasp) through the table at a sample of the carry
         # holds nothing on any branch: such grasps would only crowd out the others
-        todo = [c for c, ok in zip(todo, self._hand_above_table(group, todo)) if ok]
+        if self.beyond_regions:
+            todo = [c for c, ok in zip(todo, self._hand_above_table(group, todo)) if ok]
         if todo:
             along: list = []  # per sample of the check, each grasp's solution
             alive = follow_grasps(self.robot, self.segs, group,
@@ -138,39 +139,50 @@ class _Tries:
             todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
         # Reached pointwise is not yet followed: where the solutions at two samples of the
         # check are far apart in joint space the arm may have to change its branch there
-        # (a wrist flip), which the carry's layers cannot join. Grasps whose solutions move
-        # less are tried first, and when fewer than FOLLOWER_TRIES move at most
-        # SMOOTH_STEP_RAD between samples, the approach angles between the sampled ones
-        # (grasps/free_angle.py) are searched too.
+        # (a wrist flip), which the carry's layers cannot join. When fewer than
+        # FOLLOWER_TRIES move at most SMOOTH_STEP_RAD between samples, the approach angles
+        # between the sampled ones (grasps/free_angle.py) are searched too, and those of
+        # its grasps that move that little are tried after the followers (the followers
+        # first, in the robot's order: they are the better grasps when they work).
         smooth = sum(_largest_step(q) <= SMOOTH_STEP_RAD for _, q in todo)
-        if smooth < FOLLOWER_TRIES and opts:
-            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - smooth)
-        todo.sort(key=lambda cq: _largest_step(cq[1]) > SMOOTH_STEP_RAD)
-        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: the
-        # first FOLLOWER_TRIES in the order that have both (the rest are not looked at)
+        parts = [(todo, FOLLOWER_TRIES)]
+        # (before the last plan, as far as the search goes: FOLLOWER_TRIES followers)
+        have = smooth if self.beyond_regions else len(todo)
+        if have < FOLLOWER_TRIES and opts:
+            extra = self._free_angle_tries(group, opts, FOLLOWER_TRIES - have)
+            if len(todo) >= FOLLOWER_TRIES:  # then only the smooth ones, after the followers
+                extra = [cq for cq in extra if _largest_step(cq[1]) <= SMOOTH_STEP_RAD]
+                parts.append((extra, len(extra)))
+            else:
+                parts = [(todo + extra, FOLLOWER_TRIES)]
+        # and some way in (and out) of :meth:`_other_ways` that the arm reaches too: of each
+        # part, the first ones in the order that have both (the rest are not looked at)
         # The first way in and out found is the one tried first, and its solutions and those
         # of the check along the group seed the carry's layers (hints: a fresh solve at a
         # layer may miss a pose near the edge of the reach or of the joint limits).
         ends = [oMobj for oMobj, needed in ((self.segs[group[0]].start_pose, True),
                                             (self.segs[group[-1]].end_pose, release)) if needed]
         out = []
-        for c, q_along in todo:
-            found = []
-            for oMobj in ends:
-                way = self._some_way(oMobj @ c.objMtcp, c)
-                if way is None:
+        for part, limit in parts:
+            taken = 0
+            for c, q_along in part:
+                if taken == limit:
                     break
-                found.append(way)
-            if len(found) < len(ends):
-                continue
-            (w_in, d_in, q_in), (w_out, d_out, q_out) = found[0], found[-1]
-            if not release:
-                w_out, d_out = 0, pregrasp_distance(c)
-            self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
-            self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
-            out.append(c)
-            if len(out) == FOLLOWER_TRIES:
-                break
+                found = []
+                for oMobj in ends:
+                    way = self._some_way(oMobj @ c.objMtcp, c)
+                    if way is None:
+                        break
+                    found.append(way)
+                if len(found) < len(ends):
+                    continue
+                (w_in, d_in, q_in), (w_out, d_out, q_out) = found[0], found[-1]
+                if not release:
+                    w_out, d_out = 0, pregrasp_distance(c)
+                self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
+                self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
+                out.append(c)
+                taken += 1
         return out
 
     def _hand_above_table(self, group, grasps: list) -> np.ndarray:
@@ -242,7 +254,7 @@ class _Tries:
         t0 = time.perf_counter()
         leads = free_angle_leads(self.robot, self.segs, group, st.candidates, cells,
                                  st.obj.box.extents, scene_table_box(self.scene),
-                                 st.plan.robot.clearance_margin, want,
+                                 st.plan.robot.clearance_margin, want, wide=self.beyond_regions,
                                  clear=lambda M, cell: self._hand_clear(group, M, cell, like))
         self.free_angle_searches.append({
             "group": list(group), "cells": len(cells), "of": what,

@@ -637,7 +637,7 @@ class Leads:
 def free_angle_leads(robot, segments, group, candidates, cells, extents, table: TableBox,
                      margin: float, want: int, fractions=CERT_FRACTIONS, chunk: int = 24,
                      restarts: int = RESTARTS, step_deg: float = STEP_DEG,
-                     seed: int = 0, clear=None) -> Leads:
+                     seed: int = 0, clear=None, wide: bool = True) -> Leads:
     """Up to ``want`` grasps, each at one fixed approach angle, whose TCP the arm reaches
     within the joint limits at every sample of the segments ``group`` (the check of
     :func:`reach.follow_grasps`), with the hand out of the object and the table at every
@@ -646,7 +646,9 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
     found) and the angles their solutions took are tried fixed, then, for the targets none
     of those serves, the angles around them (:func:`lead_poses`).
     ``clear(objMtcp, cell) -> bool``, optional: a further condition on a grasp (e.g. the
-    planner's hand check of some way in), asked of the grasps that follow the group."""
+    planner's hand check of some way in), asked of the grasps that follow the group.
+    ``wide`` False: only the angles the solutions took, and a near miss is not restarted
+    (the narrower search, before :func:`lead_poses` ``around`` and ``polish_near``)."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     cells = np.asarray(cells, dtype=int)
@@ -658,12 +660,12 @@ def free_angle_leads(robot, segments, group, candidates, cells, extents, table: 
         searched += len(part)
         ff = follow_free_angle(robot, poses, candidates, part, extents, table, margin,
                                step_deg=step_deg, restarts=restarts, seed=seed,
-                               polish_near=True)
+                               polish_near=wide)
         solves += ff.solves
         found: set = set()  # (cell, sign) handed over: one grasp each is enough
         # the angles the solutions took first, then those around them for the targets
         # with none (:func:`lead_poses`)
-        for around, per_target in ((False, 6), (True, 24)):
+        for around, per_target in ((False, 6), (True, 24))[: 2 if wide else 1]:
             M, c, sg, ang = lead_poses(candidates, ff, per_target=per_target, around=around,
                                        skip=found)
             if len(M):  # the meshes out of the box (their vertices alone do not say it)
