@@ -265,10 +265,11 @@ class _Tries:
         done = {_grasp_key(c) for c in tried}
         leads = [c for s in group for c in self.leads.get(s, ())]  # the certificate check's
         todo = leads + [c for c in self._ordered(group, opts) if _grasp_key(c) not in done]
-        # the hand (fingers closed on the grasp) through the table or an obstacle at a
-        # sample of the carry holds nothing on any branch: such grasps would only crowd out
-        # the others
-        todo = [c for c, ok in zip(todo, self._hand_above_table(group, todo)) if ok]
+        # the hand (fingers closed on the grasp) through the table (in the last plan) or an
+        # obstacle at a sample of the carry holds nothing on any branch: such grasps would
+        # only crowd out the others
+        if self.beyond_regions:
+            todo = [c for c, ok in zip(todo, self._hand_above_table(group, todo)) if ok]
         todo = self._hand_clear_of_obstacles(group, todo)
         if todo:
             along: list = []  # per sample of the check, each grasp's solution
@@ -278,21 +279,33 @@ class _Tries:
             todo = [(c, q) for c, q, ok in zip(todo, along, alive) if ok]
         # Reached pointwise is not yet followed: where the solutions at two samples of the
         # check are far apart in joint space the arm may have to change its branch there
-        # (a wrist flip), which the carry's layers cannot join. Grasps whose solutions move
-        # less are tried first (with obstacles, after those whose solutions clear them), and
-        # when fewer than FOLLOWER_TRIES move at most SMOOTH_STEP_RAD between samples, the
-        # approach angles between the sampled ones (grasps/free_angle.py) are searched too;
-        # and when fewer than FOLLOWER_TRIES have a way in and out (:meth:`_with_some_way`),
-        # so are they if not yet.
+        # (a wrist flip), which the carry's layers cannot join. When fewer than
+        # FOLLOWER_TRIES move at most SMOOTH_STEP_RAD between samples, the approach angles
+        # between the sampled ones (grasps/free_angle.py) are searched too, and those of
+        # its grasps that move that little are tried after the followers (the followers
+        # first, in the robot's order: they are the better grasps when they work). With
+        # obstacles, followers whose solutions clear them come first, and when fewer than
+        # FOLLOWER_TRIES have a clear way in and out the angles are searched if not yet.
+        if self.scene.obstacles:
+            todo.sort(key=lambda t: not self._along_free(t[1], int(t[0].cand_index)))
         smooth = sum(_largest_step(q) <= SMOOTH_STEP_RAD for _, q in todo)
-        searched = smooth < FOLLOWER_TRIES and bool(opts)
+        parts = [(todo, FOLLOWER_TRIES)]
+        # (before the last plan, as far as the search goes: FOLLOWER_TRIES followers)
+        have = smooth if self.beyond_regions else len(todo)
+        searched = have < FOLLOWER_TRIES and bool(opts)
         if searched:
-            todo += self._free_angle_tries(group, opts, FOLLOWER_TRIES - smooth, release)
-        obstacles = bool(self.scene.obstacles)
-        todo.sort(key=lambda cq: (obstacles and not self._along_free(cq[1], int(cq[0].cand_index)),
-                                  _largest_step(cq[1]) > SMOOTH_STEP_RAD))
-        out = self._with_some_way(group, todo, release)
-        if len(out) < FOLLOWER_TRIES and opts and not searched:
+            extra = self._free_angle_tries(group, opts, FOLLOWER_TRIES - have, release)
+            if len(todo) >= FOLLOWER_TRIES:  # then only the smooth ones, after the followers
+                extra = [cq for cq in extra if _largest_step(cq[1]) <= SMOOTH_STEP_RAD]
+                parts.append((extra, len(extra)))
+            else:
+                parts = [(todo + extra, FOLLOWER_TRIES)]
+        # and some way in (and out) that the arm reaches too (:meth:`_with_some_way`): of
+        # each part, the first ones in the order that have both (the rest are not looked at)
+        out = []
+        for part, limit in parts:
+            out += self._with_some_way(group, part, release, limit)
+        if self.scene.obstacles and len(out) < FOLLOWER_TRIES and opts and not searched:
             more = self._free_angle_tries(group, opts, FOLLOWER_TRIES - len(out), release)
             out += self._with_some_way(group, more, release, FOLLOWER_TRIES - len(out))
         return out
@@ -390,7 +403,7 @@ class _Tries:
         ranked = list(dict.fromkeys(int(c.cand_index) for c in self._ordered(group, opts)))
         score = {int(c.cand_index): float(c.score) for c in opts}
         out = self._free_angle_search(group, ranked, want, opts[0], score, "region", release)
-        if len(out) < want:
+        if len(out) < want and self.beyond_regions:
             out += self._free_angle_search(group, self._useful_cells(group, set(ranked)),
                                            want - len(out), opts[0], score,
                                            "positive metric", release)
@@ -424,7 +437,7 @@ class _Tries:
         t0 = time.perf_counter()
         leads = free_angle_leads(self.robot, self.segs, group, st.candidates, cells,
                                  st.obj.box.extents, scene_table_box(self.scene),
-                                 st.plan.robot.clearance_margin, want,
+                                 st.plan.robot.clearance_margin, want, wide=self.beyond_regions,
                                  clear=lambda M, cell: self._hand_clear(group, M, cell, like,
                                                                         release),
                                  obstacles=self.scene.obstacles,
