@@ -127,8 +127,8 @@ def certify_run(stages, motion) -> CertifyOutcome:
     # The segments the planner did not get to (or that failed in another way) are
     # searched by the bounds alone (no inverse kinematics): one that no contact pair of
     # positive metric can follow at any angle makes the task impossible too, whichever
-    # grasps serve the others
-    for i in range(len(stages.segments)) if failed else ():
+    # grasps serve the others (with obstacles the loop above followed them already)
+    for i in range(len(stages.segments)) if failed and not stages.obstacles else ():
         if i in failed:
             continue
         t0 = time.perf_counter()
