@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.axis_ik import arm_chain, chain_fk
+from ..kinematics.axis_ik import StallWatch, arm_chain, chain_fk
 from ..plan.screws import screw_displace
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table, hand_points, rotation_error
 
@@ -311,9 +311,7 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
     pos_all, rot_all = np.full(B, np.inf), np.full(B, np.inf)
     conv_all = np.zeros(B, dtype=bool)
     alive = np.flatnonzero(np.asarray(adm).any(axis=1))
-    group = None if groups is None else np.asarray(groups, dtype=int)
-    settled = None if group is None else np.zeros(int(group.max(initial=-1)) + 1, dtype=bool)
-    best, since = np.full(B, np.inf), np.zeros(B, dtype=int)
+    watch = StallWatch(B, STALL, groups)
     q = q_all[alive]
     for it in range(iterations + 1):
         if not len(alive):
@@ -331,14 +329,7 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
         q_all[alive], pos_all[alive], rot_all[alive], conv_all[alive] = q, pos, rot, conv
         if it == iterations:
             break
-        cost = pos + AXIS_WEIGHT * rot
-        better = cost < 0.99 * best[alive]
-        best[alive] = np.where(better, cost, best[alive])
-        since[alive] = np.where(better, 0, since[alive] + 1)
-        keep = ~conv & (since[alive] < STALL)
-        if group is not None:
-            settled[group[alive[conv]]] = True
-            keep &= ~settled[group[alive]]
+        keep = watch.keep(alive, pos + AXIS_WEIGHT * rot, conv)
         if not keep.all():
             alive, q = alive[keep], q[keep]
             if not len(alive):

@@ -23,6 +23,7 @@ __all__ = [
     "POS_TOL",
     "ArmChain",
     "AxisSolution",
+    "StallWatch",
     "arm_chain",
     "chain_fk",
     "solve_axis",
@@ -203,6 +204,33 @@ def _dls(J, e, z=None):
     return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
 
 
+class StallWatch:
+    """Which elements of a batched iterative solve go on (:func:`solve_axis_batch`, and
+    :func:`grasps.free_angle`'s angle-free solve): those not converged whose cost fell by
+    1 % within the last ``stall`` iterations and, with ``groups`` ((B,) non-negative ints,
+    the restarts of one target share a group), none of whose group has converged."""
+
+    def __init__(self, n: int, stall: int, groups: np.ndarray | None = None):
+        self.stall = stall
+        self.best = np.full(n, np.inf)
+        self.since = np.zeros(n, dtype=int)
+        self.group = None if groups is None else np.asarray(groups, dtype=int)
+        self.settled = (None if self.group is None
+                        else np.zeros(int(self.group.max(initial=-1)) + 1, dtype=bool))
+
+    def keep(self, alive: np.ndarray, cost: np.ndarray, conv: np.ndarray) -> np.ndarray:
+        """(A,) bool over the ``alive`` elements (indices into the batch) with ``cost`` and
+        ``conv`` (converged) this iteration: which go on."""
+        better = cost < 0.99 * self.best[alive]
+        self.best[alive] = np.where(better, cost, self.best[alive])
+        self.since[alive] = np.where(better, 0, self.since[alive] + 1)
+        keep = ~conv & (self.since[alive] < self.stall)
+        if self.group is not None:
+            self.settled[self.group[alive[conv]]] = True
+            keep &= ~self.settled[self.group[alive]]
+        return keep
+
+
 def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray,
                      q0: np.ndarray, iterations: int = ITERATIONS, stop_at_first: bool = True,
                      groups: np.ndarray | None = None):
@@ -241,10 +269,7 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
     ang_all = np.full(B, np.inf)
     conv_all = np.zeros(B, dtype=bool)
     alive = np.arange(B)
-    group = None if groups is None else np.asarray(groups, dtype=int)
-    settled = None if group is None else np.zeros(int(group.max(initial=-1)) + 1, dtype=bool)
-    best = np.full(B, np.inf)
-    since = np.zeros(B, dtype=int)
+    watch = StallWatch(B, STALL_ITERATIONS, groups)
     q = q_all
     for it in range(iterations + 1):
         p_t, u_t = P_all[alive], U_all[alive]
@@ -254,14 +279,7 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
         conv_all[alive] = conv
         if it == iterations or (stop_at_first and conv.any()):
             break
-        cost = pos + AXIS_WEIGHT * ang
-        better = cost < 0.99 * best[alive]
-        best[alive] = np.where(better, cost, best[alive])
-        since[alive] = np.where(better, 0, since[alive] + 1)
-        keep = ~conv & (since[alive] < STALL_ITERATIONS)
-        if group is not None:
-            settled[group[alive[conv]]] = True
-            keep &= ~settled[group[alive]]
+        keep = watch.keep(alive, pos + AXIS_WEIGHT * ang, conv)
         if not keep.all():
             alive, q = alive[keep], q[keep]
             if alive.size == 0:
