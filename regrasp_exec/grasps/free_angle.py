@@ -40,22 +40,20 @@ import numpy as np
 
 from ..kinematics.axis_ik import StallWatch, arm_chain, chain_fk
 from ..plan.screws import screw_displace
+from .angle_bins import SLACK, STEP_DEG, bin_angles, pair_frames, rigid_points, sinusoids
+from .obstacle_bins import obstacle_admissible
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table, hand_points, rotation_error
 
-__all__ = ["STEP_DEG", "FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
+__all__ = ["FreeFollow", "Leads", "TableBox", "follow_free_angle", "free_angle_leads",
            "grasp_pose", "holdable_cells", "lead_poses",
            "palm_admissible", "solve_free_angle", "table_admissible"]
 
-#: Width of an angle bin (deg): a bin is ruled out only as a whole (interval bound).
-STEP_DEG = 2.5
 #: Converged: TCP within POS_TOL, closing axis within AXIS_TOL, angle in an admissible bin.
 POS_TOL = 1e-3
 AXIS_TOL = 0.01
 #: Near miss (undecided, never ruled out): within these of the admissible set.
 NEAR_POS = 5e-3
 NEAR_ROT = 0.05
-#: A vertex counts as inside the object or the table only beyond this depth (m).
-SLACK = 5e-4
 AXIS_WEIGHT = 0.1
 MAX_STEP = 0.5
 MAX_POS_STEP = 0.1
@@ -77,42 +75,6 @@ class TableBox:
     half: tuple[float, float, float]
 
 
-def _hull_points(robot, opening: float) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices rigid with the TCP (TCP frame) and their distance from the closing line."""
-    pts = hand_points(robot, opening)
-    return pts, np.sqrt(pts[:, 0] ** 2 + pts[:, 2] ** 2)
-
-
-def _bins(step_deg: float) -> np.ndarray:
-    K = int(round(360.0 / step_deg))
-    if K < 4 or abs(K * step_deg - 360.0) > 1e-6:
-        raise ValueError(f"step_deg must divide 360 degrees (got {step_deg!r})")
-    return np.arange(K) * (2.0 * np.pi / K)
-
-
-def _frames(candidates, cells):
-    """Body-frame midpoints (C,3), closing lines (C,3) and the axes e_b, e_c (C,3) each."""
-    c = np.asarray(candidates.contacts_body, dtype=float)[cells]
-    axis = np.asarray(candidates.axis, dtype=int)[cells]
-    eye = np.eye(3)
-    eb, ec = eye[np.where(axis == 0, 1, 0)], eye[np.where(axis == 2, 1, 2)]
-    y0 = c[:, 0] - c[:, 1]
-    y0 = y0 / np.linalg.norm(y0, axis=1, keepdims=True)
-    return c.mean(axis=1), y0, eb, ec
-
-
-def _sinusoids(mid, y, eb, ec, pts):
-    """Coordinates of TCP-frame points ``pts`` (V,3) with the TCP at ``mid``, ``y_tcp = y``,
-    ``z_tcp = cos(t) eb + sin(t) ec`` (each (C,3), one frame) as ``a + b cos(t) + c sin(t)``:
-    ``(a, b, c)``, each (C,V,3) (``x_tcp = y x z_tcp`` is a sinusoid of ``t`` too)."""
-    yb, yc = np.cross(y, eb), np.cross(y, ec)
-    px, py, pz = (pts[None, :, i, None] for i in range(3))
-    a = mid[:, None] + py * y[:, None]
-    b = px * yb[:, None] + pz * eb[:, None]
-    c = px * yc[:, None] + pz * ec[:, None]
-    return a, b, c
-
-
 def palm_admissible(candidates, cells, extents, robot, step_deg: float = STEP_DEG,
                     half: float | None = None) -> np.ndarray:
     """(C,2,K) bool: some angle of the bin keeps every vertex rigid with the TCP (fingers at
@@ -122,17 +84,17 @@ def palm_admissible(candidates, cells, extents, robot, step_deg: float = STEP_DE
     along ``a`` does not change with the angle: a vertex farther than the half extent along
     ``a`` is never inside; the others turn in the plane of the two other axes by at most
     ``r`` times the half bin (``r`` their distance from the closing line)."""
-    th = _bins(step_deg)
+    th = bin_angles(step_deg)
     cos, sin = np.cos(th).astype(np.float32), np.sin(th).astype(np.float32)
     half = np.radians(step_deg) / 2 if half is None else half
     cells = np.asarray(cells, dtype=int)
-    mid, y0, eb, ec = _frames(candidates, cells)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
     widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
     axis = np.asarray(candidates.axis, dtype=int)[cells]
     ext = 0.5 * np.asarray(extents, dtype=float)
     out = np.ones((len(cells), 2, len(th)), dtype=bool)
     for w, ax in {(float(w_), int(a_)) for w_, a_ in zip(widths, axis)}:
-        pts_all, r_all = _hull_points(robot, w)
+        pts_all, r_all = rigid_points(robot, w)
         idx = np.flatnonzero((widths == w) & (axis == ax))
         for s, sign in enumerate((1.0, -1.0)):
             # the coordinate along the closing axis: mid_a + sign * p_y, whatever the angle
@@ -145,7 +107,7 @@ def palm_admissible(candidates, cells, extents, robot, step_deg: float = STEP_DE
             inner = (ext[None, :] - (r * half + SLACK)[:, None]).astype(np.float32)  # (V,3)
             for a0 in range(0, len(idx), 32):
                 k = idx[a0:a0 + 32]
-                a, b, c = (v.astype(np.float32) for v in _sinusoids(mid[k], sign * y0[k], eb[k],
+                a, b, c = (v.astype(np.float32) for v in sinusoids(mid[k], sign * y0[k], eb[k],
                                                                       ec[k], pts))
                 inside = can[a0:a0 + 32][:, keep][..., None]
                 for d in range(3):
@@ -167,7 +129,7 @@ def _hull_vertices(robot, opening: float) -> tuple[np.ndarray, np.ndarray]:
     only weaker. And their distance from the closing line."""
     key = (id(robot), round(float(opening), 4))
     if key not in _LOW:
-        pts, r = _hull_points(robot, opening)
+        pts, r = rigid_points(robot, opening)
         d = np.random.default_rng(0).normal(size=(500, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         v = np.unique(np.argmax(pts @ d.T, axis=0)) if len(pts) else np.zeros(0, int)
@@ -182,11 +144,11 @@ def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: f
     table box with its top raised by ``margin``, the object at ``oMobj``. A vertex's height
     is ``a + rho cos(theta - phi)``: it moves by at most ``rho`` times the half bin.
     ``need`` (C,2) bool: only those rows are computed (the others are left True)."""
-    th = _bins(step_deg)
+    th = bin_angles(step_deg)
     cs = np.stack([np.cos(th), np.sin(th)]).astype(np.float32)  # (2,K)
     half = np.radians(step_deg) / 2 if half is None else half
     cells = np.asarray(cells, dtype=int)
-    mid, y0, eb, ec = _frames(candidates, cells)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
     R, t = np.asarray(oMobj)[:3, :3], np.asarray(oMobj)[:3, 3]
     mid_w, y_w, eb_w, ec_w = mid @ R.T + t, y0 @ R.T, eb @ R.T, ec @ R.T
     widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
@@ -226,7 +188,7 @@ def wrist_admissible(chain, P, U, Eb, Ec, step_deg: float = STEP_DEG) -> np.ndar
     of it from the shoulder (the sum of the joint offsets before it, the triangle
     inequality). That origin is rigid with the TCP at ``o`` (TCP frame), so it turns on a
     circle about the closing line and moves by at most its radius times the half bin."""
-    th = _bins(step_deg)
+    th = bin_angles(step_deg)
     half = np.radians(step_deg) / 2
     tcp = np.asarray(chain.tcp, dtype=float)
     o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
@@ -302,7 +264,7 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
     Returns ``(q, pos_error, rot_error, converged, near)``: ``rot_error`` is the axis angle
     in an admissible bin, else the rotation to the nearest admissible bin's centre less
     half a bin (a lower bound of the distance to the admissible set)."""
-    th = _bins(step_deg)
+    th = bin_angles(step_deg)
     step = 2 * np.pi / len(th)
     lo, hi = chain.q_min, chain.q_max
     midq, halfq = 0.5 * (hi + lo), 0.5 * (hi - lo)
@@ -427,8 +389,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
     C = len(cells)
-    K = len(_bins(step_deg))  # checks the step
-    mid, y0, eb, ec = _frames(candidates, cells)
+    K = len(bin_angles(step_deg))  # checks the step
+    mid, y0, eb, ec = pair_frames(candidates, cells)
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     adm = (palm_admissible(candidates, cells, extents, robot, step_deg) if palm is None
            else np.array(palm, dtype=bool).reshape(C, 2, K))  # (C,2,K)
@@ -445,8 +407,6 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         adm &= table_admissible(candidates, cells, oMobj, robot, table, margin, step_deg,
                                 need=need.reshape(C, 2)).reshape(T, K)
         if obstacles:
-            from .obstacle_bins import obstacle_admissible
-
             adm &= obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin,
                                        step_deg, need=adm.any(axis=1).reshape(C, 2)
                                        ).reshape(T, K)
@@ -525,7 +485,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
 def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:
     """``objMtcp`` (4,4) of contact pair ``cell`` with closing sign ``sign`` at approach
     angle ``theta`` (:mod:`.approach_geometry`'s convention)."""
-    mid, y0, eb, ec = _frames(candidates, np.array([int(cell)]))
+    mid, y0, eb, ec = pair_frames(candidates, np.array([int(cell)]))
     z = np.cos(theta) * eb[0] + np.sin(theta) * ec[0]
     y = sign * y0[0]
     M = np.eye(4)

@@ -29,7 +29,8 @@ import pinocchio as pin
 
 from ..exceptions import MotionFailure
 
-__all__ = ["HAND_SLACK_M", "hand_pairs", "hand_path_hit", "rigid_with_tcp", "tcp_placements"]
+__all__ = ["HAND_SLACK_M", "hand_pairs", "hand_path_hit", "hand_points", "rigid_with_tcp",
+           "tcp_placements"]
 
 HAND_SLACK_M = 0.0003
 """How far (m) a pair must miss its requirement at a path pose to reject the path."""
@@ -141,3 +142,34 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
                                             "pose of the path: the hand is there on any "
                                             "inverse-kinematics branch")
     return None
+
+
+_HANDS: dict[tuple, np.ndarray] = {}
+
+
+def hand_points(robot, opening: float) -> np.ndarray:
+    """The vertices (mesh) and corners (box) of the collision geometry rigid with the TCP, in
+    the TCP frame (V,3), m: the hand, the fingers at ``opening`` and the last arm link
+    (``panda_link7``: it turns with the last joint, so with the hand).
+
+    Where these are follows from the TCP pose alone, without any inverse kinematics; the
+    lowest point of a mesh is one of its vertices, so a vertex nearer the table than the
+    clearance margin is a collision the planner rejects, whatever the arm does.
+    """
+    key = (id(robot), round(float(opening), 4))
+    if key in _HANDS:
+        return _HANDS[key]
+    cm = robot.collision_model
+    pts = []
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    for k, M in tcp_placements(robot, cm, opening).items():
+        g = cm.geometryObjects[k].geometry
+        if isinstance(g, coal.BVHModelBase):
+            v = np.asarray(g.vertices(), dtype=float)
+        elif isinstance(g, coal.Box):
+            v = signs * np.asarray(g.halfSide, dtype=float)
+        else:
+            continue
+        pts.append(v @ M[:3, :3].T + M[:3, 3])
+    _HANDS[key] = np.concatenate(pts) if pts else np.zeros((0, 3))
+    return _HANDS[key]

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .free_angle import SLACK, STEP_DEG, _bins, _frames, _hull_points, _sinusoids
+from .angle_bins import SLACK, STEP_DEG, bin_angles, pair_frames, rigid_points, sinusoids
 
 __all__ = ["obstacle_admissible"]
 
@@ -39,7 +39,7 @@ def obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin: floa
     ``candidates``: anything with ``contacts_body``, ``axis`` and ``width`` (a
     :class:`metric.candidates.Candidates` or moved contact pairs); ``need`` (C,2) bool: only
     those rows are computed (the others are left True)."""
-    th = _bins(step_deg)
+    th = bin_angles(step_deg)
     cs = np.stack([np.cos(th), np.sin(th)]).astype(np.float32)  # (2,K)
     half = np.radians(step_deg) / 2 if half is None else half
     cells = np.asarray(cells, dtype=int)
@@ -47,12 +47,12 @@ def obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin: floa
     if not len(cells) or not obstacles:
         return out
     need = np.ones((len(cells), 2), dtype=bool) if need is None else np.asarray(need, bool)
-    mid, y0, eb, ec = _frames(candidates, cells)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
     R, t = np.asarray(oMobj)[:3, :3], np.asarray(oMobj)[:3, 3]
     mid_w = mid @ R.T + t
     widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
     for w in np.unique(widths):
-        pts, r = _hull_points(robot, float(w))
+        pts, r = rigid_points(robot, float(w))
         if not len(pts):
             continue
         reach = float(np.linalg.norm(pts, axis=1).max())
@@ -69,7 +69,7 @@ def obstacle_admissible(candidates, cells, oMobj, robot, obstacles, margin: floa
             for b0 in range(0, len(rows_all), _ROWS):
                 sel = rows_all[b0:b0 + _ROWS]
                 k = idx[sel]
-                a, b, c = _sinusoids(mid[k], sign * y0[k], eb[k], ec[k], pts)  # (k,V,3)
+                a, b, c = sinusoids(mid[k], sign * y0[k], eb[k], ec[k], pts)  # (k,V,3)
                 a, b, c = a @ R.T + t, b @ R.T, c @ R.T  # world
                 for j, ob in enumerate(obs):
                     on = np.flatnonzero(near[j, sel] & out[k, s].any(axis=1))

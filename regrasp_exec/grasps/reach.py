@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics.axis_ik import arm_chain, chain_fk
-from .hand_check import tcp_placements
+from .hand_check import hand_points
 
 __all__ = ["follow_grasps", "hand_clears_table", "hand_points", "reachable_cells",
            "reachable_poses", "rotation_error", "screen_seeds", "unreachable_certificate"]
@@ -171,39 +171,6 @@ def reachable_poses(robot, oMtcp: np.ndarray, seeds: np.ndarray | None = None,
         dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-12))
         q = np.clip(q + dq, chain.q_min, chain.q_max)
     return out
-
-
-_HANDS: dict[tuple, np.ndarray] = {}
-
-
-def hand_points(robot, opening: float) -> np.ndarray:
-    """The vertices (mesh) and corners (box) of the collision geometry rigid with the TCP, in
-    the TCP frame (V,3), m: the hand, the fingers at ``opening`` and the last arm link
-    (``panda_link7``: it turns with the last joint, so with the hand).
-
-    Where these are follows from the TCP pose alone, without any inverse kinematics; the
-    lowest point of a mesh is one of its vertices, so a vertex nearer the table than the
-    clearance margin is a collision the planner rejects, whatever the arm does.
-    """
-    import coal
-
-    key = (id(robot), round(float(opening), 4))
-    if key in _HANDS:
-        return _HANDS[key]
-    cm = robot.collision_model
-    pts = []
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
-    for k, M in tcp_placements(robot, cm, opening).items():
-        g = cm.geometryObjects[k].geometry
-        if isinstance(g, coal.BVHModelBase):
-            v = np.asarray(g.vertices(), dtype=float)
-        elif isinstance(g, coal.Box):
-            v = signs * np.asarray(g.halfSide, dtype=float)
-        else:
-            continue
-        pts.append(v @ M[:3, :3].T + M[:3, 3])
-    _HANDS[key] = np.concatenate(pts) if pts else np.zeros((0, 3))
-    return _HANDS[key]
 
 
 def hand_clears_table(points_tcp: np.ndarray, oMtcp: np.ndarray, table_height: float,

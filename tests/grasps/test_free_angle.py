@@ -194,7 +194,8 @@ def test_the_free_angle_ik_lands_in_an_admissible_bin(panda):
     """Targets made from configurations within the limits (Pinocchio's FK): with half the
     bins admissible, the solver converges for most, always at an admissible angle, with
     the TCP and the closing axis where asked (checked with Pinocchio)."""
-    from regrasp_exec.grasps.free_angle import _bins, solve_free_angle
+    from regrasp_exec.grasps.angle_bins import bin_angles
+    from regrasp_exec.grasps.free_angle import solve_free_angle
     from regrasp_exec.kinematics.axis_ik import arm_chain
 
     chain = arm_chain(panda)
@@ -208,7 +209,7 @@ def test_the_free_angle_ik_lands_in_an_admissible_bin(panda):
     eb /= np.linalg.norm(eb, axis=1, keepdims=True)
     ec = np.cross(u, eb)
     step = 5.0
-    K = len(_bins(step))
+    K = len(bin_angles(step))
     adm = rng.random((40, K)) < 0.5
     starts = np.vstack([panda.spec.q_home, lo + 0.02 + rng.random((7, 7)) * (hi - lo - 0.04)])
     Q0 = np.repeat(starts, 40, axis=0)
