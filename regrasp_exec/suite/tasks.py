@@ -36,8 +36,10 @@ pair that the fingers can reach from the side (:data:`GRIP_MAX_VERTICAL`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -485,14 +487,37 @@ def task_yaml(task: Task, seed: int | None = None) -> str:
     return head + yaml.safe_dump(task.plan, sort_keys=False, default_flow_style=None, width=100)
 
 
+#: Where :func:`save_tasks` puts the real scans its tasks use, relative to the task files.
+SCANS_SUBDIR = Path("data") / "partial_point_cloud"
+
+
+def _portable(task: Task, out: Path) -> Task:
+    """``task`` with a real scan's cloud copied to ``out/SCANS_SUBDIR`` (with the scans'
+    licence and readme) and named relative to the task file, so the folder of task files
+    runs wherever it is moved (the generator's scans are in the installed package)."""
+    obj = task.plan.get("object") or {}
+    src = Path(str(obj.get("cloud", "")))
+    if obj.get("shape") != "cloud" or not src.is_absolute() or src.parent != REAL_SCANS_DIR:
+        return task
+    dst_dir = out / SCANS_SUBDIR
+    dst_dir.mkdir(parents=True, exist_ok=True)
+    for f in (src, *(REAL_SCANS_DIR / n for n in ("LICENSE", "README.md"))):
+        dst = dst_dir / f.name
+        if f.is_file() and (not dst.is_file() or dst.read_bytes() != f.read_bytes()):
+            shutil.copyfile(f, dst)
+    plan = {**task.plan, "object": {**obj, "cloud": (SCANS_SUBDIR / src.name).as_posix()}}
+    return dataclasses.replace(task, plan=plan)
+
+
 def save_tasks(tasks: list[Task], out_dir: str | Path, seed: int | None = None) -> list[Path]:
-    """Write each task as ``out_dir/<task.file_name>``; returns the paths in task order."""
+    """Write each task as ``out_dir/<task.file_name>`` (a real scan's cloud copied beside
+    them, :func:`_portable`); returns the paths in task order."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for t in tasks:
         p = out / t.file_name
-        text = task_yaml(t, seed)
+        text = task_yaml(_portable(t, out), seed)
         if not p.exists() or p.read_text() != text:
             p.write_text(text)
         paths.append(p)

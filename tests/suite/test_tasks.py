@@ -211,3 +211,24 @@ def test_clutter_is_seeded_around_the_object_and_leaves_the_task_as_it_was():
             for q, rq in circles[:i]:
                 assert np.linalg.norm(c - q) >= r + rq + T.CLUTTER_GAP - 1e-3
         check_plan(parse_plan(t.plan, Path(t.file_name)))
+
+
+def test_a_folder_of_tasks_with_a_real_scan_runs_where_it_is_moved(tmp_path, suite60):
+    import shutil
+
+    from regrasp_exec.plan.parse import load_plan
+
+    real = [t for t in suite60 if "real scan" in t.kind]
+    if not T._real_scans():
+        pytest.skip("the real scans are not in this checkout")
+    assert real, "seed 7 draws a real scan among 60 tasks"
+    (p,) = T.save_tasks(real[:1], tmp_path / "a", 7)
+    text = p.read_text()
+    assert str(T.REAL_SCANS_DIR) not in text  # no path into the generator's checkout
+    shutil.move(str(tmp_path / "a"), str(tmp_path / "b"))
+    plan = load_plan(tmp_path / "b" / p.name)
+    cloud = Path(plan.object.cloud)
+    assert cloud.is_relative_to(tmp_path / "b") and cloud.is_file()
+    src = Path(real[0].plan["object"]["cloud"])
+    assert cloud.read_bytes() == src.read_bytes()
+    assert (cloud.parent / "LICENSE").is_file()  # the scans' licence travels with them
