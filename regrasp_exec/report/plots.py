@@ -300,6 +300,29 @@ def _envelope(t: np.ndarray, y: np.ndarray, bins: int = 800, values: bool = Fals
     return out
 
 
+def _phase_labels(ax, t, spans, pnames, width_pt: float, fontsize: float = 6.0) -> None:
+    """The phase names along the top of ``ax``, each centred on its phase; a name that
+    would overlap the one before it (short phases: approach, close, open, retreat) goes
+    one line lower (up to three lines), so none is drawn over another."""
+    span = max(float(t[-1] - t[0]), 1e-9)
+    ends: list[float] = []  # right end (pt) of the last name on each line
+    for pid, s, e in spans:
+        label = pnames[pid] if 0 <= pid < len(pnames) else str(pid)
+        centre = 0.5 * (t[s] + t[e - 1])
+        x = (centre - t[0]) / span * width_pt
+        half = 0.3 * fontsize * len(label) + 1.0  # about half the name's width (pt)
+        line = next((i for i, end in enumerate(ends) if x - half > end), len(ends))
+        if line >= 3:
+            line = int(np.argmin(ends))
+        if line == len(ends):
+            ends.append(x + half)
+        else:
+            ends[line] = x + half
+        ax.annotate(label, (centre, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(0, -1.5 - (fontsize + 1.0) * line), textcoords="offset points",
+                    ha="center", va="top", fontsize=fontsize, annotation_clip=False)
+
+
 def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None,
                 quantity: str = "both") -> Path:
     """Joint positions and/or velocities over time against their limits.
@@ -363,10 +386,8 @@ def plot_joints(art: RunArtifacts, path: str | Path, joint_names=None,
             ax.tick_params(labelsize=7)
             if j == 0:
                 ax.set_title("position q" if col == 0 else "velocity dq/dt", fontsize=10)
-                for pid, s, e in spans:
-                    label = pnames[pid] if 0 <= pid < len(pnames) else str(pid)
-                    ax.text(0.5 * (t[s] + t[e - 1]), hi + pad * 0.9, label, ha="center",
-                            va="top", fontsize=6, rotation=0, clip_on=True)
+                _phase_labels(ax, t, spans, pnames, fig.get_figwidth() * 72.0 * 0.90
+                              / len(columns))
             # few ticks: Tick objects dominate the drawing time of 14 small panels
             ax.yaxis.set_major_locator(MaxNLocator(3))
             if j == nj - 1:
