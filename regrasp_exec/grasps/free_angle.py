@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.axis_ik import StallWatch, arm_chain, chain_fk
+from ..kinematics.axis_ik import StallWatch, arm_chain, chain_fk, limited_step
 from ..plan.screws import screw_displace
 from .angle_bins import SLACK, STEP_DEG, bin_angles, pair_frames, rigid_points, sinusoids
 from .obstacle_bins import obstacle_admissible
@@ -55,10 +55,8 @@ AXIS_TOL = 0.01
 NEAR_POS = 5e-3
 NEAR_ROT = 0.05
 AXIS_WEIGHT = 0.1
-MAX_STEP = 0.5
 MAX_POS_STEP = 0.1
 MAX_ROT_STEP = 0.5
-DAMP_MIN, DAMP_GAIN = 1e-6, 0.05
 NULL_GAIN = 0.1
 STALL = 25
 PROBE_ITERATIONS = 60
@@ -231,13 +229,6 @@ def holdable_cells(candidates, cells, extents, robot, poses, table: TableBox, ma
     return out
 
 
-def _dls(J, e, z):
-    lam2 = DAMP_MIN + DAMP_GAIN * np.einsum("bi,bi->b", e, e)
-    A = J @ J.transpose(0, 2, 1) + lam2[:, None, None] * np.eye(J.shape[1])
-    r = e - np.einsum("bij,bj->bi", J, z)
-    return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
-
-
 def _angle_state(R, u, eb, ec, adm, th, step):
     """Current angle's bin, whether admissible, the nearest admissible bin's centre and the
     rotation error toward it (rows with no admissible bin get inf)."""
@@ -312,15 +303,7 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
         J = np.concatenate([Jv, AXIS_WEIGHT * Jr], axis=1)
         e = np.concatenate([e_p, AXIS_WEIGHT * e_r], axis=1)
         zq = NULL_GAIN * (midq - q) / halfq
-        dq = _dls(J, e, zq)
-        blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
-        if blocked.any():
-            rows = blocked.any(axis=1)
-            Jb = J[rows] * (~blocked[rows])[:, None, :]
-            dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, zq[rows]))
-        big = np.abs(dq).max(axis=1, keepdims=True)
-        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
-        q = np.clip(q + dq, lo, hi)
+        q = limited_step(J, e, zq, q, lo, hi)
     near = (pos_all < NEAR_POS) & (rot_all < NEAR_ROT)
     return q_all, pos_all, rot_all, conv_all, near
 

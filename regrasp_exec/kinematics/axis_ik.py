@@ -26,6 +26,7 @@ __all__ = [
     "StallWatch",
     "arm_chain",
     "chain_fk",
+    "limited_step",
     "solve_axis",
     "solve_axis_batch",
 ]
@@ -204,6 +205,22 @@ def _dls(J, e, z=None):
     return z + np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0])
 
 
+def limited_step(J, e, z, q, lo, hi):
+    """One damped least squares step of a batch from ``q`` (B,7) toward the task error ``e``
+    (Jacobian ``J``, null-space motion ``z``) within the joint limits: the joints at a limit
+    that the step would push beyond it are held (the step solved again without them), no
+    joint moves more than ``MAX_STEP``, and the result is clipped to ``[lo, hi]``."""
+    dq = _dls(J, e, z)
+    blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
+    if blocked.any():
+        rows = blocked.any(axis=1)
+        Jb = J[rows] * (~blocked[rows])[:, None, :]
+        dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, z[rows]))
+    big = np.abs(dq).max(axis=1, keepdims=True)
+    dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
+    return np.clip(q + dq, lo, hi)
+
+
 class StallWatch:
     """Which elements of a batched iterative solve go on (:func:`solve_axis_batch`, and
     :func:`grasps.free_angle`'s angle-free solve): those not converged whose cost fell by
@@ -294,15 +311,7 @@ def solve_axis_batch(chain: ArmChain, p_target: np.ndarray, u_target: np.ndarray
         e_a = e_a * np.minimum(1.0, MAX_AXIS_STEP / np.maximum(ang, 1e-300))[:, None]
         e = np.concatenate([e_p, AXIS_WEIGHT * e_a], axis=1)
         z = NULL_GAIN * (mid - q) / half
-        dq = _dls(J, e, z)
-        blocked = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
-        if blocked.any():
-            rows = blocked.any(axis=1)
-            Jb = J[rows] * (~blocked[rows])[:, None, :]
-            dq[rows] = _dls(Jb, e[rows], np.where(blocked[rows], 0.0, z[rows]))
-        big = np.abs(dq).max(axis=1, keepdims=True)
-        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
-        q = np.clip(q + dq, lo, hi)
+        q = limited_step(J, e, z, q, lo, hi)
     return q_all, pos_all, ang_all, conv_all
 
 
