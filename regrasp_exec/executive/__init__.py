@@ -8,8 +8,10 @@ coal, ruckig, matplotlib, meshcat) are imported only when the run needs them.
 Modules: :mod:`.options` (what a run computes and produces), :mod:`.grasp_stages`
 (geometry, metric, partition, grasp poses), :mod:`.pipeline` (the run and its outputs),
 :mod:`.planner` (the motion planner: robot, scene, limits), :mod:`.groups` (the group
-loop: merges, put-downs, which grasps to try, splits) and :mod:`.attempt` (one grasp
-attempt: tracked approach + carry + retreat, transit, collision checks, timing).
+loop: merges, put-downs, splits), :mod:`.tries` (which grasps to try, in which order),
+:mod:`.ways` (the ways in and out of a grasp and the hand checks along them) and
+:mod:`.attempt` (one grasp attempt: tracked approach + carry + retreat, transit,
+collision checks, timing).
 """
 
 from .options import METRIC_SOLVERS, RunOptions, RunResult, Stages

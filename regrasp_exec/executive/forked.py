@@ -20,12 +20,20 @@ import signal
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["Forked", "can_fork"]
+__all__ = ["Forked", "can_fork", "cancel_jobs"]
 
 
 def can_fork() -> bool:
     """Whether this platform forks (Linux, macOS; not Windows)."""
     return hasattr(os, "fork")
+
+
+def cancel_jobs(ahead: dict) -> None:
+    """Stop the forked tries of ``ahead`` (try index -> ``(Forked, seed)`` or None, of
+    :meth:`tries._Tries._speculate`) whose results are not needed."""
+    for job in ahead.values():
+        if job is not None:
+            job[0].cancel()
 
 
 class Forked:

@@ -1,0 +1,114 @@
+"""The retries of a grasp on other ways in and out (executive/ways.py), on a stand-in for one
+grasp attempt: which ways and distances are tried, in which order, what is recorded, and that
+a grasp no way serves keeps its screened ways."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from regrasp_exec.exceptions import MotionFailure
+from regrasp_exec.executive.forked import can_fork
+from regrasp_exec.executive.tries import _Tries
+from regrasp_exec.executive.ways import SHORT_BACK_M
+from regrasp_exec.grasps.grasp_screen import EXIT_WAYS
+
+
+class _Loop(_Tries):
+    """The retry logic with ``try_grasp`` replaced: it works only on ``self.works``."""
+
+    def __init__(self, works, workers=1):
+        self.exits, self.backs, self.other_ways, self.calls = {}, {}, [], []
+        self.works = works
+        self.options = SimpleNamespace(workers=workers)
+        self.attempts, self.transit_methods, self.seed_uses = [], [], 0
+        self.forked_tries = [0, 0]
+
+    def try_grasp(self, gi, group, cand, q_cur, release=True, lead=None):
+        ways = self.exits.get(id(cand), (0, 0))
+        full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
+        backs = self.backs.get(id(cand), (full, full))
+        self.calls.append((ways, backs))
+        if self.works(ways, backs):
+            return ("phases", None, None, None)
+        return MotionFailure("approach", "collision", tuple(group), None, "stand-in")
+
+
+def _grasp():
+    pre = np.eye(4)
+    pre[2, 3] = -0.1
+    return SimpleNamespace(objMtcp=np.eye(4), objMpre=pre, cand_index=7)
+
+
+def test_a_failed_approach_is_tried_on_the_other_ways_in_then_shorter():
+    cand = _grasp()
+    loop = _Loop(lambda ways, backs: ways[0] == 1 and backs[0] == SHORT_BACK_M)
+    loop.exits[id(cand)] = (0, 2)
+    first = MotionFailure("approach", "collision", (0,), None, "screened way")
+    out = loop._other_ways(0, (0,), cand, None, True, None, first)
+    assert out == ("phases", None, None, None)
+    # the full distance on ways 1, 2, 3 first, then the short one from way 0; the way out kept
+    assert loop.calls == [((1, 2), (0.1, 0.1)), ((2, 2), (0.1, 0.1)), ((3, 2), (0.1, 0.1)),
+                          ((0, 2), (SHORT_BACK_M, 0.1)), ((1, 2), (SHORT_BACK_M, 0.1))]
+    assert loop.other_ways == [{"group": [0], "candidate": 7, "failed": "approach: collision",
+                                 "way_in": EXIT_WAYS[1], "way_out": EXIT_WAYS[2],
+                                 "distance_in_m": SHORT_BACK_M, "distance_out_m": 0.1}]
+
+
+def test_a_failed_retreat_changes_only_the_way_out():
+    cand = _grasp()
+    loop = _Loop(lambda ways, backs: ways[1] == 3)
+    loop.exits[id(cand)] = (2, 0)
+    failure = MotionFailure("retreat", "singularity", (1,), None, "screened way")
+    assert loop._other_ways(0, (1,), cand, None, True, None, failure) == ("phases", None, None,
+                                                                           None)
+    assert [c[0] for c in loop.calls] == [(2, 1), (2, 2), (2, 3)]
+    assert loop.other_ways[0]["way_out"] == EXIT_WAYS[3]
+
+
+def test_no_way_keeps_the_screened_one_and_the_failure():
+    cand = _grasp()
+    loop = _Loop(lambda ways, backs: False)
+    loop.exits[id(cand)] = (1, 1)
+    failure = MotionFailure("approach", "unreachable", (0,), None, "screened way")
+    assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
+    assert len(loop.calls) == 2 * len(EXIT_WAYS) - 1
+    assert loop.exits[id(cand)] == (1, 1) and id(cand) not in loop.backs
+    assert loop.other_ways == []
+
+
+def test_a_retreat_is_not_retried_when_the_robot_keeps_holding():
+    cand = _grasp()
+    loop = _Loop(lambda ways, backs: True)
+    failure = MotionFailure("retreat", "collision", (0,), None, "held at the end")
+    assert loop._other_ways(0, (0,), cand, None, False, None, failure) is failure
+    assert loop.calls == []
+
+
+@pytest.mark.skipif(not can_fork(), reason="no os.fork on this platform")
+@pytest.mark.parametrize("works_at", [0, 3, 4, None])
+def test_two_workers_try_the_other_ways_to_the_same_end(works_at):
+    """With the next way tried in a forked child meanwhile: the same way is found (the first
+    in the order), the same record, the same ways kept."""
+    def works(ways, backs):
+        return works_at is not None and (ways, backs) == order[works_at]
+
+    order = [((1, 2), (0.1, 0.1)), ((2, 2), (0.1, 0.1)), ((3, 2), (0.1, 0.1)),
+             ((0, 2), (SHORT_BACK_M, 0.1)), ((1, 2), (SHORT_BACK_M, 0.1))]
+    ends = []
+    for workers in (1, 2):
+        cand = _grasp()
+        loop = _Loop(works, workers=workers)
+        loop.exits[id(cand)] = (0, 2)
+        first = MotionFailure("approach", "collision", (0,), None, "screened way")
+        out = loop._other_ways(0, (0,), cand, None, True, None, first)
+        ends.append((str(out), loop.other_ways, loop.exits[id(cand)],
+                     loop.backs.get(id(cand))))
+        calls = len(loop.calls)  # in this process
+    if works_at != 0:
+        assert loop.forked_tries[0] >= 1  # some ways came from a child
+        needed = len(order) + 2 if works_at is None else works_at + 1  # 7 ways in all
+        assert calls <= (needed + 1) // 2  # every other one in this process
+    assert ends[0] == ends[1]
