@@ -57,6 +57,10 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.backs: dict[int, tuple[float, float]] = {}  # id(grasp) -> their lengths (m)
         self.way_checks: list[dict] = []  # grasps whose ways the hand check looked at
         self.no_way: dict[tuple, list] = {}  # group -> hand-check failures of grasps not tried
+        # the hand checks of the ways in and out and of the carry, once per grasp and way
+        # (ways._Ways._way_hit, _carry_hit), and the object's carry poses per group
+        self.hand_hits: dict[tuple, object] = {}
+        self.carry_objects: dict[tuple, list] = {}
         self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
         self.other_ways: list[dict] = []  # grasps that worked on another way in or out

@@ -110,9 +110,7 @@ class _Ways:
         hand (the geometry rigid with the TCP, fingers open) clear of the object at rest at
         ``oMobj``, the table and the obstacles (:func:`hand_check.hand_path_hit`, the check
         every try begins with); None when none does."""
-        from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
-        from ..grasps.hand_check import hand_path_hit
-        from ..plan.sclerp import sclerp_path
+        from ..grasps.grasp_screen import EXIT_WAYS
         from ..timing.phases import OPEN_MARGIN_M
         from .attempt import pregrasp_distance
 
@@ -124,16 +122,13 @@ class _Ways:
         order += [(w, full) for w in range(w0)]
         oMtcp = oMobj @ cand.objMtcp
         open_w = min(self.grip.max_opening, float(cand.width) + OPEN_MARGIN_M)
-        margin = self.stages.plan.robot.clearance_margin
         seen, first_hit = set(), None
         for w, d in order:
             key = (w, round(float(d), 6))
             if key in seen:
                 continue
             seen.add(key)
-            end = exit_pose(oMtcp, d, w)
-            path = sclerp_path(end, oMtcp) if phase == "approach" else sclerp_path(oMtcp, end)
-            hit = hand_path_hit(self.scene, path, open_w, oMobj, margin, phase, group)
+            hit = self._way_hit(oMobj, oMtcp, d, w, phase, open_w, group)
             if hit is None:
                 return w, float(d)
             first_hit = first_hit or hit
@@ -204,9 +199,7 @@ class _Ways:
         the pre-grasp distance of ``like`` or :data:`SHORT_BACK_M`; :func:`hand_check.hand_path_hit`,
         the check every try begins with); with obstacles, also the carry
         (:meth:`_carry_hit`) and, with ``release``, some way out at the group's end."""
-        from ..grasps.grasp_screen import EXIT_WAYS, exit_pose
-        from ..grasps.hand_check import hand_path_hit
-        from ..plan.sclerp import sclerp_path
+        from ..grasps.grasp_screen import EXIT_WAYS
         from ..plan.screws import screw_displace
         from ..timing.phases import OPEN_MARGIN_M
         from .attempt import pregrasp_distance
@@ -214,7 +207,6 @@ class _Ways:
         oMobj0 = self.segs[group[0]].start_pose
         width = float(self.stages.candidates.width[cell])
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
-        margin = self.stages.plan.robot.clearance_margin
         full = pregrasp_distance(like)
         ends = [(oMobj0, "approach")]
         if self.scene.obstacles:
@@ -226,10 +218,7 @@ class _Ways:
                 ends.append((screw_displace(last.screw, last.start_pose, 1.0), "retreat"))
         for oMobj, phase in ends:
             oMg = oMobj @ objMtcp
-            if not any(hand_path_hit(self.scene, sclerp_path(exit_pose(oMg, d, w), oMg)
-                                     if phase == "approach" else
-                                     sclerp_path(oMg, exit_pose(oMg, d, w)), open_w, oMobj,
-                                     margin, phase, group) is None
+            if not any(self._way_hit(oMobj, oMg, d, w, phase, open_w, group) is None
                        for d in (full, min(full, SHORT_BACK_M))
                        for w in range(len(EXIT_WAYS))):
                 return False
@@ -242,15 +231,51 @@ class _Ways:
         (:func:`hand_check.hand_path_hit` with the object left out), else None: where it
         does, every branch fails the carry's collision check."""
         from ..grasps.hand_check import hand_path_hit
+
+        key = ("carry", tuple(group), np.asarray(objMtcp, dtype=float).tobytes(), float(width))
+        if key not in self.hand_hits:
+            poses = np.array([M @ objMtcp for M in self._carry_objects(group)])
+            away = np.eye(4)
+            away[2, 3] = -100.0  # the held object is not the hand's obstacle
+            self.hand_hits[key] = hand_path_hit(self.scene, poses, width, away,
+                                                self.stages.plan.robot.clearance_margin,
+                                                "carry", group)
+        return self.hand_hits[key]
+
+    def _carry_objects(self, group) -> list:
+        """The object's poses (4x4) at the samples of the group's carry
+        (:data:`reach.CERT_FRACTIONS` of each segment, in order), computed once per group:
+        the carry checks of every grasp (:meth:`_carry_hit`,
+        :meth:`_hand_clear_of_obstacles`, :meth:`_hand_above_table`) place the hand on them."""
         from ..grasps.reach import CERT_FRACTIONS
         from ..plan.screws import screw_displace
 
-        poses = np.array([screw_displace(self.segs[i].screw, self.segs[i].start_pose, float(f))
-                          @ objMtcp for i in group for f in CERT_FRACTIONS])
-        away = np.eye(4)
-        away[2, 3] = -100.0  # the held object is not the hand's obstacle
-        return hand_path_hit(self.scene, poses, width, away,
-                             self.stages.plan.robot.clearance_margin, "carry", group)
+        key = tuple(group)
+        if key not in self.carry_objects:
+            self.carry_objects[key] = [
+                screw_displace(self.segs[i].screw, self.segs[i].start_pose, float(f))
+                for i in group for f in CERT_FRACTIONS]
+        return self.carry_objects[key]
+
+    def _way_hit(self, oMobj, oMtcp, d: float, w: int, phase: str, opening: float, group):
+        """:func:`hand_check.hand_path_hit` (fingers at ``opening``, the object at rest at
+        ``oMobj``) of the straight way ``w`` of :data:`grasp_screen.EXIT_WAYS`, ``d`` long, to
+        (an ``approach``) or from (a ``retreat``) the TCP pose ``oMtcp``; once per way and
+        pose (the angle search's :meth:`_hand_clear` and the tries' :meth:`_clear_way` look
+        at the same ways of a grasp)."""
+        from ..grasps.grasp_screen import exit_pose
+        from ..grasps.hand_check import hand_path_hit
+        from ..plan.sclerp import sclerp_path
+
+        key = (phase, tuple(group), np.asarray(oMobj, dtype=float).tobytes(),
+               np.asarray(oMtcp, dtype=float).tobytes(), float(d), int(w), float(opening))
+        if key not in self.hand_hits:
+            end = exit_pose(oMtcp, d, w)
+            path = sclerp_path(end, oMtcp) if phase == "approach" else sclerp_path(oMtcp, end)
+            self.hand_hits[key] = hand_path_hit(self.scene, path, opening, oMobj,
+                                                self.stages.plan.robot.clearance_margin,
+                                                phase, group)
+        return self.hand_hits[key]
 
     def _hand_clear_of_obstacles(self, group, grasps: list) -> list:
         """The grasps whose hand (:func:`reach.hand_points`, fingers closed on the grasp)
@@ -260,11 +285,9 @@ class _Ways:
         if not self.scene.obstacles or not grasps:
             return grasps
         from ..grasps.grasp_screen import hand_clears_obstacles
-        from ..grasps.reach import CERT_FRACTIONS, hand_points
-        from ..plan.screws import screw_displace
+        from ..grasps.reach import hand_points
 
-        objs = [screw_displace(self.segs[i].screw, self.segs[i].start_pose, float(f))
-                for i in group for f in CERT_FRACTIONS]
+        objs = self._carry_objects(group)
         keep = []
         for c in grasps:
             hand = hand_points(self.robot, float(c.width))
@@ -278,14 +301,12 @@ class _Ways:
         margin above the table at every sample of the group's carry
         (:data:`reach.CERT_FRACTIONS` of each segment; :func:`reach.hand_clears_table`, the
         screen's test)."""
-        from ..grasps.reach import CERT_FRACTIONS, hand_clears_table, hand_points
-        from ..plan.screws import screw_displace
+        from ..grasps.reach import hand_clears_table, hand_points
 
         ok = np.ones(len(grasps), dtype=bool)
         if not grasps:
             return ok
-        objs = np.array([screw_displace(self.segs[s].screw, self.segs[s].start_pose, float(f))
-                         for s in group for f in CERT_FRACTIONS])
+        objs = np.array(self._carry_objects(group))
         widths = np.round([float(c.width) for c in grasps], 4)
         tcp = np.array([c.objMtcp for c in grasps])
         table, margin = self.stages.obj.table_height, self.stages.plan.robot.clearance_margin

@@ -19,6 +19,13 @@ stay within 0.049 mm and 0.00016 rad of their poses (0.03 mm at a hand point 0.2
 TCP). So a pose is rejected only when a pair misses its requirement by more than ``slack``
 (0.3 mm): what is rejected here, the dense check of the tracked path rejects too. A pose
 that passes is not thereby clear (that is the dense check's to say).
+
+A pair is handed to coal only where it could miss its requirement: a lower bound on its
+distance (:func:`_distance_bounds`: the hand geometry's bounding sphere against a box's
+slabs, or against the other's bounding sphere) that clears the requirement by
+:data:`BOUND_GAP_M` rules it out without a distance query, so the result (the first pose
+and pair that miss) is the one of querying every pair, and an obstacle away from the hand
+costs a few arithmetic operations instead of a GJK run.
 """
 
 from __future__ import annotations
@@ -34,6 +41,10 @@ __all__ = ["HAND_SLACK_M", "hand_pairs", "hand_path_hit", "hand_points", "rigid_
 
 HAND_SLACK_M = 0.0003
 """How far (m) a pair must miss its requirement at a path pose to reject the path."""
+
+BOUND_GAP_M = 0.001
+"""How far (m) a pair's distance bound must clear its requirement for the pair to be left
+unqueried (coal's distances of separated convex shapes are exact to far less)."""
 
 
 def rigid_with_tcp(model, tcp_frame_id: int, go) -> bool:
@@ -126,22 +137,92 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
             other_tf = coal.Transform3s(P.rotation, P.translation)
         checks.append((k, gm.geometryObjects[g].geometry, tcpMg, gm.geometryObjects[o].geometry,
                        other_tf, 0.0 if is_obj else margin))
-    for i, M in enumerate(np.asarray(oMtcp, dtype=float)):
-        for k, geom, tcpMg, other, other_tf, need in checks:
-            oMg = M @ tcpMg
-            res.clear()
-            d = coal.distance(geom, coal.Transform3s(oMg[:3, :3].copy(), oMg[:3, 3].copy()),
-                              other, other_tf, req, res)
-            if d < need - slack:
-                a, b = scene.pair_names[k]
-                what = (f"depth {-d * 1000:.1f} mm" if d < 0 else
-                        f"{d * 1000:.1f} mm apart (required {need * 1000:.1f} mm: safety "
-                        f"margin {margin * 1000:.1f} mm)")
-                return MotionFailure(phase, "collision", tuple(segments),
-                                     detail=f"{a} vs {b} at sample {i} ({what}), at the TCP "
-                                            "pose of the path: the hand is there on any "
-                                            "inverse-kinematics branch")
+    poses = np.asarray(oMtcp, dtype=float).reshape(-1, 4, 4)
+    # the (pose, pair) that could miss the requirement, in pose order, then pair order
+    needs = np.array([c[5] for c in checks])
+    maybe = _distance_bounds(poses, checks) < needs - slack + BOUND_GAP_M
+    for i, n in zip(*np.nonzero(maybe)):
+        k, geom, tcpMg, other, other_tf, need = checks[n]
+        oMg = poses[i] @ tcpMg
+        res.clear()
+        d = coal.distance(geom, coal.Transform3s(oMg[:3, :3].copy(), oMg[:3, 3].copy()),
+                          other, other_tf, req, res)
+        if d < need - slack:
+            a, b = scene.pair_names[k]
+            what = (f"depth {-d * 1000:.1f} mm" if d < 0 else
+                    f"{d * 1000:.1f} mm apart (required {need * 1000:.1f} mm: safety "
+                    f"margin {margin * 1000:.1f} mm)")
+            return MotionFailure(phase, "collision", tuple(segments),
+                                 detail=f"{a} vs {b} at sample {i} ({what}), at the TCP "
+                                        "pose of the path: the hand is there on any "
+                                        "inverse-kinematics branch")
     return None
+
+
+_SPHERES: dict[int, tuple] = {}
+
+
+def _bounding_sphere(geom) -> tuple[np.ndarray, float] | None:
+    """``(centre (3,), radius)`` in the geometry's frame of a sphere holding ``geom`` (its
+    swept-sphere radius included), or None for a kind without one here (an octree: its
+    pairs are always queried)."""
+    hit = _SPHERES.get(id(geom))
+    if hit is not None and hit[0] is geom:
+        return hit[1]
+    if isinstance(geom, coal.Box):
+        c, r = np.zeros(3), float(np.linalg.norm(geom.halfSide))
+    elif isinstance(geom, coal.Cylinder):
+        c, r = np.zeros(3), float(np.hypot(geom.radius, geom.halfLength))
+    elif isinstance(geom, coal.Sphere):
+        c, r = np.zeros(3), float(geom.radius)
+    elif isinstance(geom, (coal.ConvexBase, coal.BVHModelBase)):
+        v = np.asarray(geom.points() if isinstance(geom, coal.ConvexBase) else geom.vertices(),
+                       dtype=float).reshape(-1, 3)
+        if not len(v):
+            return None
+        c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        r = float(np.linalg.norm(v - c, axis=1).max())
+    else:
+        return None
+    if isinstance(geom, coal.ShapeBase):
+        r += float(geom.getSweptSphereRadius())
+    _SPHERES[id(geom)] = (geom, (c, r))  # the geometry kept alive, so its id is not reused
+    return c, r
+
+
+def _distance_bounds(oMtcp: np.ndarray, checks: list) -> np.ndarray:
+    """(T, P) lower bounds (m) on the distance of each pair of ``checks`` (those of
+    :func:`hand_path_hit`: the hand geometry rigid with the TCP, the other and its placement)
+    at the TCP poses ``oMtcp`` (T,4,4): the hand geometry's bounding sphere against a box, the
+    largest of its distances to the box's three slabs; against another shape with a
+    bounding sphere, the distance between the spheres; else -inf (always queried)."""
+    out = np.full((len(oMtcp), len(checks)), -np.inf)
+    box: list = []  # (pair, sphere centre in the TCP frame, its radius, box R, t, half sides)
+    ball: list = []  # (pair, sphere centre in the TCP frame, both radii, other's centre)
+    for n, (_, geom, tcpMg, other, other_tf, _) in enumerate(checks):
+        sphere = _bounding_sphere(geom)
+        if sphere is None:
+            continue
+        c_g, r_g = sphere
+        p_tcp = tcpMg[:3, :3] @ c_g + tcpMg[:3, 3]
+        R, t = np.asarray(other_tf.getRotation()), np.asarray(other_tf.getTranslation())
+        if isinstance(other, coal.Box) and float(other.getSweptSphereRadius()) == 0.0:
+            box.append((n, p_tcp, r_g, R, t, np.asarray(other.halfSide, dtype=float)))
+            continue
+        sphere = _bounding_sphere(other)
+        if sphere is not None:
+            ball.append((n, p_tcp, r_g + sphere[1], R @ sphere[0] + t))
+    rot, pos = oMtcp[:, :3, :3], oMtcp[:, :3, 3]
+    if box:
+        n, p_tcp, r, R, t, h = (np.array(x) for x in zip(*box))
+        centres = np.einsum("tij,bj->tbi", rot, p_tcp) + pos[:, None]  # (T,B,3), world
+        local = np.abs(np.einsum("tbi,bij->tbj", centres - t, R))  # in each box's frame
+        out[:, n] = (local - h).max(axis=2) - r
+    if ball:
+        n, p_tcp, r, c = (np.array(x) for x in zip(*ball))
+        centres = np.einsum("tij,bj->tbi", rot, p_tcp) + pos[:, None]
+        out[:, n] = np.linalg.norm(centres - c, axis=2) - r
+    return out
 
 
 _HANDS: dict[tuple, np.ndarray] = {}

@@ -76,3 +76,85 @@ def test_first_colliding_pose_of_an_approach_and_the_table(panda, scene):
     low = np.array([pose([0.5, 0.3, 0.004])])  # the finger tips in the table
     hit = hand_path_hit(scene, low, 0.08, far, 0.003, "retreat")
     assert hit is not None and "vs table" in hit.detail and hit.phase == "retreat"
+
+
+@pytest.fixture(scope="module")
+def cell_scene(panda):
+    """The cell plan's obstacles (a turned box, a cylinder, a mesh bin) and a camera
+    cluster's hull, with the object box."""
+    from regrasp_exec.perception.obstacles import cluster_obstacles, plan_obstacles
+    from regrasp_exec.plan.parse import load_plan
+
+    from ..conftest import REPO
+
+    plan = load_plan(REPO / "plans" / "cell_cheezit_pivot3.yaml")
+    obs = plan_obstacles(plan.environment.obstacles, str(plan.path))
+    pts = np.random.default_rng(3).uniform([-0.04, -0.03, 0.0], [0.04, 0.03, 0.15], (200, 3))
+    obs += cluster_obstacles([(1, pts + [0.55, -0.35, 0.0])], 0.0, len(obs))
+    assert [o.kind for o in obs] == ["box", "cylinder", "mesh", "hull"]
+    return build_scene(panda, 0.0, box_corners(EXT), obstacles=obs), obs
+
+
+def _poses_near(centres, n, rng, spread=0.15):
+    """``n`` TCP poses of random orientation within ``spread`` of the given points."""
+    import pinocchio as pin
+
+    out = np.tile(np.eye(4), (n, 1, 1))
+    for i in range(n):
+        out[i, :3, :3] = pin.exp3(rng.normal(size=3) * 2.0)
+        out[i, :3, 3] = centres[i % len(centres)] + rng.uniform(-spread, spread, 3)
+    out[:, 2, 3] = np.maximum(out[:, 2, 3], 0.0)
+    return out
+
+
+def test_the_distance_bounds_are_below_coal_and_change_no_result(cell_scene, monkeypatch):
+    """The bounds that spare coal queries (:func:`hand_check._distance_bounds`) never exceed
+    coal's distance of the pair, for every kind of obstacle, and the hand check with them
+    finds the same first collision (pose, pair, depth) as querying every pair; most pairs
+    with obstacles are spared."""
+    import coal
+
+    from regrasp_exec.grasps import hand_check
+
+    scene, obs = cell_scene
+    gm = scene.geom_model
+    rng = np.random.default_rng(0)
+    oMobj = obj_at(0.5, 0.0, 0.06)
+    poses = _poses_near([o.oMo[:3, 3] for o in obs] + [oMobj[:3, 3]], 600, rng)
+    obj_tf = coal.Transform3s(oMobj[:3, :3].copy(), oMobj[:3, 3].copy())
+    spared = queried = 0
+    for opening in (0.02, 0.08):
+        checks = []
+        for k, o, tcpMg in hand_pairs(scene, opening):
+            cp = gm.collisionPairs[k]
+            g = cp.first if cp.second == o else cp.second
+            P = gm.geometryObjects[o].placement
+            tf = obj_tf if o == scene.object_id else coal.Transform3s(P.rotation, P.translation)
+            checks.append((k, gm.geometryObjects[g].geometry, tcpMg,
+                           gm.geometryObjects[o].geometry, tf, 0.0))
+        bounds = hand_check._distance_bounds(poses, checks)
+        assert np.isfinite(bounds).all()  # every kind here has a bound
+        for n, (k, geom, tcpMg, other, tf, _) in enumerate(checks):
+            for i in range(0, len(poses), 3):
+                M = poses[i] @ tcpMg
+                d = coal.distance(geom, coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()),
+                                  other, tf, coal.DistanceRequest(), coal.DistanceResult())
+                assert bounds[i, n] <= d + 1e-6, (scene.pair_names[k], d, bounds[i, n])
+        ob_pairs = [n for n, c in enumerate(checks)
+                    if int(gm.collisionPairs[c[0]].first) in scene.obstacle_ids
+                    or int(gm.collisionPairs[c[0]].second) in scene.obstacle_ids]
+        spared += int((bounds[:, ob_pairs] > 0.02).sum())
+        queried += bounds[:, ob_pairs].size
+    assert spared > 0.5 * queried, (spared, queried)
+
+    def every_pair(oMtcp, checks):
+        return np.full((len(oMtcp), len(checks)), -np.inf)
+
+    paths = [poses[j:j + 5] for j in range(0, len(poses), 5)]
+    paths.append(np.array([pose([0.45, 0.0, z]) for z in (0.45, 0.40, 0.35)]))  # clear
+    found = [[str(hand_path_hit(scene, p, w, oMobj, 0.02, "approach", (0,))) for p in paths]
+             for w in (0.02, 0.08)]
+    monkeypatch.setattr(hand_check, "_distance_bounds", every_pair)
+    assert found == [[str(hand_path_hit(scene, p, w, oMobj, 0.02, "approach", (0,)))
+                      for p in paths] for w in (0.02, 0.08)]
+    assert any("obstacle" in f for f in found[0]) and any(f == "None" for f in found[0])
