@@ -99,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="relax each grasp's joint path along the arm's self-motion (regrasp run --relax)")
     w.add_argument("--robot", default=None, metavar="NAME",
                    help="run every plan or task on robots/NAME.yaml (e.g. fr3) instead of its own")
+    w.add_argument("--keep-runs", action="store_true",
+                   help="keep each feasible trial's report.json and trajectory.npz in OUT/runs/ "
+                        "(check them with tools/check_runs.py)")
     w.add_argument("--out", type=Path, default=Path("out/sweep"))
 
     t = sub.add_parser("tasks", help="write a random task suite (plan files)")
@@ -354,7 +357,7 @@ def _cmd_sweep(args) -> int:
         backend=args.backend, ray_address=args.ray_address, motion=not args.no_motion,
         out=args.out, random_tasks=args.random_tasks, simulate=args.simulate, relax=args.relax,
         hand_metric=args.hand_metric,
-        clutter=args.clutter,
+        clutter=args.clutter, keep_runs=args.keep_runs,
         robot=args.robot, **choices,
     ), progress=sys.stderr)
     print(summary.table)
@@ -365,6 +368,8 @@ def _cmd_sweep(args) -> int:
         print(f"robot time: median {summary.median_robot_time_s:.3f} s over the "
               f"{summary.feasible} feasible motions")
     print(f"summary: {args.out / 'summary.md'}, {args.out / 'summary.csv'}")
+    if args.keep_runs:
+        print(f"runs: the feasible trials' report.json and trajectory.npz in {args.out / 'runs'}")
     return EXIT_OK
 
 

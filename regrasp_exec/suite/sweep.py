@@ -11,7 +11,10 @@ an interrupted sweep loses nothing and a rerun skips the trials already done; a
 failing or crashing trial is recorded with its error. At the end
 ``summary.md`` and ``summary.csv`` count, per object and skeleton, the trials,
 the feasible ones, min and max alpha and the failure reasons (like the paper's
-Table I; :mod:`regrasp_exec.suite.sweep_summary`).
+Table I; :mod:`regrasp_exec.suite.sweep_summary`). With ``keep_runs`` each feasible
+trial's ``report.json`` and ``trajectory.npz`` are kept in ``runs/<trial>/`` (its record's
+``kept``), for checks of the motions themselves (``tools/check_runs.py`` runs the
+independent trajectory check on them).
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ class SweepOptions:
         clutter: With ``random_tasks``: obstacles per task (:func:`tasks.draw_clutter`).
         robot: Run every plan (or task) on this robot (``robots/<name>.yaml``) instead of
             its own; None: the plan's.
+        keep_runs: Keep each feasible trial's ``report.json`` and ``trajectory.npz`` in
+            ``out/runs/<trial>/`` (:func:`run_dir_name`).
     """
 
     poses: int = 4
@@ -88,6 +93,7 @@ class SweepOptions:
     hand_metric: bool = False
     clutter: int = 0
     robot: str | None = None
+    keep_runs: bool = False
 
     def run_options(self):
         """The :class:`executive.RunOptions` of each trial."""
@@ -200,6 +206,11 @@ def describe_object(spec) -> str:
     return f"scan of {text}" if spec.scan is not None else text
 
 
+def run_dir_name(trial_id: str) -> str:
+    """The folder of a kept trial under ``runs/`` (its id, ``#`` as ``_``)."""
+    return trial_id.replace("#", "_").replace("/", "_")
+
+
 def _certified(report: dict) -> tuple[bool | None, str | None]:
     """(certified, certificate) of a report: None when feasible; absent counts as not certified.
 
@@ -296,11 +307,14 @@ def _physics(result, plan) -> dict | None:
             "wall_time_s": round(sim.wall_time_s, 3)}
 
 
-def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False) -> dict:
+def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False,
+              keep_dir: str | None = None) -> dict:
     """Run one trial (and its physics check with ``simulate``); never raises (errors are
     recorded). ``motion``: a :class:`executive.RunOptions`, or a bool (plan the motion or
-    not, with the run's defaults)."""
-    from ..executive import RunOptions, run_plan
+    not, with the run's defaults). With ``keep_dir``, a feasible trial's ``report.json``
+    and ``trajectory.npz`` are written to ``keep_dir/<run_dir_name(id)>/`` (the record's
+    ``kept``: that folder's name)."""
+    from ..executive import RunOptions, run_plan, write_outputs
     from ..plan.parse import load_plan
 
     t0 = time.perf_counter()
@@ -338,6 +352,10 @@ def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False) -> di
         })
         if simulate:
             rec["physics"] = _physics(result, run)
+        if keep_dir is not None and result.feasible and result.trajectory is not None:
+            name = run_dir_name(trial.id)
+            write_outputs(result, Path(keep_dir) / name, human=False)
+            rec["kept"] = name
     except Exception as e:  # a crashing trial must not stop the others
         known = {k: rec[k] for k in ("object", "kind", "skeleton") if rec.get(k)}
         rec.update({**_crash_record(trial, e), **known})
@@ -405,7 +423,8 @@ def _run_process(todo, options, work_dir, emit, trial_fn=None):
     if trial_fn is None:
         import functools
 
-        trial_fn = functools.partial(run_trial, simulate=True) if options.simulate else run_trial
+        trial_fn = functools.partial(run_trial, simulate=options.simulate,
+                                     keep_dir=_keep_dir(options))
     ctx = get_context("spawn")
     broken: list[Trial] = []
     with ProcessPoolExecutor(max_workers=options.workers, mp_context=ctx) as ex:
@@ -425,6 +444,12 @@ def _run_process(todo, options, work_dir, emit, trial_fn=None):
                 emit(_crash_record(t, e))
 
 
+def _keep_dir(options: SweepOptions) -> str | None:
+    """Where the trials keep their runs (``out/runs``, absolute: the workers' own working
+    folder may differ), or None without ``keep_runs``."""
+    return str((Path(options.out) / "runs").resolve()) if options.keep_runs else None
+
+
 def _run_ray(todo, options, work_dir, emit):
     try:
         import ray
@@ -441,8 +466,8 @@ def _run_ray(todo, options, work_dir, emit):
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_trial)
-        pending = [remote.remote(t, options.run_options(), work_dir, options.simulate)
-                   for t in todo]
+        pending = [remote.remote(t, options.run_options(), work_dir, options.simulate,
+                                 _keep_dir(options)) for t in todo]
         index = {p: t for p, t in zip(pending, todo)}
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
