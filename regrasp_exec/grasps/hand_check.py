@@ -30,6 +30,8 @@ costs a few arithmetic operations instead of a GJK run.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -117,32 +119,20 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
         depth (or the distance and the requirement), or None when no pose is certain to
         collide.
     """
-    gm = scene.geom_model
-    pairs = hand_pairs(scene, opening)
-    if not pairs:
+    checks = _hand_checks(scene, opening)
+    if not checks.rows:
         return None
     req, res = coal.DistanceRequest(), coal.DistanceResult()
-    obj_tf = coal.Transform3s(np.asarray(oMobj)[:3, :3].copy(), np.asarray(oMobj)[:3, 3].copy())
-    tab = gm.geometryObjects[scene.table_id].placement
-    tab_tf = coal.Transform3s(tab.rotation, tab.translation)
-    checks = []  # per pair: its index, the hand geometry, the other's geometry and pose, need
-    for k, o, tcpMg in pairs:
-        cp = gm.collisionPairs[k]
-        g = cp.first if cp.second == o else cp.second
-        is_obj = o == scene.object_id
-        if is_obj or o == scene.table_id:
-            other_tf = obj_tf if is_obj else tab_tf
-        else:  # an obstacle, where it stands
-            P = gm.geometryObjects[o].placement
-            other_tf = coal.Transform3s(P.rotation, P.translation)
-        checks.append((k, gm.geometryObjects[g].geometry, tcpMg, gm.geometryObjects[o].geometry,
-                       other_tf, 0.0 if is_obj else margin))
+    oMobj = np.asarray(oMobj, dtype=float)
+    obj_tf = coal.Transform3s(oMobj[:3, :3].copy(), oMobj[:3, 3].copy())
     poses = np.asarray(oMtcp, dtype=float).reshape(-1, 4, 4)
     # the (pose, pair) that could miss the requirement, in pose order, then pair order
-    needs = np.array([c[5] for c in checks])
-    maybe = _distance_bounds(poses, checks) < needs - slack + BOUND_GAP_M
+    needs = np.where(checks.is_obj, 0.0, margin)
+    maybe = _distance_bounds(poses, checks, oMobj) < needs - slack + BOUND_GAP_M
     for i, n in zip(*np.nonzero(maybe)):
-        k, geom, tcpMg, other, other_tf, need = checks[n]
+        k, geom, tcpMg, other, other_tf = checks.rows[n]
+        need = float(needs[n])
+        other_tf = obj_tf if other_tf is None else other_tf
         oMg = poses[i] @ tcpMg
         res.clear()
         d = coal.distance(geom, coal.Transform3s(oMg[:3, :3].copy(), oMg[:3, 3].copy()),
@@ -190,38 +180,89 @@ def _bounding_sphere(geom) -> tuple[np.ndarray, float] | None:
     return c, r
 
 
-def _distance_bounds(oMtcp: np.ndarray, checks: list) -> np.ndarray:
-    """(T, P) lower bounds (m) on the distance of each pair of ``checks`` (those of
-    :func:`hand_path_hit`: the hand geometry rigid with the TCP, the other and its placement)
-    at the TCP poses ``oMtcp`` (T,4,4): the hand geometry's bounding sphere against a box, the
-    largest of its distances to the box's three slabs; against another shape with a
-    bounding sphere, the distance between the spheres; else -inf (always queried)."""
-    out = np.full((len(oMtcp), len(checks)), -np.inf)
-    box: list = []  # (pair, sphere centre in the TCP frame, its radius, box R, t, half sides)
-    ball: list = []  # (pair, sphere centre in the TCP frame, both radii, other's centre)
-    for n, (_, geom, tcpMg, other, other_tf, _) in enumerate(checks):
+@dataclass(frozen=True, eq=False)
+class _HandChecks:
+    """The pairs of :func:`hand_pairs` at one opening as :func:`hand_path_hit` checks them,
+    with what their distance bounds need (:func:`_distance_bounds`).
+
+    Attributes:
+        rows: Per pair: its index, the hand geometry, its ``tcpMgeom``, the other geometry
+            and its placement (a ``coal.Transform3s``; None for the object, placed per call).
+        is_obj: (P,) bool: the other is the object (its requirement is > 0, not the margin).
+        box, ball: The bounded pairs with the table or an obstacle whose other is a box
+            (``pair indices, hand sphere centres in the TCP frame (B,3), radii (B,), box
+            rotations (B,3,3), translations (B,3), half sides (B,3)``) or has a bounding
+            sphere (``pair indices, centres (S,3), radii of both spheres summed (S,), the
+            other's centres (S,3)``).
+        obj_ball: The same as ``ball`` for the object's pairs, its sphere's centre in its own
+            frame (its pose is applied per call).
+    """
+
+    rows: tuple
+    is_obj: np.ndarray
+    box: tuple | None
+    ball: tuple | None
+    obj_ball: tuple | None
+
+
+def _hand_checks(scene, opening: float) -> _HandChecks:
+    """:class:`_HandChecks` of ``scene`` at ``opening`` (cached on the scene per opening)."""
+    key = round(float(opening), 5)
+    cache = scene.__dict__.setdefault("_hand_checks", {})
+    if key in cache:
+        return cache[key]
+    gm = scene.geom_model
+    rows, is_obj = [], []
+    parts: dict[str, list] = {"box": [], "ball": [], "obj_ball": []}
+    for n, (k, o, tcpMg) in enumerate(hand_pairs(scene, opening)):
+        cp = gm.collisionPairs[k]
+        g = cp.first if cp.second == o else cp.second
+        geom, other = gm.geometryObjects[g].geometry, gm.geometryObjects[o].geometry
+        obj = o == scene.object_id
+        P = gm.geometryObjects[o].placement  # the table or an obstacle, where it stands
+        tf = None if obj else coal.Transform3s(P.rotation, P.translation)
+        rows.append((k, geom, tcpMg, other, tf))
+        is_obj.append(obj)
         sphere = _bounding_sphere(geom)
         if sphere is None:
             continue
-        c_g, r_g = sphere
-        p_tcp = tcpMg[:3, :3] @ c_g + tcpMg[:3, 3]
-        R, t = np.asarray(other_tf.getRotation()), np.asarray(other_tf.getTranslation())
-        if isinstance(other, coal.Box) and float(other.getSweptSphereRadius()) == 0.0:
-            box.append((n, p_tcp, r_g, R, t, np.asarray(other.halfSide, dtype=float)))
+        p_tcp = tcpMg[:3, :3] @ sphere[0] + tcpMg[:3, 3]  # the sphere's centre, TCP frame
+        held = _bounding_sphere(other)
+        if obj:  # placed per call: its bounding sphere, in its own frame
+            if held is not None:
+                parts["obj_ball"].append((n, p_tcp, sphere[1] + held[1], held[0]))
             continue
-        sphere = _bounding_sphere(other)
-        if sphere is not None:
-            ball.append((n, p_tcp, r_g + sphere[1], R @ sphere[0] + t))
+        R, t = np.asarray(tf.getRotation()), np.asarray(tf.getTranslation())
+        if isinstance(other, coal.Box) and float(other.getSweptSphereRadius()) == 0.0:
+            parts["box"].append((n, p_tcp, sphere[1], R, t,
+                                 np.asarray(other.halfSide, dtype=float)))
+        elif held is not None:
+            parts["ball"].append((n, p_tcp, sphere[1] + held[1], R @ held[0] + t))
+    arrays = {name: tuple(np.array(x) for x in zip(*rows_)) if rows_ else None
+              for name, rows_ in parts.items()}
+    cache[key] = _HandChecks(tuple(rows), np.array(is_obj, dtype=bool), **arrays)
+    return cache[key]
+
+
+def _distance_bounds(oMtcp: np.ndarray, checks: _HandChecks, oMobj: np.ndarray) -> np.ndarray:
+    """(T, P) lower bounds (m) on the distance of each pair of ``checks`` at the TCP poses
+    ``oMtcp`` (T,4,4), the object at ``oMobj``: the hand geometry's bounding sphere against a
+    box, the largest of its distances to the box's three slabs; against another shape with a
+    bounding sphere, the distance between the spheres; else -inf (always queried)."""
+    out = np.full((len(oMtcp), len(checks.rows)), -np.inf)
     rot, pos = oMtcp[:, :3, :3], oMtcp[:, :3, 3]
-    if box:
-        n, p_tcp, r, R, t, h = (np.array(x) for x in zip(*box))
+    if checks.box is not None:
+        n, p_tcp, r, R, t, h = checks.box
         centres = np.einsum("tij,bj->tbi", rot, p_tcp) + pos[:, None]  # (T,B,3), world
         local = np.abs(np.einsum("tbi,bij->tbj", centres - t, R))  # in each box's frame
         out[:, n] = (local - h).max(axis=2) - r
-    if ball:
-        n, p_tcp, r, c = (np.array(x) for x in zip(*ball))
-        centres = np.einsum("tij,bj->tbi", rot, p_tcp) + pos[:, None]
-        out[:, n] = np.linalg.norm(centres - c, axis=2) - r
+    for part, obj in ((checks.ball, False), (checks.obj_ball, True)):
+        if part is not None:
+            n, p_tcp, r, c = part
+            if obj:
+                c = c @ oMobj[:3, :3].T + oMobj[:3, 3]
+            centres = np.einsum("tij,bj->tbi", rot, p_tcp) + pos[:, None]
+            out[:, n] = np.linalg.norm(centres - c, axis=2) - r
     return out
 
 

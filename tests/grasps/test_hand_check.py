@@ -117,38 +117,32 @@ def test_the_distance_bounds_are_below_coal_and_change_no_result(cell_scene, mon
     from regrasp_exec.grasps import hand_check
 
     scene, obs = cell_scene
-    gm = scene.geom_model
     rng = np.random.default_rng(0)
     oMobj = obj_at(0.5, 0.0, 0.06)
     poses = _poses_near([o.oMo[:3, 3] for o in obs] + [oMobj[:3, 3]], 600, rng)
     obj_tf = coal.Transform3s(oMobj[:3, :3].copy(), oMobj[:3, 3].copy())
     spared = queried = 0
     for opening in (0.02, 0.08):
-        checks = []
-        for k, o, tcpMg in hand_pairs(scene, opening):
-            cp = gm.collisionPairs[k]
-            g = cp.first if cp.second == o else cp.second
-            P = gm.geometryObjects[o].placement
-            tf = obj_tf if o == scene.object_id else coal.Transform3s(P.rotation, P.translation)
-            checks.append((k, gm.geometryObjects[g].geometry, tcpMg,
-                           gm.geometryObjects[o].geometry, tf, 0.0))
-        bounds = hand_check._distance_bounds(poses, checks)
+        checks = hand_check._hand_checks(scene, opening)
+        assert len(checks.rows) == len(hand_pairs(scene, opening))
+        bounds = hand_check._distance_bounds(poses, checks, oMobj)
         assert np.isfinite(bounds).all()  # every kind here has a bound
-        for n, (k, geom, tcpMg, other, tf, _) in enumerate(checks):
+        for n, (k, geom, tcpMg, other, tf) in enumerate(checks.rows):
+            tf = obj_tf if tf is None else tf
             for i in range(0, len(poses), 3):
                 M = poses[i] @ tcpMg
                 d = coal.distance(geom, coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()),
                                   other, tf, coal.DistanceRequest(), coal.DistanceResult())
                 assert bounds[i, n] <= d + 1e-6, (scene.pair_names[k], d, bounds[i, n])
-        ob_pairs = [n for n, c in enumerate(checks)
-                    if int(gm.collisionPairs[c[0]].first) in scene.obstacle_ids
-                    or int(gm.collisionPairs[c[0]].second) in scene.obstacle_ids]
+        ob_pairs = [n for n, row in enumerate(checks.rows)
+                    if set(scene.pair_names[row[0]]) & {f"obstacle{o.index}" for o in obs}]
+        assert len(ob_pairs) == 4 * len(checks.rows) // 6  # 4 obstacles, table, object
         spared += int((bounds[:, ob_pairs] > 0.02).sum())
         queried += bounds[:, ob_pairs].size
     assert spared > 0.5 * queried, (spared, queried)
 
-    def every_pair(oMtcp, checks):
-        return np.full((len(oMtcp), len(checks)), -np.inf)
+    def every_pair(oMtcp, checks, oMobj):
+        return np.full((len(oMtcp), len(checks.rows)), -np.inf)
 
     paths = [poses[j:j + 5] for j in range(0, len(poses), 5)]
     paths.append(np.array([pose([0.45, 0.0, z]) for z in (0.45, 0.40, 0.35)]))  # clear
