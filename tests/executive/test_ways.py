@@ -112,3 +112,55 @@ def test_two_workers_try_the_other_ways_to_the_same_end(works_at):
         needed = len(order) + 2 if works_at is None else works_at + 1  # 7 ways in all
         assert calls <= (needed + 1) // 2  # every other one in this process
     assert ends[0] == ends[1]
+
+
+def test_each_hand_check_of_a_grasp_is_made_once_and_decides_the_same(tmp_path, monkeypatch):
+    """With obstacles, the ways in and out (``_clear_ways``) and the angle search's check
+    (``_hand_clear``) of the same grasps share their hand checks (``_way_hit``,
+    ``_carry_hit``): the same ways, verdicts and evidence as with every check made afresh,
+    with fewer checks."""
+    import importlib.util
+
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.executive.planner import _MotionPlanner
+    from regrasp_exec.grasps import hand_check
+    from regrasp_exec.plan.parse import load_plan
+
+    from ..conftest import REPO
+
+    spec = importlib.util.spec_from_file_location("bench_obstacles",
+                                                  REPO / "tools" / "bench_obstacles.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    plan = load_plan(bench.cluttered(REPO / "plans" / "cheezit_pivot3.yaml", tmp_path))
+    st = grasp_stages(plan, RunOptions(), {})
+    calls = []
+    real = hand_check.hand_path_hit
+
+    def counted(*args, **kwargs):
+        calls.append(args[5])  # the phase
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(hand_check, "hand_path_hit", counted)
+    group, opts = tuple(st.executed.groups[0]), st.grasps[0]
+    shared = _MotionPlanner(st, RunOptions(workers=1), None)
+    grasps = shared._screen(group, shared._ordered(group, opts))[:24]
+    afresh = _MotionPlanner(st, RunOptions(workers=1), None)
+    afresh._screen(group, afresh._ordered(group, opts))
+    out = {}
+    for name, planner in (("shared", shared), ("afresh", afresh)):
+        calls.clear()
+        verdicts = []
+        for c in grasps:
+            for check in ("ways", "clear"):
+                if name == "afresh":
+                    planner.hand_hits.clear()
+                verdicts.append(planner._clear_ways(group, c, True) if check == "ways" else
+                                planner._hand_clear(group, c.objMtcp, int(c.cand_index), c))
+        out[name] = (verdicts, [str(f) for f in planner.no_way.get(group, [])], len(calls))
+    assert out["shared"][:2] == out["afresh"][:2]
+    assert any(v is None for v in out["shared"][0][::2])  # some grasp has no clear way
+    # and some whose first way in is not clear: another one is found
+    assert any(v is not None and v[0] != (0, 0) for v in out["shared"][0][::2])
+    assert out["shared"][2] < out["afresh"][2], (out["shared"][2], out["afresh"][2])
