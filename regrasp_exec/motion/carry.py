@@ -33,6 +33,7 @@ Everything is deterministic: seeded restarts, fixed iteration counts, no wall cl
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from dataclasses import dataclass, replace
@@ -40,7 +41,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..exceptions import MotionFailure
-from ..kinematics.ik import PathTracking, _random_seeds, _solve_one
+from ..kinematics.axis_ik import arm_chain
+from ..kinematics.ik import PathTracking, _random_seeds
+from ..kinematics.ik_batch import BatchKinematics, continue_batch, solve_batch
 from ..kinematics.ik_step import (
     DEFAULT_SETTINGS,
     ArmKinematics,
@@ -118,6 +121,12 @@ class _Node:
     forward: bool = False  # continued from the layer before (its way back is known)
 
 
+@functools.lru_cache(maxsize=8)
+def _chain(robot: Robot):
+    """The arm as a numpy chain (:func:`axis_ik.arm_chain`), once per loaded robot."""
+    return arm_chain(robot)
+
+
 def _layer_indices(T: int, every: int) -> np.ndarray:
     idx = list(range(0, T, max(1, every)))
     if idx[-1] != T - 1:
@@ -133,11 +142,16 @@ class _Layers:
         self.robot, self.cs, self.ik = robot, cs, ik
         self.kin = ArmKinematics(robot, opening, ik)
         # fresh solves: fewer iterations than a single-pose IK (many seeds, most fail)
-        self.kin_fresh = ArmKinematics(robot, opening, replace(ik, pose_iters=60, polish_iters=5,
-                                                              stall_iters=5))
+        fresh = replace(ik, pose_iters=60, polish_iters=5, stall_iters=5)
+        # the solves themselves in numpy batches (ik_batch): every seed of a fresh solve,
+        # every node continued to the next layer, at once
+        self.batch = BatchKinematics(_chain(robot), ik)
+        self.batch_fresh = BatchKinematics(_chain(robot), fresh)
         self.path = path
         self.idx = _layer_indices(len(path), cs.layer_every)
         self.targets = [as_se3(path[i]) for i in self.idx]
+        self.R_t = path[self.idx, :3, :3]
+        self.p_t = path[self.idx, :3, 3]
         self.nodes: list[list[_Node]] = [[] for _ in self.idx]
         self.best_fail: list[tuple | None] = [None] * len(self.idx)
         self.point, self.radius = reach_bound(robot)
@@ -161,35 +175,41 @@ class _Layers:
             _, J, _, _ = self.kin.evaluate(q, self.targets[lay])
         return smallest_singular_value(J)
 
-    def _continue(self, q0: np.ndarray, lay: int) -> np.ndarray | None:
-        """Damped least squares from a neighbouring layer's node to layer ``lay``."""
-        kin, oMt = self.kin, self.targets[lay]
-        q = q0.copy()
-        err, J, pos, rot = kin.evaluate(q, oMt)
-        blocked, sigma = None, 1.0
-        for _ in range(self.cs.continuation_iters):
-            if kin.within(pos, rot, inner=True):
-                break
-            q, blocked, sigma = kin.step(q, err, J, kin.null_gradient(q, self.ik.null_gain))
-            err, J, pos, rot = kin.evaluate(q, oMt)
-        self.solves += 1
-        if kin.within(pos, rot):
-            # the Jacobian at q, as _sigma would evaluate it again (the same kinematics,
-            # configuration and target)
-            self._jacobians[(lay, q.tobytes())] = J
-            return q
-        self._note_fail(lay, q, pos, rot, blocked, sigma)
-        return None
+    def _continue(self, Q0: np.ndarray, lay: int) -> list[np.ndarray]:
+        """Damped least squares from neighbouring nodes ``Q0`` (N,7) to layer ``lay``, all
+        at once; the solutions, in the order of ``Q0`` (the failures noted)."""
+        if not len(Q0):
+            return []
+        res = continue_batch(self.batch, Q0, self.R_t[lay], self.p_t[lay],
+                             self.cs.continuation_iters, self.ik.null_gain, kin=self.kin)
+        return self._collect(lay, res, range(len(Q0)))
 
-    def _fresh(self, lay: int, seeds: np.ndarray) -> list[np.ndarray]:
+    def _fresh(self, jobs: list[tuple[int, np.ndarray]]) -> dict[int, list[np.ndarray]]:
+        """Multi-start solves of several layers in one batch: ``jobs`` (layer, seeds (K,7));
+        the converged solutions per layer, in the order of its seeds."""
+        lays = np.concatenate([np.full(len(sd), lay, dtype=int) for lay, sd in jobs])
+        res = solve_batch(self.batch_fresh, np.vstack([sd for _, sd in jobs]), self.R_t[lays],
+                          self.p_t[lays])
+        out, k = {}, 0
+        for lay, sd in jobs:
+            out[lay] = self._collect(lay, res, range(k, k + len(sd)))
+            k += len(sd)
+        return out
+
+    def _collect(self, lay: int, res, rows) -> list[np.ndarray]:
+        """The converged rows of a batch solve toward layer ``lay`` (their Jacobians kept
+        for :meth:`_sigma`); the failures noted."""
         out = []
-        for q0 in seeds:
-            q, ok, pos, rot, _, blocked, sigma = _solve_one(self.kin_fresh, q0, self.targets[lay])
+        for b in rows:
             self.solves += 1
-            if ok:
+            q = res.q[b]
+            if res.ok[b]:
+                self._jacobians[(lay, q.tobytes())] = res.J[b]
                 out.append(q)
             else:
-                self._note_fail(lay, q, pos, rot, blocked, sigma)
+                self._note_fail(lay, q, float(res.pos[b]), float(res.rot[b]),
+                                res.blocked[b] if res.saturated[b] else None,
+                                float(res.sigma[b]))
         return out
 
     def _note_fail(self, lay, q, pos, rot, blocked, sigma):
@@ -202,7 +222,8 @@ class _Layers:
         layer = self.nodes[lay]
         new = 0
         for q in qs:
-            if any(np.abs(q - n.q).max() < self.cs.distinct for n in layer):
+            if layer and (np.abs(np.array([n.q for n in layer]) - q).max(axis=1)
+                          < self.cs.distinct).any():
                 continue
             if self.valid is not None and not self.valid(q):
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
@@ -247,25 +268,39 @@ class _Layers:
             return hints[np.argsort(d, kind="stable")[:k]]
 
         end_seeds = np.vstack([seeds, near(0), _random_seeds(self.robot, cs.end_seeds, cs.seed)])
+
+        def fresh_seeds(lay: int) -> np.ndarray:
+            fresh = _random_seeds(self.robot, cs.fresh_seeds, cs.seed + 1000 + lay)
+            return np.vstack([seeds[:1], near(lay), fresh])
+
+        # The fresh solves every ``fresh_every`` layers and at the ends do not depend on the
+        # continuation: all of them (up to the first layer out of reach) in one batch.
+        reach = [lay for lay in range(L) if not self._reachable(lay)]
+        stop = reach[0] if reach else L
+        planned = [lay for lay in range(1, stop) if lay % cs.fresh_every == 0 or lay == L - 1]
+        pre = self._fresh([(0, end_seeds)] + [(lay, fresh_seeds(lay)) for lay in planned]
+                          ) if stop > 0 else {}
         for lay in range(L):
-            if not self._reachable(lay):
+            if lay == stop:
                 return lay
             if lay == 0:
-                self._add(0, self._fresh(0, end_seeds))
+                self._add(0, pre[0])
             else:
-                qs = [self._continue(n.q, lay) for n in self.nodes[lay - 1]]
-                self._add(lay, [q for q in qs if q is not None], forward=True)
-                if lay % cs.fresh_every == 0 or not self.nodes[lay] or lay == L - 1:
-                    fresh = _random_seeds(self.robot, cs.fresh_seeds, cs.seed + 1000 + lay)
-                    self._add(lay, self._fresh(lay, np.vstack([seeds[:1], near(lay), fresh])))
+                qs = self._continue(np.array([n.q for n in self.nodes[lay - 1]]), lay)
+                self._add(lay, qs, forward=True)
+                if lay in pre:
+                    self._add(lay, pre[lay])
+                elif not self.nodes[lay]:
+                    self._add(lay, self._fresh([(lay, fresh_seeds(lay))])[lay])
             if not self.nodes[lay]:
                 strong = _random_seeds(self.robot, cs.strong_seeds, cs.seed + 5000 + lay)
-                self._add(lay, self._fresh(lay, strong))
+                self._add(lay, self._fresh([(lay, strong)])[lay])
             if not self.nodes[lay]:
                 return lay
         for lay in range(L - 2, -1, -1):
-            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1] if not n.forward]
-            self._add(lay, [q for q in qs if q is not None])
+            qs = self._continue(np.array([n.q for n in self.nodes[lay + 1] if not n.forward]
+                                         ).reshape(-1, 7), lay)
+            self._add(lay, qs)
         return None
 
     def _reachable(self, lay: int) -> bool:
