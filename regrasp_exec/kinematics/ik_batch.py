@@ -1,14 +1,16 @@
-"""The pose IK of :mod:`.ik` and the carry's continuation for a batch, in numpy.
+"""The pose IK of :mod:`.ik` for a batch of seeds and targets, in numpy.
 
 The same algorithm as :func:`ik._solve_one` (ScLERP continuation from the seed's own TCP
-pose, Gauss-Newton with a stall test, margin polishing in the null space) and as the
-carry's layer-to-layer continuation (a fixed number of damped least-squares steps), the
-same step as :class:`ik_step.ArmKinematics` (damped least squares from the SVD, saturated
-joint limits re-solved with the other joints, the soft-minimum null-space gradient), but
-every element of a batch (any seeds toward any targets) advances together: the forward
-kinematics and the LOCAL frame Jacobian from :func:`axis_ik.chain_fk` (the arm as a
-numpy revolute chain), ``log6``/``exp6`` of the pose error in closed form, the SVDs
-stacked. One Python iteration then serves tens of solves instead of one.
+pose, Gauss-Newton with a stall test, margin polishing in the null space) and the same
+step as :class:`ik_step.ArmKinematics` (damped least squares, the damping raised near
+singularities, saturated joint limits re-solved with the other joints, the soft-minimum
+null-space gradient), but every element of a batch (any seeds toward any targets)
+advances together: the forward kinematics and the LOCAL frame Jacobian of the arm as a
+chain of homogeneous transforms (:class:`axis_ik.ArmChain`), ``log6``/``exp6`` of the
+pose error in closed form, the damped least squares in its normal-equation form with the
+6x6 systems and eigenvalues stacked. One Python iteration then serves tens of solves
+instead of one; it costs several of Pinocchio's single evaluations, so batches of a few
+elements gain nothing (the carry's layer-to-layer continuation stays per node).
 
 The numbers agree with the per-solve solver to rounding (numpy's kinematics is not
 Pinocchio's to the last bit, so a solve that sits on a tolerance may end one iteration
@@ -20,13 +22,26 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from .axis_ik import ArmChain
-from .ik_step import ArmKinematics, IKSettings
+from .ik_step import IKSettings
 
-__all__ = ["BatchKinematics", "BatchSolve", "continue_batch", "solve_batch"]
+__all__ = ["BatchKinematics", "BatchSolve", "exp6", "log3", "log6", "solve_batch"]
 
+
+try:  # numpy's stacked LAPACK kernels without their wrappers' type checks (as ik_step's SVD)
+    from numpy.linalg import _umath_linalg as _LINALG
+
+    def _eigvalsh(A):
+        return _LINALG.eigvalsh_lo(A, signature="d->d")
+
+    def _solve1(A, b):
+        return _LINALG.solve1(A, b, signature="dd->d")
+except (ImportError, AttributeError):  # another numpy: the public functions
+    _eigvalsh = np.linalg.eigvalsh
+
+    def _solve1(A, b):
+        return np.linalg.solve(A, b[..., None])[..., 0]
 
 #: Levi-Civita symbol: ``einsum("ijk,...j,...k->...i", _EPS, a, b)`` is ``a x b``.
 _EPS = np.zeros((3, 3, 3))
@@ -40,7 +55,7 @@ def log3(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     """Rotation vectors (B,3) of (B,3,3) rotations, with their angles (B,) in [0, pi] and
     the angles' cosines and sines (from the matrices)."""
     vee = R[_VEE_A] - R[_VEE_B]
-    c = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    c = np.minimum(np.maximum(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0), 1.0)
     s = 0.5 * np.sqrt(np.einsum("bi,bi->b", vee, vee))
     theta = np.arctan2(s, c)
     f = np.where(s > 1e-8, theta / np.maximum(2.0 * s, 1e-300), 0.5 + theta * theta / 12.0)
@@ -119,6 +134,7 @@ class BatchKinematics:
         G0[k, i, i] = G0[k, j, j] = 0.0
         self._G0 = G0
         self._axis_of = np.eye(3)[a]  # (n,3) one-hot: which column of a frame is its axis
+        self._same_axis = int(a[0]) if np.all(a == a[0]) else None  # the Panda: all z
         self._placements = np.asarray(chain.placements, dtype=float)
         self._tcp = np.asarray(chain.tcp, dtype=float)
 
@@ -138,18 +154,26 @@ class BatchKinematics:
             np.matmul(W[:, k - 1], A[:, k], out=W[:, k])
         T = W[:, -1] @ self._tcp
         R, p = T[:, :3, :3], T[:, :3, 3]
-        # the joints' origins and axes in the TCP frame: J_v = o x a, J_w = a (LOCAL)
         Rt = R.transpose(0, 2, 1)
-        o = np.einsum("bji,bkj->bki", R, W[:, :, :3, 3] - p[:, None, :])
-        ax = np.einsum("bji,bkjl,kl->bki", R, W[:, :, :3, :3], self._axis_of)
-        J = np.concatenate([np.einsum("ijk,bnj,bnk->bin", _EPS, o, ax),
-                            ax.transpose(0, 2, 1)], axis=1)
+        # the joints' frames in the TCP frame: origins o and axes a there give the LOCAL
+        # Jacobian, J_v = a x (0 - o) = o x a, J_w = a
+        Tinv = np.zeros((B, 1, 4, 4))
+        Tinv[:, 0, :3, :3] = Rt
+        Tinv[:, 0, :3, 3] = -(Rt @ p[:, :, None])[:, :, 0]
+        Tinv[:, 0, 3, 3] = 1.0
+        rel = Tinv @ W
+        o = rel[:, :, :3, 3]
+        ax = (rel[:, :, :3, self._same_axis] if self._same_axis is not None
+              else np.einsum("bkjl,kl->bkj", rel[:, :, :3, :3], self._axis_of))
+        J = np.empty((B, 6, n))
+        J[:, :3] = np.einsum("ijk,bnj,bnk->bin", _EPS, o, ax)
+        J[:, 3:] = ax.transpose(0, 2, 1)
         return R, p, J, Rt
 
     def evaluate(self, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
         """Error twist (B,6), LOCAL Jacobian (B,6,7), position and rotation errors (B,)."""
         R, p, J, Rt = self.fk(q)
-        p_ct = np.einsum("bij,bj->bi", Rt, p_t - p)
+        p_ct = (Rt @ (p_t - p)[:, :, None])[:, :, 0]
         err, rot = log6(Rt @ R_t, p_ct)
         return err, J, np.sqrt(np.einsum("bi,bi->b", p_ct, p_ct)), rot
 
@@ -175,12 +199,12 @@ class BatchKinematics:
         ``lambda_max^2``)."""
         s = self.s
         A = J @ J.transpose(0, 2, 1)
-        smin = np.sqrt(np.maximum(np.linalg.eigvalsh(A)[:, 0], 0.0))
+        smin = np.sqrt(np.maximum(_eigvalsh(A)[:, 0], 0.0))
         lam2 = np.where(smin < s.sigma_damp,
                         (1.0 - (smin / s.sigma_damp) ** 2) * s.lambda_max ** 2, 0.0)
         A += lam2[:, None, None] * np.eye(A.shape[1])
-        r = e - np.einsum("bij,bj->bi", J, z)
-        dq = np.einsum("bji,bj->bi", J, np.linalg.solve(A, r[:, :, None])[:, :, 0]) + z
+        r = e - (J @ z[:, :, None])[:, :, 0]
+        dq = (_solve1(A, r)[:, None, :] @ J)[:, 0, :] + z
         big = np.abs(dq).max(axis=1)
         dq *= np.minimum(1.0, s.max_step / np.maximum(big, 1e-300))[:, None]
         return dq, smin
@@ -235,10 +259,10 @@ class BatchKinematics:
 
 @dataclass(frozen=True, eq=False)
 class BatchSolve:
-    """Result of :func:`solve_batch` / :func:`continue_batch`, one row per element.
+    """Result of :func:`solve_batch`, one row per element.
 
     Attributes:
-        q: (B,7) the solution, or the last iterate where not ``ok``.
+        q: (B,7) the (polished) solution, or the last iterate where not ``ok``.
         ok: (B,) converged within the (outer) tolerance.
         pos, rot: (B,) position (m) and rotation (rad) errors of ``q``.
         blocked: (B,7) the outward push of the joints the last step held at a limit,
@@ -246,7 +270,7 @@ class BatchSolve:
         saturated: (B,) the last step held a joint at a limit.
         sigma: (B,) the smallest singular value of the Jacobian at the last step (1 where
             no step was taken).
-        J: (B,6,7) the LOCAL Jacobian at ``q``.
+        J: (B,6,7) the LOCAL Jacobian at ``q`` (toward its target).
     """
 
     q: np.ndarray
@@ -282,55 +306,6 @@ class _State:
     def evaluate(self, bk: BatchKinematics, a: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
         e, J, pos, rot = bk.evaluate(self.q[a], R_t, p_t)
         self.err[a], self.J[a], self.pos[a], self.rot[a] = e, J, pos, rot
-
-    def result(self, bk: BatchKinematics) -> BatchSolve:
-        return BatchSolve(self.q, bk.within(self.pos, self.rot), self.pos, self.rot,
-                          self.blocked, self.saturated, self.sigma, self.J)
-
-
-def continue_batch(bk: BatchKinematics, q0: np.ndarray, R_t: np.ndarray, p_t: np.ndarray,
-                   iters: int, null_gain: float, kin: ArmKinematics | None = None,
-                   min_batch: int = 3) -> BatchSolve:
-    """Up to ``iters`` damped least-squares steps from each ``q0`` toward its target, each
-    element stopping within the inner tolerance (the carry's continuation).
-
-    With ``kin`` (the per-solve kinematics of the same arm and settings), the elements still
-    iterating once fewer than ``min_batch`` are left finish one by one with it: a numpy
-    iteration costs several of Pinocchio's single evaluations, and one or two slow elements
-    would otherwise carry a whole batch's overhead through their iterations.
-    """
-    q = np.array(q0, dtype=float, ndmin=2)
-    R_t = np.broadcast_to(R_t, (len(q), 3, 3))
-    p_t = np.broadcast_to(p_t, (len(q), 3))
-    st = _State(bk, q, R_t, p_t)
-    a = np.arange(len(q))
-    for k in range(iters):
-        a = a[~bk.within(st.pos[a], st.rot[a], inner=True)]
-        if not len(a):
-            break
-        if kin is not None and len(a) < min_batch:
-            for b in a:
-                _continue_one(kin, st, int(b), pin.SE3(R_t[b], p_t[b]), iters - k, null_gain)
-            break
-        st.step(bk, a, bk.null_gradient(st.q[a], null_gain))
-        st.evaluate(bk, a, R_t[a], p_t[a])
-    return st.result(bk)
-
-
-def _continue_one(kin: ArmKinematics, st: _State, b: int, oMt: pin.SE3, iters: int,
-                  null_gain: float) -> None:
-    """Element ``b`` of ``st`` on with :meth:`ArmKinematics.step`, at most ``iters`` steps."""
-    q = st.q[b].copy()
-    err, J, pos, rot = st.err[b], st.J[b], st.pos[b], st.rot[b]
-    for _ in range(iters):
-        if kin.within(pos, rot, inner=True):
-            break
-        q, blocked, sigma = kin.step(q, err, J, kin.null_gradient(q, null_gain))
-        err, J, pos, rot = kin.evaluate(q, oMt)
-        st.saturated[b] = blocked is not None
-        st.blocked[b] = 0.0 if blocked is None else blocked
-        st.sigma[b] = sigma
-    st.q[b], st.err[b], st.J[b], st.pos[b], st.rot[b] = q, err, J, pos, rot
 
 
 def solve_batch(bk: BatchKinematics, q0: np.ndarray, R_t: np.ndarray, p_t: np.ndarray

@@ -43,7 +43,7 @@ import numpy as np
 from ..exceptions import MotionFailure
 from ..kinematics.axis_ik import arm_chain
 from ..kinematics.ik import PathTracking, _random_seeds
-from ..kinematics.ik_batch import BatchKinematics, continue_batch, solve_batch
+from ..kinematics.ik_batch import BatchKinematics, solve_batch
 from ..kinematics.ik_step import (
     DEFAULT_SETTINGS,
     ArmKinematics,
@@ -143,9 +143,8 @@ class _Layers:
         self.kin = ArmKinematics(robot, opening, ik)
         # fresh solves: fewer iterations than a single-pose IK (many seeds, most fail)
         fresh = replace(ik, pose_iters=60, polish_iters=5, stall_iters=5)
-        # the solves themselves in numpy batches (ik_batch): every seed of a fresh solve,
-        # every node continued to the next layer, at once
-        self.batch = BatchKinematics(_chain(robot), ik)
+        # the fresh multi-start solves in numpy batches (ik_batch): every seed of every
+        # layer planned for one at once
         self.batch_fresh = BatchKinematics(_chain(robot), fresh)
         self.path = path
         self.idx = _layer_indices(len(path), cs.layer_every)
@@ -175,14 +174,30 @@ class _Layers:
             _, J, _, _ = self.kin.evaluate(q, self.targets[lay])
         return smallest_singular_value(J)
 
-    def _continue(self, Q0: np.ndarray, lay: int) -> list[np.ndarray]:
-        """Damped least squares from neighbouring nodes ``Q0`` (N,7) to layer ``lay``, all
-        at once; the solutions, in the order of ``Q0`` (the failures noted)."""
-        if not len(Q0):
-            return []
-        res = continue_batch(self.batch, Q0, self.R_t[lay], self.p_t[lay],
-                             self.cs.continuation_iters, self.ik.null_gain, kin=self.kin)
-        return self._collect(lay, res, range(len(Q0)))
+    def _continue(self, q0: np.ndarray, lay: int) -> np.ndarray | None:
+        """Damped least squares from a neighbouring layer's node to layer ``lay``.
+
+        One node at a time with Pinocchio's kinematics: a layer continues about six nodes,
+        mostly in two or three steps, and at that size a numpy batch (ik_batch) costs more
+        than it saves (measured: 2.7-2.8 s against 2.4-2.5 s of CPU over five random tasks).
+        """
+        kin, oMt = self.kin, self.targets[lay]
+        q = q0.copy()
+        err, J, pos, rot = kin.evaluate(q, oMt)
+        blocked, sigma = None, 1.0
+        for _ in range(self.cs.continuation_iters):
+            if kin.within(pos, rot, inner=True):
+                break
+            q, blocked, sigma = kin.step(q, err, J, kin.null_gradient(q, self.ik.null_gain))
+            err, J, pos, rot = kin.evaluate(q, oMt)
+        self.solves += 1
+        if kin.within(pos, rot):
+            # the Jacobian at q, as _sigma would evaluate it again (the same kinematics,
+            # configuration and target)
+            self._jacobians[(lay, q.tobytes())] = J
+            return q
+        self._note_fail(lay, q, pos, rot, blocked, sigma)
+        return None
 
     def _fresh(self, jobs: list[tuple[int, np.ndarray]]) -> dict[int, list[np.ndarray]]:
         """Multi-start solves of several layers in one batch: ``jobs`` (layer, seeds (K,7));
@@ -197,8 +212,8 @@ class _Layers:
         return out
 
     def _collect(self, lay: int, res, rows) -> list[np.ndarray]:
-        """The converged rows of a batch solve toward layer ``lay`` (their Jacobians kept
-        for :meth:`_sigma`); the failures noted."""
+        """The converged ``rows`` of a batch solve toward layer ``lay`` (their Jacobians
+        kept for :meth:`_sigma`); the failures noted."""
         out = []
         for b in rows:
             self.solves += 1
@@ -286,8 +301,8 @@ class _Layers:
             if lay == 0:
                 self._add(0, pre[0])
             else:
-                qs = self._continue(np.array([n.q for n in self.nodes[lay - 1]]), lay)
-                self._add(lay, qs, forward=True)
+                qs = [self._continue(n.q, lay) for n in self.nodes[lay - 1]]
+                self._add(lay, [q for q in qs if q is not None], forward=True)
                 if lay in pre:
                     self._add(lay, pre[lay])
                 elif not self.nodes[lay]:
@@ -298,9 +313,8 @@ class _Layers:
             if not self.nodes[lay]:
                 return lay
         for lay in range(L - 2, -1, -1):
-            qs = self._continue(np.array([n.q for n in self.nodes[lay + 1] if not n.forward]
-                                         ).reshape(-1, 7), lay)
-            self._add(lay, qs)
+            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1] if not n.forward]
+            self._add(lay, [q for q in qs if q is not None])
         return None
 
     def _reachable(self, lay: int) -> bool:

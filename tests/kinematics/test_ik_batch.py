@@ -1,4 +1,4 @@
-"""Tests of regrasp_exec.kinematics.ik_batch: the batched pose IK and continuation against
+"""Tests of regrasp_exec.kinematics.ik_batch: the batched pose IK against
 the per-solve solver of ik.py / ik_step.py (Pinocchio's kinematics), and the poses its
 solutions reach measured with tests/trajectory_check.py's own model."""
 
@@ -12,13 +12,7 @@ import pytest
 
 from regrasp_exec.kinematics.axis_ik import arm_chain
 from regrasp_exec.kinematics.ik import _random_seeds, _solve_one
-from regrasp_exec.kinematics.ik_batch import (
-    BatchKinematics,
-    continue_batch,
-    exp6,
-    log6,
-    solve_batch,
-)
+from regrasp_exec.kinematics.ik_batch import BatchKinematics, exp6, log6, solve_batch
 from regrasp_exec.kinematics.ik_step import DEFAULT_SETTINGS, ArmKinematics, as_se3
 
 from ..trajectory_check import arm_world, tcp_poses
@@ -95,29 +89,3 @@ def test_solve_batch_agrees_with_solve_one(panda, kins):
     dr = [np.linalg.norm(pin.log3(A[:3, :3].T @ Rb)) for A, Rb in zip(M, R_t[res.ok])]
     assert dp.max() < FRESH.pos_tol and max(dr) < FRESH.rot_tol
     assert np.all(res.q >= panda.q_min) and np.all(res.q <= panda.q_max)
-
-
-def test_continuation_batch_and_hand_off_agree(panda):
-    """The carry's continuation: all in numpy, and with the last elements finished by
-    Pinocchio's per-solve step, against the per-solve loop."""
-    kin = ArmKinematics(panda, 0.08, DEFAULT_SETTINGS)
-    bk = BatchKinematics(arm_chain(panda), DEFAULT_SETTINGS)
-    rng = np.random.default_rng(3)
-    qt = _random_seeds(panda, 12, 21)
-    T, R_t, p_t = _targets(panda, 12, 21)
-    q0 = np.clip(qt + 0.05 * rng.standard_normal(qt.shape), panda.q_min, panda.q_max)
-    q0[:3] = np.clip(qt[:3] + 0.6 * rng.standard_normal((3, 7)), panda.q_min, panda.q_max)
-    numpy_only = continue_batch(bk, q0, R_t, p_t, 25, 0.01)
-    handed = continue_batch(bk, q0, R_t, p_t, 25, 0.01, kin=kin, min_batch=4)
-    for b in range(len(q0)):
-        q, oMt = q0[b].copy(), as_se3(T[b])
-        err, J, pos, rot = kin.evaluate(q, oMt)
-        for _ in range(25):
-            if kin.within(pos, rot, inner=True):
-                break
-            q, _, _ = kin.step(q, err, J, kin.null_gradient(q, 0.01))
-            err, J, pos, rot = kin.evaluate(q, oMt)
-        for res in (numpy_only, handed):
-            assert bool(res.ok[b]) == kin.within(pos, rot), b
-            assert np.abs(res.q[b] - q).max() < 1e-6, b
-    assert numpy_only.ok.sum() >= 9
