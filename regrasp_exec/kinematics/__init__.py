@@ -2,7 +2,8 @@
 
 Takes: a ``RobotSpec``. Gives: ``Robot`` (Pinocchio model, TCP frame, limits: ``robots``), the
 damped least-squares step with joint limits (``ik_step``), single-pose IK (``ik``), tracked IK
-along a TCP path (``ik_path``) and the batched closing-axis IK of the reach screen (``axis_ik``).
+along a TCP path (``ik_path``), the batched closing-axis IK of the reach screen (``axis_ik``) and
+the batched pose IK of the carry's fresh solves (``ik_batch``).
 """
 
 from .._lazy import lazy_exports
@@ -19,4 +20,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "AXIS_TOL", "POS_TOL", "ArmChain", "AxisSolution", "arm_chain", "chain_fk", "solve_axis",
         "solve_axis_batch"
     ),
+    "ik_batch": ("BatchKinematics", "BatchSolve", "solve_batch"),
 })
