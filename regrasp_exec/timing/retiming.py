@@ -15,8 +15,10 @@ are computed by a remote service); ruckig times the point-to-point moves.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
+from collections import OrderedDict
 
 import numpy as np
 import ruckig
@@ -48,6 +50,27 @@ SPLINE_TOL = 1e-3
 follows the polyline instead (blended within ``POLYLINE_TOL``): a kink of the samples."""
 POLYLINE_TOL = 1e-4
 """How far (rad) the blended polyline of such a piece strays from the polyline."""
+MEMO_SIZE = 16
+"""Time laws :func:`retime_path` keeps, by their inputs (see :func:`_memo_key`)."""
+_MEMO: OrderedDict = OrderedDict()
+
+
+def _memo_key(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torque):
+    """The inputs of a ``topp`` :func:`retime_path`, as bytes: the same key, the same law (the
+    computation is a deterministic function of them). ``torque`` is keyed by identity (its
+    :func:`.torque.torque_bound` is cached), and the entry keeps it so the id stays its."""
+    arrs = [np.asarray(x, dtype=float) for x in (q_path, v_max, a_max, j_max)]
+    if q_limits is not None:
+        arrs += [np.asarray(x, dtype=float) for x in q_limits]
+    return (tuple((x.shape, np.ascontiguousarray(x).tobytes()) for x in arrs), float(dt),
+            tuple(int(b) for b in breaks), corner, q_limits is None, id(torque))
+
+
+def _copied(tr: Trajectory) -> Trajectory:
+    """``tr`` with its own arrays (a memoized law is handed out as a copy)."""
+    return dataclasses.replace(tr, **{f.name: getattr(tr, f.name).copy()
+                                      for f in dataclasses.fields(tr)
+                                      if isinstance(getattr(tr, f.name), np.ndarray)})
 
 
 def _spline_ok(path, q_limits) -> bool:
@@ -55,14 +78,21 @@ def _spline_ok(path, q_limits) -> bool:
                 and (q_limits is None or _within(path, *q_limits)))
 
 
-def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None) -> list[tuple]:
+def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None, laws=None) -> list[tuple]:
     """The geometry of the piece ``P[lo..hi]``: ``[(lo, hi, path, deviation)]``.
 
     The spline through the samples, unless it strays more than ``SPLINE_TOL`` from them or
     leaves the joint limits (a kink of the samples). Then the faster of: the piece cut at its
     corners (sharper than ``CORNER_RAD``; a stop at each) with a spline per part where that
     part's spline is fine, and the whole piece on its polyline blended within ``POLYLINE_TOL``.
+    The time laws computed to compare the two go into ``laws`` (by ``id`` of the path).
     """
+    laws = {} if laws is None else laws
+
+    def law(g):
+        laws[id(g)] = time_optimal(g, v, a, j, dt, torque=torque)
+        return laws[id(g)]
+
     spline = CubicPath.through(P[lo : hi + 1])
     if _spline_ok(spline, q_limits):
         return [(lo, hi, spline, spline.chord_deviation())]
@@ -76,8 +106,8 @@ def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None) -> list[tuple]:
         sp = CubicPath.through(P[a0 : b0 + 1])
         cutp.append((a0, b0, sp, sp.chord_deviation()) if _spline_ok(sp, q_limits)
                     else (a0, b0, *blended_polyline(P[a0 : b0 + 1], POLYLINE_TOL)))
-    t_whole = time_optimal(whole[0], v, a, j, dt, torque=torque).t[-1]
-    t_cut = sum(time_optimal(g, v, a, j, dt, torque=torque).t[-1] for _, _, g, _ in cutp)
+    t_whole = law(whole[0]).t[-1]
+    t_cut = sum(law(g).t[-1] for _, _, g, _ in cutp)
     return cutp if t_cut < t_whole else best
 
 
@@ -143,6 +173,27 @@ def retime_path(
         return _retime_path_ruckig(q_path, v_max, a_max, j_max, dt, tol, split_ratio)
     if method != "topp":
         raise ValueError(f"method: 'topp' or 'ruckig' expected, got {method!r}")
+    # the same path is often timed more than once (a retreat timed alone for a grasp's
+    # robot time and again when it is rechecked; a transit's rounding that is as wide
+    # under two tolerances): the law is computed once
+    try:
+        key = _memo_key(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torque)
+    except (TypeError, ValueError):
+        key = None
+    hit = _MEMO.get(key) if key is not None else None
+    if hit is not None and hit[0] is torque:
+        _MEMO.move_to_end(key)
+        return _copied(hit[1])
+    tr = _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torque)
+    if key is not None:
+        _MEMO[key] = (torque, _copied(tr))
+        while len(_MEMO) > MEMO_SIZE:
+            _MEMO.popitem(last=False)
+    return tr
+
+
+def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torque):
+    """:func:`retime_path` with ``method="topp"``, computed."""
     t0 = time.perf_counter()
     q_path, v, a, j, P, idx = _prepare(q_path, v_max, a_max, j_max)
     n = q_path.shape[1]
@@ -160,8 +211,9 @@ def retime_path(
     cut = sorted(c for c in cut if 0 < c < len(P) - 1)
     ends = [0, *cut, len(P) - 1]
     pieces = []  # (lo, hi, path, deviation)
+    laws = {}  # the laws _piece_paths computed, by id of their path (the pieces keep them)
     for lo, hi in zip(ends[:-1], ends[1:]):
-        pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque)
+        pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque, laws)
     cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
     parts = []
     t_ratio = 0.0
@@ -171,7 +223,7 @@ def retime_path(
         dev = np.maximum(dev, d)
         through = isinstance(path, CubicPath) and len(path.P) == hi - lo + 1
         dev_p[lo:hi] = path.interval_deviation() if through else d
-        law = time_optimal(path, v, a, j, dt, torque=torque)
+        law = laws.get(id(path)) or time_optimal(path, v, a, j, dt, torque=torque)
         if law.torque_ratio is not None:
             t_ratio = max(t_ratio, law.torque_ratio)
         q, d1, d2, d3 = path.evaluate(law.s)

@@ -175,70 +175,97 @@ def topp_grid(d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, xcap=None,
             points (A, B, C, L (N+1,m), :mod:`.torque`; floor (m,)); where ``|C|`` alone
             leaves less than ``floor`` of room, the room is ``floor``.
     """
-    ad1, ad3 = np.abs(d1), np.abs(d3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xv = np.where(ad1 > 1e-12, (v / np.where(ad1 > 1e-12, ad1, 1.0)) ** 2, np.inf).min(axis=1)
-        xj = np.where(ad3 > 1e-12, (share * j / np.where(ad3 > 1e-12, ad3, 1.0)) ** (2.0 / 3.0),
-                      np.inf).min(axis=1)
-    # the acceleration of interval i at both of its ends (x_{i+1} = x_i + 2 ds_i u_i)
-    two = 2.0 * ds
-    e = np.concatenate([d1[:-1], d1[1:] + two[:, None] * d2[1:]], axis=1)
-    f = np.concatenate([d2[:-1], d2[1:]], axis=1)
-    lo = -np.concatenate([a, a])
-    hi = -lo
-    if torque is not None:
-        tA, tB, tC, tmax, floor = torque
-        # the bound around the static torque: rest stays feasible where gravity alone
-        # would exceed it (then the dynamic torque keeps within ``floor``)
-        room_hi, room_lo = _torque_room(tC, tmax, floor)
-        # rows the velocity and acceleration limits alone keep under the bound everywhere
-        # are left out (|u| <= (a + |q''| x) / |q'| for every joint, x <= the velocity's)
-        xhi = np.minimum(xv, xj)
+    return _GridProblem(d1, d2, d3, ds, v, a, j, share, torque).solve(xcap)
+
+
+class _GridProblem:
+    """The constraint rows of :func:`topp_grid` on one grid, which do not depend on ``xcap``:
+    made once, solved for each cap (the rounds of :func:`time_optimal` lower only the cap)."""
+
+    def __init__(self, d1, d2, d3, ds, v, a, j, share: float = JERK_SHARE, torque=None):
+        ad1, ad3 = np.abs(d1), np.abs(d3)
         with np.errstate(divide="ignore", invalid="ignore"):
-            uhi = np.where(ad1 > 1e-12, (a + np.abs(d2) * xhi[:, None]) / np.where(
-                ad1 > 1e-12, ad1, 1.0), np.inf).min(axis=1)
-            reach = np.abs(tA) * uhi[:, None] + np.abs(tB) * xhi[:, None]
-        keep = np.any(~(reach < 0.99 * np.minimum(room_hi, room_lo)), axis=0)
-        tA, tB, room_hi, room_lo = tA[:, keep], tB[:, keep], room_hi[:, keep], room_lo[:, keep]
-        t_hi, t_lo = room_hi, -room_lo
-        e = np.concatenate([e, tA[:-1], tA[1:] + two[:, None] * tB[1:]], axis=1)
-        f = np.concatenate([f, tB[:-1], tB[1:]], axis=1)
-        lo = np.concatenate([np.broadcast_to(lo, (len(ds), len(lo))), t_lo[:-1], t_lo[1:]], axis=1)
-        hi = np.concatenate([np.broadcast_to(hi, (len(ds), len(hi))), t_hi[:-1], t_hi[1:]], axis=1)
-    alo, ahi, beta, xa = _lines(e, f, lo, hi)
-    xmax = np.minimum(np.minimum(xv, xj), np.append(xa, np.inf))
-    if xcap is not None:
-        xmax = np.minimum(xmax, xcap)
-    xmax = np.maximum(xmax, 0.0)
-    N = len(ds)
-    # Python floats: these loops are sequential and the rows few (2 n per interval)
-    c = 1.0 + two[:, None] * beta
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pa = np.where(c > 0, -two[:, None] * alo / c, np.inf)  # x <= k_{i+1} / c + pa
-        ia = np.where(c > 0, 1.0 / c, 0.0)
-        cb = np.where(c < 0, two[:, None] * ahi / -c, np.inf).min(axis=1)
-    cap = np.minimum(xmax[:-1], cb)
-    # Each pass takes, per interval, the least of affine functions of a state >= 0: a row
-    # that another row's slope and offset both bound from below is never below it (also
-    # in floating point: rounding is monotonic), so only the others are evaluated. The
-    # state stays finite when the caps are (no NaN from inf * 0); otherwise all rows are.
-    prune = bool(np.isfinite(cap).all())
-    rows = _lower_rows(ia, pa, prune)
-    cap = cap.tolist()
-    k = [0.0] * (N + 1)
-    kn = 0.0
-    for i in range(N - 1, -1, -1):
-        kn = max(0.0, min(cap[i], min(kn * w + p for w, p in rows[i])))
-        k[i] = kn
-    x = [0.0] * (N + 1)
-    lines = _lower_rows(beta, ahi, prune, swap=True)
-    twol = two.tolist()
-    xi = 0.0
-    for i in range(N):
-        u = min(min(h + b * xi for h, b in lines[i]), (k[i + 1] - xi) / twol[i])
-        xi = min(max(xi + twol[i] * u, 0.0), k[i + 1])
-        x[i + 1] = xi
-    return np.array(x)
+            xv = np.where(ad1 > 1e-12, (v / np.where(ad1 > 1e-12, ad1, 1.0)) ** 2,
+                          np.inf).min(axis=1)
+            xj = np.where(ad3 > 1e-12, (share * j / np.where(ad3 > 1e-12, ad3, 1.0))
+                          ** (2.0 / 3.0), np.inf).min(axis=1)
+        # the acceleration of interval i at both of its ends (x_{i+1} = x_i + 2 ds_i u_i)
+        two = 2.0 * ds
+        e = np.concatenate([d1[:-1], d1[1:] + two[:, None] * d2[1:]], axis=1)
+        f = np.concatenate([d2[:-1], d2[1:]], axis=1)
+        lo = -np.concatenate([a, a])
+        hi = -lo
+        if torque is not None:
+            tA, tB, tC, tmax, floor = torque
+            # the bound around the static torque: rest stays feasible where gravity alone
+            # would exceed it (then the dynamic torque keeps within ``floor``)
+            room_hi, room_lo = _torque_room(tC, tmax, floor)
+            # rows the velocity and acceleration limits alone keep under the bound
+            # everywhere are left out (|u| <= (a + |q''| x) / |q'| for every joint, x <=
+            # the velocity's)
+            xhi = np.minimum(xv, xj)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uhi = np.where(ad1 > 1e-12, (a + np.abs(d2) * xhi[:, None]) / np.where(
+                    ad1 > 1e-12, ad1, 1.0), np.inf).min(axis=1)
+                reach = np.abs(tA) * uhi[:, None] + np.abs(tB) * xhi[:, None]
+            keep = np.any(~(reach < 0.99 * np.minimum(room_hi, room_lo)), axis=0)
+            tA, tB = tA[:, keep], tB[:, keep]
+            room_hi, room_lo = room_hi[:, keep], room_lo[:, keep]
+            t_hi, t_lo = room_hi, -room_lo
+            e = np.concatenate([e, tA[:-1], tA[1:] + two[:, None] * tB[1:]], axis=1)
+            f = np.concatenate([f, tB[:-1], tB[1:]], axis=1)
+            lo = np.concatenate([np.broadcast_to(lo, (len(ds), len(lo))), t_lo[:-1],
+                                 t_lo[1:]], axis=1)
+            hi = np.concatenate([np.broadcast_to(hi, (len(ds), len(hi))), t_hi[:-1],
+                                 t_hi[1:]], axis=1)
+        alo, ahi, beta, xa = _lines(e, f, lo, hi)
+        self.xmax = np.minimum(np.minimum(xv, xj), np.append(xa, np.inf))
+        self.N = len(ds)
+        # Python floats: these loops are sequential and the rows few (2 n per interval)
+        c = 1.0 + two[:, None] * beta
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.pa = np.where(c > 0, -two[:, None] * alo / c, np.inf)  # x <= k_{i+1} / c + pa
+            self.ia = np.where(c > 0, 1.0 / c, 0.0)
+            self.cb = np.where(c < 0, two[:, None] * ahi / -c, np.inf).min(axis=1)
+        self.beta, self.ahi, self.two = beta, ahi, two
+        self._rows: dict = {}
+
+    def _pruned(self, prune: bool):
+        """The backward and the forward pass's rows (:func:`_lower_rows`), made once each."""
+        if prune not in self._rows:
+            self._rows[prune] = (_lower_rows(self.ia, self.pa, prune),
+                                 _lower_rows(self.beta, self.ahi, prune, swap=True))
+        return self._rows[prune]
+
+    def solve(self, xcap=None) -> np.ndarray:
+        """``x`` (N+1,) under the extra cap ``xcap`` (N+1,) or none."""
+        xmax = self.xmax
+        if xcap is not None:
+            xmax = np.minimum(xmax, xcap)
+        xmax = np.maximum(xmax, 0.0)
+        N = self.N
+        cap = np.minimum(xmax[:-1], self.cb)
+        # Each pass takes, per interval, the least of affine functions of a state >= 0: a
+        # row that another row's slope and offset both bound from below is never below it
+        # (also in floating point: rounding is monotonic), so only the others are
+        # evaluated. The state stays finite when the caps are (no NaN from inf * 0);
+        # otherwise all rows are.
+        prune = bool(np.isfinite(cap).all())
+        rows, lines = self._pruned(prune)
+        cap = cap.tolist()
+        k = [0.0] * (N + 1)
+        kn = 0.0
+        for i in range(N - 1, -1, -1):
+            kn = max(0.0, min(cap[i], min(kn * w + p for w, p in rows[i])))
+            k[i] = kn
+        x = [0.0] * (N + 1)
+        twol = self.two.tolist()
+        xi = 0.0
+        for i in range(N):
+            u = min(min(h + b * xi for h, b in lines[i]), (k[i + 1] - xi) / twol[i])
+            xi = min(max(xi + twol[i] * u, 0.0), k[i + 1])
+            x[i + 1] = xi
+        return np.array(x)
 
 
 def _lower_rows(W: np.ndarray, P: np.ndarray, prune: bool, swap: bool = False) -> list:
@@ -434,8 +461,9 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     rows = None if tq is None else tq[1:]
     xcap = None
     share = WINDOW_SHARE
+    grid = _GridProblem(d1, d2, d3, ds, v, a, j, JERK_SHARE, rows)
     for rounds in range(max_rounds + 1):
-        x = topp_grid(d1, d2, d3, ds, v, a, j, xcap=xcap, torque=rows)
+        x = grid.solve(xcap)
         prof0 = Profile.from_grid(sg, x, 0.0)
         spread = float(prof0.u.max() - prof0.u.min()) if len(prof0.u) else 0.0
         w = float(np.max(np.abs(d1).max(axis=0) * spread / (share * j)))
