@@ -67,6 +67,13 @@ CACHED_ROWS = 20000
 """Configurations whose pair distances a scene keeps per set of pairs (about 0.6 kB each)."""
 COVERAGE = "swept-bound"
 """What :func:`check_path` guarantees between samples (see the module doc)."""
+SKIP_MARGIN = 0.02
+"""A pair whose distance, less the swept bound since it was last computed, exceeds its
+largest requirement by more than this (m) is not computed at a configuration."""
+RESOLVE_EPS = 1e-5
+"""Where a decision (an interval's bound below 0, the least bound or distance) is within this
+(m) of a figure that a lower bound stood in for, the distance is computed (coal's own
+distances move by about 1e-6 m with the solver's warm start)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +99,8 @@ class CollisionReport:
             further deviation ``delta`` (rad per joint) moves a pair by at most
             ``reach @ delta`` (see :meth:`covers`).
         bisections: Configurations added by the swept bound.
+        distances: Pair distances computed (the rest of the pairs times the configurations
+            checked were taken from an earlier check or kept clear by the swept bound).
     """
 
     ok: bool
@@ -106,6 +115,7 @@ class CollisionReport:
     swept_slack: float = math.nan
     reach: np.ndarray | None = None
     bisections: int = 0
+    distances: int = 0
 
     def covers(self, deviation) -> bool:
         """Whether a motion within ``deviation`` (rad per joint) of the checked path is still free."""
@@ -129,6 +139,7 @@ def check_path(
     margin: float = 0.0,
     deviation: np.ndarray | float = 0.0,
     reuse: bool = True,
+    skip: bool = True,
 ) -> CollisionReport:
     """Check a joint path against self collision, the table and the object.
 
@@ -155,6 +166,8 @@ def check_path(
             depend on the queries before them by up to about 1e-6 m (the solver's warm
             start), so a planner that must compute the same in a forked child clears the
             rows where the child's work begins (``executive/attempt.py``).
+        skip: Leave out the pairs the swept bound keeps clear (the module doc); False: every
+            pair at every configuration (the same verdict, the same configurations).
 
     Returns:
         The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
@@ -239,79 +252,169 @@ def check_path(
     reach = Rp.max(axis=0) if P else np.zeros(Rp.shape[1])
     n_act = len(active)
     act_idx = np.asarray(pairs[:n_act], dtype=int)
+    act_list = act_idx.tolist()
     n_results = len(results)
     q0_full = pin.neutral(model)
+    rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
 
     # The distances of a configuration computed before (by this check or an earlier one of
-    # the scene with the same pairs) are taken as they are.
+    # the scene with the same pairs) are taken as they are; a row holds nan for a pair not
+    # computed there (the swept bound kept it clear, see the module doc).
     known = scene.distance_rows.setdefault((bool(held), ot_active), {}) if reuse else {}
 
-    def distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
-        key = qf.tobytes() + np.ascontiguousarray(oMo).tobytes()
-        row = known.get(key)
-        if row is not None:
-            return row
-        row = _distances(qf, oMo)
-        if len(known) < CACHED_ROWS:
-            known[key] = row
-        return row
-
-    def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
+    def place(qf: np.ndarray, oMo: np.ndarray) -> None:
         pin.updateGeometryPlacements(model, data, gm, gd, qf)
         gd.oMg[oid] = pin.SE3(oMo)
+
+    def ot_distance(oMo: np.ndarray) -> float:
+        ot_res.clear()
+        return coal.distance(object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]),
+                             table_geom, table_tf, ot_req, ot_res)
+
+    n_computed = [0]
+
+    def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
+        n_computed[0] += P
+        place(qf, oMo)
         pin.computeDistances(gm, gd)
         out = np.empty(P)
         # every result read in one pass (faster than one index each), the active ones kept
         out[:n_act] = np.fromiter(map(_MIN_DISTANCE, results), float, n_results)[act_idx]
         if ot_active:
-            ot_res.clear()
-            out[-1] = coal.distance(object_geom, coal.Transform3s(oMo[:3, :3], oMo[:3, 3]),
-                                    table_geom, table_tf, ot_req, ot_res)
+            out[-1] = ot_distance(oMo)
         return out
+
+    def _some(qf: np.ndarray, oMo: np.ndarray, row: np.ndarray, idx) -> None:
+        """The pairs ``idx`` (indices in ``pairs``) at one configuration, into ``row``."""
+        n_computed[0] += len(idx)
+        place(qf, oMo)
+        for p in idx:
+            row[p] = (pin.computeDistance(gm, gd, act_list[p]).min_distance if p < n_act
+                      else ot_distance(oMo))
+
+    def distances(qf: np.ndarray, oMo: np.ndarray, need: np.ndarray | None = None) -> np.ndarray:
+        """The pair distances at one configuration (P,): every pair, or (``need``, a mask)
+        at least those; nan where not computed. The row may be the cache's own."""
+        key = qf.tobytes() + np.ascontiguousarray(oMo).tobytes()
+        row = known.get(key)
+        if row is None:
+            if need is None or need.all():
+                row = _distances(qf, oMo)
+            else:
+                row = np.full(P, np.nan)
+                _some(qf, oMo, row, np.flatnonzero(need).tolist())
+            if len(known) < CACHED_ROWS:
+                known[key] = row
+            return row
+        miss = np.isnan(row)
+        if need is not None:
+            miss &= need
+        if miss.any():
+            _some(qf, oMo, row, np.flatnonzero(miss).tolist())
+        return row
 
     def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
         """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
         bad = np.flatnonzero(dv < req)
         return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
 
-    best = math.inf
-    best_pair = -1
+    def swept(A: np.ndarray, OP: np.ndarray, OB: np.ndarray) -> np.ndarray:
+        """The swept bound (n-1,P) of each pair between consecutive configurations."""
+        move = np.abs(np.diff(A, axis=0)) @ Rp.T + np.abs(np.diff(OP))[:, None] * Fp
+        if not held:
+            dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
+            dr = rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
+            move = move + ((dp + rho * dr)[:, None] * obj_pair)
+        return move
+
+    # Every computed row, in the order computed (the densified configurations, then the
+    # bisections'): MD the distances, MU where a pair was not computed (MD then holds the
+    # lower bound the swept bound gives), CQ / CO the configurations.
+    move0 = swept(Qa, ops, objs) if P else np.zeros((max(N - 1, 0), 0))
+    MD = np.empty((N, P))
+    MU = np.zeros((N, P), dtype=bool)
+    CQ, CO = list(Q), list(objs)
+    # A pair at least SKIP_MARGIN clear of its largest requirement by the swept bound from
+    # where it was last computed is not computed (every requirement holds there).
+    thr = base + (grow.max(axis=0) if len(grow) else 0.0) + SKIP_MARGIN
+    cum = np.concatenate([np.zeros((1, P)), np.cumsum(move0, axis=0)]) if skip else None
+    anchor_d = np.full(P, -np.inf)
+    anchor_c = np.zeros(P)
     hit: tuple | None = None  # (fractional sample index, pair, distance, requirement)
-    rows = []
+    checked = 0
     for i in range(N):
-        dv = distances(Q[i], objs[i])
-        rows.append(dv)
-        if P:
-            m = int(np.argmin(dv))
-            if dv[m] < best:
-                best, best_pair = float(dv[m]), pairs[m]
+        if skip:
+            lb = anchor_d - (cum[i] - anchor_c)
+            need = ~(lb > thr)
+            dv = distances(Q[i], objs[i], need)
+            exact = ~np.isnan(dv)
+            MD[i] = np.where(exact, dv, lb)
+            MU[i] = ~exact
+            anchor_d = np.where(exact, dv, anchor_d)
+            anchor_c = np.where(exact, cum[i], anchor_c)
+        else:
+            MD[i] = dv = distances(Q[i], objs[i])
+        checked += 1
         if hit is None:
             v = violation(dv, req_pts[i])
             if v is not None:
                 hit = (float(ats[i]), pairs[v], float(dv[v]), float(req_pts[i, v]))
                 if stop_at_first:
                     break
-    checked = len(rows)
+    MD, MU = MD[:checked], MU[:checked]
+
+    def resolve(rows: np.ndarray, cols: np.ndarray) -> None:
+        """Compute the entries (rows, cols) of MD that the swept bound stood in for."""
+        for r in np.unique(rows).tolist():
+            need = np.zeros(P, dtype=bool)
+            need[cols[rows == r]] = True
+            need &= MU[r]
+            if need.any():
+                dv = distances(CQ[r], CO[r], need)
+                MD[r, need] = dv[need]
+                MU[r, need] = False
+
+    def resolve_low(S: np.ndarray, low: np.ndarray, doubt: np.ndarray) -> None:
+        """Resolve the bounded endpoints of the (interval, pair) entries ``doubt`` of ``low``."""
+        k, p = np.nonzero(doubt)
+        rows = np.concatenate([S[k], S[k + 1]])
+        cols = np.concatenate([p, p])
+        sel = MU[rows, cols]
+        resolve(rows[sel], cols[sel])
+
     slack = math.nan
     added = 0
     if hit is None and P:
         # The swept bound between consecutive configurations; bisect where it is too weak.
-        D = np.array(rows)
+        # An interval's bound from a row's lower bound is at most its bound from the
+        # distance: where it is near a decision (below RESOLVE_EPS) the distances are
+        # computed, so that the intervals bisected, the failure and the slack are those of
+        # the distances at every configuration.
+        S = np.arange(checked)  # the rows of MD in path order
         A, OP, OB, AT = Qa, ops, objs, ats
         tcpMobj = None
         if held:
             oMt0 = tcp_poses(robot, data, q0_full, Qa[:1])[0]
             tcpMobj = np.linalg.inv(oMt0) @ objs[0]
-        rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
         for depth in range(SWEEP_DEPTH + 1):
-            move = np.abs(np.diff(A, axis=0)) @ Rp.T + np.abs(np.diff(OP))[:, None] * Fp
-            if not held:
-                dp = np.linalg.norm(np.diff(OB[:, :3, 3], axis=0), axis=1)
-                dr = rot_angle(OB[:-1, :3, :3], OB[1:, :3, :3])
-                move = move + ((dp + rho * dr)[:, None] * obj_pair)
+            move = move0 if depth == 0 else swept(A, OP, OB)
             req_int = req_between(AT[:-1])
-            low = 0.5 * (D[:-1] + D[1:] - move) - req_int
-            bad = np.flatnonzero((low < 0).any(axis=1)) if len(low) else np.zeros(0, int)
+            while True:
+                D = MD[S]
+                low = 0.5 * (D[:-1] + D[1:] - move) - req_int
+                U = MU[S]
+                unk = U[:-1] | U[1:]
+                doubt = unk & (low < RESOLVE_EPS)
+                if not doubt.any():
+                    bad = np.flatnonzero((low < 0).any(axis=1)) if len(low) else np.zeros(0, int)
+                    if len(bad) or not len(low) or not unk.any():
+                        break
+                    # no interval too weak: the slack is the least low, computed
+                    m_ex = float(np.where(unk, np.inf, low).min())
+                    doubt = unk & (low <= m_ex + RESOLVE_EPS)
+                    if not doubt.any():
+                        break
+                resolve_low(S, low, doubt)
             if len(bad) == 0:
                 slack = float(low.min()) if len(low) else float((D - req_at(AT)).min())
                 break
@@ -335,9 +438,11 @@ def check_path(
                 qf[robot.arm_q_idx] = qm[n]
                 qf[robot.finger_q_idx] = 0.5 * np.clip(om[n], 0.0, robot.spec.gripper.max_opening)
                 Dm[n] = distances(qf, obm[n])
-                mm = int(np.argmin(Dm[n]))
-                if Dm[n, mm] < best:
-                    best, best_pair = float(Dm[n, mm]), pairs[mm]
+                CQ.append(qf)
+                CO.append(obm[n])
+            new = np.arange(len(MD), len(MD) + len(bad))
+            MD = np.concatenate([MD, Dm])
+            MU = np.concatenate([MU, np.zeros((len(bad), P), dtype=bool)])
             added += len(bad)
             req_m = req_between(am)
             v_at = [violation(Dm[n], req_m[n]) for n in range(len(bad))]
@@ -352,7 +457,23 @@ def check_path(
             OP = np.concatenate([OP, om])[order]
             OB = np.concatenate([OB, obm])[order]
             AT = np.concatenate([AT, am])[order]
-            D = np.concatenate([D, Dm])[order]
+            S = np.concatenate([S, new])[order]
+
+    # The smallest distance over every computed row, the first where it is in the order
+    # computed (as a scan row by row would find it): a bounded entry that may be below it is
+    # computed first.
+    best = math.inf
+    best_pair = -1
+    if P and len(MD):
+        while True:
+            ex = np.where(MU, np.inf, MD)
+            doubt = MU & (MD <= float(ex.min()) + RESOLVE_EPS)
+            if not doubt.any():
+                break
+            r, c = np.nonzero(doubt)
+            resolve(r, c)
+        flat = int(np.argmin(ex))
+        best, best_pair = float(ex.flat[flat]), pairs[flat % P]
 
     closest = scene.pair_names[best_pair] if best_pair >= 0 else ("", "")
     if not math.isfinite(best):
@@ -388,6 +509,7 @@ def check_path(
         swept_slack=slack,
         reach=reach,
         bisections=added,
+        distances=n_computed[0],
     )
 
 
