@@ -27,6 +27,18 @@ is executed may stray from the checked line (a smooth time law's spline): it is 
 every requirement through the same bound, either one bound for the whole path or one per
 interval between two input samples (where the time law starts or ends at rest, the
 spline hardly strays, and a finger just opened next to the object keeps its clearance).
+
+**Pairs left out.** The same bound says how far a pair's distance can fall between two
+configurations: at most the bound summed along the path between them. A pair of a mesh
+or octree obstacle (coal traverses a tree for it even far away) that is more than
+``SKIP_MARGIN`` above its largest requirement, less that sum from where it was last
+computed to the next configuration, is not computed there; its entry is the lower bound the
+distances computed before and after it give. Where an interval's bound, the slack or the
+smallest distance could depend on such an entry (within ``RESOLVE_EPS``), it is computed,
+so the verdict, the configurations bisected, ``min_clearance``, ``closest_pair`` and
+``swept_slack`` are those of every pair at every configuration (``skip=False`` computes
+them so; ``tests/collision`` compares the two). The other pairs (hulls, boxes, cylinders,
+the table) cost about a microsecond each far away, less than leaving them out does.
 """
 
 from __future__ import annotations
@@ -67,9 +79,16 @@ CACHED_ROWS = 20000
 """Configurations whose pair distances a scene keeps per set of pairs (about 0.6 kB each)."""
 COVERAGE = "swept-bound"
 """What :func:`check_path` guarantees between samples (see the module doc)."""
+_TREES = (coal.BVHModelBase, coal.OcTree)
+"""Obstacle geometries whose pairs :func:`check_path` leaves out where the swept bound
+keeps them clear."""
 SKIP_MARGIN = 0.02
 """A pair whose distance, less the swept bound since it was last computed, exceeds its
 largest requirement by more than this (m) is not computed at a configuration."""
+RETHINK_EVERY = 4
+"""Every this many configurations the pairs computed at each are weighed for leaving out."""
+SOME_ONE_BY_ONE = 6
+"""Up to this many pairs at a configuration are computed one by one (else in one pass)."""
 RESOLVE_EPS = 1e-5
 """Where a decision (an interval's bound below 0, the least bound or distance) is within this
 (m) of a figure that a lower bound stood in for, the distance is computed (coal's own
@@ -166,8 +185,9 @@ def check_path(
             depend on the queries before them by up to about 1e-6 m (the solver's warm
             start), so a planner that must compute the same in a forked child clears the
             rows where the child's work begins (``executive/attempt.py``).
-        skip: Leave out the pairs the swept bound keeps clear (the module doc); False: every
-            pair at every configuration (the same verdict, the same configurations).
+        skip: Leave out the pairs of mesh and octree obstacles where the swept bound keeps
+            them clear (the module doc); False: every pair at every configuration (the same
+            verdict and figures, the same configurations).
 
     Returns:
         The report; ``min_clearance`` over the non-allowed pairs (m) at the checked
@@ -254,6 +274,7 @@ def check_path(
     act_idx = np.asarray(pairs[:n_act], dtype=int)
     act_list = act_idx.tolist()
     n_results = len(results)
+    result_list = list(results)  # the results' own objects (reading the vector is 5x dearer)
     q0_full = pin.neutral(model)
     rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
 
@@ -273,24 +294,50 @@ def check_path(
 
     n_computed = [0]
 
+    on = np.ones(n_act, dtype=bool)  # the pairs gd has active (every one at first)
+    pair_results = [result_list[k] for k in act_list]
+
+    def activate(mask: np.ndarray) -> None:
+        """Make gd's active pairs those of ``mask`` (n_act,), toggling only the changes."""
+        for p in np.flatnonzero(mask != on).tolist():
+            if mask[p]:
+                gd.activateCollisionPair(act_list[p])
+            else:
+                gd.deactivateCollisionPair(act_list[p])
+        on[:] = mask
+
     def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
         n_computed[0] += P
+        if not on.all():
+            activate(np.ones(n_act, dtype=bool))
         place(qf, oMo)
         pin.computeDistances(gm, gd)
         out = np.empty(P)
         # every result read in one pass (faster than one index each), the active ones kept
-        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, results), float, n_results)[act_idx]
+        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, result_list), float, n_results)[act_idx]
         if ot_active:
             out[-1] = ot_distance(oMo)
         return out
 
-    def _some(qf: np.ndarray, oMo: np.ndarray, row: np.ndarray, idx) -> None:
-        """The pairs ``idx`` (indices in ``pairs``) at one configuration, into ``row``."""
+    def _some(qf: np.ndarray, oMo: np.ndarray, row: np.ndarray, idx: np.ndarray) -> None:
+        """The pairs ``idx`` (indices in ``pairs``) at one configuration, into ``row``: the
+        robot's pairs in one pass over gd's active pairs (those, the others left as they
+        are), or one by one when they are few (a bounded entry resolved)."""
         n_computed[0] += len(idx)
         place(qf, oMo)
-        for p in idx:
-            row[p] = (pin.computeDistance(gm, gd, act_list[p]).min_distance if p < n_act
-                      else ot_distance(oMo))
+        rp = idx[idx < n_act].tolist()
+        if len(rp) > SOME_ONE_BY_ONE:
+            mask = np.zeros(n_act, dtype=bool)
+            mask[rp] = True
+            activate(mask)
+            pin.computeDistances(gm, gd)
+            for p in rp:
+                row[p] = pair_results[p].min_distance
+        else:
+            for p in rp:
+                row[p] = pin.computeDistance(gm, gd, act_list[p]).min_distance
+        if ot_active and len(idx) and idx[-1] == P - 1:
+            row[-1] = ot_distance(oMo)
 
     def distances(qf: np.ndarray, oMo: np.ndarray, need: np.ndarray | None = None) -> np.ndarray:
         """The pair distances at one configuration (P,): every pair, or (``need``, a mask)
@@ -302,7 +349,7 @@ def check_path(
                 row = _distances(qf, oMo)
             else:
                 row = np.full(P, np.nan)
-                _some(qf, oMo, row, np.flatnonzero(need).tolist())
+                _some(qf, oMo, row, np.flatnonzero(need))
             if len(known) < CACHED_ROWS:
                 known[key] = row
             return row
@@ -310,7 +357,7 @@ def check_path(
         if need is not None:
             miss &= need
         if miss.any():
-            _some(qf, oMo, row, np.flatnonzero(miss).tolist())
+            _some(qf, oMo, row, np.flatnonzero(miss))
         return row
 
     def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
@@ -331,37 +378,110 @@ def check_path(
     # bisections'): MD the distances, MU where a pair was not computed (MD then holds the
     # lower bound the swept bound gives), CQ / CO the configurations.
     move0 = swept(Qa, ops, objs) if P else np.zeros((max(N - 1, 0), 0))
+    # Only the pairs of a mesh or an octree obstacle are left out: coal computes those by
+    # traversing a tree even far away, every other pair (convex hulls, boxes, cylinders, the
+    # table) costs about a microsecond far away, less than the bookkeeping of leaving it out
+    # (measured: cheezit_pivot3 with 5 boxes and cylinders). Without such a pair every pair is
+    # computed at every configuration.
+    costly = [g for g in scene.obstacle_ids
+              if isinstance(gm.geometryObjects[g].geometry, _TREES)]
+    may_leave = np.isin(first_g, costly) | np.isin(second_g, costly)
+    may_leave[n_act:] = False
+    skip = bool(skip and may_leave.any())
     MD = np.empty((N, P))
-    MU = np.zeros((N, P), dtype=bool)
+    MU = np.full((N, P), skip)
     CQ, CO = list(Q), list(objs)
     # A pair at least SKIP_MARGIN clear of its largest requirement by the swept bound from
-    # where it was last computed is not computed (every requirement holds there).
+    # where it was last computed, here and at the next configuration, is not computed
+    # (every requirement holds there, and the interval to the next is no decision): with
+    # ``cum`` the swept bound summed from the start, a pair computed at ``a`` is due next at
+    # the first ``i`` where ``d_a - (cum_(i+1) - cum_a) <= thr`` (``cnext`` is cum_(i+1)).
     thr = base + (grow.max(axis=0) if len(grow) else 0.0) + SKIP_MARGIN
-    cum = np.concatenate([np.zeros((1, P)), np.cumsum(move0, axis=0)]) if skip else None
-    anchor_d = np.full(P, -np.inf)
-    anchor_c = np.zeros(P)
+    if skip:
+        cum = np.concatenate([np.zeros((1, P)), np.cumsum(move0, axis=0)])
+        cnext = cum + np.concatenate([move0, np.zeros((1, P))])
     hit: tuple | None = None  # (fractional sample index, pair, distance, requirement)
     checked = 0
+    if skip:
+        # The pairs computed at every configuration (A; those that may not leave always)
+        # and when each pair left out is due again (until); gd's active pairs are A's.
+        A = np.ones(P, dtype=bool)
+        until = np.zeros(P, dtype=int)
+        next_event = N
+        changed = True
     for i in range(N):
-        if skip:
-            lb = anchor_d - (cum[i] - anchor_c)
-            need = ~(lb > thr)
-            dv = distances(Q[i], objs[i], need)
-            exact = ~np.isnan(dv)
-            MD[i] = np.where(exact, dv, lb)
-            MU[i] = ~exact
-            anchor_d = np.where(exact, dv, anchor_d)
-            anchor_c = np.where(exact, cum[i], anchor_c)
-        else:
-            MD[i] = dv = distances(Q[i], objs[i])
         checked += 1
+        if not skip:
+            MD[i] = dv = distances(Q[i], objs[i])
+            if hit is None:
+                v = violation(dv, req_pts[i])
+                if v is not None:
+                    hit = (float(ats[i]), pairs[v], float(dv[v]), float(req_pts[i, v]))
+                    if stop_at_first:
+                        break
+            continue
+        back = i >= next_event
+        if back:
+            A |= until <= i
+            changed = True
+        if changed:
+            A_idx = np.flatnonzero(A)
+            A_rp = A_idx[A_idx < n_act]
+            activate(A[:n_act])
+            sub = [pair_results[p] for p in A_rp.tolist()]
+            changed = False
+        key = Q[i].tobytes() + np.ascontiguousarray(objs[i]).tobytes()
+        row = known.get(key)
+        if row is None:
+            row = np.full(P, np.nan)
+            if len(known) < CACHED_ROWS:
+                known[key] = row
+        if np.isnan(row[A_idx]).any():
+            place(Q[i], objs[i])
+            pin.computeDistances(gm, gd)
+            vals = np.fromiter(map(_MIN_DISTANCE, sub), float, len(sub))
+            miss = np.isnan(row[A_rp])
+            row[A_rp[miss]] = vals[miss]
+            n_computed[0] += len(A_rp)
+            if ot_active and np.isnan(row[-1]):
+                row[-1] = ot_distance(objs[i])
+                n_computed[0] += 1
+        dv = row[A_idx]
+        MD[i, A_idx] = dv
+        MU[i, A_idx] = False
         if hit is None:
-            v = violation(dv, req_pts[i])
-            if v is not None:
-                hit = (float(ats[i]), pairs[v], float(dv[v]), float(req_pts[i, v]))
+            bad = np.flatnonzero(dv < req_pts[i, A_idx])
+            if len(bad):
+                v = int(A_idx[bad[np.argmin(dv[bad])]])
+                hit = (float(ats[i]), pairs[v], float(row[v]), float(req_pts[i, v]))
                 if stop_at_first:
                     break
+        if (back or i % RETHINK_EVERY == 0) and i + 1 < N:
+            # a pair clear of its requirement by more than the swept bound to the next
+            # configuration and SKIP_MARGIN leaves A until the bound may reach it
+            c = A_idx[may_leave[A_idx]]
+            target = row[c] + cum[i, c] - thr[c]
+            nd = i + 1 + (cnext[i + 1:, c] < target).sum(axis=0)
+            go = nd > i + 1
+            if go.any():
+                A[c[go]] = False
+                until[c[go]] = nd[go]
+                changed = True
+            if changed or back:
+                next_event = int(until[~A].min()) if not A.all() else N
     MD, MU = MD[:checked], MU[:checked]
+
+    def tighten() -> None:
+        """The lower bounds of the densified rows from every computed distance before and
+        after them along the path (the swept bound summed between)."""
+        if not skip or not MU[:checked].any():
+            return
+        M, U, c = MD[:checked], MU[:checked], cum[:checked]
+        fwd = np.maximum.accumulate(np.where(U, -np.inf, M + c), axis=0) - c
+        bwd = np.maximum.accumulate(np.where(U, -np.inf, M - c)[::-1], axis=0)[::-1] + c
+        MD[:checked] = np.where(U, np.maximum(fwd, bwd), M)
+
+    tighten()
 
     def resolve(rows: np.ndarray, cols: np.ndarray) -> None:
         """Compute the entries (rows, cols) of MD that the swept bound stood in for."""
@@ -373,6 +493,7 @@ def check_path(
                 dv = distances(CQ[r], CO[r], need)
                 MD[r, need] = dv[need]
                 MU[r, need] = False
+        tighten()
 
     def resolve_low(S: np.ndarray, low: np.ndarray, doubt: np.ndarray) -> None:
         """Resolve the bounded endpoints of the (interval, pair) entries ``doubt`` of ``low``."""

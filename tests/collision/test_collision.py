@@ -327,3 +327,106 @@ def test_distances_computed_before_are_reused_unchanged(panda):
     # other pairs (the object held): rows of their own
     held = check_path(scene_a, path, 0.08, FAR, True, True, margin=0.002)
     assert held.ok and len(scene_a.distance_rows) == 2
+
+
+def _report_key(rep):
+    """What a check decides and reports (the pair distances' solver may differ by 1e-6 m)."""
+    return (rep.ok, rep.first_collision, rep.first_collision_at, rep.closest_pair, rep.checked,
+            rep.bisections, None if rep.failure is None else rep.failure.detail)
+
+
+def _at(p) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, 3] = p
+    return M
+
+
+def _mesh_box(index, centre, size):
+    """A box as a triangle mesh obstacle (a BVH, as a mesh file makes)."""
+    from regrasp_exec.perception.obstacles import Obstacle
+
+    V = box_corners(size)
+    F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    m = coal.BVHModelOBBRSS()
+    m.beginModel(len(F), len(V))
+    m.addVertices(np.ascontiguousarray(V))
+    m.addTriangles(np.ascontiguousarray(F))
+    m.endModel()
+    return Obstacle(index, "mesh", _at(centre), tuple(size), "test", m, V, F)
+
+
+@pytest.fixture(scope="module")
+def cluttered(panda):
+    """The test object, a mesh pillar and a box and a cylinder where the arm works."""
+    from regrasp_exec.perception.obstacles import Obstacle
+
+    pillar = _mesh_box(0, [0.55, 0.12, 0.12], (0.05, 0.05, 0.24))
+    can = Obstacle(1, "cylinder", _at([0.45, -0.2, 0.08]), (0.03, 0.16), "test",
+                   coal.Cylinder(0.03, 0.16), np.zeros((0, 3)))
+    wall = _mesh_box(2, [0.62, -0.1, 0.15], (0.02, 0.2, 0.3))
+    return build_scene(panda, 0.0, box_corners([0.05, 0.08, 0.12]),
+                       obstacles=(pillar, can, wall))
+
+
+def test_skipping_pairs_reaches_the_exhaustive_verdict_on_random_paths(panda, cluttered):
+    """Random paths around the object and the obstacles, free or not, held or not, with a
+    margin and a deviation: the check that leaves out the mesh obstacles' pairs where the
+    swept bound keeps them clear decides and reports what the check of every pair at every
+    configuration does, and computes fewer distances."""
+    rng = np.random.default_rng(5)
+    obj = pose([0.5, 0.0, 0.06], np.eye(3))
+    q0 = ik(panda, pose([0.5, 0.0, 0.2]), SEED)
+    fails = frees = 0
+    n_skip = n_all = 0
+    for n in range(14):
+        path = q0 + np.cumsum(rng.normal(0.0, 0.18, (3, 7)), axis=0)
+        path = np.clip(path, panda.q_min, panda.q_max)
+        held = n % 4 == 3
+        kw = dict(margin=0.003 * (n % 2), deviation=0.002 * (n % 3 == 0), stop_at_first=n % 5 != 4,
+                  reuse=False)
+        opening = rng.uniform(0.0, 0.08, len(path))
+        a = check_path(cluttered, path, opening, obj, held, n % 3 == 1, **kw, skip=False)
+        b = check_path(cluttered, path, opening, obj, held, n % 3 == 1, **kw)
+        assert _report_key(a) == _report_key(b), n
+        assert abs(a.min_clearance - b.min_clearance) <= 2e-6, n
+        if a.ok:
+            assert abs(a.swept_slack - b.swept_slack) <= 2e-6, n
+        fails += not a.ok
+        frees += a.ok
+        n_skip += b.distances
+        n_all += a.distances
+    assert fails >= 3 and frees >= 3  # both verdicts are exercised
+    assert n_skip < 0.9 * n_all  # the mesh pairs were left out where clear
+
+
+def test_skipping_pairs_relies_on_the_swept_bound(panda):
+    """The hand driven from 30 cm above a mesh slab 2 cm into it and back up: both checks
+    fail at the same configuration, the skipping one computing fewer distances. With a
+    swept bound ten times too small the fingers' pairs with the slab are not computed again
+    on the way down and the skipping check passes the collision: the bound is what makes
+    leaving pairs out sound."""
+    from regrasp_exec.collision import check as check_mod
+
+    slab = build_scene(panda, 0.0, box_corners([0.03, 0.06, 0.03]),
+                       obstacles=(_mesh_box(0, [0.5, 0.0, 0.02], (0.3, 0.3, 0.04)),))
+    zs = np.concatenate([np.linspace(0.30, 0.02, 8), np.linspace(0.02, 0.30, 8)[1:]])
+    path = np.array([ik(panda, pose([0.5, 0.0, z]), SEED) for z in zs])
+    a = check_path(slab, path, 0.08, FAR, False, True, reuse=False, skip=False)
+    b = check_path(slab, path, 0.08, FAR, False, True, reuse=False)
+    assert not a.ok and "obstacle0" in a.failure.detail
+    assert _report_key(a) == _report_key(b) and b.distances < a.distances
+    true_reach = check_mod.link_reach
+
+    def too_small(sc):
+        R, finger = true_reach(sc)
+        return 0.1 * R, finger
+
+    monkeypatch = pytest.MonkeyPatch()
+    try:
+        monkeypatch.setattr(check_mod, "link_reach", too_small)
+        wrong = check_path(slab, path, 0.08, FAR, False, True, reuse=False)
+        assert wrong.ok  # unsound: the collision is missed
+        assert not check_path(slab, path, 0.08, FAR, False, True, reuse=False, skip=False).ok
+    finally:
+        monkeypatch.undo()
