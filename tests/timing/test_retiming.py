@@ -398,3 +398,26 @@ def test_interval_deviation_bounds_the_followed_path_on_each_interval(panda_spec
     off = np.abs(tr.q - chord)
     assert np.all(off <= dev[k] * 1.02 + 1e-9), (off / np.maximum(dev[k], 1e-12)).max()
     assert dev.max() > 0 and dev.min() >= 0
+
+
+def test_a_path_timed_again_gets_the_same_law_as_its_own_copy():
+    """retime_path computes a path it timed before once (its memo): the same law bit for
+    bit as a fresh computation, in arrays of its own (changing one changes no other)."""
+    from regrasp_exec.timing import retiming
+
+    rng = np.random.default_rng(7)
+    P = np.cumsum(rng.normal(0.0, 0.2, (5, 7)), axis=0)
+    v, a, j = np.full(7, 2.0), np.full(7, 10.0), np.full(7, 5000.0)
+    retiming._MEMO.clear()
+    first = retime_path(P, v, a, j)
+    again = retime_path(P, v, a, j)
+    retiming._MEMO.clear()
+    fresh = retime_path(P, v, a, j)
+    for f in ("t", "q", "qd", "qdd", "qddd", "s", "knots", "deviation", "interval_deviation"):
+        assert np.array_equal(getattr(again, f), getattr(fresh, f)), f
+        assert np.array_equal(getattr(first, f), getattr(fresh, f)), f
+    assert again.q is not first.q
+    again.q[:] = 0.0
+    assert np.array_equal(retime_path(P, v, a, j).q, fresh.q)
+    other = retime_path(P, 0.5 * v, a, j)  # other limits, another law
+    assert other.duration > fresh.duration

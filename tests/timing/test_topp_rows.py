@@ -27,3 +27,37 @@ def test_the_pruned_rows_give_the_least_value_of_all_rows_bit_for_bit():
     # (offset, slope) pairs for ``min(h + b y)``
     swapped = _lower_rows(W, P, prune=True, swap=True)
     assert [[(p, w) for w, p in r] for r in kept] == swapped
+
+
+def _grid_case(seed: int):
+    """A spline through random samples of 7 joints, its derivatives on a grid."""
+    from regrasp_exec.timing.topp import CubicPath
+
+    rng = np.random.default_rng(seed)
+    P = np.cumsum(rng.normal(0.0, 0.3, (6, 7)), axis=0)
+    path = CubicPath.through(P)
+    sg = np.linspace(0.0, path.length, 400)
+    _, d1, d2, d3 = path.evaluate(sg)
+    v, a, j = np.full(7, 2.0), np.full(7, 10.0), np.full(7, 5000.0)
+    return d1, d2, d3, np.diff(sg), v, a, j, rng
+
+
+def test_the_written_out_passes_give_the_generators_least_values_bit_for_bit(monkeypatch):
+    """topp_grid's passes written out as running least (every number finite) and as min()
+    over generators (the general case) give the same x, bit for bit, with and without caps;
+    a problem solved again under another cap gives what a fresh one gives."""
+    from regrasp_exec.timing import topp
+
+    for seed in (1, 2, 3):
+        d1, d2, d3, ds, v, a, j, rng = _grid_case(seed)
+        caps = [None, rng.uniform(0.05, 2.0, len(ds) + 1)]
+        grid = topp._GridProblem(d1, d2, d3, ds, v, a, j)
+        assert grid._pruned(True)[2] and grid._pruned(True)[3]  # the fast passes run
+        fast = [grid.solve(c) for c in caps]
+        with monkeypatch.context() as m:
+            m.setattr(topp, "_finite", lambda rows: False)
+            slow = [topp._GridProblem(d1, d2, d3, ds, v, a, j).solve(c) for c in caps]
+        for f, s_ in zip(fast, slow):
+            assert np.array_equal(f, s_) and f.max() > 0
+        assert not np.array_equal(fast[0], fast[1])  # the cap matters
+        assert np.array_equal(topp.topp_grid(d1, d2, d3, ds, v, a, j, xcap=caps[1]), fast[1])
