@@ -22,7 +22,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "limit_fraction_peaks", "MotionResult", "Phase", "concat_phases", "failure_dict",
         "fk_tcp", "make_phase", "path_error"
     ),
-    "phase_timing": ("retimed_p2p", "retimed_path", "screw_breaks", "static_phase"),
+    "phase_timing": ("retimed_duration", "retimed_p2p", "retimed_path", "screw_breaks",
+                     "static_phase"),
     "fingers": (
         "OPEN_FIRST_M", "FingerSchedule", "finger_plans", "move_seconds", "reachable_opening"
     ),

@@ -22,7 +22,7 @@ from .phases import (
     path_error,
 )
 
-__all__ = ["retimed_p2p", "retimed_path", "screw_breaks", "static_phase"]
+__all__ = ["retimed_duration", "retimed_p2p", "retimed_path", "screw_breaks", "static_phase"]
 
 
 def _stops(tr) -> int:
@@ -98,6 +98,28 @@ def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
     return tuple(out)
 
 
+def _time_law(robot, q_path, tcp_ref, bound):
+    """The time law of :func:`retimed_path` (stops where ``tcp_ref`` changes screw)."""
+    from .retiming import CORNER_RAD, retime_path
+
+    r = robot
+    aligned = tcp_ref is not None and len(tcp_ref) == len(q_path)
+    breaks = screw_breaks(tcp_ref) if aligned else ()
+    # with the screws known, a kink of the joint path inside one screw is not a stop
+    return retime_path(q_path, r.v_max, r.a_max, r.j_max, breaks=breaks,
+                       corner=None if aligned else CORNER_RAD, q_limits=(r.q_min, r.q_max),
+                       torque=bound)
+
+
+def retimed_duration(robot, q_path, tcp_ref, payload=None) -> float:
+    """The duration (s) of :func:`retimed_path`'s phase of ``q_path``, without the phase (its
+    time law is kept: the phase made after it takes it from :func:`retiming.retime_path`)."""
+    from .torque import torque_bound
+
+    t = _time_law(robot, q_path, tcp_ref, torque_bound(robot, payload)).t
+    return float(t[-1]) if len(t) else 0.0
+
+
 def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_ref, objMtcp,
                  recheck=None, fingers=None, payload=None):
     """A joint path retimed along itself; the object follows the TCP when ``objMtcp`` is given.
@@ -122,17 +144,11 @@ def retimed_path(robot, name, gi, group, q_path, opening, oMobj, clearance, tcp_
     the inverse-dynamics torques of the arm with it (or without anything held) within
     :data:`.torque.TORQUE_SHARE` of the effort limits.
     """
-    from .retiming import CORNER_RAD, retime_path
     from .torque import torque_bound
 
     r = robot
-    aligned = tcp_ref is not None and len(tcp_ref) == len(q_path)
-    breaks = screw_breaks(tcp_ref) if aligned else ()
-    # with the screws known, a kink of the joint path inside one screw is not a stop
     bound = torque_bound(r, payload)
-    tr = retime_path(q_path, r.v_max, r.a_max, r.j_max, breaks=breaks,
-                     corner=None if aligned else CORNER_RAD, q_limits=(r.q_min, r.q_max),
-                     torque=bound)
+    tr = _time_law(r, q_path, tcp_ref, bound)
     tcp = fk_tcp(r, tr.q)
     err = path_error(tcp, tcp_ref)
     if objMtcp is None:

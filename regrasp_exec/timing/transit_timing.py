@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fingers import OPEN_FIRST_M, FingerSchedule, finger_plans, move_seconds, reachable_opening
-from .phase_timing import retimed_path, static_phase
+from .phase_timing import retimed_duration, retimed_path, static_phase
 from .phases import (
     Phase,
     clearance_reports,
@@ -146,10 +146,9 @@ class Lead:
             return None
         # the retreat's time at rest-to-rest limits, known after its time law: time it with
         # the fingers' move as long as it may be, then shorten the move to fit
-        first = retimed_path(robot, "retreat", self.gi, self.group, self.q, w_open,
-                             self.oMobj, None, self.ref, None)
+        first = retimed_duration(robot, self.q, self.ref)
         w1 = max(float(self.width) + OPEN_FIRST_M,
-                 w_open - reachable_opening(grip, first.duration))
+                 w_open - reachable_opening(grip, first))
         if w1 >= w_open - 1e-9:
             return None
         sched = FingerSchedule(grip, w1, ((0.0, w1, w_open),))
