@@ -88,7 +88,7 @@ def hand_pairs(scene, opening: float) -> list[tuple[int, int, np.ndarray]]:
 
 def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, margin: float,
                   phase: str, segments: tuple[int, ...] = (),
-                  slack: float = HAND_SLACK_M) -> MotionFailure | None:
+                  slack: float = HAND_SLACK_M, skip: bool = True) -> MotionFailure | None:
     """The collision of the hand at the first TCP pose of ``oMtcp`` where it is certain.
 
     Args:
@@ -100,6 +100,8 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
             need > 0.
         phase, segments: Named in the failure.
         slack: A pair is a collision when it misses its requirement by more than this (m).
+        skip: Leave out a pair at the poses where the motion since it was computed cannot
+            bring it to its requirement (the same answer; False: every pair at every pose).
 
     Returns:
         A :class:`MotionFailure` (cause ``collision``) naming the pair, the sample and the
@@ -126,12 +128,28 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
             other_tf = coal.Transform3s(P.rotation, P.translation)
         checks.append((k, gm.geometryObjects[g].geometry, tcpMg, gm.geometryObjects[o].geometry,
                        other_tf, 0.0 if is_obj else margin))
-    for i, M in enumerate(np.asarray(oMtcp, dtype=float)):
-        for k, geom, tcpMg, other, other_tf, need in checks:
+    Ms = np.asarray(oMtcp, dtype=float)
+    # Each geometry is rigid with the TCP and the others stand still: from one pose to the
+    # next no point of it moves more than |dp| + angle * rho (rho: its farthest point from
+    # the TCP), so a pair's distance falls by at most that sum. A pair that far clear of its
+    # requirement is not computed at the poses between (coal's distances here do not depend
+    # on the queries before them: the same failure, or none).
+    reach = np.array([_reach(geom, tcpMg) for _, geom, tcpMg, *_ in checks])
+    moved, turned = _travel(Ms)
+    S = moved[:, None] + turned[:, None] * reach[None, :]  # (T, C): the bound from pose 0
+    due = np.zeros(len(checks), dtype=int)
+    for i, M in enumerate(Ms):
+        for c, (k, geom, tcpMg, other, other_tf, need) in enumerate(checks):
+            if due[c] > i:
+                continue
             oMg = M @ tcpMg
             res.clear()
             d = coal.distance(geom, coal.Transform3s(oMg[:3, :3].copy(), oMg[:3, 3].copy()),
                               other, other_tf, req, res)
+            # the next pose where the bound may reach the requirement
+            room = d - (need - slack) - SKIP_EPS_M
+            due[c] = (i + 1 if not (skip and room > 0 and np.isfinite(reach[c])) else
+                      int(np.searchsorted(S[:, c], S[i, c] + room, side="left")))
             if d < need - slack:
                 a, b = scene.pair_names[k]
                 what = (f"depth {-d * 1000:.1f} mm" if d < 0 else
@@ -142,6 +160,38 @@ def hand_path_hit(scene, oMtcp: np.ndarray, opening: float, oMobj: np.ndarray, m
                                             "pose of the path: the hand is there on any "
                                             "inverse-kinematics branch")
     return None
+
+
+SKIP_EPS_M = 1e-5
+"""What :func:`hand_path_hit` keeps of a pair's room before it leaves it out (m; coal's
+distances are exact to about 1e-6 m)."""
+
+
+def _travel(Ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """From the first pose of ``Ms`` (T,4,4) to each: the summed translations (m) and the
+    summed rotation angles (rad) of the steps between poses (an angle from the chord of
+    the two rotations, exact to rounding also when small)."""
+    if len(Ms) < 2:
+        return np.zeros(len(Ms)), np.zeros(len(Ms))
+    dp = np.linalg.norm(np.diff(Ms[:, :3, 3], axis=0), axis=1)
+    chord = np.linalg.norm(np.diff(Ms[:, :3, :3], axis=0), axis=(1, 2)) / (2.0 * np.sqrt(2.0))
+    dth = 2.0 * np.arcsin(np.clip(chord, 0.0, 1.0)) * (1.0 + 1e-9)
+    return np.concatenate([[0.0], np.cumsum(dp)]), np.concatenate([[0.0], np.cumsum(dth)])
+
+
+def _reach(geometry, tcpMg: np.ndarray) -> float:
+    """The largest distance (m) of the geometry's points from the TCP origin (inf: unknown)."""
+    if isinstance(geometry, coal.BVHModelBase):
+        V = np.asarray(geometry.vertices(), dtype=float)
+    elif isinstance(geometry, coal.ConvexBase):
+        V = np.asarray(geometry.points(), dtype=float)
+    elif isinstance(geometry, coal.Box):
+        h = np.asarray(geometry.halfSide, dtype=float)
+        V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+    else:
+        return np.inf
+    M = np.asarray(tcpMg, dtype=float)
+    return float(np.linalg.norm(V @ M[:3, :3].T + M[:3, 3], axis=1).max()) * (1.0 + 1e-9)
 
 
 _HANDS: dict[tuple, np.ndarray] = {}

@@ -76,3 +76,53 @@ def test_first_colliding_pose_of_an_approach_and_the_table(panda, scene):
     low = np.array([pose([0.5, 0.3, 0.004])])  # the finger tips in the table
     hit = hand_path_hit(scene, low, 0.08, far, 0.003, "retreat")
     assert hit is not None and "vs table" in hit.detail and hit.phase == "retreat"
+
+
+def test_leaving_out_clear_pairs_gives_the_same_answer_on_random_paths(panda):
+    """Random TCP paths (turning, descending, some into the object, a mesh pillar or the
+    table): the check that leaves out the pairs the motion cannot bring to their
+    requirement gives what the check of every pair at every pose gives, failure text
+    included; an underestimated reach (the bound made wrong) misses a collision."""
+    from regrasp_exec.grasps import hand_check
+
+    from ..collision.test_collision import _mesh_box
+
+    pillar = _mesh_box(0, [0.45, 0.15, 0.1], (0.04, 0.04, 0.2))
+    sc = build_scene(panda, 0.0, box_corners(EXT), obstacles=(pillar,))
+    rng = np.random.default_rng(11)
+    oMobj = obj_at(0.5, 0.0, 0.06)
+    hits = 0
+    for n in range(24):
+        start = rng.uniform([0.35, -0.2, 0.1], [0.6, 0.25, 0.4])
+        end = rng.uniform([0.35, -0.2, -0.01], [0.6, 0.25, 0.25])
+        turn = rng.uniform(-1.0, 1.0)
+        path = []
+        for f in np.linspace(0.0, 1.0, 40):
+            c, s_ = np.cos(turn * f), np.sin(turn * f)
+            R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
+            path.append(pose((1 - f) * start + f * end, R))
+        path = np.array(path)
+        a = hand_path_hit(sc, path, 0.08, oMobj, 0.003, "approach", skip=False)
+        b = hand_path_hit(sc, path, 0.08, oMobj, 0.003, "approach")
+        assert (a is None) == (b is None), n
+        if a is not None:
+            assert a.detail == b.detail, n
+            hits += 1
+    assert 5 <= hits <= 20  # both answers are exercised
+    # the hand turning in place beside the pillar until it reaches into it: with its reach
+    # taken ten times too small the pillar's pairs are left out too long, and the answer
+    # changes (a later sample, or none)
+    R = [np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+         @ np.diag([1.0, -1.0, -1.0]) for a in np.linspace(np.pi / 2, 0.0, 30)]
+    spun = np.array([pose([0.45, 0.08, 0.12], r) for r in R])
+    exhaustive = hand_path_hit(sc, spun, 0.08, oMobj, 0.003, "approach", skip=False)
+    assert exhaustive is not None and "obstacle0" in exhaustive.detail
+    assert hand_path_hit(sc, spun[:1], 0.08, oMobj, 0.003, "approach") is None
+    assert hand_path_hit(sc, spun, 0.08, oMobj, 0.003, "approach").detail == exhaustive.detail
+    true_reach = hand_check._reach
+    try:
+        hand_check._reach = lambda g, M: 0.1 * true_reach(g, M)
+        wrong = hand_path_hit(sc, spun, 0.08, oMobj, 0.003, "approach")
+    finally:
+        hand_check._reach = true_reach
+    assert wrong is None or wrong.detail != exhaustive.detail
