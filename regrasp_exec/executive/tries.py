@@ -294,7 +294,7 @@ class _Tries(_Ways):
                     continue
                 # a retreat runs into the next transit, which checks it joined: timed alone
                 # here only to compare (the last one is timed alone at the end)
-                alone = out[3].alone(self.robot, recheck=False) if out[3] is not None else None
+                alone = out[3].alone_durations(self.robot) if out[3] is not None else None
                 found.append((_robot_time(out, alone), k, cand, out))
                 first_ok = k if first_ok is None else first_ok
         finally:
@@ -360,6 +360,6 @@ def _covered(out) -> bool:
 
 
 def _robot_time(out, alone) -> float:
-    """Seconds of a planned group: its phases and its open and retreat timed ``alone`` (a
-    list of phases, or None)."""
-    return sum(p.duration for p in [*out[0], *(alone or ())])
+    """Seconds of a planned group: its phases and its open and retreat timed ``alone`` (their
+    durations, :meth:`transit_timing.Lead.alone_durations`, or None)."""
+    return sum([p.duration for p in out[0]] + list(alone or ()))

@@ -22,7 +22,8 @@ from .phases import (
     path_error,
 )
 
-__all__ = ["retimed_duration", "retimed_p2p", "retimed_path", "screw_breaks", "static_phase"]
+__all__ = ["retimed_duration", "retimed_p2p", "retimed_path", "screw_breaks", "static_duration",
+           "static_phase"]
 
 
 def _stops(tr) -> int:
@@ -54,12 +55,25 @@ def retimed_p2p(robot, name, gi, group, qs, opening, oMobj, clearance):
                       path_deviation=0.0)
 
 
+STATIC_DT = 0.001  # s: the samples of a static phase
+
+
+def _static_samples(grip, w0: float, w1: float) -> int:
+    return int(round(grip.move_time(w0, w1) / STATIC_DT)) + 1
+
+
+def static_duration(grip, w0: float, w1: float) -> float:
+    """The duration (s) of :func:`static_phase`'s phase from ``w0`` to ``w1``, without the
+    phase (the same float as its ``duration``)."""
+    return float((np.arange(_static_samples(grip, w0, w1)) * STATIC_DT)[-1])
+
+
 def static_phase(robot, name, gi, group, q, w0, w1, oMobj, grip):
     """The arm at rest while the fingers move from ``w0`` to ``w1`` (m), their rate at most
     ``grip.speed`` (a trapezoidal profile, :meth:`plan.GripperSpec.opening_at`), and then
     rest ``grip.settle_s``."""
-    dt = 0.001
-    n = int(round(grip.move_time(w0, w1) / dt)) + 1
+    dt = STATIC_DT
+    n = _static_samples(grip, w0, w1)
     t = np.arange(n) * dt
     return make_phase(robot, name, gi, group, t, np.tile(q, (n, 1)), grip.opening_at(w0, w1, t),
                       np.broadcast_to(oMobj, (n, 4, 4)), None, stops=0,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fingers import OPEN_FIRST_M, FingerSchedule, finger_plans, move_seconds, reachable_opening
-from .phase_timing import retimed_duration, retimed_path, static_phase
+from .phase_timing import retimed_duration, retimed_path, static_duration, static_phase
 from .phases import (
     Phase,
     clearance_reports,
@@ -135,6 +135,12 @@ class Lead:
                 retimed_path(robot, "retreat", self.gi, self.group, self.q, self.opening,
                              self.oMobj, self.clearance, self.ref, None,
                              recheck=self._recheck if recheck else None)]
+
+    def alone_durations(self, robot) -> tuple[float, float]:
+        """The durations (s) of the phases of :meth:`alone` with ``recheck`` False (the open,
+        the retreat), without building them: for robot time only."""
+        return (static_duration(robot.spec.gripper, self.width, self.opening),
+                retimed_duration(robot, self.q, self.ref))
 
     def _opening_on(self, robot) -> list[Phase] | None:
         """``[open, retreat]`` with the fingers opening on during the retreat, or None."""
