@@ -85,13 +85,15 @@ def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None, laws=None) -> li
     leaves the joint limits (a kink of the samples). Then the faster of: the piece cut at its
     corners (sharper than ``CORNER_RAD``; a stop at each) with a spline per part where that
     part's spline is fine, and the whole piece on its polyline blended within ``POLYLINE_TOL``.
-    The time laws computed to compare the two go into ``laws`` (by ``id`` of the path).
+    The time laws computed to compare the two go into ``laws`` (by ``id`` of the path, the
+    path kept with its law: a path of the option not chosen is dropped by the caller, and
+    a later path could otherwise get its id and be handed its law).
     """
     laws = {} if laws is None else laws
 
     def law(g):
-        laws[id(g)] = time_optimal(g, v, a, j, dt, torque=torque)
-        return laws[id(g)]
+        laws[id(g)] = (g, time_optimal(g, v, a, j, dt, torque=torque))
+        return laws[id(g)][1]
 
     spline = CubicPath.through(P[lo : hi + 1])
     if _spline_ok(spline, q_limits):
@@ -211,7 +213,7 @@ def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torq
     cut = sorted(c for c in cut if 0 < c < len(P) - 1)
     ends = [0, *cut, len(P) - 1]
     pieces = []  # (lo, hi, path, deviation)
-    laws = {}  # the laws _piece_paths computed, by id of their path (the pieces keep them)
+    laws = {}  # the laws _piece_paths computed: id of the path -> (path, law)
     for lo, hi in zip(ends[:-1], ends[1:]):
         pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque, laws)
     cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
@@ -223,7 +225,9 @@ def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torq
         dev = np.maximum(dev, d)
         through = isinstance(path, CubicPath) and len(path.P) == hi - lo + 1
         dev_p[lo:hi] = path.interval_deviation() if through else d
-        law = laws.get(id(path)) or time_optimal(path, v, a, j, dt, torque=torque)
+        known = laws.get(id(path))
+        law = (known[1] if known is not None and known[0] is path
+               else time_optimal(path, v, a, j, dt, torque=torque))
         if law.torque_ratio is not None:
             t_ratio = max(t_ratio, law.torque_ratio)
         q, d1, d2, d3 = path.evaluate(law.s)
