@@ -13,7 +13,6 @@ never a traceback).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
 import math
 import sys
@@ -212,8 +211,6 @@ def _print_summary(result, paths: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from .report.write import PlotPool
-
     if args.sim_friction is not None:
         if not args.simulate:
             from .exceptions import InputError
@@ -222,17 +219,14 @@ def _cmd_run(args) -> int:
         _sim_params(args)  # bad input stops the run before it is planned
     workers = _run_workers(args.workers)
 
-    # Started first: the plot workers import matplotlib while the plan is computed
-    # (none with --no-report: no plot is drawn).
-    with contextlib.nullcontext() if args.no_report else PlotPool(2) as pool:
-        from .executive import RunOptions, run_plan, write_outputs
+    from .executive import RunOptions, run_plan, write_outputs
 
-        result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
-                                                metric_solver=args.metric_solver,
-                                                workers=workers, relax=args.relax,
-                                                hand_metric=args.hand_metric), pool=pool)
-        out = args.out or Path("out") / result.plan.name
-        paths = write_outputs(result, out, pool=pool, human=not args.no_report)
+    result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
+                                            metric_solver=args.metric_solver,
+                                            workers=workers, relax=args.relax,
+                                            hand_metric=args.hand_metric))
+    out = args.out or Path("out") / result.plan.name
+    paths = write_outputs(result, out, human=not args.no_report)
     sim = None
     if args.simulate:
         sim = _simulate_run(args, result, out)

@@ -104,7 +104,6 @@ class RunResult:
     trajectory: dict | None
     stages: Stages
     timings: dict = field(default_factory=dict)
-    early_plots: tuple | None = None  # (PlotPool ticket, segments) of plots drawn during the run
 
     @property
     def exit_code(self) -> int:

@@ -46,14 +46,12 @@ def check_plan(plan: Plan | str | Path) -> Plan:
     return plan
 
 
-def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=None) -> RunResult:
+def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunResult:
     """Run the whole pipeline on a plan.
 
     Args:
         plan: A :class:`Plan` or the path of a plan YAML file.
         options: What to compute (default: everything, fast metric).
-        pool: A :class:`report.PlotPool`: the per-segment metric plots are drawn on it
-            while the robot motion is planned (:func:`write_outputs` collects them).
 
     Returns:
         The run's result; ``result.feasible`` says whether the task can be done.
@@ -71,13 +69,6 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
     plan = _as_plan(plan)
     timings["load"] = time.perf_counter() - t0
     stages = grasp_stages(plan, options, timings)
-    early = None
-    if pool is not None:
-        from ..report.data import build_artifacts
-        from ..report.write import segment_plot_calls
-
-        early_art = build_artifacts(stages, None)
-        early = (pool.submit(early_art, segment_plot_calls(early_art)), early_art.n_segments)
 
     motion = None
     searches: list[dict] = []  # the planner's searches of the approach angle as a continuum
@@ -151,7 +142,7 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         report["timings_s"]["obstacle_clearance"] = round(time.perf_counter() - t0, 4)
     artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
-    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, early)
+    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings)
 
 
 def scene_report(stages: Stages, motion) -> dict:
@@ -198,14 +189,12 @@ def object_sweep(stages: Stages):
                             points_body=stages.obj.points_body)
 
 
-def write_outputs(result: RunResult, out_dir: str | Path, pool=None,
-                  human: bool = True) -> dict[str, Path]:
+def write_outputs(result: RunResult, out_dir: str | Path, human: bool = True) -> dict[str, Path]:
     """Write report.json, the human report (Markdown, HTML, PNGs) and trajectory.npz into ``out_dir``.
 
     Args:
         result: The run.
         out_dir: Output folder (created).
-        pool: A :class:`report.PlotPool` to draw the plots in parallel (optional).
         human: Write the human report; False: report.json and trajectory.npz only (no
             plot is drawn), and the human report of an earlier run in ``out_dir`` is
             removed (it would not describe this one).
@@ -215,11 +204,7 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if human:
-        pre = None
-        if pool is not None and result.early_plots is not None:
-            ticket, n = result.early_plots
-            pre = {f"metric_seg{s}.png": png for s, png in zip(range(n), pool.collect(ticket))}
-        paths = write_reports(out, result.report, result.artifacts, pool=pool, prerendered=pre)
+        paths = write_reports(out, result.report, result.artifacts)
     else:
         paths = {"json": write_json(out, result.report)}
         for pattern in HUMAN_FILES:

@@ -12,17 +12,16 @@ turns them into files:
   figures, referenced by relative file name (the PNGs lie beside it).
 * ``report.html``: the same content in one self-contained page; the PNGs are
   embedded as base64 ``data:`` URIs, so the file can be moved or mailed alone.
-* PNGs (matplotlib, Agg canvas, no pyplot state): ``metric_seg<i>.png`` (the
+* PNGs (drawn with Pillow, :mod:`.raster`): ``metric_seg<i>.png`` (the
   normalized metric on the grip faces with the grasping region outlined),
   ``group<g>.png`` (the intersection of each grasp group with the chosen grasp)
   and ``joints.png`` (joint positions and velocities against their limits).
 
 Segment and group numbers are 0-based everywhere, as in ``report.json``.
 
-The parts live in :mod:`report_data` (:class:`RunArtifacts`, :func:`json_safe`),
-:mod:`report_plots` (the figures), :mod:`report_pool` (:class:`PlotPool`) and
-:mod:`report_render` (Markdown and HTML); this module writes the files and
-re-exports the public names.
+The parts live in :mod:`.data` (:class:`RunArtifacts`, :func:`json_safe`),
+:mod:`.plots` (the figures, on :mod:`.raster`'s canvas) and :mod:`.render` (Markdown and
+HTML); this module writes the files and re-exports the public names.
 """
 
 from __future__ import annotations
@@ -42,38 +41,22 @@ from .plots import (
     plot_segment_metric,
     plot_segmentation,
 )
-from .pool import PlotPool, draw_call
 from .render import render_html, render_md, report_blocks
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["GROUP_COLORS", "REGION_COLOR", "PlotPool", "RunArtifacts", "add_section",
+__all__ = ["GROUP_COLORS", "REGION_COLOR", "RunArtifacts", "add_section",
            "add_simulation_section", "json_safe", "plot_group", "plot_joints", "plot_segment_metric", "plot_segmentation",
-           "segment_plot_calls", "write_json", "write_reports", "HUMAN_FILES"]
+           "write_json", "write_reports", "HUMAN_FILES"]
 
 
-def _target(call: tuple[str, tuple]) -> Path:
-    """The PNG file of a plot call (``plot_joints`` takes it first, the others second)."""
-    name, args = call
-    return Path(args[0] if name == "plot_joints" else args[1])
-
-
-def segment_plot_calls(art: RunArtifacts) -> list[tuple[str, tuple]]:
-    """The per-segment metric plots, as PNG bytes: they need only the grasp stages, so a
-    :class:`PlotPool` can draw them while the robot motion is planned."""
-    return [("plot_segment_metric", (s, None)) for s in range(art.n_segments)]
-
-
-def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None,
-                  pool: PlotPool | None = None, prerendered: dict | None = None) -> dict[str, Path]:
+def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None) -> dict[str, Path]:
     """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
 
     Args:
         out_dir: Output folder (created).
         report: The report dict (DESIGN.md section 7 keys; more are kept as they are).
         artifacts: The arrays for the plots; None writes the text reports only.
-        pool: Worker processes that draw the plots in parallel (same files as without).
-        prerendered: PNG bytes by file name (e.g. from :func:`segment_plot_calls` drawn early).
 
     Returns:
         Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
@@ -83,48 +66,33 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
     figures: list[tuple[str, Path]] = []
-    ticket = None
     if artifacts is not None:
         art = artifacts
         gam = report.get("gamma") or []
-        jobs: list[tuple[str, str, tuple]] = []  # (file key, caption, (plot function, args))
         for g in range(len(art.groups)):
-            jobs.append((f"group_{g}", f"Grasp {g}: intersection of the regions of segments "
-                         f"{list(art.groups[g])}",
-                         ("plot_group", (g, out / f"group{g}.png", gam[g] if g < len(gam) else None))))
+            files[f"group_{g}"] = plot_group(art, g, out / f"group{g}.png",
+                                             gam[g] if g < len(gam) else None)
+            figures.append((f"Grasp {g}: intersection of the regions of segments "
+                            f"{list(art.groups[g])}", files[f"group_{g}"]))
         for s in range(art.n_segments):
-            jobs.append((f"metric_{s}", f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
-                         "and grasping region",
-                         ("plot_segment_metric", (s, out / f"metric_seg{s}.png"))))
+            files[f"metric_{s}"] = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
+            figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
+                            "and grasping region", files[f"metric_{s}"]))
         seg = (report.get("object") or {}).get("segmentation") or {}
         if seg.get("clusters"):
-            jobs.append(("segmentation", "The object cut out of the raw scene: its points "
-                         "against the table and the other clusters (object.segmentation)",
-                         ("plot_segmentation", (seg, out / "segmentation.png"))))
+            files["segmentation"] = plot_segmentation(art, seg, out / "segmentation.png")
+            figures.append(("The object cut out of the raw scene: its points against the "
+                            "table and the other clusters (object.segmentation)",
+                            files["segmentation"]))
         if art.trajectory is not None:
-            # two figures, so that two plot workers draw them at the same time
             names = getattr(art.robot_spec, "arm_joints", None)
-            jobs.append(("joints", "Joint positions against their limits",
-                         ("plot_joints", (out / "joints.png", names, "position"))))
-            jobs.append(("joints_velocity", "Joint velocities against their limits",
-                         ("plot_joints", (out / "joints_velocity.png", names, "velocity"))))
-        pre = prerendered or {}
-        todo = [call for _, _, call in jobs if _target(call).name not in pre]
-        if pool is not None:
-            ticket = pool.submit(art, todo)  # drawn while report.json is written
-        else:
-            for call in todo:
-                draw_call(art, call)
-        for key, caption, call in jobs:
-            target = _target(call)
-            if target.name in pre:
-                target.write_bytes(pre[target.name])
-            files[key] = target
-            figures.append((caption, target))
+            files["joints"] = plot_joints(art, out / "joints.png", names, "position")
+            figures.append(("Joint positions against their limits", files["joints"]))
+            files["joints_velocity"] = plot_joints(art, out / "joints_velocity.png", names,
+                                                   "velocity")
+            figures.append(("Joint velocities against their limits", files["joints_velocity"]))
     safe = json_safe(report)
     files["json"] = _dump_json(out, safe)
-    if ticket is not None:
-        pool.collect(ticket)
     blocks = report_blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)
     files["md"] = out / "report.md"
     files["md"].write_text(render_md(blocks))
