@@ -129,8 +129,7 @@ def tick_labels(ticks: np.ndarray) -> list[str]:
 
 def hatch_mask(height: int, width: int, spacing: int, thickness: int) -> np.ndarray:
     """A (height, width) boolean mask of diagonal lines rising to the right (``///``)."""
-    yy, xx = np.mgrid[0:height, 0:width]
-    return ((xx + yy) % max(1, spacing)) < thickness
+    return ((np.arange(width)[None, :] + np.arange(height)[:, None]) % max(1, spacing)) < thickness
 
 
 class Canvas:
@@ -277,6 +276,8 @@ class Canvas:
         stretched over the box, are True."""
         from PIL import Image
 
+        if not np.any(mask):
+            return
         x0, y0, x1, y1 = (round(v * SUPERSAMPLE) for v in box)
         size = (max(1, x1 - x0), max(1, y1 - y0))
         where = np.asarray(Image.fromarray(np.asarray(mask, dtype=np.uint8) * 255, "L").resize(
