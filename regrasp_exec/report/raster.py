@@ -199,7 +199,7 @@ class Canvas:
         w = max(1, round(width * SUPERSAMPLE))
         fill = rgb(color)
         if dash is None:
-            self.draw.line([tuple(p) for p in pts], fill=fill, width=w,
+            self.draw.line(pts.ravel().tolist(), fill=fill, width=w,
                            joint="curve" if len(pts) > 2 else None)
             return
         on, off = (max(1.0, d * SUPERSAMPLE) for d in dash)
