@@ -180,7 +180,9 @@ class _GroupLoop(_Tries):
             release = not last or unrest(group[-1]) is None
             can_split = any(unrest(group[k]) is None for k in range(len(group) - 1))
             tries = self._grasps_to_try(group, opts, release, can_split)
+            self.next_screen = self._next_group(queue, unrest, options_cache)
             found, failures = self._compare_grasps(gi, group, tries, q_cur, release, lead, last)
+            self.next_screen = None
             if not found and not can_split and opts:
                 rescue = self._rescue_tries(group, opts, release, tries)
                 found, more = self._compare_grasps(gi, group, rescue, q_cur, release, lead,
@@ -265,6 +267,7 @@ class _GroupLoop(_Tries):
             self.failure = (_most_common(failures) if failures else
                             MotionFailure("grasp", "no_grasp", group, detail=evidence))
             break
+        self._prefetched_screen(None, False)  # a screen prefetched for no group: stopped
         feasible = reason is None
         if feasible and lead is not None:
             phases.extend(lead.alone(self.robot))  # the last open and retreat: nothing follows
@@ -275,6 +278,25 @@ class _GroupLoop(_Tries):
                             merges=tuple(merges), inserted=tuple(self.inserted),
                             compared=tuple(compared), weak_grasps=tuple(weak_grasps),
                             other_ways=tuple(self.other_ways))
+
+    def _next_group(self, queue, unrest, options_cache):
+        """``(group, release, options)`` of the group the loop takes next should the current
+        one work (:meth:`tries._Tries._prefetch_screen` screens it meanwhile), or None where
+        that is not known yet (it would be merged with the one after it) or there is none."""
+        from ..metric.regions import group_cells
+
+        if not queue or (len(queue) > 1 and unrest(queue[0][-1]) is not None):
+            return None
+        nxt = queue[0]
+        release = len(queue) > 1 or unrest(nxt[-1]) is None
+        cached = options_cache.get(nxt)
+
+        def options():
+            if cached is not None:
+                return cached
+            return self._group_grasps(nxt, group_cells(self.regions, nxt, self.mask))
+
+        return nxt, release, options
 
     def _put_down_inside(self, group, unrest):
         """``(k, (place, lift))``: the put-down and re-lift inserted after ``group[k]``, the

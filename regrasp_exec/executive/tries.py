@@ -39,17 +39,10 @@ class _Tries(_Ways):
         time, until ``enough`` of them pass (a grasp's screen does not depend on the others
         screened with it): the passed ones are then the first ``enough`` of the whole
         screen's, and those not screened come after them."""
-        from ..grasps.grasp_screen import screen_grasps
         from .forked import Forked, can_fork
 
         def screen(part: list) -> tuple[list, list, list]:
-            """Indices in ``part`` of the grasps that pass, their hints and their ways."""
-            res = screen_grasps(self.robot, self.segs, group, part, self.q_home,
-                                self.stages.obj.table_height,
-                                self.stages.plan.robot.clearance_margin, release=release,
-                                strong=strong, obstacles=self.scene.obstacles)
-            index = {id(g): i for i, g in enumerate(part)}
-            return [index[id(g)] for g in res.passed], list(res.hints), list(res.ways)
+            return self._screen_part(group, part, release, strong)
 
         def split(part: list) -> tuple[list, list, list]:
             # Each grasp's screen is independent of the others in the batch: with 2 workers
@@ -71,10 +64,16 @@ class _Tries(_Ways):
             return passed, hints, ways
 
         grasps = list(grasps)
+        early = self._prefetched_screen(group, release) if enough is not None and not strong \
+            else self._prefetched_screen(None, release)
         passed, hints, ways = [], [], []
         done, size = 0, len(grasps) if enough is None else SCREEN_CHUNK
         while done < len(grasps) and (enough is None or len(passed) < enough):
-            p, h, w = split(grasps[done:done + size])
+            chunk = grasps[done:done + size]
+            if done == 0 and early is not None and early[0] == [_grasp_key(g) for g in chunk]:
+                p, h, w = early[1]  # screened in a child while the last group was tried
+            else:
+                p, h, w = split(chunk)
             passed += [done + i for i in p]
             hints += h
             ways += w
@@ -86,6 +85,55 @@ class _Tries(_Ways):
                               "reachable": len(passed), "strong": strong})
         keep = set(passed)
         return [grasps[i] for i in passed] + [g for i, g in enumerate(grasps) if i not in keep]
+
+    def _screen_part(self, group, part: list, release: bool, strong: bool
+                     ) -> tuple[list, list, list]:
+        """:func:`grasp_screen.screen_grasps` of the grasps ``part``: the indices in ``part``
+        of those that pass, their hints and their ways."""
+        from ..grasps.grasp_screen import screen_grasps
+
+        res = screen_grasps(self.robot, self.segs, group, part, self.q_home,
+                            self.stages.obj.table_height,
+                            self.stages.plan.robot.clearance_margin, release=release,
+                            strong=strong, obstacles=self.scene.obstacles)
+        index = {id(g): i for i, g in enumerate(part)}
+        return [index[id(g)] for g in res.passed], list(res.hints), list(res.ways)
+
+    # -- the next group's screen, while a try runs alone ----------------------
+    def _prefetch_screen(self) -> None:
+        """Start the reach screen of the next group's first :data:`SCREEN_CHUNK` grasps
+        (``self.next_screen``: ``(group, release, options)``, set by the group loop when the
+        next group is known should this one work) in a forked child, once: called where a
+        try runs with no forked try beside it, so the second core would be idle. The screen
+        depends on the grasps, the robot and the scene only (not on this group's outcome);
+        :meth:`_screen` takes the result if it screens that group's same first grasps."""
+        from .forked import Forked, can_fork
+
+        nxt = getattr(self, "next_screen", None)
+        if nxt is None or self.options.workers < 2 or not can_fork():
+            return
+        self.next_screen = None
+        group, release, options = nxt
+
+        def job():
+            part = self._ordered(group, options())[:SCREEN_CHUNK]
+            return [_grasp_key(g) for g in part], self._screen_part(group, part, release, False)
+
+        self.prefetched = (group, release, Forked(job))
+
+    def _prefetched_screen(self, group, release: bool):
+        """The prefetched screen (:meth:`_prefetch_screen`) of ``group``: ``(grasp keys,
+        (passed, hints, ways))``, or None (none, another group's or a failed child's: then
+        it is stopped)."""
+        pre, self.prefetched = getattr(self, "prefetched", None), None
+        if pre is None:
+            return None
+        g, rel, job = pre
+        if g != group or rel != release:
+            job.cancel()
+            return None
+        ok, value = job.result()
+        return value if ok else None
 
     def _ordered(self, group, opts) -> list:
         """The group's grasps ordered for the robot (:func:`grasp_order.order_for_robot`),
@@ -282,6 +330,8 @@ class _Tries(_Ways):
                         ahead[k + 1] = self._speculate(
                             lambda c=tries[k + 1]: self.try_grasp(gi, group, c, q_cur,
                                                                   release=release, lead=lead))
+                    else:  # no try beside this one: the next group's screen instead
+                        self._prefetch_screen()
                     out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
                 if (isinstance(out, MotionFailure) and out.phase in ("approach", "retreat")
                         and first_ok is None):  # once a grasp works, the others only compete

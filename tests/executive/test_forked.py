@@ -76,3 +76,25 @@ def test_two_workers_plan_the_same_motion(monkeypatch):
     assert one.trajectory.keys() == two.trajectory.keys()
     for key in one.trajectory:
         np.testing.assert_array_equal(one.trajectory[key], two.trajectory[key])
+
+
+def test_the_next_groups_screen_from_a_child_is_the_screen(monkeypatch):
+    """cheezit_pivot3's second group is screened in a child while the first group's last
+    compared try runs alone (tries._Tries._prefetch_screen): that screen is taken, and the
+    run is the one-worker run bit for bit."""
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    used = []
+    orig = groups_mod._GroupLoop._prefetched_screen
+
+    def spy(self, group, release):
+        out = orig(self, group, release)
+        used.append((group, out is not None))
+        return out
+
+    monkeypatch.setattr(groups_mod._GroupLoop, "_prefetched_screen", spy)
+    two = run_plan(plan, RunOptions(workers=2))
+    assert any(ok for _, ok in used)
+    one = run_plan(plan, RunOptions(workers=1))
+    assert _without_timings(one.report) == _without_timings(two.report)
+    for key in one.trajectory:
+        np.testing.assert_array_equal(one.trajectory[key], two.trajectory[key])
