@@ -67,6 +67,10 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.transit_methods: list[str] = []
         self.seed_uses = 0  # transits whose plan depended on the seed (len(self.attempts))
         self.forked_tries = [0, 0]  # tries computed in a forked child: used, computed again
+        # the next group's screen, started in a child while a try runs alone
+        # (tries._Tries._prefetch_screen): what to screen, and the job once started
+        self.next_screen = None
+        self.prefetched = None
         self._token = register(self)  # for the checks a forked try sends back
         self.failure = None  # the evidence of an infeasible motion
         # segment -> grasps that follow it pointwise, found by the certificate check: tried

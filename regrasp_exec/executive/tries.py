@@ -109,7 +109,7 @@ class _Tries(_Ways):
         :meth:`_screen` takes the result if it screens that group's same first grasps."""
         from .forked import Forked, can_fork
 
-        nxt = getattr(self, "next_screen", None)
+        nxt = self.next_screen
         if nxt is None or self.options.workers < 2 or not can_fork():
             return
         self.next_screen = None
@@ -125,7 +125,7 @@ class _Tries(_Ways):
         """The prefetched screen (:meth:`_prefetch_screen`) of ``group``: ``(grasp keys,
         (passed, hints, ways))``, or None (none, another group's or a failed child's: then
         it is stopped)."""
-        pre, self.prefetched = getattr(self, "prefetched", None), None
+        pre, self.prefetched = self.prefetched, None
         if pre is None:
             return None
         g, rel, job = pre
