@@ -200,11 +200,14 @@ def write_outputs(result: RunResult, out_dir: str | Path, human: bool = True) ->
             removed (it would not describe this one).
     """
     from ..report.write import HUMAN_FILES, write_json, write_reports
+    from .forked import Forked, can_fork
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if human:
-        paths = write_reports(out, result.report, result.artifacts)
+        # the joint plots drawn in a forked child meanwhile: the planner's cores are free now
+        paths = write_reports(out, result.report, result.artifacts,
+                              fork=Forked if can_fork() else None)
     else:
         paths = {"json": write_json(out, result.report)}
         for pattern in HUMAN_FILES:

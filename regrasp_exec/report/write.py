@@ -50,13 +50,19 @@ __all__ = ["GROUP_COLORS", "REGION_COLOR", "RunArtifacts", "add_section",
            "write_json", "write_reports", "HUMAN_FILES"]
 
 
-def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None) -> dict[str, Path]:
+def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None,
+                  fork=None) -> dict[str, Path]:
     """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
 
     Args:
         out_dir: Output folder (created).
         report: The report dict (DESIGN.md section 7 keys; more are kept as they are).
         artifacts: The arrays for the plots; None writes the text reports only.
+        fork: Runs a call in another process: ``fork(fn)`` starts ``fn()`` and returns a
+            job whose ``result()`` waits for it and gives ``(True, value)``, or ``(False,
+            None)`` when it failed (``executive.forked.Forked``). The joint plots are then
+            drawn there while this process draws the others (the same files; when the job
+            failed, they are drawn here, where an error is raised).
 
     Returns:
         Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
@@ -66,8 +72,19 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
     figures: list[tuple[str, Path]] = []
+    joints, job = [], None
     if artifacts is not None:
         art = artifacts
+        if art.trajectory is not None:
+            names = getattr(art.robot_spec, "arm_joints", None)
+            joints = [("joints", "Joint positions against their limits", "position"),
+                      ("joints_velocity", "Joint velocities against their limits", "velocity")]
+
+            def draw_joints():
+                for key, _, quantity in joints:
+                    plot_joints(art, out / f"{key}.png", names, quantity)
+
+            job = fork(draw_joints) if fork is not None else None
         gam = report.get("gamma") or []
         for g in range(len(art.groups)):
             files[f"group_{g}"] = plot_group(art, g, out / f"group{g}.png",
@@ -84,13 +101,11 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
             figures.append(("The object cut out of the raw scene: its points against the "
                             "table and the other clusters (object.segmentation)",
                             files["segmentation"]))
-        if art.trajectory is not None:
-            names = getattr(art.robot_spec, "arm_joints", None)
-            files["joints"] = plot_joints(art, out / "joints.png", names, "position")
-            figures.append(("Joint positions against their limits", files["joints"]))
-            files["joints_velocity"] = plot_joints(art, out / "joints_velocity.png", names,
-                                                   "velocity")
-            figures.append(("Joint velocities against their limits", files["joints_velocity"]))
+        if joints and (job is None or not job.result()[0]):
+            draw_joints()
+        for key, caption, _ in joints:
+            files[key] = out / f"{key}.png"
+            figures.append((caption, files[key]))
     safe = json_safe(report)
     files["json"] = _dump_json(out, safe)
     blocks = report_blocks(safe, artifacts if artifacts is not None else _EMPTY, figures)

@@ -422,3 +422,29 @@ def test_real_runs_differ(real_runs):
         a, b = _png(fa[key]), _png(fb[key])
         assert a.shape != b.shape or np.abs(a - b).mean() > 0.005, key
     assert fa["json"].read_text() != fb["json"].read_text()
+
+
+def test_joint_plots_drawn_in_another_process_are_the_same(tmp_path, run_motion):
+    from regrasp_exec.executive.forked import Forked, can_fork
+
+    report, art = run_motion
+    here = write_reports(tmp_path / "here", report, art)
+    calls = []
+
+    class Failed:  # a process that gave nothing: the plots are drawn here instead
+        def result(self):
+            return False, None
+
+    def failing(fn):
+        calls.append(fn)
+        return Failed()
+
+    again = write_reports(tmp_path / "again", report, art, fork=failing)
+    assert len(calls) == 1
+    runs = [again]
+    if can_fork():
+        runs.append(write_reports(tmp_path / "forked", report, art, fork=Forked))
+    for files in runs:
+        assert files.keys() == here.keys()
+        for key in ("joints", "joints_velocity", "html"):
+            assert files[key].read_bytes() == here[key].read_bytes(), key
