@@ -49,7 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--metric-solver", default="fast", choices=["fast", "ipopt", "cvxpy"],
                    help="grasp metric solver (default fast; ipopt is the CasADi reference)")
     r.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes that try a group's grasps (default: 2 on a machine with 2 "
+                   help="processes that try a group's grasps (default: 3 on a machine with 2 "
                         "or more cores, else 1; the motion is the same for any number)")
     r.add_argument("--hand-metric", action="store_true",
                    help="rank the grasps with the Franka Hand's pads (gripper.pad_*, grasp_force) in the "
@@ -235,12 +235,13 @@ def _cmd_run(args) -> int:
 
 
 def _run_workers(n: int | None) -> int:
-    """``regrasp run --workers``: the given number (at least 1), else 2 when the machine has
-    2 or more cores."""
+    """``regrasp run --workers``: the given number (at least 1), else 3 when the machine has
+    2 or more cores (the last group's three compared tries at once: on two cores they end
+    sooner than two, then one alone), else 1."""
     import os
 
     if n is None:
-        return 2 if (os.cpu_count() or 1) >= 2 else 1
+        return 3 if (os.cpu_count() or 1) >= 2 else 1
     if n < 1:
         from .exceptions import InputError
 

@@ -30,7 +30,8 @@ class RunOptions:
         last_grasp_choices, last_choice_tries: The same for the last group, whose choice
             no later group depends on (the fastest of more choices is then the fastest).
         workers: Processes that try a group's grasps (1: one after the other; 2: the next
-            try is computed in a forked child meanwhile, see :mod:`.forked`). The motion
+            try is computed in a forked child meanwhile, see :mod:`.forked`; 3 or more: also
+            the tries after it that the comparison makes whatever the outcomes). The motion
             is the same for any number.
         relax: Relax each grasp's joint path (approach, carry, retreat) along the arm's
             self-motion toward the shortest one (:mod:`regrasp_exec.motion.relax`) and plan that

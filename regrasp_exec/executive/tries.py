@@ -327,9 +327,17 @@ class _Tries(_Ways):
                     ends = first_ok is not None and (len(found) + 1 >= choices
                                                      or k + 1 - first_ok > more)
                     if k + 1 < len(tries) and not ends:
-                        ahead[k + 1] = self._speculate(
-                            lambda c=tries[k + 1]: self.try_grasp(gi, group, c, q_cur,
-                                                                  release=release, lead=lead))
+                        # and, with more workers, the tries after it that the comparison
+                        # makes whatever the outcomes (the last group's three choices)
+                        for j in [k + 1] + [j for j in range(k + 2, min(len(tries),
+                                                                        k + o.workers))
+                                            if _certain(j, k, len(found), first_ok, choices,
+                                                        more)]:
+                            if j not in ahead:
+                                ahead[j] = self._speculate(
+                                    lambda c=tries[j]: self.try_grasp(gi, group, c, q_cur,
+                                                                      release=release,
+                                                                      lead=lead))
                     else:  # no try beside this one: the next group's screen instead
                         self._prefetch_screen()
                     out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
@@ -390,6 +398,16 @@ class _Tries(_Ways):
                 return out
         self.forked_tries[1] += 1
         return None
+
+def _certain(j: int, k: int, n_found: int, first_ok: int | None, choices: int, more: int
+             ) -> bool:
+    """Whether :meth:`_Tries._compare_grasps`, about to make try ``k`` with ``n_found``
+    grasps found, makes try ``j`` > ``k`` whatever tries ``k .. j-1`` give: even if all of
+    them work, fewer than ``choices`` are found and ``j`` is within ``more`` tries of the
+    first that worked."""
+    first = k if first_ok is None else first_ok
+    return n_found + (j - k) < choices and j - first <= more
+
 
 def _largest_step(q_along: np.ndarray) -> float:
     """The largest change of any joint between consecutive samples of a grasp's solutions

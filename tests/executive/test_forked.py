@@ -98,3 +98,31 @@ def test_the_next_groups_screen_from_a_child_is_the_screen(monkeypatch):
     assert _without_timings(one.report) == _without_timings(two.report)
     for key in one.trajectory:
         np.testing.assert_array_equal(one.trajectory[key], two.trajectory[key])
+
+
+def test_three_workers_fork_the_tries_certain_to_be_made(monkeypatch):
+    """With 3 workers cheezit_pivot3's last group forks its second and third compared tries
+    at once (the comparison makes both whatever the first gives); the motion is the
+    one-worker motion bit for bit."""
+    from regrasp_exec.executive import tries as tries_mod
+
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    counts = []
+    orig_taken = groups_mod._GroupLoop._taken
+
+    def taken(self, ahead, k):
+        counts.append(len(ahead))
+        return orig_taken(self, ahead, k)
+
+    monkeypatch.setattr(groups_mod._GroupLoop, "_taken", taken)
+    three = run_plan(plan, RunOptions(workers=3))
+    assert max(counts) >= 2  # two tries in children at once
+    one = run_plan(plan, RunOptions(workers=1))
+    assert _without_timings(one.report) == _without_timings(three.report)
+    for key in one.trajectory:
+        np.testing.assert_array_equal(one.trajectory[key], three.trajectory[key])
+    # the rule: with 3 choices to find, tries k+1 and k+2 are made whatever try k gives
+    assert tries_mod._certain(2, 0, 0, None, 3, 2)
+    assert not tries_mod._certain(2, 0, 0, None, 2, 2)  # try 0 and 1 working would end it
+    assert not tries_mod._certain(3, 0, 0, None, 3, 2)
+    assert not tries_mod._certain(4, 2, 0, 0, 5, 2)  # beyond `more` tries of the first that worked
