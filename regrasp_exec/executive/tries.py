@@ -399,6 +399,7 @@ class _Tries(_Ways):
         self.forked_tries[1] += 1
         return None
 
+
 def _certain(j: int, k: int, n_found: int, first_ok: int | None, choices: int, more: int
              ) -> bool:
     """Whether :meth:`_Tries._compare_grasps`, about to make try ``k`` with ``n_found``

@@ -85,24 +85,14 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
                     plot_joints(art, out / f"{key}.png", names, quantity)
 
             job = fork(draw_joints) if fork is not None else None
-        gam = report.get("gamma") or []
-        for g in range(len(art.groups)):
-            files[f"group_{g}"] = plot_group(art, g, out / f"group{g}.png",
-                                             gam[g] if g < len(gam) else None)
-            figures.append((f"Grasp {g}: intersection of the regions of segments "
-                            f"{list(art.groups[g])}", files[f"group_{g}"]))
-        for s in range(art.n_segments):
-            files[f"metric_{s}"] = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
-            figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
-                            "and grasping region", files[f"metric_{s}"]))
-        seg = (report.get("object") or {}).get("segmentation") or {}
-        if seg.get("clusters"):
-            files["segmentation"] = plot_segmentation(art, seg, out / "segmentation.png")
-            figures.append(("The object cut out of the raw scene: its points against the "
-                            "table and the other clusters (object.segmentation)",
-                            files["segmentation"]))
+        try:
+            _draw_others(art, report, out, files, figures)
+        except BaseException:
+            if job is not None:
+                job.cancel()
+            raise
         if joints and (job is None or not job.result()[0]):
-            draw_joints()
+            draw_joints()  # here (again, when the other process gave nothing)
         for key, caption, _ in joints:
             files[key] = out / f"{key}.png"
             figures.append((caption, files[key]))
@@ -115,6 +105,26 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     files["html"].write_text(render_html(blocks))
     logger.info("wrote %d report files into %s", len(files), out)
     return files
+
+
+def _draw_others(art: RunArtifacts, report: dict, out: Path, files: dict, figures: list) -> None:
+    """The group, metric and segmentation plots of :func:`write_reports` (in its order)."""
+    gam = report.get("gamma") or []
+    for g in range(len(art.groups)):
+        files[f"group_{g}"] = plot_group(art, g, out / f"group{g}.png",
+                                         gam[g] if g < len(gam) else None)
+        figures.append((f"Grasp {g}: intersection of the regions of segments "
+                        f"{list(art.groups[g])}", files[f"group_{g}"]))
+    for s in range(art.n_segments):
+        files[f"metric_{s}"] = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
+        figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
+                        "and grasping region", files[f"metric_{s}"]))
+    seg = (report.get("object") or {}).get("segmentation") or {}
+    if seg.get("clusters"):
+        files["segmentation"] = plot_segmentation(art, seg, out / "segmentation.png")
+        figures.append(("The object cut out of the raw scene: its points against the "
+                        "table and the other clusters (object.segmentation)",
+                        files["segmentation"]))
 
 
 def write_json(out_dir: str | Path, report: dict) -> Path:
