@@ -224,7 +224,8 @@ def _cmd_run(args) -> int:
     result = run_plan(args.plan, RunOptions(motion=not args.no_motion,
                                             metric_solver=args.metric_solver,
                                             workers=workers, relax=args.relax,
-                                            hand_metric=args.hand_metric))
+                                            hand_metric=args.hand_metric),
+                      early_figures=not args.no_report)
     out = args.out or Path("out") / result.plan.name
     paths = write_outputs(result, out, human=not args.no_report)
     sim = None

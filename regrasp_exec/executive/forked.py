@@ -20,7 +20,7 @@ import signal
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["Forked", "can_fork", "cancel_jobs"]
+__all__ = ["Forked", "OnIdle", "can_fork", "cancel_jobs"]
 
 
 def can_fork() -> bool:
@@ -87,3 +87,28 @@ class Forked:
             pass
         os.close(self._fd)
         os.waitpid(self._pid, 0)
+
+
+class OnIdle:
+    """A call to make in a forked child once a core is idle: :meth:`start` forks it (the
+    first call only), :meth:`result` takes its result later, ``(False, None)`` when it was
+    never started or gave nothing.
+
+    Args:
+        fn: A call without arguments whose result pickles.
+    """
+
+    def __init__(self, fn: Callable[[], Any]):
+        self._fn = fn
+        self._job: Forked | None = None
+
+    @property
+    def started(self) -> bool:
+        return self._job is not None
+
+    def start(self) -> None:
+        if self._job is None and can_fork():
+            self._job = Forked(self._fn)
+
+    def result(self) -> tuple[bool, Any]:
+        return (False, None) if self._job is None else self._job.result()

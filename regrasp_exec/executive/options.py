@@ -105,6 +105,9 @@ class RunResult:
     trajectory: dict | None
     stages: Stages
     timings: dict = field(default_factory=dict)
+    #: the report's metric figures drawn during the run (``run_plan(early_figures=True)``):
+    #: PNG bytes by file name, or None
+    early_figures: dict | None = None
 
     @property
     def exit_code(self) -> int:

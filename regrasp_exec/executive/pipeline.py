@@ -46,12 +46,17 @@ def check_plan(plan: Plan | str | Path) -> Plan:
     return plan
 
 
-def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunResult:
+def run_plan(plan: Plan | str | Path, options: RunOptions | None = None,
+             early_figures: bool = False) -> RunResult:
     """Run the whole pipeline on a plan.
 
     Args:
         plan: A :class:`Plan` or the path of a plan YAML file.
         options: What to compute (default: everything, fast metric).
+        early_figures: Draw the report's metric figures in a forked child where a grasp try
+            of the motion runs alone (a core is idle there; ``options.workers`` >= 2):
+            ``result.early_figures``, which :func:`write_outputs` writes instead of drawing
+            them again (when the run's metric and regions are the ones drawn).
 
     Returns:
         The run's result; ``result.feasible`` says whether the task can be done.
@@ -69,6 +74,7 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunR
     plan = _as_plan(plan)
     timings["load"] = time.perf_counter() - t0
     stages = grasp_stages(plan, options, timings)
+    early = _early_figures(stages) if early_figures and options.workers > 1 else None
 
     motion = None
     searches: list[dict] = []  # the planner's searches of the approach angle as a continuum
@@ -83,7 +89,8 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunR
             certificate = sweep.text
     if options.motion and stages.partition.feasible and sweep is None:
         t0 = time.perf_counter()
-        motion = plan_motion(stages, options, searches=searches)
+        motion = plan_motion(stages, options, searches=searches,
+                             idle=early[0] if early is not None else None)
         # no cell of a failed segment's region follows it: cells of lower positive metric
         # that do, once more (executive/widen.py); at most once per segment
         for _ in stages.segments:
@@ -142,7 +149,28 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None) -> RunR
         report["timings_s"]["obstacle_clearance"] = round(time.perf_counter() - t0, 4)
     artifacts = build_artifacts(stages, motion)
     trajectory = motion.trajectory if motion is not None and motion.feasible else None
-    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings)
+    figures = None
+    if early is not None:
+        from ..report.plots import same_metric_figure
+
+        job, drawn = early
+        ok, pngs = job.result()
+        if ok and all(same_metric_figure(drawn, artifacts, s) for s in range(len(pngs))):
+            figures = {f"metric_seg{s}.png": png for s, png in enumerate(pngs)}
+    return RunResult(plan, report, artifacts, feasible, trajectory, stages, timings, figures)
+
+
+def _early_figures(stages: Stages):
+    """``(OnIdle job, the artifacts it draws)``: the report's metric figures of the grasp
+    stages (PNG bytes per segment), drawn in a child once a core is idle."""
+    from ..report.data import build_artifacts
+    from ..report.plots import plot_segment_metric
+    from .forked import OnIdle, can_fork
+
+    if not can_fork():
+        return None
+    art = build_artifacts(stages, None)
+    return OnIdle(lambda: [plot_segment_metric(art, s, None) for s in range(art.n_segments)]), art
 
 
 def scene_report(stages: Stages, motion) -> dict:
@@ -207,7 +235,8 @@ def write_outputs(result: RunResult, out_dir: str | Path, human: bool = True) ->
     if human:
         # the joint plots drawn in a forked child meanwhile: the planner's cores are free now
         paths = write_reports(out, result.report, result.artifacts,
-                              fork=Forked if can_fork() else None)
+                              fork=Forked if can_fork() else None,
+                              prerendered=result.early_figures)
     else:
         paths = {"json": write_json(out, result.report)}
         for pattern in HUMAN_FILES:
@@ -224,16 +253,17 @@ def write_outputs(result: RunResult, out_dir: str | Path, human: bool = True) ->
 
 
 def plan_motion(stages: Stages, options: RunOptions, leads: dict | None = None,
-                searches: list | None = None, beyond_regions: bool = False):
+                searches: list | None = None, beyond_regions: bool = False, idle=None):
     """Plan the robot motion of every grasp group (DESIGN.md section 6).
 
     ``leads``: segment -> grasps that follow it pointwise (the certificate check's), tried
     among a group's followers; ``searches`` (a list) gets the record of every search of the
     approach angle as a continuum the planner made (:meth:`tries._Tries._free_angle_tries`);
     ``beyond_regions``: that search also on the cells of positive metric outside the
-    regions when the group's own give too few grasps.
+    regions when the group's own give too few grasps; ``idle``: a :class:`forked.OnIdle`
+    started where a try runs alone.
     """
-    planner = _MotionPlanner(stages, options, leads, beyond_regions)
+    planner = _MotionPlanner(stages, options, leads, beyond_regions, idle)
     out = planner.run()
     if searches is not None:
         searches.extend(planner.free_angle_searches)

@@ -23,7 +23,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
     def __init__(self, stages: Stages, options: RunOptions, leads: dict | None = None,
-                 beyond_regions: bool = False):
+                 beyond_regions: bool = False, idle=None):
         from ..collision.check import build_scene
         from ..kinematics.robots import load_robot
 
@@ -71,6 +71,9 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         # (tries._Tries._prefetch_screen): what to screen, and the job once started
         self.next_screen = None
         self.prefetched = None
+        # work of the run's (an :class:`forked.OnIdle`, e.g. the report's metric figures)
+        # started where a try runs alone
+        self.idle = idle
         self._token = register(self)  # for the checks a forked try sends back
         self.failure = None  # the evidence of an infeasible motion
         # segment -> grasps that follow it pointwise, found by the certificate check: tried

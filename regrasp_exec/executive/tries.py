@@ -100,6 +100,14 @@ class _Tries(_Ways):
         return [index[id(g)] for g in res.passed], list(res.hints), list(res.ways)
 
     # -- the next group's screen, while a try runs alone ----------------------
+    def _use_idle_core(self) -> None:
+        """Where a try runs with no forked try beside it: the next group's screen
+        (:meth:`_prefetch_screen`) and the run's own idle work (``self.idle``, once) in
+        forked children."""
+        self._prefetch_screen()
+        if self.idle is not None and self.options.workers > 1:
+            self.idle.start()
+
     def _prefetch_screen(self) -> None:
         """Start the reach screen of the next group's first :data:`SCREEN_CHUNK` grasps
         (``self.next_screen``: ``(group, release, options)``, set by the group loop when the
@@ -339,7 +347,7 @@ class _Tries(_Ways):
                                                                       release=release,
                                                                       lead=lead))
                     else:  # no try beside this one: the next group's screen instead
-                        self._prefetch_screen()
+                        self._use_idle_core()
                     out = self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
                 if (isinstance(out, MotionFailure) and out.phase in ("approach", "retreat")
                         and first_ok is None):  # once a grasp works, the others only compete

@@ -24,7 +24,7 @@ from .data import RunArtifacts
 from .raster import DPI, Axes, Canvas, legend, nice_ticks, tick_labels
 
 __all__ = ["AXES", "GROUP_COLORS", "REGION_COLOR", "metric_colors", "plot_group", "plot_joints",
-           "plot_segment_metric", "plot_segmentation"]
+           "plot_segment_metric", "plot_segmentation", "same_metric_figure"]
 
 AXES = "xyz"
 #: Colour of a segment's grasping region (the paper's figures: yellow).
@@ -240,6 +240,19 @@ def plot_segment_metric(art: RunArtifacts, seg: int, path: str | Path | None) ->
                     ({"face": INFEASIBLE}, "infeasible (\u03b7 = \u2212inf)")],
            0.5 * canvas.width, canvas.height - 8.0, ncol=3, valign="bottom")
     return canvas.save(None if path is None else Path(path))
+
+
+def same_metric_figure(a: RunArtifacts, b: RunArtifacts, seg: int) -> bool:
+    """Whether :func:`plot_segment_metric` draws the same figure of segment ``seg`` from
+    ``a`` and ``b`` (every input it reads is equal)."""
+    if (a.plan_name, tuple(a.segment_kinds), dict(a.grid_shape)) != (
+            b.plan_name, tuple(b.segment_kinds), dict(b.grid_shape)) or seg >= b.n_segments:
+        return False
+    pairs = [(a.extents, b.extents), (a.axis, b.axis), (a.cell, b.cell),
+             (a.supported, b.supported), (a.eta[seg], b.eta[seg]),
+             (a.eta_n[seg], b.eta_n[seg]), (a.regions[seg], b.regions[seg])]
+    return all(np.shape(x) == np.shape(y) and np.array_equal(x, y, equal_nan=True)
+               for x, y in pairs)
 
 
 def plot_group(art: RunArtifacts, group: int, path: str | Path | None, gammas=None) -> Path | bytes:

@@ -51,7 +51,7 @@ __all__ = ["GROUP_COLORS", "REGION_COLOR", "RunArtifacts", "add_section",
 
 
 def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | None,
-                  fork=None) -> dict[str, Path]:
+                  fork=None, prerendered: dict | None = None) -> dict[str, Path]:
     """Write ``report.json``, ``report.md``, ``report.html`` and the PNG plots into ``out_dir``.
 
     Args:
@@ -63,6 +63,8 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
             None)`` when it failed (``executive.forked.Forked``). The joint plots are then
             drawn there while this process draws the others (the same files; when the job
             failed, they are drawn here, where an error is raised).
+        prerendered: PNG bytes by file name (``metric_seg<i>.png``), drawn earlier from
+            these artifacts' metric: written instead of drawn.
 
     Returns:
         Written files by key: ``json``, ``md``, ``html``, ``metric_<i>`` per segment,
@@ -86,7 +88,7 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
 
             job = fork(draw_joints) if fork is not None else None
         try:
-            _draw_others(art, report, out, files, figures)
+            _draw_others(art, report, out, files, figures, prerendered or {})
         except BaseException:
             if job is not None:
                 job.cancel()
@@ -107,8 +109,10 @@ def write_reports(out_dir: str | Path, report: dict, artifacts: RunArtifacts | N
     return files
 
 
-def _draw_others(art: RunArtifacts, report: dict, out: Path, files: dict, figures: list) -> None:
-    """The group, metric and segmentation plots of :func:`write_reports` (in its order)."""
+def _draw_others(art: RunArtifacts, report: dict, out: Path, files: dict, figures: list,
+                 prerendered: dict) -> None:
+    """The group, metric and segmentation plots of :func:`write_reports` (in its order;
+    those ``prerendered`` written)."""
     gam = report.get("gamma") or []
     for g in range(len(art.groups)):
         files[f"group_{g}"] = plot_group(art, g, out / f"group{g}.png",
@@ -116,7 +120,12 @@ def _draw_others(art: RunArtifacts, report: dict, out: Path, files: dict, figure
         figures.append((f"Grasp {g}: intersection of the regions of segments "
                         f"{list(art.groups[g])}", files[f"group_{g}"]))
     for s in range(art.n_segments):
-        files[f"metric_{s}"] = plot_segment_metric(art, s, out / f"metric_seg{s}.png")
+        path = out / f"metric_seg{s}.png"
+        if path.name in prerendered:
+            path.write_bytes(prerendered[path.name])
+            files[f"metric_{s}"] = path
+        else:
+            files[f"metric_{s}"] = plot_segment_metric(art, s, path)
         figures.append((f"Segment {s} ({art.segment_kinds[s]}): normalized metric "
                         "and grasping region", files[f"metric_{s}"]))
     seg = (report.get("object") or {}).get("segmentation") or {}

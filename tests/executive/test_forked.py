@@ -126,3 +126,26 @@ def test_three_workers_fork_the_tries_certain_to_be_made(monkeypatch):
     assert not tries_mod._certain(2, 0, 0, None, 2, 2)  # try 0 and 1 working would end it
     assert not tries_mod._certain(3, 0, 0, None, 3, 2)
     assert not tries_mod._certain(4, 2, 0, 0, 5, 2)  # beyond `more` tries of the first that worked
+
+
+def test_the_metric_figures_drawn_on_an_idle_core_are_the_reports():
+    """run_plan(early_figures=True) draws cheezit_pivot3's metric figures in a child where a
+    try runs alone: the same PNGs as drawn from the run's artifacts; a figure of another
+    metric is not taken for them."""
+    import dataclasses
+
+    from regrasp_exec.report.plots import plot_segment_metric, same_metric_figure
+
+    plan = REPO / "plans" / "cheezit_pivot3.yaml"
+    res = run_plan(plan, RunOptions(workers=2), early_figures=True)
+    assert res.early_figures is not None and len(res.early_figures) == res.artifacts.n_segments
+    for s in range(res.artifacts.n_segments):
+        assert res.early_figures[f"metric_seg{s}.png"] == plot_segment_metric(res.artifacts, s, None)
+    assert run_plan(plan, RunOptions(workers=1), early_figures=True).early_figures is None
+    art = res.artifacts
+    other = dataclasses.replace(art, regions=~np.asarray(art.regions))
+    assert same_metric_figure(art, art, 0) and not same_metric_figure(art, other, 0)
+    eta = np.array(art.eta, dtype=float)
+    eta[1, 0] += 1.0
+    assert same_metric_figure(art, dataclasses.replace(art, eta=eta), 0)  # segment 1 changed
+    assert not same_metric_figure(art, dataclasses.replace(art, eta=eta), 1)
