@@ -69,6 +69,11 @@ class MotionFailure(RegraspError):
         segments: Segment indices involved (0-based).
         joint: Name of the joint at its limit, if any.
         detail: Free text evidence (distances, pair names, ...).
+        same_on: Which other tries of the same grasp fail the same way, as far as this
+            failure shows: ``"ways out"`` (every other way out of the grasp: the failure
+            lies before the retreat and depends only on the path up to it) or ``"every
+            way"`` (every other way in and out: it lies at a pose they all share); None
+            when it says nothing about them (``executive/ways.py`` tries those).
     """
 
     CAUSES = ("joint_limit", "singularity", "unreachable", "collision", "tracking", "no_grasp",
@@ -81,6 +86,7 @@ class MotionFailure(RegraspError):
         segments: tuple[int, ...] = (),
         joint: str | None = None,
         detail: str = "",
+        same_on: str | None = None,
     ):
         if cause not in self.CAUSES:
             raise ValueError(f'cause "{cause}" not in {list(self.CAUSES)}')
@@ -89,6 +95,9 @@ class MotionFailure(RegraspError):
         self.segments = tuple(segments)
         self.joint = joint
         self.detail = detail
+        if same_on not in (None, "ways out", "every way"):
+            raise ValueError(f'same_on "{same_on}" not in [None, "ways out", "every way"]')
+        self.same_on = same_on
         parts = [f"{phase}: {cause}"]
         if self.segments:
             parts.append(f"segments {list(self.segments)}")
@@ -99,7 +108,8 @@ class MotionFailure(RegraspError):
         super().__init__(", ".join(parts))
 
     def __reduce__(self):  # pickles with its fields (a try computed in a forked child)
-        return (type(self), (self.phase, self.cause, self.segments, self.joint, self.detail))
+        return (type(self), (self.phase, self.cause, self.segments, self.joint, self.detail,
+                             self.same_on))
 
 
 class ViewerError(RegraspError):

@@ -63,13 +63,14 @@ def pregrasp_distance(cand) -> float:
     return float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
 
 
-def _rephase(f, phase: str):
-    """The same failure, attributed to the phase whose sample failed."""
+def _rephase(f, phase: str, same_on: str | None = None):
+    """The same failure, attributed to the phase whose sample failed (and with
+    ``same_on``, :attr:`MotionFailure.same_on`)."""
     from ..exceptions import MotionFailure
 
-    if f is None or f.phase == phase:
+    if f is None or (f.phase == phase and f.same_on == same_on):
         return f
-    return MotionFailure(phase, f.cause, f.segments, f.joint, f.detail)
+    return MotionFailure(phase, f.cause, f.segments, f.joint, f.detail, same_on)
 
 
 class _Attempts:
@@ -166,7 +167,12 @@ class _Attempts:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
             phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
-            return _rephase(f, phase)
+            # decided by the approach and the carry alone (their na + nc - 1 samples, the
+            # last of them where the retreat begins): every other way out fails the same
+            # (plan_carry's forward build stopped at an empty layer before the retreat)
+            early = (release and tracked.decided_by is not None
+                     and tracked.decided_by <= na + nc - 1)
+            return _rephase(f, phase, "ways out" if early else None)
         # kinks of the joint path where the TCP path is smooth would make the robot stop
         breaks = screw_breaks(whole)
         q_smooth, _ = smooth_self_motion(robot, whole, tracked.q, width, keep=breaks,
@@ -193,7 +199,7 @@ class _Attempts:
             ap = self._check(appr_q, open_w, oMobj0, held=False, object_table_allowed=True,
                              phase="approach", segments=group)
             if not ap.ok:
-                return ap.failure
+                return self._hand_at_grasp(ap.failure, appr_q[-1], open_w, oMobj0, group)
 
             def check_carry(deviation=0.0):
                 """The carry's collision reports, or the failure of its first colliding
@@ -223,7 +229,8 @@ class _Attempts:
                 rt = self._check(retr_q, open_w, oMobj_end, held=False,
                                  object_table_allowed=True, phase="retreat", segments=group)
                 if not rt.ok:
-                    return rt.failure
+                    return self._hand_at_grasp(rt.failure, retr_q[0], open_w, oMobj_end,
+                                               group)
             # the grasp works: a shorter way there than round the via points?
             tres = self._faster(tres, transit_w, oMobj0, group)
             transit_q, tr = tres.q, tres.report
@@ -274,6 +281,31 @@ class _Attempts:
         if out is None or isinstance(out, MotionFailure):
             out = timed(q_smooth)
         return out
+
+    def _hand_at_grasp(self, failure, q, opening: float, oMobj, group):
+        """``failure`` (of an approach's or a retreat's dense check), marked as one every
+        way in and out of the grasp shares (:attr:`MotionFailure.same_on` ``"every way"``)
+        when at ``q``, the approach's last configuration (at the grasp) or the retreat's
+        first (at the release), the hand (the geometry rigid with the TCP, fingers at
+        ``opening``, the object at rest at ``oMobj``) misses its requirement
+        (:func:`hand_check.hand_path_hit` without slack: the dense check's pairs and
+        requirements).
+
+        Every way in ends, and every way out begins, at that same TCP pose, and the hand's
+        place follows from the TCP pose alone: another way's tracked configuration there
+        puts the TCP on the same target, within the tracking tolerance (0.05 mm, see
+        :mod:`grasps.hand_check`). So the hand is where it is here on every way, and no way
+        in or out gets it clear but by that tolerance."""
+        from ..exceptions import MotionFailure
+        from ..grasps.hand_check import hand_path_hit
+
+        hit = hand_path_hit(self.scene, self.robot.tcp_pose(q)[None], opening, oMobj,
+                            self.stages.plan.robot.clearance_margin, failure.phase, group,
+                            slack=0.0)
+        if hit is None:
+            return failure
+        return MotionFailure(failure.phase, failure.cause, failure.segments, failure.joint,
+                             failure.detail, "every way")
 
     def _timed_carry_off(self, carry, group):
         """The failure of a timed carry that strays from its screws (the time law follows a

@@ -324,12 +324,24 @@ class _Ways:
         the full distance, but it checks no collision, the way changes the tracked path's
         branch, and near the edge of the reach a shorter way in or out may be the only one
         within the joint limits (the dense checks decide whether it clears the object).
-        Returns the first attempt that works, else ``failure``."""
+        Returns the first attempt that works, else ``failure``.
+
+        A failure that shows the others fail too (:attr:`MotionFailure.same_on`) ends the
+        tries: ``"every way"`` (at a pose every way in and out shares), or on the ways out
+        ``"ways out"`` (decided before the retreat: the ways out change only the path
+        after the carry)."""
         from ..exceptions import MotionFailure
         from ..grasps.grasp_screen import EXIT_WAYS
         from .attempt import pregrasp_distance
 
         if failure.phase == "retreat" and not release:
+            return failure
+
+        def hopeless(f) -> bool:
+            return f.same_on == "every way" or (f.same_on == "ways out"
+                                                and failure.phase == "retreat")
+
+        if hopeless(failure):
             return failure
         w_in, w_out = self.exits.get(id(cand), (0, 0))
         full = pregrasp_distance(cand)
@@ -360,6 +372,8 @@ class _Ways:
                             lambda v=variants[i + 1]: attempt(*v))
                     out = attempt(ways, backs)
                 self.exits[id(cand)], self.backs[id(cand)] = ways, backs
+                if isinstance(out, MotionFailure) and hopeless(out):
+                    break  # the ways not tried yet fail the same
                 if not isinstance(out, MotionFailure):
                     self.other_ways.append({
                         "group": list(group), "candidate": int(cand.cand_index),

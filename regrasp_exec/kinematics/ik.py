@@ -93,6 +93,9 @@ class PathTracking:
         rot_errors: Per tracked sample rotation error (rad).
         failed_index: Index of the failing sample, ``None`` when ``ok``.
         iterations: Total corrections.
+        decided_by: On a failure that follows from the path's first ``decided_by`` samples
+            alone (with the same seeds and settings): every path that begins with them
+            fails the same way. None when the failure may depend on later samples.
     """
 
     q: np.ndarray
@@ -106,6 +109,7 @@ class PathTracking:
     rot_errors: np.ndarray | None = None
     failed_index: int | None = None
     iterations: int = 0
+    decided_by: int | None = None
 
 
 def _solve_one(

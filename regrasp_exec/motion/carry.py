@@ -26,7 +26,11 @@ When no branch is tracked although every layer has solutions, the layers are bui
 once more, twice as dense (nodes between the old ones).
 
 A failure names the sample where the layers disconnect (or the first layer with no
-IK solution at all, with the cause of the best attempt).
+IK solution at all, with the cause of the best attempt). The layers are built forward, so
+a build that stops at a layer left empty has looked at the path only up to it: every
+path that begins with the same samples stops there too (``PathTracking.decided_by``; the
+executive then does not try the other ways out of a grasp, whose paths differ only after
+the carry).
 
 Everything is deterministic: seeded restarts, fixed iteration counts, no wall clock.
 """
@@ -445,6 +449,9 @@ def plan_carry(
         out = _plan_layers(robot, path, seeds, phase, segments, opening,
                            replace(settings, layer_every=settings.layer_every // 2),
                            ik_settings, hints, valid)
+        # (the denser build is made because the whole first one disconnected: its failure
+        # depends on every sample)
+        return replace(out.tracking, time_s=time.perf_counter() - t0, decided_by=None)
     return replace(out.tracking, time_s=time.perf_counter() - t0)
 
 
@@ -474,8 +481,15 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
+    decided_by = None
     if empty is not None:
         failure, failed = _disconnect_failure(layers, empty, phase, segments, T)
+        # The forward build stopped at layer ``empty``: what it did depends on the samples
+        # up to it (the layers before, their continuation, the fresh solves at them) and
+        # on nothing after it (the fresh solves planned at later layers share its batch
+        # but not its rows; numpy's kernels give those rows the same values up to
+        # rounding)
+        decided_by = int(layers.idx[empty]) + 1
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
         if chosen is None:
@@ -500,7 +514,7 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     return _Outcome(PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
                                  max_rot_error=float("nan"), min_joint_margin=float("nan"),
                                  failure=failure, time_s=time.perf_counter() - t0,
-                                 failed_index=failed), empty is None)
+                                 failed_index=failed, decided_by=decided_by), empty is None)
 
 
 def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):

@@ -164,3 +164,90 @@ def test_each_hand_check_of_a_grasp_is_made_once_and_decides_the_same(tmp_path, 
     # and some whose first way in is not clear: another one is found
     assert any(v is not None and v[0] != (0, 0) for v in out["shared"][0][::2])
     assert out["shared"][2] < out["afresh"][2], (out["shared"][2], out["afresh"][2])
+
+
+class _Hopeless(_Loop):
+    """:class:`_Loop` whose failures say which other ways fail the same (``same_on``)."""
+
+    def __init__(self, phase, same_on):
+        super().__init__(lambda ways, backs: False)
+        self.phase, self.same_on = phase, same_on
+
+    def try_grasp(self, gi, group, cand, q_cur, release=True, lead=None):
+        super().try_grasp(gi, group, cand, q_cur, release, lead)
+        return MotionFailure(self.phase, "collision", tuple(group), None, "stand-in",
+                             self.same_on)
+
+
+def test_a_way_out_decided_before_the_retreat_ends_the_ways_out():
+    """A retreat's other ways change only the path after the carry: a try whose failure was
+    decided before it (``same_on`` "ways out": plan_carry's forward build stopped at an
+    empty layer there) ends them; on the ways in such a failure says nothing."""
+    cand = _grasp()
+    loop = _Hopeless("carry", "ways out")
+    failure = MotionFailure("retreat", "collision", (0,), None, "the screened way out")
+    assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
+    assert loop.calls == [((0, 1), (0.1, 0.1))]  # the first other way out, then no more
+    assert loop.exits[id(cand)] == (0, 0) and id(cand) not in loop.backs
+
+    cand = _grasp()
+    loop = _Hopeless("carry", "ways out")
+    failure = MotionFailure("approach", "collision", (0,), None, "the screened way in")
+    assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
+    assert len(loop.calls) == 2 * len(EXIT_WAYS) - 1  # every other way in
+
+
+@pytest.mark.parametrize("phase", ["approach", "retreat"])
+def test_a_failure_every_way_shares_ends_the_other_ways(phase):
+    """A failure at a pose every way in and out shares (``same_on`` "every way": the hand
+    at the grasp or the release) ends the other ways, and when the screened way's own
+    failure is one, none is tried."""
+    cand = _grasp()
+    loop = _Hopeless(phase, "every way")
+    first = MotionFailure(phase, "collision", (0,), None, "the screened way")
+    assert loop._other_ways(0, (0,), cand, None, True, None, first) is first
+    assert len(loop.calls) == 1
+    loop = _Hopeless(phase, None)
+    shared = MotionFailure(phase, "collision", (0,), None, "the screened way", "every way")
+    assert loop._other_ways(0, (0,), _grasp(), None, True, None, shared) is shared
+    assert loop.calls == []
+
+
+def test_the_hand_in_the_object_at_the_grasp_fails_every_way():
+    """``_hand_at_grasp`` marks an approach's failure "every way" when the hand, as the
+    arm holds it at the grasp, misses its requirement there (every way in ends at that TCP
+    pose): not with the fingers opened past the box's width, and so with the fingers 2 mm
+    inside each of its faces."""
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.executive.planner import _MotionPlanner
+    from regrasp_exec.grasps.hand_check import hand_path_hit
+    from regrasp_exec.kinematics.ik import solve_pose
+    from regrasp_exec.plan.parse import load_plan
+    from regrasp_exec.timing.phases import OPEN_MARGIN_M
+
+    from ..conftest import REPO
+
+    st = grasp_stages(load_plan(REPO / "plans" / "cheezit_pivot3.yaml"), RunOptions(), {})
+    planner = _MotionPlanner(st, RunOptions(workers=1), None)
+    group = tuple(st.executed.groups[0])
+    oMobj0 = planner.segs[group[0]].start_pose
+
+    def open_w(c):
+        return min(planner.grip.max_opening, float(c.width) + OPEN_MARGIN_M)
+
+    # the first grasp whose open hand the pre-check passes at the grasp (not all do: some
+    # put the last link into the table)
+    cand = next(c for c in st.grasps[0] if hand_path_hit(
+        planner.scene, (oMobj0 @ c.objMtcp)[None], open_w(c), oMobj0,
+        st.plan.robot.clearance_margin, "approach", group) is None)
+    sol = solve_pose(planner.robot, oMobj0 @ cand.objMtcp, planner.q_home)
+    assert sol.ok
+    width = float(cand.width)
+    failure = MotionFailure("approach", "collision", group, None, "the dense check's")
+    open_w = open_w(cand)
+    assert planner._hand_at_grasp(failure, sol.q, open_w, oMobj0, group) is failure
+    marked = planner._hand_at_grasp(failure, sol.q, width - 0.004, oMobj0, group)
+    assert marked.same_on == "every way"
+    assert (marked.phase, marked.cause, marked.detail) == ("approach", "collision",
+                                                           "the dense check's")

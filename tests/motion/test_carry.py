@@ -190,6 +190,33 @@ def test_path_out_of_reach_names_the_sample(panda, q_home):
     assert not ik.solve_pose(panda, P[res.failed_index], q_home, settings=strong).ok
 
 
+def test_a_build_stopped_at_an_empty_layer_is_decided_by_the_samples_before(panda, q_home):
+    """The layers are built forward: a path that leaves the reach stops the build at the
+    first layer out of it, having looked only at the samples up to it (``decided_by``), so a
+    path with the same samples up to there and another end fails the same; a failure of the
+    whole path (layers that disconnect) says nothing of that kind."""
+    M0 = panda.tcp_pose(q_home)
+    P = straight_line(M0, np.array([1.3, 0.0, M0[2, 3]]))
+    res = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert not res.ok
+    k = res.failed_index
+    assert res.decided_by == k + 1 < len(P) - 5
+    # the same samples up to k, then back toward the start (another end, another length)
+    other = np.concatenate([P[: k + 1], straight_line(P[k], M0[:3, 3])[1:-3]])
+    again = plan_carry(panda, other, seeds=np.array([q_home]))
+    assert not again.ok and again.failed_index == k and again.decided_by == k + 1
+    assert again.failure.cause == res.failure.cause
+    assert again.failure.detail.split(" of ")[0] == res.failure.detail.split(" of ")[0]
+
+    from regrasp_exec.motion.carry import _plan_layers
+
+    data = np.load(Path(__file__).parents[1] / "data" / "carry_disconnect.npz")
+    P, seeds, opening = data["path"], data["seeds"], float(data["opening"])
+    coarse = _plan_layers(panda, P, seeds, "carry", (1,), opening, DEFAULT_CARRY,
+                          ik.DEFAULT_SETTINGS, None, None)
+    assert not coarse.ok and coarse.disconnected and coarse.tracking.decided_by is None
+
+
 def test_path_beyond_the_reach_bound_is_unreachable(panda, q_home):
     """A path that starts beyond the triangle-inequality bound of the reach."""
     M0 = panda.tcp_pose(q_home)
