@@ -293,12 +293,14 @@ class _Layers:
             return np.vstack([seeds[:1], near(lay), fresh])
 
         # The fresh solves every ``fresh_every`` layers and at the ends do not depend on the
-        # continuation: all of them (up to the first layer out of reach) in one batch.
+        # continuation: all of them (up to the first layer out of reach) in one batch, once
+        # the first layer has a solution (a path whose first pose has none, or none clear of
+        # the arm itself and the table, as many pre-grasps of the ways in that the
+        # executive tries, needs none of the others).
         reach = [lay for lay in range(L) if not self._reachable(lay)]
         stop = reach[0] if reach else L
         planned = [lay for lay in range(1, stop) if lay % cs.fresh_every == 0 or lay == L - 1]
-        pre = self._fresh([(0, end_seeds)] + [(lay, fresh_seeds(lay)) for lay in planned]
-                          ) if stop > 0 else {}
+        pre = self._fresh([(0, end_seeds)]) if stop > 0 else {}
         for lay in range(L):
             if lay == stop:
                 return lay
@@ -316,6 +318,8 @@ class _Layers:
                 self._add(lay, self._fresh([(lay, strong)])[lay])
             if not self.nodes[lay]:
                 return lay
+            if lay == 0 and planned:
+                pre.update(self._fresh([(k, fresh_seeds(k)) for k in planned]))
         for lay in range(L - 2, -1, -1):
             qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1] if not n.forward]
             self._add(lay, [q for q in qs if q is not None])
