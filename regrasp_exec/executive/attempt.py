@@ -86,6 +86,56 @@ class _Attempts:
     # -- one attempt -------------------------------------------------------
     def try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
                   release: bool = True, lead=None):
+        """:meth:`_try_grasp`, whose failures are kept (``self.failed_tries``, shared by the
+        plans of one run: :func:`pipeline.plan_motion`): a try that failed is not made
+        again with the same inputs (the run's stages, the group's segments, the grasp, its
+        ways, hints and distances, the arm's configuration, the retreat before it and the
+        transit's seed, the number of failed tries) but its failure returned, with the
+        bookkeeping it added (the transit methods and the uses of the seed). A run whose
+        first plan fails plans again (widened regions, the angle search beyond them, the
+        certificate check's leads), and its groups before the one that failed try the same
+        grasps to the same ends."""
+        from ..exceptions import MotionFailure
+
+        key, keep = self._try_key(gi, group, cand, q_cur, release, lead)
+        hit = self.failed_tries.get(key)
+        if hit is not None:
+            failure, methods, seed_uses, _ = hit
+            self.transit_methods.extend(methods)
+            self.seed_uses += seed_uses
+            return failure
+        n_methods, uses = len(self.transit_methods), self.seed_uses
+        out = self._try_grasp(gi, group, cand, q_cur, release, lead)
+        if isinstance(out, MotionFailure):
+            self.failed_tries[key] = (out, self.transit_methods[n_methods:],
+                                      self.seed_uses - uses, keep)
+        return out
+
+    def _try_key(self, gi, group, cand, q_cur, release, lead) -> tuple[tuple, tuple]:
+        """``(key, keep)``: what a try of :meth:`_try_grasp` computes from, and the objects
+        the key names by identity (kept alive with it, so no other object takes their id):
+        of the stages, the plan, the object and the obstacles (a widened plan,
+        :mod:`.widen`, has the same: it changes regions, partition and grasps), the options
+        and the group's segments (the executive's inserted segments are new objects in
+        each plan: their tries are not reused)."""
+        def raw(a):
+            return None if a is None else np.asarray(a, dtype=float).tobytes()
+
+        st = self.stages
+        segs = tuple(self.segs[s] for s in group)
+        keep = (st.plan, st.obj, st.obstacles, self.options, segs)
+        ahead = None if lead is None else (
+            raw(lead.q), raw(lead.ref), float(lead.opening), raw(lead.oMobj), int(lead.gi),
+            tuple(lead.group), float(lead.width))
+        key = (tuple(id(x) for x in keep[:4]), tuple(id(x) for x in segs), int(gi),
+               tuple(group), int(cand.cand_index), raw(cand.objMtcp), raw(cand.objMpre),
+               float(cand.width), raw(q_cur), bool(release), ahead,
+               self.exits.get(id(cand)), self.backs.get(id(cand)),
+               raw(self.hints.get(id(cand))), len(self.attempts))
+        return key, keep
+
+    def _try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
+                   release: bool = True, lead=None):
         """Plan every phase of ``group`` with grasp ``cand``.
 
         The carry is the constrained part (the TCP must follow the object's screws), and

@@ -90,9 +90,10 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
         timings["object_sweep"] = time.perf_counter() - t0
         if sweep is not None:
             certificate = sweep.text
+    tried: dict = {}  # the failed grasp tries of every plan of this run, by their inputs
     if options.motion and stages.partition.feasible and sweep is None:
         t0 = time.perf_counter()
-        motion = plan_motion(stages, options, searches=searches)
+        motion = plan_motion(stages, options, searches=searches, failed_tries=tried)
         # no cell of a failed segment's region follows it: cells of lower positive metric
         # that do, once more (executive/widen.py); at most once per segment
         for _ in stages.segments:
@@ -103,14 +104,16 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
             wide = widened(stages, motion)
             if wide is None:
                 break
-            stages, motion = wide, plan_motion(wide, options, searches=searches)
+            stages, motion = wide, plan_motion(wide, options, searches=searches,
+                                               failed_tries=tried)
         timings["motion"] = time.perf_counter() - t0
         if not motion.feasible:
             # once more, the follower tries' angle search also on the cells of positive
             # metric outside the regions (after the widening: it may find a partition
             # with fewer regrasps, which this search would pre-empt)
             t0 = time.perf_counter()
-            motion = plan_motion(stages, options, searches=searches, beyond_regions=True)
+            motion = plan_motion(stages, options, searches=searches, beyond_regions=True,
+                                 failed_tries=tried)
             timings["motion_beyond_regions"] = time.perf_counter() - t0
     outcome = None
     if options.motion and sweep is None and (not stages.partition.feasible
@@ -125,7 +128,7 @@ def run_plan(plan: Plan | str | Path, options: RunOptions | None = None, pool=No
             # missed them, so it plans once more with them as leads
             t0 = time.perf_counter()
             motion = plan_motion(stages, options, leads=outcome.leads, searches=searches,
-                                 beyond_regions=True)
+                                 beyond_regions=True, failed_tries=tried)
             timings["motion_leads"] = time.perf_counter() - t0
         certificate = outcome.text
     timings["total"] = time.perf_counter() - t_start
@@ -236,16 +239,19 @@ def write_outputs(result: RunResult, out_dir: str | Path, pool=None,
 
 
 def plan_motion(stages: Stages, options: RunOptions, leads: dict | None = None,
-                searches: list | None = None, beyond_regions: bool = False):
+                searches: list | None = None, beyond_regions: bool = False,
+                failed_tries: dict | None = None):
     """Plan the robot motion of every grasp group (DESIGN.md section 6).
 
     ``leads``: segment -> grasps that follow it pointwise (the certificate check's), tried
     among a group's followers; ``searches`` (a list) gets the record of every search of the
     approach angle as a continuum the planner made (:meth:`tries._Tries._free_angle_tries`);
     ``beyond_regions``: that search also on the cells of positive metric outside the
-    regions when the group's own give too few grasps.
+    regions when the group's own give too few grasps; ``failed_tries`` (a dict): the grasp
+    tries that failed, by their inputs, shared with the other plans of the run
+    (:meth:`attempt._Attempts.try_grasp`: they are not made again).
     """
-    planner = _MotionPlanner(stages, options, leads, beyond_regions)
+    planner = _MotionPlanner(stages, options, leads, beyond_regions, failed_tries)
     out = planner.run()
     if searches is not None:
         searches.extend(planner.free_angle_searches)

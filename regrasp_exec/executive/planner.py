@@ -23,7 +23,7 @@ class _MotionPlanner(_GroupLoop, _Attempts):
     """Plans the phases of every group; holds the robot, the collision scene and the limits."""
 
     def __init__(self, stages: Stages, options: RunOptions, leads: dict | None = None,
-                 beyond_regions: bool = False):
+                 beyond_regions: bool = False, failed_tries: dict | None = None):
         from ..collision.check import build_scene
         from ..kinematics.robots import load_robot
 
@@ -63,6 +63,9 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.carry_objects: dict[tuple, list] = {}
         self._arm_checkers: dict[float, object] = {}
         self.attempts: list[dict] = []
+        # the failed tries by their inputs (attempt._Attempts.try_grasp), shared by the
+        # plans of one run
+        self.failed_tries: dict = {} if failed_tries is None else failed_tries
         self.other_ways: list[dict] = []  # grasps that worked on another way in or out
         self.transit_methods: list[str] = []
         self.seed_uses = 0  # transits whose plan depended on the seed (len(self.attempts))
