@@ -71,9 +71,10 @@ class MotionFailure(RegraspError):
         detail: Free text evidence (distances, pair names, ...).
         same_on: Which other tries of the same grasp fail the same way, as far as this
             failure shows: ``"ways out"`` (every other way out of the grasp: the failure
-            lies before the retreat and depends only on the path up to it) or ``"every
-            way"`` (every other way in and out: it lies at a pose they all share); None
-            when it says nothing about them (``executive/ways.py`` tries those).
+            lies before the retreat, in the carry's layers that every way out shares) or
+            ``"every way"`` (every other way in and out: it lies at a pose they all
+            share); None when it says nothing about them (``executive/ways.py`` tries
+            those).
     """
 
     CAUSES = ("joint_limit", "singularity", "unreachable", "collision", "tracking", "no_grasp",

@@ -217,11 +217,16 @@ class _Attempts:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)
             phase = "approach" if 0 <= k < na else ("retreat" if k >= na + nc - 1 else "carry")
-            # decided by the approach and the carry alone (their na + nc - 1 samples, the
+            # Decided by the approach and the carry alone (their na + nc - 1 samples, the
             # last of them where the retreat begins): every other way out fails the same
-            # (plan_carry's forward build stopped at an empty layer before the retreat)
-            early = (release and tracked.decided_by is not None
-                     and tracked.decided_by <= na + nc - 1)
+            # (plan_carry's forward build stopped at an empty layer before the retreat).
+            # Or the layers disconnect before the retreat: the forward build to there is
+            # every way out's, which changes only the branches its own end adds by the
+            # backward continuation; argued, not proven: on 74 sequences of other ways out
+            # of seed 5, 77 and 31 tasks, none worked after one failed before the retreat.
+            early = release and (
+                (tracked.decided_by is not None and tracked.decided_by <= na + nc - 1)
+                or (tracked.gap is not None and tracked.gap <= na + nc - 2))
             return _rephase(f, phase, "ways out" if early else None)
         # kinks of the joint path where the TCP path is smooth would make the robot stop
         breaks = screw_breaks(whole)

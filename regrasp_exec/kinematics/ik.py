@@ -96,6 +96,9 @@ class PathTracking:
         decided_by: On a failure that follows from the path's first ``decided_by`` samples
             alone (with the same seeds and settings): every path that begins with them
             fails the same way. None when the failure may depend on later samples.
+        gap: On a failure where no branch joins two neighbouring layers although both have
+            solutions (and no tracking failure removed an edge): the sample of the later
+            one. None otherwise.
     """
 
     q: np.ndarray
@@ -110,6 +113,7 @@ class PathTracking:
     failed_index: int | None = None
     iterations: int = 0
     decided_by: int | None = None
+    gap: int | None = None
 
 
 def _solve_one(

@@ -485,7 +485,7 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
-    decided_by = None
+    decided_by = gap = None
     if empty is not None:
         failure, failed = _disconnect_failure(layers, empty, phase, segments, T)
         # The forward build stopped at layer ``empty``: what it did depends on the samples
@@ -498,6 +498,7 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
         chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
+            gap = None if banned else failed  # (not a gap left by failed trackings)
             break
         q, pe, re_, bad = _track_between(layers, chosen, ik_settings, settings)
         if bad is None:
@@ -518,7 +519,8 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     return _Outcome(PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
                                  max_rot_error=float("nan"), min_joint_margin=float("nan"),
                                  failure=failure, time_s=time.perf_counter() - t0,
-                                 failed_index=failed, decided_by=decided_by), empty is None)
+                                 failed_index=failed, decided_by=decided_by, gap=gap),
+                    empty is None)
 
 
 def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):

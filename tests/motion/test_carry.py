@@ -215,6 +215,10 @@ def test_a_build_stopped_at_an_empty_layer_is_decided_by_the_samples_before(pand
     coarse = _plan_layers(panda, P, seeds, "carry", (1,), opening, DEFAULT_CARRY,
                           ik.DEFAULT_SETTINGS, None, None)
     assert not coarse.ok and coarse.disconnected and coarse.tracking.decided_by is None
+    # ... it names the gap: the first layer no branch from the start reaches
+    assert coarse.tracking.gap == coarse.tracking.failed_index
+    assert "disconnect" in coarse.failure.detail
+    assert res.gap is None  # (an empty layer is no gap)
 
 
 def test_path_beyond_the_reach_bound_is_unreachable(panda, q_home):
