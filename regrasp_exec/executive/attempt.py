@@ -89,9 +89,10 @@ class _Attempts:
         """:meth:`_try_grasp`, whose failures are kept (``self.failed_tries``, shared by the
         plans of one run: :func:`pipeline.plan_motion`): a try that failed is not made
         again with the same inputs (the run's stages, the group's segments, the grasp, its
-        ways, hints and distances, the arm's configuration, the retreat before it and the
-        transit's seed, the number of failed tries) but its failure returned, with the
-        bookkeeping it added (the transit methods and the uses of the seed). A run whose
+        ways, hints and distances, the arm's configuration, the retreat before it, and the
+        transit's seed, the number of failed tries, if the try used it) but its failure
+        returned, with the bookkeeping it added (the transit methods and the uses of the
+        seed). A run whose
         first plan fails plans again (widened regions, the angle search beyond them, the
         certificate check's leads), and its groups before the one that failed try the same
         grasps to the same ends."""
@@ -99,8 +100,10 @@ class _Attempts:
 
         key, keep = self._try_key(gi, group, cand, q_cur, release, lead)
         hit = self.failed_tries.get(key)
-        if hit is not None:
-            failure, methods, seed_uses, _ = hit
+        # (the transit's seed, the number of failed tries, counts only when the try used
+        # it: tries._Tries._speculate)
+        if hit is not None and (hit[2] == 0 or hit[3] == len(self.attempts)):
+            failure, methods, seed_uses, _, _ = hit
             self.transit_methods.extend(methods)
             self.seed_uses += seed_uses
             return failure
@@ -108,7 +111,7 @@ class _Attempts:
         out = self._try_grasp(gi, group, cand, q_cur, release, lead)
         if isinstance(out, MotionFailure):
             self.failed_tries[key] = (out, self.transit_methods[n_methods:],
-                                      self.seed_uses - uses, keep)
+                                      self.seed_uses - uses, len(self.attempts), keep)
         return out
 
     def _try_key(self, gi, group, cand, q_cur, release, lead) -> tuple[tuple, tuple]:
@@ -131,7 +134,7 @@ class _Attempts:
                tuple(group), int(cand.cand_index), raw(cand.objMtcp), raw(cand.objMpre),
                float(cand.width), raw(q_cur), bool(release), ahead,
                self.exits.get(id(cand)), self.backs.get(id(cand)),
-               raw(self.hints.get(id(cand))), len(self.attempts))
+               raw(self.hints.get(id(cand))))
         return key, keep
 
     def _try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
