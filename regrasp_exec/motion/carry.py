@@ -26,7 +26,11 @@ When no branch is tracked although every layer has solutions, the layers are bui
 once more, twice as dense (nodes between the old ones).
 
 A failure names the sample where the layers disconnect (or the first layer with no
-IK solution at all, with the cause of the best attempt).
+IK solution at all, with the cause of the best attempt). The layers are built forward, so
+a build that stops at a layer left empty has looked at the path only up to it: every
+path that begins with the same samples stops there too (``PathTracking.decided_by``; the
+executive then does not try the other ways out of a grasp, whose paths differ only after
+the carry).
 
 Everything is deterministic: seeded restarts, fixed iteration counts, no wall clock.
 """
@@ -289,12 +293,14 @@ class _Layers:
             return np.vstack([seeds[:1], near(lay), fresh])
 
         # The fresh solves every ``fresh_every`` layers and at the ends do not depend on the
-        # continuation: all of them (up to the first layer out of reach) in one batch.
+        # continuation: all of them (up to the first layer out of reach) in one batch, once
+        # the first layer has a solution (a path whose first pose has none, or none clear of
+        # the arm itself and the table, as many pre-grasps of the ways in that the
+        # executive tries, needs none of the others).
         reach = [lay for lay in range(L) if not self._reachable(lay)]
         stop = reach[0] if reach else L
         planned = [lay for lay in range(1, stop) if lay % cs.fresh_every == 0 or lay == L - 1]
-        pre = self._fresh([(0, end_seeds)] + [(lay, fresh_seeds(lay)) for lay in planned]
-                          ) if stop > 0 else {}
+        pre = self._fresh([(0, end_seeds)]) if stop > 0 else {}
         for lay in range(L):
             if lay == stop:
                 return lay
@@ -312,6 +318,8 @@ class _Layers:
                 self._add(lay, self._fresh([(lay, strong)])[lay])
             if not self.nodes[lay]:
                 return lay
+            if lay == 0 and planned:
+                pre.update(self._fresh([(k, fresh_seeds(k)) for k in planned]))
         for lay in range(L - 2, -1, -1):
             qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1] if not n.forward]
             self._add(lay, [q for q in qs if q is not None])
@@ -445,6 +453,9 @@ def plan_carry(
         out = _plan_layers(robot, path, seeds, phase, segments, opening,
                            replace(settings, layer_every=settings.layer_every // 2),
                            ik_settings, hints, valid)
+        # (the denser build is made because the whole first one disconnected: its failure
+        # depends on every sample)
+        return replace(out.tracking, time_s=time.perf_counter() - t0, decided_by=None)
     return replace(out.tracking, time_s=time.perf_counter() - t0)
 
 
@@ -474,12 +485,20 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     empty = layers.build(seeds, hints)
     banned: set = set()
     failure, failed = None, None
+    decided_by = gap = None
     if empty is not None:
         failure, failed = _disconnect_failure(layers, empty, phase, segments, T)
+        # The forward build stopped at layer ``empty``: what it did depends on the samples
+        # up to it (the layers before, their continuation, the fresh solves at them) and
+        # on nothing after it (the fresh solves planned at later layers share its batch
+        # but not its rows; numpy's kernels give those rows the same values up to
+        # rounding)
+        decided_by = int(layers.idx[empty]) + 1
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
+            gap = None if banned else failed  # (not a gap left by failed trackings)
             break
         q, pe, re_, bad = _track_between(layers, chosen, ik_settings, settings)
         if bad is None:
@@ -500,7 +519,8 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
     return _Outcome(PathTracking(q=np.empty((0, 7)), ok=False, max_pos_error=float("nan"),
                                  max_rot_error=float("nan"), min_joint_margin=float("nan"),
                                  failure=failure, time_s=time.perf_counter() - t0,
-                                 failed_index=failed), empty is None)
+                                 failed_index=failed, decided_by=decided_by, gap=gap),
+                    empty is None)
 
 
 def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):
