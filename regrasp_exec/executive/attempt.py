@@ -133,8 +133,8 @@ class _Attempts:
         key = (tuple(id(x) for x in keep[:4]), tuple(id(x) for x in segs), int(gi),
                tuple(group), int(cand.cand_index), raw(cand.objMtcp), raw(cand.objMpre),
                float(cand.width), raw(q_cur), bool(release), ahead,
-               self.exits.get(id(cand)), self.backs.get(id(cand)),
-               raw(self.hints.get(id(cand))))
+               self.exits.get(cand), self.backs.get(cand),
+               raw(self.hints.get(cand)))
         return key, keep
 
     def _try_grasp(self, gi: int, group: tuple[int, ...], cand, q_cur: np.ndarray,
@@ -178,8 +178,8 @@ class _Attempts:
         open_w = min(self.grip.max_opening, width + OPEN_MARGIN_M)
         oMobj0 = segs[group[0]].start_pose
         back_dist = pregrasp_distance(cand)
-        pre_way, exit_way = self.exits.get(id(cand), (0, 0))
-        back_in, back_out = self.backs.get(id(cand), (back_dist, back_dist))
+        pre_way, exit_way = self.exits.get(cand, (0, 0))
+        back_in, back_out = self.backs.get(cand, (back_dist, back_dist))
         oMgrasp = oMobj0 @ cand.objMtcp
         oMpre = exit_pose(oMgrasp, back_in, pre_way)
 
@@ -215,7 +215,7 @@ class _Attempts:
         na, nc = len(approach_path), len(carry_tcp)
         seeds = np.array([q_cur, self.q_home])
         tracked = plan_carry(robot, whole, seeds, phase="carry", segments=group, opening=width,
-                             hints=self.hints.get(id(cand)), valid=self._arm_free(width))
+                             hints=self.hints.get(cand), valid=self._arm_free(width))
         if not tracked.ok:
             f = tracked.failure
             k = -1 if tracked.failed_index is None else int(tracked.failed_index)

@@ -14,6 +14,7 @@ import numpy as np
 from ..metric.regions import positive_cells
 from .attempt import _Attempts, register
 from .groups import _GroupLoop
+from .ways import ByGrasp
 
 if TYPE_CHECKING:
     from .options import RunOptions, Stages
@@ -52,9 +53,9 @@ class _MotionPlanner(_GroupLoop, _Attempts):
         self.inserted: list[dict] = []
         self.put_down_after: set[int] = set()  # plan segments a put-down was tried after
         self.screened: list[dict] = []
-        self.hints: dict[int, np.ndarray] = {}  # id(grasp) -> the screen's key-pose solutions
-        self.exits: dict[int, tuple[int, int]] = {}  # id(grasp) -> (way in, way out)
-        self.backs: dict[int, tuple[float, float]] = {}  # id(grasp) -> their lengths (m)
+        self.hints = ByGrasp()  # grasp -> the screen's key-pose solutions
+        self.exits = ByGrasp()  # grasp -> (way in, way out)
+        self.backs = ByGrasp()  # grasp -> their lengths (m)
         self.way_checks: list[dict] = []  # grasps whose ways the hand check looked at
         self.no_way: dict[tuple, list] = {}  # group -> hand-check failures of grasps not tried
         # the hand checks of the ways in and out and of the carry, once per grasp and way

@@ -79,8 +79,8 @@ class _Tries(_Ways):
             ways += w
             done, size = min(len(grasps), done + size), 2 * size
         for i, q, w in zip(passed, hints, ways):
-            self.hints[id(grasps[i])] = q
-            self.exits[id(grasps[i])] = w
+            self.hints[grasps[i]] = q
+            self.exits[grasps[i]] = w
         self.screened.append({"group": list(group), "grasps": len(grasps), "screened": done,
                               "reachable": len(passed), "strong": strong})
         keep = set(passed)

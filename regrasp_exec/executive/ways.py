@@ -22,6 +22,36 @@ SHORT_BACK_M = 0.05  # m: the shorter way in or out tried when the full one fail
 LOOK_AHEAD = 200  # grasps whose ways in and out are looked at, at most, to find the tries
 
 
+
+class ByGrasp:
+    """A mapping keyed by the grasp object itself (its identity, as the screen's hints and
+    ways belong to that object), holding each grasp it has a value for: no later grasp can
+    take the ``id`` of one that has an entry (a dictionary keyed by ``id`` alone would hand
+    a new twin the hints and ways of a freed one)."""
+
+    def __init__(self):
+        self._d: dict[int, tuple[object, object]] = {}
+
+    def __setitem__(self, grasp, value) -> None:
+        self._d[id(grasp)] = (grasp, value)
+
+    def __getitem__(self, grasp):
+        return self._d[id(grasp)][1]
+
+    def __contains__(self, grasp) -> bool:
+        return id(grasp) in self._d
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def get(self, grasp, default=None):
+        entry = self._d.get(id(grasp))
+        return default if entry is None else entry[1]
+
+    def pop(self, grasp, default=None):
+        entry = self._d.pop(id(grasp), None)
+        return default if entry is None else entry[1]
+
 class _Ways:
     """The ways in and out of the grasps tried, and the hand checks along them."""
 
@@ -43,7 +73,7 @@ class _Ways:
             ways = self._clear_ways(group, c, release)
             if ways is None:
                 continue
-            self.exits[id(c)], self.backs[id(c)] = ways
+            self.exits[c], self.backs[c] = ways
             (out if self._hints_free(c) else hit).append(c)
         self.way_checks.append({"group": list(group), "looked_at": min(len(grasps), look),
                                 "kept": len(out) + len(hit), "hints_in_collision": len(hit)})
@@ -66,7 +96,7 @@ class _Ways:
         branches may clear it: an order, not a verdict)."""
         if not self.scene.obstacles:
             return True
-        q = self.hints.get(id(cand))
+        q = self.hints.get(cand)
         if q is None:
             return True
         q = np.atleast_2d(q)
@@ -82,8 +112,8 @@ class _Ways:
         from .attempt import pregrasp_distance
 
         full = pregrasp_distance(cand)
-        w_in, w_out = self.exits.get(id(cand), (0, 0))
-        d_in, d_out = self.backs.get(id(cand), (full, full))
+        w_in, w_out = self.exits.get(cand, (0, 0))
+        d_in, d_out = self.backs.get(cand, (full, full))
         oMobj0 = self.segs[group[0]].start_pose
         hit = (self._carry_hit(group, cand.objMtcp, float(cand.width))
                if self.scene.obstacles else None)
@@ -162,13 +192,13 @@ class _Ways:
             (w_in, d_in, q_in), (w_out, d_out, q_out) = found[0], found[-1]
             if not release:
                 w_out, d_out = 0, pregrasp_distance(c)
-            self.exits[id(c)], self.backs[id(c)] = (w_in, w_out), (d_in, d_out)
+            self.exits[c], self.backs[c] = (w_in, w_out), (d_in, d_out)
             if self.scene.obstacles:
                 clear = self._clear_ways(group, c, release)
                 if clear is None:
                     continue  # no way in or out clears the hand: every try of it fails
-                self.exits[id(c)], self.backs[id(c)] = clear
-            self.hints[id(c)] = np.vstack([q_in, q_along, q_out])
+                self.exits[c], self.backs[c] = clear
+            self.hints[c] = np.vstack([q_in, q_along, q_out])
             out.append(c)
         return out
 
@@ -343,9 +373,9 @@ class _Ways:
 
         if hopeless(failure):
             return failure
-        w_in, w_out = self.exits.get(id(cand), (0, 0))
+        w_in, w_out = self.exits.get(cand, (0, 0))
         full = pregrasp_distance(cand)
-        b_in, b_out = self.backs.get(id(cand), (full, full))
+        b_in, b_out = self.backs.get(cand, (full, full))
         variants = []
         for back in (full, min(full, SHORT_BACK_M)):
             for w in range(len(EXIT_WAYS)):
@@ -357,7 +387,7 @@ class _Ways:
                     variants.append((ways, backs))
 
         def attempt(ways, backs):
-            self.exits[id(cand)], self.backs[id(cand)] = ways, backs
+            self.exits[cand], self.backs[cand] = ways, backs
             return self.try_grasp(gi, group, cand, q_cur, release=release, lead=lead)
 
         # the variants are independent tries (no failure is recorded between them, so the
@@ -371,7 +401,7 @@ class _Ways:
                         ahead[i + 1] = self._speculate(
                             lambda v=variants[i + 1]: attempt(*v))
                     out = attempt(ways, backs)
-                self.exits[id(cand)], self.backs[id(cand)] = ways, backs
+                self.exits[cand], self.backs[cand] = ways, backs
                 if isinstance(out, MotionFailure) and hopeless(out):
                     break  # the ways not tried yet fail the same
                 if not isinstance(out, MotionFailure):
@@ -383,6 +413,6 @@ class _Ways:
                     return out
         finally:
             cancel_jobs(ahead)
-        self.exits[id(cand)] = (w_in, w_out)
-        self.backs.pop(id(cand), None)
+        self.exits[cand] = (w_in, w_out)
+        self.backs.pop(cand, None)
         return failure

@@ -32,5 +32,5 @@ def test_the_screen_in_chunks_keeps_the_first_grasps_of_the_whole_screen():
     assert [(int(c.cand_index), c.objMtcp.tobytes()) for c in lazy[:n]] == [
         (int(c.cand_index), c.objMtcp.tobytes()) for c in whole[:n]]
     for a, b in zip(lazy[:n], whole[:n]):
-        np.testing.assert_array_equal(planner.hints[id(a)], planner.hints[id(b)])
-        assert planner.exits[id(a)] == planner.exits[id(b)]
+        np.testing.assert_array_equal(planner.hints[a], planner.hints[b])
+        assert planner.exits[a] == planner.exits[b]

@@ -12,7 +12,7 @@ import pytest
 from regrasp_exec.exceptions import MotionFailure
 from regrasp_exec.executive.forked import can_fork
 from regrasp_exec.executive.tries import _Tries
-from regrasp_exec.executive.ways import SHORT_BACK_M
+from regrasp_exec.executive.ways import SHORT_BACK_M, ByGrasp
 from regrasp_exec.grasps.grasp_screen import EXIT_WAYS
 
 
@@ -20,16 +20,16 @@ class _Loop(_Tries):
     """The retry logic with ``try_grasp`` replaced: it works only on ``self.works``."""
 
     def __init__(self, works, workers=1):
-        self.exits, self.backs, self.other_ways, self.calls = {}, {}, [], []
+        self.exits, self.backs, self.other_ways, self.calls = ByGrasp(), ByGrasp(), [], []
         self.works = works
         self.options = SimpleNamespace(workers=workers)
         self.attempts, self.transit_methods, self.seed_uses = [], [], 0
         self.forked_tries = [0, 0]
 
     def try_grasp(self, gi, group, cand, q_cur, release=True, lead=None):
-        ways = self.exits.get(id(cand), (0, 0))
+        ways = self.exits.get(cand, (0, 0))
         full = float(np.linalg.norm(cand.objMpre[:3, 3] - cand.objMtcp[:3, 3]))
-        backs = self.backs.get(id(cand), (full, full))
+        backs = self.backs.get(cand, (full, full))
         self.calls.append((ways, backs))
         if self.works(ways, backs):
             return ("phases", None, None, None)
@@ -45,7 +45,7 @@ def _grasp():
 def test_a_failed_approach_is_tried_on_the_other_ways_in_then_shorter():
     cand = _grasp()
     loop = _Loop(lambda ways, backs: ways[0] == 1 and backs[0] == SHORT_BACK_M)
-    loop.exits[id(cand)] = (0, 2)
+    loop.exits[cand] = (0, 2)
     first = MotionFailure("approach", "collision", (0,), None, "screened way")
     out = loop._other_ways(0, (0,), cand, None, True, None, first)
     assert out == ("phases", None, None, None)
@@ -60,7 +60,7 @@ def test_a_failed_approach_is_tried_on_the_other_ways_in_then_shorter():
 def test_a_failed_retreat_changes_only_the_way_out():
     cand = _grasp()
     loop = _Loop(lambda ways, backs: ways[1] == 3)
-    loop.exits[id(cand)] = (2, 0)
+    loop.exits[cand] = (2, 0)
     failure = MotionFailure("retreat", "singularity", (1,), None, "screened way")
     assert loop._other_ways(0, (1,), cand, None, True, None, failure) == ("phases", None, None,
                                                                            None)
@@ -71,11 +71,11 @@ def test_a_failed_retreat_changes_only_the_way_out():
 def test_no_way_keeps_the_screened_one_and_the_failure():
     cand = _grasp()
     loop = _Loop(lambda ways, backs: False)
-    loop.exits[id(cand)] = (1, 1)
+    loop.exits[cand] = (1, 1)
     failure = MotionFailure("approach", "unreachable", (0,), None, "screened way")
     assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
     assert len(loop.calls) == 2 * len(EXIT_WAYS) - 1
-    assert loop.exits[id(cand)] == (1, 1) and id(cand) not in loop.backs
+    assert loop.exits[cand] == (1, 1) and cand not in loop.backs
     assert loop.other_ways == []
 
 
@@ -101,11 +101,11 @@ def test_two_workers_try_the_other_ways_to_the_same_end(works_at):
     for workers in (1, 2):
         cand = _grasp()
         loop = _Loop(works, workers=workers)
-        loop.exits[id(cand)] = (0, 2)
+        loop.exits[cand] = (0, 2)
         first = MotionFailure("approach", "collision", (0,), None, "screened way")
         out = loop._other_ways(0, (0,), cand, None, True, None, first)
-        ends.append((str(out), loop.other_ways, loop.exits[id(cand)],
-                     loop.backs.get(id(cand))))
+        ends.append((str(out), loop.other_ways, loop.exits[cand],
+                     loop.backs.get(cand)))
         calls = len(loop.calls)  # in this process
     if works_at != 0:
         assert loop.forked_tries[0] >= 1  # some ways came from a child
@@ -188,7 +188,7 @@ def test_a_way_out_decided_before_the_retreat_ends_the_ways_out():
     failure = MotionFailure("retreat", "collision", (0,), None, "the screened way out")
     assert loop._other_ways(0, (0,), cand, None, True, None, failure) is failure
     assert loop.calls == [((0, 1), (0.1, 0.1))]  # the first other way out, then no more
-    assert loop.exits[id(cand)] == (0, 0) and id(cand) not in loop.backs
+    assert loop.exits[cand] == (0, 0) and cand not in loop.backs
 
     cand = _grasp()
     loop = _Hopeless("carry", "ways out")
