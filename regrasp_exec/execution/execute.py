@@ -36,6 +36,8 @@ that far inside.
 from __future__ import annotations
 
 import logging
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +94,40 @@ class _Stop(Exception):
     def __init__(self, cause: str, detail: str, k: int | None = None):
         self.cause, self.detail, self.k = cause, detail, k
         super().__init__(detail)
+
+
+class _CtrlC:
+    """Ctrl-C latched for the whole run: SIGINT raises ``KeyboardInterrupt`` as Python's own
+    handler does, and is remembered, so that one that lands inside a library call that
+    does not pass it on (a C++ wait, a callback) still stops the run at the next poll or
+    step (:meth:`check`); once the run stops (``raising`` false) it is only remembered, so
+    the stop and the report are not cut short. Installed only from the main thread
+    (signals go there); the handler before is put back at the end."""
+
+    def __init__(self):
+        self.pressed = False
+        self.raising = True
+        self._before = None
+
+    def __enter__(self) -> _CtrlC:
+        if threading.current_thread() is threading.main_thread():
+            self._before = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._before is not None:
+            signal.signal(signal.SIGINT, self._before)
+
+    def _handler(self, signum, frame) -> None:
+        self.pressed = True
+        if self.raising:
+            raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raises:
+            KeyboardInterrupt: Ctrl-C was pressed during the run."""
+        if self.pressed:
+            raise KeyboardInterrupt
 
 
 class _Model:
@@ -174,6 +210,7 @@ class _Run:
         self.phases = self.report["motion"]["phases"]
         self.object_pose = np.asarray(trajectory["object_pose"], float)
         self.link = None
+        self.ctrl_c = _CtrlC()
         self.t0 = time.monotonic()
         self.rec: dict[str, list] = {"t": [], "k": [], "q": [], "hand": []}
         self.widths: tuple[list, list] = ([], [])
@@ -186,27 +223,32 @@ class _Run:
     # --- the run -------------------------------------------------------------------------
     def run(self) -> ExecutionResult:
         cause, detail, k_stop = None, "every step ran and every grasp held", None
-        try:
-            self.say(f"connecting to {self.host}")
-            self.link = connect(self.host, self.params.realtime)
-            self._start()
-            self.t0 = time.monotonic()
-            for i, step in enumerate(self.rs.steps):
-                self.step_i = i
-                if isinstance(step, ArmStretch):
-                    self._stretch(step)
-                else:
-                    self._gripper(step)
-        except _Stop as s:
-            cause, detail, k_stop = s.cause, s.detail, s.k
-        except RobotLinkError as e:
-            cause, detail = e.kind, str(e)
-        except KeyboardInterrupt:
-            cause, detail = "interrupted", "stopped by Ctrl-C"
-        duration = time.monotonic() - self.t0
-        if self.link is not None and cause not in (None, "start_far"):
-            self.link.stop()
-        return self._result(cause, detail, k_stop, duration)
+        with self.ctrl_c:
+            try:
+                self.say(f"connecting to {self.host}")
+                self.link = connect(self.host, self.params.realtime)
+                self._start()
+                self.t0 = time.monotonic()
+                for i, step in enumerate(self.rs.steps):
+                    self.ctrl_c.check()
+                    self.step_i = i
+                    if isinstance(step, ArmStretch):
+                        self._stretch(step)
+                    else:
+                        self._gripper(step)
+                self.ctrl_c.check()
+            except _Stop as s:
+                cause, detail, k_stop = s.cause, s.detail, s.k
+            except RobotLinkError as e:
+                cause, detail = e.kind, str(e)
+            except KeyboardInterrupt:
+                cause, detail = "interrupted", "stopped by Ctrl-C"
+            # from here a Ctrl-C is noted, not raised: the stop and the report run to their end
+            self.ctrl_c.raising = False
+            duration = time.monotonic() - self.t0
+            if self.link is not None and cause not in (None, "start_far"):
+                self.link.stop()
+            return self._result(cause, detail, k_stop, duration)
 
     def _start(self) -> None:
         p, rs, link = self.params, self.rs, self.link
@@ -257,6 +299,7 @@ class _Run:
 
         def on_poll(k: int) -> None:  # every few ms of the stretch, ``k``: its sample
             self.k_now = s.a + k
+            self.ctrl_c.check()
             while moves and moves[0].sample - s.a <= k:
                 m = moves.pop(0)
                 link.move_fingers_async(m.width, min(m.speed, g.speed) if m.speed > 0 else g.speed)
@@ -292,6 +335,7 @@ class _Run:
         ts, qs = [], []
 
         def watch() -> None:  # every few ms of the hand's command: the resting arm
+            self.ctrl_c.check()
             q = link.joints()
             ts.append(time.monotonic() - self.t0)
             qs.append(q)

@@ -178,14 +178,50 @@ def test_ctrl_c_mid_carry_stops_the_robot_and_reports(run):
                     _thread.interrupt_main()
                 time.sleep(0.002)
 
+        t0 = time.monotonic()
         threading.Thread(target=interrupt, daemon=True).start()
         res = execute(out, scene.hostname, say=_quiet)
+        t_end = time.monotonic() - t0
+        seen = fired.is_set()
         fired.set()
         time.sleep(0.5)
         m, d = scene.sim.model, scene.sim.data
         dq = [d.qvel[m.joint(f"robot0_fr3_joint{i}").dofadr[0]] for i in range(1, 8)]
-    assert not res.ok and res.cause == "interrupted" and res.stopped_at["phase_name"] == "carry"
+    why = (f"interrupt {'sent' if seen else 'never sent'} (the object moved 2 cm), run "
+           f"{t_end:.2f} s, {res.cause}: {res.detail}")
+    assert not res.ok and res.cause == "interrupted" and res.stopped_at["phase_name"] == "carry", why
     assert np.abs(dq).max() < 0.05  # at rest after the stop
+
+
+def test_a_ctrl_c_a_library_call_swallows_still_stops_the_run(run, monkeypatch):
+    """A Ctrl-C that lands inside a call which catches it and goes on (a C++ wait, a
+    callback) is remembered: the run stops at its next poll, in the carry, not at the end."""
+    import _thread
+
+    from regrasp_exec.execution import franka
+
+    out, traj, _ = run
+    P0 = traj["object_pose"][0]
+    width = franka.FrankaLink.width
+    done = {"n": 0}
+
+    def swallowing_width(link):  # the first width read once the object moved 2 cm
+        w = width(link)
+        if not done["n"] and np.linalg.norm(scene.object_pose()[:3, 3] - P0[:3, 3]) > 0.02:
+            done["n"] = 1
+            try:
+                _thread.interrupt_main()
+                for _ in range(1000):  # the pending interrupt is raised here, and lost
+                    time.sleep(0.0001)
+            except KeyboardInterrupt:
+                done["n"] = 2
+        return w
+
+    monkeypatch.setattr(franka.FrankaLink, "width", swallowing_width)
+    with SimScene(out, next(_HOSTS)) as scene:
+        res = execute(out, scene.hostname, say=_quiet)
+    assert done["n"] == 2  # the interrupt was raised and swallowed inside the call
+    assert not res.ok and res.cause == "interrupted" and res.stopped_at["phase_name"] == "carry"
 
 
 def test_a_plan_beyond_the_fr3_limits_is_refused_before_connecting(tmp_path, capsys):
