@@ -264,29 +264,81 @@ def fk_tcp(robot, q: np.ndarray) -> np.ndarray:
     return out
 
 
+PATH_ERROR_BLOCK = 8  # polyline segments per bounding sphere in :func:`path_error`
+PATH_ERROR_ROWS = 64  # TCP samples per chunk in :func:`path_error`
+PATH_ERROR_EPS = 1e-9  # m: a sphere's distance bounds widened by this (their rounding)
+
+
 def path_error(tcp: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    """Largest distance (m, rad) of the TCP poses from the reference polyline of poses."""
+    """Largest distance (m, rad) of the TCP poses from the reference polyline of poses.
+
+    Each sample's nearest segment (the first of the nearest) and its point there are those
+    of the distance to every segment; they are computed only for the segments that may be
+    nearest: a run of :data:`PATH_ERROR_BLOCK` segments lies in a sphere, whose centre's
+    distance less and plus its radius bound the distance to any of them, and a run whose
+    lower bound exceeds a sample's least upper bound holds none of its nearest segments.
+    The distances computed are those of :func:`_segment_distances` on every segment, the
+    same numbers (``tests/timing/test_path_error.py``)."""
     p = tcp[:, :3, 3]
     a, b = ref[:-1, :3, 3], ref[1:, :3, 3]
     if len(ref) == 1:
         a, b = ref[:, :3, 3], ref[:, :3, 3]
     ab = b - a
     L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-    # distance of every sample to every polyline segment (T x K); K is small (path samples)
-    ap = p[:, None, :] - a[None, :, :]
-    lam = np.clip(np.einsum("tkj,kj->tk", ap, ab) / L2, 0.0, 1.0)
-    proj = a[None] + lam[..., None] * ab[None]
-    d = np.linalg.norm(p[:, None, :] - proj, axis=2)
-    k = np.argmin(d, axis=1)
-    pos_err = float(np.max(d[np.arange(len(p)), k]))
+    K = len(a)
+    k = np.empty(len(p), dtype=int)
+    dk = np.empty(len(p))
+    lm = np.empty(len(p))
+    if K <= 2 * PATH_ERROR_BLOCK:
+        cols = None
+    else:
+        centre, radius, cols = _runs(a, b)
+    for r0 in range(0, len(p), PATH_ERROR_ROWS):
+        rows = slice(r0, min(r0 + PATH_ERROR_ROWS, len(p)))
+        pr = p[rows]
+        if cols is None:
+            sel = np.arange(K)
+        else:
+            dc = np.linalg.norm(pr[:, None, :] - centre[None], axis=2)  # (n, runs)
+            upper = (dc + radius).min(axis=1)
+            maybe = ((dc - radius) <= (upper + PATH_ERROR_EPS)[:, None]).any(axis=0)
+            sel = np.concatenate([cols[j] for j in np.flatnonzero(maybe)])
+        d, lam = _segment_distances(pr, a[sel], ab[sel], L2[sel])
+        kk = np.argmin(d, axis=1)
+        n = np.arange(len(pr))
+        k[rows], dk[rows], lm[rows] = sel[kk], d[n, kk], lam[n, kk]
+    pos_err = float(np.max(dk))
     # rotation error against the closest segment's rotation, interpolated on SO(3)
-    kk = k
-    lm = lam[np.arange(len(p)), k]
-    Ra = ref[kk, :3, :3]
-    Rb = ref[np.minimum(kk + 1, len(ref) - 1), :3, :3]
+    Ra = ref[k, :3, :3]
+    Rb = ref[np.minimum(k + 1, len(ref) - 1), :3, :3]
     R = Ra @ _exp3(lm[:, None] * _log3(np.swapaxes(Ra, 1, 2) @ Rb))
     rot_err = float(np.max(np.linalg.norm(_log3(np.swapaxes(R, 1, 2) @ tcp[:, :3, :3]), axis=1)))
     return pos_err, rot_err
+
+
+def _runs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """The runs of :data:`PATH_ERROR_BLOCK` consecutive segments from ``a`` to ``b`` (K,3):
+    the centre (R,3) and radius (R,) of a sphere holding each run (every segment end of
+    the run within the radius), and each run's segment indices."""
+    starts = np.arange(0, len(a), PATH_ERROR_BLOCK)
+    ends = np.minimum(starts + PATH_ERROR_BLOCK, len(a))
+    pts = np.concatenate([a, b[-1:]])  # segment k runs from pts[k] to pts[k + 1]
+    centre = np.array([0.5 * (pts[s:e + 1].min(axis=0) + pts[s:e + 1].max(axis=0))
+                       for s, e in zip(starts, ends)])
+    radius = np.array([np.linalg.norm(pts[s:e + 1] - c, axis=1).max()
+                       for s, e, c in zip(starts, ends, centre)])
+    return centre, radius, [np.arange(s, e) for s, e in zip(starts, ends)]
+
+
+def _segment_distances(p: np.ndarray, a: np.ndarray, ab: np.ndarray, L2: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (T,K) of the points ``p`` (T,3) to the segments from ``a`` (K,3) along
+    ``ab`` (K,3) (``L2`` their squared lengths, at least 1e-18), and the fractions (T,K)
+    along each segment of the nearest points."""
+    ap = p[:, None, :] - a[None, :, :]
+    lam = np.clip(np.einsum("tkj,kj->tk", ap, ab) / L2, 0.0, 1.0)
+    proj = a[None] + lam[..., None] * ab[None]
+    return np.linalg.norm(p[:, None, :] - proj, axis=2), lam
 
 
 def _log3(R: np.ndarray) -> np.ndarray:
