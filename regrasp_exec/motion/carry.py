@@ -240,14 +240,22 @@ class _Layers:
         """Add solutions to layer ``lay`` (merged with near-duplicates); returns how many are new."""
         layer = self.nodes[lay]
         new = 0
+        if not qs:
+            return 0
+        # the layer's configurations, those added here after them
+        have = np.empty((len(layer) + len(qs), 7))
+        m = len(layer)
+        if m:
+            have[:m] = [n.q for n in layer]
         for q in qs:
-            if layer and (np.abs(np.array([n.q for n in layer]) - q).max(axis=1)
-                          < self.cs.distinct).any():
+            if m and (np.abs(have[:m] - q).max(axis=1) < self.cs.distinct).any():
                 continue
             if self.valid is not None and not self.valid(q):
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
                 continue
             layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward))
+            have[m] = q
+            m += 1
             new += 1
         if len(layer) > self.cs.max_nodes:
             layer.sort(key=lambda n: n.cost)

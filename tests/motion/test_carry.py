@@ -264,3 +264,23 @@ def test_denser_layers_when_the_tracking_fails(panda):
     assert coarse.failure.cause == "tracking" and "dense tracking" in coarse.failure.detail
     res = plan_carry(panda, P, seeds, segments=(1, 2), opening=opening)
     assert_follows(panda, res, P)
+
+
+def test_a_layer_merges_near_duplicates_added_together(panda, q_home, wavy):
+    """Solutions closer than ``distinct`` on every joint are one node, whether the first
+    was in the layer before or added in the same call; one farther on any joint is not."""
+    from regrasp_exec.kinematics.ik_step import DEFAULT_SETTINGS
+    from regrasp_exec.motion.carry import _Layers
+
+    _, P = wavy
+    layers = _Layers(panda, P, 0.08, DEFAULT_SETTINGS, DEFAULT_CARRY)
+    d = DEFAULT_CARRY.distinct
+    q0 = q_home.copy()
+    near = q0 + 0.6 * d
+    far = q0.copy()
+    far[3] += 1.5 * d
+    assert layers._add(0, [q0, near, far, far + 0.5 * d]) == 2
+    assert [n.q.tolist() for n in layers.nodes[0]] == [q0.tolist(), far.tolist()]
+    assert layers._add(0, [near, far - 0.5 * d]) == 0
+    assert layers._add(0, []) == 0
+    assert len(layers.nodes[0]) == 2
