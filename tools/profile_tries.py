@@ -212,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{min(ratio):.3f}, max {max(ratio):.3f}")
         print(f"  prunable after the carry (bound >= best before): {n} tries, their "
               f"transit timing {cpu:.2f} s CPU")
+        many = [g for g in groups if len(g) > 1]
+        same = sum(int(np.argmin([lb for _, lb, _ in g])) == int(np.argmin([t for t, _, _ in g]))
+                   for g in many)
+        print(f"  the try with the least bound is the fastest in {same} of {len(many)} "
+              f"groups with two or more")
     return 0
 
 
