@@ -229,17 +229,31 @@ def holdable_cells(candidates, cells, extents, robot, poses, table: TableBox, ma
     return out
 
 
-def _angle_state(R, u, eb, ec, adm, th, step):
+def _bin_lists(adm: np.ndarray) -> np.ndarray:
+    """(B,M) the admissible bins of each row of ``adm`` (B,K), ascending, padded with -1
+    (``M`` the most of any row): what :func:`_angle_state` scans instead of all ``K``."""
+    adm = np.asarray(adm, dtype=bool)
+    r, k = np.nonzero(adm)
+    n = adm.sum(axis=1)
+    out = np.full((len(adm), max(1, int(n.max(initial=0)))), -1, dtype=int)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    out[r, np.arange(len(r)) - first[r]] = k
+    return out
+
+
+def _angle_state(R, u, eb, ec, bins, th, step):
     """Current angle's bin, whether admissible, the nearest admissible bin's centre and the
-    rotation error toward it (rows with no admissible bin get inf)."""
+    rotation error toward it; ``bins`` (B,M) each row's admissible bins (:func:`_bin_lists`;
+    rows with none: every angle counts as outside, toward bin 0)."""
     z = R[:, :, 2]
     cur = np.arctan2(np.einsum("bi,bi->b", z, ec), np.einsum("bi,bi->b", z, eb))
     K = len(th)
     k_cur = np.round(np.mod(cur, 2 * np.pi) / step).astype(int) % K
-    ok = adm[np.arange(len(adm)), k_cur]
-    d = np.abs(((np.arange(K)[None, :] - k_cur[:, None]) + K // 2) % K - K // 2)
-    d = np.where(adm, d, K + 1)
-    k_near = np.argmin(d, axis=1)
+    valid = bins >= 0
+    ok = ((bins == k_cur[:, None]) & valid).any(axis=1)
+    d = np.abs(((bins - k_cur[:, None]) + K // 2) % K - K // 2)
+    d = np.where(valid, d, K + 1)
+    k_near = np.maximum(bins[np.arange(len(bins)), np.argmin(d, axis=1)], 0)
     tn = th[k_near]
     zt = np.cos(tn)[:, None] * eb + np.sin(tn)[:, None] * ec
     Rt = np.stack([np.cross(u, zt), u, zt], axis=2)
@@ -248,13 +262,15 @@ def _angle_state(R, u, eb, ec, adm, th, step):
 
 
 def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
-                     iterations: int = ITERATIONS, groups: np.ndarray | None = None):
+                     iterations: int = ITERATIONS, groups: np.ndarray | None = None,
+                     near_pos: float = NEAR_POS, near_rot: float = NEAR_ROT):
     """IK with the TCP at ``p``, ``y_tcp`` along ``u`` and ``z_tcp`` at an angle of an
     admissible bin (``adm`` (B,K)) about it, ``z_tcp = cos(theta) eb + sin(theta) ec``.
 
     Returns ``(q, pos_error, rot_error, converged, near)``: ``rot_error`` is the axis angle
     in an admissible bin, else the rotation to the nearest admissible bin's centre less
-    half a bin (a lower bound of the distance to the admissible set)."""
+    half a bin (a lower bound of the distance to the admissible set). ``near``: within
+    ``near_pos`` / ``near_rot`` of the admissible set without converging."""
     th = bin_angles(step_deg)
     step = 2 * np.pi / len(th)
     lo, hi = chain.q_min, chain.q_max
@@ -264,13 +280,14 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
     pos_all, rot_all = np.full(B, np.inf), np.full(B, np.inf)
     conv_all = np.zeros(B, dtype=bool)
     alive = np.flatnonzero(np.asarray(adm).any(axis=1))
+    lists = _bin_lists(adm)
     watch = StallWatch(B, STALL, groups)
     q = q_all[alive]
     for it in range(iterations + 1):
         if not len(alive):
             break
         R, pc, origins, axes = chain_fk(chain, q)
-        P, U, Eb, Ec, A = p[alive], u[alive], eb[alive], ec[alive], adm[alive]
+        P, U, Eb, Ec, A = p[alive], u[alive], eb[alive], ec[alive], lists[alive]
         y = R[:, :, 1]
         e_p = P - pc
         pos = np.linalg.norm(e_p, axis=1)
@@ -304,7 +321,7 @@ def solve_free_angle(chain, p, u, eb, ec, adm, q0, step_deg: float = STEP_DEG,
         e = np.concatenate([e_p, AXIS_WEIGHT * e_r], axis=1)
         zq = NULL_GAIN * (midq - q) / halfq
         q = limited_step(J, e, zq, q, lo, hi)
-    near = (pos_all < NEAR_POS) & (rot_all < NEAR_ROT)
+    near = (pos_all < near_pos) & (rot_all < near_rot)
     return q_all, pos_all, rot_all, conv_all, near
 
 
@@ -351,7 +368,9 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       margin: float, step_deg: float = STEP_DEG, restarts: int = RESTARTS,
                       seed: int = 0, palm: np.ndarray | None = None,
                       polish_near: bool = False, bounds_only: bool = False,
-                      obstacles: tuple = ()) -> FreeFollow:
+                      obstacles: tuple = (), near: tuple[float, float] = (NEAR_POS, NEAR_ROT),
+                      polish: int = 0, hints: np.ndarray | None = None,
+                      bounds: bool = True, staged: bool = False) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
@@ -367,7 +386,15 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     (``exact``: leads); otherwise a near miss is enough to keep it (``alive``).
     ``bounds_only``: no inverse kinematics (``alive``: the targets the bounds leave,
     ``exact`` none). ``obstacles``: a bin must also keep the hand ``margin`` from each of
-    them at every pose (:func:`obstacle_bins.obstacle_admissible`).
+    them at every pose (:func:`obstacle_bins.obstacle_admissible`). ``near``: the near-miss
+    margins (m, rad) of the solves. ``polish``: a target that at a sample ends only near,
+    after every start, is solved again from its near miss for this many more iterations
+    (until it converges or stalls). ``hints``: (T,F,7) further starts per target and pose
+    (nan rows: none), solved with the warm start and home. ``bounds`` False: ``palm`` is
+    taken as the bins to hold the angle to, without the table, obstacle and reach bounds
+    (a caller that bounded them already). ``staged``: the warm start (else the hint) alone
+    first, then home and the hints, then the restarts (the same starts, fewer solved when
+    the warm start converges, as it mostly does along a segment).
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -382,7 +409,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     t_sign = np.tile([1.0, -1.0], C)
     t_row = np.repeat(np.arange(C), 2)
     adm = adm.reshape(T, K)
-    for j in [len(poses) - 1] + list(range(len(poses) - 1)):
+    for j in [len(poses) - 1] + list(range(len(poses) - 1)) if bounds else ():
         need = adm.any(axis=1)
         if not need.any():
             break
@@ -428,24 +455,48 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         q_a = np.full((len(a), 7), np.nan)
         # first the warm start (each target's previous solution) and home, then restarts
         w = np.where(np.isnan(warm[a]), chain.q_home, warm[a])
-        for starts, its in ((None, PROBE_ITERATIONS), (rand, ITERATIONS)):
-            todo = np.flatnonzero(~(ex if polish_near else ok) & bins.any(axis=1))
-            if not len(todo):
+        stages = ((None, PROBE_ITERATIONS), (rand, ITERATIONS), ("polish", polish))
+        if staged:
+            stages = (("warm", PROBE_ITERATIONS),) + stages
+        for starts, its in stages:
+            if isinstance(starts, str) and starts == "warm":  # one start each: warm, else hint
+                todo = np.flatnonzero(bins.any(axis=1))
+                first = warm[a[todo]]
+                if hints is not None:
+                    first = np.where(np.isnan(first), hints[a[todo], j], first)
+                has = ~np.isnan(first).any(axis=1)
+                todo, Q0 = todo[has], first[has]
+                rows = todo
+                if not len(todo):
+                    continue
+            elif isinstance(starts, str):  # the near misses left, from where they ended
+                todo = np.flatnonzero(ok & ~ex)
+                if not its or not len(todo):
+                    break
+                Q0, rows = q_a[todo], todo
+            elif not len(todo := np.flatnonzero(~(ex if polish_near else ok)
+                                                & bins.any(axis=1))):
                 break
-            if starts is None:
-                Q0 = np.concatenate([w[todo], np.broadcast_to(chain.q_home, (len(todo), 7))])
-                rows = np.concatenate([todo, todo])
+            elif starts is None:
+                home = np.broadcast_to(chain.q_home, (len(todo), 7))
+                Q0 = home if staged else np.concatenate([w[todo], home])
+                rows = todo if staged else np.concatenate([todo, todo])
+                if hints is not None:
+                    h = hints[a[todo], j]
+                    has = ~np.isnan(h).any(axis=1)
+                    Q0 = np.concatenate([Q0, h[has]])
+                    rows = np.concatenate([rows, todo[has]])
             else:
                 Q0 = np.tile(starts, (len(todo), 1))
                 rows = np.repeat(todo, len(starts))
             step_rows = CHUNK
             for b in range(0, len(rows), step_rows):
                 r = rows[b:b + step_rows]
-                q, pos, rot, conv, near = solve_free_angle(
+                q, pos, rot, conv, close = solve_free_angle(
                     chain, P[r], U[r], Eb[r], Ec[r], bins[r], Q0[b:b + step_rows], step_deg,
-                    its, groups=r)
+                    its, groups=r, near_pos=near[0], near_rot=near[1])
                 solves += len(r)
-                for k in np.flatnonzero(conv | near):
+                for k in np.flatnonzero(conv | close):
                     i = r[k]
                     if conv[k] and not ex[i]:
                         ex[i], ok[i], q_a[i] = True, True, q[k]

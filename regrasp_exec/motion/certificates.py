@@ -45,6 +45,12 @@ CERT_RESTARTS = 16
 #: The cross-check: bins half as wide, three times the restarts, another seed.
 CHECK_STEP_DEG = 1.25
 CHECK_RESTARTS = 48
+#: The windows of the angle held fixed (:mod:`..grasps.angle_windows`): finer widths after
+#: the certificate's bins, and after the cross-check's (each a fifth of the one before).
+FINE_DEG = (0.5, 0.1)
+CHECK_FINE_DEG = (0.25, 0.05)
+#: Restarts of the cross-check's windows (another seed than the certificate's).
+CHECK_WINDOW_RESTARTS = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,18 +118,37 @@ def certify_run(stages, motion) -> CertifyOutcome:
     order = sorted(set(failed))
     if stages.obstacles or not order:
         order += [i for i in range(len(stages.segments)) if i not in order]
+    leads: dict = {}  # segment -> grasps at one fixed angle the windows found
     for i in order:
         t0 = time.perf_counter()
         follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0)
         checks.append(_record("certificate", i, follow, STEP_DEG, CERT_RESTARTS, t0))
-        if follow is None or follow.alive.any():
-            if follow is not None:
+        if follow is None:
+            continue
+        win = None
+        if follow.alive.any():
+            # the angle may change from sample to sample in the follow: held fixed, in windows
+            t0 = time.perf_counter()
+            win = ctx.windows(i, follow, CERT_RESTARTS, seed=0)
+            checks.append(_window_record("fixed-angle windows", i, win, t0))
+            if win.left.any():
                 left.append(f"the reach check of segment {i} leaves {int(follow.alive.sum())} "
                             f"contact pairs and signs reachable at every sample "
                             f"({int(follow.exact.sum())} converged, the others within "
-                            f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad)")
-            continue
-        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
+                            f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad), and with the angle "
+                            f"held fixed in windows {int(win.left.sum())} "
+                            f"({int(win.exact.sum())} converged at every sample in a "
+                            f"{win.finest.step_deg:g} deg window, the others within "
+                            f"{win.near[0] * 1e3:g} mm / {win.near[1]:g} rad of one)")
+                grasps = _window_leads(ctx, i, follow, win, checks)
+                if grasps:
+                    leads[i] = grasps
+                continue
+        out = _cross_checked(ctx, i, _free_angle_text(ctx, i, follow, win), checks, follow,
+                             windows=win is not None)
+        if out.text is None and leads:
+            out = CertifyOutcome(None, out.not_certified, {**leads, **out.leads}, out.check)
+        return out
     # The segments the planner did not get to (or that failed in another way) are
     # searched by the bounds alone (no inverse kinematics): one that no contact pair of
     # positive metric can follow at any angle makes the task impossible too, whichever
@@ -141,8 +166,11 @@ def certify_run(stages, motion) -> CertifyOutcome:
                         extents=stages.obj.box.extents, max_opening=grip.max_opening,
                         cells_name="cells of positive metric", holdable=ctx.holdable())
     if cert is None:
-        return CertifyOutcome(None, "; ".join(left) or None, check=_check_report(checks))
-    return _cross_checked(ctx, cert.segment, cert.text, checks)
+        return CertifyOutcome(None, "; ".join(left) or None, leads, _check_report(checks))
+    out = _cross_checked(ctx, cert.segment, cert.text, checks)
+    if out.text is None and leads:
+        out = CertifyOutcome(None, out.not_certified, {**leads, **out.leads}, out.check)
+    return out
 
 
 def _context(stages) -> _Context:
@@ -226,6 +254,17 @@ class _Context:
                                  step_deg=step_deg, restarts=restarts, seed=seed, palm=palm,
                                  bounds_only=bounds_only, obstacles=self.obstacles)
 
+    def windows(self, i: int, follow, restarts: int, seed: int, candidates=None):
+        """The targets ``follow`` left with the angle held fixed in windows
+        (:func:`angle_windows.follow_windows`, at the widths for the follow's bins)."""
+        from ..grasps.angle_windows import follow_windows
+
+        fine = CHECK_FINE_DEG if follow.step_deg == CHECK_STEP_DEG else FINE_DEG
+        return follow_windows(self.robot, self.poses(i),
+                              self.stages.candidates if candidates is None else candidates,
+                              follow, self.stages.obj.box.extents, self.table, self.margin,
+                              restarts, seed, fine_deg=fine, obstacles=self.obstacles)
+
     def follow_shifted(self, i: int, restarts: int, seed: int):
         """The follow of the contact pairs moved by a quarter cell along both face axes
         from each cell of :meth:`cells` (4 per cell: pairs the grid does not hold), and
@@ -288,11 +327,46 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
             "time_s": round(time.perf_counter() - t0, 3)}
 
 
+def _window_record(what: str, i: int, win, t0: float) -> dict:
+    """``certificate_check`` of a windows search: per width, the windows followed and
+    those the bounds ruled out; the margins; the targets left."""
+    return {"search": what, "segment": int(i),
+            "widths_deg": [lv.step_deg for lv in win.levels],
+            "windows": [lv.windows for lv in win.levels],
+            "ruled_out_by_bounds": [lv.ruled_by_bounds for lv in win.levels],
+            "near_mm": win.near[0] * 1e3, "near_rad": win.near[1], "restarts": win.restarts,
+            "solves": int(win.solves), "left": int(win.left.sum()),
+            "exact": int(win.exact.sum()), "time_s": round(time.perf_counter() - t0, 3)}
+
+
+def _window_leads(ctx: _Context, i: int, follow, win, checks: list[dict],
+                  candidates=None) -> list:
+    """Grasps at one fixed angle from the windows that converged at every sample
+    (:func:`angle_windows.window_grasps`), as the planner takes leads."""
+    from ..grasps.angle_windows import window_grasps
+    from ..grasps.grasp_poses import grasp_from_pose
+
+    if not win.exact.any():
+        return []
+    st = ctx.stages
+    cands = st.candidates if candidates is None else candidates
+    t0 = time.perf_counter()
+    found = window_grasps(ctx.robot, st.segments, (i,), cands, follow, win, st.obj.box.extents,
+                          ctx.table, ctx.margin)
+    checks.append({"search": "window leads", "segment": int(i),
+                   "tried": int(found.cells_searched), "found": len(found.cells),
+                   "time_s": round(time.perf_counter() - t0, 3)})
+    if candidates is not None:  # moved pairs: no candidate of the grid to name
+        return []
+    return [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1, float(a))
+            for M, c, a in zip(found.objMtcp, found.cells, found.angles)]
+
+
 def _check_report(checks: list[dict]) -> dict:
     return {"searches": checks, "time_s": round(sum(c["time_s"] for c in checks), 3)}
 
 
-def _free_angle_text(ctx: _Context, i: int, follow) -> str:
+def _free_angle_text(ctx: _Context, i: int, follow, windows=None) -> str:
     from ..grasps.free_angle import AXIS_TOL, NEAR_POS, NEAR_ROT, POS_TOL
     from ..grasps.reach import CERT_FRACTIONS
 
@@ -316,7 +390,10 @@ def _free_angle_text(ctx: _Context, i: int, follow) -> str:
             f"{gone}; the angle free within the bins left; the previous "
             f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
             f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
-            f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)")
+            f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)"
+            + (f"; and the {int(follow.alive.sum())} that this left (the angle free from sample "
+               f"to sample) with {windows.text()}: none passes every sample"
+               if windows is not None else ""))
 
 
 def _obstacles_text(ctx: _Context) -> str:
@@ -333,7 +410,7 @@ def _obstacles_text(ctx: _Context) -> str:
 
 
 def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
-                   first=None) -> CertifyOutcome:
+                   first=None, windows: bool = False) -> CertifyOutcome:
     """``text``, a would-be certificate on segment ``i``, after the cross-check, a second
     search the first did not do:
 
@@ -344,11 +421,17 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
       ruled out at any finer bin too: the bound of a sub-bin is only tighter);
     * other contact pairs: each cell's pair moved by a quarter cell along both face axes
       (:func:`_shifted_pairs`), followed like the first search (another seed);
+    * ``windows`` (the first search held the angle fixed in windows for what its free
+      follow left): the targets it ruled out that way are searched again too, and what
+      each of the two searches above leaves is held to windows again
+      (:data:`CHECK_FINE_DEG` after the dense bins, :data:`CHECK_WINDOW_RESTARTS`
+      restarts, another seed);
 
     then the angles the dense search's solutions took tried fixed
     (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
-    own seeds). A grasp found: not certified, the grasp a lead. A near miss, or a moved
-    pair left: not certified (undecided). Nothing: certified, the text saying so."""
+    own seeds), or the windows' angles (:func:`angle_windows.window_grasps`). A grasp
+    found: not certified, the grasp a lead. A near miss, or a moved pair left: not
+    certified (undecided). Nothing: certified, the text saying so."""
     from ..grasps.free_angle import free_angle_leads
     from ..grasps.grasp_poses import grasp_from_pose
 
@@ -359,27 +442,52 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     else:
         by_bounds = (first.by_bounds if first.by_bounds is not None
                      else np.zeros(len(first.cells), dtype=bool))
-        redo = np.unique(first.cells[~first.alive & ~by_bounds])
+        gone = ~by_bounds if windows else ~first.alive & ~by_bounds
+        redo = np.unique(first.cells[gone])
     follow = (ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7, cells=redo) if len(redo)
               else None)
     checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
+    dense_win = None
+    if windows and follow is not None and follow.alive.any():
+        t0 = time.perf_counter()
+        dense_win = ctx.windows(i, follow, CHECK_WINDOW_RESTARTS, seed=7)
+        checks.append(_window_record("cross-check windows", i, dense_win, t0))
     t0 = time.perf_counter()
     moved, pairs = ctx.follow_shifted(i, CERT_RESTARTS, seed=11)
     checks.append(dict(_record("other pairs", i, moved, STEP_DEG, CERT_RESTARTS, t0),
                        contact_pairs=len(pairs.axis)))
-    dense_left = follow is not None and follow.alive.any()
-    moved_left = moved is not None and moved.alive.any()
+    moved_win = None
+    if windows and moved is not None and moved.alive.any():
+        t0 = time.perf_counter()
+        moved_win = ctx.windows(i, moved, CHECK_WINDOW_RESTARTS, seed=11, candidates=pairs)
+        checks.append(_window_record("other pairs windows", i, moved_win, t0))
+    dense_left = follow is not None and (follow.alive.any() if dense_win is None
+                                         else dense_win.left.any())
+    moved_left = moved is not None and (moved.alive.any() if moved_win is None
+                                        else moved_win.left.any())
     if not dense_left and not moved_left:
         n_ik = 0 if follow is None else len(follow.cells)
+        held = (f"; what each left held fixed in windows again ({CHECK_FINE_DEG[0]:g} and "
+                f"{CHECK_FINE_DEG[-1]:g} deg after the dense bins, {FINE_DEG[0]:g} and "
+                f"{FINE_DEG[-1]:g} deg after the others, {CHECK_WINDOW_RESTARTS} restarts, "
+                f"other seeds)" if windows else "")
         what = (f"; cross-checked by a second search that found none either: the {n_ik} "
                 f"contact pairs and signs only the inverse kinematics had ruled out again "
                 f"({CHECK_STEP_DEG:g} deg bins, {CHECK_RESTARTS} restarts, another seed), and "
                 f"{len(pairs.axis)} other contact pairs (each cell's moved by a quarter cell "
                 f"along both face axes; {STEP_DEG:g} deg bins, {CERT_RESTARTS} restarts, "
-                f"another seed)")
+                f"another seed){held}")
         return CertifyOutcome(text + what, check=_check_report(checks))
     grasps = []
-    if dense_left:
+    if dense_left and dense_win is not None:
+        grasps = _window_leads(ctx, i, follow, dense_win, checks)
+        why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check's "
+               f"windows left {int(dense_win.left.sum())} contact pairs and signs "
+               f"({int(dense_win.exact.sum())} converged at every sample in a "
+               f"{dense_win.finest.step_deg:g} deg window)"
+               + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise "
+                  f"(e.g. contact pair {grasps[0].cand_index})" if grasps else ""))
+    elif dense_left:
         t0 = time.perf_counter()
         exact_cells = np.unique(follow.cells[follow.exact])
         leads = free_angle_leads(ctx.robot, st.segments, (i,), st.candidates, exact_cells,
@@ -403,10 +511,14 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
                    f"reachable at every sample ({int(follow.exact.sum())} converged), though "
                    f"none at one fixed angle it tried")
     else:
+        n_left = int((moved.alive if moved_win is None else moved_win.left).sum())
+        how = ("" if moved_win is None else
+               f", with the angle held fixed in windows down to "
+               f"{moved_win.finest.step_deg:g} deg")
         why = (f"the would-be certificate on segment {i} was not confirmed: of the "
                f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
-               f"searched, {int(moved.alive.sum())} (with a sign) stay reachable or nearly "
-               f"reachable at every sample ({int(moved.exact.sum())} converged)")
+               f"searched, {n_left} (with a sign) stay reachable or nearly "
+               f"reachable at every sample{how}")
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 

@@ -1,0 +1,289 @@
+"""The grasp's approach angle held fixed through a segment: the angle in windows.
+
+:func:`free_angle.follow_free_angle` lets the angle about the closing line change from
+sample to sample (a relaxation); a grasp is rigid, so its angle is one for the whole
+segment. :func:`follow_windows` takes the targets (contact pair and closing sign) a free
+follow left and holds each one's angle to one *window* at a time, through every sample:
+
+1. each bin the follow's bounds left (``follow.step_deg`` wide) is a window;
+2. each window that passes every sample is cut into windows of ``fine_deg``, whose
+   bounds (the hand out of the object's box, the table box, the obstacles, the last joint
+   within reach: :func:`free_angle.follow_free_angle`'s) are computed again at that width
+   (a sub-bin's bound is only tighter), and followed again.
+
+A window passes a sample when a solve (from the window's solution at the previous sample,
+the free follow's solution there, home and ``restarts`` seeded random configurations)
+converges (1 mm / 0.01 rad, the angle in the window) or ends within the near-miss margin
+(:data:`NEAR_POS` / :data:`NEAR_ROT` of the window). Every near miss is polished
+(:data:`POLISH` more iterations from where it ended, until it converges or stalls); one
+that still has not converged keeps its window (undecided: never ruled out). A window that
+fails some sample holds no grasp of the target at any angle of it; a target all of whose
+windows fail has no grasp at one fixed angle that follows the segment (to the windows'
+width widened by the margin, and the restarts).
+
+Units: m, rad. Deterministic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..plan.screws import screw_displace
+from .angle_bins import bin_angles
+from .free_angle import (
+    FreeFollow,
+    Leads,
+    _palm_clear,
+    follow_free_angle,
+    grasp_pose,
+    palm_admissible,
+)
+from .hand_check import hand_points
+from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
+from .window_bounds import palm_in_box, table_in_window
+
+__all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
+           "follow_windows", "window_grasps"]
+
+#: Widths of the finer windows (deg), each dividing the one before an odd number of times.
+FINE_DEG = (0.5, 0.1)
+#: The widest windows, then the next: how many of the follow's bins each holds (odd, each
+#: dividing the one before).
+GROUPS = (3,)
+#: Near-miss margins of the windowed solves: 0.01 rad, and the position margin scaled from
+#: the free follow's 5 mm / 0.05 rad in proportion (1 mm, the convergence tolerance).
+NEAR_ROT = 0.01
+NEAR_POS = 1e-3
+#: More iterations for a near miss, from where it ended (stops earlier when it stalls).
+POLISH = 400
+
+
+@dataclass(frozen=True, eq=False)
+class WindowLevel:
+    """One width of windows (:func:`follow_windows`).
+
+    Attributes:
+        step_deg: The windows' width; windows: how many were followed (after the bounds);
+        ruled_by_bounds: how many the bounds at the centre ruled out before any IK;
+        follow: the follow (rows: window and sign), or None; rows: (W,) each window's target
+        (a row of the free follow); bins: (W,) its bin at ``step_deg``; passed: (W,) bool,
+        converged or undecided at every sample; exact: (W,) converged at every sample.
+    """
+
+    step_deg: float
+    windows: int
+    ruled_by_bounds: int
+    follow: FreeFollow | None
+    rows: np.ndarray
+    bins: np.ndarray
+    passed: np.ndarray
+    exact: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class WindowFollow:
+    """Windows of the targets of a free follow (:func:`follow_windows`).
+
+    Attributes:
+        left: (T,) bool over the free follow's targets: some window of the finest level
+            passes every sample (converged or undecided); False for those ruled out.
+        exact: (T,) bool: some window of the finest level converged at every sample.
+        levels: The :class:`WindowLevel` s, coarse to fine.
+        near: the margins (m, rad); restarts; solves: starting configurations solved.
+    """
+
+    left: np.ndarray
+    exact: np.ndarray
+    levels: tuple
+    near: tuple[float, float]
+    restarts: int
+    solves: int
+
+    @property
+    def finest(self) -> WindowLevel | None:
+        return self.levels[-1] if self.levels else None
+
+    def text(self) -> str:
+        """The resolution in words, for a certificate."""
+        widths = " then ".join(f"{lv.step_deg:g} deg ({lv.windows} followed, "
+                               f"{lv.ruled_by_bounds} ruled out by the bounds at the centre)"
+                               for lv in self.levels)
+        return (f"the angle held fixed through the segment, in windows: every bin left, then "
+                f"each window that passed cut finer ({widths}), a window ruled out by the "
+                f"bounds at its centre when the palm's hull is deeper in the object's box, or "
+                f"a hand vertex lower in the table, than the window's half width can undo; a "
+                f"window passes a sample when a solve from its previous solution, the wider "
+                f"window's, home or {self.restarts} seeded random restarts converges with the "
+                f"angle in it, or ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad "
+                f"of it (a near miss, polished {POLISH} more iterations, undecided if it does "
+                f"not converge)")
+
+
+def _windowed(robot, poses, candidates, cells, masks, extents, table, margin, step_deg,
+              restarts, seed, obstacles, hints):
+    """The follow of one row per window: ``cells`` (W,) repeated, ``masks`` (W,2,K) the
+    window's bin on its sign (the other sign none)."""
+    return follow_free_angle(robot, poses, candidates, cells, extents, table, margin,
+                             step_deg=step_deg, restarts=restarts, seed=seed, palm=masks,
+                             polish_near=True, obstacles=obstacles,
+                             near=(NEAR_POS, NEAR_ROT), polish=POLISH, hints=hints,
+                             bounds=False, staged=True)
+
+
+def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, table, margin):
+    """(W,) bool: the palm in the object's box, or the hand in the table at some pose, at
+    every angle of each window (:mod:`.window_bounds`)."""
+    out = palm_in_box(robot, candidates, cells, signs, angles, half, extents)
+    k = np.flatnonzero(~out)
+    out[k] = table_in_window(robot, candidates, np.asarray(cells)[k], np.asarray(signs)[k],
+                             np.asarray(angles)[k], half, poses, table, margin)
+    return out
+
+
+def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
+    """(W,ratio) the bins at ``ratio`` times finer that tile each bin (``ratio`` odd): bin
+    ``k`` of width ``s`` is ``[k s - s/2, k s + s/2]``, its sub-bins ``k ratio + o``."""
+    offs = np.arange(ratio) - (ratio - 1) // 2
+    return (np.asarray(bins)[:, None] * ratio + offs[None, :]) % (K * ratio)
+
+
+def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table, margin: float,
+                   restarts: int, seed: int = 0, fine_deg=FINE_DEG, groups=GROUPS,
+                   obstacles: tuple = ()) -> WindowFollow:
+    """Each target ``follow.alive`` left, its angle held to one window at a time through the
+    object poses ``poses`` (the follow's; module docstring): first windows of ``groups[0]``
+    of the follow's bins (those of them it left), each window that passed cut into windows
+    of ``groups[1]`` bins, ..., then into single bins, then into ``fine_deg`` (one width or
+    several). Each width divides the one before an odd number of times (the finer windows
+    tile each window). ``follow`` must carry its bins (``follow.bins``)."""
+    step0 = float(follow.step_deg)
+    widths = ([g * step0 for g in groups] + [step0]
+              + [float(w) for w in np.atleast_1d(fine_deg)])
+    ratios = []
+    for a, b in zip(widths, widths[1:]):
+        r = a / b
+        if abs(r - round(r)) > 1e-9 or round(r) % 2 != 1:
+            raise ValueError(f"window width {b!r} must divide {a!r} an odd number of times "
+                             "(the finer windows then tile each window)")
+        ratios.append(int(round(r)))
+    K0 = len(bin_angles(step0))
+    m0 = int(round(widths[0] / step0))
+    if K0 % m0:
+        raise ValueError(f"windows of {m0} bins of {step0!r} deg do not tile the circle")
+    T = len(follow.cells)
+    signs = np.asarray(follow.signs, dtype=float)
+    side = np.where(signs > 0, 0, 1)
+    left_bins = np.asarray(follow.bins, dtype=bool) & np.asarray(follow.alive)[:, None]
+    # bin k of the follow is in window round(k / m0) of the widest (the tiling of _split)
+    r_, k_ = np.nonzero(left_bins)
+    pairs = np.unique(np.stack([r_, ((k_ + m0 // 2) // m0) % (K0 // m0)], 1),
+                      axis=0).reshape(-1, 2)
+    rows, bins = pairs[:, 0], pairs[:, 1]
+    hints = np.asarray(follow.q)[rows]  # (W,F,7): each window's starts per sample
+    left = np.zeros(T, dtype=bool)
+    exact = np.zeros(T, dtype=bool)
+    levels, solves = [], 0
+    K = K0 // m0
+    first_fine = True
+    for lv, step in enumerate(widths):
+        if lv:
+            r = ratios[lv - 1]
+            sub = _split(bins, r, K)
+            rows, hints = np.repeat(rows, r), np.repeat(hints, r, axis=0)
+            bins, K = sub.reshape(-1), K * r
+        m = int(round(step / step0)) if step >= step0 - 1e-9 else 0
+        if m:  # the follow's bins in the window (only those it left)
+            fb = _split(bins, m, K)  # (W,m) at the follow's width
+            has = left_bins[rows[:, None], fb]
+            keep = has.any(axis=1)
+            rows, bins, hints, fb, has = rows[keep], bins[keep], hints[keep], fb[keep], has[keep]
+        if not len(rows):
+            levels.append(WindowLevel(step, 0, 0, None, rows, bins, np.zeros(0, bool),
+                                      np.zeros(0, bool)))
+            break
+        cells = np.asarray(follow.cells)[rows]
+        ok = ~_ruled_out(robot, candidates, cells, signs[rows], np.radians(step) * bins,
+                         np.radians(step) / 2, extents, poses, table, margin)
+        if not m and first_fine:  # the vertex bound (the fingers too) at the first finer width
+            first_fine = False
+            uc, inv = np.unique(cells, return_inverse=True)
+            palm = palm_admissible(candidates, uc, extents, robot, step)
+            ok &= palm[inv, side[rows], bins]
+        n_bounds = int((~ok).sum())
+        rows, bins, hints, cells = rows[ok], bins[ok], hints[ok], cells[ok]
+        W = len(rows)
+        if not W:
+            levels.append(WindowLevel(step, 0, n_bounds, None, rows, bins, np.zeros(0, bool),
+                                      np.zeros(0, bool)))
+            break
+        if m:  # at the follow's width
+            fb, has = fb[ok], has[ok]
+            masks = np.zeros((W, 2, K0), dtype=bool)
+            for o in range(m):
+                masks[np.arange(W), side[rows], fb[:, o]] |= has[:, o]
+            mstep = step0
+        else:
+            masks = np.zeros((W, 2, K), dtype=bool)
+            masks[np.arange(W), side[rows], bins] = True
+            mstep = step
+        ff = _windowed(robot, poses, candidates, cells, masks, extents, table, margin, mstep,
+                       restarts, seed, obstacles, np.repeat(hints, 2, axis=0))
+        solves += ff.solves
+        # the follow's rows are (window, sign): the window's own sign is the one that counts
+        own = 2 * np.arange(W) + side[rows]
+        passed, ex = ff.alive[own], ff.exact[own]
+        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex))
+        if lv == len(widths) - 1:
+            left[rows[passed]] = True
+            exact[rows[ex]] = True
+        q = ff.q[own]
+        hints = np.where(np.isnan(q), hints, q)
+        rows, bins, hints = rows[passed], bins[passed], hints[passed]
+    return WindowFollow(left, exact, tuple(levels), (NEAR_POS, NEAR_ROT), restarts, solves)
+
+
+def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: WindowFollow,
+                  extents, table, margin: float, want: int = 8,
+                  fractions=CERT_FRACTIONS) -> Leads:
+    """Up to ``want`` grasps at one fixed angle from the windows of the finest width that
+    converged at every sample (one per target): the angle the window's solutions took
+    (their circular mean), kept when the palm's meshes are apart from the object's box, the
+    hand ``margin`` above the table at every pose and the arm reaches the TCP within the
+    joint limits at every sample of the segments ``group`` (:func:`reach.follow_grasps`,
+    its own solver): witnesses that the segment can be followed, leads for the planner."""
+    lv = win.finest
+    empty = Leads(np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros((0, 0, 7)), 0, 0)
+    if lv is None or lv.follow is None or not lv.exact.any():
+        return empty
+    side = np.where(np.asarray(follow.signs)[lv.rows] > 0, 0, 1)
+    own = 2 * np.arange(len(lv.rows)) + side
+    poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
+                      for s in group for f in fractions])
+    top = float(table.center[2] + table.half[2])
+    seen, Ms, cs, angs = set(), [], [], []
+    for k in np.flatnonzero(lv.exact):
+        t = int(lv.rows[k])
+        if t in seen:
+            continue
+        a = lv.follow.angles[own[k]]
+        a = a[np.isfinite(a)]
+        theta = float(np.angle(np.mean(np.exp(1j * a))) % (2 * np.pi))
+        c, s = int(follow.cells[t]), float(follow.signs[t])
+        M = grasp_pose(candidates, c, s, theta)
+        w = float(candidates.width[c])
+        if not (_palm_clear(robot, M, extents, w)
+                and hand_clears_table(hand_points(robot, w), poses @ M, top, margin).all()):
+            continue
+        seen.add(t)
+        Ms.append(M), cs.append(c), angs.append(theta)
+    if not Ms:
+        return dataclasses.replace(empty, cells_searched=len(seen))
+    along: list = []
+    ok = follow_grasps(robot, segments, group, np.array(Ms), fractions, solutions=along)
+    along = np.stack(along, axis=1) if along else np.zeros((len(Ms), 0, 7))
+    k = np.flatnonzero(ok)[:want]
+    return Leads(np.array(Ms)[k].reshape(-1, 4, 4), np.array(cs, dtype=int)[k],
+                 np.array(angs)[k], along[k], len(Ms), 0)

@@ -1,0 +1,136 @@
+"""What rules a window of approach angles out as a whole, computed at its centre: the palm in
+the object (by its depth) and the hand in the table (every vertex).
+
+The palm is the geometry on the TCP's joint (the hand and the last link; not the fingers,
+which touch the object), as the collision scene checks it: the convex hull of each
+collision mesh (the scene replaces the meshes by their hulls). Against the object's
+bounding box (centred on the object's origin, in its frame) coal gives the signed distance
+of two convex sets (negative: minus the penetration depth).
+
+The signed distance of two convex sets is ``max_u (min_b u.b - max_a u.a)`` over unit
+directions ``u``: when every point of one set moves by at most ``d`` it changes by at most
+``d``. Turning the hand by ``t`` about the closing line moves a point at distance ``r``
+from the line by at most ``r |t|``, so a hull whose signed distance at a window's centre
+is below ``-(r_max half + SLACK)`` (``r_max`` its farthest vertex from the line, ``half``
+the window's half width) is in the box at every angle of the window: no grasp there
+clears the object, whatever the arm does.
+
+The table (:func:`table_in_window`): every vertex rigid with the TCP (:func:`hand_points`,
+all of them, not the subset :func:`free_angle.table_admissible` bounds by) at the window's
+centre, at each object pose; a vertex's height moves by at most its amplitude ``rho``
+times ``half`` over the window, as in :func:`free_angle.table_admissible`.
+
+Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .angle_bins import SLACK, pair_frames
+from .free_angle import TableBox, grasp_pose
+from .hand_check import hand_points
+
+__all__ = ["palm_hulls", "palm_in_box", "table_in_window"]
+
+_HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
+
+
+def palm_hulls(robot) -> list[tuple[object, np.ndarray, float]]:
+    """``(hull, tcpMgeom (4,4), r_max)`` of each collision mesh on the TCP's joint: its
+    convex hull (coal), its placement in the TCP frame and its farthest vertex's distance
+    from the closing line (the TCP's y axis)."""
+    key = id(robot)
+    if key not in _HULLS:
+        import coal
+
+        from .hand_check import tcp_placements
+
+        cm = robot.collision_model
+        j = robot.model.frames[robot.tcp_frame_id].parentJoint
+        out = []
+        for k, tcpMg in tcp_placements(robot, cm, 0.0).items():
+            go = cm.geometryObjects[k]
+            if go.parentJoint != j:
+                continue
+            g = go.geometry
+            if hasattr(g, "vertices") and not isinstance(g, coal.ConvexBase):
+                v = np.asarray(g.vertices(), dtype=float)
+                pts = coal.StdVec_Vec3s()
+                pts.extend([np.asarray(x, dtype=float) for x in v])
+                g = coal.Convex.convexHull(pts, False, None)
+                verts = v
+            elif hasattr(g, "points"):
+                verts = np.asarray(g.points(), dtype=float)
+            else:  # a primitive: bound it by its bounding sphere about its centre
+                g.computeLocalAABB()
+                rad = float(g.aabb_radius)
+                verts = rad * np.vstack([np.eye(3), -np.eye(3)]) + np.asarray(g.aabb_center)
+            p = verts @ tcpMg[:3, :3].T + tcpMg[:3, 3]
+            r = float(np.sqrt(p[:, 0] ** 2 + p[:, 2] ** 2).max())
+            out.append((g, tcpMg, r))
+        _HULLS[key] = (robot, out)
+    return _HULLS[key][1]
+
+
+def palm_in_box(robot, candidates, cells, signs, angles, half: float, extents) -> np.ndarray:
+    """(W,) bool: for window ``w`` (contact pair ``cells[w]``, closing sign ``signs[w]``, the
+    angles ``angles[w] +- half``) some palm hull is inside the object's box by more than its
+    ``r_max * half + SLACK`` at the centre: in the box at every angle of the window."""
+    import coal
+
+    box = coal.Box(*np.asarray(extents, dtype=float))
+    I3 = coal.Transform3s()
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    hulls = palm_hulls(robot)
+    out = np.zeros(len(cells), dtype=bool)
+    for w, (c, s, a) in enumerate(zip(cells, signs, angles)):
+        objMtcp = grasp_pose(candidates, int(c), float(s), float(a))
+        for g, tcpMg, r in hulls:
+            M = objMtcp @ tcpMg
+            res.clear()
+            d = coal.distance(g, coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()), box, I3,
+                              req, res)
+            if d < -(r * half + SLACK):
+                out[w] = True
+                break
+    return out
+
+
+def table_in_window(robot, candidates, cells, signs, angles, half: float, poses,
+                    table: TableBox, margin: float) -> np.ndarray:
+    """(W,) bool: at some object pose of ``poses`` (F,4,4), with the hand over the table's
+    footprint (the whole hand, as :func:`free_angle.table_admissible` asks), some vertex of
+    the hand is within ``margin`` of the table box's top (less :data:`SLACK`) and above its
+    bottom at every angle of the window ``angles[w] +- half`` of contact pair ``cells[w]``,
+    sign ``signs[w]``: every grasp of the window is in the table there."""
+    cells = np.asarray(cells, dtype=int)
+    out = np.zeros(len(cells), dtype=bool)
+    if not len(cells):
+        return out
+    c0, h = np.asarray(table.center, dtype=float), np.asarray(table.half, dtype=float)
+    top, bottom = c0[2] + h[2] + margin - SLACK, c0[2] - h[2]
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
+    y = y0 * np.asarray(signs, dtype=float)[:, None]
+    th = np.asarray(angles, dtype=float)
+    for w in np.unique(widths):
+        pts = hand_points(robot, float(w))
+        reach = float(np.linalg.norm(pts, axis=1).max())
+        k = np.flatnonzero(widths == w)
+        for oMobj in np.asarray(poses, dtype=float).reshape(-1, 4, 4):
+            R, t = oMobj[:3, :3], oMobj[:3, 3]
+            m_w = mid[k] @ R.T + t
+            over = np.all(np.abs(m_w[:, :2] - c0[:2]) < h[:2] - reach, axis=1)
+            kk = k[over & ~out[k] & (m_w[:, 2] - reach < top)]
+            if not len(kk):
+                continue
+            yw, bw, cw = y[kk] @ R.T, eb[kk] @ R.T, ec[kk] @ R.T
+            yb, yc = np.cross(yw, bw)[:, 2], np.cross(yw, cw)[:, 2]
+            a = (mid[kk] @ R.T + t)[:, 2][:, None] + yw[:, 2][:, None] * pts[None, :, 1]
+            b = pts[None, :, 0] * yb[:, None] + pts[None, :, 2] * bw[:, 2][:, None]
+            c = pts[None, :, 0] * yc[:, None] + pts[None, :, 2] * cw[:, 2][:, None]
+            z = a + b * np.cos(th[kk])[:, None] + c * np.sin(th[kk])[:, None]
+            dz = np.sqrt(b * b + c * c) * half
+            out[kk] = ((z + dz < top) & (z - dz > bottom)).any(axis=1)
+    return out
