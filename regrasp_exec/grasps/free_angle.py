@@ -476,7 +476,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                 Q0, rows = q_a[todo], todo
             elif not len(todo := np.flatnonzero(~(ex if polish_near else ok)
                                                 & bins.any(axis=1))):
-                break
+                continue  # (the polish may still have near misses to work on)
             elif starts is None:
                 home = np.broadcast_to(chain.q_home, (len(todo), 7))
                 Q0 = home if staged else np.concatenate([w[todo], home])
