@@ -31,22 +31,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.axis_ik import arm_chain
 from ..plan.screws import screw_displace
-from .angle_bins import bin_angles
+from .angle_bins import bin_angles, pair_frames
 from .free_angle import (
+    CHUNK,
+    ITERATIONS,
     FreeFollow,
     Leads,
     _palm_clear,
+    _random_starts,
     follow_free_angle,
     grasp_pose,
     palm_admissible,
+    solve_free_angle,
 )
 from .hand_check import hand_points
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
 from .window_bounds import palm_in_box, table_in_window
 
 __all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
-           "follow_windows", "window_grasps"]
+           "follow_windows", "recheck_deaths", "window_grasps"]
 
 #: Widths of the finer windows (deg), each dividing the one before an odd number of times.
 FINE_DEG = (0.5, 0.1)
@@ -81,6 +86,8 @@ class WindowLevel:
     bins: np.ndarray
     passed: np.ndarray
     exact: np.ndarray
+    masks: np.ndarray | None = None
+    mask_step: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,7 +242,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         # the follow's rows are (window, sign): the window's own sign is the one that counts
         own = 2 * np.arange(W) + side[rows]
         passed, ex = ff.alive[own], ff.exact[own]
-        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex))
+        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep))
         if lv == len(widths) - 1:
             left[rows[passed]] = True
             exact[rows[ex]] = True
@@ -287,3 +294,60 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
     k = np.flatnonzero(ok)[:want]
     return Leads(np.array(Ms)[k].reshape(-1, 4, 4), np.array(cs, dtype=int)[k],
                  np.array(angs)[k], along[k], len(Ms), 0)
+
+
+def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFollow,
+                   restarts: int, seed: int, extents, table, margin: float,
+                   obstacles: tuple = ()) -> tuple[int, int, int, int]:
+    """Every window :func:`follow_windows` ruled out by the inverse kinematics, solved again
+    at the sample where it failed from home and ``restarts`` other seeded random
+    configurations (the cross-check of a windowed certificate); a window that converges or
+    nearly there (revived) is followed again through every sample from its own solutions,
+    home and ``2 restarts`` seeded random configurations. Returns ``(windows rechecked,
+    revived, revived that pass every sample, starting configurations solved)``: one that
+    passes means the first search's restarts missed it."""
+    chain = arm_chain(robot)
+    rand = _random_starts(chain, restarts, seed)
+    starts = np.vstack([chain.q_home[None, :], rand])
+    S = len(starts)
+    signs = np.asarray(follow.signs, dtype=float)
+    n_checked = n_revived = n_pass = solves = 0
+    for lv in win.levels:
+        if lv.follow is None or not len(lv.rows):
+            continue
+        side = np.where(signs[lv.rows] > 0, 0, 1)
+        own = 2 * np.arange(len(lv.rows)) + side
+        ang = lv.follow.angles[own]
+        dead = np.flatnonzero(~lv.passed & np.isnan(ang).any(axis=1))
+        if not len(dead):
+            continue
+        j_dead = np.argmax(np.isnan(ang[dead]), axis=1)
+        cells = np.asarray(follow.cells)[lv.rows[dead]]
+        mid, y0, eb, ec = pair_frames(candidates, cells)
+        y0 = y0 * signs[lv.rows[dead]][:, None]
+        bins = lv.masks[dead, side[dead]]
+        n_checked += len(dead)
+        back = np.zeros(len(dead), dtype=bool)
+        for j in np.unique(j_dead):
+            k = np.flatnonzero(j_dead == j)
+            R, t = poses[j][:3, :3], poses[j][:3, 3]
+            step_rows = max(1, CHUNK // S)
+            for a in range(0, len(k), step_rows):
+                kk = k[a:a + step_rows]
+                r = np.repeat(kk, S)
+                _, _, _, conv, close = solve_free_angle(
+                    chain, mid[r] @ R.T + t, y0[r] @ R.T, eb[r] @ R.T, ec[r] @ R.T, bins[r],
+                    np.tile(starts, (len(kk), 1)), lv.mask_step, ITERATIONS, groups=r,
+                    near_pos=NEAR_POS, near_rot=NEAR_ROT)
+                solves += len(r)
+                back[kk] = (conv | close).reshape(len(kk), S).any(axis=1)
+        n_revived += int(back.sum())
+        if back.any():
+            b = dead[back]
+            hints = np.repeat(lv.follow.q[own[b]], 2, axis=0)
+            ff = _windowed(robot, poses, candidates, np.asarray(follow.cells)[lv.rows[b]],
+                           lv.masks[b], extents, table, margin, lv.mask_step, 2 * restarts,
+                           seed, obstacles, hints)
+            solves += ff.solves
+            n_pass += int(ff.alive[2 * np.arange(len(b)) + side[b]].sum())
+    return n_checked, n_revived, n_pass, solves

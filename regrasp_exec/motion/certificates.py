@@ -145,7 +145,7 @@ def certify_run(stages, motion) -> CertifyOutcome:
                     leads[i] = grasps
                 continue
         out = _cross_checked(ctx, i, _free_angle_text(ctx, i, follow, win), checks, follow,
-                             windows=win is not None)
+                             windows=win)
         if out.text is None and leads:
             out = CertifyOutcome(None, out.not_certified, {**leads, **out.leads}, out.check)
         return out
@@ -410,7 +410,7 @@ def _obstacles_text(ctx: _Context) -> str:
 
 
 def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
-                   first=None, windows: bool = False) -> CertifyOutcome:
+                   first=None, windows=None) -> CertifyOutcome:
     """``text``, a would-be certificate on segment ``i``, after the cross-check, a second
     search the first did not do:
 
@@ -421,11 +421,12 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
       ruled out at any finer bin too: the bound of a sub-bin is only tighter);
     * other contact pairs: each cell's pair moved by a quarter cell along both face axes
       (:func:`_shifted_pairs`), followed like the first search (another seed);
-    * ``windows`` (the first search held the angle fixed in windows for what its free
-      follow left): the targets it ruled out that way are searched again too, and what
-      each of the two searches above leaves is held to windows again
-      (:data:`CHECK_FINE_DEG` after the dense bins, :data:`CHECK_WINDOW_RESTARTS`
-      restarts, another seed);
+    * ``windows`` (the :class:`angle_windows.WindowFollow` of the first search, which held
+      the angle fixed in windows for what its free follow left): every window it ruled
+      out by the inverse kinematics is solved again at the sample where it failed, from
+      home and :data:`CHECK_WINDOW_RESTARTS` restarts of another seed
+      (:func:`angle_windows.recheck_deaths`), and what each of the two searches above
+      leaves is held to windows too (:data:`CHECK_FINE_DEG` after the dense bins);
 
     then the angles the dense search's solutions took tried fixed
     (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
@@ -442,13 +443,23 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     else:
         by_bounds = (first.by_bounds if first.by_bounds is not None
                      else np.zeros(len(first.cells), dtype=bool))
-        gone = ~by_bounds if windows else ~first.alive & ~by_bounds
-        redo = np.unique(first.cells[gone])
+        redo = np.unique(first.cells[~first.alive & ~by_bounds])
     follow = (ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7, cells=redo) if len(redo)
               else None)
     checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
-    dense_win = None
-    if windows and follow is not None and follow.alive.any():
+    dense_win, revived = None, 0
+    if windows is not None:
+        from ..grasps.angle_windows import recheck_deaths
+
+        t0 = time.perf_counter()
+        n_dead, n_back, revived, n_solves = recheck_deaths(
+            ctx.robot, ctx.poses(i), st.candidates, first, windows, CHECK_WINDOW_RESTARTS, 7,
+            st.obj.box.extents, ctx.table, ctx.margin, ctx.obstacles)
+        checks.append({"search": "windows rechecked", "segment": int(i),
+                       "restarts": CHECK_WINDOW_RESTARTS, "windows": n_dead,
+                       "revived": n_back, "pass_every_sample": revived, "solves": n_solves,
+                       "time_s": round(time.perf_counter() - t0, 3)})
+    if windows is not None and follow is not None and follow.alive.any():
         t0 = time.perf_counter()
         dense_win = ctx.windows(i, follow, CHECK_WINDOW_RESTARTS, seed=7)
         checks.append(_window_record("cross-check windows", i, dense_win, t0))
@@ -457,7 +468,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     checks.append(dict(_record("other pairs", i, moved, STEP_DEG, CERT_RESTARTS, t0),
                        contact_pairs=len(pairs.axis)))
     moved_win = None
-    if windows and moved is not None and moved.alive.any():
+    if windows is not None and not revived and moved is not None and moved.alive.any():
         t0 = time.perf_counter()
         moved_win = ctx.windows(i, moved, CHECK_WINDOW_RESTARTS, seed=11, candidates=pairs)
         checks.append(_window_record("other pairs windows", i, moved_win, t0))
@@ -465,12 +476,21 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
                                          else dense_win.left.any())
     moved_left = moved is not None and (moved.alive.any() if moved_win is None
                                         else moved_win.left.any())
+    if revived:
+        why = (f"the would-be certificate on segment {i} was not confirmed: {revived} of the "
+               f"windows its inverse kinematics ruled out converge (or nearly) from "
+               f"{CHECK_WINDOW_RESTARTS} other restarts at the sample where they failed and "
+               f"then pass every sample")
+        return CertifyOutcome(None, why, check=_check_report(checks))
     if not dense_left and not moved_left:
         n_ik = 0 if follow is None else len(follow.cells)
-        held = (f"; what each left held fixed in windows again ({CHECK_FINE_DEG[0]:g} and "
-                f"{CHECK_FINE_DEG[-1]:g} deg after the dense bins, {FINE_DEG[0]:g} and "
-                f"{FINE_DEG[-1]:g} deg after the others, {CHECK_WINDOW_RESTARTS} restarts, "
-                f"other seeds)" if windows else "")
+        held = ("" if windows is None else
+                f"; every window the first search ruled out by the inverse kinematics solved "
+                f"again where it failed ({CHECK_WINDOW_RESTARTS} restarts, another seed; one "
+                f"that converged there followed again through the segment, "
+                f"{2 * CHECK_WINDOW_RESTARTS} restarts), and "
+                f"what the other contact pairs left held fixed in windows too (down to "
+                f"{FINE_DEG[-1]:g} deg, {CHECK_WINDOW_RESTARTS} restarts)")
         what = (f"; cross-checked by a second search that found none either: the {n_ik} "
                 f"contact pairs and signs only the inverse kinematics had ruled out again "
                 f"({CHECK_STEP_DEG:g} deg bins, {CHECK_RESTARTS} restarts, another seed), and "
