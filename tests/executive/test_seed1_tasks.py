@@ -10,6 +10,9 @@
   pair of positive metric, both signs, every angle: the hand in the table at some sample).
   Every segment of the plan is searched now; the certificate is confirmed by the outside
   search of tools/refute_certificates.py (its own hand placement and table test).
+* t0012 (Pringles scan, mix5): segment 3 is followed by 50 contact pairs only with the
+  angle changing from sample to sample; held fixed in windows (grasps/angle_windows.py) none
+  follows it: certified with the windows' resolution, confirmed by the outside search.
 """
 
 from __future__ import annotations
@@ -72,4 +75,37 @@ def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
     outside = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(outside)
     found = outside.refute(p, 2, 2.5, 4, 5)
+    assert found["pairs"] > 0 and found["survivors"] == 0, found
+
+
+def test_a_segment_followed_only_with_the_angle_changing_is_certified_by_windows(tmp_path):
+    """t0012 (Pringles scan, mix5): the free-angle follow leaves 50 contact pairs and signs of
+    segment 3 reachable at every sample, each at angles that move from sample to sample;
+    with the angle held fixed in windows none passes every sample. The certificate says its
+    resolution (the windows, the near-miss margin), the cross-check confirms it, and the
+    outside search of tools/refute_certificates.py (its own FK, IK and hand model, the angle
+    fixed) finds no grasp."""
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.motion.certificates import certify_run
+    from regrasp_exec.plan.parse import load_plan
+
+    task, p = _task(12, tmp_path)
+    assert task.name.startswith("t0012-pringles-cylinder-scan"), task.name
+    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
+    failed = SimpleNamespace(failure=SimpleNamespace(segments=(3,)))
+    out = certify_run(stages, failed)
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 3"), (
+        out.not_certified)
+    assert "held fixed through the segment, in windows" in out.text
+    assert "1 mm / 0.01 rad" in out.text and "7.5 deg" in out.text
+    searches = {s["search"]: s for s in out.check["searches"]}
+    assert searches["certificate"]["left"] > 0  # the free follow alone would not certify
+    assert searches["fixed-angle windows"]["left"] == 0
+    assert "windows rechecked" in searches
+    spec = importlib.util.spec_from_file_location("refute",
+                                                  REPO / "tools" / "refute_certificates.py")
+    outside = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(outside)
+    found = outside.refute(p, 3, 2.5, 4, 5)
     assert found["pairs"] > 0 and found["survivors"] == 0, found
