@@ -348,6 +348,8 @@ def run_trial(trial: Trial, motion, work_dir: str, simulate: bool = False,
             "obstacle_certified": bool(certified) and "into obstacle" in str(certificate),
             "obstacle_clearance": ((rep.get("scene") or {}).get("min_clearance") or {}).get(
                 "distance"),
+            # seconds of the certificate checks (with their cross-check), when they ran
+            "certify_s": (rep.get("timings_s") or {}).get("certify"),
             "error": None,
         })
         if simulate:
