@@ -62,6 +62,10 @@ GROUPS = (3,)
 #: the free follow's 5 mm / 0.05 rad in proportion (1 mm, the convergence tolerance).
 NEAR_ROT = 0.01
 NEAR_POS = 1e-3
+#: The samples (of each segment) a window's grasp must follow before it is a lead: the
+#: windows are checked at :data:`reach.CERT_FRACTIONS` (every 10 %), the planner's carry at
+#: every 1 %, and a thin window can lose the arm between the check's samples.
+LEAD_FRACTIONS = tuple(np.linspace(0.0, 1.0, 51))
 #: More iterations for a near miss, from where it ended (stops earlier when it stalls).
 POLISH = 400
 
@@ -260,7 +264,8 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
     (their circular mean), kept when the palm's meshes are apart from the object's box, the
     hand ``margin`` above the table at every pose and the arm reaches the TCP within the
     joint limits at every sample of the segments ``group`` (:func:`reach.follow_grasps`,
-    its own solver): witnesses that the segment can be followed, leads for the planner."""
+    its own solver), at those samples and at :data:`LEAD_FRACTIONS`: witnesses that the
+    segment can be followed at its samples, leads for the planner."""
     lv = win.finest
     empty = Leads(np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros((0, 0, 7)), 0, 0)
     if lv is None or lv.follow is None or not lv.exact.any():
@@ -291,7 +296,10 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
     along: list = []
     ok = follow_grasps(robot, segments, group, np.array(Ms), fractions, solutions=along)
     along = np.stack(along, axis=1) if along else np.zeros((len(Ms), 0, 7))
-    k = np.flatnonzero(ok)[:want]
+    k = np.flatnonzero(ok)
+    if len(k):  # the planner's carry samples every 1 %: a lead must hold between these too
+        k = k[follow_grasps(robot, segments, group, np.array(Ms)[k], LEAD_FRACTIONS)]
+    k = k[:want]
     return Leads(np.array(Ms)[k].reshape(-1, 4, 4), np.array(cs, dtype=int)[k],
                  np.array(angs)[k], along[k], len(Ms), 0)
 
