@@ -66,6 +66,8 @@ NEAR_POS = 1e-3
 #: windows are checked at :data:`reach.CERT_FRACTIONS` (every 10 %), the planner's carry at
 #: every 1 %, and a thin window can lose the arm between the check's samples.
 LEAD_FRACTIONS = tuple(np.linspace(0.0, 1.0, 51))
+#: The most windows followed in all (the cost: about 30 solves each).
+BUDGET = 2500
 #: More iterations for a near miss, from where it ended (stops earlier when it stalls).
 POLISH = 400
 
@@ -104,6 +106,8 @@ class WindowFollow:
         exact: (T,) bool: some window of the finest level converged at every sample.
         levels: The :class:`WindowLevel` s, coarse to fine.
         near: the margins (m, rad); restarts; solves: starting configurations solved.
+        stopped: The width not followed for the budget (what was left is undecided), or
+            None.
     """
 
     left: np.ndarray
@@ -112,6 +116,7 @@ class WindowFollow:
     near: tuple[float, float]
     restarts: int
     solves: int
+    stopped: float | None = None
 
     @property
     def finest(self) -> WindowLevel | None:
@@ -163,13 +168,17 @@ def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
 
 def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table, margin: float,
                    restarts: int, seed: int = 0, fine_deg=FINE_DEG, groups=GROUPS,
-                   obstacles: tuple = ()) -> WindowFollow:
+                   obstacles: tuple = (), budget: int | None = None) -> WindowFollow:
     """Each target ``follow.alive`` left, its angle held to one window at a time through the
     object poses ``poses`` (the follow's; module docstring): first windows of ``groups[0]``
     of the follow's bins (those of them it left), each window that passed cut into windows
     of ``groups[1]`` bins, ..., then into single bins, then into ``fine_deg`` (one width or
     several). Each width divides the one before an odd number of times (the finer windows
-    tile each window). ``follow`` must carry its bins (``follow.bins``)."""
+    tile each window). ``follow`` must carry its bins (``follow.bins``). ``budget``: the most
+    windows followed in all (default :data:`BUDGET`); a width that would go beyond it is not
+    followed, and what the widths before it left stays undecided (``WindowFollow.stopped``:
+    that width)."""
+    budget = BUDGET if budget is None else int(budget)
     step0 = float(follow.step_deg)
     widths = ([g * step0 for g in groups] + [step0]
               + [float(w) for w in np.atleast_1d(fine_deg)])
@@ -196,9 +205,10 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     hints = np.asarray(follow.q)[rows]  # (W,F,7): each window's starts per sample
     left = np.zeros(T, dtype=bool)
     exact = np.zeros(T, dtype=bool)
-    levels, solves = [], 0
+    levels, solves, spent, stopped = [], 0, 0, None
     K = K0 // m0
     first_fine = True
+    last = None  # (rows, passed, exact) of the last width followed
     for lv, step in enumerate(widths):
         if lv:
             r = ratios[lv - 1]
@@ -226,6 +236,15 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         n_bounds = int((~ok).sum())
         rows, bins, hints, cells = rows[ok], bins[ok], hints[ok], cells[ok]
         W = len(rows)
+        if spent + W > budget:  # undecided: what the last width followed left
+            stopped = step
+            if last is None:
+                left[:] = np.asarray(follow.alive, dtype=bool)
+            else:
+                left[last[0][last[1]]] = True
+                exact[last[0][last[2]]] = True
+            break
+        spent += W
         if not W:
             levels.append(WindowLevel(step, 0, n_bounds, None, rows, bins, np.zeros(0, bool),
                                       np.zeros(0, bool)))
@@ -247,13 +266,15 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         own = 2 * np.arange(W) + side[rows]
         passed, ex = ff.alive[own], ff.exact[own]
         levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep))
+        last = (rows, passed, ex)
         if lv == len(widths) - 1:
             left[rows[passed]] = True
             exact[rows[ex]] = True
         q = ff.q[own]
         hints = np.where(np.isnan(q), hints, q)
         rows, bins, hints = rows[passed], bins[passed], hints[passed]
-    return WindowFollow(left, exact, tuple(levels), (NEAR_POS, NEAR_ROT), restarts, solves)
+    return WindowFollow(left, exact, tuple(levels), (NEAR_POS, NEAR_ROT), restarts, solves,
+                        stopped)
 
 
 def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: WindowFollow,

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..grasps.angle_windows import BUDGET
 from ..grasps.free_angle import NEAR_POS, NEAR_ROT, STEP_DEG
 from ..metric.regions import GAMMA_ANY, positive_cells
 from ..plan.screws import rest_problem
@@ -138,8 +139,12 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad), and with the angle "
                             f"held fixed in windows {int(win.left.sum())} "
                             f"({int(win.exact.sum())} converged at every sample in a "
-                            f"{win.finest.step_deg:g} deg window, the others within "
-                            f"{win.near[0] * 1e3:g} mm / {win.near[1]:g} rad of one)")
+                            f"{win.finest.step_deg if win.finest else 0:g} deg window, the "
+                            f"others within "
+                            f"{win.near[0] * 1e3:g} mm / {win.near[1]:g} rad of one"
+                            + (f"; {win.stopped:g} deg windows not followed: more than "
+                               f"{BUDGET} windows in all" if win.stopped is not None
+                               else "") + ")")
                 grasps = _window_leads(ctx, i, follow, win, checks)
                 if grasps:
                     leads[i] = grasps
@@ -336,7 +341,8 @@ def _window_record(what: str, i: int, win, t0: float) -> dict:
             "ruled_out_by_bounds": [lv.ruled_by_bounds for lv in win.levels],
             "near_mm": win.near[0] * 1e3, "near_rad": win.near[1], "restarts": win.restarts,
             "solves": int(win.solves), "left": int(win.left.sum()),
-            "exact": int(win.exact.sum()), "time_s": round(time.perf_counter() - t0, 3)}
+            "exact": int(win.exact.sum()), "stopped_at_deg": win.stopped,
+            "time_s": round(time.perf_counter() - t0, 3)}
 
 
 def _window_leads(ctx: _Context, i: int, follow, win, checks: list[dict],
@@ -504,7 +510,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check's "
                f"windows left {int(dense_win.left.sum())} contact pairs and signs "
                f"({int(dense_win.exact.sum())} converged at every sample in a "
-               f"{dense_win.finest.step_deg:g} deg window)"
+               f"{dense_win.finest.step_deg if dense_win.finest else 0:g} deg window)"
                + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise "
                   f"(e.g. contact pair {grasps[0].cand_index})" if grasps else ""))
     elif dense_left:
@@ -534,7 +540,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         n_left = int((moved.alive if moved_win is None else moved_win.left).sum())
         how = ("" if moved_win is None else
                f", with the angle held fixed in windows down to "
-               f"{moved_win.finest.step_deg:g} deg")
+               f"{moved_win.finest.step_deg if moved_win.finest else 0:g} deg")
         why = (f"the would-be certificate on segment {i} was not confirmed: of the "
                f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
                f"searched, {n_left} (with a sign) stay reachable or nearly "
