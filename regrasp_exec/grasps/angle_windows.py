@@ -26,7 +26,6 @@ Units: m, rad. Deterministic.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +50,7 @@ from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
 from .window_bounds import palm_in_box, table_in_window
 
 __all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
-           "follow_windows", "recheck_deaths", "window_grasps"]
+           "fixed_angle_grasps", "follow_windows", "recheck_deaths", "window_grasps"]
 
 #: Widths of the finer windows (deg), each dividing the one before an odd number of times.
 FINE_DEG = (0.5, 0.1)
@@ -281,39 +280,55 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
                   extents, table, margin: float, want: int = 8,
                   fractions=CERT_FRACTIONS) -> Leads:
     """Up to ``want`` grasps at one fixed angle from the windows of the finest width that
-    converged at every sample (one per target): the angle the window's solutions took
-    (their circular mean), kept when the palm's meshes are apart from the object's box, the
-    hand ``margin`` above the table at every pose and the arm reaches the TCP within the
-    joint limits at every sample of the segments ``group`` (:func:`reach.follow_grasps`,
-    its own solver), at those samples and at :data:`LEAD_FRACTIONS`: witnesses that the
-    segment can be followed at its samples, leads for the planner."""
+    converged at every sample (:func:`fixed_angle_grasps`)."""
     lv = win.finest
-    empty = Leads(np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros((0, 0, 7)), 0, 0)
     if lv is None or lv.follow is None or not lv.exact.any():
-        return empty
+        return _no_leads()
     side = np.where(np.asarray(follow.signs)[lv.rows] > 0, 0, 1)
-    own = 2 * np.arange(len(lv.rows)) + side
+    own = (2 * np.arange(len(lv.rows)) + side)[lv.exact]
+    t = lv.rows[lv.exact]
+    return fixed_angle_grasps(robot, segments, group, candidates, np.asarray(follow.cells)[t],
+                              np.asarray(follow.signs)[t], lv.follow.angles[own], extents,
+                              table, margin, want, fractions)
+
+
+def _no_leads(searched: int = 0) -> Leads:
+    return Leads(np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0), np.zeros((0, 0, 7)),
+                 searched, 0)
+
+
+def fixed_angle_grasps(robot, segments, group, candidates, cells, signs, angles, extents,
+                       table, margin: float, want: int = 8, fractions=CERT_FRACTIONS) -> Leads:
+    """Up to ``want`` grasps at one fixed angle, one per contact pair ``cells[w]`` and sign
+    ``signs[w]`` (the first of each): the angle its window's solutions took (``angles``
+    (W,F), their circular mean), kept when the palm's meshes are apart from the object's
+    box, the hand ``margin`` above the table at every pose and the arm reaches the TCP
+    within the joint limits at every sample of the segments ``group``
+    (:func:`reach.follow_grasps`, its own solver), at those samples and at
+    :data:`LEAD_FRACTIONS`: witnesses that the segment can be followed, leads for the
+    planner."""
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     top = float(table.center[2] + table.half[2])
     seen, Ms, cs, angs = set(), [], [], []
-    for k in np.flatnonzero(lv.exact):
-        t = int(lv.rows[k])
-        if t in seen:
+    for c, s, a in zip(np.asarray(cells, dtype=int), np.asarray(signs, dtype=float), angles):
+        key = (int(c), float(s))
+        if key in seen:
             continue
-        a = lv.follow.angles[own[k]]
+        a = np.asarray(a, dtype=float)
         a = a[np.isfinite(a)]
+        if not len(a):
+            continue
         theta = float(np.angle(np.mean(np.exp(1j * a))) % (2 * np.pi))
-        c, s = int(follow.cells[t]), float(follow.signs[t])
-        M = grasp_pose(candidates, c, s, theta)
-        w = float(candidates.width[c])
+        M = grasp_pose(candidates, int(c), float(s), theta)
+        w = float(candidates.width[int(c)])
         if not (_palm_clear(robot, M, extents, w)
                 and hand_clears_table(hand_points(robot, w), poses @ M, top, margin).all()):
             continue
-        seen.add(t)
-        Ms.append(M), cs.append(c), angs.append(theta)
+        seen.add(key)
+        Ms.append(M), cs.append(int(c)), angs.append(theta)
     if not Ms:
-        return dataclasses.replace(empty, cells_searched=len(seen))
+        return _no_leads(len(seen))
     along: list = []
     ok = follow_grasps(robot, segments, group, np.array(Ms), fractions, solutions=along)
     along = np.stack(along, axis=1) if along else np.zeros((len(Ms), 0, 7))
@@ -327,20 +342,22 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
 
 def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFollow,
                    restarts: int, seed: int, extents, table, margin: float,
-                   obstacles: tuple = ()) -> tuple[int, int, int, int]:
+                   obstacles: tuple = ()) -> tuple[int, int, int, int, tuple]:
     """Every window :func:`follow_windows` ruled out by the inverse kinematics, solved again
     at the sample where it failed from home and ``restarts`` other seeded random
     configurations (the cross-check of a windowed certificate); a window that converges or
     nearly there (revived) is followed again through every sample from its own solutions,
     home and ``2 restarts`` seeded random configurations. Returns ``(windows rechecked,
-    revived, revived that pass every sample, starting configurations solved)``: one that
-    passes means the first search's restarts missed it."""
+    revived, revived that pass every sample, starting configurations solved, (cells,
+    signs, angles (W,F)) of those that converged at every sample)``: one that passes means
+    the first search's restarts missed it."""
     chain = arm_chain(robot)
     rand = _random_starts(chain, restarts, seed)
     starts = np.vstack([chain.q_home[None, :], rand])
     S = len(starts)
     signs = np.asarray(follow.signs, dtype=float)
     n_checked = n_revived = n_pass = solves = 0
+    w_cells, w_signs, w_angles = [], [], []
     for lv in win.levels:
         if lv.follow is None or not len(lv.rows):
             continue
@@ -378,5 +395,12 @@ def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFoll
                            lv.masks[b], extents, table, margin, lv.mask_step, 2 * restarts,
                            seed, obstacles, hints)
             solves += ff.solves
-            n_pass += int(ff.alive[2 * np.arange(len(b)) + side[b]].sum())
-    return n_checked, n_revived, n_pass, solves
+            own_b = 2 * np.arange(len(b)) + side[b]
+            n_pass += int(ff.alive[own_b].sum())
+            ex = ff.exact[own_b]
+            w_cells.append(np.asarray(follow.cells)[lv.rows[b]][ex])
+            w_signs.append(signs[lv.rows[b]][ex])
+            w_angles.append(ff.angles[own_b][ex])
+    found = ((np.concatenate(w_cells), np.concatenate(w_signs), np.concatenate(w_angles))
+             if w_cells else (np.zeros(0, int), np.zeros(0), np.zeros((0, len(poses)))))
+    return n_checked, n_revived, n_pass, solves, found

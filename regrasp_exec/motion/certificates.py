@@ -458,7 +458,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         from ..grasps.angle_windows import recheck_deaths
 
         t0 = time.perf_counter()
-        n_dead, n_back, revived, n_solves = recheck_deaths(
+        n_dead, n_back, revived, n_solves, found = recheck_deaths(
             ctx.robot, ctx.poses(i), st.candidates, first, windows, CHECK_WINDOW_RESTARTS, 7,
             st.obj.box.extents, ctx.table, ctx.margin, ctx.obstacles)
         checks.append({"search": "windows rechecked", "segment": int(i),
@@ -483,11 +483,25 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     moved_left = moved is not None and (moved.alive.any() if moved_win is None
                                         else moved_win.left.any())
     if revived:
+        from ..grasps.angle_windows import fixed_angle_grasps
+        from ..grasps.grasp_poses import grasp_from_pose
+
+        t0 = time.perf_counter()
+        got = fixed_angle_grasps(ctx.robot, st.segments, (i,), st.candidates, *found,
+                                 st.obj.box.extents, ctx.table, ctx.margin)
+        checks.append({"search": "rechecked windows' leads", "segment": int(i),
+                       "tried": int(got.cells_searched), "found": len(got.cells),
+                       "time_s": round(time.perf_counter() - t0, 3)})
+        grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1,
+                                  float(a))
+                  for M, c, a in zip(got.objMtcp, got.cells, got.angles)]
         why = (f"the would-be certificate on segment {i} was not confirmed: {revived} of the "
                f"windows its inverse kinematics ruled out converge (or nearly) from "
                f"{CHECK_WINDOW_RESTARTS} other restarts at the sample where they failed and "
-               f"then pass every sample")
-        return CertifyOutcome(None, why, check=_check_report(checks))
+               f"then pass every sample"
+               + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise"
+                  if grasps else ""))
+        return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
     if not dense_left and not moved_left:
         n_ik = 0 if follow is None else len(follow.cells)
         held = ("" if windows is None else
