@@ -138,14 +138,14 @@ class WindowFollow:
 
 
 def _windowed(robot, poses, candidates, cells, masks, extents, table, margin, step_deg,
-              restarts, seed, obstacles, hints):
+              restarts, seed, obstacles, hints, targets):
     """The follow of one row per window: ``cells`` (W,) repeated, ``masks`` (W,2,K) the
     window's bin on its sign (the other sign none)."""
     return follow_free_angle(robot, poses, candidates, cells, extents, table, margin,
                              step_deg=step_deg, restarts=restarts, seed=seed, palm=masks,
                              polish_near=True, obstacles=obstacles,
                              near=(NEAR_POS, NEAR_ROT), polish=POLISH, hints=hints,
-                             bounds=False, staged=True)
+                             bounds=False, staged=True, siblings=np.repeat(targets, 2))
 
 
 def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, table, margin):
@@ -167,7 +167,8 @@ def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
 
 def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table, margin: float,
                    restarts: int, seed: int = 0, fine_deg=FINE_DEG, groups=GROUPS,
-                   obstacles: tuple = (), budget: int | None = None) -> WindowFollow:
+                   obstacles: tuple = (), budget: int | None = None,
+                   start: tuple | None = None) -> WindowFollow:
     """Each target ``follow.alive`` left, its angle held to one window at a time through the
     object poses ``poses`` (the follow's; module docstring): first windows of ``groups[0]``
     of the follow's bins (those of them it left), each window that passed cut into windows
@@ -176,7 +177,8 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     tile each window). ``follow`` must carry its bins (``follow.bins``). ``budget``: the most
     windows followed in all (default :data:`BUDGET`); a width that would go beyond it is not
     followed, and what the widths before it left stays undecided (``WindowFollow.stopped``:
-    that width)."""
+    that width). ``start``: ``(level, rows, bins, hints)``, begin with these windows of the
+    width ``level`` (an index into the widths) instead of the follow's bins."""
     budget = BUDGET if budget is None else int(budget)
     step0 = float(follow.step_deg)
     widths = ([g * step0 for g in groups] + [step0]
@@ -202,14 +204,20 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
                       axis=0).reshape(-1, 2)
     rows, bins = pairs[:, 0], pairs[:, 1]
     hints = np.asarray(follow.q)[rows]  # (W,F,7): each window's starts per sample
+    L0 = 0
+    if start is not None:
+        L0, rows, bins, hints = start
+        rows, bins = np.asarray(rows, dtype=int), np.asarray(bins, dtype=int)
     left = np.zeros(T, dtype=bool)
     exact = np.zeros(T, dtype=bool)
     levels, solves, spent, stopped = [], 0, 0, None
-    K = K0 // m0
-    first_fine = True
+    K = K0 // m0 * int(np.prod(ratios[:L0], dtype=int))
+    first_fine = widths[L0] >= step0 - 1e-9
     last = None  # (rows, passed, exact) of the last width followed
     for lv, step in enumerate(widths):
-        if lv:
+        if lv < L0:
+            continue
+        if lv > L0:
             r = ratios[lv - 1]
             sub = _split(bins, r, K)
             rows, hints = np.repeat(rows, r), np.repeat(hints, r, axis=0)
@@ -259,7 +267,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
             masks[np.arange(W), side[rows], bins] = True
             mstep = step
         ff = _windowed(robot, poses, candidates, cells, masks, extents, table, margin, mstep,
-                       restarts, seed, obstacles, np.repeat(hints, 2, axis=0))
+                       restarts, seed, obstacles, np.repeat(hints, 2, axis=0), rows)
         solves += ff.solves
         # the follow's rows are (window, sign): the window's own sign is the one that counts
         own = 2 * np.arange(W) + side[rows]
@@ -342,15 +350,17 @@ def fixed_angle_grasps(robot, segments, group, candidates, cells, signs, angles,
 
 def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFollow,
                    restarts: int, seed: int, extents, table, margin: float,
-                   obstacles: tuple = ()) -> tuple[int, int, int, int, tuple]:
+                   obstacles: tuple = (), fine_deg=FINE_DEG,
+                   groups=GROUPS) -> tuple[int, int, int, int, tuple]:
     """Every window :func:`follow_windows` ruled out by the inverse kinematics, solved again
     at the sample where it failed from home and ``restarts`` other seeded random
     configurations (the cross-check of a windowed certificate); a window that converges or
-    nearly there (revived) is followed again through every sample from its own solutions,
-    home and ``2 restarts`` seeded random configurations. Returns ``(windows rechecked,
-    revived, revived that pass every sample, starting configurations solved, (cells,
-    signs, angles (W,F)) of those that converged at every sample)``: one that passes means
-    the first search's restarts missed it."""
+    nearly there (revived) is followed again like :func:`follow_windows` from its width on
+    (``fine_deg``, ``groups``: the widths the first search used) with ``2 restarts``.
+    Returns ``(windows rechecked, revived, targets the revived windows' refinement leaves,
+    starting configurations solved, (cells, signs, angles (W,F)) of its finest windows that
+    converged at every sample)``: a target left means the first search's restarts missed
+    it."""
     chain = arm_chain(robot)
     rand = _random_starts(chain, restarts, seed)
     starts = np.vstack([chain.q_home[None, :], rand])
@@ -388,19 +398,23 @@ def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFoll
                 solves += len(r)
                 back[kk] = (conv | close).reshape(len(kk), S).any(axis=1)
         n_revived += int(back.sum())
-        if back.any():
+        if back.any():  # followed again from their width on, with twice the restarts
             b = dead[back]
-            hints = np.repeat(lv.follow.q[own[b]], 2, axis=0)
-            ff = _windowed(robot, poses, candidates, np.asarray(follow.cells)[lv.rows[b]],
-                           lv.masks[b], extents, table, margin, lv.mask_step, 2 * restarts,
-                           seed, obstacles, hints)
-            solves += ff.solves
-            own_b = 2 * np.arange(len(b)) + side[b]
-            n_pass += int(ff.alive[own_b].sum())
-            ex = ff.exact[own_b]
-            w_cells.append(np.asarray(follow.cells)[lv.rows[b]][ex])
-            w_signs.append(signs[lv.rows[b]][ex])
-            w_angles.append(ff.angles[own_b][ex])
+            L = win.levels.index(lv)
+            again = follow_windows(robot, poses, candidates, follow, extents, table, margin,
+                                   2 * restarts, seed, fine_deg=fine_deg, groups=groups,
+                                   obstacles=obstacles,
+                                   start=(L, lv.rows[b], lv.bins[b], lv.follow.q[own[b]]))
+            solves += again.solves
+            n_pass += int(again.left.sum())
+            fl = again.finest
+            if fl is not None and fl.follow is not None and fl.exact.any():
+                sd = np.where(signs[fl.rows] > 0, 0, 1)
+                own_f = (2 * np.arange(len(fl.rows)) + sd)[fl.exact]
+                t = fl.rows[fl.exact]
+                w_cells.append(np.asarray(follow.cells)[t])
+                w_signs.append(signs[t])
+                w_angles.append(fl.follow.angles[own_f])
     found = ((np.concatenate(w_cells), np.concatenate(w_signs), np.concatenate(w_angles))
              if w_cells else (np.zeros(0, int), np.zeros(0), np.zeros((0, len(poses)))))
     return n_checked, n_revived, n_pass, solves, found

@@ -370,7 +370,8 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                       polish_near: bool = False, bounds_only: bool = False,
                       obstacles: tuple = (), near: tuple[float, float] = (NEAR_POS, NEAR_ROT),
                       polish: int = 0, hints: np.ndarray | None = None,
-                      bounds: bool = True, staged: bool = False) -> FreeFollow:
+                      bounds: bool = True, staged: bool = False,
+                      siblings: np.ndarray | None = None) -> FreeFollow:
     """Each contact pair of ``cells`` (candidate indices) and closing sign followed along the
     object poses ``poses`` (F,4,4) (the samples of the segments one grasp holds the object
     through), its angle about the closing line free in the bins admissible at every pose
@@ -394,7 +395,11 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
     taken as the bins to hold the angle to, without the table, obstacle and reach bounds
     (a caller that bounded them already). ``staged``: the warm start (else the hint) alone
     first, then home and the hints, then the restarts (the same starts, fewer solved when
-    the warm start converges, as it mostly does along a segment).
+    the warm start converges, as it mostly does along a segment). ``siblings`` (T,) ints,
+    with ``staged``: targets of one id are one contact pair and sign held to different
+    bins; after the warm starts, a target left gets the solution of the sibling that
+    converged at this pose in the bin nearest its own as a start too (a continuation in
+    the angle).
     """
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -457,7 +462,7 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
         w = np.where(np.isnan(warm[a]), chain.q_home, warm[a])
         stages = ((None, PROBE_ITERATIONS), (rand, ITERATIONS), ("polish", polish))
         if staged:
-            stages = (("warm", PROBE_ITERATIONS),) + stages
+            stages = (("warm", PROBE_ITERATIONS), ("siblings", PROBE_ITERATIONS)) + stages
         for starts, its in stages:
             if isinstance(starts, str) and starts == "warm":  # one start each: warm, else hint
                 todo = np.flatnonzero(bins.any(axis=1))
@@ -468,6 +473,13 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
                 todo, Q0 = todo[has], first[has]
                 rows = todo
                 if not len(todo):
+                    continue
+            elif isinstance(starts, str) and starts == "siblings":
+                todo = np.flatnonzero(~ex & bins.any(axis=1))
+                if siblings is None or not len(todo) or not ex.any():
+                    continue
+                Q0, rows = _sibling_starts(siblings[a], bins, ex, q_a, todo)
+                if not len(rows):
                     continue
             elif isinstance(starts, str):  # the near misses left, from where they ended
                 todo = np.flatnonzero(ok & ~ex)
@@ -514,6 +526,25 @@ def follow_free_angle(robot, poses, candidates, cells, extents, table: TableBox,
             qs[a[ok], j] = q_a[ok]
     return FreeFollow(t_cell, t_sign, alive, exact, angles, qs, last, restarts, step_deg, solves,
                       by_bounds, bins_left)
+
+
+def _sibling_starts(groups, bins, done, q, todo):
+    """Starts for the rows ``todo``: the solution ``q`` of the row of the same group that is
+    ``done`` with its first bin nearest (circularly) the row's own first bin."""
+    K = bins.shape[1]
+    first = np.argmax(bins, axis=1)
+    donors: dict[int, list[int]] = {}
+    for d in np.flatnonzero(done):
+        donors.setdefault(int(groups[d]), []).append(int(d))
+    Q0, rows = [], []
+    for i in todo:
+        cand = donors.get(int(groups[i]))
+        if not cand:
+            continue
+        dist = np.abs((first[cand] - first[i] + K // 2) % K - K // 2)
+        Q0.append(q[cand[int(np.argmin(dist))]])
+        rows.append(int(i))
+    return (np.array(Q0).reshape(-1, 7), np.array(rows, dtype=int))
 
 
 def grasp_pose(candidates, cell: int, sign: float, theta: float) -> np.ndarray:

@@ -52,6 +52,8 @@ FINE_DEG = (0.5, 0.1)
 CHECK_FINE_DEG = (0.25, 0.05)
 #: Restarts of the cross-check's windows (another seed than the certificate's).
 CHECK_WINDOW_RESTARTS = 16
+#: The most windows of the moved contact pairs (4 per cell) the cross-check follows.
+MOVED_BUDGET = 3 * BUDGET
 
 
 @dataclass(frozen=True, eq=False)
@@ -259,7 +261,8 @@ class _Context:
                                  step_deg=step_deg, restarts=restarts, seed=seed, palm=palm,
                                  bounds_only=bounds_only, obstacles=self.obstacles)
 
-    def windows(self, i: int, follow, restarts: int, seed: int, candidates=None):
+    def windows(self, i: int, follow, restarts: int, seed: int, candidates=None,
+                budget: int | None = None):
         """The targets ``follow`` left with the angle held fixed in windows
         (:func:`angle_windows.follow_windows`, at the widths for the follow's bins)."""
         from ..grasps.angle_windows import follow_windows
@@ -268,7 +271,8 @@ class _Context:
         return follow_windows(self.robot, self.poses(i),
                               self.stages.candidates if candidates is None else candidates,
                               follow, self.stages.obj.box.extents, self.table, self.margin,
-                              restarts, seed, fine_deg=fine, obstacles=self.obstacles)
+                              restarts, seed, fine_deg=fine, obstacles=self.obstacles,
+                              budget=budget)
 
     def follow_shifted(self, i: int, restarts: int, seed: int):
         """The follow of the contact pairs moved by a quarter cell along both face axes
@@ -463,7 +467,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
             st.obj.box.extents, ctx.table, ctx.margin, ctx.obstacles)
         checks.append({"search": "windows rechecked", "segment": int(i),
                        "restarts": CHECK_WINDOW_RESTARTS, "windows": n_dead,
-                       "revived": n_back, "pass_every_sample": revived, "solves": n_solves,
+                       "revived": n_back, "left": revived, "solves": n_solves,
                        "time_s": round(time.perf_counter() - t0, 3)})
     if windows is not None and follow is not None and follow.alive.any():
         t0 = time.perf_counter()
@@ -476,7 +480,8 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     moved_win = None
     if windows is not None and not revived and moved is not None and moved.alive.any():
         t0 = time.perf_counter()
-        moved_win = ctx.windows(i, moved, CHECK_WINDOW_RESTARTS, seed=11, candidates=pairs)
+        moved_win = ctx.windows(i, moved, CHECK_WINDOW_RESTARTS, seed=11, candidates=pairs,
+                                budget=MOVED_BUDGET)
         checks.append(_window_record("other pairs windows", i, moved_win, t0))
     dense_left = follow is not None and (follow.alive.any() if dense_win is None
                                          else dense_win.left.any())
@@ -495,10 +500,11 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1,
                                   float(a))
                   for M, c, a in zip(got.objMtcp, got.cells, got.angles)]
-        why = (f"the would-be certificate on segment {i} was not confirmed: {revived} of the "
+        why = (f"the would-be certificate on segment {i} was not confirmed: {n_back} of the "
                f"windows its inverse kinematics ruled out converge (or nearly) from "
-               f"{CHECK_WINDOW_RESTARTS} other restarts at the sample where they failed and "
-               f"then pass every sample"
+               f"{CHECK_WINDOW_RESTARTS} other restarts at the sample where they failed, and "
+               f"followed again down to the finest windows they leave {revived} contact "
+               f"pairs and signs"
                + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise"
                   if grasps else ""))
         return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
@@ -507,7 +513,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         held = ("" if windows is None else
                 f"; every window the first search ruled out by the inverse kinematics solved "
                 f"again where it failed ({CHECK_WINDOW_RESTARTS} restarts, another seed; one "
-                f"that converged there followed again through the segment, "
+                f"that converged there followed again down to the finest windows, "
                 f"{2 * CHECK_WINDOW_RESTARTS} restarts), and "
                 f"what the other contact pairs left held fixed in windows too (down to "
                 f"{FINE_DEG[-1]:g} deg, {CHECK_WINDOW_RESTARTS} restarts)")
