@@ -153,9 +153,14 @@ def certify_run(stages, motion) -> CertifyOutcome:
                 continue
         out = _cross_checked(ctx, i, _free_angle_text(ctx, i, follow, win), checks, follow,
                              windows=win)
-        if out.text is None and leads:
-            out = CertifyOutcome(None, out.not_certified, {**leads, **out.leads}, out.check)
-        return out
+        if out.text is not None or win is None:
+            if out.text is None and leads:
+                out = CertifyOutcome(None, out.not_certified, {**leads, **out.leads}, out.check)
+            return out
+        # the windows' would-be certificate was not confirmed: the other segments and the
+        # 5-D relaxation may still certify the task (as when the windows leave targets)
+        left.append(out.not_certified)
+        leads.update(out.leads)
     # The segments the planner did not get to (or that failed in another way) are
     # searched by the bounds alone (no inverse kinematics): one that no contact pair of
     # positive metric can follow at any angle makes the task impossible too, whichever
