@@ -288,16 +288,25 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
                   extents, table, margin: float, want: int = 8,
                   fractions=CERT_FRACTIONS) -> Leads:
     """Up to ``want`` grasps at one fixed angle from the windows of the finest width that
-    converged at every sample (:func:`fixed_angle_grasps`)."""
+    passed every sample (:func:`fixed_angle_grasps`): those that converged at every sample
+    first, at the angle their solutions took; then those that passed with near misses, at
+    that angle and at the window's centre (a near miss can sit by a sliver of angles that
+    works: seed 1's t0009)."""
     lv = win.finest
-    if lv is None or lv.follow is None or not lv.exact.any():
+    if lv is None or lv.follow is None or not lv.passed.any():
         return _no_leads()
     side = np.where(np.asarray(follow.signs)[lv.rows] > 0, 0, 1)
-    own = (2 * np.arange(len(lv.rows)) + side)[lv.exact]
-    t = lv.rows[lv.exact]
+    own = 2 * np.arange(len(lv.rows)) + side
+    ex, near = np.flatnonzero(lv.exact), np.flatnonzero(lv.passed & ~lv.exact)
+    F = lv.follow.angles.shape[1]
+    centre = np.full((len(near), F), np.nan)
+    centre[:, 0] = np.radians(lv.step_deg) * lv.bins[near]
+    k = np.concatenate([ex, near, near])
+    angles = np.concatenate([lv.follow.angles[own[ex]], lv.follow.angles[own[near]], centre])
+    t = lv.rows[k]
     return fixed_angle_grasps(robot, segments, group, candidates, np.asarray(follow.cells)[t],
-                              np.asarray(follow.signs)[t], lv.follow.angles[own], extents,
-                              table, margin, want, fractions)
+                              np.asarray(follow.signs)[t], angles, extents, table, margin,
+                              want, fractions)
 
 
 def _no_leads(searched: int = 0) -> Leads:
@@ -318,32 +327,35 @@ def fixed_angle_grasps(robot, segments, group, candidates, cells, signs, angles,
     poses = np.array([screw_displace(segments[s].screw, segments[s].start_pose, float(f))
                       for s in group for f in fractions])
     top = float(table.center[2] + table.half[2])
-    seen, Ms, cs, angs = set(), [], [], []
+    tried, Ms, cs, angs, keys = set(), [], [], [], []
     for c, s, a in zip(np.asarray(cells, dtype=int), np.asarray(signs, dtype=float), angles):
-        key = (int(c), float(s))
-        if key in seen:
-            continue
         a = np.asarray(a, dtype=float)
         a = a[np.isfinite(a)]
         if not len(a):
             continue
         theta = float(np.angle(np.mean(np.exp(1j * a))) % (2 * np.pi))
+        key = (int(c), float(s))
+        if (key, round(theta, 5)) in tried:
+            continue
+        tried.add((key, round(theta, 5)))
         M = grasp_pose(candidates, int(c), float(s), theta)
         w = float(candidates.width[int(c)])
         if not (_palm_clear(robot, M, extents, w)
                 and hand_clears_table(hand_points(robot, w), poses @ M, top, margin).all()):
             continue
-        seen.add(key)
-        Ms.append(M), cs.append(int(c)), angs.append(theta)
+        Ms.append(M), cs.append(int(c)), angs.append(theta), keys.append(key)
     if not Ms:
-        return _no_leads(len(seen))
+        return _no_leads(len(tried))
     along: list = []
     ok = follow_grasps(robot, segments, group, np.array(Ms), fractions, solutions=along)
     along = np.stack(along, axis=1) if along else np.zeros((len(Ms), 0, 7))
     k = np.flatnonzero(ok)
     if len(k):  # the planner's carry samples every 1 %: a lead must hold between these too
         k = k[follow_grasps(robot, segments, group, np.array(Ms)[k], LEAD_FRACTIONS)]
-    k = k[:want]
+    first: dict = {}  # one grasp per contact pair and sign: the first that holds
+    for j in k:
+        first.setdefault(keys[j], int(j))
+    k = np.array(sorted(first.values()), dtype=int)[:want]
     return Leads(np.array(Ms)[k].reshape(-1, 4, 4), np.array(cs, dtype=int)[k],
                  np.array(angs)[k], along[k], len(Ms), 0)
 
