@@ -131,7 +131,8 @@ class WindowFollow:
                 f"bounds at its centre when the palm's hull is deeper in the object's box, or "
                 f"a hand vertex lower in the table, than the window's half width can undo; a "
                 f"window passes a sample when a solve from its previous solution, the wider "
-                f"window's, home or {self.restarts} seeded random restarts converges with the "
+                f"window's, the same pair's nearest window's there, home or {self.restarts} "
+                f"seeded random restarts converges with the "
                 f"angle in it, or ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad "
                 f"of it (a near miss, polished {POLISH} more iterations, undecided if it does "
                 f"not converge)")
