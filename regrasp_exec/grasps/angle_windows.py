@@ -126,8 +126,9 @@ class WindowFollow:
         widths = " then ".join(f"{lv.step_deg:g} deg ({lv.windows} followed, "
                                f"{lv.ruled_by_bounds} ruled out by the bounds at the centre)"
                                for lv in self.levels)
-        return (f"the angle held fixed through the segment, in windows: every bin left, then "
-                f"each window that passed cut finer ({widths}), a window ruled out by the "
+        return (f"the angle held fixed through the segment, in windows of the bins left, "
+                f"each window that passed every sample cut finer ({widths}), a window ruled "
+                f"out by the "
                 f"bounds at its centre when the palm's hull is deeper in the object's box, or "
                 f"a hand vertex lower in the table, than the window's half width can undo; a "
                 f"window passes a sample when a solve from its previous solution, the wider "
