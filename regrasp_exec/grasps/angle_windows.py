@@ -7,19 +7,23 @@ follow left and holds each one's angle to one *window* at a time, through every 
 
 1. each bin the follow's bounds left (``follow.step_deg`` wide) is a window;
 2. each window that passes every sample is cut into windows of ``fine_deg``, whose
-   bounds (the hand out of the object's box, the table box, the obstacles, the last joint
-   within reach: :func:`free_angle.follow_free_angle`'s) are computed again at that width
-   (a sub-bin's bound is only tighter), and followed again.
+   bounds are computed again at that width (a sub-bin's bound is only tighter), and
+   followed again.
 
-A window passes a sample when a solve (from the window's solution at the previous sample,
-the free follow's solution there, home and ``restarts`` seeded random configurations)
-converges (1 mm / 0.01 rad, the angle in the window) or ends within the near-miss margin
-(:data:`NEAR_POS` / :data:`NEAR_ROT` of the window). Every near miss is polished
-(:data:`POLISH` more iterations from where it ended, until it converges or stalls); one
-that still has not converged keeps its window (undecided: never ruled out). A window that
-fails some sample holds no grasp of the target at any angle of it; a target all of whose
-windows fail has no grasp at one fixed angle that follows the segment (to the windows'
-width widened by the margin, and the restarts).
+A window is *ruled out* only by a bound that covers every angle of it
+(:mod:`.window_bounds`: the palm's hull deeper in the object's box, or a hand vertex lower
+in the table, than the window's half width can undo; the last joint's origin beyond the
+arm's reach from the shoulder at every angle of it), before any inverse kinematics. The
+others are followed: a window *passes* a sample when a solve (from the window's solution
+at the previous sample, the free follow's solution there, home and ``restarts`` seeded
+random configurations) converges (1 mm / 0.01 rad, the angle in the window) or ends within
+the near-miss margin (:data:`NEAR_POS` / :data:`NEAR_ROT` of the window; every near miss
+is polished :data:`POLISH` more iterations). A window that fails some sample is
+*undecided*, never ruled out: the inverse kinematics not converging from the starts tried
+is no proof that no configuration exists (issue 26: the CheezIt x, x, y example was
+certified so). So the windows prove a target impossible only when the bounds rule out
+every window of it; they mainly find grasps at one fixed angle (:func:`window_grasps`,
+leads for the planner).
 
 Units: m, rad. Deterministic.
 """
@@ -30,27 +34,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.axis_ik import arm_chain
 from ..plan.screws import screw_displace
-from .angle_bins import bin_angles, pair_frames
+from .angle_bins import bin_angles
 from .free_angle import (
-    CHUNK,
-    ITERATIONS,
     FreeFollow,
     Leads,
     _palm_clear,
-    _random_starts,
     follow_free_angle,
     grasp_pose,
     palm_admissible,
-    solve_free_angle,
 )
 from .hand_check import hand_points
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
-from .window_bounds import palm_in_box, table_in_window
+from .window_bounds import palm_in_box, reach_out_of_window, table_in_window
 
 __all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
-           "fixed_angle_grasps", "follow_windows", "recheck_deaths", "window_grasps"]
+           "fixed_angle_grasps", "follow_windows", "window_grasps"]
 
 #: Widths of the finer windows (deg), each dividing the one before an odd number of times.
 FINE_DEG = (0.5, 0.1)
@@ -80,7 +79,9 @@ class WindowLevel:
         ruled_by_bounds: how many the bounds at the centre ruled out before any IK;
         follow: the follow (rows: window and sign), or None; rows: (W,) each window's target
         (a row of the free follow); bins: (W,) its bin at ``step_deg``; passed: (W,) bool,
-        converged or undecided at every sample; exact: (W,) converged at every sample.
+        converged or within the near-miss margin at every sample; exact: (W,) converged at
+        every sample. The windows followed that did not pass (``~passed``) are undecided:
+        the inverse kinematics did not converge at some sample, which rules nothing out.
     """
 
     step_deg: float
@@ -94,6 +95,11 @@ class WindowLevel:
     masks: np.ndarray | None = None
     mask_step: float = 0.0
 
+    @property
+    def undecided(self) -> int:
+        """Windows followed that failed some sample by the inverse kinematics alone."""
+        return int((~np.asarray(self.passed, dtype=bool)).sum())
+
 
 @dataclass(frozen=True, eq=False)
 class WindowFollow:
@@ -101,12 +107,18 @@ class WindowFollow:
 
     Attributes:
         left: (T,) bool over the free follow's targets: some window of the finest level
-            passes every sample (converged or undecided); False for those ruled out.
+            passes every sample (converged or within the near-miss margin), or the budget
+            stopped the refinement of a window that passed.
         exact: (T,) bool: some window of the finest level converged at every sample.
         levels: The :class:`WindowLevel` s, coarse to fine.
         near: the margins (m, rad); restarts; solves: starting configurations solved.
         stopped: The width not followed for the budget (what was left is undecided), or
             None.
+        undecided: (T,) bool: some window of the target failed a sample by the inverse
+            kinematics alone (not ruled out by a bound). A target is ruled out (no grasp of
+            it at one fixed angle follows the segment) only when it is neither ``left`` nor
+            ``undecided``: every window of it ruled out by the bounds (:attr:`ruled_out`).
+        searched: (T,) bool: the targets held to windows (those the free follow left).
     """
 
     left: np.ndarray
@@ -116,27 +128,53 @@ class WindowFollow:
     restarts: int
     solves: int
     stopped: float | None = None
+    undecided: np.ndarray | None = None
+    searched: np.ndarray | None = None
+
+    @property
+    def ruled_out(self) -> np.ndarray:
+        """(T,) bool: the targets searched every window of which a bound ruled out."""
+        left = np.asarray(self.left, dtype=bool)
+        und = np.zeros_like(left) if self.undecided is None else np.asarray(self.undecided, bool)
+        searched = np.ones_like(left) if self.searched is None else np.asarray(self.searched, bool)
+        return searched & ~left & ~und
+
+    @property
+    def proven(self) -> bool:
+        """Whether the windows rule out every target searched (by the bounds alone): no
+        window passed, none was left undecided by the inverse kinematics or the budget."""
+        und = (np.zeros_like(self.left) if self.undecided is None
+               else np.asarray(self.undecided, dtype=bool))
+        return not bool((np.asarray(self.left, dtype=bool) | und).any())
+
+    @property
+    def undecided_windows(self) -> int:
+        return sum(lv.undecided for lv in self.levels)
 
     @property
     def finest(self) -> WindowLevel | None:
         return self.levels[-1] if self.levels else None
 
     def text(self) -> str:
-        """The resolution in words, for a certificate."""
-        widths = " then ".join(f"{lv.step_deg:g} deg ({lv.windows} followed, "
-                               f"{lv.ruled_by_bounds} ruled out by the bounds at the centre)"
+        """What was searched and what it decided, in words (a certificate's, or the reason
+        none was said)."""
+        widths = " then ".join(f"{lv.step_deg:g} deg ({lv.ruled_by_bounds} ruled out by the "
+                               f"bounds, {lv.windows} followed: {int(lv.passed.sum())} passed "
+                               f"every sample, {lv.undecided} undecided)"
                                for lv in self.levels)
         return (f"the angle held fixed through the segment, in windows of the bins left, "
-                f"each window that passed every sample cut finer ({widths}), a window ruled "
-                f"out by the "
-                f"bounds at its centre when the palm's hull is deeper in the object's box, or "
-                f"a hand vertex lower in the table, than the window's half width can undo; a "
-                f"window passes a sample when a solve from its previous solution, the wider "
-                f"window's, the same pair's nearest window's there, home or {self.restarts} "
-                f"seeded random restarts converges with the "
-                f"angle in it, or ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad "
-                f"of it (a near miss, polished {POLISH} more iterations, undecided if it does "
-                f"not converge)")
+                f"each window that passed every sample cut finer ({widths}); a window is ruled "
+                f"out only by a bound that covers every angle of it (the palm's hull deeper in "
+                f"the object's box, or a hand vertex lower in the table, than the window's "
+                f"half width can undo, or the last joint's origin beyond the arm's reach at "
+                f"every angle of it); a window passes a sample when a solve from its previous "
+                f"solution, the wider window's, the same pair's nearest window's there, home "
+                f"or {self.restarts} seeded random restarts converges with the angle in it, or "
+                f"ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad of it (a near "
+                f"miss, polished {POLISH} more iterations); a window that fails a sample by "
+                f"the inverse kinematics alone is undecided (not ruled out)"
+                + (f"; {self.stopped:g} deg windows not followed: more than {BUDGET} windows "
+                   f"in all" if self.stopped is not None else ""))
 
 
 def _windowed(robot, poses, candidates, cells, masks, extents, table, margin, step_deg,
@@ -151,12 +189,16 @@ def _windowed(robot, poses, candidates, cells, masks, extents, table, margin, st
 
 
 def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, table, margin):
-    """(W,) bool: the palm in the object's box, or the hand in the table at some pose, at
-    every angle of each window (:mod:`.window_bounds`)."""
-    out = palm_in_box(robot, candidates, cells, signs, angles, half, extents)
+    """(W,) bool: the palm in the object's box, the hand in the table at some pose, or the
+    last joint's origin out of the arm's reach at some pose, at every angle of each window
+    (:mod:`.window_bounds`)."""
+    cells, signs, angles = (np.asarray(cells), np.asarray(signs), np.asarray(angles))
+    out = reach_out_of_window(robot, candidates, cells, signs, angles, half, poses)
     k = np.flatnonzero(~out)
-    out[k] = table_in_window(robot, candidates, np.asarray(cells)[k], np.asarray(signs)[k],
-                             np.asarray(angles)[k], half, poses, table, margin)
+    out[k] = palm_in_box(robot, candidates, cells[k], signs[k], angles[k], half, extents)
+    k = np.flatnonzero(~out)
+    out[k] = table_in_window(robot, candidates, cells[k], signs[k], angles[k], half, poses,
+                             table, margin)
     return out
 
 
@@ -210,8 +252,10 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     if start is not None:
         L0, rows, bins, hints = start
         rows, bins = np.asarray(rows, dtype=int), np.asarray(bins, dtype=int)
+    rows0 = np.asarray(rows, dtype=int)
     left = np.zeros(T, dtype=bool)
     exact = np.zeros(T, dtype=bool)
+    undecided = np.zeros(T, dtype=bool)  # a window failed by the inverse kinematics alone
     levels, solves, spent, stopped = [], 0, 0, None
     K = K0 // m0 * int(np.prod(ratios[:L0], dtype=int))
     first_fine = widths[L0] >= step0 - 1e-9
@@ -275,6 +319,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         own = 2 * np.arange(W) + side[rows]
         passed, ex = ff.alive[own], ff.exact[own]
         levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep))
+        undecided[rows[~passed]] = True
         last = (rows, passed, ex)
         if lv == len(widths) - 1:
             left[rows[passed]] = True
@@ -282,8 +327,10 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         q = ff.q[own]
         hints = np.where(np.isnan(q), hints, q)
         rows, bins, hints = rows[passed], bins[passed], hints[passed]
+    searched = np.zeros(T, dtype=bool)
+    searched[np.unique(rows0)] = True
     return WindowFollow(left, exact, tuple(levels), (NEAR_POS, NEAR_ROT), restarts, solves,
-                        stopped)
+                        stopped, undecided, searched)
 
 
 def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: WindowFollow,
@@ -360,75 +407,3 @@ def fixed_angle_grasps(robot, segments, group, candidates, cells, signs, angles,
     k = np.array(sorted(first.values()), dtype=int)[:want]
     return Leads(np.array(Ms)[k].reshape(-1, 4, 4), np.array(cs, dtype=int)[k],
                  np.array(angs)[k], along[k], len(Ms), 0)
-
-
-def recheck_deaths(robot, poses, candidates, follow: FreeFollow, win: WindowFollow,
-                   restarts: int, seed: int, extents, table, margin: float,
-                   obstacles: tuple = (), fine_deg=FINE_DEG,
-                   groups=GROUPS) -> tuple[int, int, int, int, tuple]:
-    """Every window :func:`follow_windows` ruled out by the inverse kinematics, solved again
-    at the sample where it failed from home and ``restarts`` other seeded random
-    configurations (the cross-check of a windowed certificate); a window that converges or
-    nearly there (revived) is followed again like :func:`follow_windows` from its width on
-    (``fine_deg``, ``groups``: the widths the first search used) with ``2 restarts``.
-    Returns ``(windows rechecked, revived, targets the revived windows' refinement leaves,
-    starting configurations solved, (cells, signs, angles (W,F)) of its finest windows that
-    converged at every sample)``: a target left means the first search's restarts missed
-    it."""
-    chain = arm_chain(robot)
-    rand = _random_starts(chain, restarts, seed)
-    starts = np.vstack([chain.q_home[None, :], rand])
-    S = len(starts)
-    signs = np.asarray(follow.signs, dtype=float)
-    n_checked = n_revived = n_pass = solves = 0
-    w_cells, w_signs, w_angles = [], [], []
-    for lv in win.levels:
-        if lv.follow is None or not len(lv.rows):
-            continue
-        side = np.where(signs[lv.rows] > 0, 0, 1)
-        own = 2 * np.arange(len(lv.rows)) + side
-        ang = lv.follow.angles[own]
-        dead = np.flatnonzero(~lv.passed & np.isnan(ang).any(axis=1))
-        if not len(dead):
-            continue
-        j_dead = np.argmax(np.isnan(ang[dead]), axis=1)
-        cells = np.asarray(follow.cells)[lv.rows[dead]]
-        mid, y0, eb, ec = pair_frames(candidates, cells)
-        y0 = y0 * signs[lv.rows[dead]][:, None]
-        bins = lv.masks[dead, side[dead]]
-        n_checked += len(dead)
-        back = np.zeros(len(dead), dtype=bool)
-        for j in np.unique(j_dead):
-            k = np.flatnonzero(j_dead == j)
-            R, t = poses[j][:3, :3], poses[j][:3, 3]
-            step_rows = max(1, CHUNK // S)
-            for a in range(0, len(k), step_rows):
-                kk = k[a:a + step_rows]
-                r = np.repeat(kk, S)
-                _, _, _, conv, close = solve_free_angle(
-                    chain, mid[r] @ R.T + t, y0[r] @ R.T, eb[r] @ R.T, ec[r] @ R.T, bins[r],
-                    np.tile(starts, (len(kk), 1)), lv.mask_step, ITERATIONS, groups=r,
-                    near_pos=NEAR_POS, near_rot=NEAR_ROT)
-                solves += len(r)
-                back[kk] = (conv | close).reshape(len(kk), S).any(axis=1)
-        n_revived += int(back.sum())
-        if back.any():  # followed again from their width on, with twice the restarts
-            b = dead[back]
-            L = win.levels.index(lv)
-            again = follow_windows(robot, poses, candidates, follow, extents, table, margin,
-                                   2 * restarts, seed, fine_deg=fine_deg, groups=groups,
-                                   obstacles=obstacles,
-                                   start=(L, lv.rows[b], lv.bins[b], lv.follow.q[own[b]]))
-            solves += again.solves
-            n_pass += int(again.left.sum())
-            fl = again.finest
-            if fl is not None and fl.follow is not None and fl.exact.any():
-                sd = np.where(signs[fl.rows] > 0, 0, 1)
-                own_f = (2 * np.arange(len(fl.rows)) + sd)[fl.exact]
-                t = fl.rows[fl.exact]
-                w_cells.append(np.asarray(follow.cells)[t])
-                w_signs.append(signs[t])
-                w_angles.append(fl.follow.angles[own_f])
-    found = ((np.concatenate(w_cells), np.concatenate(w_signs), np.concatenate(w_angles))
-             if w_cells else (np.zeros(0, int), np.zeros(0), np.zeros((0, len(poses)))))
-    return n_checked, n_revived, n_pass, solves, found

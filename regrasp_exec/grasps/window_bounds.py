@@ -1,5 +1,7 @@
 """What rules a window of approach angles out as a whole, computed at its centre: the palm in
-the object (by its depth) and the hand in the table (every vertex).
+the object (by its depth), the hand in the table (every vertex) and the wrist out of the
+arm's reach. Nothing else rules a window out (the inverse kinematics not converging leaves
+it undecided: :mod:`.angle_windows`).
 
 The palm is the geometry on the TCP's joint (the hand and the last link; not the fingers,
 which touch the object), as the collision scene checks it: the convex hull of each
@@ -20,6 +22,11 @@ all of them, not the subset :func:`free_angle.table_admissible` bounds by) at th
 centre, at each object pose; a vertex's height moves by at most its amplitude ``rho``
 times ``half`` over the window, as in :func:`free_angle.table_admissible`.
 
+The reach (:func:`reach_out_of_window`): the last joint's origin is rigid with the TCP, on
+a circle of radius ``rho`` about the closing line, so over the window it moves by at most
+``rho half``; the arm reaches it from the shoulder only within the sum of the joint offsets
+between them (the triangle inequality), as :func:`free_angle.wrist_admissible` bounds a bin.
+
 Units: m, rad.
 """
 
@@ -27,11 +34,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kinematics.axis_ik import arm_chain
 from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
 
-__all__ = ["palm_hulls", "palm_in_box", "table_in_window"]
+__all__ = ["palm_hulls", "palm_in_box", "reach_out_of_window", "table_in_window"]
 
 _HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
 
@@ -133,4 +141,32 @@ def table_in_window(robot, candidates, cells, signs, angles, half: float, poses,
             z = a + b * np.cos(th[kk])[:, None] + c * np.sin(th[kk])[:, None]
             dz = np.sqrt(b * b + c * c) * half
             out[kk] = ((z + dz < top) & (z - dz > bottom)).any(axis=1)
+    return out
+
+
+def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
+                        poses) -> np.ndarray:
+    """(W,) bool: at some object pose of ``poses`` (F,4,4) the last joint's origin is farther
+    from the shoulder than the arm's reach to it (the sum of the joint offsets from the
+    shoulder on) at every angle of the window ``angles[w] +- half`` of contact pair
+    ``cells[w]``, sign ``signs[w]``: no configuration within any joint limits holds it."""
+    cells = np.asarray(cells, dtype=int)
+    out = np.zeros(len(cells), dtype=bool)
+    if not len(cells):
+        return out
+    chain = arm_chain(robot)
+    tcp = np.asarray(chain.tcp, dtype=float)
+    o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
+    reach7 = float(sum(np.linalg.norm(chain.placements[k, :3, 3])
+                       for k in range(1, len(chain.placements))))
+    rho = float(np.hypot(o[0], o[2]))
+    mid, y0, eb, ec = pair_frames(candidates, cells)
+    y = y0 * np.asarray(signs, dtype=float)[:, None]
+    th = np.asarray(angles, dtype=float)[:, None]
+    z = np.cos(th) * eb + np.sin(th) * ec
+    x = np.cross(y, z)
+    origin = mid + o[0] * x + o[1] * y + o[2] * z  # (W,3) object frame
+    for oMobj in np.asarray(poses, dtype=float).reshape(-1, 4, 4):
+        p = origin @ oMobj[:3, :3].T + oMobj[:3, 3]
+        out |= np.linalg.norm(p - chain.shoulder, axis=1) - rho * half > reach7 + 1e-9
     return out

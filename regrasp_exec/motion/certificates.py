@@ -15,7 +15,14 @@ of the plan by the bounds alone, which need no inverse kinematics); the 5-D rela
 last two hold for the cells of positive metric and say their resolution (bins, samples,
 restarts, near-miss margin). The free-angle check rules a target out by sound bounds
 first (the hand in the object's box or the table box at every angle of a bin, the last
-joint's origin out of the arm's reach), then by inverse kinematics on what is left. A
+joint's origin out of the arm's reach), then by inverse kinematics on what is left, the
+angle free from sample to sample (a relaxation of the rigid grasp). What that relaxation
+leaves is held to one fixed angle in windows (:mod:`..grasps.angle_windows`): a window is
+ruled out only by a bound covering every angle of it (palm depth in the object's box, the
+hand in the table, the wrist out of reach); a window the inverse kinematics alone fails
+is undecided, so the segment is certified only when the bounds rule out every window (else
+``certified: false``, ``certificate_check`` counting the undecided windows), and the
+windows' grasps that follow the segment at one fixed angle are leads for the planner. A
 kinematic certificate is said only after a second search finds no grasp either
 (:func:`_cross_checked`): the targets only the inverse kinematics ruled out, again with
 finer bins, three times the restarts and another seed (a target the bounds ruled out is
@@ -134,19 +141,25 @@ def certify_run(stages, motion) -> CertifyOutcome:
             t0 = time.perf_counter()
             win = ctx.windows(i, follow, CERT_RESTARTS, seed=0)
             checks.append(_window_record("fixed-angle windows", i, win, t0))
-            if win.left.any():
+            if not win.proven:
+                # a window the inverse kinematics alone did not pass is undecided: only the
+                # bounds rule a window out, so no certificate from these windows
                 left.append(f"the reach check of segment {i} leaves {int(follow.alive.sum())} "
                             f"contact pairs and signs reachable at every sample "
                             f"({int(follow.exact.sum())} converged, the others within "
                             f"{NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad), and with the angle "
-                            f"held fixed in windows {int(win.left.sum())} "
+                            f"held fixed in windows {int(win.left.sum())} pass every sample "
                             f"({int(win.exact.sum())} converged at every sample in a "
                             f"{win.finest.step_deg if win.finest else 0:g} deg window, the "
                             f"others within "
-                            f"{win.near[0] * 1e3:g} mm / {win.near[1]:g} rad of one"
+                            f"{win.near[0] * 1e3:g} mm / {win.near[1]:g} rad of one), "
+                            f"{int(win.ruled_out.sum())} are ruled out by the bounds in every "
+                            f"window and {int((win.undecided & ~win.left).sum())} undecided "
+                            f"({win.undecided_windows} windows failed some sample by the "
+                            f"inverse kinematics alone, which proves nothing)"
                             + (f"; {win.stopped:g} deg windows not followed: more than "
                                f"{BUDGET} windows in all" if win.stopped is not None
-                               else "") + ")")
+                               else ""))
                 grasps = _window_leads(ctx, i, follow, win, checks)
                 if grasps:
                     leads[i] = grasps
@@ -342,14 +355,19 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
 
 
 def _window_record(what: str, i: int, win, t0: float) -> dict:
-    """``certificate_check`` of a windows search: per width, the windows followed and
-    those the bounds ruled out; the margins; the targets left."""
+    """``certificate_check`` of a windows search: per width, the windows the bounds ruled
+    out, those followed and of them those undecided (failed a sample by the inverse
+    kinematics alone); the margins; the targets left (some window passed every sample),
+    undecided and ruled out (every window by the bounds: only these are proven)."""
     return {"search": what, "segment": int(i),
             "widths_deg": [lv.step_deg for lv in win.levels],
             "windows": [lv.windows for lv in win.levels],
             "ruled_out_by_bounds": [lv.ruled_by_bounds for lv in win.levels],
+            "undecided": [lv.undecided for lv in win.levels],
             "near_mm": win.near[0] * 1e3, "near_rad": win.near[1], "restarts": win.restarts,
             "solves": int(win.solves), "left": int(win.left.sum()),
+            "undecided_targets": int((win.undecided & ~win.left).sum()),
+            "ruled_out_targets": int(win.ruled_out.sum()),
             "exact": int(win.exact.sum()), "stopped_at_deg": win.stopped,
             "time_s": round(time.perf_counter() - t0, 3)}
 
@@ -402,12 +420,14 @@ def _free_angle_text(ctx: _Context, i: int, follow, windows=None) -> str:
             f"{_obstacles_text(ctx)}, at every angle of "
             f"the bin at some sample) has no inverse kinematics within the joint limits at "
             f"some sample of the segment (samples every {100 * CERT_FRACTIONS[1]:.0f}%, "
-            f"{gone}; the angle free within the bins left; the previous "
+            f"{gone}; the angle free within the bins left, a relaxation of the rigid grasp; "
+            f"none converging from the previous "
             f"sample's solution, home and {follow.restarts} seeded random restarts per cell, "
             f"sign and sample, to {POS_TOL * 1e3:.0f} mm / {AXIS_TOL:g} rad, a restart ending "
             f"within {NEAR_POS * 1e3:.0f} mm / {NEAR_ROT:g} rad of the bins counts as reached)"
             + (f"; and the {int(follow.alive.sum())} that this left (the angle free from sample "
-               f"to sample) with {windows.text()}: none passes every sample"
+               f"to sample) with {windows.text()}: the bounds rule out every window of each, "
+               f"none was ruled out by the inverse kinematics"
                if windows is not None else ""))
 
 
@@ -437,11 +457,11 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     * other contact pairs: each cell's pair moved by a quarter cell along both face axes
       (:func:`_shifted_pairs`), followed like the first search (another seed);
     * ``windows`` (the :class:`angle_windows.WindowFollow` of the first search, which held
-      the angle fixed in windows for what its free follow left): every window it ruled
-      out by the inverse kinematics is solved again at the sample where it failed, from
-      home and :data:`CHECK_WINDOW_RESTARTS` restarts of another seed
-      (:func:`angle_windows.recheck_deaths`), and what each of the two searches above
-      leaves is held to windows too (:data:`CHECK_FINE_DEG` after the dense bins);
+      the angle fixed in windows for what its free follow left, and ruled every window out
+      by the bounds: a window the inverse kinematics alone failed is undecided and makes
+      no certificate): what each of the two searches above leaves is held to windows too
+      (:data:`CHECK_FINE_DEG` after the dense bins), confirming only when those windows
+      too are every one ruled out by the bounds;
 
     then the angles the dense search's solutions took tried fixed
     (:func:`free_angle.free_angle_leads`, the check of :func:`reach.follow_grasps` with its
@@ -462,18 +482,7 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     follow = (ctx.follow(i, CHECK_STEP_DEG, CHECK_RESTARTS, seed=7, cells=redo) if len(redo)
               else None)
     checks.append(_record("cross-check", i, follow, CHECK_STEP_DEG, CHECK_RESTARTS, t0))
-    dense_win, revived = None, 0
-    if windows is not None:
-        from ..grasps.angle_windows import recheck_deaths
-
-        t0 = time.perf_counter()
-        n_dead, n_back, revived, n_solves, found = recheck_deaths(
-            ctx.robot, ctx.poses(i), st.candidates, first, windows, CHECK_WINDOW_RESTARTS, 7,
-            st.obj.box.extents, ctx.table, ctx.margin, ctx.obstacles)
-        checks.append({"search": "windows rechecked", "segment": int(i),
-                       "restarts": CHECK_WINDOW_RESTARTS, "windows": n_dead,
-                       "revived": n_back, "left": revived, "solves": n_solves,
-                       "time_s": round(time.perf_counter() - t0, 3)})
+    dense_win = None
     if windows is not None and follow is not None and follow.alive.any():
         t0 = time.perf_counter()
         dense_win = ctx.windows(i, follow, CHECK_WINDOW_RESTARTS, seed=7)
@@ -483,45 +492,22 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     checks.append(dict(_record("other pairs", i, moved, STEP_DEG, CERT_RESTARTS, t0),
                        contact_pairs=len(pairs.axis)))
     moved_win = None
-    if windows is not None and not revived and moved is not None and moved.alive.any():
+    if windows is not None and moved is not None and moved.alive.any():
         t0 = time.perf_counter()
         moved_win = ctx.windows(i, moved, CHECK_WINDOW_RESTARTS, seed=11, candidates=pairs,
                                 budget=MOVED_BUDGET)
         checks.append(_window_record("other pairs windows", i, moved_win, t0))
+    # windows decide a target only when the bounds rule out every window of it
     dense_left = follow is not None and (follow.alive.any() if dense_win is None
-                                         else dense_win.left.any())
+                                         else not dense_win.proven)
     moved_left = moved is not None and (moved.alive.any() if moved_win is None
-                                        else moved_win.left.any())
-    if revived:
-        from ..grasps.angle_windows import fixed_angle_grasps
-        from ..grasps.grasp_poses import grasp_from_pose
-
-        t0 = time.perf_counter()
-        got = fixed_angle_grasps(ctx.robot, st.segments, (i,), st.candidates, *found,
-                                 st.obj.box.extents, ctx.table, ctx.margin)
-        checks.append({"search": "rechecked windows' leads", "segment": int(i),
-                       "tried": int(got.cells_searched), "found": len(got.cells),
-                       "time_s": round(time.perf_counter() - t0, 3)})
-        grasps = [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1,
-                                  float(a))
-                  for M, c, a in zip(got.objMtcp, got.cells, got.angles)]
-        why = (f"the would-be certificate on segment {i} was not confirmed: {n_back} of the "
-               f"windows its inverse kinematics ruled out converge (or nearly) from "
-               f"{CHECK_WINDOW_RESTARTS} other restarts at the sample where they failed, and "
-               f"followed again down to the finest windows they leave {revived} contact "
-               f"pairs and signs"
-               + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise"
-                  if grasps else ""))
-        return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
+                                        else not moved_win.proven)
     if not dense_left and not moved_left:
         n_ik = 0 if follow is None else len(follow.cells)
         held = ("" if windows is None else
-                f"; every window the first search ruled out by the inverse kinematics solved "
-                f"again where it failed ({CHECK_WINDOW_RESTARTS} restarts, another seed; one "
-                f"that converged there followed again down to the finest windows, "
-                f"{2 * CHECK_WINDOW_RESTARTS} restarts), and "
-                f"what the other contact pairs left held fixed in windows too (down to "
-                f"{FINE_DEG[-1]:g} deg, {CHECK_WINDOW_RESTARTS} restarts)")
+                f"; what these left held fixed in windows too, each ruled out by the bounds "
+                f"(down to {CHECK_FINE_DEG[-1]:g} and {FINE_DEG[-1]:g} deg, "
+                f"{CHECK_WINDOW_RESTARTS} restarts)")
         what = (f"; cross-checked by a second search that found none either: the {n_ik} "
                 f"contact pairs and signs only the inverse kinematics had ruled out again "
                 f"({CHECK_STEP_DEG:g} deg bins, {CHECK_RESTARTS} restarts, another seed), and "
@@ -533,9 +519,11 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
     if dense_left and dense_win is not None:
         grasps = _window_leads(ctx, i, follow, dense_win, checks)
         why = (f"the would-be certificate on segment {i} was not confirmed: the cross-check's "
-               f"windows left {int(dense_win.left.sum())} contact pairs and signs "
-               f"({int(dense_win.exact.sum())} converged at every sample in a "
-               f"{dense_win.finest.step_deg if dense_win.finest else 0:g} deg window)"
+               f"windows left {int(dense_win.left.sum())} contact pairs and signs passing "
+               f"every sample ({int(dense_win.exact.sum())} converged at every sample in a "
+               f"{dense_win.finest.step_deg if dense_win.finest else 0:g} deg window) and "
+               f"{int((dense_win.undecided & ~dense_win.left).sum())} undecided (windows "
+               f"failed by the inverse kinematics alone)"
                + (f"; {len(grasps)} grasps at one fixed angle follow the segment pointwise "
                   f"(e.g. contact pair {grasps[0].cand_index})" if grasps else ""))
     elif dense_left:
@@ -562,14 +550,15 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
                    f"reachable at every sample ({int(follow.exact.sum())} converged), though "
                    f"none at one fixed angle it tried")
     else:
-        n_left = int((moved.alive if moved_win is None else moved_win.left).sum())
+        n_left = int((moved.alive if moved_win is None else ~moved_win.ruled_out).sum())
         how = ("" if moved_win is None else
                f", with the angle held fixed in windows down to "
                f"{moved_win.finest.step_deg if moved_win.finest else 0:g} deg")
         why = (f"the would-be certificate on segment {i} was not confirmed: of the "
                f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
                f"searched, {n_left} (with a sign) stay reachable or nearly "
-               f"reachable at every sample{how}")
+               f"reachable at every sample{how} (or undecided there: a window the inverse "
+               f"kinematics alone failed)")
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 
