@@ -11,8 +11,11 @@
   Every segment of the plan is searched now; the certificate is confirmed by the outside
   search of tools/refute_certificates.py (its own hand placement and table test).
 * t0012 (Pringles scan, mix5): segment 3 is followed by 50 contact pairs only with the
-  angle changing from sample to sample; held fixed in windows (grasps/angle_windows.py) none
-  follows it: certified with the windows' resolution, confirmed by the outside search.
+  angle changing from sample to sample; held fixed in windows (grasps/angle_windows.py) no
+  window passes every sample, but only because the inverse kinematics did not converge:
+  that proves nothing, so it is not certified (it once was), and certificate_check counts
+  the undecided windows. The outside search finds no grasp either: a planner failure the
+  project cannot certify.
 """
 
 from __future__ import annotations
@@ -78,13 +81,13 @@ def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
     assert found["pairs"] > 0 and found["survivors"] == 0, found
 
 
-def test_a_segment_followed_only_with_the_angle_changing_is_certified_by_windows(tmp_path):
+def test_windows_failed_by_the_inverse_kinematics_alone_make_no_certificate(tmp_path):
     """t0012 (Pringles scan, mix5): the free-angle follow leaves 50 contact pairs and signs of
     segment 3 reachable at every sample, each at angles that move from sample to sample;
-    with the angle held fixed in windows none passes every sample. The certificate says its
-    resolution (the windows, the near-miss margin), the cross-check confirms it, and the
-    outside search of tools/refute_certificates.py (its own FK, IK and hand model, the angle
-    fixed) finds no grasp."""
+    with the angle held fixed in windows none passes every sample, and no bound rules a
+    window out: every one is undecided (the inverse kinematics did not converge), so the
+    segment is not certified, and the reason and certificate_check say what was searched
+    and what is undecided. (cert6 certified it from these same windows.)"""
     from regrasp_exec.executive import RunOptions
     from regrasp_exec.executive.grasp_stages import grasp_stages
     from regrasp_exec.motion.certificates import certify_run
@@ -95,17 +98,10 @@ def test_a_segment_followed_only_with_the_angle_changing_is_certified_by_windows
     stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
     failed = SimpleNamespace(failure=SimpleNamespace(segments=(3,)))
     out = certify_run(stages, failed)
-    assert out.text is not None and out.text.startswith("no grasp can follow segment 3"), (
-        out.not_certified)
-    assert "held fixed through the segment, in windows" in out.text
-    assert "1 mm / 0.01 rad" in out.text and "7.5 deg" in out.text
+    assert out.text is None, out.text
+    assert "undecided" in out.not_certified and "held fixed in windows" in out.not_certified
     searches = {s["search"]: s for s in out.check["searches"]}
-    assert searches["certificate"]["left"] > 0  # the free follow alone would not certify
-    assert searches["fixed-angle windows"]["left"] == 0
-    assert "windows rechecked" in searches
-    spec = importlib.util.spec_from_file_location("refute",
-                                                  REPO / "tools" / "refute_certificates.py")
-    outside = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(outside)
-    found = outside.refute(p, 3, 2.5, 4, 5)
-    assert found["pairs"] > 0 and found["survivors"] == 0, found
+    assert searches["certificate"]["left"] > 0  # the free follow leaves targets
+    w = searches["fixed-angle windows"]
+    assert w["left"] == 0 and w["undecided_targets"] > 0 and sum(w["undecided"]) > 0, w
+    assert w["widths_deg"][0] == 7.5 and w["near_mm"] == 1.0 and w["near_rad"] == 0.01

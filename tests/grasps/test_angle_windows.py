@@ -139,3 +139,78 @@ def test_a_near_miss_is_polished_into_a_witness(panda, monkeypatch):
     assert ff.alive[0] and not ff.exact[0]
     ff, _, _ = run(0.02, 0)
     assert not ff.alive[0]
+
+
+def _windows_of_planted(panda, q_star, shift=(0.0, 0.0, 0.0), hint=True):
+    """The windows (:func:`angle_windows.follow_windows`) of one planted target: the grasp
+    at the centre of bin 21 of 2.5 deg is the TCP of ``q_star`` (Pinocchio), the object
+    moved by ``shift`` (m, world); the free follow's bins 20..22 left (one 7.5 deg window),
+    ``q_star`` its solution (the window's start) when ``hint``. A thin box (the palm clear
+    of it) and the table 1 m below: no bound but the reach can rule the window out."""
+    from regrasp_exec.grasps.angle_windows import follow_windows
+    from regrasp_exec.grasps.free_angle import FreeFollow, TableBox
+
+    step, k = 2.5, 21
+    pairs, oMobj = _planted(panda, q_star, k, step, -np.radians(step) / 2)
+    oMobj[:3, 3] += np.asarray(shift)
+    bins = np.zeros((2, 144), dtype=bool)
+    bins[0, 20:23] = True
+    q = np.full((2, 1, 7), np.nan)
+    if hint:
+        q[0, 0] = q_star
+    follow = FreeFollow(np.array([0, 0]), np.array([1.0, -1.0]), np.array([True, False]),
+                        np.array([hint, False]), np.full((2, 1), np.nan), q, 0, 0, step, 0,
+                        np.array([False, True]), bins)
+    table = TableBox((0.3, 0.0, -1.05), (0.8, 0.8, 0.05))
+    win = follow_windows(panda, oMobj[None], pairs, follow, (0.06, 0.02, 0.02), table, 0.003,
+                         restarts=0)
+    return win, oMobj
+
+
+def test_a_window_the_inverse_kinematics_alone_fails_is_undecided_not_ruled_out(panda, monkeypatch):
+    """A window holding a grasp that works (the TCP of a configuration within the limits,
+    checked with Pinocchio): followed from that configuration it passes every width down to
+    0.1 deg. With the solver crippled (no iterations, no start but home) every window fails
+    by the inverse kinematics: it is undecided, the target neither left nor ruled out, and
+    the windows prove nothing (``proven`` False): no certificate can come of them."""
+    from regrasp_exec.grasps import angle_windows, free_angle
+
+    q_star = np.array([0.3, 0.4, -0.2, -1.9, 0.3, 2.2, 0.5])
+    assert np.all(q_star > panda.q_min) and np.all(q_star < panda.q_max)
+    win, oMobj = _windows_of_planted(panda, q_star)
+    model, data = panda.model, panda.model.createData()
+    q = pin.neutral(model)
+    q[:7] = q_star
+    pin.framesForwardKinematics(model, data, q)
+    assert np.linalg.norm(data.oMf[panda.tcp_frame_id].translation - oMobj[:3, 3]) < 1e-9
+    assert win.left[0] and win.exact[0] and not win.proven
+    assert [lv.step_deg for lv in win.levels] == [7.5, 2.5, 0.5, 0.1]
+
+    monkeypatch.setattr(free_angle, "PROBE_ITERATIONS", 0)
+    monkeypatch.setattr(free_angle, "ITERATIONS", 0)
+    monkeypatch.setattr(angle_windows, "POLISH", 0)
+    win, _ = _windows_of_planted(panda, q_star, hint=False)
+    assert win.levels[0].windows == 1 and win.levels[0].undecided == 1
+    assert not win.left[0] and win.undecided[0]
+    assert not win.ruled_out[0] and not win.proven
+
+
+def test_a_window_out_of_the_arms_reach_is_ruled_out_by_the_bound(panda):
+    """The same planted grasp with the object 2.5 m farther out: the reach bound rules the
+    window out before any inverse kinematics (proven), and indeed Pinocchio puts the TCP
+    no farther than 1.2 m from the first joint at 5000 random configurations within the
+    limits, while every angle of the window puts it beyond 2 m."""
+    q_star = np.array([0.3, 0.4, -0.2, -1.9, 0.3, 2.2, 0.5])
+    win, oMobj = _windows_of_planted(panda, q_star, shift=(2.5, 0.0, 0.0))
+    assert win.levels[0].windows == 0 and win.levels[0].ruled_by_bounds == 1
+    assert win.ruled_out[0] and win.proven and win.solves == 0
+    model, data = panda.model, panda.model.createData()
+    rng = np.random.default_rng(3)
+    far = 0.0
+    for _ in range(5000):
+        q = pin.neutral(model)
+        q[:7] = panda.q_min + rng.random(7) * (panda.q_max - panda.q_min)
+        pin.framesForwardKinematics(model, data, q)
+        far = max(far, np.linalg.norm(data.oMf[panda.tcp_frame_id].translation
+                                      - data.oMi[1].translation))
+    assert far < 1.2 < 2.0 < np.linalg.norm(oMobj[:3, 3] - data.oMi[1].translation)
