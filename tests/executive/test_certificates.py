@@ -54,3 +54,26 @@ def test_random_task_48_of_seed_31_is_not_certified(tmp_path):
     (p,) = save_tasks([task], tmp_path, 31)
     r = _run(p, tmp_path / "out")
     _assert_held(r, tmp_path / "out")
+
+
+def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_certify_nothing(tmp_path):
+    """Where the CheezIt x, x, y run stops (segment 1): the free follow leaves contact pairs,
+    the fixed-angle windows pass none, but most of them fail only by the inverse kinematics
+    (undecided, not ruled out): not certified (cert6 certified "no grasp can follow segment
+    1" from them), and certificate_check counts what the windows left undecided."""
+    from types import SimpleNamespace
+
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.motion.certificates import certify_run
+    from regrasp_exec.plan.parse import load_plan
+
+    p = tmp_path / "cheezit_xxy.yaml"
+    p.write_text(yaml.safe_dump(CHEEZIT_XXY))
+    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
+    out = certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(1,))))
+    assert out.text is None, out.text
+    w = [s for s in out.check["searches"] if s["search"] == "fixed-angle windows"]
+    assert w and w[0]["segment"] == 1 and w[0]["left"] == 0, w
+    assert w[0]["undecided_targets"] > 0 and sum(w[0]["undecided"]) > 0, w
+    assert "undecided" in out.not_certified
