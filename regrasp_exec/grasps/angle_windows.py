@@ -211,8 +211,7 @@ def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
 
 def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table, margin: float,
                    restarts: int, seed: int = 0, fine_deg=FINE_DEG, groups=GROUPS,
-                   obstacles: tuple = (), budget: int | None = None,
-                   start: tuple | None = None) -> WindowFollow:
+                   obstacles: tuple = (), budget: int | None = None) -> WindowFollow:
     """Each target ``follow.alive`` left, its angle held to one window at a time through the
     object poses ``poses`` (the follow's; module docstring): first windows of ``groups[0]``
     of the follow's bins (those of them it left), each window that passed cut into windows
@@ -221,8 +220,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     tile each window). ``follow`` must carry its bins (``follow.bins``). ``budget``: the most
     windows followed in all (default :data:`BUDGET`); a width that would go beyond it is not
     followed, and what the widths before it left stays undecided (``WindowFollow.stopped``:
-    that width). ``start``: ``(level, rows, bins, hints)``, begin with these windows of the
-    width ``level`` (an index into the widths) instead of the follow's bins."""
+    that width)."""
     budget = BUDGET if budget is None else int(budget)
     step0 = float(follow.step_deg)
     widths = ([g * step0 for g in groups] + [step0]
@@ -248,22 +246,16 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
                       axis=0).reshape(-1, 2)
     rows, bins = pairs[:, 0], pairs[:, 1]
     hints = np.asarray(follow.q)[rows]  # (W,F,7): each window's starts per sample
-    L0 = 0
-    if start is not None:
-        L0, rows, bins, hints = start
-        rows, bins = np.asarray(rows, dtype=int), np.asarray(bins, dtype=int)
     rows0 = np.asarray(rows, dtype=int)
     left = np.zeros(T, dtype=bool)
     exact = np.zeros(T, dtype=bool)
     undecided = np.zeros(T, dtype=bool)  # a window failed by the inverse kinematics alone
     levels, solves, spent, stopped = [], 0, 0, None
-    K = K0 // m0 * int(np.prod(ratios[:L0], dtype=int))
-    first_fine = widths[L0] >= step0 - 1e-9
+    K = K0 // m0
+    first_fine = widths[0] >= step0 - 1e-9
     last = None  # (rows, passed, exact) of the last width followed
     for lv, step in enumerate(widths):
-        if lv < L0:
-            continue
-        if lv > L0:
+        if lv:
             r = ratios[lv - 1]
             sub = _split(bins, r, K)
             rows, hints = np.repeat(rows, r), np.repeat(hints, r, axis=0)
