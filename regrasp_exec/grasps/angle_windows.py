@@ -12,8 +12,9 @@ follow left and holds each one's angle to one *window* at a time, through every 
 
 A window is *ruled out* only by a bound that covers every angle of it
 (:mod:`.window_bounds`: the palm's hull deeper in the object's box, or a hand vertex lower
-in the table, than the window's half width can undo; the last joint's origin beyond the
-arm's reach from the shoulder at every angle of it), before any inverse kinematics. The
+in the table or nearer an obstacle than the clearance margin, than the window's half width
+can undo; the last joint's origin beyond the arm's reach from the shoulder at every angle
+of it), before any inverse kinematics. The
 others are followed: a window *passes* a sample when a solve (from the window's solution
 at the previous sample, the free follow's solution there, home and ``restarts`` seeded
 random configurations) converges (1 mm / 0.01 rad, the angle in the window) or ends within
@@ -46,7 +47,7 @@ from .free_angle import (
 )
 from .hand_check import hand_points
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
-from .window_bounds import palm_in_box, reach_out_of_window, table_in_window
+from .window_bounds import obstacle_in_window, palm_in_box, reach_out_of_window, table_in_window
 
 __all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
            "fixed_angle_grasps", "follow_windows", "window_grasps"]
@@ -165,9 +166,10 @@ class WindowFollow:
         return (f"the angle held fixed through the segment, in windows of the bins left, "
                 f"each window that passed every sample cut finer ({widths}); a window is ruled "
                 f"out only by a bound that covers every angle of it (the palm's hull deeper in "
-                f"the object's box, or a hand vertex lower in the table, than the window's "
-                f"half width can undo, or the last joint's origin beyond the arm's reach at "
-                f"every angle of it); a window passes a sample when a solve from its previous "
+                f"the object's box, or a hand vertex lower in the table or nearer an "
+                f"obstacle than the clearance margin, than the window's half width can undo, "
+                f"or the last joint's origin beyond the arm's reach at every angle of it); a "
+                f"window passes a sample when a solve from its previous "
                 f"solution, the wider window's, the same pair's nearest window's there, home "
                 f"or {self.restarts} seeded random restarts converges with the angle in it, or "
                 f"ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad of it (a near "
@@ -188,10 +190,11 @@ def _windowed(robot, poses, candidates, cells, masks, extents, table, margin, st
                              bounds=False, staged=True, siblings=np.repeat(targets, 2))
 
 
-def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, table, margin):
-    """(W,) bool: the palm in the object's box, the hand in the table at some pose, or the
-    last joint's origin out of the arm's reach at some pose, at every angle of each window
-    (:mod:`.window_bounds`)."""
+def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, table, margin,
+               obstacles=()):
+    """(W,) bool: the palm in the object's box, the hand in the table or nearer than
+    ``margin`` to an obstacle at some pose, or the last joint's origin out of the arm's
+    reach at some pose, at every angle of each window (:mod:`.window_bounds`)."""
     cells, signs, angles = (np.asarray(cells), np.asarray(signs), np.asarray(angles))
     out = reach_out_of_window(robot, candidates, cells, signs, angles, half, poses)
     k = np.flatnonzero(~out)
@@ -199,6 +202,10 @@ def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, ta
     k = np.flatnonzero(~out)
     out[k] = table_in_window(robot, candidates, cells[k], signs[k], angles[k], half, poses,
                              table, margin)
+    if len(obstacles):
+        k = np.flatnonzero(~out)
+        out[k] = obstacle_in_window(robot, candidates, cells[k], signs[k], angles[k], half,
+                                    poses, obstacles, margin)
     return out
 
 
@@ -272,7 +279,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
             break
         cells = np.asarray(follow.cells)[rows]
         ok = ~_ruled_out(robot, candidates, cells, signs[rows], np.radians(step) * bins,
-                         np.radians(step) / 2, extents, poses, table, margin)
+                         np.radians(step) / 2, extents, poses, table, margin, obstacles)
         if not m and first_fine:  # the vertex bound (the fingers too) at the first finer width
             first_fine = False
             uc, inv = np.unique(cells, return_inverse=True)

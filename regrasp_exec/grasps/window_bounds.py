@@ -1,6 +1,6 @@
 """What rules a window of approach angles out as a whole, computed at its centre: the palm in
-the object (by its depth), the hand in the table (every vertex) and the wrist out of the
-arm's reach. Nothing else rules a window out (the inverse kinematics not converging leaves
+the object (by its depth), the hand in the table (every vertex), the hand at an obstacle
+(every vertex) and the wrist out of the arm's reach. Nothing else rules a window out (the inverse kinematics not converging leaves
 it undecided: :mod:`.angle_windows`).
 
 The palm is the geometry on the TCP's joint (the hand and the last link; not the fingers,
@@ -22,6 +22,13 @@ all of them, not the subset :func:`free_angle.table_admissible` bounds by) at th
 centre, at each object pose; a vertex's height moves by at most its amplitude ``rho``
 times ``half`` over the window, as in :func:`free_angle.table_admissible`.
 
+The obstacles (:func:`obstacle_in_window`): as :func:`obstacle_bins.obstacle_admissible`
+bounds a bin, every vertex rigid with the TCP at the window's centre, at each object pose,
+against each obstacle's 1-Lipschitz distance bound (:meth:`Obstacle.distance_bound`): a
+vertex whose bound is below ``margin - rho half - SLACK`` is nearer than the planner's
+clearance margin to the obstacle (or in it) at every angle of the window, on every
+inverse-kinematics branch (the vertex is rigid with the TCP).
+
 The reach (:func:`reach_out_of_window`): the last joint's origin is rigid with the TCP, on
 a circle of radius ``rho`` about the closing line, so over the window it moves by at most
 ``rho half``; the arm reaches it from the shoulder only within the sum of the joint offsets
@@ -39,7 +46,8 @@ from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
 
-__all__ = ["palm_hulls", "palm_in_box", "reach_out_of_window", "table_in_window"]
+__all__ = ["obstacle_in_window", "palm_hulls", "palm_in_box", "reach_out_of_window",
+           "table_in_window"]
 
 _HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
 
@@ -141,6 +149,59 @@ def table_in_window(robot, candidates, cells, signs, angles, half: float, poses,
             z = a + b * np.cos(th[kk])[:, None] + c * np.sin(th[kk])[:, None]
             dz = np.sqrt(b * b + c * c) * half
             out[kk] = ((z + dz < top) & (z - dz > bottom)).any(axis=1)
+    return out
+
+
+def obstacle_in_window(robot, candidates, cells, signs, angles, half: float, poses,
+                       obstacles, margin: float) -> np.ndarray:
+    """(W,) bool: at some object pose of ``poses`` (F,4,4) some vertex rigid with the TCP
+    (fingers at the pair's width) is nearer than ``margin`` to some obstacle (or inside it)
+    at every angle of the window ``angles[w] +- half`` of contact pair ``cells[w]``, sign
+    ``signs[w]`` (module docstring): the planner's collision check rejects every grasp of
+    the window there. A mesh (a surface) and the outside of a hull bound nothing."""
+    cells = np.asarray(cells, dtype=int)
+    out = np.zeros(len(cells), dtype=bool)
+    obs = [ob for ob in obstacles if ob.kind != "mesh"]
+    if not len(cells) or not obs:
+        return out
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
+    y = y0 * np.asarray(signs, dtype=float)[:, None]
+    th = np.asarray(angles, dtype=float)
+    for w in np.unique(widths):
+        pts = hand_points(robot, float(w))
+        if not len(pts):
+            continue
+        rho = np.sqrt(pts[:, 0] ** 2 + pts[:, 2] ** 2)
+        need = margin - (rho * half + SLACK)  # (V,): a vertex bound below this is a hit
+        reach = float(np.linalg.norm(pts, axis=1).max())
+        k = np.flatnonzero(widths == w)
+        # the TCP frame of each window at its centre angle (object frame)
+        z = np.cos(th[k])[:, None] * eb[k] + np.sin(th[k])[:, None] * ec[k]
+        x = np.cross(y[k], z)
+        P_obj = (mid[k][:, None, :] + pts[None, :, 0, None] * x[:, None, :]
+                 + pts[None, :, 1, None] * y[k][:, None, :]
+                 + pts[None, :, 2, None] * z[:, None, :])  # (n,V,3)
+        for oMobj in np.asarray(poses, dtype=float).reshape(-1, 4, 4):
+            R, t = oMobj[:3, :3], oMobj[:3, 3]
+            m_w = mid[k] @ R.T + t
+            for ob in obs:
+                kk = np.flatnonzero(~out[k] & (np.linalg.norm(m_w - ob.centre, axis=1)
+                                               <= reach + ob.radius + margin))
+                if not len(kk):
+                    continue
+                Ro, to = ob.oMo[:3, :3], ob.oMo[:3, 3]
+                p = ((P_obj[kk] @ R.T + t) - to) @ Ro  # (n,V,3) in the obstacle's frame
+                lo, hi = ob.local_bounds
+                # a vertex farther than the margin from the obstacle's own box is no hit
+                close = np.all((p > lo - margin) & (p < hi + margin), axis=2)
+                r_, v_ = np.nonzero(close)
+                if not len(r_):
+                    continue
+                d = ob.local_distance_bound(p[r_, v_])
+                hit = np.zeros(len(kk), dtype=bool)
+                hit[r_[d < need[v_]]] = True
+                out[k[kk[hit]]] = True
     return out
 
 

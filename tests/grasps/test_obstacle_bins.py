@@ -113,3 +113,51 @@ def test_a_bin_ruled_out_by_an_obstacle_is_near_it_at_every_angle_of_it(panda, x
     far = [nearest(r, s, np.radians(step * k))
            for r, s, k in kept[rng.choice(len(kept), min(60, len(kept)), replace=False)]]
     assert any(d > margin + sweep for d in far)  # a real choice: some bins stay open
+
+
+def test_a_window_ruled_out_by_an_obstacle_is_near_it_at_every_angle_of_it(panda, xxy_stages):  # noqa: F811
+    """window_bounds.obstacle_in_window (the fixed-angle windows' obstacle bound) rules a
+    window out only when, at some object pose, the hand is nearer than the margin to an
+    obstacle at every angle of it: coal finds the hand's or a finger's mesh within the margin
+    of one of the obstacles at that pose at angles drawn anywhere in the window; and a window
+    it keeps has, at each pose, an angle where coal finds the hand clear of every obstacle
+    by more than the margin (some do)."""
+    from regrasp_exec.grasps.window_bounds import obstacle_in_window
+
+    st = xxy_stages
+    c = st.candidates
+    obs = _obstacles()
+    poses = np.array([st.segments[0].start_pose, st.segments[0].end_pose])
+    rng = np.random.default_rng(23)
+    n = 120
+    cells = rng.choice(np.flatnonzero(np.asarray(c.width) <= 0.08), n)
+    signs = rng.choice([1.0, -1.0], n)
+    angles = rng.uniform(0, 2 * np.pi, n)
+    half, margin = np.radians(3.75), 0.003
+    out = obstacle_in_window(panda, c, cells, signs, angles, half, poses, obs, margin)
+    assert 0 < out.sum() < n, out.sum()
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    geoms = {}
+
+    def nearest(k, oMobj, theta):
+        w = float(c.width[cells[k]])
+        hand = geoms.setdefault(w, _hand_geometries(panda, w))
+        M = oMobj @ _tcp(c, cells[k], signs[k], theta)
+        d = np.inf
+        for g, tcpMg, _ in hand:
+            oMg = M @ tcpMg
+            for ob in obs:
+                res.clear()
+                d = min(d, coal.distance(g, coal.Transform3s(oMg[:3, :3], oMg[:3, 3]),
+                                         ob.geometry, ob.transform, req, res))
+        return d
+
+    for k in np.flatnonzero(out):
+        thetas = angles[k] + np.concatenate([[-half, half], rng.uniform(-half, half, 3)])
+        # at some pose (the bound's), every angle drawn is within the margin
+        assert any(all(nearest(k, M, t) < margin for t in thetas) for M in poses), (
+            cells[k], signs[k], np.degrees(angles[k]))
+    kept = np.flatnonzero(~out)
+    clear = [all(nearest(k, M, angles[k]) > margin + 0.25 * half for M in poses)
+             for k in kept[rng.choice(len(kept), min(30, len(kept)), replace=False)]]
+    assert any(clear)  # a real choice: some windows stay open
