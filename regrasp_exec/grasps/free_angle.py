@@ -183,15 +183,15 @@ def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: f
 
 def wrist_admissible(chain, P, U, Eb, Ec, step_deg: float = STEP_DEG) -> np.ndarray:
     """(T,K) bool: some angle of the bin puts the last joint's origin within the arm's reach
-    of it from the shoulder (the sum of the joint offsets before it, the triangle
-    inequality). That origin is rigid with the TCP at ``o`` (TCP frame), so it turns on a
-    circle about the closing line and moves by at most its radius times the half bin."""
+    of it from the shoulder (:func:`axis_ik.wrist_reach`: the distance the shoulder's
+    joints keep, the elbow's largest, the triangle inequality after it). That origin is
+    rigid with the TCP at ``o`` (TCP frame), so it turns on a circle about the closing line
+    and moves by at most its radius times the half bin."""
     th = bin_angles(step_deg)
     half = np.radians(step_deg) / 2
     tcp = np.asarray(chain.tcp, dtype=float)
     o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
-    reach7 = float(sum(np.linalg.norm(chain.placements[k, :3, 3])
-                       for k in range(1, len(chain.placements))))
+    reach7 = chain.wrist_reach
     U = np.asarray(U, dtype=float)
     # origin(t) = P + o_y U + o_x x(t) + o_z z(t), z = cos eb + sin ec, x = U x z
     base = np.asarray(P, dtype=float) + o[1] * U - chain.shoulder

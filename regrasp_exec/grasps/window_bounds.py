@@ -31,8 +31,9 @@ inverse-kinematics branch (the vertex is rigid with the TCP).
 
 The reach (:func:`reach_out_of_window`): the last joint's origin is rigid with the TCP, on
 a circle of radius ``rho`` about the closing line, so over the window it moves by at most
-``rho half``; the arm reaches it from the shoulder only within the sum of the joint offsets
-between them (the triangle inequality), as :func:`free_angle.wrist_admissible` bounds a bin.
+``rho half``; the arm reaches it from the shoulder only within
+:attr:`ArmChain.wrist_reach` (:func:`axis_ik.wrist_reach`), as
+:func:`free_angle.wrist_admissible` bounds a bin.
 
 Units: m, rad.
 """
@@ -208,9 +209,9 @@ def obstacle_in_window(robot, candidates, cells, signs, angles, half: float, pos
 def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
                         poses) -> np.ndarray:
     """(W,) bool: at some object pose of ``poses`` (F,4,4) the last joint's origin is farther
-    from the shoulder than the arm's reach to it (the sum of the joint offsets from the
-    shoulder on) at every angle of the window ``angles[w] +- half`` of contact pair
-    ``cells[w]``, sign ``signs[w]``: no configuration within any joint limits holds it."""
+    from the shoulder than the arm's reach to it (:func:`axis_ik.wrist_reach`) at every
+    angle of the window ``angles[w] +- half`` of contact pair ``cells[w]``, sign
+    ``signs[w]``: no configuration within the joint limits holds it."""
     cells = np.asarray(cells, dtype=int)
     out = np.zeros(len(cells), dtype=bool)
     if not len(cells):
@@ -218,8 +219,7 @@ def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
     chain = arm_chain(robot)
     tcp = np.asarray(chain.tcp, dtype=float)
     o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
-    reach7 = float(sum(np.linalg.norm(chain.placements[k, :3, 3])
-                       for k in range(1, len(chain.placements))))
+    reach7 = chain.wrist_reach
     rho = float(np.hypot(o[0], o[2]))
     mid, y0, eb, ec = pair_frames(candidates, cells)
     y = y0 * np.asarray(signs, dtype=float)[:, None]

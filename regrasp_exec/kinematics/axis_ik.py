@@ -1,8 +1,8 @@
 """The arm as a numpy revolute chain, and a batched 5-D inverse kinematics on it.
 
 :func:`arm_chain` takes the arm's serial chain of revolute joints from the Pinocchio
-model (the joint placements, with the base already placed) and a true bound of its
-reach (the triangle inequality over the joint offsets); :func:`chain_fk` is the
+model (the joint placements, with the base already placed) and true bounds of its
+reach (:func:`wrist_reach`); :func:`chain_fk` is the
 forward kinematics of a batch of configurations as a numpy product over that chain
 (checked against Pinocchio in the tests), so that thousands of restarts cost a few
 milliseconds per iteration. :func:`solve_axis_batch` / :func:`solve_axis` solve the 5-D
@@ -26,6 +26,7 @@ __all__ = [
     "StallWatch",
     "arm_chain",
     "chain_fk",
+    "wrist_reach",
     "limited_step",
     "solve_axis",
     "solve_axis_batch",
@@ -74,8 +75,10 @@ class ArmChain:
         q_min, q_max: (7,) joint limits (rad).
         q_home: (7,) the home configuration (rad).
         shoulder: (3,) origin of the first joint in the world; no joint moves it.
-        reach: Upper bound of the TCP's distance from ``shoulder`` (m): the sum of the
-            lengths of the offsets after the first joint (triangle inequality).
+        reach: Upper bound of the TCP's distance from ``shoulder`` (m): ``wrist_reach``
+            plus the TCP's distance from the last joint's origin (triangle inequality).
+        wrist_reach: Upper bound of the last joint's origin's distance from ``shoulder``
+            within the joint limits (m; :func:`wrist_reach`).
     """
 
     placements: np.ndarray
@@ -86,6 +89,7 @@ class ArmChain:
     q_home: np.ndarray
     shoulder: np.ndarray
     reach: float
+    wrist_reach: float = np.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,18 +133,72 @@ def arm_chain(robot) -> ArmChain:
         raise ValueError(f"TCP frame {frame.name} is not attached to {model.names[jids[-1]]}")
     placements = np.array([model.jointPlacements[j].homogeneous for j in jids])
     tcp = np.array(frame.placement.homogeneous)
-    reach = float(sum(np.linalg.norm(placements[k, :3, 3]) for k in range(1, len(jids))))
-    reach += float(np.linalg.norm(tcp[:3, 3]))
+    axes = np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids])
+    q_min = np.asarray(robot.q_min, dtype=float).copy()
+    q_max = np.asarray(robot.q_max, dtype=float).copy()
+    r7 = wrist_reach(placements, axes, q_min, q_max)
     return ArmChain(
         placements=placements,
-        axes=np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids]),
+        axes=axes,
         tcp=tcp,
-        q_min=np.asarray(robot.q_min, dtype=float).copy(),
-        q_max=np.asarray(robot.q_max, dtype=float).copy(),
+        q_min=q_min,
+        q_max=q_max,
         q_home=np.asarray(robot.spec.q_home, dtype=float).copy(),
         shoulder=placements[0, :3, 3].copy(),
-        reach=reach,
+        reach=r7 + float(np.linalg.norm(tcp[:3, 3])),
+        wrist_reach=r7,
     )
+
+
+#: Grid step (rad) of :func:`wrist_reach`'s search over the elbow joint.
+REACH_GRID = 1e-3
+
+
+def wrist_reach(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
+                q_max: np.ndarray) -> float:
+    """An upper bound of the distance of the last joint's origin from the first joint's
+    origin (the shoulder ``s``) over every configuration within the joint limits (m).
+
+    The triangle inequality over the joint offsets (0.879 m for the Panda) ignores that an
+    arm's offsets do not all line up: the Panda's elbow offsets (0.0825 m out and back)
+    cancel, and its elbow does not straighten within its limits. Tighter, and still a
+    bound:
+
+    * a joint whose rotation axis passes through ``s`` moves every later point on a circle
+      about a line through ``s``: its distance from ``s`` does not change. The first joints
+      whose axes all pass through ``s`` (checked on the chain; the Panda's first three)
+      are such; they rotate the rest of the chain rigidly about such lines, so the property
+      holds at every configuration;
+    * the next joint ``m`` (the Panda's elbow) moves the next joint's origin ``o`` by
+      at most ``L = |offset|`` per radian (its distance from the axis), so the largest
+      ``|o - s|`` over ``[q_min[m], q_max[m]]`` is at most its largest on a grid of step
+      ``h`` (:data:`REACH_GRID`) plus ``L h / 2``;
+    * the offsets after ``o`` add at most their lengths (the triangle inequality).
+
+    For the Panda this gives 0.8077 m; Pinocchio's own largest, over random configurations
+    polished by a bounded optimizer, is 0.8074 m (the tests). Never more than the triangle
+    inequality's bound."""
+    P = np.asarray(placements, dtype=float)
+    n = len(P)
+    triangle = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(1, n)))
+    chain = ArmChain(P, np.asarray(axes), np.eye(4), np.asarray(q_min), np.asarray(q_max),
+                     np.zeros(n), P[0, :3, 3].copy(), np.inf)
+    _, _, o, a = chain_fk(chain, np.zeros((1, n)))
+    s = o[0, 0]
+    m = 0
+    while m < n and np.linalg.norm(np.cross(s - o[0, m], a[0, m])) < 1e-9:
+        m += 1
+    if m >= n - 1:  # every axis but the last's through the shoulder: a fixed distance
+        return min(triangle, float(np.linalg.norm(o[0, n - 1] - s)) + 1e-9)
+    qm = np.arange(float(q_min[m]), float(q_max[m]) + REACH_GRID, REACH_GRID)
+    qm = np.minimum(qm, float(q_max[m]))
+    Q = np.zeros((len(qm), n))
+    Q[:, m] = qm
+    _, _, o, _ = chain_fk(chain, Q)
+    g = np.linalg.norm(o[:, m + 1] - s, axis=1)
+    L = float(np.linalg.norm(P[m + 1, :3, 3]))
+    after = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(m + 2, n)))
+    return min(triangle, float(g.max()) + L * REACH_GRID / 2 + after + 1e-9)
 
 
 def chain_fk(chain: ArmChain, q: np.ndarray):

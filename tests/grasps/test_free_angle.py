@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ..kinematics.test_wrist_reach import _farthest
+
 CHEEZIT_XXY = {
     "name": "cheezit-xxy", "robot": "panda",
     "object": {"shape": "box", "size": [0.16, 0.06, 0.21], "mass": 0.411,
@@ -136,15 +138,16 @@ def test_a_bin_ruled_out_by_the_table_is_in_the_table_at_every_angle_of_it(panda
 
 def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
     """wrist_admissible rules a bin out only when the last joint's origin (placed here from
-    Pinocchio's TCP frame placement) is farther from the first joint than the sum of the
-    joint offsets (Pinocchio's joint placements) at angles anywhere in the bin; and a bin
-    holding a configuration's own TCP orientation (Pinocchio's FK) is never ruled out."""
+    Pinocchio's TCP frame placement) is farther from the first joint, at angles anywhere in
+    the bin, than Pinocchio puts it at any configuration found within the limits (random
+    ones polished by scipy: tests/kinematics/test_wrist_reach.py); and a bin holding a
+    configuration's own TCP orientation (Pinocchio's FK) is never ruled out."""
     from regrasp_exec.grasps.free_angle import wrist_admissible
     from regrasp_exec.kinematics.axis_ik import arm_chain
 
     model = panda.model
     jids = [model.getJointId(n) for n in panda.arm_joint_names]
-    reach7 = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in jids[1:])
+    reach7 = _farthest(panda)  # Pinocchio's farthest last-joint origin within the limits
     shoulder = np.array(model.jointPlacements[jids[0]].translation)
     j7Mtcp = model.frames[panda.tcp_frame_id].placement.homogeneous
     rng = np.random.default_rng(3)
@@ -160,6 +163,10 @@ def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
     adm = wrist_admissible(arm_chain(panda), P, U, Eb, Ec, step)
     out = np.argwhere(~adm)
     assert 0 < len(out) < adm.size
+    # some ruled out within the triangle inequality's bound of the joint offsets (0.879 m):
+    # the tighter bound at work
+    triangle = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in jids[1:])
+    near = 0
     for r, k in out[rng.choice(len(out), 50, replace=False)]:
         t = np.radians(step * k + rng.uniform(-step / 2, step / 2))
         z = np.cos(t) * Eb[r] + np.sin(t) * Ec[r]
@@ -167,6 +174,8 @@ def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
         M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(U[r], z), U[r], z, P[r]
         o7 = (M @ np.linalg.inv(j7Mtcp))[:3, 3]
         assert np.linalg.norm(o7 - shoulder) > reach7
+        near += bool(np.linalg.norm(o7 - shoulder) < triangle)
+    assert near
     lo, hi = panda.q_min, panda.q_max
     qs = lo + rng.random((40, 7)) * (hi - lo)
     T = np.array([panda.tcp_pose(q) for q in qs])

@@ -1,0 +1,60 @@
+"""The arm's reach bound (kinematics/axis_ik.wrist_reach) against Pinocchio's own kinematics:
+the last joint's origin is never farther from the shoulder than the bound at any
+configuration within the limits (random ones, and the farthest of them pushed farther by a
+bounded optimizer of scipy), and the bound is within 2 mm of the farthest found (the
+triangle inequality's 0.879 m was 7 cm loose for the Panda)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import minimize
+
+from ..conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def fr3():
+    from regrasp_exec.kinematics.robots import load_robot
+    from regrasp_exec.plan.parse import load_robot_spec
+
+    return load_robot(load_robot_spec(REPO / "robots" / "fr3.yaml"))
+
+
+def _farthest(robot, n: int = 4000, polish: int = 6, seed: int = 0) -> float:
+    """The largest distance of the last arm joint's origin from the first's that
+    Pinocchio finds within the joint limits."""
+    model, data = robot.model, robot.model.createData()
+    j1 = model.getJointId(robot.arm_joint_names[0])
+    j7 = model.getJointId(robot.arm_joint_names[-1])
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+
+    def dist(q7):
+        q = pin.neutral(model)
+        q[:7] = q7
+        pin.forwardKinematics(model, data, q)
+        return float(np.linalg.norm(data.oMi[j7].translation - data.oMi[j1].translation))
+
+    rng = np.random.default_rng(seed)
+    Q = lo + rng.random((n, 7)) * (hi - lo)
+    d = np.array([dist(q) for q in Q])
+    best = float(d.max())
+    for q0 in Q[np.argsort(-d)[:polish]]:
+        res = minimize(lambda q: -dist(q), q0, bounds=list(zip(lo, hi)), method="L-BFGS-B")
+        best = max(best, -float(res.fun))
+    return best
+
+
+@pytest.mark.parametrize("name", ["panda", "fr3"])
+def test_the_wrist_reach_bounds_pinocchios_farthest_and_is_tight(name, panda, fr3):
+    from regrasp_exec.kinematics.axis_ik import arm_chain
+
+    robot = {"panda": panda, "fr3": fr3}[name]
+    chain = arm_chain(robot)
+    far = _farthest(robot)
+    assert far <= chain.wrist_reach, (far, chain.wrist_reach)
+    assert chain.wrist_reach - far < 2e-3, (far, chain.wrist_reach)
+    # the TCP's bound adds the TCP's own offset from the last joint
+    tcp = np.linalg.norm(robot.model.frames[robot.tcp_frame_id].placement.translation)
+    assert chain.reach == pytest.approx(chain.wrist_reach + tcp)
