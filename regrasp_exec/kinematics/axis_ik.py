@@ -179,6 +179,17 @@ def wrist_reach(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
     polished by a bounded optimizer, is 0.8074 m (the tests). Never more than the triangle
     inequality's bound."""
     P = np.asarray(placements, dtype=float)
+    key = (P.tobytes(), np.asarray(axes).tobytes(), np.asarray(q_min, float).tobytes(),
+           np.asarray(q_max, float).tobytes())
+    if key not in _WRIST_REACH:
+        _WRIST_REACH[key] = _wrist_reach(P, axes, q_min, q_max)
+    return _WRIST_REACH[key]
+
+
+_WRIST_REACH: dict[tuple, float] = {}
+
+
+def _wrist_reach(P: np.ndarray, axes, q_min, q_max) -> float:
     n = len(P)
     triangle = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(1, n)))
     chain = ArmChain(P, np.asarray(axes), np.eye(4), np.asarray(q_min), np.asarray(q_max),

@@ -142,20 +142,16 @@ def joint_margins(robot: Robot, q: np.ndarray) -> np.ndarray:
 def reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
     """A point fixed in the world and an upper bound of the TCP's distance from it.
 
-    The point is the origin of the first arm joint; the bound is the sum of the
-    lengths of the joint offsets after it plus the TCP offset (triangle inequality).
+    The point is the origin of the first arm joint; the bound is the chain's
+    (:func:`axis_ik.wrist_reach` plus the TCP's offset from the last joint).
 
     Returns:
         ``(point (3,), radius)`` in the world frame (m).
     """
-    model = robot.model
-    jids = [model.getJointId(n) for n in robot.arm_joint_names]
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    point = data.oMi[jids[0]].translation.copy()
-    radius = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in jids[1:])
-    radius += float(np.linalg.norm(model.frames[robot.tcp_frame_id].placement.translation))
-    return point, radius
+    from .axis_ik import arm_chain
+
+    chain = arm_chain(robot)
+    return chain.shoulder.copy(), float(chain.reach)
 
 
 class ArmKinematics:

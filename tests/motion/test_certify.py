@@ -227,9 +227,9 @@ def test_5d_ik_finds_what_forward_kinematics_reached(panda):
 
 def test_5d_ik_rejects_a_target_beyond_reach(panda):
     chain = certify.arm_chain(panda)
-    p = chain.shoulder + np.array([chain.reach * 0.95, 0.0, 0.0])
+    p = chain.shoulder + np.array([chain.reach + 0.03, 0.0, 0.0])
     sol = certify.solve_axis(chain, p, [0.0, 0.0, 1.0], restarts=16, both_signs=True)
-    assert not sol.ok and sol.pos_error > 0.05
+    assert not sol.ok and sol.pos_error > 0.025
 
 
 def test_the_certificates_drop_no_cell_by_the_finger_depth_rule(panda, tmp_path):
