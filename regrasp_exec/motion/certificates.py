@@ -36,7 +36,7 @@ planner's preference, not a necessary condition: issue 26). None found: the plan
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -377,7 +377,6 @@ def _window_leads(ctx: _Context, i: int, follow, win, checks: list[dict],
     """Grasps at one fixed angle from the windows that converged at every sample
     (:func:`angle_windows.window_grasps`), as the planner takes leads."""
     from ..grasps.angle_windows import window_grasps
-    from ..grasps.grasp_poses import grasp_from_pose
 
     if not win.exact.any():
         return []
@@ -389,9 +388,36 @@ def _window_leads(ctx: _Context, i: int, follow, win, checks: list[dict],
     checks.append({"search": "window leads", "segment": int(i),
                    "tried": int(found.cells_searched), "found": len(found.cells),
                    "time_s": round(time.perf_counter() - t0, 3)})
-    if candidates is not None:  # moved pairs: no candidate of the grid to name
-        return []
-    return [grasp_from_pose(st.candidates, int(c), M, st.obj.box.extents, 0.0, 0.1, float(a))
+    return [_lead(st, cands, int(c), M, float(a))
+            for M, c, a in zip(found.objMtcp, found.cells, found.angles)]
+
+
+def _lead(st, cands, c: int, objMtcp, angle: float):
+    """The grasp of pair ``c`` of ``cands`` at ``objMtcp``, as the planner takes a lead: a
+    pair of the grid is its cell; a moved pair (:class:`_Pairs`, a quarter cell from the
+    centre of the cell it was moved from, so inside that cell) is named by that cell and
+    keeps its own contacts and width."""
+    from ..grasps.grasp_poses import grasp_from_pose
+
+    g = grasp_from_pose(cands, c, objMtcp, st.obj.box.extents, 0.0, 0.1, angle)
+    of_cell = getattr(cands, "of_cell", None)
+    return g if of_cell is None else replace(g, cand_index=int(of_cell[c]))
+
+
+def _pair_leads(ctx: _Context, i: int, pairs, rows, checks: list[dict]) -> list:
+    """Grasps at one fixed angle on the moved pairs ``rows`` of ``pairs`` that follow
+    segment ``i`` pointwise (:func:`free_angle.free_angle_leads`), named by their cells."""
+    from ..grasps.free_angle import free_angle_leads
+
+    st = ctx.stages
+    t0 = time.perf_counter()
+    found = free_angle_leads(ctx.robot, st.segments, (i,), pairs, rows, st.obj.box.extents,
+                             ctx.table, ctx.margin, want=8, restarts=CHECK_RESTARTS,
+                             step_deg=STEP_DEG, seed=11, obstacles=ctx.obstacles)
+    checks.append({"search": "other pairs leads", "segment": int(i), "step_deg": STEP_DEG,
+                   "contact_pairs": int(found.cells_searched), "solves": int(found.solves),
+                   "found": len(found.cells), "time_s": round(time.perf_counter() - t0, 3)})
+    return [_lead(st, pairs, int(c), M, float(a))
             for M, c, a in zip(found.objMtcp, found.cells, found.angles)]
 
 
@@ -554,11 +580,19 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
         how = ("" if moved_win is None else
                f", with the angle held fixed in windows down to "
                f"{moved_win.finest.step_deg if moved_win.finest else 0:g} deg")
+        # the moved pairs that follow are grasps of their cells the grid's centres missed:
+        # leads for the planner, as the dense search's are
+        if moved_win is not None:
+            grasps = _window_leads(ctx, i, moved, moved_win, checks, candidates=pairs)
+        elif moved.exact.any():
+            grasps = _pair_leads(ctx, i, pairs, np.unique(moved.cells[moved.exact]), checks)
         why = (f"the would-be certificate on segment {i} was not confirmed: of the "
                f"{len(pairs.axis)} contact pairs moved by a quarter cell from the cells "
                f"searched, {n_left} (with a sign) stay reachable or nearly "
                f"reachable at every sample{how} (or undecided there: a window the inverse "
-               f"kinematics alone failed)")
+               f"kinematics alone failed)"
+               + (f"; {len(grasps)} grasps at one fixed angle on them follow the segment "
+                  f"pointwise (e.g. in cell {grasps[0].cand_index})" if grasps else ""))
     return CertifyOutcome(None, why, {i: grasps} if grasps else {}, _check_report(checks))
 
 

@@ -1,7 +1,8 @@
-"""Certificates that hold (issue 26): the two tasks once certified infeasible, whose
-grasps lie between the planner's 15 deg approach samples, are not certified; a motion that
-is found passes the independent trajectory check (tests/trajectory_check.py). Long: each
-plans a whole failing task."""
+"""Certificates that hold (issue 26): the two tasks once certified infeasible on the segment
+whose grasps lie between the planner's 15 deg approach samples are not certified there; a
+motion that is found passes the independent trajectory check (tests/trajectory_check.py);
+the CheezIt x, x, y task's segment 2, which no grasp can follow (the hand in the table),
+is certified, as the outside search confirms. Long: each plans a whole failing task."""
 
 from __future__ import annotations
 
@@ -31,17 +32,52 @@ def _assert_held(r, out):
         assert "certificate_check" in rep and rep["certificate_check"]["searches"]
 
 
-def test_the_cheezit_pivots_about_x_x_y_are_not_certified(tmp_path):
+def test_the_cheezit_pivots_about_x_x_y_follow_segment_0_and_certify_only_segment_2(tmp_path):
     """CheezIt 0.16 x 0.06 x 0.21 m at (0.5, 0, 0.105), yaw 0, pivots +x, +x, +y: a grasp
-    at an approach about 50 deg from straight down follows segment 0, and the planner now
-    finds one (the free-angle follower tries); the run is not certified."""
+    at an approach about 50 deg from straight down follows segment 0 (the issue's witness),
+    and the planner finds one (the free-angle follower tries). No certificate may name
+    segment 0; one on segment 2 is what the outside search confirms (the next test)."""
     p = tmp_path / "cheezit_xxy.yaml"
     p.write_text(yaml.safe_dump(CHEEZIT_XXY))
     r = _run(p, tmp_path / "out")
-    _assert_held(r, tmp_path / "out")
+    rep = r.report
+    if rep["certified"] is True:
+        assert rep["certificate"].startswith("no grasp can follow segment 2"), rep["certificate"]
+    else:
+        _assert_held(r, tmp_path / "out")
     # segment 0 is done by some grasp now (it was where the run used to stop)
-    groups = r.report["motion"]["groups_executed"]
+    groups = rep["motion"]["groups_executed"]
     assert any(0 in g for g in groups), groups
+
+
+def test_the_cheezit_x_x_y_segment_2_is_certified_and_the_outside_search_agrees(tmp_path):
+    """Segment 2 (the pivot about +y): every contact pair of positive metric, both signs,
+    every approach angle, puts a vertex of the hand within 3 mm of the table at some sample
+    (or the wrist beyond the arm's reach): certified, and the outside search
+    (tools/refute_certificates.py: its own hand placement, table test and IK, 2.5 deg)
+    finds no grasp clear of the table at every sample either."""
+    import importlib.util
+    from types import SimpleNamespace
+
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.motion.certificates import certify_run
+    from regrasp_exec.plan.parse import load_plan
+
+    from ..conftest import REPO
+
+    p = tmp_path / "cheezit_xxy.yaml"
+    p.write_text(yaml.safe_dump(CHEEZIT_XXY))
+    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
+    out = certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(2,))))
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
+        out.text, out.not_certified)
+    spec = importlib.util.spec_from_file_location("refute",
+                                                  REPO / "tools" / "refute_certificates.py")
+    outside = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(outside)
+    found = outside.refute(p, 2, 2.5, 4, 5)
+    assert found["pairs"] > 0 and found["survivors"] == 0, found
 
 
 def test_random_task_48_of_seed_31_is_not_certified(tmp_path):
