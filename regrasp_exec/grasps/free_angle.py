@@ -38,7 +38,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.axis_ik import StallWatch, arm_chain, chain_fk, limited_step
+from ..kinematics.axis_ik import (
+    StallWatch,
+    arm_chain,
+    chain_fk,
+    circle_out_of_reach,
+    limited_step,
+    wrist_circle,
+)
 from ..plan.screws import screw_displace
 from .angle_bins import SLACK, STEP_DEG, bin_angles, pair_frames, rigid_points, sinusoids
 from .obstacle_bins import obstacle_admissible
@@ -186,21 +193,29 @@ def wrist_admissible(chain, P, U, Eb, Ec, step_deg: float = STEP_DEG) -> np.ndar
     of it from the shoulder (:func:`axis_ik.wrist_reach`: the distance the shoulder's
     joints keep, the elbow's largest, the triangle inequality after it). That origin is
     rigid with the TCP at ``o`` (TCP frame), so it turns on a circle about the closing line
-    and moves by at most its radius times the half bin."""
+    and moves by at most its radius times the half bin. And the circle the joint before
+    the last lies on must come within that joint's reach
+    (:func:`axis_ik.circle_out_of_reach`, as :func:`window_bounds.reach_out_of_window`)."""
     th = bin_angles(step_deg)
     half = np.radians(step_deg) / 2
-    tcp = np.asarray(chain.tcp, dtype=float)
-    o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
+    o, a_t, c, r = wrist_circle(chain)  # the last joint's origin and axis in the TCP frame
     reach7 = chain.wrist_reach
     U = np.asarray(U, dtype=float)
+    Eb, Ec = np.asarray(Eb, dtype=float), np.asarray(Ec, dtype=float)
+    cos, sin = np.cos(th)[None, :, None], np.sin(th)[None, :, None]
     # origin(t) = P + o_y U + o_x x(t) + o_z z(t), z = cos eb + sin ec, x = U x z
     base = np.asarray(P, dtype=float) + o[1] * U - chain.shoulder
     vb = o[0] * np.cross(U, Eb) + o[2] * Eb
     vc = o[0] * np.cross(U, Ec) + o[2] * Ec
-    pos = (base[:, None, :] + np.cos(th)[None, :, None] * vb[:, None, :]
-           + np.sin(th)[None, :, None] * vc[:, None, :])
+    pos = base[:, None, :] + cos * vb[:, None, :] + sin * vc[:, None, :]
     rho = float(np.hypot(o[0], o[2]))
-    return np.linalg.norm(pos, axis=2) - rho * half <= reach7 + 1e-9
+    ok = np.linalg.norm(pos, axis=2) - rho * half <= reach7 + 1e-9
+    # the last joint's axis likewise: a_y U + a_x x(t) + a_z z(t)
+    ab = a_t[0] * np.cross(U, Eb) + a_t[2] * Eb
+    ac = a_t[0] * np.cross(U, Ec) + a_t[2] * Ec
+    axis = (a_t[1] * U)[:, None, :] + cos * ab[:, None, :] + sin * ac[:, None, :]
+    ok &= ~circle_out_of_reach(chain, pos + chain.shoulder, axis, (rho + abs(c) + r) * half)
+    return ok
 
 
 def holdable_cells(candidates, cells, extents, robot, poses, table: TableBox, margin: float,

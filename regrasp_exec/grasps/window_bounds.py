@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics.axis_ik import arm_chain
+from ..kinematics.axis_ik import arm_chain, circle_out_of_reach, wrist_circle
 from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
@@ -211,23 +211,29 @@ def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
     """(W,) bool: at some object pose of ``poses`` (F,4,4) the last joint's origin is farther
     from the shoulder than the arm's reach to it (:func:`axis_ik.wrist_reach`) at every
     angle of the window ``angles[w] +- half`` of contact pair ``cells[w]``, sign
-    ``signs[w]``: no configuration within the joint limits holds it."""
+    ``signs[w]``: no configuration within the joint limits holds it. Or the circle the
+    joint before the last lies on (:func:`axis_ik.wrist_circle`) is beyond that joint's
+    reach (:func:`axis_ik.circle_out_of_reach`) at every angle of the window: each of its
+    points is rigid with the TCP for a given last-joint angle, at most ``rho + |c| + r``
+    from the closing line, so it moves by at most that times ``half``."""
     cells = np.asarray(cells, dtype=int)
     out = np.zeros(len(cells), dtype=bool)
     if not len(cells):
         return out
     chain = arm_chain(robot)
-    tcp = np.asarray(chain.tcp, dtype=float)
-    o = -tcp[:3, :3].T @ tcp[:3, 3]  # the last joint's origin in the TCP frame
+    o, a_t, c, r = wrist_circle(chain)  # the last joint's origin and axis in the TCP frame
     reach7 = chain.wrist_reach
     rho = float(np.hypot(o[0], o[2]))
+    slack = (rho + abs(c) + r) * half
     mid, y0, eb, ec = pair_frames(candidates, cells)
     y = y0 * np.asarray(signs, dtype=float)[:, None]
     th = np.asarray(angles, dtype=float)[:, None]
     z = np.cos(th) * eb + np.sin(th) * ec
     x = np.cross(y, z)
     origin = mid + o[0] * x + o[1] * y + o[2] * z  # (W,3) object frame
+    axis = a_t[0] * x + a_t[1] * y + a_t[2] * z
     for oMobj in np.asarray(poses, dtype=float).reshape(-1, 4, 4):
         p = origin @ oMobj[:3, :3].T + oMobj[:3, 3]
         out |= np.linalg.norm(p - chain.shoulder, axis=1) - rho * half > reach7 + 1e-9
+        out |= circle_out_of_reach(chain, p, axis @ oMobj[:3, :3].T, slack)
     return out

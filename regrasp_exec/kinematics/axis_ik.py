@@ -26,6 +26,8 @@ __all__ = [
     "StallWatch",
     "arm_chain",
     "chain_fk",
+    "circle_out_of_reach",
+    "wrist_circle",
     "wrist_reach",
     "limited_step",
     "solve_axis",
@@ -79,6 +81,8 @@ class ArmChain:
             plus the TCP's distance from the last joint's origin (triangle inequality).
         wrist_reach: Upper bound of the last joint's origin's distance from ``shoulder``
             within the joint limits (m; :func:`wrist_reach`).
+        penult_reach: The same for the origin of the joint before the last (m), which
+            lies on a circle about the last joint's axis (:func:`wrist_circle`).
     """
 
     placements: np.ndarray
@@ -90,6 +94,7 @@ class ArmChain:
     shoulder: np.ndarray
     reach: float
     wrist_reach: float = np.inf
+    penult_reach: float = np.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,7 +141,7 @@ def arm_chain(robot) -> ArmChain:
     axes = np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids])
     q_min = np.asarray(robot.q_min, dtype=float).copy()
     q_max = np.asarray(robot.q_max, dtype=float).copy()
-    r7 = wrist_reach(placements, axes, q_min, q_max)
+    r6, r7 = _reaches(placements, axes, q_min, q_max)
     return ArmChain(
         placements=placements,
         axes=axes,
@@ -147,6 +152,7 @@ def arm_chain(robot) -> ArmChain:
         shoulder=placements[0, :3, 3].copy(),
         reach=r7 + float(np.linalg.norm(tcp[:3, 3])),
         wrist_reach=r7,
+        penult_reach=r6,
     )
 
 
@@ -178,20 +184,29 @@ def wrist_reach(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
     For the Panda this gives 0.8077 m; Pinocchio's own largest, over random configurations
     polished by a bounded optimizer, is 0.8074 m (the tests). Never more than the triangle
     inequality's bound."""
+    return _reaches(placements, axes, q_min, q_max)[1]
+
+
+_REACHES: dict[tuple, tuple[float, float]] = {}
+
+
+def _reaches(placements, axes, q_min, q_max) -> tuple[float, float]:
+    """``(penult, wrist)``: bounds of the distances of the origins of the joint before the
+    last and of the last joint from the shoulder (:func:`wrist_reach`'s argument; the
+    offsets after the elbow's next origin up to the joint before the last count in the
+    first, the last offset too in the second). Cached per chain."""
     P = np.asarray(placements, dtype=float)
     key = (P.tobytes(), np.asarray(axes).tobytes(), np.asarray(q_min, float).tobytes(),
            np.asarray(q_max, float).tobytes())
-    if key not in _WRIST_REACH:
-        _WRIST_REACH[key] = _wrist_reach(P, axes, q_min, q_max)
-    return _WRIST_REACH[key]
+    if key not in _REACHES:
+        _REACHES[key] = _compute_reaches(P, axes, q_min, q_max)
+    return _REACHES[key]
 
 
-_WRIST_REACH: dict[tuple, float] = {}
-
-
-def _wrist_reach(P: np.ndarray, axes, q_min, q_max) -> float:
+def _compute_reaches(P: np.ndarray, axes, q_min, q_max) -> tuple[float, float]:
     n = len(P)
     triangle = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(1, n)))
+    last = float(np.linalg.norm(P[n - 1, :3, 3]))
     chain = ArmChain(P, np.asarray(axes), np.eye(4), np.asarray(q_min), np.asarray(q_max),
                      np.zeros(n), P[0, :3, 3].copy(), np.inf)
     _, _, o, a = chain_fk(chain, np.zeros((1, n)))
@@ -199,17 +214,53 @@ def _wrist_reach(P: np.ndarray, axes, q_min, q_max) -> float:
     m = 0
     while m < n and np.linalg.norm(np.cross(s - o[0, m], a[0, m])) < 1e-9:
         m += 1
-    if m >= n - 1:  # every axis but the last's through the shoulder: a fixed distance
-        return min(triangle, float(np.linalg.norm(o[0, n - 1] - s)) + 1e-9)
-    qm = np.arange(float(q_min[m]), float(q_max[m]) + REACH_GRID, REACH_GRID)
-    qm = np.minimum(qm, float(q_max[m]))
-    Q = np.zeros((len(qm), n))
-    Q[:, m] = qm
-    _, _, o, _ = chain_fk(chain, Q)
-    g = np.linalg.norm(o[:, m + 1] - s, axis=1)
-    L = float(np.linalg.norm(P[m + 1, :3, 3]))
-    after = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(m + 2, n)))
-    return min(triangle, float(g.max()) + L * REACH_GRID / 2 + after + 1e-9)
+    if m >= n - 2:  # the joint before the last moves only about lines through the shoulder
+        penult = float(np.linalg.norm(o[0, n - 2] - s)) + 1e-9
+    else:
+        qm = np.arange(float(q_min[m]), float(q_max[m]) + REACH_GRID, REACH_GRID)
+        qm = np.minimum(qm, float(q_max[m]))
+        Q = np.zeros((len(qm), n))
+        Q[:, m] = qm
+        _, _, o, _ = chain_fk(chain, Q)
+        g = np.linalg.norm(o[:, m + 1] - s, axis=1)
+        L = float(np.linalg.norm(P[m + 1, :3, 3]))
+        after = float(sum(np.linalg.norm(P[k, :3, 3]) for k in range(m + 2, n - 1)))
+        penult = float(g.max()) + L * REACH_GRID / 2 + after + 1e-9
+    return min(triangle - last, penult), min(triangle, penult + last)
+
+
+def wrist_circle(chain: ArmChain) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Where the joint before the last can be, seen from the TCP: ``(o, a, c, r)``, the last
+    joint's origin ``o`` and unit axis ``a`` in the TCP frame; the origin of the joint
+    before it lies on the circle of radius ``r`` about that axis, centred at ``o + c a``
+    (the last joint turns the offset between them about its own axis; which point of the
+    circle depends on the last joint's angle)."""
+    R, t = chain.tcp[:3, :3], chain.tcp[:3, 3]
+    o = -R.T @ t
+    e = np.zeros(3)
+    e[int(chain.axes[-1])] = 1.0
+    a = R.T @ e
+    Rp, tp = chain.placements[-1][:3, :3], chain.placements[-1][:3, 3]
+    v = -Rp.T @ tp  # the joint before's origin from the last's, in the last's frame at 0
+    c = float(v @ e)
+    return o, a, c, float(np.linalg.norm(v - c * e))
+
+
+def circle_out_of_reach(chain: ArmChain, o_w: np.ndarray, a_w: np.ndarray,
+                        slack) -> np.ndarray:
+    """(N,) bool: every point of the circle where the joint before the last would be
+    (:func:`wrist_circle`; last joint's origin ``o_w`` (N,3), unit axis ``a_w`` (N,3), world)
+    is farther from the shoulder than :attr:`ArmChain.penult_reach` by more than ``slack``
+    (m; scalar or (N,)): no configuration within the joint limits holds that pose. The
+    circle's nearest point to a point ``w`` off-centre by ``d_par`` along the axis and
+    ``d_perp`` across is ``sqrt((d_perp - r)^2 + d_par^2)`` away."""
+    _, _, c, r = wrist_circle(chain)
+    o_w, a_w = np.asarray(o_w, dtype=float), np.asarray(a_w, dtype=float)
+    w = chain.shoulder - (o_w + c * a_w)
+    d_par = np.einsum("...i,...i->...", w, a_w)
+    d_perp = np.linalg.norm(w - d_par[..., None] * a_w, axis=-1)
+    near = np.sqrt((d_perp - r) ** 2 + d_par ** 2)
+    return near - slack > chain.penult_reach + 1e-9
 
 
 def chain_fk(chain: ArmChain, q: np.ndarray):
