@@ -25,6 +25,16 @@ Descartes:
 When no branch is tracked although every layer has solutions, the layers are built
 once more, twice as dense (nodes between the old ones).
 
+**Self-motion escape.** A layer solution that the validity check rejects (the arm into an
+obstacle, the table or itself) often has a collision-free neighbour on its self-motion (a
+TCP pose fixes 6 of the 7 joints: :mod:`..kinematics.self_motion`). Where a layer is left
+empty with rejections, its rejected solutions are walked along their self-motion and the
+first accepted configurations become its nodes (the backward continuation then carries
+them to the layers before). Where the layers disconnect, the rejected solutions of the
+layers at the gap are walked the same way, and the new nodes continued forward and back,
+before the branch is chosen again. Only where rejections happened: a path whose layer
+solutions are all accepted is planned as without it.
+
 A failure names the sample where the layers disconnect (or the first layer with no
 IK solution at all, with the cause of the best attempt). The layers are built forward, so
 a build that stops at a layer left empty has looked at the path only up to it: every
@@ -59,6 +69,7 @@ from ..kinematics.ik_step import (
     smallest_singular_value,
 )
 from ..kinematics.robots import Robot
+from ..kinematics.self_motion import DEFAULT_ESCAPE, EscapeSettings, self_motion_escape
 
 logger = logging.getLogger(__name__)
 
@@ -93,6 +104,11 @@ class CarrySettings:
         node_tolerance: Largest joint difference (rad) between the tracked configuration
             and the chosen node at each layer (more means the tracking left the branch).
         seed: Seed of the random restarts.
+        escape: Walk rejected layer solutions along their self-motion (module doc).
+        escape_sources: Most rejected solutions (distinct) walked per layer.
+        escape_window: Layers on each side of a disconnection whose rejected solutions are
+            walked.
+        escape_settings: Steps of the walk (:class:`self_motion.EscapeSettings`).
     """
 
     layer_every: int = 4
@@ -113,6 +129,10 @@ class CarrySettings:
     retries: int = 4
     node_tolerance: float = 0.25
     seed: int = 0
+    escape: bool = True
+    escape_sources: int = 6
+    escape_window: int = 1
+    escape_settings: EscapeSettings = DEFAULT_ESCAPE
 
 
 DEFAULT_CARRY = CarrySettings()
@@ -123,6 +143,7 @@ class _Node:
     q: np.ndarray
     cost: float  # penalty of being at this node (margin, singularity)
     forward: bool = False  # continued from the layer before (its way back is known)
+    escape: int = 0  # added by the self-motion escape after a disconnection (its pass)
 
 
 @functools.lru_cache(maxsize=8)
@@ -161,6 +182,10 @@ class _Layers:
         self.solves = 0
         self.valid = None
         self.rejected = [0] * len(self.idx)
+        # rejected solutions per layer (distinct, at most escape_sources), for the escape
+        self.rejected_q: list[list[np.ndarray]] = [[] for _ in self.idx]
+        self.escaped = [False] * len(self.idx)
+        self.escapes = 0  # walks made
         self._jacobians: dict = {}  # (layer, q bytes) -> J at q, from a continuation
         self.start = robot.q_min * 0.0  # set by build: the first seed
 
@@ -236,7 +261,8 @@ class _Layers:
         if bf is None or pos + 0.1 * rot < bf[1] + 0.1 * bf[2]:
             self.best_fail[lay] = (q, pos, rot, blocked, sigma)
 
-    def _add(self, lay: int, qs: list[np.ndarray], forward: bool = False) -> int:
+    def _add(self, lay: int, qs: list[np.ndarray], forward: bool = False,
+             escape: int = 0) -> int:
         """Add solutions to layer ``lay`` (merged with near-duplicates); returns how many are new."""
         layer = self.nodes[lay]
         new = 0
@@ -252,8 +278,9 @@ class _Layers:
                 continue
             if self.valid is not None and not self.valid(q):
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
+                self._keep_rejected(lay, q)
                 continue
-            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward))
+            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward, escape))
             have[m] = q
             m += 1
             new += 1
@@ -261,6 +288,49 @@ class _Layers:
             layer.sort(key=lambda n: n.cost)
             del layer[self.cs.max_nodes:]
         return new
+
+    def _keep_rejected(self, lay: int, q: np.ndarray) -> None:
+        kept = self.rejected_q[lay]
+        if len(kept) < self.cs.escape_sources and not any(
+                np.abs(k - q).max() < self.cs.distinct for k in kept):
+            kept.append(q.copy())
+
+    # -- self-motion escape ----------------------------------------------------
+    def escape(self, lay: int, tag: int = 0) -> int:
+        """Walk layer ``lay``'s rejected solutions along their self-motion
+        (:func:`self_motion.self_motion_escape`) and add the accepted configurations found
+        (as nodes not continued from the layer before); returns how many are new. Once per
+        layer."""
+        if not self.cs.escape or self.valid is None or self.escaped[lay]:
+            return 0
+        self.escaped[lay] = True
+        found = []
+        for q in self.rejected_q[lay]:
+            self.escapes += 1
+            found += self_motion_escape(self.kin, self.targets[lay], q, self.valid,
+                                        self.cs.escape_settings)
+        return self._add(lay, found, escape=tag) if found else 0
+
+    def escape_gap(self, last: int) -> bool:
+        """After the layers disconnect after layer ``last``: the escape at the layers within
+        ``escape_window`` of the gap, the new nodes continued forward to the end and back to
+        the start. True when any node was added."""
+        L, w = len(self.idx), self.cs.escape_window
+        tag = 1 + max((n.escape for layer in self.nodes for n in layer), default=0)
+        lays = [k for k in range(max(0, last - w + 1), min(L, last + w + 1))
+                if self.rejected_q[k] and not self.escaped[k]]
+        added = sum(self.escape(k, tag) for k in lays)
+        if not added:
+            return False
+        first = min(lays)
+        for lay in range(first + 1, L):
+            qs = [self._continue(n.q, lay) for n in self.nodes[lay - 1] if n.escape == tag]
+            self._add(lay, [q for q in qs if q is not None], forward=True, escape=tag)
+        for lay in range(max(lays) - 1, -1, -1):
+            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1]
+                  if n.escape == tag and not n.forward]
+            self._add(lay, [q for q in qs if q is not None], escape=tag)
+        return True
 
     # -- building ------------------------------------------------------------
     def build(self, seeds: np.ndarray, hints: np.ndarray | None = None) -> int | None:
@@ -324,6 +394,8 @@ class _Layers:
             if not self.nodes[lay]:
                 strong = _random_seeds(self.robot, cs.strong_seeds, cs.seed + 5000 + lay)
                 self._add(lay, self._fresh([(lay, strong)])[lay])
+            if not self.nodes[lay] and self.rejected[lay]:
+                self.escape(lay)  # every solution found rejected: their self-motions
             if not self.nodes[lay]:
                 return lay
             if lay == 0 and planned:
@@ -504,6 +576,8 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
         decided_by = int(layers.idx[empty]) + 1
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
+        if chosen is None and any(layers.rejected) and layers.escape_gap(last):
+            chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
             gap = None if banned else failed  # (not a gap left by failed trackings)
