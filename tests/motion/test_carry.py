@@ -284,3 +284,65 @@ def test_a_layer_merges_near_duplicates_added_together(panda, q_home, wavy):
     assert layers._add(0, [near, far - 0.5 * d]) == 0
     assert layers._add(0, []) == 0
     assert len(layers.nodes[0]) == 2
+
+
+# ------------------------------------------------------------- self-motion escape
+
+DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down
+OPENING = 0.08
+# A box over the shoulder, where the elbow of the home configuration's branch is (about
+# [0.03, 0, 0.65] for the hand down at x = 0.5 m, z = 0.35 m): the elbow clears it only
+# swung to one side, on the same self-motion.
+ELBOW_BOX_AT = np.array([0.03, 0.0, 0.66])
+ELBOW_BOX_EXT = np.array([0.25, 0.3, 0.15])
+# few random restarts: the solutions found are those of home and four restarts
+FEW_SEEDS = replace(DEFAULT_CARRY, end_seeds=2, fresh_seeds=1, strong_seeds=4)
+
+
+def _down(p) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = DOWN
+    M[:3, 3] = p
+    return M
+
+
+def test_escape_along_the_self_motion_clears_an_elbow_box(panda, panda_spec, q_home):
+    """Every inverse-kinematics solution the layers find at the path's first pose puts the
+    elbow into the box (the build without the escape fails there, with that cause); walked
+    along their self-motion they clear it, and the carry plans. Its path is checked by
+    tests/trajectory_check.py's own model and coal world (not the planner's collision
+    check), densely interpolated: clear of the box and, by the safety margin, of the table
+    and the arm itself."""
+    from regrasp_exec.collision.check import build_scene, config_checker
+    from regrasp_exec.plan.screws import box_vertices
+
+    from ..trajectory_check import build_world, config_clearance
+
+    P = np.array([_down([0.5, y, 0.35]) for y in np.linspace(-0.05, 0.05, 11)])
+    oMbox = np.eye(4)
+    oMbox[:3, 3] = ELBOW_BOX_AT
+    scene = build_scene(panda, 0.0, box_vertices(np.eye(4), ELBOW_BOX_EXT))
+    margin = panda_spec.clearance_margin
+    valid = config_checker(scene, OPENING, oMbox, held=False, object_table_allowed=True,
+                           margin=margin)
+    assert not valid(q_home)  # premise: the box where home's elbow is
+
+    without = plan_carry(panda, P, q_home[None], opening=OPENING, valid=valid,
+                         settings=replace(FEW_SEEDS, escape=False))
+    assert not without.ok
+    assert without.failure.cause == "collision" and without.failed_index == 0
+    assert "every inverse-kinematics solution found" in without.failure.detail
+
+    res = plan_carry(panda, P, q_home[None], opening=OPENING, valid=valid, settings=FEW_SEEDS)
+    assert_follows(panda, res, P)
+    world = build_world({"table_height": 0.0, "object": {"box_extents": list(ELBOW_BOX_EXT)}},
+                        spec=panda_spec, oMbase=panda.oMbase)
+    dense = [res.q[:1]]
+    for a, b in zip(res.q[:-1], res.q[1:]):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / 0.005)))
+        dense.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+    box_m = robot_m = np.inf
+    for q in np.concatenate(dense):
+        c = config_clearance(world, q, OPENING, oMbox)
+        box_m, robot_m = min(box_m, c.object_m), min(robot_m, c.self_m, c.table_m)
+    assert box_m > 0.0 and robot_m >= margin, (box_m, robot_m)
