@@ -309,7 +309,10 @@ class _Layers:
             self.escapes += 1
             found += self_motion_escape(self.kin, self.targets[lay], q, self.valid,
                                         self.cs.escape_settings)
-        return self._add(lay, found, escape=tag) if found else 0
+        new = self._add(lay, found, escape=tag) if found else 0
+        logger.debug("carry escape at layer %d (sample %d): %d rejected walked, %d new nodes",
+                     lay, int(self.idx[lay]), len(self.rejected_q[lay]), new)
+        return new
 
     def escape_gap(self, last: int) -> bool:
         """After the layers disconnect after layer ``last``: the escape at the layers within
