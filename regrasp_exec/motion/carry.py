@@ -30,10 +30,8 @@ obstacle, the table or itself) often has a collision-free neighbour on its self-
 TCP pose fixes 6 of the 7 joints: :mod:`..kinematics.self_motion`). Where a layer is left
 empty with rejections, its rejected solutions are walked along their self-motion and the
 first accepted configurations become its nodes (the backward continuation then carries
-them to the layers before). Where the layers disconnect, the rejected solutions of the
-layers at the gap are walked the same way, and the new nodes continued forward and back,
-before the branch is chosen again. Only where rejections happened: a path whose layer
-solutions are all accepted is planned as without it.
+them to the layers before). Only there: a path whose layers all keep a solution is
+planned as without it.
 
 A failure names the sample where the layers disconnect (or the first layer with no
 IK solution at all, with the cause of the best attempt). The layers are built forward, so
@@ -106,8 +104,6 @@ class CarrySettings:
         seed: Seed of the random restarts.
         escape: Walk rejected layer solutions along their self-motion (module doc).
         escape_sources: Most rejected solutions (distinct) walked per layer.
-        escape_window: Layers on each side of a disconnection whose rejected solutions are
-            walked.
         escape_settings: Steps of the walk (:class:`self_motion.EscapeSettings`).
     """
 
@@ -131,7 +127,6 @@ class CarrySettings:
     seed: int = 0
     escape: bool = True
     escape_sources: int = 6
-    escape_window: int = 1
     escape_settings: EscapeSettings = DEFAULT_ESCAPE
 
 
@@ -143,7 +138,6 @@ class _Node:
     q: np.ndarray
     cost: float  # penalty of being at this node (margin, singularity)
     forward: bool = False  # continued from the layer before (its way back is known)
-    escape: int = 0  # added by the self-motion escape after a disconnection (its pass)
 
 
 @functools.lru_cache(maxsize=8)
@@ -261,8 +255,7 @@ class _Layers:
         if bf is None or pos + 0.1 * rot < bf[1] + 0.1 * bf[2]:
             self.best_fail[lay] = (q, pos, rot, blocked, sigma)
 
-    def _add(self, lay: int, qs: list[np.ndarray], forward: bool = False,
-             escape: int = 0) -> int:
+    def _add(self, lay: int, qs: list[np.ndarray], forward: bool = False) -> int:
         """Add solutions to layer ``lay`` (merged with near-duplicates); returns how many are new."""
         layer = self.nodes[lay]
         new = 0
@@ -280,7 +273,7 @@ class _Layers:
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
                 self._keep_rejected(lay, q)
                 continue
-            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward, escape))
+            layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward))
             have[m] = q
             m += 1
             new += 1
@@ -296,7 +289,7 @@ class _Layers:
             kept.append(q.copy())
 
     # -- self-motion escape ----------------------------------------------------
-    def escape(self, lay: int, tag: int = 0) -> int:
+    def escape(self, lay: int) -> int:
         """Walk layer ``lay``'s rejected solutions along their self-motion
         (:func:`self_motion.self_motion_escape`) and add the accepted configurations found
         (as nodes not continued from the layer before); returns how many are new. Once per
@@ -309,31 +302,10 @@ class _Layers:
             self.escapes += 1
             found += self_motion_escape(self.kin, self.targets[lay], q, self.valid,
                                         self.cs.escape_settings)
-        new = self._add(lay, found, escape=tag) if found else 0
+        new = self._add(lay, found) if found else 0
         logger.debug("carry escape at layer %d (sample %d): %d rejected walked, %d new nodes",
                      lay, int(self.idx[lay]), len(self.rejected_q[lay]), new)
         return new
-
-    def escape_gap(self, last: int) -> bool:
-        """After the layers disconnect after layer ``last``: the escape at the layers within
-        ``escape_window`` of the gap, the new nodes continued forward to the end and back to
-        the start. True when any node was added."""
-        L, w = len(self.idx), self.cs.escape_window
-        tag = 1 + max((n.escape for layer in self.nodes for n in layer), default=0)
-        lays = [k for k in range(max(0, last - w + 1), min(L, last + w + 1))
-                if self.rejected_q[k] and not self.escaped[k]]
-        added = sum(self.escape(k, tag) for k in lays)
-        if not added:
-            return False
-        first = min(lays)
-        for lay in range(first + 1, L):
-            qs = [self._continue(n.q, lay) for n in self.nodes[lay - 1] if n.escape == tag]
-            self._add(lay, [q for q in qs if q is not None], forward=True, escape=tag)
-        for lay in range(max(lays) - 1, -1, -1):
-            qs = [self._continue(n.q, lay) for n in self.nodes[lay + 1]
-                  if n.escape == tag and not n.forward]
-            self._add(lay, [q for q in qs if q is not None], escape=tag)
-        return True
 
     # -- building ------------------------------------------------------------
     def build(self, seeds: np.ndarray, hints: np.ndarray | None = None) -> int | None:
@@ -579,8 +551,6 @@ def _plan_layers(robot, path, seeds, phase, segments, opening, settings, ik_sett
         decided_by = int(layers.idx[empty]) + 1
     for _ in range(settings.retries + 1 if failure is None else 0):
         chosen, last = layers.shortest(banned)
-        if chosen is None and any(layers.rejected) and layers.escape_gap(last):
-            chosen, last = layers.shortest(banned)
         if chosen is None:
             failure, failed = _disconnect_failure(layers, last, phase, segments, T)
             gap = None if banned else failed  # (not a gap left by failed trackings)
