@@ -7,9 +7,11 @@ that clears it. :func:`self_motion_escape` follows the manifold from a rejected 
 in both directions: each step moves the joints along the null space of the 6x7 Jacobian
 (a unit vector, its sign kept from step to step, scaled to ``step`` rad on the joint that
 moves most), then a few damped least-squares corrections bring the TCP back onto the
-pose; a step that reaches a joint limit or loses the pose ends that direction. The first
-configurations the check accepts are returned, and one a few steps deeper into the free
-stretch (clear of the obstacle by more than the first, which lies on the boundary).
+pose; a step that reaches a joint limit or loses the pose ends that direction. In each
+direction the walk goes on a few steps past the first configuration the check accepts,
+while it accepts them, and returns the last: the first lies on the boundary of the free
+stretch (the path's neighbouring samples, continued from it, would mostly fall back into
+the collision), the last is clear of it by a few steps of joint motion.
 
 Deterministic and bounded: at most ``2 * max_steps`` steps of ``correct_iters``
 corrections and one check each.
@@ -35,12 +37,12 @@ class EscapeSettings:
         max_steps: Steps per direction before it gives up.
         correct_iters: Damped least-squares corrections back onto the pose per step.
         deeper: Steps walked on past the first accepted configuration, while accepted; the
-            last accepted one is returned too.
+            last accepted one is returned.
     """
 
     step: float = 0.05
-    max_steps: int = 40
-    correct_iters: int = 4
+    max_steps: int = 24
+    correct_iters: int = 3
     deeper: int = 4
 
 
@@ -59,15 +61,16 @@ def self_motion_escape(kin: ArmKinematics, oMt, q0: np.ndarray, valid,
         settings: Step size and bounds.
 
     Returns:
-        Up to four configurations (two per direction, nearest first in each), each within
-        the joint limits, at the pose to the IK's tolerance, and accepted by ``valid``.
+        Up to two configurations (one per direction, the ``+`` direction's first), each
+        within the joint limits, at the pose to the IK's tolerance, and accepted by
+        ``valid``.
     """
     s = settings
     out: list[np.ndarray] = []
     for sign in (1.0, -1.0):
         q = np.asarray(q0, dtype=float).copy()
         prev = None
-        first = last = None
+        first = last = None  # the first and the last accepted configuration
         for _ in range(s.max_steps):
             err, J, pos, rot = kin.evaluate(q, oMt)
             v = _null(J)
@@ -97,9 +100,8 @@ def self_motion_escape(kin: ArmKinematics, oMt, q0: np.ndarray, valid,
                     break
             elif first is not None:
                 break  # the free stretch ended
-        for c in (first, last):
-            if c is not None and not any(np.array_equal(c, o) for o in out):
-                out.append(c)
+        if last is not None:
+            out.append(last)
     return out
 
 

@@ -126,7 +126,7 @@ class CarrySettings:
     node_tolerance: float = 0.25
     seed: int = 0
     escape: bool = True
-    escape_sources: int = 6
+    escape_sources: int = 3
     escape_settings: EscapeSettings = DEFAULT_ESCAPE
 
 
