@@ -112,7 +112,7 @@ def test_only_the_executive_wires_the_motion_stages():
                 "grasps.reach", "timing.phases", "timing.phase_timing", "timing.transit_timing",
                 "grasps.grasp_screen", "motion.certificates", "kinematics.ik_path", "grasps.free_angle",
                 "grasps.angle_windows",
-                "kinematics.ik_batch"}
+                "kinematics.ik_batch", "kinematics.self_motion"}
     users = {_module_name(p) for p in SOURCES if wiring & _imports(p)} - wiring
     assert {_stage(m) for m in users - planners} <= {"executive", "visualization"}, users - planners
     searches = {"motion.carry", "motion.transit", "motion.certify", "grasps.reach"}
