@@ -327,14 +327,13 @@ def test_escape_along_the_self_motion_clears_an_elbow_box(panda, panda_spec, q_h
                            margin=margin)
     assert not valid(q_home)  # premise: the box where home's elbow is
 
+    res = plan_carry(panda, P, q_home[None], opening=OPENING, valid=valid, settings=FEW_SEEDS)
+    assert_follows(panda, res, P)
     without = plan_carry(panda, P, q_home[None], opening=OPENING, valid=valid,
                          settings=replace(FEW_SEEDS, escape=False))
     assert not without.ok
     assert without.failure.cause == "collision" and without.failed_index == 0
     assert "every inverse-kinematics solution found" in without.failure.detail
-
-    res = plan_carry(panda, P, q_home[None], opening=OPENING, valid=valid, settings=FEW_SEEDS)
-    assert_follows(panda, res, P)
     world = build_world({"table_height": 0.0, "object": {"box_extents": list(ELBOW_BOX_EXT)}},
                         spec=panda_spec, oMbase=panda.oMbase)
     dense = [res.q[:1]]
