@@ -25,6 +25,14 @@ Descartes:
 When no branch is tracked although every layer has solutions, the layers are built
 once more, twice as dense (nodes between the old ones).
 
+**Self-motion escape.** A layer solution that the validity check rejects (the arm into an
+obstacle, the table or itself) often has a collision-free neighbour on its self-motion (a
+TCP pose fixes 6 of the 7 joints: :mod:`..kinematics.self_motion`). Where a layer is left
+empty with rejections, its rejected solutions are walked along their self-motion and the
+first accepted configurations become its nodes (the backward continuation then carries
+them to the layers before). Only there: a path whose layers all keep a solution is
+planned as without it.
+
 A failure names the sample where the layers disconnect (or the first layer with no
 IK solution at all, with the cause of the best attempt). The layers are built forward, so
 a build that stops at a layer left empty has looked at the path only up to it: every
@@ -59,6 +67,7 @@ from ..kinematics.ik_step import (
     smallest_singular_value,
 )
 from ..kinematics.robots import Robot
+from ..kinematics.self_motion import DEFAULT_ESCAPE, EscapeSettings, self_motion_escape
 
 logger = logging.getLogger(__name__)
 
@@ -93,6 +102,9 @@ class CarrySettings:
         node_tolerance: Largest joint difference (rad) between the tracked configuration
             and the chosen node at each layer (more means the tracking left the branch).
         seed: Seed of the random restarts.
+        escape: Walk rejected layer solutions along their self-motion (module doc).
+        escape_sources: Most rejected solutions (distinct) walked per layer.
+        escape_settings: Steps of the walk (:class:`self_motion.EscapeSettings`).
     """
 
     layer_every: int = 4
@@ -113,6 +125,9 @@ class CarrySettings:
     retries: int = 4
     node_tolerance: float = 0.25
     seed: int = 0
+    escape: bool = True
+    escape_sources: int = 3
+    escape_settings: EscapeSettings = DEFAULT_ESCAPE
 
 
 DEFAULT_CARRY = CarrySettings()
@@ -161,6 +176,10 @@ class _Layers:
         self.solves = 0
         self.valid = None
         self.rejected = [0] * len(self.idx)
+        # rejected solutions per layer (distinct, at most escape_sources), for the escape
+        self.rejected_q: list[list[np.ndarray]] = [[] for _ in self.idx]
+        self.escaped = [False] * len(self.idx)
+        self.escapes = 0  # walks made
         self._jacobians: dict = {}  # (layer, q bytes) -> J at q, from a continuation
         self.start = robot.q_min * 0.0  # set by build: the first seed
 
@@ -252,6 +271,7 @@ class _Layers:
                 continue
             if self.valid is not None and not self.valid(q):
                 self.rejected[lay] += 1  # e.g. the arm in collision with itself or the table
+                self._keep_rejected(lay, q)
                 continue
             layer.append(_Node(q, self._penalty(q, self._sigma(q, lay)), forward))
             have[m] = q
@@ -260,6 +280,31 @@ class _Layers:
         if len(layer) > self.cs.max_nodes:
             layer.sort(key=lambda n: n.cost)
             del layer[self.cs.max_nodes:]
+        return new
+
+    def _keep_rejected(self, lay: int, q: np.ndarray) -> None:
+        kept = self.rejected_q[lay]
+        if len(kept) < self.cs.escape_sources and not any(
+                np.abs(k - q).max() < self.cs.distinct for k in kept):
+            kept.append(q.copy())
+
+    # -- self-motion escape ----------------------------------------------------
+    def escape(self, lay: int) -> int:
+        """Walk layer ``lay``'s rejected solutions along their self-motion
+        (:func:`self_motion.self_motion_escape`) and add the accepted configurations found
+        (as nodes not continued from the layer before); returns how many are new. Once per
+        layer."""
+        if not self.cs.escape or self.valid is None or self.escaped[lay]:
+            return 0
+        self.escaped[lay] = True
+        found = []
+        for q in self.rejected_q[lay]:
+            self.escapes += 1
+            found += self_motion_escape(self.kin, self.targets[lay], q, self.valid,
+                                        self.cs.escape_settings)
+        new = self._add(lay, found) if found else 0
+        logger.debug("carry escape at layer %d (sample %d): %d rejected walked, %d new nodes",
+                     lay, int(self.idx[lay]), len(self.rejected_q[lay]), new)
         return new
 
     # -- building ------------------------------------------------------------
@@ -324,6 +369,8 @@ class _Layers:
             if not self.nodes[lay]:
                 strong = _random_seeds(self.robot, cs.strong_seeds, cs.seed + 5000 + lay)
                 self._add(lay, self._fresh([(lay, strong)])[lay])
+            if not self.nodes[lay] and self.rejected[lay]:
+                self.escape(lay)  # every solution found rejected: their self-motions
             if not self.nodes[lay]:
                 return lay
             if lay == 0 and planned:
