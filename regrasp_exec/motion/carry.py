@@ -161,6 +161,7 @@ class _Layers:
         self.solves = 0
         self.valid = None
         self.rejected = [0] * len(self.idx)
+        self.attempts = [0] * len(self.idx)  # failed solves toward each layer
         self._jacobians: dict = {}  # (layer, q bytes) -> J at q, from a continuation
         self.start = robot.q_min * 0.0  # set by build: the first seed
 
@@ -232,6 +233,7 @@ class _Layers:
         return out
 
     def _note_fail(self, lay, q, pos, rot, blocked, sigma):
+        self.attempts[lay] += 1
         bf = self.best_fail[lay]
         if bf is None or pos + 0.1 * rot < bf[1] + 0.1 * bf[2]:
             self.best_fail[lay] = (q, pos, rot, blocked, sigma)
@@ -550,6 +552,12 @@ def _disconnect_failure(layers: _Layers, last: int, phase, segments, T):
             cause, joint, detail = classify_failure(layers.kin, None, layers.robot.q_min, 1.0, oMt, reach)
         else:
             cause, joint, detail = classify_failure(layers.kin, bf[3], bf[0], bf[4], oMt, reach)
+            # how far the best attempt stayed from the pose: a near miss (a fraction of a mm
+            # beyond the tolerance, e.g. a pose the 1 mm reach checks pass) reads differently
+            # from a pose out of reach by centimetres
+            detail += (f"; the best of {layers.attempts[lay]} attempts stops {bf[1] * 1e3:.2f} mm"
+                       f" / {bf[2]:.4f} rad from the pose, the tolerance "
+                       f"{layers.ik.pos_tol * 1e3:g} mm / {layers.ik.rot_tol:g} rad")
         return MotionFailure(phase, cause, segments, joint,
                              f"sample {idx[lay]} of {T}: no inverse kinematics within the joint "
                              f"limits ({detail})"), int(idx[lay])

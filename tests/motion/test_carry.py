@@ -284,3 +284,53 @@ def test_a_layer_merges_near_duplicates_added_together(panda, q_home, wavy):
     assert layers._add(0, [near, far - 0.5 * d]) == 0
     assert layers._add(0, []) == 0
     assert len(layers.nodes[0]) == 2
+
+
+def _smallest_pose_error(world, oMt: np.ndarray, seeds: np.ndarray) -> float:
+    """Smallest ``pos + 0.1 rot`` error (m) to ``oMt`` that this test's own damped least squares
+    (tests/trajectory_check.py's model and limits, Pinocchio directly; not the planner's IK)
+    reaches from ``seeds`` within the joint limits."""
+    model, data = world.model, world.model.createData()
+    iq = np.asarray(world.arm_q)
+    target = pin.SE3(oMt[:3, :3].copy(), oMt[:3, 3].copy())
+    best = np.inf
+    for q_arm in seeds:
+        q = pin.neutral(model)
+        q[iq] = q_arm
+        for _ in range(300):
+            pin.forwardKinematics(model, data, q)
+            M = pin.updateFramePlacement(model, data, world.tcp_frame)
+            # the error in the world frame, as the world-aligned Jacobian
+            e = np.concatenate([target.translation - M.translation,
+                                M.rotation @ pin.log3(M.rotation.T @ target.rotation)])
+            best = min(best, float(np.linalg.norm(e[:3]) + 0.1 * np.linalg.norm(e[3:])))
+            J = pin.computeFrameJacobian(model, data, q, world.tcp_frame,
+                                         pin.LOCAL_WORLD_ALIGNED)[:, iq]
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
+            q[iq] = np.clip(q[iq] + dq, world.q_min, world.q_max)
+    return best
+
+
+def test_an_empty_layer_says_how_far_its_best_attempt_stayed(panda, q_home):
+    """A layer without any solution names the position and rotation error its best attempt
+    stopped at (so a pose out of reach by centimetres, as seed 4242's cluttered t0082 at its
+    sample 84, 6.8 mm, reads differently from a near miss, as seed 1's t0114 lead at the end
+    of its carry, 0.7 mm where the carry's tolerance is 0.5 mm); checked against this test's
+    own multi-start least squares: the pose is out of the tolerance, and about as far as
+    named."""
+    M0 = panda.tcp_pose(q_home)
+    P = straight_line(M0, np.array([1.3, 0.0, M0[2, 3]]))
+    res = plan_carry(panda, P, seeds=np.array([q_home]))
+    assert not res.ok
+    m = re.search(r"the best of (\d+) attempts stops ([\d.]+) mm / ([\d.]+) rad from the pose, "
+                  r"the tolerance 0.5 mm / 0.005 rad", res.failure.detail)
+    assert m, res.failure.detail
+    named = float(m.group(2)) * 1e-3 + 0.1 * float(m.group(3))
+    world = arm_world(panda.spec, panda.oMbase)
+    rng = np.random.default_rng(3)
+    seeds = np.vstack([q_home, world.q_min + rng.random((15, 7)) * (world.q_max - world.q_min)])
+    smallest = _smallest_pose_error(world, P[res.failed_index], seeds)
+    assert smallest > 5e-4  # out of the tolerance: no solution there
+    # and the error named is about that far (both are local searches of the same minimum:
+    # measured 30.1 mm named, 30.9 mm by this search)
+    assert abs(named - smallest) <= 0.1 * smallest, (named, smallest)
