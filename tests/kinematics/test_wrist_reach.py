@@ -75,7 +75,7 @@ def test_the_joint_before_the_last_is_on_the_wrist_circle_and_within_its_reach(p
     rng = np.random.default_rng(7)
     lo, hi = np.asarray(panda.q_min), np.asarray(panda.q_max)
     Q = lo + rng.random((3000, 7)) * (hi - lo)
-    O, A, far = [], [], 0.0
+    origins, axes, far = [], [], 0.0
     for q7 in Q:
         q = pin.neutral(model)
         q[:7] = q7
@@ -86,9 +86,9 @@ def test_the_joint_before_the_last_is_on_the_wrist_circle_and_within_its_reach(p
         w = p6 - (o_w + c * a_w)
         assert abs(w @ a_w) < 1e-9 and abs(np.linalg.norm(w) - r) < 1e-9
         far = max(far, float(np.linalg.norm(p6 - data.oMi[j1].translation)))
-        O.append(o_w)
-        A.append(a_w)
-    assert not circle_out_of_reach(chain, np.array(O), np.array(A), 0.0).any()
+        origins.append(o_w)
+        axes.append(a_w)
+    assert not circle_out_of_reach(chain, np.array(origins), np.array(axes), 0.0).any()
     assert far <= chain.penult_reach < far + 0.02, (far, chain.penult_reach)
     # straight out along x at the wrist's full reach, the last joint's axis along x too:
     # the circle is ~ sqrt(d^2 + r^2) from the shoulder, beyond the joint before's reach
