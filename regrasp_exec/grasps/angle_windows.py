@@ -13,9 +13,9 @@ follow left and holds each one's angle to one *window* at a time, through every 
 A window is *ruled out* only by a bound that covers every angle of it
 (:mod:`.window_bounds`: the palm's hull deeper in the object's box, or a hand vertex lower
 in the table or nearer an obstacle than the clearance margin, than the window's half width
-can undo; the last joint's origin beyond the arm's reach from the shoulder at every angle
-of it), before any inverse kinematics. The
-others are followed: a window *passes* a sample when a solve (from the window's solution
+can undo; the last joint's origin (or the circle of the joint before it) beyond the arm's
+reach from the shoulder at every angle of it), before any inverse kinematics. The others
+are followed: a window *passes* a sample when a solve (from the window's solution
 at the previous sample, the free follow's solution there, home and ``restarts`` seeded
 random configurations) converges (1 mm / 0.01 rad, the angle in the window) or ends within
 the near-miss margin (:data:`NEAR_POS` / :data:`NEAR_ROT` of the window; every near miss
@@ -168,7 +168,8 @@ class WindowFollow:
                 f"out only by a bound that covers every angle of it (the palm's hull deeper in "
                 f"the object's box, or a hand vertex lower in the table or nearer an "
                 f"obstacle than the clearance margin, than the window's half width can undo, "
-                f"or the last joint's origin beyond the arm's reach at every angle of it); a "
+                f"or the last joint's origin, or the whole circle where the joint before it "
+                f"must be, beyond the arm's reach at every angle of it); a "
                 f"window passes a sample when a solve from its previous "
                 f"solution, the wider window's, the same pair's nearest window's there, home "
                 f"or {self.restarts} seeded random restarts converges with the angle in it, or "

@@ -428,13 +428,18 @@ def _check_report(checks: list[dict]) -> dict:
 def _free_angle_text(ctx: _Context, i: int, follow, windows=None) -> str:
     from ..grasps.free_angle import AXIS_TOL, NEAR_POS, NEAR_ROT, POS_TOL
     from ..grasps.reach import CERT_FRACTIONS
+    from ..kinematics.axis_ik import arm_chain
 
+    chain = arm_chain(ctx.robot)
     seg = ctx.stages.segments[i]
     c, h = np.asarray(ctx.table.center), np.asarray(ctx.table.half)
     n_b = int(follow.by_bounds.sum()) if follow.by_bounds is not None else 0
     gone = (f"{n_b} of the {len(follow.cells)} contact pairs and signs ruled out by the "
-            f"bounds before any inverse kinematics, a bin also when the last joint's origin is "
-            f"beyond the arm's reach from the shoulder at every angle of it"
+            f"bounds before any inverse kinematics, a bin also when, at every angle of it, the "
+            f"last joint's origin is farther than {chain.wrist_reach:.4f} m from the "
+            f"shoulder, or the circle about the last joint's axis where the joint before it "
+            f"must be is everywhere farther than {chain.penult_reach:.4f} m (the arm's "
+            f"reach within its joint limits)"
             + (f", the others gone at sample {follow.last}" if n_b < len(follow.cells) else ""))
     return (f"no grasp can follow segment {i} ({seg.kind}): each of the {len(follow.cells) // 2} "
             f"cells of positive metric no wider than the opening, in both closing directions, "

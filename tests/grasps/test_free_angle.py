@@ -137,10 +137,12 @@ def test_a_bin_ruled_out_by_the_table_is_in_the_table_at_every_angle_of_it(panda
 
 
 def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
-    """wrist_admissible rules a bin out only when the last joint's origin (placed here from
-    Pinocchio's TCP frame placement) is farther from the first joint, at angles anywhere in
-    the bin, than Pinocchio puts it at any configuration found within the limits (random
-    ones polished by scipy: tests/kinematics/test_wrist_reach.py); and a bin holding a
+    """wrist_admissible rules a bin out only when, at angles anywhere in the bin, the last
+    joint's origin (placed here from Pinocchio's TCP frame placement) is farther from the
+    first joint than Pinocchio puts it at any configuration found within the limits (random
+    ones polished by scipy: tests/kinematics/test_wrist_reach.py), or every place of joint
+    6's origin about the last joint's axis (Pinocchio's, the last joint turned through a
+    full turn) is farther than Pinocchio ever puts joint 6; and a bin holding a
     configuration's own TCP orientation (Pinocchio's FK) is never ruled out."""
     from regrasp_exec.grasps.free_angle import wrist_admissible
     from regrasp_exec.kinematics.axis_ik import arm_chain
@@ -148,6 +150,17 @@ def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
     model = panda.model
     jids = [model.getJointId(n) for n in panda.arm_joint_names]
     reach7 = _farthest(panda)  # Pinocchio's farthest last-joint origin within the limits
+    reach6 = _farthest(panda, joint=5)  # and joint 6's
+    # joint 6's origin in the TCP frame as the last joint turns (Pinocchio's FK)
+    data = model.createData()
+    ring = []
+    for q7 in np.linspace(-np.pi, np.pi, 720, endpoint=False):
+        q = pin.neutral(model)
+        q[:7] = panda.spec.q_home
+        q[6] = q7
+        pin.framesForwardKinematics(model, data, q)
+        ring.append(data.oMf[panda.tcp_frame_id].actInv(data.oMi[jids[5]].translation))
+    ring = np.array(ring)
     shoulder = np.array(model.jointPlacements[jids[0]].translation)
     j7Mtcp = model.frames[panda.tcp_frame_id].placement.homogeneous
     rng = np.random.default_rng(3)
@@ -173,7 +186,9 @@ def test_a_bin_ruled_out_by_the_reach_puts_the_last_joint_out_of_reach(panda):
         M = np.eye(4)
         M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = np.cross(U[r], z), U[r], z, P[r]
         o7 = (M @ np.linalg.inv(j7Mtcp))[:3, 3]
-        assert np.linalg.norm(o7 - shoulder) > reach7
+        o6 = ring @ M[:3, :3].T + M[:3, 3]
+        assert (np.linalg.norm(o7 - shoulder) > reach7
+                or np.linalg.norm(o6 - shoulder, axis=1).min() > reach6 + 1e-4)
         near += bool(np.linalg.norm(o7 - shoulder) < triangle)
     assert near
     lo, hi = panda.q_min, panda.q_max

@@ -22,12 +22,12 @@ def fr3():
     return load_robot(load_robot_spec(REPO / "robots" / "fr3.yaml"))
 
 
-def _farthest(robot, n: int = 4000, polish: int = 6, seed: int = 0) -> float:
-    """The largest distance of the last arm joint's origin from the first's that
-    Pinocchio finds within the joint limits."""
+def _farthest(robot, n: int = 4000, polish: int = 6, seed: int = 0, joint: int = -1) -> float:
+    """The largest distance of the origin of arm joint ``joint`` (default the last) from the
+    first's that Pinocchio finds within the joint limits."""
     model, data = robot.model, robot.model.createData()
     j1 = model.getJointId(robot.arm_joint_names[0])
-    j7 = model.getJointId(robot.arm_joint_names[-1])
+    j7 = model.getJointId(robot.arm_joint_names[joint])
     lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
 
     def dist(q7):
