@@ -129,7 +129,26 @@ def certify_run(stages, motion) -> CertifyOutcome:
     if stages.obstacles or not order:
         order += [i for i in range(len(stages.segments)) if i not in order]
     leads: dict = {}  # segment -> grasps at one fixed angle the windows found
+    # First the bounds alone (no inverse kinematics, a few hundredths of a second per
+    # segment) on every segment, the failed ones first: a segment no contact pair of
+    # positive metric can follow at any angle makes the task impossible, whichever grasps
+    # serve the others, and needs none of the searches below.
+    bounded: set[int] = set()
+    for i in order + [k for k in range(len(stages.segments)) if k not in order]:
+        t0 = time.perf_counter()
+        follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0, bounds_only=True)
+        if follow is None or follow.alive.any():
+            continue
+        bounded.add(i)
+        checks.append(_record("certificate (bounds)", i, follow, STEP_DEG, CERT_RESTARTS, t0))
+        out = _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
+        if out.text is not None:
+            return out
+        left.append(out.not_certified)
+        leads.update(out.leads)
     for i in order:
+        if i in bounded:
+            continue
         t0 = time.perf_counter()
         follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0)
         checks.append(_record("certificate", i, follow, STEP_DEG, CERT_RESTARTS, t0))
@@ -174,19 +193,6 @@ def certify_run(stages, motion) -> CertifyOutcome:
         # 5-D relaxation may still certify the task (as when the windows leave targets)
         left.append(out.not_certified)
         leads.update(out.leads)
-    # The segments the planner did not get to (or that failed in another way) are
-    # searched by the bounds alone (no inverse kinematics): one that no contact pair of
-    # positive metric can follow at any angle makes the task impossible too, whichever
-    # grasps serve the others (with obstacles the loop above followed them already)
-    for i in range(len(stages.segments)) if failed and not stages.obstacles else ():
-        if i in failed:
-            continue
-        t0 = time.perf_counter()
-        follow = ctx.follow(i, STEP_DEG, CERT_RESTARTS, seed=0, bounds_only=True)
-        if follow is None or follow.alive.any():
-            continue
-        checks.append(_record("certificate (bounds)", i, follow, STEP_DEG, CERT_RESTARTS, t0))
-        return _cross_checked(ctx, i, _free_angle_text(ctx, i, follow), checks, follow)
     cert = certify_task(robot, stages.segments, stages.candidates, regions,
                         extents=stages.obj.box.extents, max_opening=grip.max_opening,
                         cells_name="cells of positive metric", holdable=ctx.holdable())

@@ -1,10 +1,9 @@
 """Planner failures of `regrasp tasks 200 --seed 1` (issue 26), one test per class fixed.
 
-* t0096 (CheezIt scan, three pivots): no grasp on the 5 cells of segment 1's region works
+* t0096 (CheezIt scan, three pivots): no grasp on the 5 cells of segment 1's region worked
   (the hand in the table, or in the object on the way out, or no inverse kinematics); the
-  free-angle search now looks at the other cells of positive metric too and finds grasps
-  there, one of which the motion uses; it passes the independent trajectory check
-  (tests/trajectory_check.py).
+  free-angle search looks at the other cells of positive metric too and finds grasps
+  there; the motion passes the independent trajectory check (tests/trajectory_check.py).
 * t0189 (Pringles, slide-pivot-pivot-slide-pickup): the run stopped at segment 1, so only
   segment 1 was searched for a certificate; segment 2 no grasp can follow (every contact
   pair of positive metric, both signs, every angle: the hand in the table at some sample).
@@ -12,18 +11,18 @@
   search of tools/refute_certificates.py (its own hand placement and table test).
 * t0012 (Pringles scan, mix5): segment 3 is followed by 50 contact pairs only with the
   angle changing from sample to sample; held fixed in windows (grasps/angle_windows.py) no
-  window passes every sample, but only because the inverse kinematics did not converge:
-  that proves nothing, so it is not certified (it once was), and certificate_check counts
-  the undecided windows. The outside search finds no grasp either: a planner failure the
-  project cannot certify.
+  window passed every sample, but only because the inverse kinematics did not converge,
+  which proves nothing (cert6 certified it so). With the arm's reach bounded tightly
+  (kinematics/axis_ik.py: the last joint's origin within 0.8076 m of the shoulder, joint
+  6's circle within 0.7196 m) the bounds rule out every window before any inverse
+  kinematics: certified, and the outside search (tools/refute_certificates.py: its own
+  kinematics, hand placement and IK) finds no grasp that follows the segment either.
 """
 
 from __future__ import annotations
 
 import importlib.util
 from types import SimpleNamespace
-
-import numpy as np
 
 from tests.trajectory_check import check_trajectory, load_run
 
@@ -52,11 +51,15 @@ def test_the_free_angle_search_looks_beyond_the_region(tmp_path):
     searched = [s for s in r.report["free_angle_searches"]
                 if s["group"] == [1] and s["of"] == "positive metric"]
     assert searched and searched[0]["found"] > 0, r.report["free_angle_searches"]
-    # segment 1 is carried with a cell outside its region
-    region = set(np.flatnonzero(r.stages.regions[1]).tolist())
+    # segment 1 is carried with a cell of positive metric for it (the region's own cells
+    # were all tried first; with the tighter reach bound of the eighteenth session the
+    # planner finds a grasp of region cell 42, before it one outside the region)
+    from regrasp_exec.metric.regions import positive_cells
+
+    useful = positive_cells(r.stages.metric.eta, r.stages.candidates.supported)
     (used,) = [g["cand_index"] for g in r.report["motion"]["grasps_executed"]
                if 1 in g["segments"]]
-    assert int(used) not in region, (used, sorted(region))
+    assert useful[1, int(used)], used
 
 
 def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
@@ -81,13 +84,13 @@ def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
     assert found["pairs"] > 0 and found["survivors"] == 0, found
 
 
-def test_windows_failed_by_the_inverse_kinematics_alone_make_no_certificate(tmp_path):
+def test_t0012s_windows_are_ruled_out_by_the_reach_bounds_and_the_outside_search_agrees(tmp_path):
     """t0012 (Pringles scan, mix5): the free-angle follow leaves 50 contact pairs and signs of
     segment 3 reachable at every sample, each at angles that move from sample to sample;
-    with the angle held fixed in windows none passes every sample, and no bound rules a
-    window out: every one is undecided (the inverse kinematics did not converge), so the
-    segment is not certified, and the reason and certificate_check say what was searched
-    and what is undecided. (cert6 certified it from these same windows.)"""
+    held fixed in windows, every window is ruled out by the bounds (no inverse kinematics
+    decides anything): certified, and the outside search finds no grasp that follows the
+    segment. (cert6 certified it from windows the inverse kinematics failed; cert7 left it
+    undecided; the tighter reach bounds prove it.)"""
     from regrasp_exec.executive import RunOptions
     from regrasp_exec.executive.grasp_stages import grasp_stages
     from regrasp_exec.motion.certificates import certify_run
@@ -98,10 +101,16 @@ def test_windows_failed_by_the_inverse_kinematics_alone_make_no_certificate(tmp_
     stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
     failed = SimpleNamespace(failure=SimpleNamespace(segments=(3,)))
     out = certify_run(stages, failed)
-    assert out.text is None, out.text
-    assert "undecided" in out.not_certified and "held fixed in windows" in out.not_certified
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 3"), (
+        out.text, out.not_certified)
     searches = {s["search"]: s for s in out.check["searches"]}
     assert searches["certificate"]["left"] > 0  # the free follow leaves targets
     w = searches["fixed-angle windows"]
-    assert w["left"] == 0 and w["undecided_targets"] > 0 and sum(w["undecided"]) > 0, w
-    assert w["widths_deg"][0] == 7.5 and w["near_mm"] == 1.0 and w["near_rad"] == 0.01
+    assert w["left"] == 0 and w["undecided_targets"] == 0 and sum(w["undecided"]) == 0, w
+    assert sum(w["ruled_out_by_bounds"]) > 0, w
+    spec = importlib.util.spec_from_file_location("refute",
+                                                  REPO / "tools" / "refute_certificates.py")
+    outside = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(outside)
+    found = outside.refute(p, 3, 2.5, 4, 5)
+    assert found["palm_clear"] > 0 and found["survivors"] == 0, found
