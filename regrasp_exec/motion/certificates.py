@@ -587,7 +587,9 @@ def _cross_checked(ctx: _Context, i: int, text: str, checks: list[dict],
                    f"reachable at every sample ({int(follow.exact.sum())} converged), though "
                    f"none at one fixed angle it tried")
     else:
-        n_left = int((moved.alive if moved_win is None else ~moved_win.ruled_out).sum())
+        n_left = int(moved.alive.sum() if moved_win is None else
+                     (moved_win.left | (moved_win.undecided if moved_win.undecided is not None
+                                        else False)).sum())
         how = ("" if moved_win is None else
                f", with the angle held fixed in windows down to "
                f"{moved_win.finest.step_deg if moved_win.finest else 0:g} deg")

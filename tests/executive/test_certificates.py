@@ -93,10 +93,15 @@ def test_random_task_48_of_seed_31_is_not_certified(tmp_path):
 
 
 def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_certify_nothing(tmp_path):
-    """Where the CheezIt x, x, y run stops (segment 1): the free follow leaves contact pairs,
-    the fixed-angle windows pass none, but most of them fail only by the inverse kinematics
-    (undecided, not ruled out): not certified (cert6 certified "no grasp can follow segment
-    1" from them), and certificate_check counts what the windows left undecided."""
+    """Where the CheezIt x, x, y run used to stop (segment 1): the free follow leaves
+    contact pairs, the fixed-angle windows pass none, but some fail only by the inverse
+    kinematics (undecided, not ruled out): not certified (cert6 certified "no grasp can
+    follow segment 1" from them), and certificate_check counts what the windows left
+    undecided. Since the tighter reach bounds of the eighteenth session the bounds rule out
+    every window of the grid's own pairs, and the undecided windows are those of the
+    cross-check's moved pairs (a quarter cell from the grid's). The plan is cut after
+    segment 1 (its segments 0 and 1 are the x, x, y plan's own), so segment 2's certificate
+    by the bounds (the test above) does not answer first."""
     from types import SimpleNamespace
 
     from regrasp_exec.executive import RunOptions
@@ -104,12 +109,12 @@ def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_certify_
     from regrasp_exec.motion.certificates import certify_run
     from regrasp_exec.plan.parse import load_plan
 
-    p = tmp_path / "cheezit_xxy.yaml"
-    p.write_text(yaml.safe_dump(CHEEZIT_XXY))
+    p = tmp_path / "cheezit_xx.yaml"
+    p.write_text(yaml.safe_dump({**CHEEZIT_XXY, "motions": CHEEZIT_XXY["motions"][:2]}))
     stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
     out = certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(1,))))
     assert out.text is None, out.text
-    w = [s for s in out.check["searches"] if s["search"] == "fixed-angle windows"]
-    assert w and w[0]["segment"] == 1 and w[0]["left"] == 0, w
-    assert w[0]["undecided_targets"] > 0 and sum(w[0]["undecided"]) > 0, w
+    w = [s for s in out.check["searches"] if s["search"].endswith("windows")]
+    assert w and all(s["segment"] == 1 and s["left"] == 0 for s in w), w
+    assert any(s["undecided_targets"] > 0 and sum(s["undecided"]) > 0 for s in w), w
     assert "undecided" in out.not_certified
