@@ -10,6 +10,17 @@ REPO = Path(__file__).resolve().parents[1]
 CLOUDS = REPO / "plans" / "data" / "partial_point_cloud"  # the real scans, in the repository
 
 
+def load_tool(name: str):
+    """The module of ``tools/<name>.py`` (the tools are scripts, not a package), e.g. the
+    outside search of tools/refute_certificates.py, which shares no code with the package."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, REPO / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="session")
 def repo() -> Path:
     return REPO

@@ -90,6 +90,16 @@ def palm_hulls(robot) -> list[tuple[object, np.ndarray, float]]:
     return _HULLS[key][1]
 
 
+def _window_frames(candidates, cells, signs, angles):
+    """Per window: the pair's width (rounded to 0.1 mm, to group the hands), the pair's
+    body-frame midpoint, its closing line times the window's sign, the axes ``e_b``, ``e_c``
+    of :func:`angle_bins.pair_frames` and the window's centre angle."""
+    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
+    mid, y0, eb, ec = pair_frames(candidates, cells)
+    y = y0 * np.asarray(signs, dtype=float)[:, None]
+    return widths, mid, y, eb, ec, np.asarray(angles, dtype=float)
+
+
 def palm_in_box(robot, candidates, cells, signs, angles, half: float, extents) -> np.ndarray:
     """(W,) bool: for window ``w`` (contact pair ``cells[w]``, closing sign ``signs[w]``, the
     angles ``angles[w] +- half``) some palm hull is inside the object's box by more than its
@@ -127,10 +137,7 @@ def table_in_window(robot, candidates, cells, signs, angles, half: float, poses,
         return out
     c0, h = np.asarray(table.center, dtype=float), np.asarray(table.half, dtype=float)
     top, bottom = c0[2] + h[2] + margin - SLACK, c0[2] - h[2]
-    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
-    mid, y0, eb, ec = pair_frames(candidates, cells)
-    y = y0 * np.asarray(signs, dtype=float)[:, None]
-    th = np.asarray(angles, dtype=float)
+    widths, mid, y, eb, ec, th = _window_frames(candidates, cells, signs, angles)
     for w in np.unique(widths):
         pts = hand_points(robot, float(w))
         reach = float(np.linalg.norm(pts, axis=1).max())
@@ -165,10 +172,7 @@ def obstacle_in_window(robot, candidates, cells, signs, angles, half: float, pos
     obs = [ob for ob in obstacles if ob.kind != "mesh"]
     if not len(cells) or not obs:
         return out
-    widths = np.round(np.asarray(candidates.width, dtype=float)[cells], 4)
-    mid, y0, eb, ec = pair_frames(candidates, cells)
-    y = y0 * np.asarray(signs, dtype=float)[:, None]
-    th = np.asarray(angles, dtype=float)
+    widths, mid, y, eb, ec, th = _window_frames(candidates, cells, signs, angles)
     for w in np.unique(widths):
         pts = hand_points(robot, float(w))
         if not len(pts):

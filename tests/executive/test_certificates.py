@@ -56,7 +56,6 @@ def test_the_cheezit_x_x_y_segment_2_is_certified_and_the_outside_search_agrees(
     (or the wrist beyond the arm's reach): certified, and the outside search
     (tools/refute_certificates.py: its own hand placement, table test and IK, 2.5 deg)
     finds no grasp clear of the table at every sample either."""
-    import importlib.util
     from types import SimpleNamespace
 
     from regrasp_exec.executive import RunOptions
@@ -64,7 +63,7 @@ def test_the_cheezit_x_x_y_segment_2_is_certified_and_the_outside_search_agrees(
     from regrasp_exec.motion.certificates import certify_run
     from regrasp_exec.plan.parse import load_plan
 
-    from ..conftest import REPO
+    from ..conftest import load_tool
 
     p = tmp_path / "cheezit_xxy.yaml"
     p.write_text(yaml.safe_dump(CHEEZIT_XXY))
@@ -72,10 +71,7 @@ def test_the_cheezit_x_x_y_segment_2_is_certified_and_the_outside_search_agrees(
     out = certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(2,))))
     assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
         out.text, out.not_certified)
-    spec = importlib.util.spec_from_file_location("refute",
-                                                  REPO / "tools" / "refute_certificates.py")
-    outside = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(outside)
+    outside = load_tool("refute_certificates")
     found = outside.refute(p, 2, 2.5, 4, 5)
     assert found["pairs"] > 0 and found["survivors"] == 0, found
 

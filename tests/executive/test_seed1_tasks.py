@@ -21,12 +21,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 from types import SimpleNamespace
 
 from tests.trajectory_check import check_trajectory, load_run
 
-from ..conftest import REPO
+from ..conftest import load_tool
 
 
 def _task(index: int, tmp_path):
@@ -76,10 +75,7 @@ def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
     out = certify_run(stages, failed)
     assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
         out.text, out.not_certified)
-    spec = importlib.util.spec_from_file_location("refute",
-                                                  REPO / "tools" / "refute_certificates.py")
-    outside = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(outside)
+    outside = load_tool("refute_certificates")
     found = outside.refute(p, 2, 2.5, 4, 5)
     assert found["pairs"] > 0 and found["survivors"] == 0, found
 
@@ -108,9 +104,6 @@ def test_t0012s_windows_are_ruled_out_by_the_reach_bounds_and_the_outside_search
     w = searches["fixed-angle windows"]
     assert w["left"] == 0 and w["undecided_targets"] == 0 and sum(w["undecided"]) == 0, w
     assert sum(w["ruled_out_by_bounds"]) > 0, w
-    spec = importlib.util.spec_from_file_location("refute",
-                                                  REPO / "tools" / "refute_certificates.py")
-    outside = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(outside)
+    outside = load_tool("refute_certificates")
     found = outside.refute(p, 3, 2.5, 4, 5)
     assert found["palm_clear"] > 0 and found["survivors"] == 0, found

@@ -26,6 +26,29 @@ def _obstacles():
     return plan + cluster_obstacles([(0, g)], 0.0, len(plan))
 
 
+class _Nearest:
+    """coal's distance from the hand's and fingers' meshes (placed by Pinocchio here) of the
+    grasp of pair ``cell``, sign ``sign``, approach ``theta``, the object at ``oMobj``, to the
+    nearest of ``obs``."""
+
+    def __init__(self, panda, candidates, obs):
+        self.panda, self.c, self.obs = panda, candidates, obs
+        self.req, self.res, self.geoms = coal.DistanceRequest(), coal.DistanceResult(), {}
+
+    def __call__(self, cell, sign, theta, oMobj) -> float:
+        w = float(self.c.width[cell])
+        hand = self.geoms.setdefault(w, _hand_geometries(self.panda, w))
+        M = oMobj @ _tcp(self.c, cell, sign, theta)
+        d = np.inf
+        for g, tcpMg, _ in hand:
+            oMg = M @ tcpMg
+            for ob in self.obs:
+                self.res.clear()
+                d = min(d, coal.distance(g, coal.Transform3s(oMg[:3, :3], oMg[:3, 3]),
+                                         ob.geometry, ob.transform, self.req, self.res))
+        return d
+
+
 def _coal_distance(shape, tf, p):
     """coal's signed distance of point p to a shape (a sphere of 0.1 mm radius, less it)."""
     req, res = coal.DistanceRequest(), coal.DistanceResult()
@@ -87,21 +110,10 @@ def test_a_bin_ruled_out_by_an_obstacle_is_near_it_at_every_angle_of_it(panda, x
     adm = obstacle_admissible(c, cells, oMobj, panda, obs, margin, step_deg=step)
     out, kept = np.argwhere(~adm), np.argwhere(adm)
     assert 0 < len(out) < adm.size
-    req, res = coal.DistanceRequest(), coal.DistanceResult()
-    geoms = {}
+    hand_to = _Nearest(panda, c, obs)
 
     def nearest(r, s, theta):
-        w = float(c.width[cells[r]])
-        hand = geoms.setdefault(w, _hand_geometries(panda, w))
-        M = oMobj @ _tcp(c, cells[r], (1.0, -1.0)[s], theta)
-        d = np.inf
-        for g, tcpMg, _ in hand:
-            oMg = M @ tcpMg
-            for ob in obs:
-                res.clear()
-                d = min(d, coal.distance(g, coal.Transform3s(oMg[:3, :3], oMg[:3, 3]),
-                                         ob.geometry, ob.transform, req, res))
-        return d
+        return hand_to(cells[r], (1.0, -1.0)[s], theta, oMobj)
 
     for r, s, k in out[rng.choice(len(out), min(40, len(out)), replace=False)]:
         theta = np.radians(step * k + rng.uniform(-step / 2, step / 2))
@@ -136,21 +148,10 @@ def test_a_window_ruled_out_by_an_obstacle_is_near_it_at_every_angle_of_it(panda
     half, margin = np.radians(3.75), 0.003
     out = obstacle_in_window(panda, c, cells, signs, angles, half, poses, obs, margin)
     assert 0 < out.sum() < n, out.sum()
-    req, res = coal.DistanceRequest(), coal.DistanceResult()
-    geoms = {}
+    hand_to = _Nearest(panda, c, obs)
 
     def nearest(k, oMobj, theta):
-        w = float(c.width[cells[k]])
-        hand = geoms.setdefault(w, _hand_geometries(panda, w))
-        M = oMobj @ _tcp(c, cells[k], signs[k], theta)
-        d = np.inf
-        for g, tcpMg, _ in hand:
-            oMg = M @ tcpMg
-            for ob in obs:
-                res.clear()
-                d = min(d, coal.distance(g, coal.Transform3s(oMg[:3, :3], oMg[:3, 3]),
-                                         ob.geometry, ob.transform, req, res))
-        return d
+        return hand_to(cells[k], signs[k], theta, oMobj)
 
     for k in np.flatnonzero(out):
         thetas = angles[k] + np.concatenate([[-half, half], rng.uniform(-half, half, 3)])

@@ -5,24 +5,14 @@ least squares, its own random approach angles, its own hand and table test."""
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pinocchio as pin
 
-from ..conftest import REPO
-
-
-def _tool(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "tools" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
+from ..conftest import load_tool
 
 # the forward kinematics and hand placement of the outside search (tools/refute_certificates.py): the joint
 # placements read from the Pinocchio model and composed there, no code of the package's
-_outside = _tool("refute_certificates")
+_outside = load_tool("refute_certificates")
 _chain, _fk = _outside._chain, _outside._fk
 
 
