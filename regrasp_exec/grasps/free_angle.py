@@ -190,7 +190,7 @@ def table_admissible(candidates, cells, oMobj, robot, table: TableBox, margin: f
 
 def wrist_admissible(chain, P, U, Eb, Ec, step_deg: float = STEP_DEG) -> np.ndarray:
     """(T,K) bool: some angle of the bin puts the last joint's origin within the arm's reach
-    of it from the shoulder (:func:`axis_ik.wrist_reach`: the distance the shoulder's
+    of it from the shoulder (:func:`axis_ik.arm_reaches`: the distance the shoulder's
     joints keep, the elbow's largest, the triangle inequality after it). That origin is
     rigid with the TCP at ``o`` (TCP frame), so it turns on a circle about the closing line
     and moves by at most its radius times the half bin. And the circle the joint before

@@ -32,7 +32,7 @@ inverse-kinematics branch (the vertex is rigid with the TCP).
 The reach (:func:`reach_out_of_window`): the last joint's origin is rigid with the TCP, on
 a circle of radius ``rho`` about the closing line, so over the window it moves by at most
 ``rho half``; the arm reaches it from the shoulder only within
-:attr:`ArmChain.wrist_reach` (:func:`axis_ik.wrist_reach`), as
+:attr:`ArmChain.wrist_reach` (:func:`axis_ik.arm_reaches`), as
 :func:`free_angle.wrist_admissible` bounds a bin.
 
 Units: m, rad.
@@ -213,7 +213,7 @@ def obstacle_in_window(robot, candidates, cells, signs, angles, half: float, pos
 def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
                         poses) -> np.ndarray:
     """(W,) bool: at some object pose of ``poses`` (F,4,4) the last joint's origin is farther
-    from the shoulder than the arm's reach to it (:func:`axis_ik.wrist_reach`) at every
+    from the shoulder than the arm's reach to it (:func:`axis_ik.arm_reaches`) at every
     angle of the window ``angles[w] +- half`` of contact pair ``cells[w]``, sign
     ``signs[w]``: no configuration within the joint limits holds it. Or the circle the
     joint before the last lies on (:func:`axis_ik.wrist_circle`) is beyond that joint's

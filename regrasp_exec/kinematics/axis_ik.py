@@ -2,7 +2,7 @@
 
 :func:`arm_chain` takes the arm's serial chain of revolute joints from the Pinocchio
 model (the joint placements, with the base already placed) and true bounds of its
-reach (:func:`wrist_reach`); :func:`chain_fk` is the
+reach (:func:`arm_reaches`); :func:`chain_fk` is the
 forward kinematics of a batch of configurations as a numpy product over that chain
 (checked against Pinocchio in the tests), so that thousands of restarts cost a few
 milliseconds per iteration. :func:`solve_axis_batch` / :func:`solve_axis` solve the 5-D
@@ -25,13 +25,13 @@ __all__ = [
     "AxisSolution",
     "StallWatch",
     "arm_chain",
+    "arm_reaches",
     "chain_fk",
     "circle_out_of_reach",
-    "wrist_circle",
-    "wrist_reach",
     "limited_step",
     "solve_axis",
     "solve_axis_batch",
+    "wrist_circle",
 ]
 
 #: Largest TCP position error of a converged 5-D solution (m).
@@ -80,7 +80,7 @@ class ArmChain:
         reach: Upper bound of the TCP's distance from ``shoulder`` (m): ``wrist_reach``
             plus the TCP's distance from the last joint's origin (triangle inequality).
         wrist_reach: Upper bound of the last joint's origin's distance from ``shoulder``
-            within the joint limits (m; :func:`wrist_reach`).
+            within the joint limits (m; :func:`arm_reaches`).
         penult_reach: The same for the origin of the joint before the last (m), which
             lies on a circle about the last joint's axis (:func:`wrist_circle`).
     """
@@ -141,7 +141,7 @@ def arm_chain(robot) -> ArmChain:
     axes = np.array([_AXIS_INDEX[model.joints[j].shortname()] for j in jids])
     q_min = np.asarray(robot.q_min, dtype=float).copy()
     q_max = np.asarray(robot.q_max, dtype=float).copy()
-    r6, r7 = _reaches(placements, axes, q_min, q_max)
+    r6, r7 = arm_reaches(placements, axes, q_min, q_max)
     return ArmChain(
         placements=placements,
         axes=axes,
@@ -156,19 +156,20 @@ def arm_chain(robot) -> ArmChain:
     )
 
 
-#: Grid step (rad) of :func:`wrist_reach`'s search over the elbow joint.
+#: Grid step (rad) of :func:`arm_reaches`'s search over the elbow joint.
 REACH_GRID = 1e-3
 
 
-def wrist_reach(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
-                q_max: np.ndarray) -> float:
-    """An upper bound of the distance of the last joint's origin from the first joint's
-    origin (the shoulder ``s``) over every configuration within the joint limits (m).
+def arm_reaches(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
+                q_max: np.ndarray) -> tuple[float, float]:
+    """``(penult, wrist)``: upper bounds of the distances of the origins of the joint before
+    the last and of the last joint from the first joint's origin (the shoulder ``s``) over
+    every configuration within the joint limits (m). Cached per chain.
 
-    The triangle inequality over the joint offsets (0.879 m for the Panda) ignores that an
-    arm's offsets do not all line up: the Panda's elbow offsets (0.0825 m out and back)
-    cancel, and its elbow does not straighten within its limits. Tighter, and still a
-    bound:
+    The triangle inequality over the joint offsets (0.879 m for the Panda's last joint)
+    ignores that an arm's offsets do not all line up: the Panda's elbow offsets (0.0825 m
+    out and back) cancel, and its elbow does not straighten within its limits. Tighter, and
+    still bounds:
 
     * a joint whose rotation axis passes through ``s`` moves every later point on a circle
       about a line through ``s``: its distance from ``s`` does not change. The first joints
@@ -179,28 +180,21 @@ def wrist_reach(placements: np.ndarray, axes: np.ndarray, q_min: np.ndarray,
       at most ``L = |offset|`` per radian (its distance from the axis), so the largest
       ``|o - s|`` over ``[q_min[m], q_max[m]]`` is at most its largest on a grid of step
       ``h`` (:data:`REACH_GRID`) plus ``L h / 2``;
-    * the offsets after ``o`` add at most their lengths (the triangle inequality).
+    * the offsets after ``o`` add at most their lengths (the triangle inequality): up to the
+      joint before the last for ``penult``, the last offset too for ``wrist``.
 
-    For the Panda this gives 0.8077 m; Pinocchio's own largest, over random configurations
-    polished by a bounded optimizer, is 0.8074 m (the tests). Never more than the triangle
-    inequality's bound."""
-    return _reaches(placements, axes, q_min, q_max)[1]
-
-
-_REACHES: dict[tuple, tuple[float, float]] = {}
-
-
-def _reaches(placements, axes, q_min, q_max) -> tuple[float, float]:
-    """``(penult, wrist)``: bounds of the distances of the origins of the joint before the
-    last and of the last joint from the shoulder (:func:`wrist_reach`'s argument; the
-    offsets after the elbow's next origin up to the joint before the last count in the
-    first, the last offset too in the second). Cached per chain."""
+    For the Panda this gives 0.7196 and 0.8076 m; Pinocchio's own largest, over random
+    configurations polished by a bounded optimizer, 0.7193 and 0.8074 m (the tests). Never
+    more than the triangle inequality's bounds."""
     P = np.asarray(placements, dtype=float)
     key = (P.tobytes(), np.asarray(axes).tobytes(), np.asarray(q_min, float).tobytes(),
            np.asarray(q_max, float).tobytes())
     if key not in _REACHES:
         _REACHES[key] = _compute_reaches(P, axes, q_min, q_max)
     return _REACHES[key]
+
+
+_REACHES: dict[tuple, tuple[float, float]] = {}
 
 
 def _compute_reaches(P: np.ndarray, axes, q_min, q_max) -> tuple[float, float]:

@@ -143,7 +143,7 @@ def reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
     """A point fixed in the world and an upper bound of the TCP's distance from it.
 
     The point is the origin of the first arm joint; the bound is the chain's
-    (:func:`axis_ik.wrist_reach` plus the TCP's offset from the last joint).
+    (:func:`axis_ik.arm_reaches` plus the TCP's offset from the last joint).
 
     Returns:
         ``(point (3,), radius)`` in the world frame (m).
