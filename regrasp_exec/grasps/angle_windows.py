@@ -20,11 +20,14 @@ at the previous sample, the free follow's solution there, home and ``restarts`` 
 random configurations) converges (1 mm / 0.01 rad, the angle in the window) or ends within
 the near-miss margin (:data:`NEAR_POS` / :data:`NEAR_ROT` of the window; every near miss
 is polished :data:`POLISH` more iterations). A window that fails some sample is
-*undecided*, never ruled out: the inverse kinematics not converging from the starts tried
-is no proof that no configuration exists (issue 26: the CheezIt x, x, y example was
-certified so). So the windows prove a target impossible only when the bounds rule out
-every window of it; they mainly find grasps at one fixed angle (:func:`window_grasps`,
-leads for the planner).
+*undecided*, never ruled out by that: the inverse kinematics not converging from the starts
+tried is no proof that no configuration exists (issue 26: the CheezIt x, x, y example was
+certified so). What can rule it out then is a proof: at some sample, no configuration within
+the elbow's and the wrist's joint limits holds the grasp at any angle of the window
+(:func:`window_bounds.limits_out_of_window`; the window cut into thirds where needed). So
+the windows prove a target impossible only when the bounds and that proof rule out every
+window of it; they mainly find grasps at one fixed angle (:func:`window_grasps`, leads for
+the planner).
 
 Units: m, rad. Deterministic.
 """
@@ -47,7 +50,13 @@ from .free_angle import (
 )
 from .hand_check import hand_points
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
-from .window_bounds import obstacle_in_window, palm_in_box, reach_out_of_window, table_in_window
+from .window_bounds import (
+    limits_out_of_window,
+    obstacle_in_window,
+    palm_in_box,
+    reach_out_of_window,
+    table_in_window,
+)
 
 __all__ = ["FINE_DEG", "GROUPS", "NEAR_POS", "NEAR_ROT", "POLISH", "WindowFollow", "WindowLevel",
            "fixed_angle_grasps", "follow_windows", "window_grasps"]
@@ -69,6 +78,9 @@ LEAD_FRACTIONS = tuple(np.linspace(0.0, 1.0, 51))
 BUDGET = 2500
 #: More iterations for a near miss, from where it ended (stops earlier when it stalls).
 POLISH = 400
+#: The least width (deg) a window failed by the inverse kinematics is cut to for the joint
+#: limits' proof (:func:`window_bounds.limits_out_of_window`).
+LIMIT_LEAST_DEG = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,8 +93,12 @@ class WindowLevel:
         follow: the follow (rows: window and sign), or None; rows: (W,) each window's target
         (a row of the free follow); bins: (W,) its bin at ``step_deg``; passed: (W,) bool,
         converged or within the near-miss margin at every sample; exact: (W,) converged at
-        every sample. The windows followed that did not pass (``~passed``) are undecided:
-        the inverse kinematics did not converge at some sample, which rules nothing out.
+        every sample. The windows followed that did not pass (``~passed``) are undecided
+        (the inverse kinematics did not converge at some sample, which rules nothing out)
+        unless ``limits_out``: (W,) bool, at the sample the inverse kinematics failed, no
+        configuration within the elbow's and the wrist's joint limits holds the grasp at any
+        angle of the window (:func:`window_bounds.limits_out_of_window`: a proof).
+        limit_boxes: that proof's cost (boxes evaluated).
     """
 
     step_deg: float
@@ -95,11 +111,19 @@ class WindowLevel:
     exact: np.ndarray
     masks: np.ndarray | None = None
     mask_step: float = 0.0
+    limits_out: np.ndarray | None = None
+    limit_boxes: int = 0
+
+    @property
+    def ruled_by_limits(self) -> int:
+        """Windows followed that failed a sample the joint limits rule out (a proof)."""
+        return 0 if self.limits_out is None else int(np.asarray(self.limits_out).sum())
 
     @property
     def undecided(self) -> int:
-        """Windows followed that failed some sample by the inverse kinematics alone."""
-        return int((~np.asarray(self.passed, dtype=bool)).sum())
+        """Windows followed that failed some sample by the inverse kinematics alone (the
+        joint limits' proof did not rule that sample out)."""
+        return int((~np.asarray(self.passed, dtype=bool)).sum()) - self.ruled_by_limits
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +177,11 @@ class WindowFollow:
         return sum(lv.undecided for lv in self.levels)
 
     @property
+    def limits_windows(self) -> int:
+        """Windows that failed a sample the joint limits' proof rules out."""
+        return sum(lv.ruled_by_limits for lv in self.levels)
+
+    @property
     def finest(self) -> WindowLevel | None:
         return self.levels[-1] if self.levels else None
 
@@ -174,8 +203,12 @@ class WindowFollow:
                 f"solution, the wider window's, the same pair's nearest window's there, home "
                 f"or {self.restarts} seeded random restarts converges with the angle in it, or "
                 f"ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad of it (a near "
-                f"miss, polished {POLISH} more iterations); a window that fails a sample by "
-                f"the inverse kinematics alone is undecided (not ruled out)"
+                f"miss, polished {POLISH} more iterations); a window that fails a sample is "
+                f"ruled out only if no configuration within the elbow's and the wrist's "
+                f"joint limits holds its grasp at some sample at any angle of it, the "
+                f"window cut into thirds down to {LIMIT_LEAST_DEG:g} deg where needed (the "
+                f"shoulder seen from the last joint, the three wrist joints searched as "
+                f"intervals, within the planner's 0.5 mm / 0.005 rad), else it is undecided"
                 + (f"; {self.stopped:g} deg windows not followed: more than {BUDGET} windows "
                    f"in all" if self.stopped is not None else ""))
 
@@ -208,6 +241,27 @@ def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, ta
         out[k] = obstacle_in_window(robot, candidates, cells[k], signs[k], angles[k], half,
                                     poses, obstacles, margin)
     return out
+
+
+def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, failed
+                ) -> tuple[np.ndarray, int]:
+    """(W,) bool over the windows followed at ``step_deg``: those ``failed`` out of the joint
+    limits' reach at some sample (:func:`window_bounds.limits_out_of_window`, first at the
+    sample they failed, the first without a solution in ``angles`` (W,F), cut down to
+    :data:`LIMIT_LEAST_DEG`); and the proof's boxes."""
+    out = np.zeros(len(cells), dtype=bool)
+    w = np.flatnonzero(failed)
+    if not len(w):
+        return out, 0
+    gone = np.isnan(np.asarray(angles, dtype=float)[w])
+    has = gone.any(axis=1)
+    w, first = w[has], np.argmax(gone[has], axis=1)
+    res, boxes = limits_out_of_window(
+        robot, candidates, np.asarray(cells)[w], np.asarray(signs)[w],
+        np.radians(step_deg) * np.asarray(bins)[w], np.radians(step_deg) / 2,
+        poses, first, np.radians(LIMIT_LEAST_DEG) / 2)
+    out[w] = res
+    return out, boxes
 
 
 def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
@@ -318,8 +372,13 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         # the follow's rows are (window, sign): the window's own sign is the one that counts
         own = 2 * np.arange(W) + side[rows]
         passed, ex = ff.alive[own], ff.exact[own]
-        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep))
-        undecided[rows[~passed]] = True
+        # a window the inverse kinematics failed at a sample: is that sample out of the
+        # joint limits' reach at every angle of the window (a proof, not a search)?
+        limits, boxes = _limits_out(robot, candidates, cells, signs[rows], step, bins, poses,
+                                    ff.angles[own], ~passed)
+        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep,
+                                  limits, boxes))
+        undecided[rows[~passed & ~limits]] = True
         last = (rows, passed, ex)
         if lv == len(widths) - 1:
             left[rows[passed]] = True

@@ -35,6 +35,13 @@ a circle of radius ``rho`` about the closing line, so over the window it moves b
 :attr:`ArmChain.wrist_reach` (:func:`axis_ik.arm_reaches`), as
 :func:`free_angle.wrist_admissible` bounds a bin.
 
+The joint limits (:func:`limits_out_of_window`, only for windows the inverse kinematics
+failed at a sample: it costs a search per window): at that sample no configuration with the
+elbow's and the wrist's angles within their limits holds the grasp at any angle of the window
+(:func:`reach_proof.prove_unreachable`: the shoulder seen from the last joint, which over the
+window moves by at most its distance from the closing line times ``half``); a window not
+proven whole is cut into thirds, each proven at a third of the width, down to a least width.
+
 Units: m, rad.
 """
 
@@ -43,12 +50,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics.axis_ik import arm_chain, circle_out_of_reach, wrist_circle
+from ..kinematics.ik_step import DEFAULT_SETTINGS
+from ..kinematics.reach_proof import pose_slack, prove_unreachable
 from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
 
-__all__ = ["obstacle_in_window", "palm_hulls", "palm_in_box", "reach_out_of_window",
-           "table_in_window"]
+__all__ = ["limits_out_of_window", "obstacle_in_window", "palm_hulls", "palm_in_box",
+           "reach_out_of_window", "table_in_window"]
 
 _HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
 
@@ -241,3 +250,90 @@ def reach_out_of_window(robot, candidates, cells, signs, angles, half: float,
         out |= np.linalg.norm(p - chain.shoulder, axis=1) - rho * half > reach7 + 1e-9
         out |= circle_out_of_reach(chain, p, axis @ oMobj[:3, :3].T, slack)
     return out
+
+
+def _window_tcp(candidates, cells, signs, angles, poses) -> np.ndarray:
+    """(W,4,4) world TCP poses of grasps ``(cells, signs, angles)`` at object poses
+    ``poses`` (W,4,4), one each."""
+    mid, y0, eb, ec = pair_frames(candidates, np.asarray(cells, dtype=int))
+    y = y0 * np.asarray(signs, dtype=float)[:, None]
+    th = np.asarray(angles, dtype=float)[:, None]
+    z = np.cos(th) * eb + np.sin(th) * ec
+    M = np.tile(np.eye(4), (len(mid), 1, 1))
+    M[:, :3, 0], M[:, :3, 1], M[:, :3, 2], M[:, :3, 3] = np.cross(y, z), y, z, mid
+    return np.asarray(poses, dtype=float) @ M
+
+
+def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, poses,
+                         first, least_half: float) -> tuple[np.ndarray, int]:
+    """``(out, boxes)``: (W,) bool, at some object pose of ``poses`` (F,4,4) no configuration
+    with the elbow's and the wrist's joints within their limits holds the grasp of contact
+    pair ``cells[w]``, sign ``signs[w]`` at any angle of ``angles[w] +- half``
+    (:func:`reach_proof.prove_unreachable`, the shoulder's slack its distance from the closing
+    line times the half width, plus :data:`SLACK`, plus what the planner's inverse
+    kinematics tolerates, 0.5 mm / 0.005 rad: :func:`reach_proof.pose_slack`). Each window is tried at its sample
+    ``first[w]`` (where the inverse kinematics failed), then at the others; a window no
+    sample proves whole is cut into three thirds, each proven alone (at any sample), down to
+    the half width ``least_half``; it is out only when every piece is. A piece whose centre
+    angle no sample proves out leaves its window undecided at once (no piece holding that
+    angle can be proven). ``boxes``: the proof's cost (boxes evaluated)."""
+    chain = arm_chain(robot)
+    cells = np.asarray(cells, dtype=int)
+    W = len(cells)
+    out = np.zeros(W, dtype=bool)
+    if not W:
+        return out, 0
+    signs = np.asarray(signs, dtype=float)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    F = len(poses)
+    first = np.asarray(first, dtype=int)
+    owner = np.arange(W)  # the pieces: their window, centre angle and half width
+    ang = np.asarray(angles, dtype=float).copy()
+    h = float(half)
+    failed = np.zeros(W, dtype=bool)  # some piece of the window was not proven
+    boxes = 0
+
+    def prove(own, a, samples, half_width):
+        nonlocal boxes
+        T = _window_tcp(candidates, cells[own], signs[own], a, poses[samples])
+        line = np.cross(chain.shoulder - T[:, :3, 3], T[:, :3, 1])
+        tol = pose_slack(chain, T, DEFAULT_SETTINGS.pos_tol, DEFAULT_SETTINGS.rot_tol)
+        proof = prove_unreachable(chain, T,
+                                  np.linalg.norm(line, axis=1) * half_width + SLACK + tol)
+        boxes += int(proof.boxes.sum())
+        return proof
+
+    def anywhere(own, a, half_width) -> np.ndarray:
+        """Whether some sample (other than ``first``) proves each piece."""
+        k = np.arange(F)[None, :].repeat(len(own), 0)
+        k = k[k != first[own][:, None]].reshape(len(own), F - 1)
+        return prove(np.repeat(own, F - 1), np.repeat(a, F - 1), k.reshape(-1),
+                     half_width).proven.reshape(len(own), F - 1).any(axis=1)
+
+    while len(owner):
+        proof = prove(owner, ang, first[owner], h)
+        if not proof.applies:
+            return out, boxes
+        bad = np.flatnonzero(~proof.proven)
+        if len(bad) and F > 1:  # the pieces left: at every other sample
+            bad = bad[~anywhere(owner[bad], ang[bad], h)]
+        if h / 3 < least_half - 1e-12:
+            failed[owner[bad]] = True
+            break
+        owner, ang = owner[bad], ang[bad]
+        if len(owner):
+            # a piece whose centre angle alone no sample proves out holds an angle that no
+            # piece of it will rule out: its window is undecided, its other pieces need not
+            # be cut further
+            at_first = prove(owner, ang, first[owner], 0.0).proven
+            centre = at_first.copy()
+            if F > 1 and (~at_first).any():
+                centre[~at_first] = anywhere(owner[~at_first], ang[~at_first], 0.0)
+            failed[owner[~centre]] = True
+        keep = ~failed[owner]
+        owner, ang = owner[keep], ang[keep]
+        h /= 3
+        owner = np.repeat(owner, 3)
+        ang = (ang[:, None] + 2 * h * np.array([-1.0, 0.0, 1.0])[None, :]).reshape(-1)
+    out[:] = ~failed
+    return out, boxes

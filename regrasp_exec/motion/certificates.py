@@ -175,7 +175,9 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"{int(win.ruled_out.sum())} are ruled out by the bounds in every "
                             f"window and {int((win.undecided & ~win.left).sum())} undecided "
                             f"({win.undecided_windows} windows failed some sample by the "
-                            f"inverse kinematics alone, which proves nothing)"
+                            f"inverse kinematics alone, which proves nothing; "
+                            f"{win.limits_windows} more that failed one are out of the "
+                            f"joint limits' reach there)"
                             + (f"; {win.stopped:g} deg windows not followed: more than "
                                f"{BUDGET} windows in all" if win.stopped is not None
                                else ""))
@@ -363,13 +365,16 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
 def _window_record(what: str, i: int, win, t0: float) -> dict:
     """``certificate_check`` of a windows search: per width, the windows the bounds ruled
     out, those followed and of them those undecided (failed a sample by the inverse
-    kinematics alone); the margins; the targets left (some window passed every sample),
+    kinematics alone) and those the joint limits' proof ruled out at the sample they failed
+    (and the proof's cost in boxes); the margins; the targets left (some window passed every sample),
     undecided and ruled out (every window by the bounds: only these are proven)."""
     return {"search": what, "segment": int(i),
             "widths_deg": [lv.step_deg for lv in win.levels],
             "windows": [lv.windows for lv in win.levels],
             "ruled_out_by_bounds": [lv.ruled_by_bounds for lv in win.levels],
             "undecided": [lv.undecided for lv in win.levels],
+            "ruled_out_by_limits": [lv.ruled_by_limits for lv in win.levels],
+            "limit_proof_boxes": int(sum(lv.limit_boxes for lv in win.levels)),
             "near_mm": win.near[0] * 1e3, "near_rad": win.near[1], "restarts": win.restarts,
             "solves": int(win.solves), "left": int(win.left.sum()),
             "undecided_targets": int((win.undecided & ~win.left).sum()),
