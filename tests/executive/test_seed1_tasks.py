@@ -107,3 +107,30 @@ def test_t0012s_windows_are_ruled_out_by_the_reach_bounds_and_the_outside_search
     outside = load_tool("refute_certificates")
     found = outside.refute(p, 3, 2.5, 4, 5)
     assert found["palm_clear"] > 0 and found["survivors"] == 0, found
+
+
+def test_t0165s_windows_the_ik_failed_are_out_of_the_joint_limits_reach(tmp_path):
+    """t0165 (Ritz scan, mix5): segment 2's windows that the inverse kinematics fails at a
+    sample were undecided (the eighteenth session: 18 targets, 155 windows); at the sample
+    they fail, no configuration within the elbow's and the wrist's joint limits holds their
+    grasps (kinematics/reach_proof.py, the wrist's fifth joint at its limit): certified,
+    and the outside search (tools/refute_certificates.py: its own kinematics, hand
+    placement and IK) finds no grasp that follows the segment."""
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.motion.certificates import certify_run
+    from regrasp_exec.plan.parse import load_plan
+
+    task, p = _task(165, tmp_path)
+    assert task.name.startswith("t0165-ritz-box-scan"), task.name
+    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
+    failed = SimpleNamespace(failure=SimpleNamespace(segments=(2,)))
+    out = certify_run(stages, failed)
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
+        out.text, out.not_certified)
+    w = next(s for s in out.check["searches"] if s["search"] == "fixed-angle windows"
+             and s["segment"] == 2)
+    assert w["undecided_targets"] == 0 and sum(w["ruled_out_by_limits"]) > 0, w
+    outside = load_tool("refute_certificates")
+    found = outside.refute(p, 2, 2.5, 4, 5)
+    assert found["palm_clear"] > 0 and found["survivors"] == 0, found
