@@ -2,8 +2,10 @@
 
 Takes: a ``RobotSpec``. Gives: ``Robot`` (Pinocchio model, TCP frame, limits: ``robots``), the
 damped least-squares step with joint limits (``ik_step``), single-pose IK (``ik``), tracked IK
-along a TCP path (``ik_path``), the batched closing-axis IK of the reach screen (``axis_ik``) and
-the batched pose IK of the carry's fresh solves (``ik_batch``).
+along a TCP path (``ik_path``), the batched closing-axis IK of the reach screen (``axis_ik``),
+the batched pose IK of the carry's fresh solves (``ik_batch``), walks along the arm's
+self-motion (``self_motion``) and proofs that no configuration within the elbow's and the
+wrist's limits holds a pose (``reach_proof``).
 """
 
 from .._lazy import lazy_exports
@@ -21,4 +23,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "solve_axis_batch"
     ),
     "ik_batch": ("BatchKinematics", "BatchSolve", "solve_batch"),
+    "reach_proof": ("ReachProof", "pose_slack", "prove_unreachable"),
 })
