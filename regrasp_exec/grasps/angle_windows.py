@@ -81,6 +81,9 @@ POLISH = 400
 #: The least width (deg) a window failed by the inverse kinematics is cut to for the joint
 #: limits' proof (:func:`window_bounds.limits_out_of_window`).
 LIMIT_LEAST_DEG = 0.1
+#: The most boxes the joint limits' proof evaluates in one :func:`follow_windows` (about 3 s
+#: of CPU); the windows it has not proven then stay undecided.
+LIMIT_BUDGET = 3_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,15 +246,15 @@ def _ruled_out(robot, candidates, cells, signs, angles, half, extents, poses, ta
     return out
 
 
-def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, failed
-                ) -> tuple[np.ndarray, int]:
+def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, failed,
+                budget: int) -> tuple[np.ndarray, int]:
     """(W,) bool over the windows followed at ``step_deg``: those ``failed`` out of the joint
     limits' reach at some sample (:func:`window_bounds.limits_out_of_window`, first at the
     sample they failed, the first without a solution in ``angles`` (W,F), cut down to
-    :data:`LIMIT_LEAST_DEG`); and the proof's boxes."""
+    :data:`LIMIT_LEAST_DEG`, at most ``budget`` boxes); and the proof's boxes."""
     out = np.zeros(len(cells), dtype=bool)
     w = np.flatnonzero(failed)
-    if not len(w):
+    if not len(w) or budget <= 0:
         return out, 0
     gone = np.isnan(np.asarray(angles, dtype=float)[w])
     has = gone.any(axis=1)
@@ -259,7 +262,7 @@ def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, 
     res, boxes = limits_out_of_window(
         robot, candidates, np.asarray(cells)[w], np.asarray(signs)[w],
         np.radians(step_deg) * np.asarray(bins)[w], np.radians(step_deg) / 2,
-        poses, first, np.radians(LIMIT_LEAST_DEG) / 2)
+        poses, first, np.radians(LIMIT_LEAST_DEG) / 2, budget)
     out[w] = res
     return out, boxes
 
@@ -313,6 +316,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     exact = np.zeros(T, dtype=bool)
     undecided = np.zeros(T, dtype=bool)  # a window failed by the inverse kinematics alone
     levels, solves, spent, stopped = [], 0, 0, None
+    limit_boxes = 0  # the joint limits' proof's cost so far (LIMIT_BUDGET)
     K = K0 // m0
     first_fine = widths[0] >= step0 - 1e-9
     last = None  # (rows, passed, exact) of the last width followed
@@ -375,7 +379,8 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
         # a window the inverse kinematics failed at a sample: is that sample out of the
         # joint limits' reach at every angle of the window (a proof, not a search)?
         limits, boxes = _limits_out(robot, candidates, cells, signs[rows], step, bins, poses,
-                                    ff.angles[own], ~passed)
+                                    ff.angles[own], ~passed, LIMIT_BUDGET - limit_boxes)
+        limit_boxes += boxes
         levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep,
                                   limits, boxes))
         undecided[rows[~passed & ~limits]] = True

@@ -265,7 +265,8 @@ def _window_tcp(candidates, cells, signs, angles, poses) -> np.ndarray:
 
 
 def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, poses,
-                         first, least_half: float) -> tuple[np.ndarray, int]:
+                         first, least_half: float, budget: int | None = None
+                         ) -> tuple[np.ndarray, int]:
     """``(out, boxes)``: (W,) bool, at some object pose of ``poses`` (F,4,4) no configuration
     with the elbow's and the wrist's joints within their limits holds the grasp of contact
     pair ``cells[w]``, sign ``signs[w]`` at any angle of ``angles[w] +- half``
@@ -276,7 +277,8 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
     sample proves whole is cut into three thirds, each proven alone (at any sample), down to
     the half width ``least_half``; it is out only when every piece is. A piece whose centre
     angle no sample proves out leaves its window undecided at once (no piece holding that
-    angle can be proven). ``boxes``: the proof's cost (boxes evaluated)."""
+    angle can be proven). ``budget``: once this many boxes are spent, the windows not proven
+    yet are left (not out). ``boxes``: the proof's cost (boxes evaluated)."""
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
     W = len(cells)
@@ -311,6 +313,9 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
                      half_width).proven.reshape(len(own), F - 1).any(axis=1)
 
     while len(owner):
+        if budget is not None and boxes >= budget:
+            failed[owner] = True
+            break
         proof = prove(owner, ang, first[owner], h)
         if not proof.applies:
             return out, boxes
