@@ -220,8 +220,8 @@ def check_path(
     ot_active = not object_table_allowed
     active = scene.active_pairs(held, True)
     gd.deactivateAllCollisionPairs()
-    for k in active:
-        gd.activateCollisionPair(int(k))
+    for k in active.tolist():
+        gd.activateCollisionPair(k)
     oid, tid = scene.object_id, scene.table_id
     results = gd.distanceResults
     table_geom = gm.geometryObjects[tid].geometry
@@ -234,8 +234,8 @@ def check_path(
     # object on the table), plus what the deviation may add through the swept bound.
     pairs = [int(j) for j in active] + ([ot] if ot_active else [])
     P = len(pairs)
-    first_g = np.array([gm.collisionPairs[j].first for j in pairs], dtype=int)
-    second_g = np.array([gm.collisionPairs[j].second for j in pairs], dtype=int)
+    pair_g = scene.pair_geometries()[pairs]
+    first_g, second_g = pair_g[:, 0].copy(), pair_g[:, 1].copy()
     obj_pair = (first_g == oid) | (second_g == oid)
     req = np.where(obj_pair, 0.0, margin)
     if ot_active:
@@ -273,9 +273,9 @@ def check_path(
     n_act = len(active)
     act_idx = np.asarray(pairs[:n_act], dtype=int)
     act_list = act_idx.tolist()
-    n_results = len(results)
     result_list = list(results)  # the results' own objects (reading the vector is 5x dearer)
     q0_full = pin.neutral(model)
+    max_opening = robot.spec.gripper.max_opening
     rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
 
     # The distances of a configuration computed before (by this check or an earlier one of
@@ -295,6 +295,7 @@ def check_path(
     n_computed = [0]
 
     on = np.ones(n_act, dtype=bool)  # the pairs gd has active (every one at first)
+    all_on = [True]  # on.all()
     pair_results = [result_list[k] for k in act_list]
 
     def activate(mask: np.ndarray) -> None:
@@ -305,16 +306,17 @@ def check_path(
             else:
                 gd.deactivateCollisionPair(act_list[p])
         on[:] = mask
+        all_on[0] = bool(on.all())
 
     def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
         n_computed[0] += P
-        if not on.all():
+        if not all_on[0]:
             activate(np.ones(n_act, dtype=bool))
         place(qf, oMo)
         pin.computeDistances(gm, gd)
         out = np.empty(P)
-        # every result read in one pass (faster than one index each), the active ones kept
-        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, result_list), float, n_results)[act_idx]
+        # the active pairs' results in one pass
+        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, pair_results), float, n_act)
         if ot_active:
             out[-1] = ot_distance(oMo)
         return out
@@ -362,7 +364,7 @@ def check_path(
 
     def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
         """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
-        bad = np.flatnonzero(dv < req)
+        bad = (dv < req).nonzero()[0]  # (np.flatnonzero without its wrappers)
         return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
 
     def swept(A: np.ndarray, OP: np.ndarray, OB: np.ndarray) -> np.ndarray:
@@ -557,7 +559,8 @@ def check_path(
             for n in range(len(bad)):
                 qf = q0_full.copy()
                 qf[robot.arm_q_idx] = qm[n]
-                qf[robot.finger_q_idx] = 0.5 * np.clip(om[n], 0.0, robot.spec.gripper.max_opening)
+                # (np.clip of one number, without its dispatch: the same number)
+                qf[robot.finger_q_idx] = 0.5 * min(max(om[n], 0.0), max_opening)
                 Dm[n] = distances(qf, obm[n])
                 CQ.append(qf)
                 CO.append(obm[n])

@@ -130,6 +130,17 @@ class CollisionScene:
     #: configuration (the planner checks many configurations again: a path with another
     #: deviation, the same approach for another transit)
     distance_rows: dict = field(default_factory=dict, repr=False, compare=False)
+    #: :meth:`pair_geometries`, once read (the geometry model's pairs do not change)
+    _pair_geometries: list = field(default_factory=list, repr=False, compare=False)
+
+    def pair_geometries(self) -> np.ndarray:
+        """(pairs, 2) the geometry ids of each collision pair (first, second), read from the
+        geometry model once (each read of ``collisionPairs[k]`` costs about 2 us)."""
+        got = self._pair_geometries
+        if not got:
+            pairs = self.geom_model.collisionPairs
+            got.append(np.array([(c.first, c.second) for c in pairs], dtype=int).reshape(-1, 2))
+        return got[0]
 
     def active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
         """Indices of the pairs that must not touch in this situation."""

@@ -63,9 +63,14 @@ def smallest_singular_value(J: np.ndarray) -> float:
     return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
-def _norm(v: np.ndarray) -> float:
-    """``np.linalg.norm`` of a real vector, the same number (sqrt of the dot), faster."""
-    return math.sqrt(v.dot(v))
+# the reductions and Pinocchio calls of the inner loop, looked up once (ndarray.min() and
+# the like are these ufuncs' reduce behind a Python wrapper: the same numbers)
+_MIN, _MAX, _SUM = np.minimum.reduce, np.maximum.reduce, np.add.reduce
+_JOINT_JACOBIANS = pin.computeJointJacobians
+_FRAME_PLACEMENT = pin.updateFramePlacement
+_FRAME_JACOBIAN = pin.getFrameJacobian
+_LOCAL = pin.LOCAL
+_LOG6 = pin.log6
 
 
 @dataclass(frozen=True)
@@ -170,17 +175,25 @@ class ArmKinematics:
         self.mid = 0.5 * (robot.q_min + robot.q_max)
         self.half = 0.5 * (robot.q_max - robot.q_min)
         self.s = settings
+        # the settings the inner loop reads, as plain attributes (the same numbers)
+        self._damp = settings.sigma_damp
+        self._lam2 = settings.lambda_max**2
+        self._max_step = settings.max_step
+        self._temperature = settings.null_temperature
+        self._center = settings.center_gain
 
     def evaluate(self, q: np.ndarray, oMt: pin.SE3) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Error twist (6,), LOCAL Jacobian (6,7), position error (m), rotation error (rad)."""
+        model, data, fid = self.model, self.data, self.fid
         self.q_full[self.qi] = q
-        pin.computeJointJacobians(self.model, self.data, self.q_full)  # also the placements
-        oMc = pin.updateFramePlacement(self.model, self.data, self.fid)
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL)
+        _JOINT_JACOBIANS(model, data, self.q_full)  # also the placements
+        oMc = _FRAME_PLACEMENT(model, data, fid)
+        J = _FRAME_JACOBIAN(model, data, fid, _LOCAL)
         cMt = oMc.actInv(oMt)
-        err = pin.log6(cMt).vector
+        err = _LOG6(cMt).vector
+        t = cMt.translation
         rot = err[3:]
-        return err, J[:, self.vi], _norm(cMt.translation), _norm(rot)
+        return err, J[:, self.vi], math.sqrt(t.dot(t)), math.sqrt(rot.dot(rot))
 
     def within(self, pos: float, rot: float, inner: bool = False) -> bool:
         if inner:
@@ -191,27 +204,36 @@ class ArmKinematics:
         """Joint step (7,) that raises the smallest joint margin (soft minimum) and centres."""
         off = q - self.mid
         margin = self.half - np.abs(off)
-        w = np.exp(-(margin - margin.min()) / self.s.null_temperature)
-        w /= w.sum()
-        z = -gain * w * np.sign(off) * np.exp(-margin.min() / self.s.null_temperature)
-        z -= self.s.center_gain * off
+        m = _MIN(margin)
+        # exp(-(margin - m) / T): m - margin is -(margin - m) to the bit (a zero's sign
+        # aside, which exp does not see)
+        w = np.exp((m - margin) / self._temperature)
+        w /= _SUM(w)
+        z = -gain * w * np.sign(off) * np.exp(-m / self._temperature)
+        z -= self._center * off
         return z
 
     def _dls(self, J: np.ndarray, e: np.ndarray, z: np.ndarray | None) -> tuple[np.ndarray, float]:
-        """Damped least-squares step for error ``e`` plus ``z`` projected on the null space."""
+        """Damped least-squares step for error ``e`` plus ``z`` projected on the null space:
+        ``V S (S^2 + l^2)^-1 U^T e`` plus ``z`` less its part ``V S^2 (S^2 + l^2)^-1 V^T z``
+        that the task would undo.
+
+        (The products as ndarray.dot: the same BLAS products as ``@``, with less of
+        numpy's dispatch; tests/kinematics compares the two to the bit.)"""
         U, S, Vt = svd_thin(J)
         smin = S[-1]
-        lam2 = 0.0
-        if smin < self.s.sigma_damp:
-            lam2 = (1.0 - (smin / self.s.sigma_damp) ** 2) * self.s.lambda_max**2
-        d = 1.0 / (S * S + lam2)
-        if z is None:
-            dq = Vt.T @ (S * d * (U.T @ e))
+        SS = S * S
+        if smin < self._damp:
+            d = 1.0 / (SS + (1.0 - (smin / self._damp) ** 2) * self._lam2)
         else:
-            dq = Vt.T @ (S * d * (U.T @ e) - S * S * d * (Vt @ z)) + z
-        big = np.abs(dq).max()
-        if big > self.s.max_step:
-            dq *= self.s.max_step / big
+            d = 1.0 / SS  # (S * S + 0.0: the same numbers, S * S >= +0)
+        if z is None:
+            dq = Vt.T.dot(S * d * U.T.dot(e))
+        else:
+            dq = Vt.T.dot(S * d * U.T.dot(e) - SS * d * Vt.dot(z)) + z
+        big = _MAX(np.abs(dq))
+        if big > self._max_step:
+            dq *= self._max_step / big
         return dq, float(smin)
 
     def step(

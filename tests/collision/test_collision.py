@@ -75,6 +75,16 @@ def test_scene_does_not_touch_the_robot_model(panda, scene):
     assert len(scene.held_pairs) == 9  # hand + 8 finger boxes
 
 
+def test_pair_geometries_are_the_models_pairs(scene):
+    pairs = scene.geom_model.collisionPairs
+    got = scene.pair_geometries()
+    assert got.shape == (len(pairs), 2)
+    assert [tuple(r) for r in got.tolist()] == [(c.first, c.second) for c in pairs]
+    names = [o.name for o in scene.geom_model.geometryObjects]
+    assert [(names[a], names[b]) for a, b in got.tolist()] == list(scene.pair_names)
+    assert scene.pair_geometries() is got  # read once
+
+
 def test_home_pose_is_free(panda, panda_spec, scene):
     rep = check_path(scene, np.array(panda_spec.q_home), 0.08, FAR, held=False,
                      object_table_allowed=True, phase="transit")
