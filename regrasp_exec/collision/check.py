@@ -232,7 +232,7 @@ def check_path(
 
     # The pairs checked, their requirement (margin, 0 for the object, -tolerance for the
     # object on the table), plus what the deviation may add through the swept bound.
-    pairs = [int(j) for j in active] + ([ot] if ot_active else [])
+    pairs = active.tolist() + ([ot] if ot_active else [])
     P = len(pairs)
     pair_g = scene.pair_geometries()[pairs]
     first_g, second_g = pair_g[:, 0].copy(), pair_g[:, 1].copy()
@@ -276,7 +276,7 @@ def check_path(
     result_list = list(results)  # the results' own objects (reading the vector is 5x dearer)
     q0_full = pin.neutral(model)
     max_opening = robot.spec.gripper.max_opening
-    rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
+    rho = scene.object_radius()
 
     # The distances of a configuration computed before (by this check or an earlier one of
     # the scene with the same pairs) are taken as they are; a row holds nan for a pair not
@@ -387,7 +387,8 @@ def check_path(
     # computed at every configuration.
     costly = [g for g in scene.obstacle_ids
               if isinstance(gm.geometryObjects[g].geometry, _TREES)]
-    may_leave = np.isin(first_g, costly) | np.isin(second_g, costly)
+    may_leave = ((np.isin(first_g, costly) | np.isin(second_g, costly)) if costly
+                 else np.zeros(P, dtype=bool))
     may_leave[n_act:] = False
     skip = bool(skip and may_leave.any())
     MD = np.empty((N, P))

@@ -130,20 +130,41 @@ class CollisionScene:
     #: configuration (the planner checks many configurations again: a path with another
     #: deviation, the same approach for another transit)
     distance_rows: dict = field(default_factory=dict, repr=False, compare=False)
-    #: :meth:`pair_geometries`, once read (the geometry model's pairs do not change)
-    _pair_geometries: list = field(default_factory=list, repr=False, compare=False)
+    #: what :meth:`pair_geometries`, :meth:`active_pairs` and :meth:`object_radius` read
+    #: once (the geometry model, its pairs and the object's vertices do not change)
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def pair_geometries(self) -> np.ndarray:
         """(pairs, 2) the geometry ids of each collision pair (first, second), read from the
         geometry model once (each read of ``collisionPairs[k]`` costs about 2 us)."""
-        got = self._pair_geometries
-        if not got:
+        got = self._memo.get("pair_geometries")
+        if got is None:
             pairs = self.geom_model.collisionPairs
-            got.append(np.array([(c.first, c.second) for c in pairs], dtype=int).reshape(-1, 2))
-        return got[0]
+            got = np.array([(c.first, c.second) for c in pairs], dtype=int).reshape(-1, 2)
+            got.flags.writeable = False
+            self._memo["pair_geometries"] = got
+        return got
+
+    def object_radius(self) -> float:
+        """Largest distance of an object vertex from the object's origin (m)."""
+        got = self._memo.get("object_radius")
+        if got is None:
+            got = self._memo["object_radius"] = float(
+                np.linalg.norm(self.object_vertices_body, axis=1).max())
+        return got
 
     def active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
-        """Indices of the pairs that must not touch in this situation."""
+        """Indices of the pairs that must not touch in this situation (sorted; read-only,
+        computed once per situation)."""
+        key = ("active_pairs", bool(held), bool(object_table_allowed))
+        got = self._memo.get(key)
+        if got is None:
+            got = self._active_pairs(held, object_table_allowed)
+            got.flags.writeable = False
+            self._memo[key] = got
+        return got
+
+    def _active_pairs(self, held: bool, object_table_allowed: bool) -> np.ndarray:
         robot_object = self.robot_object_pairs
         if held:
             robot_object = np.setdiff1d(robot_object, self.held_pairs)

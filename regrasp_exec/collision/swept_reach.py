@@ -86,18 +86,41 @@ def held_reach(scene: CollisionScene, q_full: np.ndarray, oMobj: np.ndarray) -> 
     """``R_i`` (7,) of the held object: its farthest vertex from the last arm joint, then the chain."""
     robot = scene.robot
     model = robot.model
-    data = model.createData()
+    last, n, chain, data = _arm_chain(robot)
     pin.forwardKinematics(model, data, q_full)
-    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
-    last = arm_ids[-1]
     V = scene.object_vertices_body @ oMobj[:3, :3].T + oMobj[:3, 3]
     r = float(np.linalg.norm(V - data.oMi[last].translation, axis=1).max())
-    out = np.zeros(len(arm_ids))
+    out = np.zeros(n)
     dist = r
+    for i, offset in chain:  # from the last arm joint back to the base
+        if i is not None:
+            out[i] = dist
+        dist += offset
+    return out
+
+
+# id(model) -> (model, (last arm joint, arm joints, [(arm index or None, joint offset (m))],
+# pin.Data))
+_ARM_CHAIN: dict[int, tuple] = {}
+
+
+def _arm_chain(robot):
+    """The last arm joint, the number of arm joints, the joints from the last back to the
+    base (each one's arm index, None for a joint not of the arm, and the length of its
+    placement's offset), and a pin.Data, once per model (forward kinematics overwrites what
+    the Data held)."""
+    model = robot.model
+    hit = _ARM_CHAIN.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(robot.arm_q_idx.tolist())]
+    last = arm_ids[-1]
+    chain = []
     k = last
     while k != 0:
-        if k in arm_ids:
-            out[arm_ids.index(k)] = dist
-        dist += float(np.linalg.norm(model.jointPlacements[k].translation))
+        chain.append((arm_ids.index(k) if k in arm_ids else None,
+                      float(np.linalg.norm(model.jointPlacements[k].translation))))
         k = model.parents[k]
+    out = (last, len(arm_ids), tuple(chain), model.createData())
+    _ARM_CHAIN[id(model)] = (model, out)
     return out

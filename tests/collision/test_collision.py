@@ -85,6 +85,39 @@ def test_pair_geometries_are_the_models_pairs(scene):
     assert scene.pair_geometries() is got  # read once
 
 
+def test_active_pairs_once_per_situation(scene):
+    for held in (False, True):
+        for ot in (False, True):
+            got = scene.active_pairs(held, ot)
+            assert np.array_equal(got, scene._active_pairs(held, ot))
+            assert scene.active_pairs(held, ot) is got and not got.flags.writeable
+    assert len(scene.active_pairs(True, True)) == len(scene.active_pairs(False, True)) - 9
+
+
+def test_held_reach_is_the_chain_walk(panda, scene):
+    """held_reach with its chain read once against the walk up the chain at every call."""
+    from regrasp_exec.collision.swept_reach import held_reach
+
+    model = panda.model
+    arm_ids = [j for j in range(1, model.njoints) if model.idx_qs[j] in set(panda.arm_q_idx.tolist())]
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q = panda.full_q(rng.uniform(panda.q_min, panda.q_max), 0.04)
+        oMo = pose(rng.uniform(-0.5, 0.5, 3), pin.exp3(rng.normal(size=3)))
+        data = model.createData()
+        pin.forwardKinematics(model, data, q)
+        V = scene.object_vertices_body @ oMo[:3, :3].T + oMo[:3, 3]
+        dist = float(np.linalg.norm(V - data.oMi[arm_ids[-1]].translation, axis=1).max())
+        want = np.zeros(len(arm_ids))
+        k = arm_ids[-1]
+        while k != 0:
+            if k in arm_ids:
+                want[arm_ids.index(k)] = dist
+            dist += float(np.linalg.norm(model.jointPlacements[k].translation))
+            k = model.parents[k]
+        assert held_reach(scene, q, oMo).tobytes() == want.tobytes()
+
+
 def test_home_pose_is_free(panda, panda_spec, scene):
     rep = check_path(scene, np.array(panda_spec.q_home), 0.08, FAR, held=False,
                      object_table_allowed=True, phase="transit")
