@@ -283,9 +283,14 @@ def check_path(
     # computed there (the swept bound kept it clear, see the module doc).
     known = scene.distance_rows.setdefault((bool(held), ot_active), {}) if reuse else {}
 
+    last_object = [b"", None]  # the object's last pose (its bytes) and its pin.SE3
+
     def place(qf: np.ndarray, oMo: np.ndarray) -> None:
         pin.updateGeometryPlacements(model, data, gm, gd, qf)
-        gd.oMg[oid] = pin.SE3(oMo)
+        key = oMo.tobytes()
+        if key != last_object[0]:  # (an object at rest: one pin.SE3 for the whole check)
+            last_object[0], last_object[1] = key, pin.SE3(oMo)
+        gd.oMg[oid] = last_object[1]
 
     def ot_distance(oMo: np.ndarray) -> float:
         ot_res.clear()
@@ -366,6 +371,18 @@ def check_path(
         """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
         bad = (dv < req).nonzero()[0]  # (np.flatnonzero without its wrappers)
         return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
+
+    midposes: dict = {}  # the object's mid-poses computed, by the two poses (an object at
+    # rest has the same two poses at most of the intervals bisected)
+
+    def midpose(Ma: np.ndarray, Mb: np.ndarray) -> np.ndarray:
+        """The object's pose halfway between two poses (4x4; along the screw between them)."""
+        key = Ma.tobytes() + Mb.tobytes()
+        M = midposes.get(key)
+        if M is None:
+            M = midposes[key] = (pin.SE3(Ma) * pin.exp6(0.5 * pin.log6(
+                pin.SE3(Ma).actInv(pin.SE3(Mb))))).homogeneous
+        return M
 
     def swept(A: np.ndarray, OP: np.ndarray, OB: np.ndarray) -> np.ndarray:
         """The swept bound (n-1,P) of each pair between consecutive configurations."""
@@ -554,8 +571,7 @@ def check_path(
             if held:
                 obm = tcp_poses(robot, data, q0_full, qm) @ tcpMobj
             else:
-                obm = np.array([(pin.SE3(OB[k]) * pin.exp6(0.5 * pin.log6(
-                    pin.SE3(OB[k]).actInv(pin.SE3(OB[k + 1]))))).homogeneous for k in bad])
+                obm = np.array([midpose(OB[k], OB[k + 1]) for k in bad.tolist()])
             Dm = np.empty((len(bad), P))
             for n in range(len(bad)):
                 qf = q0_full.copy()

@@ -69,6 +69,8 @@ from ..kinematics.ik_step import (
 from ..kinematics.robots import Robot
 from ..kinematics.self_motion import DEFAULT_ESCAPE, EscapeSettings, self_motion_escape
 
+_MIN, _MAX = np.minimum.reduce, np.maximum.reduce  # ndarray.min() / max() without the wrappers
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["CarrySettings", "plan_carry"]
@@ -183,11 +185,13 @@ class _Layers:
         self.attempts = [0] * len(self.idx)  # failed solves toward each layer
         self._jacobians: dict = {}  # (layer, q bytes) -> J at q, from a continuation
         self.start = robot.q_min * 0.0  # set by build: the first seed
+        self._q_min, self._q_max = robot.q_min, robot.q_max
 
     # -- single solves -------------------------------------------------------
     def _penalty(self, q: np.ndarray, sigma: float) -> float:
         cs = self.cs
-        margin = float(np.min(joint_margins(self.robot, q)))
+        # float(np.min(joint_margins(robot, q))), the same number without numpy's wrappers
+        margin = float(_MIN(np.minimum(q - self._q_min, self._q_max - q)))
         pm = max(0.0, cs.margin_good - margin) / cs.margin_good
         ps = max(0.0, cs.sigma_good - sigma) / cs.sigma_good
         return cs.w_margin * pm * pm + cs.w_sigma * ps * ps
@@ -205,15 +209,17 @@ class _Layers:
         mostly in two or three steps, and at that size a numpy batch (ik_batch) costs more
         than it saves (measured: 2.7-2.8 s against 2.4-2.5 s of CPU over five random tasks).
         """
-        kin, oMt = self.kin, self.targets[lay]
+        kin, oMt, ik = self.kin, self.targets[lay], self.ik
+        evaluate, step, null_gradient, gain = kin.evaluate, kin.step, kin.null_gradient, ik.null_gain
+        inner_pos, inner_rot = ik.inner_pos_tol, ik.inner_rot_tol  # kin.within(.., inner=True)
         q = q0.copy()
-        err, J, pos, rot = kin.evaluate(q, oMt)
+        err, J, pos, rot = evaluate(q, oMt)
         blocked, sigma = None, 1.0
         for _ in range(self.cs.continuation_iters):
-            if kin.within(pos, rot, inner=True):
+            if pos <= inner_pos and rot <= inner_rot:
                 break
-            q, blocked, sigma = kin.step(q, err, J, kin.null_gradient(q, self.ik.null_gain))
-            err, J, pos, rot = kin.evaluate(q, oMt)
+            q, blocked, sigma = step(q, err, J, null_gradient(q, gain))
+            err, J, pos, rot = evaluate(q, oMt)
         self.solves += 1
         if kin.within(pos, rot):
             # the Jacobian at q, as _sigma would evaluate it again (the same kinematics,
@@ -428,11 +434,15 @@ class _Layers:
 def _track_between(layers: _Layers, chosen: list[int], ik: IKSettings, cs: CarrySettings):
     """Dense tracking along the chosen branch; returns (q (T,7), pos (T,), rot (T,), bad edge)."""
     kin, path, idx = layers.kin, layers.path, layers.idx
+    evaluate, step, within = kin.evaluate, kin.step, kin.within
+    inner_pos, inner_rot = ik.inner_pos_tol, ik.inner_rot_tol  # within(.., inner=True)
+    lo, hi = kin.lo, kin.hi
+    z_cap = ik.max_null_step * 5
     T = len(path)
     q_out = np.empty((T, 7))
     pos_e, rot_e = np.zeros(T), np.zeros(T)
     q = layers.nodes[0][chosen[0]].q.copy()
-    err, J, pos, rot = kin.evaluate(q, as_se3(path[0]))
+    err, J, pos, rot = evaluate(q, as_se3(path[0]))
     q_out[0], pos_e[0], rot_e[0] = q, pos, rot
     for lay in range(len(idx) - 1):
         qa, qb = layers.nodes[lay][chosen[lay]].q, layers.nodes[lay + 1][chosen[lay + 1]].q
@@ -442,21 +452,21 @@ def _track_between(layers: _Layers, chosen: list[int], ik: IKSettings, cs: Carry
             ref = qa + (i - i0) / (i1 - i0) * (qb - qa)
             q_prev = q
             q = q + (qb - qa) / (i1 - i0)  # predictor along the branch
-            q = np.minimum(np.maximum(q, kin.lo), kin.hi)
-            err, J, pos, rot = kin.evaluate(q, oMt)
+            q = np.minimum(np.maximum(q, lo), hi)
+            err, J, pos, rot = evaluate(q, oMt)
             for _ in range(ik.track_iters):
-                if kin.within(pos, rot, inner=True):
+                if pos <= inner_pos and rot <= inner_rot:
                     break
                 z = cs.pull_gain * (ref - q)
-                big = np.abs(z).max()
-                if big > ik.max_null_step * 5:
-                    z *= ik.max_null_step * 5 / big
-                q, blocked, sigma = kin.step(q, err, J, z)
-                err, J, pos, rot = kin.evaluate(q, oMt)
-            if not kin.within(pos, rot) or np.abs(q - q_prev).max() > ik.max_jump:
+                big = _MAX(np.abs(z))
+                if big > z_cap:
+                    z *= z_cap / big
+                q, blocked, sigma = step(q, err, J, z)
+                err, J, pos, rot = evaluate(q, oMt)
+            if not within(pos, rot) or _MAX(np.abs(q - q_prev)) > ik.max_jump:
                 return q_out[:i], pos_e[:i], rot_e[:i], (lay, i)
             q_out[i], pos_e[i], rot_e[i] = q, pos, rot
-        if np.abs(q - qb).max() > cs.node_tolerance:
+        if _MAX(np.abs(q - qb)) > cs.node_tolerance:
             # the tracking slid onto another branch: this edge is not followed as chosen
             return q_out[:i1], pos_e[:i1], rot_e[:i1], (lay, i1)
     return q_out, pos_e, rot_e, None
