@@ -139,10 +139,12 @@ def _solve_one(
         for i in range(1, n_sub):
             oMi = oMc * pin.exp6(pin.Motion(err * (i / n_sub)))
             e_i, J_i, _, _ = kin.evaluate(q, oMi)
-            for _ in range(2):
-                q, blocked, sigma = kin.step(q, e_i, J_i, kin.null_gradient(q, s.null_gain))
-                e_i, J_i, _, _ = kin.evaluate(q, oMi)
-                it += 1
+            q, blocked, sigma = kin.step(q, e_i, J_i, kin.null_gradient(q, s.null_gain))
+            e_i, J_i, _, _ = kin.evaluate(q, oMi)
+            # the second correction toward this pose (its error at the new q is not needed:
+            # the next pose's, or the target's, is evaluated there)
+            q, blocked, sigma = kin.step(q, e_i, J_i, kin.null_gradient(q, s.null_gain))
+            it += 2
         err, J, pos, rot = kin.evaluate(q, oMt)
     best_cost = np.inf
     since = 0

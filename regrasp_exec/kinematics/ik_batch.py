@@ -337,10 +337,12 @@ def solve_batch(bk: BatchKinematics, q0: np.ndarray, R_t: np.ndarray, p_t: np.nd
             R_i = R_c[k] @ dR
             p_i = p_c[k] + np.einsum("bij,bj->bi", R_c[k], dp)
             e_i, J_i, _, _ = bk.evaluate(st.q[a], R_i, p_i)
-            for _ in range(2):
-                qa = st.step(bk, a, bk.null_gradient(st.q[a], s.null_gain), e_i, J_i)
-                e_i, J_i, _, _ = bk.evaluate(qa, R_i, p_i)
-                it[a] += 1
+            qa = st.step(bk, a, bk.null_gradient(st.q[a], s.null_gain), e_i, J_i)
+            e_i, J_i, _, _ = bk.evaluate(qa, R_i, p_i)
+            # the second correction toward this pose (its error at the new q is not needed:
+            # the next pose's, or the target's, is evaluated there)
+            st.step(bk, a, bk.null_gradient(st.q[a], s.null_gain), e_i, J_i)
+            it[a] += 2
         st.evaluate(bk, sub, R_t[sub], p_t[sub])
     # Gauss-Newton until the inner tolerance, the iteration budget or a stall
     best = np.full(B, np.inf)
