@@ -284,10 +284,11 @@ def chain_fk(chain: ArmChain, q: np.ndarray):
         i, j = (a + 1) % 3, (a + 2) % 3
         origins[:, k] = p
         axes[:, k] = R[:, :, a]
-        ci, cj = R[:, :, i].copy(), R[:, :, j].copy()
+        ci, cj = R[:, :, i], R[:, :, j]  # (views: both new columns are made before either is written)
         ck, sk = c[:, k, None], s[:, k, None]
-        R[:, :, i] = ck * ci + sk * cj
+        new_i = ck * ci + sk * cj
         R[:, :, j] = ck * cj - sk * ci
+        R[:, :, i] = new_i
     p = p + (R.reshape(-1, 3) @ chain.tcp[:3, 3]).reshape(B, 3)
     R = (R.reshape(-1, 3) @ chain.tcp[:3, :3]).reshape(B, 3, 3)
     return R, p, origins, axes

@@ -43,6 +43,19 @@ except (ImportError, AttributeError):  # another numpy: the public functions
     def _solve1(A, b):
         return np.linalg.solve(A, b[..., None])[..., 0]
 
+_MAX = np.maximum.reduce
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    """``np.eye(n)``, made once (read-only)."""
+    got = _EYES.get(n)
+    if got is None:
+        got = _EYES[n] = np.eye(n)
+        got.flags.writeable = False
+    return got
+
+
 #: Levi-Civita symbol: ``einsum("ijk,...j,...k->...i", _EPS, a, b)`` is ``a x b``.
 _EPS = np.zeros((3, 3, 3))
 _EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
@@ -202,10 +215,10 @@ class BatchKinematics:
         smin = np.sqrt(np.maximum(_eigvalsh(A)[:, 0], 0.0))
         lam2 = np.where(smin < s.sigma_damp,
                         (1.0 - (smin / s.sigma_damp) ** 2) * s.lambda_max ** 2, 0.0)
-        A += lam2[:, None, None] * np.eye(A.shape[1])
+        A += lam2[:, None, None] * _eye(A.shape[1])
         r = e - (J @ z[:, :, None])[:, :, 0]
         dq = (_solve1(A, r)[:, None, :] @ J)[:, 0, :] + z
-        big = np.abs(dq).max(axis=1)
+        big = _MAX(np.abs(dq), axis=1)  # (np.abs(dq).max(axis=1) without its wrapper)
         dq *= np.minimum(1.0, s.max_step / np.maximum(big, 1e-300))[:, None]
         return dq, smin
 

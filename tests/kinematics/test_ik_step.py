@@ -118,3 +118,34 @@ def test_step_with_saturation_matches_the_textbook_dls(kin, monkeypatch):
             n_sat += 1
             assert same(blocked, br)
     assert n_sat > 30
+
+
+def test_chain_fk_is_the_textbook_chain_to_the_bit(panda):
+    """axis_ik.chain_fk against the product of the joints' transforms written out (the
+    columns rotated from copies), on random batches."""
+    from regrasp_exec.kinematics.axis_ik import arm_chain, chain_fk
+
+    chain = arm_chain(panda)
+    rng = np.random.default_rng(5)
+    for B in (1, 3, 40):
+        q = rng.uniform(chain.q_min, chain.q_max, size=(B, 7))
+        R = np.broadcast_to(np.eye(3), (B, 3, 3)).copy()
+        p = np.zeros((B, 3))
+        origins, axes = np.empty((B, 7, 3)), np.empty((B, 7, 3))
+        c, s = np.cos(q), np.sin(q)
+        for k in range(7):
+            M = chain.placements[k]
+            p = p + (R.reshape(-1, 3) @ M[:3, 3]).reshape(B, 3)
+            R = (R.reshape(-1, 3) @ M[:3, :3]).reshape(B, 3, 3)
+            a = int(chain.axes[k])
+            i, j = (a + 1) % 3, (a + 2) % 3
+            origins[:, k], axes[:, k] = p, R[:, :, a]
+            ci, cj = R[:, :, i].copy(), R[:, :, j].copy()
+            R[:, :, i] = c[:, k, None] * ci + s[:, k, None] * cj
+            R[:, :, j] = c[:, k, None] * cj - s[:, k, None] * ci
+        p = p + (R.reshape(-1, 3) @ chain.tcp[:3, 3]).reshape(B, 3)
+        R = (R.reshape(-1, 3) @ chain.tcp[:3, :3]).reshape(B, 3, 3)
+        got = chain_fk(chain, q)
+        for x, y in zip(got, (R, p, origins, axes)):
+            assert same(x, y)
+        assert np.allclose(got[1][0], panda.tcp_pose(q[0])[:3, 3], atol=1e-12)
