@@ -220,8 +220,8 @@ def check_path(
     ot_active = not object_table_allowed
     active = scene.active_pairs(held, True)
     gd.deactivateAllCollisionPairs()
-    for k in active:
-        gd.activateCollisionPair(int(k))
+    for k in active.tolist():
+        gd.activateCollisionPair(k)
     oid, tid = scene.object_id, scene.table_id
     results = gd.distanceResults
     table_geom = gm.geometryObjects[tid].geometry
@@ -232,10 +232,10 @@ def check_path(
 
     # The pairs checked, their requirement (margin, 0 for the object, -tolerance for the
     # object on the table), plus what the deviation may add through the swept bound.
-    pairs = [int(j) for j in active] + ([ot] if ot_active else [])
+    pairs = active.tolist() + ([ot] if ot_active else [])
     P = len(pairs)
-    first_g = np.array([gm.collisionPairs[j].first for j in pairs], dtype=int)
-    second_g = np.array([gm.collisionPairs[j].second for j in pairs], dtype=int)
+    pair_g = scene.pair_geometries()[pairs]
+    first_g, second_g = pair_g[:, 0].copy(), pair_g[:, 1].copy()
     obj_pair = (first_g == oid) | (second_g == oid)
     req = np.where(obj_pair, 0.0, margin)
     if ot_active:
@@ -273,19 +273,24 @@ def check_path(
     n_act = len(active)
     act_idx = np.asarray(pairs[:n_act], dtype=int)
     act_list = act_idx.tolist()
-    n_results = len(results)
     result_list = list(results)  # the results' own objects (reading the vector is 5x dearer)
     q0_full = pin.neutral(model)
-    rho = float(np.linalg.norm(scene.object_vertices_body, axis=1).max())
+    max_opening = robot.spec.gripper.max_opening
+    rho = scene.object_radius()
 
     # The distances of a configuration computed before (by this check or an earlier one of
     # the scene with the same pairs) are taken as they are; a row holds nan for a pair not
     # computed there (the swept bound kept it clear, see the module doc).
     known = scene.distance_rows.setdefault((bool(held), ot_active), {}) if reuse else {}
 
+    last_object = [b"", None]  # the object's last pose (its bytes) and its pin.SE3
+
     def place(qf: np.ndarray, oMo: np.ndarray) -> None:
         pin.updateGeometryPlacements(model, data, gm, gd, qf)
-        gd.oMg[oid] = pin.SE3(oMo)
+        key = oMo.tobytes()
+        if key != last_object[0]:  # (an object at rest: one pin.SE3 for the whole check)
+            last_object[0], last_object[1] = key, pin.SE3(oMo)
+        gd.oMg[oid] = last_object[1]
 
     def ot_distance(oMo: np.ndarray) -> float:
         ot_res.clear()
@@ -295,6 +300,7 @@ def check_path(
     n_computed = [0]
 
     on = np.ones(n_act, dtype=bool)  # the pairs gd has active (every one at first)
+    all_on = [True]  # on.all()
     pair_results = [result_list[k] for k in act_list]
 
     def activate(mask: np.ndarray) -> None:
@@ -305,16 +311,17 @@ def check_path(
             else:
                 gd.deactivateCollisionPair(act_list[p])
         on[:] = mask
+        all_on[0] = bool(on.all())
 
     def _distances(qf: np.ndarray, oMo: np.ndarray) -> np.ndarray:
         n_computed[0] += P
-        if not on.all():
+        if not all_on[0]:
             activate(np.ones(n_act, dtype=bool))
         place(qf, oMo)
         pin.computeDistances(gm, gd)
         out = np.empty(P)
-        # every result read in one pass (faster than one index each), the active ones kept
-        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, result_list), float, n_results)[act_idx]
+        # the active pairs' results in one pass
+        out[:n_act] = np.fromiter(map(_MIN_DISTANCE, pair_results), float, n_act)
         if ot_active:
             out[-1] = ot_distance(oMo)
         return out
@@ -362,8 +369,20 @@ def check_path(
 
     def violation(dv: np.ndarray, req: np.ndarray) -> int | None:
         """The pair (index in ``pairs``) that breaks its requirement ``req`` most deeply, or None."""
-        bad = np.flatnonzero(dv < req)
+        bad = (dv < req).nonzero()[0]  # (np.flatnonzero without its wrappers)
         return None if len(bad) == 0 else int(bad[np.argmin(dv[bad])])
+
+    midposes: dict = {}  # the object's mid-poses computed, by the two poses (an object at
+    # rest has the same two poses at most of the intervals bisected)
+
+    def midpose(Ma: np.ndarray, Mb: np.ndarray) -> np.ndarray:
+        """The object's pose halfway between two poses (4x4; along the screw between them)."""
+        key = Ma.tobytes() + Mb.tobytes()
+        M = midposes.get(key)
+        if M is None:
+            M = midposes[key] = (pin.SE3(Ma) * pin.exp6(0.5 * pin.log6(
+                pin.SE3(Ma).actInv(pin.SE3(Mb))))).homogeneous
+        return M
 
     def swept(A: np.ndarray, OP: np.ndarray, OB: np.ndarray) -> np.ndarray:
         """The swept bound (n-1,P) of each pair between consecutive configurations."""
@@ -385,7 +404,8 @@ def check_path(
     # computed at every configuration.
     costly = [g for g in scene.obstacle_ids
               if isinstance(gm.geometryObjects[g].geometry, _TREES)]
-    may_leave = np.isin(first_g, costly) | np.isin(second_g, costly)
+    may_leave = ((np.isin(first_g, costly) | np.isin(second_g, costly)) if costly
+                 else np.zeros(P, dtype=bool))
     may_leave[n_act:] = False
     skip = bool(skip and may_leave.any())
     MD = np.empty((N, P))
@@ -551,13 +571,13 @@ def check_path(
             if held:
                 obm = tcp_poses(robot, data, q0_full, qm) @ tcpMobj
             else:
-                obm = np.array([(pin.SE3(OB[k]) * pin.exp6(0.5 * pin.log6(
-                    pin.SE3(OB[k]).actInv(pin.SE3(OB[k + 1]))))).homogeneous for k in bad])
+                obm = np.array([midpose(OB[k], OB[k + 1]) for k in bad.tolist()])
             Dm = np.empty((len(bad), P))
             for n in range(len(bad)):
                 qf = q0_full.copy()
                 qf[robot.arm_q_idx] = qm[n]
-                qf[robot.finger_q_idx] = 0.5 * np.clip(om[n], 0.0, robot.spec.gripper.max_opening)
+                # (np.clip of one number, without its dispatch: the same number)
+                qf[robot.finger_q_idx] = 0.5 * min(max(om[n], 0.0), max_opening)
                 Dm[n] = distances(qf, obm[n])
                 CQ.append(qf)
                 CO.append(obm[n])
