@@ -230,7 +230,8 @@ def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torq
                else time_optimal(path, v, a, j, dt, torque=torque))
         if law.torque_ratio is not None:
             t_ratio = max(t_ratio, law.torque_ratio)
-        q, d1, d2, d3 = path.evaluate(law.s)
+        q, d1, d2, d3 = path.evaluate(law.s) if law.geometry is None else law.geometry
+        q = q.copy()  # (the law's own)
         sd, sdd, sddd = law.sd[:, None], law.sdd[:, None], law.sddd[:, None]
         qd = d1 * sd
         qdd = d2 * sd**2 + d1 * sdd

@@ -38,6 +38,7 @@ the chord length (C2: continuous acceleration wherever the robot moves).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -109,16 +110,25 @@ class CubicPath:
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``q, q', q'', q'''`` at arc lengths ``s`` (T,) -> (T,n) each (clipped to the path)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        k = np.clip(np.searchsorted(self.S, s, side="right") - 1, 0, len(self.S) - 2)
-        h = (self.S[k + 1] - self.S[k])[:, None]
+        k = np.searchsorted(self.S, s, side="right") - 1
+        np.clip(k, 0, len(self.S) - 2, out=k)
+        B, D3, M0, H0 = self._pieces
         t = (s - self.S[k])[:, None]
-        m0, m1 = self.M2[k], self.M2[k + 1]
-        b = (self.P[k + 1] - self.P[k]) / h - h * (2.0 * m0 + m1) / 6.0
-        d3 = (m1 - m0) / h
-        q = self.P[k] + t * (b + t * (0.5 * m0 + t * d3 / 6.0))
+        b, d3, m0 = B[k], D3[k], M0[k]
+        q = self.P[k] + t * (b + t * (H0[k] + t * d3 / 6.0))
         d1 = b + t * (m0 + 0.5 * t * d3)
         d2 = m0 + t * d3
         return q, d1, d2, d3
+
+    @functools.cached_property
+    def _pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per knot interval (M-1,n): the slope ``b`` and the third derivative ``d3`` of its
+        cubic at its start, ``q''`` there and half of it: what :meth:`evaluate` takes of the
+        interval of each ``s``, computed once (each number as it would be for one ``s``)."""
+        h = (self.S[1:] - self.S[:-1])[:, None]
+        m0, m1 = self.M2[:-1], self.M2[1:]
+        b = (self.P[1:] - self.P[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
+        return b, (m1 - m0) / h, m0, 0.5 * m0
 
     def chord_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint (n,) of the spline from the chords between its knots."""
@@ -409,6 +419,8 @@ class TimeLaw:
         iterations: Rounds of step 3 that lowered the velocity bound.
         torque_ratio: With a torque bound, the peak |tau| / tau_max over the samples and
             joints (the feed-forward torque, interpolated from the grid's coefficients).
+        geometry: The path at ``s``, ``path.evaluate(s)`` (``q, q', q'', q'''`` (K,n)
+            each), kept from the last check of the limits; None when that was not at ``s``.
     """
 
     t: np.ndarray
@@ -420,25 +432,44 @@ class TimeLaw:
     scale: float
     iterations: int
     torque_ratio: float | None = None
+    geometry: tuple | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """What one check of the limits (:func:`_joint_ratios`) computed at its times.
+
+    Attributes:
+        state: ``s, sd, sdd, sddd`` of the profile (T,) each.
+        geometry: ``path.evaluate(s)``: ``q, q', q'', q'''`` (T,n) each.
+        torque: ``A, B, C, L`` interpolated at ``s`` (:meth:`_TorqueGrid.at`), or None.
+    """
+
+    state: tuple
+    geometry: tuple
+    torque: tuple | None
 
 
 def _joint_ratios(path, prof: Profile, t, v, a, j, tq=None):
     """Per time sample: the largest velocity, acceleration and jerk ratios over the joints,
-    and (``tq``, :func:`_torque_grid`) the torque's: the factor ``r`` such that slowing the
+    and (``tq``, a :class:`_TorqueGrid`) the torque's: the factor ``r`` such that slowing the
     motion down by ``lambda`` (``tau = lambda^2 (A sdd + B sd^2) + C``) keeps the bound when
-    ``lambda^2 r <= 1``."""
+    ``lambda^2 r <= 1``; and the :class:`_Samples` they were computed from."""
     s, sd, sdd, sddd = prof.state(t)
-    _, d1, d2, d3 = path.evaluate(s)
+    geometry = path.evaluate(s)
+    _, d1, d2, d3 = geometry
     sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
     rv = np.abs(d1 * sd_) / v
     ra = np.abs(d2 * sd_**2 + d1 * sdd_) / a
     rj = np.abs(d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_) / j
-    rt = None
+    rt = at_s = None
     if tq is not None:
-        D, C, tmax = _torque_parts(tq, s, sd, sdd)
-        hi, lo = _torque_room(C, tmax, tq[5])
+        at_s = tq.at(s)
+        D, C, tmax = _TorqueGrid.parts(at_s, sd, sdd)
+        hi, lo = _torque_room(C, tmax, tq.floor)
         rt = np.where(D > 0, D / hi, -D / lo).max(axis=1)
-    return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt
+    return (s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt,
+            _Samples((s, sd, sdd, sddd), geometry, at_s))
 
 
 def _torque_room(C, tmax, floor):
@@ -447,24 +478,45 @@ def _torque_room(C, tmax, floor):
     return np.maximum(tmax - C, floor), np.maximum(tmax + C, floor)
 
 
-def _torque_grid(torque, path, sg):
-    """``(sg, A, B, C, L, floor)`` of a :class:`.torque.TorqueBound` on the grid ``sg``."""
-    q, d1, d2, _ = path.evaluate(sg)
-    A, B, C, L = torque.coefficients(q, d1, d2)
-    return sg, A, B, C, L, np.asarray(torque.floor, dtype=float)
+class _TorqueGrid:
+    """A :class:`.torque.TorqueBound`'s coefficients ``A, B, C, L`` (N+1,m) each on the grid
+    ``sg`` (N+1,), and their linear interpolation between its points.
 
+    Attributes:
+        sg: The grid.
+        rows: ``(A, B, C, L, floor)``, the ``torque`` argument of :func:`topp_grid`.
+        floor: (m,) the room each row keeps for the dynamic torque.
+    """
 
-def _torque_parts(tq, s, sd, sdd):
-    """Dynamic torque, static torque and bound (T,m) each at path points ``s`` (interpolated
-    linearly from the grid)."""
-    sg, A, B, C, L, _ = tq
-    i = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(sg) - 2)
-    f = ((s - sg[i]) / np.maximum(sg[i + 1] - sg[i], 1e-300))[:, None]
+    def __init__(self, torque, path, sg):
+        q, d1, d2, _ = path.evaluate(sg)
+        A, B, C, L = torque.coefficients(q, d1, d2)
+        self.sg = sg
+        self.floor = np.asarray(torque.floor, dtype=float)
+        self.rows = (A, B, C, L, self.floor)
+        # per grid interval, the four side by side: the value at its start, the change over
+        # it, and its length (at least 1e-300)
+        X = np.concatenate([A, B, C, L], axis=1)
+        self._X0, self._dX = X[:-1], X[1:] - X[:-1]
+        self._ds = np.maximum(sg[1:] - sg[:-1], 1e-300)
+        self._m = A.shape[1]
 
-    def at(X):
-        return X[i] + f * (X[i + 1] - X[i])
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``A, B, C, L`` (T,m) each at path points ``s`` (T,), interpolated linearly."""
+        sg = self.sg
+        i = np.searchsorted(sg, s, side="right") - 1
+        np.clip(i, 0, len(sg) - 2, out=i)
+        f = ((s - sg[i]) / self._ds[i])[:, None]
+        Y = self._X0[i] + f * self._dX[i]
+        m = self._m
+        return Y[:, :m], Y[:, m:2 * m], Y[:, 2 * m:3 * m], Y[:, 3 * m:]
 
-    return at(A) * sdd[:, None] + at(B) * (sd**2)[:, None], at(C), at(L)
+    @staticmethod
+    def parts(at_s, sd, sdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Dynamic torque, static torque and bound (T,m) each at path points whose
+        coefficients are ``at_s`` (:meth:`at`), at path speeds ``sd`` and ``sdd`` (T,)."""
+        A, B, C, L = at_s
+        return A * sdd[:, None] + B * (sd**2)[:, None], C, L
 
 
 def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
@@ -493,8 +545,8 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     N = len(sg) - 1
     _, d1, d2, d3 = path.evaluate(sg)
     ds = np.diff(sg)
-    tq = None if torque is None else _torque_grid(torque, path, sg)
-    rows = None if tq is None else tq[1:]
+    tq = None if torque is None else _TorqueGrid(torque, path, sg)
+    rows = None if tq is None else tq.rows
     xcap = None
     share = WINDOW_SHARE
     grid = _GridProblem(d1, d2, d3, ds, v, a, j, JERK_SHARE, rows)
@@ -506,7 +558,7 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         w = max(w, 2.0 * dt)
         prof = Profile.from_grid(sg, x, w)
         tf = np.linspace(0.0, prof.duration, int(math.ceil(prof.duration / (0.5 * dt))) + 1)
-        s, rv, ra, rj, rt = _joint_ratios(path, prof, tf, v, a, j, tq)
+        s, rv, ra, rj, rt, _ = _joint_ratios(path, prof, tf, v, a, j, tq)
         worst = np.maximum.reduce([rv, np.sqrt(ra), np.cbrt(rj)]
                                   + ([] if rt is None else [np.sqrt(np.maximum(rt, 0.0))]))
         over = worst > TARGET
@@ -524,23 +576,37 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         n = max(int(math.ceil(prof.duration / (lam * dt) - 1e-9)), 1)
         lam = prof.duration / (n * dt)
         t = np.arange(n + 1) * dt
-        _, sv, sa, sj, st = _joint_ratios(path, prof, t * lam, v, a, j, tq)
+        _, sv, sa, sj, st, checked = _joint_ratios(path, prof, t * lam, v, a, j, tq)
         peak = max(float(sv.max()) * lam, float(sa.max()) * lam**2, float(sj.max()) * lam**3,
                    0.0 if st is None else float(np.sqrt(max(float(st.max()), 0.0))) * lam)
         if peak <= TARGET:
             break
         lam *= (TARGET / peak) ** (1.0 / 3.0) * (1.0 - 1e-6)
-    s, sd, sdd, sddd = prof.state(t * lam)
+        checked = None  # the samples below are at other times than the check's
+    if checked is not None:  # the check's samples are the law's: taken, not computed again
+        (s, sd, sdd, sddd), geometry, at_s = checked.state, checked.geometry, checked.torque
+    else:
+        s, sd, sdd, sddd = prof.state(t * lam)
+        geometry = at_s = None
     s[-1], sd[-1], sdd[-1], sddd[-1] = L, 0.0, 0.0, 0.0
+    if geometry is not None:  # its last sample moved to the end of the path
+        for g, e in zip(geometry, path.evaluate(s[-1:])):
+            g[-1] = e[0]
     ratios = (max(float(rv.max()), float(sv.max())) * lam,
               max(float(ra.max()), float(sa.max())) * lam**2,
               max(float(rj.max()), float(sj.max())) * lam**3)
     t_ratio = None
     if tq is not None:
-        D, C, tmax = _torque_parts(tq, s, sd * lam, sdd * lam**2)
+        if at_s is None:
+            at_s = tq.at(s)
+        else:
+            for g, e in zip(at_s, tq.at(s[-1:])):
+                g[-1] = e[0]
+        D, C, tmax = _TorqueGrid.parts(at_s, sd * lam, sdd * lam**2)
         t_ratio = float((np.abs(D + C) / np.maximum(tmax, 1e-12)).max())  # the grip's too
     logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "
                  "lambda %.4f, %.3f s, peak %.3f, torque %s", L, N + 1, w * 1e3, rounds, lam,
                  n * dt, max(ratios), t_ratio)
     return TimeLaw(t=t, s=s, sd=sd * lam, sdd=sdd * lam**2, sddd=sddd * lam**3,
-                   ratios=ratios, scale=lam, iterations=rounds, torque_ratio=t_ratio)
+                   ratios=ratios, scale=lam, iterations=rounds, torque_ratio=t_ratio,
+                   geometry=geometry)

@@ -1,0 +1,98 @@
+"""What timing/topp.py computes once and reuses gives the numbers of the formulas written
+out, bit for bit: the spline's per-interval coefficients, the torque coefficients'
+interpolation, and the path at the law's samples kept from the last check."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from regrasp_exec.timing.path_geometry import PathGeometry
+from regrasp_exec.timing.topp import CubicPath, _TorqueGrid, time_optimal
+
+
+def _spline(seed: int, M: int = 7) -> CubicPath:
+    rng = np.random.default_rng(seed)
+    return CubicPath.through(np.cumsum(rng.normal(0.0, 0.4, (M, 7)), axis=0))
+
+
+def _evaluate_written_out(path: CubicPath, s):
+    """The natural cubic spline at ``s``, every coefficient from the knots of its interval."""
+    S, P, M2 = path.S, path.P, path.M2
+    s = np.clip(np.asarray(s, dtype=float), 0.0, path.length)
+    k = np.clip(np.searchsorted(S, s, side="right") - 1, 0, len(S) - 2)
+    h = (S[k + 1] - S[k])[:, None]
+    t = (s - S[k])[:, None]
+    m0, m1 = M2[k], M2[k + 1]
+    b = (P[k + 1] - P[k]) / h - h * (2.0 * m0 + m1) / 6.0
+    d3 = (m1 - m0) / h
+    q = P[k] + t * (b + t * (0.5 * m0 + t * d3 / 6.0))
+    d1 = b + t * (m0 + 0.5 * t * d3)
+    d2 = m0 + t * d3
+    return q, d1, d2, d3
+
+
+def test_the_spline_evaluates_as_its_formula_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for seed in range(4):
+        path = _spline(seed, M=3 + 4 * seed)
+        # inside, at the knots, outside (clipped), and both ends
+        s = np.concatenate([rng.uniform(-0.1, path.length + 0.1, 500), path.S,
+                            [0.0, path.length]])
+        for got, want in zip(path.evaluate(s), _evaluate_written_out(path, s)):
+            assert got.shape == want.shape
+            assert np.array_equal(got, want)
+        # a row evaluated alone is the row of the batch (the law's last sample is)
+        one = path.evaluate(s[7:8])
+        assert all(np.array_equal(a[0], b[7]) for a, b in zip(one, path.evaluate(s)))
+
+
+class _Linear:
+    """A stand-in torque bound: coefficients that are fixed functions of the path."""
+
+    floor = np.full(3, 0.5)
+
+    def coefficients(self, q, d1, d2):
+        A = q[:, :3] * 2.0 + d1[:, 3:6]
+        B = d2[:, :3] - q[:, 4:7]
+        C = np.sin(q[:, :3])
+        return A, B, C, np.full_like(A, 40.0)
+
+
+def test_the_torque_coefficients_interpolate_as_their_formula_bit_for_bit():
+    rng = np.random.default_rng(8)
+    path = _spline(11)
+    sg = np.unique(np.concatenate([np.linspace(0.0, path.length, 37), rng.uniform(
+        0.0, path.length, 20)]))
+    tg = _TorqueGrid(_Linear(), path, sg)
+    A, B, C, L, floor = tg.rows
+    s = np.concatenate([rng.uniform(0.0, path.length, 400), sg])
+    sd, sdd = rng.uniform(0.0, 2.0, len(s)), rng.normal(0.0, 3.0, len(s))
+    i = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(sg) - 2)
+    f = ((s - sg[i]) / np.maximum(sg[i + 1] - sg[i], 1e-300))[:, None]
+
+    def at(X):
+        return X[i] + f * (X[i + 1] - X[i])
+
+    got = tg.at(s)
+    for g, X in zip(got, (A, B, C, L)):
+        assert np.array_equal(g, at(X))
+    D, Cs, Ls = _TorqueGrid.parts(got, sd, sdd)
+    assert np.array_equal(D, at(A) * sdd[:, None] + at(B) * (sd**2)[:, None])
+    assert np.array_equal(Cs, at(C)) and np.array_equal(Ls, at(L))
+    assert np.array_equal(floor, _Linear.floor)
+
+
+def test_the_law_keeps_the_path_at_its_samples_bit_for_bit():
+    v, a, j = np.full(7, 2.0), np.full(7, 10.0), np.full(7, 5000.0)
+    blended = PathGeometry.build(np.cumsum(np.random.default_rng(2).normal(0, 0.3, (5, 7)),
+                                           axis=0), 0.05)
+    kept = 0
+    for path in (_spline(1), _spline(5, M=12), blended):
+        law = time_optimal(path, v, a, j)
+        assert law.s[-1] == path.length
+        if law.geometry is None:
+            continue
+        kept += 1
+        for got, want in zip(law.geometry, path.evaluate(law.s)):
+            assert np.array_equal(got, want)
+    assert kept >= 2
