@@ -118,22 +118,28 @@ class TorqueBound:
     mass: float = 0.0
     table: tuple | None = None
 
+    def _full(self, q, *arm):
+        """Full configurations (T,nq) for arm configurations ``q`` (T,n), and full velocity
+        vectors (T,nv) for each arm one of ``arm`` (T,n) (zero on the other joints)."""
+        qf = np.tile(self.q_full, (len(q), 1))
+        qf[:, self.arm_q_idx] = q
+        out = [qf]
+        for x in arm:
+            xf = np.zeros((len(q), self.model.nv))
+            xf[:, self.arm_v_idx] = x
+            out.append(xf)
+        return out
+
     def _rnea(self, q, v, a):
         import pinocchio as pin
 
         model, data = self.model, self.model.createData()
-        qf = np.tile(self.q_full, (len(q), 1))
-        qf[:, self.arm_q_idx] = q
-        nv = model.nv
-        vf = np.zeros(nv)
-        af = np.zeros(nv)
-        out = np.empty((len(q), len(self.out_v_idx)))
-        iv, io = self.arm_v_idx, self.out_v_idx
-        for k in range(len(q)):
-            vf[iv] = v[k]
-            af[iv] = a[k]
-            out[k] = pin.rnea(model, data, qf[k], vf, af)[io]
-        return out
+        qf, vf, af = self._full(q, v, a)
+        out = np.empty((len(q), model.nv))
+        rnea = pin.rnea
+        for k, (qk, vk, ak) in enumerate(zip(qf, vf, af)):
+            out[k] = rnea(model, data, qk, vk, ak)
+        return out[:, self.out_v_idx]
 
     def _rnea3(self, q, d1, d2):
         """``_rnea(q, 0, 0)``, ``_rnea(q, 0, d1)`` and ``_rnea(q, d1, d2)`` in one pass over
@@ -141,22 +147,17 @@ class TorqueBound:
         import pinocchio as pin
 
         model, data = self.model, self.model.createData()
-        qf = np.tile(self.q_full, (len(q), 1))
-        qf[:, self.arm_q_idx] = q
-        nv = model.nv
-        zero, a1, v2, a2 = np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv)
-        outs = [np.empty((len(q), len(self.out_v_idx))) for _ in range(3)]
-        iv, io = self.arm_v_idx, self.out_v_idx
+        qf, v1, a2 = self._full(q, d1, d2)
+        zero = np.zeros(model.nv)
+        out = np.empty((3, len(q), model.nv))
+        o0, o1, o2 = out
         rnea = pin.rnea
-        for k in range(len(q)):
-            qk = qf[k]
-            a1[iv] = d1[k]
-            v2[iv] = d1[k]
-            a2[iv] = d2[k]
-            outs[0][k] = rnea(model, data, qk, zero, zero)[io]
-            outs[1][k] = rnea(model, data, qk, zero, a1)[io]
-            outs[2][k] = rnea(model, data, qk, v2, a2)[io]
-        return outs
+        for k, (qk, vk, ak) in enumerate(zip(qf, v1, a2)):
+            o0[k] = rnea(model, data, qk, zero, zero)
+            o1[k] = rnea(model, data, qk, zero, vk)
+            o2[k] = rnea(model, data, qk, vk, ak)
+        io = self.out_v_idx
+        return [o[:, io] for o in out]
 
     def torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Arm joint torques (T,n) of the motion ``q, qd, qdd`` (T,n) each (then the grip's

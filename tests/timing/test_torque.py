@@ -144,3 +144,30 @@ def test_grip_bound_keeps_the_torque_about_the_closing_line(panda):
     assert np.abs(tau_b[3:-3]).max() <= GRIP_SHARE * cap * 1.03, (np.abs(tau_b).max(), cap)
     # half the torque: slower where it accelerates (at most sqrt(2) there), not elsewhere
     assert free.duration < bounded.duration < np.sqrt(2.0) * free.duration
+
+
+def test_the_batched_inverse_dynamics_are_pinocchios_per_sample_bit_for_bit(panda):
+    """TorqueBound's passes over the samples (the arm's joints written into full vectors
+    once, one RNEA a sample) give each sample's RNEA of its own vectors, bit for bit, with
+    and without a payload on the grip's joint."""
+    rng = np.random.default_rng(4)
+    q = rng.uniform(panda.q_min, panda.q_max, (40, 7))
+    d1, d2 = rng.normal(0, 1.0, (40, 7)), rng.normal(0, 3.0, (40, 7))
+    for bound in (torque_bound(panda), torque_bound(panda, Payload.box(
+            MASS, EXTENTS, objMtcp, grip_torsion=0.8))):
+        model = bound.model
+        data = model.createData()
+
+        def one(qk, vk, ak, bound=bound, model=model, data=data):
+            qf, vf, af = bound.q_full.copy(), np.zeros(model.nv), np.zeros(model.nv)
+            qf[bound.arm_q_idx], vf[bound.arm_v_idx], af[bound.arm_v_idx] = qk, vk, ak
+            return pin.rnea(model, data, qf, vf, af)[bound.out_v_idx]
+
+        z = np.zeros(7)
+        want = np.array([[one(q[k], z, z), one(q[k], z, d1[k]), one(q[k], d1[k], d2[k])]
+                         for k in range(len(q))])
+        got = bound._rnea3(q, d1, d2)
+        for i in range(3):
+            assert np.array_equal(got[i], want[:, i])
+        assert np.array_equal(bound.torques(q, d1, d2), want[:, 2])
+        assert bound.torques(q[:0], d1[:0], d2[:0]).shape == (0, len(bound.out_v_idx))
