@@ -56,6 +56,8 @@ WINDOW_SHARE = 1.0
 """Share of each joint's jerk limit that ``q' sddd`` may use when sizing the window."""
 TARGET = 0.995
 """Largest fraction of a limit the final time law uses (the rest absorbs rounding)."""
+LINES_CHUNK = 128
+"""Grid intervals per block of the pairwise bounds in :func:`_lines`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,10 +167,16 @@ def _lines(e, f, lo, hi):
         fs = np.where(np.abs(f) > 1e-12, f, 1.0)
         x0 = np.where(small & (f > 1e-12), hi / fs,
                       np.where(small & (f < -1e-12), lo / fs, np.inf)).min(axis=1)
-        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows
-        db = beta[:, :, None] - beta[:, None, :]
-        rhs = ahi[:, None, :] - alo[:, :, None]
-        xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
+        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows (LINES_CHUNK
+        # intervals at a time: the (chunk,m,m) arrays stay small)
+        xp = np.empty(len(e))
+        for i0 in range(0, len(e), LINES_CHUNK):
+            sl = slice(i0, i0 + LINES_CHUNK)
+            db = beta[sl, :, None] - beta[sl, None, :]
+            rhs = ahi[sl, None, :] - alo[sl, :, None]
+            q = np.full(db.shape, np.inf)
+            np.divide(rhs, db, out=q, where=db > 1e-12)
+            xp[sl] = q.min(axis=(1, 2))
     return alo, ahi, beta, np.minimum(x0, xp)
 
 
@@ -324,11 +332,15 @@ def _lower_rows(W: np.ndarray, P: np.ndarray, prune: bool, swap: bool = False) -
     if not prune or np.isnan(W).any() or np.isnan(P).any():
         A, B = (P, W) if swap else (W, P)
         return [list(zip(a, b)) for a, b in zip(A.tolist(), B.tolist())]
-    m = W.shape[1]
-    le = (W[:, :, None] <= W[:, None, :]) & (P[:, :, None] <= P[:, None, :])
-    lt = (W[:, :, None] < W[:, None, :]) | (P[:, :, None] < P[:, None, :])
-    lt |= np.arange(m)[:, None] < np.arange(m)[None, :]
-    gone = (le & lt).any(axis=1)
+    N, m = W.shape
+    # in the order of (W, P, index), a pair another bounds from below is one whose P is at
+    # least the least P before it (comparisons only: the pairs of the definition)
+    order = np.lexsort((np.broadcast_to(np.arange(m), W.shape), P, W), axis=-1)
+    Ps = np.take_along_axis(P, order, axis=1)
+    gone_sorted = np.zeros((N, m), dtype=bool)
+    gone_sorted[:, 1:] = np.minimum.accumulate(Ps, axis=1)[:, :-1] <= Ps[:, 1:]
+    gone = np.empty_like(gone_sorted)
+    np.put_along_axis(gone, order, gone_sorted, axis=1)
     inf = np.isposinf(P)
     gone |= inf & (~inf).any(axis=1, keepdims=True)
     keep = ~gone

@@ -61,3 +61,65 @@ def test_the_written_out_passes_give_the_generators_least_values_bit_for_bit(mon
             assert np.array_equal(f, s_) and f.max() > 0
         assert not np.array_equal(fast[0], fast[1])  # the cap matters
         assert np.array_equal(topp.topp_grid(d1, d2, d3, ds, v, a, j, xcap=caps[1]), fast[1])
+
+
+def _dominated_pairwise(W, P):
+    """The pairs another bounds from below, from their definition, every pair compared."""
+    m = W.shape[1]
+    le = (W[:, :, None] <= W[:, None, :]) & (P[:, :, None] <= P[:, None, :])
+    lt = (W[:, :, None] < W[:, None, :]) | (P[:, :, None] < P[:, None, :])
+    lt |= np.arange(m)[:, None] < np.arange(m)[None, :]
+    gone = (le & lt).any(axis=1)
+    inf = np.isposinf(P)
+    return gone | (inf & (~inf).any(axis=1, keepdims=True))
+
+
+def test_the_pruned_rows_are_those_of_the_pairwise_definition():
+    """_lower_rows finds the dominated pairs by one sort per row: the same pairs as
+    comparing every two, with ties (equal slopes, equal offsets, equal pairs, -0.0 and 0.0)
+    and infinities."""
+    rng = np.random.default_rng(12)
+    N, m = 500, 17
+    W = rng.choice([0.0, -0.0, 0.5, 1.0, 2.0, 3.7], size=(N, m))
+    P = rng.choice([-1.0, 0.0, -0.0, 0.25, 1.0, np.inf], size=(N, m))
+    W[::3] += rng.normal(0.0, 1.0, (len(W[::3]), m))  # rows without ties too
+    P[1::3] += rng.normal(0.0, 1.0, (len(P[1::3]), m))
+    P[7] = np.inf
+    kept = _lower_rows(W, P, prune=True)
+    keep = ~_dominated_pairwise(W, P)
+    want = [list(zip(W[i][keep[i]].tolist(), P[i][keep[i]].tolist())) for i in range(N)]
+    assert kept == want
+    assert N < keep.sum() < 0.5 * N * m  # rows with several pairs kept, many gone
+
+
+def _lines_pairwise(e, f, lo, hi):
+    """topp._lines's bound on x with every pair of rows in one (N,m,m) array."""
+    lo, hi = np.broadcast_to(lo, e.shape), np.broadcast_to(hi, e.shape)
+    small = np.abs(e) < 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        es = np.where(small, 1.0, e)
+        beta = np.where(small, 0.0, -f / es)
+        ahi = np.where(small, np.inf, np.where(e > 0, hi, lo) / es)
+        alo = np.where(small, -np.inf, np.where(e > 0, lo, hi) / es)
+        fs = np.where(np.abs(f) > 1e-12, f, 1.0)
+        x0 = np.where(small & (f > 1e-12), hi / fs,
+                      np.where(small & (f < -1e-12), lo / fs, np.inf)).min(axis=1)
+        db = beta[:, :, None] - beta[:, None, :]
+        rhs = ahi[:, None, :] - alo[:, :, None]
+        xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
+    return alo, ahi, beta, np.minimum(x0, xp)
+
+
+def test_the_lines_bound_in_blocks_is_the_pairwise_one_bit_for_bit():
+    from regrasp_exec.timing import topp
+
+    rng = np.random.default_rng(21)
+    N, m = 3 * topp.LINES_CHUNK + 17, 16
+    e = rng.normal(0.0, 1.0, (N, m)) * rng.choice([1.0, 1e-10, 0.0], size=(N, m), p=[.8, .1, .1])
+    f = rng.normal(0.0, 2.0, (N, m)) * rng.choice([1.0, 0.0], size=(N, m), p=[.9, .1])
+    lim = rng.uniform(1.0, 5.0, m)
+    got = topp._lines(e, f, -lim, lim)
+    want = _lines_pairwise(e, f, -lim, lim)
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    assert np.isfinite(got[3]).sum() > N // 2
