@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .memo import by_value
 from .phases import (
+    MEMO_SIZE,
     clearance_reports,
     coverage_label,
     fk_tcp,
@@ -80,6 +82,7 @@ def static_phase(robot, name, gi, group, q, w0, w1, oMobj, grip):
                       limit_fractions=(0.0, 0.0, 0.0), coverage="static", path_deviation=0.0)
 
 
+@by_value(MEMO_SIZE)
 def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
     """Sample indices where a TCP path's screw changes (the path is one screw between them).
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .memo import by_value
+
 __all__ = [
     "CLOSE_FROM_M",
     "OPEN_MARGIN_M",
@@ -38,6 +40,7 @@ __all__ = [
 NOT_COVERED = "deviation not covered"  # the label's tail when the spline is not covered
 OPEN_MARGIN_M = 0.02  # fingers open this much wider than the grasp width (when possible)
 CLOSE_FROM_M = 0.002  # the fingers close to this much wider than the grasp while approaching
+MEMO_SIZE = 24  # results of fk_tcp, path_error (and the phases' screw_breaks, fractions) kept
 
 
 def r_(x, nd: int = 6):
@@ -249,6 +252,7 @@ def limit_fraction_peaks(r, q, qd, qdd, qddd, dt: float = 0.001) -> tuple[float,
     return tuple(out)
 
 
+@by_value(MEMO_SIZE, owner=True)
 def fk_tcp(robot, q: np.ndarray) -> np.ndarray:
     """TCP poses (T,4,4) for arm configurations (T,7)."""
     import pinocchio as pin
@@ -269,6 +273,7 @@ PATH_ERROR_ROWS = 64  # TCP samples per chunk in :func:`path_error`
 PATH_ERROR_EPS = 1e-9  # m: a sphere's distance bounds widened by this (their rounding)
 
 
+@by_value(MEMO_SIZE)
 def path_error(tcp: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     """Largest distance (m, rad) of the TCP poses from the reference polyline of poses.
 

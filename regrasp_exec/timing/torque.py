@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .memo import by_value
+
 __all__ = ["TORQUE_SHARE", "Payload", "TorqueBound", "torque_bound"]
 
 TORQUE_SHARE = 0.9
@@ -194,6 +196,7 @@ class TorqueBound:
             oMtcp[k] = pin.updateFramePlacement(self.model, data, self.tcp_frame).homogeneous
         return table_torques(oMtcp, oMtcp @ tcpMobj, extents, self.mass, mu_t, table_z)
 
+    @by_value(24, owner=True)
     def fractions(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
                   ) -> tuple[float, float | None]:
         """The motion's peak |tau| / effort limit over its samples and arm joints, and its

@@ -80,4 +80,6 @@ def test_a_bound_that_prunes_the_nearest_segment_fails(monkeypatch):
     runs = phases._runs
     monkeypatch.setattr(phases, "_runs", lambda a, b: (lambda c, r, k: (c, 0.0 * r, k))(
         *runs(a, b)))
+    path_error.cache_clear()  # (the answer above is kept for the same samples)
     assert path_error(tcp, ref) != want
+    path_error.cache_clear()
