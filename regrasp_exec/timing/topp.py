@@ -114,23 +114,24 @@ class CubicPath:
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         k = np.searchsorted(self.S, s, side="right") - 1
         np.clip(k, 0, len(self.S) - 2, out=k)
-        B, D3, M0, H0 = self._pieces
-        t = (s - self.S[k])[:, None]
-        b, d3, m0 = B[k], D3[k], M0[k]
-        q = self.P[k] + t * (b + t * (H0[k] + t * d3 / 6.0))
+        # (np.take: the same numbers as indexing, gathered faster; each one contiguous)
+        p0, b, d3, m0, h0 = np.take(self._pieces, k, axis=1)
+        t = (s - np.take(self.S, k))[:, None]
+        q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
         d1 = b + t * (m0 + 0.5 * t * d3)
         d2 = m0 + t * d3
         return q, d1, d2, d3
 
     @functools.cached_property
-    def _pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per knot interval (M-1,n): the slope ``b`` and the third derivative ``d3`` of its
-        cubic at its start, ``q''`` there and half of it: what :meth:`evaluate` takes of the
-        interval of each ``s``, computed once (each number as it would be for one ``s``)."""
+    def _pieces(self) -> np.ndarray:
+        """Per knot interval (5,M-1,n): the sample at its start, the slope ``b`` and the
+        third derivative ``d3`` of its cubic there, ``q''`` there and half of it: what
+        :meth:`evaluate` takes of the interval of each ``s``, computed once (each number as
+        it would be for one ``s``)."""
         h = (self.S[1:] - self.S[:-1])[:, None]
         m0, m1 = self.M2[:-1], self.M2[1:]
         b = (self.P[1:] - self.P[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
-        return b, (m1 - m0) / h, m0, 0.5 * m0
+        return np.stack([self.P[:-1], b, (m1 - m0) / h, m0, 0.5 * m0])
 
     def chord_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint (n,) of the spline from the chords between its knots."""
@@ -388,17 +389,24 @@ class Profile:
         I0 = np.concatenate([[0.0], np.cumsum(inc)])
         return Profile(T=T, s0=np.asarray(s_grid, float) - s_grid[0], v0=sd, u=u, I0=I0, w=float(w))
 
+    @functools.cached_property
+    def _starts(self) -> np.ndarray:
+        """``T, s0, v0, I0`` at the start of each interval and its ``u`` (5,N)."""
+        N = len(self.u)
+        return np.stack([self.T[:N], self.s0[:N], self.v0[:N], self.I0[:N], self.u])
+
     def _raw(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
         """``s, sd, sdd, int s`` of the un-averaged profile at times ``t`` (rest outside)."""
         T, N = self.T, len(self.u)
         tc = np.clip(t, 0.0, T[-1])
-        i = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, N - 1)
-        tau = tc - T[i]
-        u = self.u[i]
-        s = self.s0[i] + tau * (self.v0[i] + 0.5 * u * tau)
-        sd = self.v0[i] + u * tau
+        i = np.searchsorted(T, tc, side="right") - 1
+        np.clip(i, 0, N - 1, out=i)
+        Ti, s0, v0, I0, u = np.take(self._starts, i, axis=1)
+        tau = tc - Ti
+        s = s0 + tau * (v0 + 0.5 * u * tau)
+        sd = v0 + u * tau
         sdd = u.copy()
-        integ = self.I0[i] + tau * (self.s0[i] + tau * (0.5 * self.v0[i] + u * tau / 6.0))
+        integ = I0 + tau * (s0 + tau * (0.5 * v0 + u * tau / 6.0))
         after = t > T[-1]
         before = t < 0.0
         integ = np.where(after, self.I0[-1] + self.length * (t - T[-1]), integ)
@@ -506,22 +514,20 @@ class _TorqueGrid:
         self.sg = sg
         self.floor = np.asarray(torque.floor, dtype=float)
         self.rows = (A, B, C, L, self.floor)
-        # per grid interval, the four side by side: the value at its start, the change over
-        # it, and its length (at least 1e-300)
-        X = np.concatenate([A, B, C, L], axis=1)
-        self._X0, self._dX = X[:-1], X[1:] - X[:-1]
+        # per grid interval (4,N,m), the four stacked: the value at its start, the change
+        # over it; and its length (at least 1e-300)
+        X = np.stack([A, B, C, L])
+        self._X0, self._dX = X[:, :-1], X[:, 1:] - X[:, :-1]
         self._ds = np.maximum(sg[1:] - sg[:-1], 1e-300)
-        self._m = A.shape[1]
 
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``A, B, C, L`` (T,m) each at path points ``s`` (T,), interpolated linearly."""
         sg = self.sg
         i = np.searchsorted(sg, s, side="right") - 1
         np.clip(i, 0, len(sg) - 2, out=i)
-        f = ((s - sg[i]) / self._ds[i])[:, None]
-        Y = self._X0[i] + f * self._dX[i]
-        m = self._m
-        return Y[:, :m], Y[:, m:2 * m], Y[:, 2 * m:3 * m], Y[:, 3 * m:]
+        f = ((s - np.take(sg, i)) / np.take(self._ds, i))[:, None]
+        A, B, C, L = np.take(self._X0, i, axis=1) + f * np.take(self._dX, i, axis=1)
+        return A, B, C, L
 
     @staticmethod
     def parts(at_s, sd, sdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
