@@ -115,9 +115,7 @@ def _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque=None, laws=None) -> li
 
 def _within(path, q_min, q_max, per_interval: int = 8) -> bool:
     """Whether the spline stays within the joint limits (sampled per knot interval)."""
-    f = np.arange(per_interval + 1) / per_interval
-    s = (path.S[:-1, None] + f * np.diff(path.S)[:, None]).ravel()
-    q = path.evaluate(s)[0]
+    q = path.interval_samples(per_interval)
     return bool(np.all(q >= q_min) and np.all(q <= q_max))
 
 

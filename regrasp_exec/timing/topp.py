@@ -140,13 +140,28 @@ class CubicPath:
 
     def interval_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint of the spline from each chord between two knots
-        (M-1,n), sampled ``per_interval`` times per interval."""
-        f = (np.arange(1, per_interval) / per_interval)[None, :]
-        h = np.diff(self.S)[:, None]
-        s = (self.S[:-1, None] + f * h).ravel()
-        q = self.evaluate(s)[0].reshape(len(h), f.shape[1], -1)
-        lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
-        return np.abs(q - lin).max(axis=1)
+        (M-1,n), sampled ``per_interval`` times per interval (computed once; a copy)."""
+        memo = self.__dict__.setdefault("_deviation_memo", {})
+        if per_interval not in memo:
+            f = (np.arange(1, per_interval) / per_interval)[None, :]
+            q = self.interval_samples(per_interval)[:, 1:per_interval]
+            lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
+            memo[per_interval] = np.abs(q - lin).max(axis=1)
+        return memo[per_interval].copy()
+
+    def interval_samples(self, per_interval: int = 8) -> np.ndarray:
+        """The spline at ``S_k + (i / per_interval) (S_{k+1} - S_k)``, ``i = 0 ..
+        per_interval``, on each knot interval ``k``: (M-1, per_interval + 1, n), computed
+        once (read-only)."""
+        memo = self.__dict__.setdefault("_sample_memo", {})
+        if per_interval not in memo:
+            f = (np.arange(per_interval + 1) / per_interval)[None, :]
+            h = np.diff(self.S)[:, None]
+            q = self.evaluate((self.S[:-1, None] + f * h).ravel())[0]
+            q = q.reshape(len(h), per_interval + 1, -1)
+            q.flags.writeable = False
+            memo[per_interval] = q
+        return memo[per_interval]
 
 
 def _lines(e, f, lo, hi):

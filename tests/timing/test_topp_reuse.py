@@ -96,3 +96,29 @@ def test_the_law_keeps_the_path_at_its_samples_bit_for_bit():
         for got, want in zip(law.geometry, path.evaluate(law.s)):
             assert np.array_equal(got, want)
     assert kept >= 2
+
+
+def test_the_chord_deviations_and_the_limit_samples_are_their_formulas_bit_for_bit():
+    """interval_deviation and the joint-limit check sample the spline once per interval
+    (both ends and the points between): the numbers of sampling it for each."""
+    from regrasp_exec.timing.retiming import _within
+
+    for seed, per in ((0, 8), (4, 8), (6, 5)):
+        path = _spline(seed, M=4 + 3 * seed)
+        f = (np.arange(1, per) / per)[None, :]
+        h = np.diff(path.S)[:, None]
+        q = path.evaluate((path.S[:-1, None] + f * h).ravel())[0].reshape(len(h), per - 1, -1)
+        lin = path.P[:-1, None, :] + f[..., None] * np.diff(path.P, axis=0)[:, None, :]
+        want = np.abs(q - lin).max(axis=1)
+        got = path.interval_deviation(per)
+        assert np.array_equal(got, want)
+        got[:] = 0.0  # a copy: the next caller gets the deviation
+        assert np.array_equal(path.interval_deviation(per), want)
+        assert np.array_equal(path.chord_deviation(per), want.max(axis=0))
+        fl = np.arange(per + 1) / per
+        q_all = path.evaluate((path.S[:-1, None] + fl * np.diff(path.S)[:, None]).ravel())[0]
+        lo, hi = q_all.min(axis=0), q_all.max(axis=0)
+        assert _within(path, lo, hi, per)
+        for k in range(7):  # each joint's extreme sample decides
+            assert not _within(path, lo + np.eye(7)[k] * 1e-12, hi, per)
+            assert not _within(path, lo, hi - np.eye(7)[k] * 1e-12, per)
