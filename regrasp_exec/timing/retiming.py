@@ -26,7 +26,7 @@ import ruckig
 from ..exceptions import MotionFailure
 from .path_geometry import PathGeometry, blended_polyline, polyline_distance, simplify
 from .ruckig_law import _retime_path_ruckig, _sample
-from .topp import CubicPath, time_optimal
+from .topp import CubicPath, evaluate_by_joint, time_optimal
 from .trajectory import Trajectory, _check_limits, _prepare, _ratios, _rest
 
 logger = logging.getLogger(__name__)
@@ -215,7 +215,7 @@ def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torq
     for lo, hi in zip(ends[:-1], ends[1:]):
         pieces += _piece_paths(P, lo, hi, q_limits, v, a, j, dt, torque, laws)
     cut = sorted(set(cut) | {lo for lo, _, _, _ in pieces[1:]})
-    parts = []
+    parts, s_parts = [], []
     t_ratio = 0.0
     dev = np.zeros(n)
     dev_p = np.zeros((len(P) - 1, n))  # per interval of the distinct samples
@@ -228,16 +228,20 @@ def _retime_topp(q_path, v_max, a_max, j_max, dt, breaks, corner, q_limits, torq
                else time_optimal(path, v, a, j, dt, torque=torque))
         if law.torque_ratio is not None:
             t_ratio = max(t_ratio, law.torque_ratio)
-        q, d1, d2, d3 = path.evaluate(law.s) if law.geometry is None else law.geometry
+        # joint by joint (n,K): each joint's row times the (K,) path speeds
+        q, d1, d2, d3 = (evaluate_by_joint(path, law.s) if law.geometry is None
+                         else law.geometry)
         q = q.copy()  # (the law's own)
-        sd, sdd, sddd = law.sd[:, None], law.sdd[:, None], law.sddd[:, None]
+        sd, sdd, sddd = law.sd, law.sdd, law.sddd
         qd = d1 * sd
         qdd = d2 * sd**2 + d1 * sdd
         qddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
-        q[-1] = P[hi]
+        q[:, -1] = P[hi]
         k = 0 if not parts else 1  # the previous piece ends here, at rest
-        parts.append((q[k:], qd[k:], qdd[k:], qddd[k:], S[lo] + law.s[k:]))
-    q, qd, qdd, qddd, s = (np.concatenate(x) for x in zip(*parts))
+        parts.append((q[:, k:], qd[:, k:], qdd[:, k:], qddd[:, k:]))
+        s_parts.append(S[lo] + law.s[k:])
+    q, qd, qdd, qddd = (np.ascontiguousarray(np.concatenate(x, axis=1).T) for x in zip(*parts))
+    s = np.concatenate(s_parts)
     t = np.arange(len(q)) * dt
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, duration=round((len(t) - 1) * dt, 12),
                       dt=dt, stops=tuple(int(idx[c]) for c in cut), time_s=time.perf_counter() - t0,

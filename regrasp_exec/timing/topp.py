@@ -48,7 +48,7 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CubicPath", "Profile", "TimeLaw", "time_optimal", "topp_grid"]
+__all__ = ["CubicPath", "Profile", "TimeLaw", "evaluate_by_joint", "time_optimal", "topp_grid"]
 
 JERK_SHARE = 0.3
 """Share of each joint's jerk limit that ``q''' sd^3`` may use in the velocity bound."""
@@ -121,6 +121,25 @@ class CubicPath:
         d1 = b + t * (m0 + 0.5 * t * d3)
         d2 = m0 + t * d3
         return q, d1, d2, d3
+
+    def evaluate_by_joint(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`evaluate`'s ``q, q', q'', q'''`` joint by joint, (n,T) each: the same
+        numbers, each joint's samples contiguous (the products with the (T,) factors run
+        along them, several times faster than across (T,n) rows)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        k = np.searchsorted(self.S, s, side="right") - 1
+        np.clip(k, 0, len(self.S) - 2, out=k)
+        p0, b, d3, m0, h0 = np.take(self._pieces_by_joint, k, axis=2)
+        t = s - np.take(self.S, k)
+        q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
+        d1 = b + t * (m0 + 0.5 * t * d3)
+        d2 = m0 + t * d3
+        return q, d1, d2, d3
+
+    @functools.cached_property
+    def _pieces_by_joint(self) -> np.ndarray:
+        """:attr:`_pieces` as (5,n,M-1)."""
+        return np.ascontiguousarray(self._pieces.transpose(0, 2, 1))
 
     @functools.cached_property
     def _pieces(self) -> np.ndarray:
@@ -454,8 +473,9 @@ class TimeLaw:
         iterations: Rounds of step 3 that lowered the velocity bound.
         torque_ratio: With a torque bound, the peak |tau| / tau_max over the samples and
             joints (the feed-forward torque, interpolated from the grid's coefficients).
-        geometry: The path at ``s``, ``path.evaluate(s)`` (``q, q', q'', q'''`` (K,n)
-            each), kept from the last check of the limits; None when that was not at ``s``.
+        geometry: The path at ``s``, ``path.evaluate(s)`` joint by joint (``q, q', q'',
+            q'''`` (n,K) each), kept from the last check of the limits; None when that was
+            not at ``s``.
     """
 
     t: np.ndarray
@@ -476,8 +496,10 @@ class _Samples:
 
     Attributes:
         state: ``s, sd, sdd, sddd`` of the profile (T,) each.
-        geometry: ``path.evaluate(s)``: ``q, q', q'', q'''`` (T,n) each.
-        torque: ``A, B, C, L`` interpolated at ``s`` (:meth:`_TorqueGrid.at`), or None.
+        geometry: ``q, q', q'', q'''`` at ``s`` joint by joint, (n,T) each
+            (:func:`evaluate_by_joint`).
+        torque: ``A, B, C, L`` interpolated at ``s`` (:meth:`_TorqueGrid.at`, (m,T) each),
+            or None.
     """
 
     state: tuple
@@ -491,20 +513,27 @@ def _joint_ratios(path, prof: Profile, t, v, a, j, tq=None):
     motion down by ``lambda`` (``tau = lambda^2 (A sdd + B sd^2) + C``) keeps the bound when
     ``lambda^2 r <= 1``; and the :class:`_Samples` they were computed from."""
     s, sd, sdd, sddd = prof.state(t)
-    geometry = path.evaluate(s)
-    _, d1, d2, d3 = geometry
-    sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
-    rv = np.abs(d1 * sd_) / v
-    ra = np.abs(d2 * sd_**2 + d1 * sdd_) / a
-    rj = np.abs(d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_) / j
+    geometry = evaluate_by_joint(path, s)
+    _, d1, d2, d3 = geometry  # (n,T): each joint's row times the (T,) path speeds
+    rv = np.abs(d1 * sd) / v[:, None]
+    ra = np.abs(d2 * sd**2 + d1 * sdd) / a[:, None]
+    rj = np.abs(d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd) / j[:, None]
     rt = at_s = None
     if tq is not None:
         at_s = tq.at(s)
         D, C, tmax = _TorqueGrid.parts(at_s, sd, sdd)
-        hi, lo = _torque_room(C, tmax, tq.floor)
-        rt = np.where(D > 0, D / hi, -D / lo).max(axis=1)
-    return (s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt,
+        hi, lo = _torque_room(C, tmax, tq.floor[:, None])
+        rt = np.where(D > 0, D / hi, -D / lo).max(axis=0)
+    return (s, rv.max(axis=0), ra.max(axis=0), rj.max(axis=0), rt,
             _Samples((s, sd, sdd, sddd), geometry, at_s))
+
+
+def evaluate_by_joint(path, s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``path.evaluate(s)`` joint by joint: ``q, q', q'', q'''`` (n,T) each."""
+    by_joint = getattr(path, "evaluate_by_joint", None)
+    if by_joint is not None:
+        return by_joint(s)
+    return tuple(np.ascontiguousarray(x.T) for x in path.evaluate(s))
 
 
 def _torque_room(C, tmax, floor):
@@ -515,7 +544,7 @@ def _torque_room(C, tmax, floor):
 
 class _TorqueGrid:
     """A :class:`.torque.TorqueBound`'s coefficients ``A, B, C, L`` (N+1,m) each on the grid
-    ``sg`` (N+1,), and their linear interpolation between its points.
+    ``sg`` (N+1,), and their linear interpolation between its points (row by row, (m,T)).
 
     Attributes:
         sg: The grid.
@@ -529,27 +558,28 @@ class _TorqueGrid:
         self.sg = sg
         self.floor = np.asarray(torque.floor, dtype=float)
         self.rows = (A, B, C, L, self.floor)
-        # per grid interval (4,N,m), the four stacked: the value at its start, the change
-        # over it; and its length (at least 1e-300)
-        X = np.stack([A, B, C, L])
-        self._X0, self._dX = X[:, :-1], X[:, 1:] - X[:, :-1]
+        # per grid interval (4,m,N), the four stacked row by row: the value at its start,
+        # the change over it; and its length (at least 1e-300)
+        X = np.stack([A.T, B.T, C.T, L.T])
+        self._X0 = np.ascontiguousarray(X[:, :, :-1])
+        self._dX = X[:, :, 1:] - X[:, :, :-1]
         self._ds = np.maximum(sg[1:] - sg[:-1], 1e-300)
 
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``A, B, C, L`` (T,m) each at path points ``s`` (T,), interpolated linearly."""
+        """``A, B, C, L`` at path points ``s`` (T,), interpolated linearly: (m,T) each."""
         sg = self.sg
         i = np.searchsorted(sg, s, side="right") - 1
         np.clip(i, 0, len(sg) - 2, out=i)
-        f = ((s - np.take(sg, i)) / np.take(self._ds, i))[:, None]
-        A, B, C, L = np.take(self._X0, i, axis=1) + f * np.take(self._dX, i, axis=1)
+        f = (s - np.take(sg, i)) / np.take(self._ds, i)
+        A, B, C, L = np.take(self._X0, i, axis=2) + f * np.take(self._dX, i, axis=2)
         return A, B, C, L
 
     @staticmethod
     def parts(at_s, sd, sdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Dynamic torque, static torque and bound (T,m) each at path points whose
+        """Dynamic torque, static torque and bound (m,T) each at path points whose
         coefficients are ``at_s`` (:meth:`at`), at path speeds ``sd`` and ``sdd`` (T,)."""
         A, B, C, L = at_s
-        return A * sdd[:, None] + B * (sd**2)[:, None], C, L
+        return A * sdd + B * sd**2, C, L
 
 
 def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
@@ -623,8 +653,8 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         geometry = at_s = None
     s[-1], sd[-1], sdd[-1], sddd[-1] = L, 0.0, 0.0, 0.0
     if geometry is not None:  # its last sample moved to the end of the path
-        for g, e in zip(geometry, path.evaluate(s[-1:])):
-            g[-1] = e[0]
+        for g, e in zip(geometry, evaluate_by_joint(path, s[-1:])):
+            g[:, -1] = e[:, 0]
     ratios = (max(float(rv.max()), float(sv.max())) * lam,
               max(float(ra.max()), float(sa.max())) * lam**2,
               max(float(rj.max()), float(sj.max())) * lam**3)
@@ -634,7 +664,7 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
             at_s = tq.at(s)
         else:
             for g, e in zip(at_s, tq.at(s[-1:])):
-                g[-1] = e[0]
+                g[:, -1] = e[:, 0]
         D, C, tmax = _TorqueGrid.parts(at_s, sd * lam, sdd * lam**2)
         t_ratio = float((np.abs(D + C) / np.maximum(tmax, 1e-12)).max())  # the grip's too
     logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "

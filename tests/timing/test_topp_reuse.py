@@ -73,12 +73,12 @@ def test_the_torque_coefficients_interpolate_as_their_formula_bit_for_bit():
     def at(X):
         return X[i] + f * (X[i + 1] - X[i])
 
-    got = tg.at(s)
+    got = tg.at(s)  # row by row: (m,T)
     for g, X in zip(got, (A, B, C, L)):
-        assert np.array_equal(g, at(X))
+        assert np.array_equal(g.T, at(X))
     D, Cs, Ls = _TorqueGrid.parts(got, sd, sdd)
-    assert np.array_equal(D, at(A) * sdd[:, None] + at(B) * (sd**2)[:, None])
-    assert np.array_equal(Cs, at(C)) and np.array_equal(Ls, at(L))
+    assert np.array_equal(D.T, at(A) * sdd[:, None] + at(B) * (sd**2)[:, None])
+    assert np.array_equal(Cs.T, at(C)) and np.array_equal(Ls.T, at(L))
     assert np.array_equal(floor, _Linear.floor)
 
 
@@ -94,8 +94,18 @@ def test_the_law_keeps_the_path_at_its_samples_bit_for_bit():
             continue
         kept += 1
         for got, want in zip(law.geometry, path.evaluate(law.s)):
-            assert np.array_equal(got, want)
+            assert np.array_equal(got.T, want)  # joint by joint
     assert kept >= 2
+
+
+def test_the_spline_evaluates_joint_by_joint_as_row_by_row_bit_for_bit():
+    rng = np.random.default_rng(13)
+    for seed in range(3):
+        path = _spline(seed, M=5 + 6 * seed)
+        s = np.concatenate([rng.uniform(-0.1, path.length + 0.1, 300), path.S])
+        for got, want in zip(path.evaluate_by_joint(s), path.evaluate(s)):
+            assert got.shape == want.T.shape and got.flags.c_contiguous
+            assert np.array_equal(got, want.T)
 
 
 def test_the_chord_deviations_and_the_limit_samples_are_their_formulas_bit_for_bit():
