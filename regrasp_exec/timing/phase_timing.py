@@ -96,23 +96,27 @@ def screw_breaks(oMtcp: np.ndarray, tol: float = 1e-3) -> tuple[int, ...]:
     M = np.asarray(oMtcp, dtype=float)
     if len(M) < 3:
         return ()
+    # (the inverses and products of all samples at once: each the same numbers as alone)
+    steps = M[1:] @ np.linalg.inv(M[:-1])
     xi = np.empty((len(M) - 1, 6))
-    for k in range(len(M) - 1):
-        xi[k] = pin.log6(pin.SE3(M[k + 1] @ np.linalg.inv(M[k]))).vector
+    log6, SE3 = pin.log6, pin.SE3
+    for k, step in enumerate(steps):
+        xi[k] = log6(SE3(step)).vector
     w = np.linalg.norm(xi[:, 3:], axis=1)
     v = np.linalg.norm(xi[:, :3], axis=1)
     scale = np.where(w > 1e-7, w, v)
     moving = scale > 1e-12
     u = np.where(moving[:, None], xi / np.where(moving, scale, 1.0)[:, None], 0.0)
-    out = []
-    last = None
-    for k in range(len(u)):
-        if not moving[k]:
-            continue
-        if last is not None and np.linalg.norm(u[k] - u[last]) > tol:
-            out.append(k)  # sample k is where chord k-1 ends and chord k begins
-        last = k
-    return tuple(out)
+    # a moving chord that turns by more than ``tol`` from the moving one before it starts a
+    # new screw (sample k is where chord k-1 ends and chord k begins): the turns of all at
+    # once, each within rounding of np.linalg.norm's; those that near ``tol`` computed
+    # again as np.linalg.norm, one by one
+    k = np.flatnonzero(moving)
+    d_u = u[k[1:]] - u[k[:-1]]
+    turn = np.sqrt(np.einsum("ij,ij->i", d_u, d_u))
+    near = np.flatnonzero((np.abs(turn - tol) <= 1e-9 * tol) | (turn <= 1e-150))
+    turn[near] = [np.linalg.norm(d_u[i]) for i in near]
+    return tuple(int(i) for i in k[1:][turn > tol])
 
 
 def _time_law(robot, q_path, tcp_ref, bound):

@@ -421,3 +421,45 @@ def test_a_path_timed_again_gets_the_same_law_as_its_own_copy():
     assert np.array_equal(retime_path(P, v, a, j).q, fresh.q)
     other = retime_path(P, 0.5 * v, a, j)  # other limits, another law
     assert other.duration > fresh.duration
+
+
+def _screw_breaks_one_by_one(M, tol):
+    """screw_breaks written out sample by sample (each inverse, product and norm alone)."""
+    import pinocchio as pin
+
+    xi = np.array([pin.log6(pin.SE3(M[k + 1] @ np.linalg.inv(M[k]))).vector
+                   for k in range(len(M) - 1)])
+    w, v = np.linalg.norm(xi[:, 3:], axis=1), np.linalg.norm(xi[:, :3], axis=1)
+    scale = np.where(w > 1e-7, w, v)
+    moving = scale > 1e-12
+    u = np.where(moving[:, None], xi / np.where(moving, scale, 1.0)[:, None], 0.0)
+    out, last = [], None
+    for k in range(len(u)):
+        if not moving[k]:
+            continue
+        if last is not None and np.linalg.norm(u[k] - u[last]) > tol:
+            out.append(k)
+        last = k
+    return tuple(out), u
+
+
+def test_screw_breaks_at_once_are_those_sample_by_sample():
+    """The batched screw breaks equal the sample-by-sample ones, also with the tolerance
+    set to one of the turns exactly (a turn not beyond it) and with rests in the path."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(17)
+    for trial in range(6):
+        M = [np.eye(4)]
+        for k in range(120):
+            if k % 25 == 0:
+                twist = rng.normal(0.0, 0.02, 6)  # a new screw
+            step = twist + (rng.normal(0.0, 2e-4, 6) if trial % 2 else 0.0)
+            M.append(M[-1] if k % 37 == 5 else pin.exp6(pin.Motion(step)).homogeneous @ M[-1])
+        M = np.array(M)
+        want, u = _screw_breaks_one_by_one(M, 1e-3)
+        assert screw_breaks(M, 1e-3) == want and len(want) >= 3
+        moving = np.flatnonzero(np.linalg.norm(u, axis=1) > 0)
+        turns = [np.linalg.norm(u[b] - u[a]) for a, b in zip(moving[:-1], moving[1:])]
+        for tol in (turns[7], turns[30], 0.0):
+            assert screw_breaks(M, tol) == _screw_breaks_one_by_one(M, tol)[0]
