@@ -262,9 +262,10 @@ def fk_tcp(robot, q: np.ndarray) -> np.ndarray:
     full[:, robot.arm_q_idx] = q
     out = np.empty((len(q), 4, 4))
     fid = robot.tcp_frame_id
-    for k in range(len(q)):
-        pin.forwardKinematics(model, data, full[k])
-        out[k] = pin.updateFramePlacement(model, data, fid).homogeneous
+    fk, place = pin.forwardKinematics, pin.updateFramePlacement
+    for k, qk in enumerate(full):
+        fk(model, data, qk)
+        out[k] = place(model, data, fid).homogeneous
     return out
 
 

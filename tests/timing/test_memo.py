@@ -68,3 +68,20 @@ def test_the_memoized_phase_functions_give_what_they_compute(panda):
                 assert np.array_equal(got, want)
             else:
                 assert got == want
+
+
+def test_fk_tcp_is_pinocchios_placement_sample_by_sample(panda):
+    import pinocchio as pin
+
+    from regrasp_exec.timing.phases import fk_tcp
+
+    q = np.random.default_rng(2).uniform(panda.q_min, panda.q_max, (25, 7))
+    model = panda.model
+    data = model.createData()
+    want = []
+    for qk in q:
+        full = pin.neutral(model)
+        full[panda.arm_q_idx] = qk
+        pin.forwardKinematics(model, data, full)
+        want.append(pin.updateFramePlacement(model, data, panda.tcp_frame_id).homogeneous)
+    assert np.array_equal(fk_tcp(panda, q), np.array(want))
