@@ -93,20 +93,24 @@ class CubicPath:
             slope = np.diff(P, axis=0) / h[:, None]
             rhs = 6.0 * (slope[1:] - slope[:-1])
             lo, di, up = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
-            m = M - 2
-            cp = np.empty(m)
-            dp = np.empty((m, P.shape[1]))
-            cp[0] = up[0] / di[0]
-            dp[0] = rhs[0] / di[0]
-            for i in range(1, m):
-                den = di[i] - lo[i] * cp[i - 1]
-                cp[i] = up[i] / den
-                dp[i] = (rhs[i] - lo[i] * dp[i - 1]) / den
-            X = np.empty((m, P.shape[1]))
-            X[-1] = dp[-1]
-            for i in range(m - 2, -1, -1):
-                X[i] = dp[i] - cp[i] * X[i + 1]
-            M2[1:-1] = X
+            # (in Python floats: the rows are short and the passes sequential; the same
+            # operations as on the rows as arrays)
+            lo, di, up, rhs = lo.tolist(), di.tolist(), up.tolist(), rhs.tolist()
+            c = up[0] / di[0]
+            row = [r / di[0] for r in rhs[0]]
+            cp, dp = [c], [row]
+            for i in range(1, M - 2):
+                den = di[i] - lo[i] * c
+                c = up[i] / den
+                lo_i = lo[i]
+                row = [(r - lo_i * d) / den for r, d in zip(rhs[i], row)]
+                cp.append(c)
+                dp.append(row)
+            X = [row]
+            for c, d in zip(reversed(cp[:-1]), reversed(dp[:-1])):
+                row = [a - c * b for a, b in zip(d, row)]
+                X.append(row)
+            M2[1:-1] = X[::-1]
         return CubicPath(S=S, P=P, M2=M2)
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

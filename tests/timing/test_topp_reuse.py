@@ -132,3 +132,33 @@ def test_the_chord_deviations_and_the_limit_samples_are_their_formulas_bit_for_b
         for k in range(7):  # each joint's extreme sample decides
             assert not _within(path, lo + np.eye(7)[k] * 1e-12, hi, per)
             assert not _within(path, lo, hi - np.eye(7)[k] * 1e-12, per)
+
+
+def _through_with_arrays(P):
+    """The natural spline's second derivatives, the Thomas algorithm on numpy rows."""
+    h = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    M2 = np.zeros_like(P)
+    slope = np.diff(P, axis=0) / h[:, None]
+    rhs = 6.0 * (slope[1:] - slope[:-1])
+    lo, di, up = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+    m = len(P) - 2
+    cp, dp = np.empty(m), np.empty((m, P.shape[1]))
+    cp[0], dp[0] = up[0] / di[0], rhs[0] / di[0]
+    for i in range(1, m):
+        den = di[i] - lo[i] * cp[i - 1]
+        cp[i] = up[i] / den
+        dp[i] = (rhs[i] - lo[i] * dp[i - 1]) / den
+    X = np.empty((m, P.shape[1]))
+    X[-1] = dp[-1]
+    for i in range(m - 2, -1, -1):
+        X[i] = dp[i] - cp[i] * X[i + 1]
+    M2[1:-1] = X
+    return M2
+
+
+def test_the_spline_through_samples_solves_as_on_arrays_bit_for_bit():
+    rng = np.random.default_rng(6)
+    for M in (3, 4, 9, 60):
+        P = np.cumsum(rng.normal(0.0, 0.3, (M, 7)), axis=0)
+        assert np.array_equal(CubicPath.through(P).M2, _through_with_arrays(P))
+    assert np.array_equal(CubicPath.through(P[:2]).M2, np.zeros((2, 7)))
