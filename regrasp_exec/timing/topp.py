@@ -115,30 +115,23 @@ class CubicPath:
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``q, q', q'', q'''`` at arc lengths ``s`` (T,) -> (T,n) each (clipped to the path)."""
-        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        k = np.searchsorted(self.S, s, side="right") - 1
-        np.clip(k, 0, len(self.S) - 2, out=k)
+        s, k = self._intervals(s)
         # (np.take: the same numbers as indexing, gathered faster; each one contiguous)
-        p0, b, d3, m0, h0 = np.take(self._pieces, k, axis=1)
-        t = (s - np.take(self.S, k))[:, None]
-        q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
-        d1 = b + t * (m0 + 0.5 * t * d3)
-        d2 = m0 + t * d3
-        return q, d1, d2, d3
+        return _cubic(*np.take(self._pieces, k, axis=1), (s - np.take(self.S, k))[:, None])
 
     def evaluate_by_joint(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
         """:meth:`evaluate`'s ``q, q', q'', q'''`` joint by joint, (n,T) each: the same
-        numbers, each joint's samples contiguous (the products with the (T,) factors run
-        along them, several times faster than across (T,n) rows)."""
+        numbers, each joint's samples contiguous (the products with the (T,) factors then
+        run along them, not across 7-wide rows)."""
+        s, k = self._intervals(s)
+        return _cubic(*np.take(self._pieces_by_joint, k, axis=2), s - np.take(self.S, k))
+
+    def _intervals(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """``s`` clipped to the path, and the knot interval of each."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         k = np.searchsorted(self.S, s, side="right") - 1
         np.clip(k, 0, len(self.S) - 2, out=k)
-        p0, b, d3, m0, h0 = np.take(self._pieces_by_joint, k, axis=2)
-        t = s - np.take(self.S, k)
-        q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
-        d1 = b + t * (m0 + 0.5 * t * d3)
-        d2 = m0 + t * d3
-        return q, d1, d2, d3
+        return s, k
 
     @functools.cached_property
     def _pieces_by_joint(self) -> np.ndarray:
@@ -185,6 +178,15 @@ class CubicPath:
             q.flags.writeable = False
             memo[per_interval] = q
         return memo[per_interval]
+
+
+def _cubic(p0, b, d3, m0, h0, t):
+    """``q, q', q'', q'''`` of cubics at ``t`` past their starts: ``p0`` the value there,
+    ``b`` the slope, ``d3`` the third derivative, ``m0`` the second and ``h0`` half of it."""
+    q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
+    d1 = b + t * (m0 + 0.5 * t * d3)
+    d2 = m0 + t * d3
+    return q, d1, d2, d3
 
 
 def _lines(e, f, lo, hi):

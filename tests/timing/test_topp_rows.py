@@ -92,25 +92,37 @@ def test_the_pruned_rows_are_those_of_the_pairwise_definition():
     assert N < keep.sum() < 0.5 * N * m  # rows with several pairs kept, many gone
 
 
-def _lines_pairwise(e, f, lo, hi):
-    """topp._lines's bound on x with every pair of rows in one (N,m,m) array."""
-    lo, hi = np.broadcast_to(lo, e.shape), np.broadcast_to(hi, e.shape)
-    small = np.abs(e) < 1e-9
-    with np.errstate(divide="ignore", invalid="ignore"):
-        es = np.where(small, 1.0, e)
-        beta = np.where(small, 0.0, -f / es)
-        ahi = np.where(small, np.inf, np.where(e > 0, hi, lo) / es)
-        alo = np.where(small, -np.inf, np.where(e > 0, lo, hi) / es)
-        fs = np.where(np.abs(f) > 1e-12, f, 1.0)
-        x0 = np.where(small & (f > 1e-12), hi / fs,
-                      np.where(small & (f < -1e-12), lo / fs, np.inf)).min(axis=1)
-        db = beta[:, :, None] - beta[:, None, :]
-        rhs = ahi[:, None, :] - alo[:, :, None]
-        xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
-    return alo, ahi, beta, np.minimum(x0, xp)
+def _lines_one_by_one(e, f, lo, hi):
+    """topp._lines written out row by row in Python floats: each constraint ``lo <= e u +
+    f x <= hi`` as ``alo + beta x <= u <= ahi + beta x`` (only a bound on x where e ~ 0),
+    and the largest x for which every lower line stays under every upper one."""
+    N, m = e.shape
+    alo, ahi, beta, xmax = (np.empty((N, m)), np.empty((N, m)), np.empty((N, m)),
+                            np.empty(N))
+    for i in range(N):
+        x = np.inf
+        for r in range(m):
+            ei, fi, lw, h = float(e[i, r]), float(f[i, r]), float(lo[r]), float(hi[r])
+            if abs(ei) < 1e-9:
+                alo[i, r], ahi[i, r], beta[i, r] = -np.inf, np.inf, 0.0
+                if fi > 1e-12:
+                    x = min(x, h / fi)
+                elif fi < -1e-12:
+                    x = min(x, lw / fi)
+            else:
+                beta[i, r] = -fi / ei
+                ahi[i, r] = (h if ei > 0 else lw) / ei
+                alo[i, r] = (lw if ei > 0 else h) / ei
+        for a in range(m):
+            for b in range(m):
+                db = beta[i, a] - beta[i, b]
+                if db > 1e-12:
+                    x = min(x, (ahi[i, b] - alo[i, a]) / db)
+        xmax[i] = x
+    return alo, ahi, beta, xmax
 
 
-def test_the_lines_bound_in_blocks_is_the_pairwise_one_bit_for_bit():
+def test_the_lines_bound_in_blocks_is_the_row_by_row_one_bit_for_bit():
     from regrasp_exec.timing import topp
 
     rng = np.random.default_rng(21)
@@ -119,7 +131,7 @@ def test_the_lines_bound_in_blocks_is_the_pairwise_one_bit_for_bit():
     f = rng.normal(0.0, 2.0, (N, m)) * rng.choice([1.0, 0.0], size=(N, m), p=[.9, .1])
     lim = rng.uniform(1.0, 5.0, m)
     got = topp._lines(e, f, -lim, lim)
-    want = _lines_pairwise(e, f, -lim, lim)
+    want = _lines_one_by_one(e, f, -lim, lim)
     for g, w in zip(got, want):
         assert np.array_equal(g, w)
     assert np.isfinite(got[3]).sum() > N // 2
