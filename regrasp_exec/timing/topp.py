@@ -38,6 +38,7 @@ the chord length (C2: continuous acceleration wherever the robot moves).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -47,7 +48,7 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CubicPath", "Profile", "TimeLaw", "time_optimal", "topp_grid"]
+__all__ = ["CubicPath", "Profile", "TimeLaw", "evaluate_by_joint", "time_optimal", "topp_grid"]
 
 JERK_SHARE = 0.3
 """Share of each joint's jerk limit that ``q''' sd^3`` may use in the velocity bound."""
@@ -55,6 +56,8 @@ WINDOW_SHARE = 1.0
 """Share of each joint's jerk limit that ``q' sddd`` may use when sizing the window."""
 TARGET = 0.995
 """Largest fraction of a limit the final time law uses (the rest absorbs rounding)."""
+LINES_CHUNK = 128
+"""Grid intervals per block of the pairwise bounds in :func:`_lines`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,35 +93,61 @@ class CubicPath:
             slope = np.diff(P, axis=0) / h[:, None]
             rhs = 6.0 * (slope[1:] - slope[:-1])
             lo, di, up = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
-            m = M - 2
-            cp = np.empty(m)
-            dp = np.empty((m, P.shape[1]))
-            cp[0] = up[0] / di[0]
-            dp[0] = rhs[0] / di[0]
-            for i in range(1, m):
-                den = di[i] - lo[i] * cp[i - 1]
-                cp[i] = up[i] / den
-                dp[i] = (rhs[i] - lo[i] * dp[i - 1]) / den
-            X = np.empty((m, P.shape[1]))
-            X[-1] = dp[-1]
-            for i in range(m - 2, -1, -1):
-                X[i] = dp[i] - cp[i] * X[i + 1]
-            M2[1:-1] = X
+            # (in Python floats: the rows are short and the passes sequential; the same
+            # operations as on the rows as arrays)
+            lo, di, up, rhs = lo.tolist(), di.tolist(), up.tolist(), rhs.tolist()
+            c = up[0] / di[0]
+            row = [r / di[0] for r in rhs[0]]
+            cp, dp = [c], [row]
+            for i in range(1, M - 2):
+                den = di[i] - lo[i] * c
+                c = up[i] / den
+                lo_i = lo[i]
+                row = [(r - lo_i * d) / den for r, d in zip(rhs[i], row)]
+                cp.append(c)
+                dp.append(row)
+            X = [row]
+            for c, d in zip(reversed(cp[:-1]), reversed(dp[:-1])):
+                row = [a - c * b for a, b in zip(d, row)]
+                X.append(row)
+            M2[1:-1] = X[::-1]
         return CubicPath(S=S, P=P, M2=M2)
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``q, q', q'', q'''`` at arc lengths ``s`` (T,) -> (T,n) each (clipped to the path)."""
+        s, k = self._intervals(s)
+        # (np.take: the same numbers as indexing, gathered faster; each one contiguous)
+        return _cubic(*np.take(self._pieces, k, axis=1), (s - np.take(self.S, k))[:, None])
+
+    def evaluate_by_joint(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`evaluate`'s ``q, q', q'', q'''`` joint by joint, (n,T) each: the same
+        numbers, each joint's samples contiguous (the products with the (T,) factors then
+        run along them, not across 7-wide rows)."""
+        s, k = self._intervals(s)
+        return _cubic(*np.take(self._pieces_by_joint, k, axis=2), s - np.take(self.S, k))
+
+    def _intervals(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """``s`` clipped to the path, and the knot interval of each."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        k = np.clip(np.searchsorted(self.S, s, side="right") - 1, 0, len(self.S) - 2)
-        h = (self.S[k + 1] - self.S[k])[:, None]
-        t = (s - self.S[k])[:, None]
-        m0, m1 = self.M2[k], self.M2[k + 1]
-        b = (self.P[k + 1] - self.P[k]) / h - h * (2.0 * m0 + m1) / 6.0
-        d3 = (m1 - m0) / h
-        q = self.P[k] + t * (b + t * (0.5 * m0 + t * d3 / 6.0))
-        d1 = b + t * (m0 + 0.5 * t * d3)
-        d2 = m0 + t * d3
-        return q, d1, d2, d3
+        k = np.searchsorted(self.S, s, side="right") - 1
+        np.clip(k, 0, len(self.S) - 2, out=k)
+        return s, k
+
+    @functools.cached_property
+    def _pieces_by_joint(self) -> np.ndarray:
+        """:attr:`_pieces` as (5,n,M-1)."""
+        return np.ascontiguousarray(self._pieces.transpose(0, 2, 1))
+
+    @functools.cached_property
+    def _pieces(self) -> np.ndarray:
+        """Per knot interval (5,M-1,n): the sample at its start, the slope ``b`` and the
+        third derivative ``d3`` of its cubic there, ``q''`` there and half of it: what
+        :meth:`evaluate` takes of the interval of each ``s``, computed once (each number as
+        it would be for one ``s``)."""
+        h = (self.S[1:] - self.S[:-1])[:, None]
+        m0, m1 = self.M2[:-1], self.M2[1:]
+        b = (self.P[1:] - self.P[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
+        return np.stack([self.P[:-1], b, (m1 - m0) / h, m0, 0.5 * m0])
 
     def chord_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint (n,) of the spline from the chords between its knots."""
@@ -127,13 +156,37 @@ class CubicPath:
 
     def interval_deviation(self, per_interval: int = 8) -> np.ndarray:
         """Largest distance per joint of the spline from each chord between two knots
-        (M-1,n), sampled ``per_interval`` times per interval."""
-        f = (np.arange(1, per_interval) / per_interval)[None, :]
-        h = np.diff(self.S)[:, None]
-        s = (self.S[:-1, None] + f * h).ravel()
-        q = self.evaluate(s)[0].reshape(len(h), f.shape[1], -1)
-        lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
-        return np.abs(q - lin).max(axis=1)
+        (M-1,n), sampled ``per_interval`` times per interval (computed once; a copy)."""
+        memo = self.__dict__.setdefault("_deviation_memo", {})
+        if per_interval not in memo:
+            f = (np.arange(1, per_interval) / per_interval)[None, :]
+            q = self.interval_samples(per_interval)[:, 1:per_interval]
+            lin = self.P[:-1, None, :] + f[..., None] * np.diff(self.P, axis=0)[:, None, :]
+            memo[per_interval] = np.abs(q - lin).max(axis=1)
+        return memo[per_interval].copy()
+
+    def interval_samples(self, per_interval: int = 8) -> np.ndarray:
+        """The spline at ``S_k + (i / per_interval) (S_{k+1} - S_k)``, ``i = 0 ..
+        per_interval``, on each knot interval ``k``: (M-1, per_interval + 1, n), computed
+        once (read-only)."""
+        memo = self.__dict__.setdefault("_sample_memo", {})
+        if per_interval not in memo:
+            f = (np.arange(per_interval + 1) / per_interval)[None, :]
+            h = np.diff(self.S)[:, None]
+            q = self.evaluate((self.S[:-1, None] + f * h).ravel())[0]
+            q = q.reshape(len(h), per_interval + 1, -1)
+            q.flags.writeable = False
+            memo[per_interval] = q
+        return memo[per_interval]
+
+
+def _cubic(p0, b, d3, m0, h0, t):
+    """``q, q', q'', q'''`` of cubics at ``t`` past their starts: ``p0`` the value there,
+    ``b`` the slope, ``d3`` the third derivative, ``m0`` the second and ``h0`` half of it."""
+    q = p0 + t * (b + t * (h0 + t * d3 / 6.0))
+    d1 = b + t * (m0 + 0.5 * t * d3)
+    d2 = m0 + t * d3
+    return q, d1, d2, d3
 
 
 def _lines(e, f, lo, hi):
@@ -155,10 +208,16 @@ def _lines(e, f, lo, hi):
         fs = np.where(np.abs(f) > 1e-12, f, 1.0)
         x0 = np.where(small & (f > 1e-12), hi / fs,
                       np.where(small & (f < -1e-12), lo / fs, np.inf)).min(axis=1)
-        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows
-        db = beta[:, :, None] - beta[:, None, :]
-        rhs = ahi[:, None, :] - alo[:, :, None]
-        xp = np.where(db > 1e-12, rhs / np.where(db > 1e-12, db, 1.0), np.inf).min(axis=(1, 2))
+        # alo_j + beta_j x <= ahi_k + beta_k x for every pair of rows (LINES_CHUNK
+        # intervals at a time: the (chunk,m,m) arrays stay small)
+        xp = np.empty(len(e))
+        for i0 in range(0, len(e), LINES_CHUNK):
+            sl = slice(i0, i0 + LINES_CHUNK)
+            db = beta[sl, :, None] - beta[sl, None, :]
+            rhs = ahi[sl, None, :] - alo[sl, :, None]
+            q = np.full(db.shape, np.inf)
+            np.divide(rhs, db, out=q, where=db > 1e-12)
+            xp[sl] = q.min(axis=(1, 2))
     return alo, ahi, beta, np.minimum(x0, xp)
 
 
@@ -314,11 +373,15 @@ def _lower_rows(W: np.ndarray, P: np.ndarray, prune: bool, swap: bool = False) -
     if not prune or np.isnan(W).any() or np.isnan(P).any():
         A, B = (P, W) if swap else (W, P)
         return [list(zip(a, b)) for a, b in zip(A.tolist(), B.tolist())]
-    m = W.shape[1]
-    le = (W[:, :, None] <= W[:, None, :]) & (P[:, :, None] <= P[:, None, :])
-    lt = (W[:, :, None] < W[:, None, :]) | (P[:, :, None] < P[:, None, :])
-    lt |= np.arange(m)[:, None] < np.arange(m)[None, :]
-    gone = (le & lt).any(axis=1)
+    N, m = W.shape
+    # in the order of (W, P, index), a pair another bounds from below is one whose P is at
+    # least the least P before it (comparisons only: the pairs of the definition)
+    order = np.lexsort((np.broadcast_to(np.arange(m), W.shape), P, W), axis=-1)
+    Ps = np.take_along_axis(P, order, axis=1)
+    gone_sorted = np.zeros((N, m), dtype=bool)
+    gone_sorted[:, 1:] = np.minimum.accumulate(Ps, axis=1)[:, :-1] <= Ps[:, 1:]
+    gone = np.empty_like(gone_sorted)
+    np.put_along_axis(gone, order, gone_sorted, axis=1)
     inf = np.isposinf(P)
     gone |= inf & (~inf).any(axis=1, keepdims=True)
     keep = ~gone
@@ -366,17 +429,24 @@ class Profile:
         I0 = np.concatenate([[0.0], np.cumsum(inc)])
         return Profile(T=T, s0=np.asarray(s_grid, float) - s_grid[0], v0=sd, u=u, I0=I0, w=float(w))
 
+    @functools.cached_property
+    def _starts(self) -> np.ndarray:
+        """``T, s0, v0, I0`` at the start of each interval and its ``u`` (5,N)."""
+        N = len(self.u)
+        return np.stack([self.T[:N], self.s0[:N], self.v0[:N], self.I0[:N], self.u])
+
     def _raw(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
         """``s, sd, sdd, int s`` of the un-averaged profile at times ``t`` (rest outside)."""
         T, N = self.T, len(self.u)
         tc = np.clip(t, 0.0, T[-1])
-        i = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, N - 1)
-        tau = tc - T[i]
-        u = self.u[i]
-        s = self.s0[i] + tau * (self.v0[i] + 0.5 * u * tau)
-        sd = self.v0[i] + u * tau
+        i = np.searchsorted(T, tc, side="right") - 1
+        np.clip(i, 0, N - 1, out=i)
+        Ti, s0, v0, I0, u = np.take(self._starts, i, axis=1)
+        tau = tc - Ti
+        s = s0 + tau * (v0 + 0.5 * u * tau)
+        sd = v0 + u * tau
         sdd = u.copy()
-        integ = self.I0[i] + tau * (self.s0[i] + tau * (0.5 * self.v0[i] + u * tau / 6.0))
+        integ = I0 + tau * (s0 + tau * (0.5 * v0 + u * tau / 6.0))
         after = t > T[-1]
         before = t < 0.0
         integ = np.where(after, self.I0[-1] + self.length * (t - T[-1]), integ)
@@ -409,6 +479,9 @@ class TimeLaw:
         iterations: Rounds of step 3 that lowered the velocity bound.
         torque_ratio: With a torque bound, the peak |tau| / tau_max over the samples and
             joints (the feed-forward torque, interpolated from the grid's coefficients).
+        geometry: The path at ``s``, ``path.evaluate(s)`` joint by joint (``q, q', q'',
+            q'''`` (n,K) each), kept from the last check of the limits; None when that was
+            not at ``s``.
     """
 
     t: np.ndarray
@@ -420,25 +493,53 @@ class TimeLaw:
     scale: float
     iterations: int
     torque_ratio: float | None = None
+    geometry: tuple | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """What one check of the limits (:func:`_joint_ratios`) computed at its times.
+
+    Attributes:
+        state: ``s, sd, sdd, sddd`` of the profile (T,) each.
+        geometry: ``q, q', q'', q'''`` at ``s`` joint by joint, (n,T) each
+            (:func:`evaluate_by_joint`).
+        torque: ``A, B, C, L`` interpolated at ``s`` (:meth:`_TorqueGrid.at`, (m,T) each),
+            or None.
+    """
+
+    state: tuple
+    geometry: tuple
+    torque: tuple | None
 
 
 def _joint_ratios(path, prof: Profile, t, v, a, j, tq=None):
     """Per time sample: the largest velocity, acceleration and jerk ratios over the joints,
-    and (``tq``, :func:`_torque_grid`) the torque's: the factor ``r`` such that slowing the
+    and (``tq``, a :class:`_TorqueGrid`) the torque's: the factor ``r`` such that slowing the
     motion down by ``lambda`` (``tau = lambda^2 (A sdd + B sd^2) + C``) keeps the bound when
-    ``lambda^2 r <= 1``."""
+    ``lambda^2 r <= 1``; and the :class:`_Samples` they were computed from."""
     s, sd, sdd, sddd = prof.state(t)
-    _, d1, d2, d3 = path.evaluate(s)
-    sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
-    rv = np.abs(d1 * sd_) / v
-    ra = np.abs(d2 * sd_**2 + d1 * sdd_) / a
-    rj = np.abs(d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_ + d1 * sddd_) / j
-    rt = None
+    geometry = evaluate_by_joint(path, s)
+    _, d1, d2, d3 = geometry  # (n,T): each joint's row times the (T,) path speeds
+    rv = np.abs(d1 * sd) / v[:, None]
+    ra = np.abs(d2 * sd**2 + d1 * sdd) / a[:, None]
+    rj = np.abs(d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd) / j[:, None]
+    rt = at_s = None
     if tq is not None:
-        D, C, tmax = _torque_parts(tq, s, sd, sdd)
-        hi, lo = _torque_room(C, tmax, tq[5])
-        rt = np.where(D > 0, D / hi, -D / lo).max(axis=1)
-    return s, rv.max(axis=1), ra.max(axis=1), rj.max(axis=1), rt
+        at_s = tq.at(s)
+        D, C, tmax = _TorqueGrid.parts(at_s, sd, sdd)
+        hi, lo = _torque_room(C, tmax, tq.floor[:, None])
+        rt = np.where(D > 0, D / hi, -D / lo).max(axis=0)
+    return (s, rv.max(axis=0), ra.max(axis=0), rj.max(axis=0), rt,
+            _Samples((s, sd, sdd, sddd), geometry, at_s))
+
+
+def evaluate_by_joint(path, s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``path.evaluate(s)`` joint by joint: ``q, q', q'', q'''`` (n,T) each."""
+    by_joint = getattr(path, "evaluate_by_joint", None)
+    if by_joint is not None:
+        return by_joint(s)
+    return tuple(np.ascontiguousarray(x.T) for x in path.evaluate(s))
 
 
 def _torque_room(C, tmax, floor):
@@ -447,24 +548,44 @@ def _torque_room(C, tmax, floor):
     return np.maximum(tmax - C, floor), np.maximum(tmax + C, floor)
 
 
-def _torque_grid(torque, path, sg):
-    """``(sg, A, B, C, L, floor)`` of a :class:`.torque.TorqueBound` on the grid ``sg``."""
-    q, d1, d2, _ = path.evaluate(sg)
-    A, B, C, L = torque.coefficients(q, d1, d2)
-    return sg, A, B, C, L, np.asarray(torque.floor, dtype=float)
+class _TorqueGrid:
+    """A :class:`.torque.TorqueBound`'s coefficients ``A, B, C, L`` (N+1,m) each on the grid
+    ``sg`` (N+1,), and their linear interpolation between its points (row by row, (m,T)).
 
+    Attributes:
+        sg: The grid.
+        rows: ``(A, B, C, L, floor)``, the ``torque`` argument of :func:`topp_grid`.
+        floor: (m,) the room each row keeps for the dynamic torque.
+    """
 
-def _torque_parts(tq, s, sd, sdd):
-    """Dynamic torque, static torque and bound (T,m) each at path points ``s`` (interpolated
-    linearly from the grid)."""
-    sg, A, B, C, L, _ = tq
-    i = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(sg) - 2)
-    f = ((s - sg[i]) / np.maximum(sg[i + 1] - sg[i], 1e-300))[:, None]
+    def __init__(self, torque, path, sg):
+        q, d1, d2, _ = path.evaluate(sg)
+        A, B, C, L = torque.coefficients(q, d1, d2)
+        self.sg = sg
+        self.floor = np.asarray(torque.floor, dtype=float)
+        self.rows = (A, B, C, L, self.floor)
+        # per grid interval (4,m,N), the four stacked row by row: the value at its start,
+        # the change over it; and its length (at least 1e-300)
+        X = np.stack([A.T, B.T, C.T, L.T])
+        self._X0 = np.ascontiguousarray(X[:, :, :-1])
+        self._dX = X[:, :, 1:] - X[:, :, :-1]
+        self._ds = np.maximum(sg[1:] - sg[:-1], 1e-300)
 
-    def at(X):
-        return X[i] + f * (X[i + 1] - X[i])
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``A, B, C, L`` at path points ``s`` (T,), interpolated linearly: (m,T) each."""
+        sg = self.sg
+        i = np.searchsorted(sg, s, side="right") - 1
+        np.clip(i, 0, len(sg) - 2, out=i)
+        f = (s - np.take(sg, i)) / np.take(self._ds, i)
+        A, B, C, L = np.take(self._X0, i, axis=2) + f * np.take(self._dX, i, axis=2)
+        return A, B, C, L
 
-    return at(A) * sdd[:, None] + at(B) * (sd**2)[:, None], at(C), at(L)
+    @staticmethod
+    def parts(at_s, sd, sdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Dynamic torque, static torque and bound (m,T) each at path points whose
+        coefficients are ``at_s`` (:meth:`at`), at path speeds ``sd`` and ``sdd`` (T,)."""
+        A, B, C, L = at_s
+        return A * sdd + B * sd**2, C, L
 
 
 def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
@@ -493,8 +614,8 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
     N = len(sg) - 1
     _, d1, d2, d3 = path.evaluate(sg)
     ds = np.diff(sg)
-    tq = None if torque is None else _torque_grid(torque, path, sg)
-    rows = None if tq is None else tq[1:]
+    tq = None if torque is None else _TorqueGrid(torque, path, sg)
+    rows = None if tq is None else tq.rows
     xcap = None
     share = WINDOW_SHARE
     grid = _GridProblem(d1, d2, d3, ds, v, a, j, JERK_SHARE, rows)
@@ -506,7 +627,7 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         w = max(w, 2.0 * dt)
         prof = Profile.from_grid(sg, x, w)
         tf = np.linspace(0.0, prof.duration, int(math.ceil(prof.duration / (0.5 * dt))) + 1)
-        s, rv, ra, rj, rt = _joint_ratios(path, prof, tf, v, a, j, tq)
+        s, rv, ra, rj, rt, _ = _joint_ratios(path, prof, tf, v, a, j, tq)
         worst = np.maximum.reduce([rv, np.sqrt(ra), np.cbrt(rj)]
                                   + ([] if rt is None else [np.sqrt(np.maximum(rt, 0.0))]))
         over = worst > TARGET
@@ -524,23 +645,37 @@ def time_optimal(path, v, a, j, dt: float = 0.001, grid_step: float = 0.01,
         n = max(int(math.ceil(prof.duration / (lam * dt) - 1e-9)), 1)
         lam = prof.duration / (n * dt)
         t = np.arange(n + 1) * dt
-        _, sv, sa, sj, st = _joint_ratios(path, prof, t * lam, v, a, j, tq)
+        _, sv, sa, sj, st, checked = _joint_ratios(path, prof, t * lam, v, a, j, tq)
         peak = max(float(sv.max()) * lam, float(sa.max()) * lam**2, float(sj.max()) * lam**3,
                    0.0 if st is None else float(np.sqrt(max(float(st.max()), 0.0))) * lam)
         if peak <= TARGET:
             break
         lam *= (TARGET / peak) ** (1.0 / 3.0) * (1.0 - 1e-6)
-    s, sd, sdd, sddd = prof.state(t * lam)
+        checked = None  # the samples below are at other times than the check's
+    if checked is not None:  # the check's samples are the law's: taken, not computed again
+        (s, sd, sdd, sddd), geometry, at_s = checked.state, checked.geometry, checked.torque
+    else:
+        s, sd, sdd, sddd = prof.state(t * lam)
+        geometry = at_s = None
     s[-1], sd[-1], sdd[-1], sddd[-1] = L, 0.0, 0.0, 0.0
+    if geometry is not None:  # its last sample moved to the end of the path
+        for g, e in zip(geometry, evaluate_by_joint(path, s[-1:])):
+            g[:, -1] = e[:, 0]
     ratios = (max(float(rv.max()), float(sv.max())) * lam,
               max(float(ra.max()), float(sa.max())) * lam**2,
               max(float(rj.max()), float(sj.max())) * lam**3)
     t_ratio = None
     if tq is not None:
-        D, C, tmax = _torque_parts(tq, s, sd * lam, sdd * lam**2)
+        if at_s is None:
+            at_s = tq.at(s)
+        else:
+            for g, e in zip(at_s, tq.at(s[-1:])):
+                g[:, -1] = e[:, 0]
+        D, C, tmax = _TorqueGrid.parts(at_s, sd * lam, sdd * lam**2)
         t_ratio = float((np.abs(D + C) / np.maximum(tmax, 1e-12)).max())  # the grip's too
     logger.debug("time_optimal: L=%.3f rad, %d grid points, window %.1f ms, %d rounds, "
                  "lambda %.4f, %.3f s, peak %.3f, torque %s", L, N + 1, w * 1e3, rounds, lam,
                  n * dt, max(ratios), t_ratio)
     return TimeLaw(t=t, s=s, sd=sd * lam, sdd=sdd * lam**2, sddd=sddd * lam**3,
-                   ratios=ratios, scale=lam, iterations=rounds, torque_ratio=t_ratio)
+                   ratios=ratios, scale=lam, iterations=rounds, torque_ratio=t_ratio,
+                   geometry=geometry)
