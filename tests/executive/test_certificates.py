@@ -2,7 +2,8 @@
 whose grasps lie between the planner's 15 deg approach samples are not certified there; a
 motion that is found passes the independent trajectory check (tests/trajectory_check.py);
 the CheezIt x, x, y task's segment 2, which no grasp can follow (the hand in the table),
-is certified, as the outside search confirms. Long: each plans a whole failing task."""
+is certified, as the outside search confirms, and so is its segment 1 on the plan cut
+after it (the joint limits' proof). Long: each plans a whole failing task."""
 
 from __future__ import annotations
 
@@ -88,16 +89,21 @@ def test_random_task_48_of_seed_31_is_not_certified(tmp_path):
     _assert_held(r, tmp_path / "out")
 
 
-def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_certify_nothing(tmp_path):
+def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_are_ruled_out_by_a_proof(
+        tmp_path):
     """Where the CheezIt x, x, y run used to stop (segment 1): the free follow leaves
-    contact pairs, the fixed-angle windows pass none, but some fail only by the inverse
-    kinematics (undecided, not ruled out): not certified (cert6 certified "no grasp can
-    follow segment 1" from them), and certificate_check counts what the windows left
-    undecided. Since the tighter reach bounds of the eighteenth session the bounds rule out
-    every window of the grid's own pairs, and the undecided windows are those of the
-    cross-check's moved pairs (a quarter cell from the grid's). The plan is cut after
-    segment 1 (its segments 0 and 1 are the x, x, y plan's own), so segment 2's certificate
-    by the bounds (the test above) does not answer first."""
+    contact pairs, the fixed-angle windows pass none, and some fail only by the inverse
+    kinematics. That alone rules nothing out (cert6 certified "no grasp can follow segment 1"
+    from such windows); until the nineteenth session they were undecided (the cross-check's
+    moved pairs, a quarter cell from the grid's) and the segment not certified. Now a
+    window that fails a sample is checked by the joint limits' proof there
+    (kinematics/reach_proof.py: no configuration within the elbow's and the wrist's limits
+    holds its grasp at any angle of it, within the planner's IK tolerance): it rules out
+    every one of them, and the outside search (tools/refute_certificates.py: its own
+    kinematics, hand placement and IK, 96768 grasps of which 5807 clear the table and the
+    box) finds no grasp that follows the segment either. The plan is cut after segment 1
+    (its segments 0 and 1 are the x, x, y plan's own), so segment 2's certificate by the
+    bounds (the test above) does not answer first."""
     from types import SimpleNamespace
 
     from regrasp_exec.executive import RunOptions
@@ -105,12 +111,18 @@ def test_the_cheezit_segment_1_windows_failed_by_the_inverse_kinematics_certify_
     from regrasp_exec.motion.certificates import certify_run
     from regrasp_exec.plan.parse import load_plan
 
+    from ..conftest import load_tool
+
     p = tmp_path / "cheezit_xx.yaml"
     p.write_text(yaml.safe_dump({**CHEEZIT_XXY, "motions": CHEEZIT_XXY["motions"][:2]}))
     stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
     out = certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(1,))))
-    assert out.text is None, out.text
+    assert out.text is not None and out.text.startswith("no grasp can follow segment 1"), (
+        out.text, out.not_certified)
     w = [s for s in out.check["searches"] if s["search"].endswith("windows")]
     assert w and all(s["segment"] == 1 and s["left"] == 0 for s in w), w
-    assert any(s["undecided_targets"] > 0 and sum(s["undecided"]) > 0 for s in w), w
-    assert "undecided" in out.not_certified
+    assert all(s["undecided_targets"] == 0 and sum(s["undecided"]) == 0 for s in w), w
+    assert any(sum(s["ruled_out_by_limits"]) > 0 for s in w), w
+    outside = load_tool("refute_certificates")
+    found = outside.refute(p, 1, 2.5, 4, 5)
+    assert found["palm_clear"] > 0 and found["survivors"] == 0, found
