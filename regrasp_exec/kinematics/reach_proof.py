@@ -150,11 +150,6 @@ def shoulder_in_last_frame(chain: ArmChain, T: np.ndarray) -> np.ndarray:
     return np.einsum("nji,nj->ni", J6[:, :3, :3], d)
 
 
-def _axis_distance(x: np.ndarray, axis: int) -> np.ndarray:
-    i, j = (axis + 1) % 3, (axis + 2) % 3
-    return np.hypot(x[:, i], x[:, j])
-
-
 def _arc_distance(u: np.ndarray, w0: np.ndarray, axis: int, lo: float, hi: float) -> np.ndarray:
     """(N,) distance from the points ``u`` (N,3) to the arc ``{R(-t) w0 : t in [lo, hi]}`` of
     rotations about coordinate axis ``axis``."""
@@ -191,6 +186,8 @@ def _place(M: np.ndarray, x: list) -> list:
 
 
 def _off_axis(x: list, axis: int) -> np.ndarray:
+    """Distances of the points ``x`` (three coordinate arrays) from coordinate axis
+    ``axis``."""
     return np.hypot(x[(axis + 1) % 3], x[(axis + 2) % 3])
 
 
@@ -282,7 +279,7 @@ def prove_unreachable(chain: ArmChain, T: np.ndarray, slack=0.0, tolerance: floa
     unproven = np.zeros(N, dtype=bool)
     closest = np.full(N, np.nan)
     boxes = np.zeros(N, dtype=int)
-    r6_all = _axis_distance(v, ax[6])
+    r6_all = _off_axis([v[:, 0], v[:, 1], v[:, 2]], ax[6])
     arc = (st.w0, ax[3], float(st.lo[0]), float(st.hi[0]))
     for level in range(MAX_LEVELS):
         if not len(c):
