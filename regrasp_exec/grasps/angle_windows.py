@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.ik_step import DEFAULT_SETTINGS
 from ..plan.screws import screw_displace
 from .angle_bins import bin_angles
 from .free_angle import (
@@ -251,7 +252,8 @@ def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, 
     """(W,) bool over the windows followed at ``step_deg``: those ``failed`` out of the joint
     limits' reach at some sample (:func:`window_bounds.limits_out_of_window`, first at the
     sample they failed, the first without a solution in ``angles`` (W,F), cut down to
-    :data:`LIMIT_LEAST_DEG`, at most ``budget`` boxes); and the proof's boxes."""
+    :data:`LIMIT_LEAST_DEG`, at most ``budget`` boxes, within the planner's inverse
+    kinematics tolerance); and the proof's boxes."""
     out = np.zeros(len(cells), dtype=bool)
     w = np.flatnonzero(failed)
     if not len(w) or budget <= 0:
@@ -262,7 +264,8 @@ def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, 
     res, boxes = limits_out_of_window(
         robot, candidates, np.asarray(cells)[w], np.asarray(signs)[w],
         np.radians(step_deg) * np.asarray(bins)[w], np.radians(step_deg) / 2,
-        poses, first, np.radians(LIMIT_LEAST_DEG) / 2, budget)
+        poses, first, np.radians(LIMIT_LEAST_DEG) / 2, budget,
+        (DEFAULT_SETTINGS.pos_tol, DEFAULT_SETTINGS.rot_tol))
     out[w] = res
     return out, boxes
 

@@ -50,7 +50,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics.axis_ik import arm_chain, circle_out_of_reach, wrist_circle
-from ..kinematics.ik_step import DEFAULT_SETTINGS
 from ..kinematics.reach_proof import pose_slack, prove_unreachable
 from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
@@ -265,14 +264,15 @@ def _window_tcp(candidates, cells, signs, angles, poses) -> np.ndarray:
 
 
 def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, poses,
-                         first, least_half: float, budget: int | None = None
+                         first, least_half: float, budget: int | None = None,
+                         tolerance: tuple[float, float] = (0.0, 0.0)
                          ) -> tuple[np.ndarray, int]:
     """``(out, boxes)``: (W,) bool, at some object pose of ``poses`` (F,4,4) no configuration
     with the elbow's and the wrist's joints within their limits holds the grasp of contact
     pair ``cells[w]``, sign ``signs[w]`` at any angle of ``angles[w] +- half``
     (:func:`reach_proof.prove_unreachable`, the shoulder's slack its distance from the closing
     line times the half width, plus :data:`SLACK`, plus what the planner's inverse
-    kinematics tolerates, 0.5 mm / 0.005 rad: :func:`reach_proof.pose_slack`). Each window is tried at its sample
+    kinematics tolerates, ``tolerance`` (m, rad): :func:`reach_proof.pose_slack`). Each window is tried at its sample
     ``first[w]`` (where the inverse kinematics failed), then at the others; a window no
     sample proves whole is cut into three thirds, each proven alone (at any sample), down to
     the half width ``least_half``; it is out only when every piece is. A piece whose centre
@@ -299,7 +299,7 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
         nonlocal boxes
         T = _window_tcp(candidates, cells[own], signs[own], a, poses[samples])
         line = np.cross(chain.shoulder - T[:, :3, 3], T[:, :3, 1])
-        tol = pose_slack(chain, T, DEFAULT_SETTINGS.pos_tol, DEFAULT_SETTINGS.rot_tol)
+        tol = pose_slack(chain, T, *tolerance)
         proof = prove_unreachable(chain, T,
                                   np.linalg.norm(line, axis=1) * half_width + SLACK + tol)
         boxes += int(proof.boxes.sum())
