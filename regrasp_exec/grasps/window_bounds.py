@@ -272,8 +272,9 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
     pair ``cells[w]``, sign ``signs[w]`` at any angle of ``angles[w] +- half``
     (:func:`reach_proof.prove_unreachable`, the shoulder's slack its distance from the closing
     line times the half width, plus :data:`SLACK`, plus what the planner's inverse
-    kinematics tolerates, ``tolerance`` (m, rad): :func:`reach_proof.pose_slack`). Each window is tried at its sample
-    ``first[w]`` (where the inverse kinematics failed), then at the others; a window no
+    kinematics tolerates, ``tolerance`` (m, rad): :func:`reach_proof.pose_slack`). Each
+    window is tried at its sample ``first[w]`` (where the inverse kinematics failed), then
+    at the others; a window no
     sample proves whole is cut into three thirds, each proven alone (at any sample), down to
     the half width ``least_half``; it is out only when every piece is. A piece whose centre
     angle no sample proves out leaves its window undecided at once (no piece holding that

@@ -36,6 +36,20 @@ def _task(index: int, tmp_path):
     return task, p
 
 
+def _certify(index: int, name: str, segment: int, tmp_path):
+    """Task ``index`` of seed 1 (its name starting with ``name``), its certification run as
+    if the motion had failed at ``segment``: ``(plan path, CertifyOutcome)``."""
+    from regrasp_exec.executive import RunOptions
+    from regrasp_exec.executive.grasp_stages import grasp_stages
+    from regrasp_exec.motion.certificates import certify_run
+    from regrasp_exec.plan.parse import load_plan
+
+    task, p = _task(index, tmp_path)
+    assert task.name.startswith(name), task.name
+    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
+    return p, certify_run(stages, SimpleNamespace(failure=SimpleNamespace(segments=(segment,))))
+
+
 def test_the_free_angle_search_looks_beyond_the_region(tmp_path):
     from regrasp_exec.executive import RunOptions, run_plan, write_outputs
 
@@ -62,17 +76,8 @@ def test_the_free_angle_search_looks_beyond_the_region(tmp_path):
 
 
 def test_a_segment_the_planner_did_not_reach_is_certified(tmp_path):
-    from regrasp_exec.executive import RunOptions
-    from regrasp_exec.executive.grasp_stages import grasp_stages
-    from regrasp_exec.motion.certificates import certify_run
-    from regrasp_exec.plan.parse import load_plan
-
-    task, p = _task(189, tmp_path)
-    assert task.name.startswith("t0189-pringles-cylinder"), task.name
-    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
     # the motion as it failed before: at segment 1, never at segment 2
-    failed = SimpleNamespace(failure=SimpleNamespace(segments=(1,)))
-    out = certify_run(stages, failed)
+    p, out = _certify(189, "t0189-pringles-cylinder", 1, tmp_path)
     assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
         out.text, out.not_certified)
     outside = load_tool("refute_certificates")
@@ -87,16 +92,7 @@ def test_t0012s_windows_are_ruled_out_by_the_reach_bounds_and_the_outside_search
     decides anything): certified, and the outside search finds no grasp that follows the
     segment. (cert6 certified it from windows the inverse kinematics failed; cert7 left it
     undecided; the tighter reach bounds prove it.)"""
-    from regrasp_exec.executive import RunOptions
-    from regrasp_exec.executive.grasp_stages import grasp_stages
-    from regrasp_exec.motion.certificates import certify_run
-    from regrasp_exec.plan.parse import load_plan
-
-    task, p = _task(12, tmp_path)
-    assert task.name.startswith("t0012-pringles-cylinder-scan"), task.name
-    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
-    failed = SimpleNamespace(failure=SimpleNamespace(segments=(3,)))
-    out = certify_run(stages, failed)
+    p, out = _certify(12, "t0012-pringles-cylinder-scan", 3, tmp_path)
     assert out.text is not None and out.text.startswith("no grasp can follow segment 3"), (
         out.text, out.not_certified)
     searches = {s["search"]: s for s in out.check["searches"]}
@@ -116,16 +112,7 @@ def test_t0165s_windows_the_ik_failed_are_out_of_the_joint_limits_reach(tmp_path
     grasps (kinematics/reach_proof.py, the wrist's fifth joint at its limit): certified,
     and the outside search (tools/refute_certificates.py: its own kinematics, hand
     placement and IK) finds no grasp that follows the segment."""
-    from regrasp_exec.executive import RunOptions
-    from regrasp_exec.executive.grasp_stages import grasp_stages
-    from regrasp_exec.motion.certificates import certify_run
-    from regrasp_exec.plan.parse import load_plan
-
-    task, p = _task(165, tmp_path)
-    assert task.name.startswith("t0165-ritz-box-scan"), task.name
-    stages = grasp_stages(load_plan(p), RunOptions(workers=1), {})
-    failed = SimpleNamespace(failure=SimpleNamespace(segments=(2,)))
-    out = certify_run(stages, failed)
+    p, out = _certify(165, "t0165-ritz-box-scan", 2, tmp_path)
     assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
         out.text, out.not_certified)
     w = next(s for s in out.check["searches"] if s["search"] == "fixed-angle windows"
