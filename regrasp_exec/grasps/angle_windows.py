@@ -22,9 +22,13 @@ the near-miss margin (:data:`NEAR_POS` / :data:`NEAR_ROT` of the window; every n
 is polished :data:`POLISH` more iterations). A window that fails some sample is
 *undecided*, never ruled out by that: the inverse kinematics not converging from the starts
 tried is no proof that no configuration exists (issue 26: the CheezIt x, x, y example was
-certified so). What can rule it out then is a proof: at some sample, no configuration within
+certified so). What can rule it out is a proof: at some sample, no configuration within
 the elbow's and the wrist's joint limits holds the grasp at any angle of the window
-(:func:`window_bounds.limits_out_of_window`; the window cut into thirds where needed). So
+(:func:`window_bounds.limits_out_of_window`; the window cut into thirds where needed). The
+proof runs before the inverse kinematics (:func:`window_bounds.limits_before_solving`, within
+:data:`FIRST_BUDGET` boxes: a window out of reach costs the solver every restart at the
+sample it fails, and on seed 1's t0165 the proof ruled out every window the solver would have
+failed), and, for the windows it has not settled, at the sample the solver failed. So
 the windows prove a target impossible only when the bounds and that proof rule out every
 window of it; they mainly find grasps at one fixed angle (:func:`window_grasps`, leads for
 the planner).
@@ -52,6 +56,7 @@ from .free_angle import (
 from .hand_check import hand_points
 from .reach import CERT_FRACTIONS, follow_grasps, hand_clears_table
 from .window_bounds import (
+    limits_before_solving,
     limits_out_of_window,
     obstacle_in_window,
     palm_in_box,
@@ -85,6 +90,14 @@ LIMIT_LEAST_DEG = 0.1
 #: The most boxes the joint limits' proof evaluates in one :func:`follow_windows` (about 3 s
 #: of CPU); the windows it has not proven then stay undecided.
 LIMIT_BUDGET = 3_000_000
+#: The most boxes the joint limits' proof evaluates before the inverse kinematics in one
+#: :func:`follow_windows` (:func:`_limits_first`), in chunks of :data:`FIRST_CHUNK` windows.
+FIRST_BUDGET = 3_000_000
+FIRST_CHUNK = 32
+#: It goes on to the next chunk only while it has ruled out at least this fraction of the
+#: windows it tried (on seed 1's t0165 all of them, on t0045, whose windows the solver
+#: mostly passes, none).
+FIRST_YIELD = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,21 +107,23 @@ class WindowLevel:
     Attributes:
         step_deg: The windows' width; windows: how many were followed (after the bounds);
         ruled_by_bounds: how many the bounds at the centre ruled out before any IK;
-        follow: the follow (rows: window and sign), or None; rows: (W,) each window's target
-        (a row of the free follow); bins: (W,) its bin at ``step_deg``; passed: (W,) bool,
+        angles: (W,F) the angle of each window's solution at each sample (its own closing
+        sign; nan where none, or not followed), or None; rows: (W,) each window's target (a
+        row of the free follow); bins: (W,) its bin at ``step_deg``; passed: (W,) bool,
         converged or within the near-miss margin at every sample; exact: (W,) converged at
-        every sample. The windows followed that did not pass (``~passed``) are undecided
-        (the inverse kinematics did not converge at some sample, which rules nothing out)
-        unless ``limits_out``: (W,) bool, at the sample the inverse kinematics failed, no
-        configuration within the elbow's and the wrist's joint limits holds the grasp at any
-        angle of the window (:func:`window_bounds.limits_out_of_window`: a proof).
+        every sample. The windows that did not pass (``~passed``) are undecided (the inverse
+        kinematics did not converge at some sample, which rules nothing out) unless
+        ``limits_out``: (W,) bool, at some sample no configuration within the elbow's and the
+        wrist's joint limits holds the grasp at any angle of the window
+        (:func:`window_bounds.limits_out_of_window`: a proof), tried before the inverse
+        kinematics (those windows are not followed) and after it failed.
         limit_boxes: that proof's cost (boxes evaluated).
     """
 
     step_deg: float
     windows: int
     ruled_by_bounds: int
-    follow: FreeFollow | None
+    angles: np.ndarray | None
     rows: np.ndarray
     bins: np.ndarray
     passed: np.ndarray
@@ -207,12 +222,14 @@ class WindowFollow:
                 f"solution, the wider window's, the same pair's nearest window's there, home "
                 f"or {self.restarts} seeded random restarts converges with the angle in it, or "
                 f"ends within {self.near[0] * 1e3:g} mm / {self.near[1]:g} rad of it (a near "
-                f"miss, polished {POLISH} more iterations); a window that fails a sample is "
-                f"ruled out only if no configuration within the elbow's and the wrist's "
-                f"joint limits holds its grasp at some sample at any angle of it, the "
-                f"window cut into thirds down to {LIMIT_LEAST_DEG:g} deg where needed (the "
-                f"shoulder seen from the last joint, the three wrist joints searched as "
-                f"intervals, within the planner's 0.5 mm / 0.005 rad), else it is undecided"
+                f"miss, polished {POLISH} more iterations); a window is also ruled out when no "
+                f"configuration within the elbow's and the wrist's joint limits holds its "
+                f"grasp at some sample at any angle of it, the window cut into thirds down "
+                f"to {LIMIT_LEAST_DEG:g} deg where needed (the shoulder seen from the last "
+                f"joint, the three wrist joints searched as intervals, within the planner's "
+                f"0.5 mm / 0.005 rad; tried before the inverse kinematics, and at the sample "
+                f"it failed); a window that fails a sample and is not ruled out so is "
+                f"undecided"
                 + (f"; {self.stopped:g} deg windows not followed: more than {BUDGET} windows "
                    f"in all" if self.stopped is not None else ""))
 
@@ -270,6 +287,21 @@ def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, 
     return out, boxes
 
 
+def _limits_first(robot, candidates, cells, signs, step_deg, bins, poses,
+                  budget: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(out, tried, boxes)`` over the windows followed at ``step_deg``, before any inverse
+    kinematics (:func:`window_bounds.limits_before_solving`: :data:`FIRST_CHUNK` windows at a
+    time while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down to
+    :data:`LIMIT_LEAST_DEG`, within the planner's
+    inverse kinematics tolerance): ``out`` those out of the joint limits' reach at some
+    sample, ``tried`` those it settled (the proof after a failed inverse kinematics would
+    not rule out the others it tried either)."""
+    return limits_before_solving(
+        robot, candidates, cells, signs, np.radians(step_deg) * np.asarray(bins),
+        np.radians(step_deg) / 2, poses, np.radians(LIMIT_LEAST_DEG) / 2, budget, FIRST_CHUNK,
+        (DEFAULT_SETTINGS.pos_tol, DEFAULT_SETTINGS.rot_tol), FIRST_YIELD)
+
+
 def _split(bins: np.ndarray, ratio: int, K: int) -> np.ndarray:
     """(W,ratio) the bins at ``ratio`` times finer that tile each bin (``ratio`` odd): bin
     ``k`` of width ``s`` is ``[k s - s/2, k s + s/2]``, its sub-bins ``k ratio + o``."""
@@ -320,6 +352,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
     undecided = np.zeros(T, dtype=bool)  # a window failed by the inverse kinematics alone
     levels, solves, spent, stopped = [], 0, 0, None
     limit_boxes = 0  # the joint limits' proof's cost so far (LIMIT_BUDGET)
+    first_boxes = 0  # and before the inverse kinematics (FIRST_BUDGET)
     K = K0 // m0
     first_fine = widths[0] >= step0 - 1e-9
     last = None  # (rows, passed, exact) of the last width followed
@@ -373,25 +406,43 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
             masks = np.zeros((W, 2, K), dtype=bool)
             masks[np.arange(W), side[rows], bins] = True
             mstep = step
-        ff = _windowed(robot, poses, candidates, cells, masks, extents, table, margin, mstep,
-                       restarts, seed, obstacles, np.repeat(hints, 2, axis=0), rows)
-        solves += ff.solves
-        # the follow's rows are (window, sign): the window's own sign is the one that counts
-        own = 2 * np.arange(W) + side[rows]
-        passed, ex = ff.alive[own], ff.exact[own]
-        # a window the inverse kinematics failed at a sample: is that sample out of the
-        # joint limits' reach at every angle of the window (a proof, not a search)?
-        limits, boxes = _limits_out(robot, candidates, cells, signs[rows], step, bins, poses,
-                                    ff.angles[own], ~passed, LIMIT_BUDGET - limit_boxes)
-        limit_boxes += boxes
-        levels.append(WindowLevel(step, W, n_bounds, ff, rows, bins, passed, ex, masks, mstep,
-                                  limits, boxes))
+        # the windows out of the joint limits' reach at some sample, proven before any
+        # inverse kinematics (a window the solver would fail at every restart costs most)
+        first_out, tried, b_first = _limits_first(robot, candidates, cells, signs[rows], step,
+                                                  bins, poses, FIRST_BUDGET - first_boxes)
+        first_boxes += b_first
+        go = np.flatnonzero(~first_out)
+        F = len(poses)
+        passed, ex = np.zeros(W, dtype=bool), np.zeros(W, dtype=bool)
+        angles = np.full((W, F), np.nan)
+        q = np.full((W, F, 7), np.nan)
+        limits, boxes = first_out.copy(), b_first
+        if len(go):
+            ff = _windowed(robot, poses, candidates, cells[go], masks[go], extents, table,
+                           margin, mstep, restarts, seed, obstacles,
+                           np.repeat(hints[go], 2, axis=0), rows[go])
+            solves += ff.solves
+            # the follow's rows are (window, sign): the window's own sign is the one that
+            # counts
+            own = 2 * np.arange(len(go)) + side[rows[go]]
+            passed[go], ex[go] = ff.alive[own], ff.exact[own]
+            angles[go], q[go] = ff.angles[own], ff.q[own]
+            # a window the inverse kinematics failed at a sample: is that sample out of the
+            # joint limits' reach at every angle of the window (a proof, not a search)?
+            failed = ~passed[go] & ~tried[go]
+            after, b_after = _limits_out(robot, candidates, cells[go], signs[rows[go]], step,
+                                         bins[go], poses, angles[go], failed,
+                                         LIMIT_BUDGET - limit_boxes)
+            limit_boxes += b_after
+            limits[go] |= after
+            boxes += b_after
+        levels.append(WindowLevel(step, W, n_bounds, angles, rows, bins, passed, ex, masks,
+                                  mstep, limits, boxes))
         undecided[rows[~passed & ~limits]] = True
         last = (rows, passed, ex)
         if lv == len(widths) - 1:
             left[rows[passed]] = True
             exact[rows[ex]] = True
-        q = ff.q[own]
         hints = np.where(np.isnan(q), hints, q)
         rows, bins, hints = rows[passed], bins[passed], hints[passed]
     searched = np.zeros(T, dtype=bool)
@@ -409,16 +460,14 @@ def window_grasps(robot, segments, group, candidates, follow: FreeFollow, win: W
     that angle and at the window's centre (a near miss can sit by a sliver of angles that
     works: seed 1's t0009)."""
     lv = win.finest
-    if lv is None or lv.follow is None or not lv.passed.any():
+    if lv is None or lv.angles is None or not lv.passed.any():
         return _no_leads()
-    side = np.where(np.asarray(follow.signs)[lv.rows] > 0, 0, 1)
-    own = 2 * np.arange(len(lv.rows)) + side
     ex, near = np.flatnonzero(lv.exact), np.flatnonzero(lv.passed & ~lv.exact)
-    F = lv.follow.angles.shape[1]
+    F = lv.angles.shape[1]
     centre = np.full((len(near), F), np.nan)
     centre[:, 0] = np.radians(lv.step_deg) * lv.bins[near]
     k = np.concatenate([ex, near, near])
-    angles = np.concatenate([lv.follow.angles[own[ex]], lv.follow.angles[own[near]], centre])
+    angles = np.concatenate([lv.angles[ex], lv.angles[near], centre])
     t = lv.rows[k]
     return fixed_angle_grasps(robot, segments, group, candidates, np.asarray(follow.cells)[t],
                               np.asarray(follow.signs)[t], angles, extents, table, margin,

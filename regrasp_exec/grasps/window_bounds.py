@@ -55,7 +55,7 @@ from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
 
-__all__ = ["limits_out_of_window", "obstacle_in_window", "palm_hulls", "palm_in_box",
+__all__ = ["limits_before_solving", "limits_out_of_window", "obstacle_in_window", "palm_hulls", "palm_in_box",
            "reach_out_of_window", "table_in_window"]
 
 _HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
@@ -343,3 +343,58 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
         ang = (ang[:, None] + 2 * h * np.array([-1.0, 0.0, 1.0])[None, :]).reshape(-1)
     out[:] = ~failed
     return out, boxes
+
+
+def limits_before_solving(robot, candidates, cells, signs, angles, half: float, poses,
+                          least_half: float, budget: int, chunk: int,
+                          tolerance: tuple[float, float] = (0.0, 0.0),
+                          min_yield: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(out, tried, boxes)``: :func:`limits_out_of_window` for windows no inverse kinematics
+    has tried yet, at no known failing sample. First the centre angle of each window at
+    every pose of ``poses`` (a window whose centre no pose rules out cannot be ruled out
+    whole, nor cut into pieces: the piece holding the centre stays), then the whole window
+    (cut as :func:`limits_out_of_window` cuts it) from the first pose that ruled its centre
+    out. ``chunk`` windows at a time, while the boxes spent stay below ``budget`` and the
+    windows ruled out are at least ``min_yield`` of those tried (where most windows are in
+    reach, the inverse kinematics decides them for less).
+    ``out`` (W,): ruled out; ``tried`` (W,): settled by this (ruled out, or not provable
+    at any pose); the windows of the chunks not reached are neither. ``boxes``: the cost."""
+    W = len(cells)
+    out, tried = np.zeros(W, dtype=bool), np.zeros(W, dtype=bool)
+    boxes = 0
+    if not W or budget <= 0:
+        return out, tried, 0
+    chain = arm_chain(robot)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    F = len(poses)
+    cells, signs = np.asarray(cells, dtype=int), np.asarray(signs, dtype=float)
+    angles = np.asarray(angles, dtype=float)
+    for k0 in range(0, W, chunk):
+        if boxes >= budget or out.sum() < min_yield * tried.sum():
+            break
+        k = np.arange(k0, min(W, k0 + chunk))
+        # the centres pose by pose, each window up to the first pose that rules it out
+        at = np.full(len(k), -1)
+        for f in range(F):
+            w = np.flatnonzero(at < 0)
+            if not len(w):
+                break
+            T = _window_tcp(candidates, cells[k[w]], signs[k[w]], angles[k[w]],
+                            np.broadcast_to(poses[f], (len(w), 4, 4)))
+            proof = prove_unreachable(chain, T, pose_slack(chain, T, *tolerance) + SLACK)
+            boxes += int(proof.boxes.sum())
+            if not proof.applies:
+                return out, tried, boxes
+            at[w[proof.proven]] = f
+        tried[k] = True
+        w = np.flatnonzero(at >= 0)
+        if not len(w):
+            continue
+        res, b = limits_out_of_window(robot, candidates, cells[k[w]], signs[k[w]],
+                                      angles[k[w]], half, poses, at[w], least_half,
+                                      max(budget - boxes, 1), tolerance)
+        boxes += b
+        out[k[w]] = res
+        if boxes >= budget:  # the budget may have stopped the proof of the others
+            tried[k[w[~res]]] = False
+    return out, tried, boxes

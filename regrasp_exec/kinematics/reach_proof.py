@@ -296,9 +296,10 @@ def prove_unreachable(chain: ArmChain, T: np.ndarray, slack=0.0, tolerance: floa
         # a box this small that still reaches the arc, or a centre within the slack and the
         # tolerance of it: a solution may be there
         stuck = keep & ((rho <= tolerance) | (d <= slack[who] + tolerance))
-        if level % 3 == 1 and keep.any():
+        if (level == 0 or level % 3 == 1) and keep.any():
             # a few Gauss-Newton steps from each pose's most promising box: a pose with a
-            # solution (within its slack) stops here instead of at the tolerance
+            # solution (within its slack) stops here instead of at the tolerance (at the
+            # first level too: most poses tried before the inverse kinematics have one)
             kk = np.flatnonzero(keep)
             order = np.lexsort((d[kk] - rho[kk], who[kk]))
             kk = kk[order]

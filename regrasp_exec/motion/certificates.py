@@ -176,8 +176,8 @@ def certify_run(stages, motion) -> CertifyOutcome:
                             f"window and {int((win.undecided & ~win.left).sum())} undecided "
                             f"({win.undecided_windows} windows failed some sample by the "
                             f"inverse kinematics alone, which proves nothing; "
-                            f"{win.limits_windows} more that failed one are out of the "
-                            f"joint limits' reach there)"
+                            f"{win.limits_windows} more are out of the joint limits' "
+                            f"reach at some sample)"
                             + (f"; {win.stopped:g} deg windows not followed: more than "
                                f"{BUDGET} windows in all" if win.stopped is not None
                                else ""))
