@@ -214,3 +214,24 @@ def test_a_window_out_of_the_arms_reach_is_ruled_out_by_the_bound(panda):
         far = max(far, np.linalg.norm(data.oMf[panda.tcp_frame_id].translation
                                       - data.oMi[1].translation))
     assert far < 1.2 < 2.0 < np.linalg.norm(oMobj[:3, 3] - data.oMi[1].translation)
+
+
+def test_a_window_out_of_the_joint_limits_reach_is_ruled_out_before_any_inverse_kinematics(panda):
+    """A planted grasp made with joint 5 at 180 deg (past its 166 deg limit): the joint
+    limits' proof rules its 7.5 deg window out before any inverse kinematics (no solve at
+    all), and indeed Pinocchio's bounded least squares (every joint within its limits, 16
+    starts) holds none of five angles across the window within the planner's 0.5 mm /
+    0.005 rad. A planted grasp within the limits (the test above) is followed instead."""
+    from ..kinematics.test_reach_proof import _pinocchio_reaches
+
+    q_star = np.array([1.306, -0.5, 0.583, -1.554, np.pi, 2.651, 1.497])
+    win, oMobj = _windows_of_planted(panda, q_star, hint=False)
+    lv = win.levels[0]
+    assert lv.step_deg == 7.5 and lv.windows == 1 and lv.ruled_by_limits == 1
+    assert win.solves == 0 and win.ruled_out[0] and win.proven
+    pairs, _ = _planted(panda, q_star, 21, 2.5, -np.radians(2.5) / 2)
+    for t in np.radians(2.5 * 21) + np.radians(3.75) * np.linspace(-1, 1, 5):
+        assert not _pinocchio_reaches(panda, oMobj @ _tcp(pairs, 0, 1.0, t), starts=16), t
+    inside = np.array([0.3, 0.4, -0.2, -1.9, 0.3, 2.2, 0.5])
+    win, _ = _windows_of_planted(panda, inside)
+    assert win.solves > 0 and win.left[0] and win.levels[0].ruled_by_limits == 0
