@@ -117,7 +117,8 @@ class WindowLevel:
         wrist's joint limits holds the grasp at any angle of the window
         (:func:`window_bounds.limits_out_of_window`: a proof), tried before the inverse
         kinematics (those windows are not followed) and after it failed.
-        limit_boxes: that proof's cost (boxes evaluated).
+        limit_boxes: that proof's cost (boxes evaluated); before_solving: how many of the
+        windows it ruled out before the inverse kinematics.
     """
 
     step_deg: float
@@ -132,6 +133,13 @@ class WindowLevel:
     mask_step: float = 0.0
     limits_out: np.ndarray | None = None
     limit_boxes: int = 0
+    before_solving: int = 0
+
+    @property
+    def ruled_before_solving(self) -> int:
+        """Of :attr:`ruled_by_limits`, the windows ruled out before any inverse kinematics
+        (not followed)."""
+        return int(self.before_solving)
 
     @property
     def ruled_by_limits(self) -> int:
@@ -437,7 +445,7 @@ def follow_windows(robot, poses, candidates, follow: FreeFollow, extents, table,
             limits[go] |= after
             boxes += b_after
         levels.append(WindowLevel(step, W, n_bounds, angles, rows, bins, passed, ex, masks,
-                                  mstep, limits, boxes))
+                                  mstep, limits, boxes, int(first_out.sum())))
         undecided[rows[~passed & ~limits]] = True
         last = (rows, passed, ex)
         if lv == len(widths) - 1:

@@ -365,8 +365,8 @@ def _record(what: str, i: int, follow, step_deg: float, restarts: int, t0: float
 def _window_record(what: str, i: int, win, t0: float) -> dict:
     """``certificate_check`` of a windows search: per width, the windows the bounds ruled
     out, those followed and of them those undecided (failed a sample by the inverse
-    kinematics alone) and those the joint limits' proof ruled out at the sample they failed
-    (and the proof's cost in boxes); the margins; the targets left (some window passed every sample),
+    kinematics alone) and those the joint limits' proof ruled out (before the inverse
+    kinematics, or at the sample it failed; the proof's cost in boxes); the margins; the targets left (some window passed every sample),
     undecided and ruled out (every window by the bounds: only these are proven)."""
     return {"search": what, "segment": int(i),
             "widths_deg": [lv.step_deg for lv in win.levels],
@@ -374,6 +374,7 @@ def _window_record(what: str, i: int, win, t0: float) -> dict:
             "ruled_out_by_bounds": [lv.ruled_by_bounds for lv in win.levels],
             "undecided": [lv.undecided for lv in win.levels],
             "ruled_out_by_limits": [lv.ruled_by_limits for lv in win.levels],
+            "ruled_out_before_solving": [lv.ruled_before_solving for lv in win.levels],
             "limit_proof_boxes": int(sum(lv.limit_boxes for lv in win.levels)),
             "near_mm": win.near[0] * 1e3, "near_rad": win.near[1], "restarts": win.restarts,
             "solves": int(win.solves), "left": int(win.left.sum()),
