@@ -263,6 +263,12 @@ def _window_tcp(candidates, cells, signs, angles, poses) -> np.ndarray:
     return np.asarray(poses, dtype=float) @ M
 
 
+#: The rounds of :func:`limits_out_of_window`'s search of the other samples: the distances
+#: from the sample tried first, nearest first (each round one batch, only for the pieces the
+#: rounds before did not prove).
+_ROUNDS = ((1,), (2, 3), tuple(range(4, 64)))
+
+
 def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, poses,
                          first, least_half: float, budget: int | None = None,
                          tolerance: tuple[float, float] = (0.0, 0.0)
@@ -274,8 +280,8 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
     line times the half width, plus :data:`SLACK`, plus what the planner's inverse
     kinematics tolerates, ``tolerance`` (m, rad): :func:`reach_proof.pose_slack`). Each
     window is tried at its sample ``first[w]`` (where the inverse kinematics failed), then
-    at the others; a window no
-    sample proves whole is cut into three thirds, each proven alone (at any sample), down to
+    at the others (the nearest first, :data:`_ROUNDS`, each piece until one proves it); a
+    window no sample proves whole is cut into three thirds, each proven alone (at any sample), down to
     the half width ``least_half``; it is out only when every piece is. A piece whose centre
     angle no sample proves out leaves its window undecided at once (no piece holding that
     angle can be proven). ``budget``: once this many boxes are spent, the windows not proven
@@ -307,11 +313,23 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
         return proof
 
     def anywhere(own, a, half_width) -> np.ndarray:
-        """Whether some sample (other than ``first``) proves each piece."""
-        k = np.arange(F)[None, :].repeat(len(own), 0)
-        k = k[k != first[own][:, None]].reshape(len(own), F - 1)
-        return prove(np.repeat(own, F - 1), np.repeat(a, F - 1), k.reshape(-1),
-                     half_width).proven.reshape(len(own), F - 1).any(axis=1)
+        """Whether some sample (other than ``first``) proves each piece: the samples
+        nearest ``first`` first (a pose out of reach mostly has neighbours out of reach),
+        each piece only until one proves it."""
+        found = np.zeros(len(own), dtype=bool)
+        f0 = first[own]
+        for ds in _ROUNDS:  # one batch per round of distances from ``first``
+            k = np.flatnonzero(~found)
+            if not len(k):
+                break
+            d = np.array([s * d for d in ds if d < F for s in (-1, 1)])
+            f = f0[k][:, None] + d[None, :]
+            ok = (f >= 0) & (f < F)
+            r, c = np.nonzero(ok)
+            if len(r):
+                hit = prove(own[k][r], a[k][r], f[r, c], half_width).proven
+                found[k[np.unique(r[hit])]] = True
+        return found
 
     while len(owner):
         if budget is not None and boxes >= budget:
@@ -350,9 +368,10 @@ def limits_before_solving(robot, candidates, cells, signs, angles, half: float, 
                           tolerance: tuple[float, float] = (0.0, 0.0),
                           min_yield: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
     """``(out, tried, boxes)``: :func:`limits_out_of_window` for windows no inverse kinematics
-    has tried yet, at no known failing sample. First the centre angle of each window at
-    every pose of ``poses`` (a window whose centre no pose rules out cannot be ruled out
-    whole, nor cut into pieces: the piece holding the centre stays), then the whole window
+    has tried yet, at no known failing sample. First the centre angle of each window, pose
+    by pose of ``poses`` up to the first that rules it out (a window whose centre no pose
+    rules out cannot be ruled out whole, nor cut into pieces: the piece holding the centre
+    stays), then the whole window
     (cut as :func:`limits_out_of_window` cuts it) from the first pose that ruled its centre
     out. ``chunk`` windows at a time, while the boxes spent stay below ``budget`` and the
     windows ruled out are at least ``min_yield`` of those tried (where most windows are in

@@ -204,6 +204,10 @@ def _forward(P, ax, c: np.ndarray, v: np.ndarray):
 
 #: Gauss-Newton iterations of the local search for a solution (the early exit).
 LOCAL_ITERATIONS = 8
+#: The local search runs at every third level up to this one (seed 1's t0165: of 920
+#: searches, those at levels 1, 4, 7 and 10 found 2645, 350, 336 and 53 solutions, the 116
+#: after them 2).
+LOCAL_LEVELS = 10
 
 
 def _local_solution(P, ax, st: _Structure, c: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -212,18 +216,23 @@ def _local_solution(P, ax, st: _Structure, c: np.ndarray, v: np.ndarray) -> np.n
     value is within the tolerance is not proven), never a bound."""
     lo, hi = st.lo[1:], st.hi[1:]
     q = c.copy()
-    best = np.full(len(q), np.inf)
+    M = len(q)
+    best = np.full(M, np.inf)
     eps = 1e-6
+    v4 = np.tile(v, (4, 1))
     for _ in range(LOCAL_ITERATIONS):
-        u, _, _ = _forward(P, ax, q, v)
+        # ``u`` at ``q`` and at ``q`` moved by ``eps`` along each joint, in one evaluation
+        dq = np.tile(q, (4, 1))
+        for k in range(3):
+            dq[(k + 1) * M:(k + 2) * M, k] += eps
+        u4 = _forward(P, ax, dq, v4)[0]
+        u = u4[:M]
         d = _arc_distance(u, st.w0, ax[3], float(st.lo[0]), float(st.hi[0]))
         best = np.minimum(best, d)
         target = _arc_nearest(u, st.w0, ax[3], float(st.lo[0]), float(st.hi[0]))
-        J = np.empty((len(q), 3, 3))
+        J = np.empty((M, 3, 3))
         for k in range(3):
-            dq = q.copy()
-            dq[:, k] += eps
-            J[:, :, k] = (_forward(P, ax, dq, v)[0] - u) / eps
+            J[:, :, k] = (u4[(k + 1) * M:(k + 2) * M] - u) / eps
         e = target - u
         JT = np.transpose(J, (0, 2, 1))
         A = JT @ J + 1e-6 * np.eye(3)
@@ -296,10 +305,9 @@ def prove_unreachable(chain: ArmChain, T: np.ndarray, slack=0.0, tolerance: floa
         # a box this small that still reaches the arc, or a centre within the slack and the
         # tolerance of it: a solution may be there
         stuck = keep & ((rho <= tolerance) | (d <= slack[who] + tolerance))
-        if (level == 0 or level % 3 == 1) and keep.any():
+        if level % 3 == 1 and level <= LOCAL_LEVELS and keep.any():
             # a few Gauss-Newton steps from each pose's most promising box: a pose with a
-            # solution (within its slack) stops here instead of at the tolerance (at the
-            # first level too: most poses tried before the inverse kinematics have one)
+            # solution (within its slack) stops here instead of at the tolerance
             kk = np.flatnonzero(keep)
             order = np.lexsort((d[kk] - rho[kk], who[kk]))
             kk = kk[order]
