@@ -105,7 +105,8 @@ class WindowLevel:
     """One width of windows (:func:`follow_windows`).
 
     Attributes:
-        step_deg: The windows' width; windows: how many were followed (after the bounds);
+        step_deg: The windows' width; windows: how many the bounds left (followed, but for
+        those the joint limits' proof ruled out before any inverse kinematics);
         ruled_by_bounds: how many the bounds at the centre ruled out before any IK;
         angles: (W,F) the angle of each window's solution at each sample (its own closing
         sign; nan where none, or not followed), or None; rows: (W,) each window's target (a
@@ -117,8 +118,8 @@ class WindowLevel:
         wrist's joint limits holds the grasp at any angle of the window
         (:func:`window_bounds.limits_out_of_window`: a proof), tried before the inverse
         kinematics (those windows are not followed) and after it failed.
-        limit_boxes: that proof's cost (boxes evaluated); before_solving: how many of the
-        windows it ruled out before the inverse kinematics.
+        limit_boxes: that proof's cost (boxes evaluated); ruled_before_solving: how many of
+        the windows it ruled out before the inverse kinematics.
     """
 
     step_deg: float
@@ -133,13 +134,7 @@ class WindowLevel:
     mask_step: float = 0.0
     limits_out: np.ndarray | None = None
     limit_boxes: int = 0
-    before_solving: int = 0
-
-    @property
-    def ruled_before_solving(self) -> int:
-        """Of :attr:`ruled_by_limits`, the windows ruled out before any inverse kinematics
-        (not followed)."""
-        return int(self.before_solving)
+    ruled_before_solving: int = 0
 
     @property
     def ruled_by_limits(self) -> int:
@@ -299,9 +294,9 @@ def _limits_first(robot, candidates, cells, signs, step_deg, bins, poses,
                   budget: int) -> tuple[np.ndarray, np.ndarray, int]:
     """``(out, tried, boxes)`` over the windows followed at ``step_deg``, before any inverse
     kinematics (:func:`window_bounds.limits_before_solving`: :data:`FIRST_CHUNK` windows at a
-    time while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down to
-    :data:`LIMIT_LEAST_DEG`, within the planner's
-    inverse kinematics tolerance): ``out`` those out of the joint limits' reach at some
+    time while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down
+    to :data:`LIMIT_LEAST_DEG`, within the planner's inverse kinematics tolerance): ``out``
+    those out of the joint limits' reach at some
     sample, ``tried`` those it settled (the proof after a failed inverse kinematics would
     not rule out the others it tried either)."""
     return limits_before_solving(
