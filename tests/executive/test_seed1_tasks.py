@@ -111,13 +111,16 @@ def test_t0165s_windows_the_ik_failed_are_out_of_the_joint_limits_reach(tmp_path
     they fail, no configuration within the elbow's and the wrist's joint limits holds their
     grasps (kinematics/reach_proof.py, the wrist's fifth joint at its limit): certified,
     and the outside search (tools/refute_certificates.py: its own kinematics, hand
-    placement and IK) finds no grasp that follows the segment."""
+    placement and IK) finds no grasp that follows the segment. Since the twentieth session
+    the proof runs before the inverse kinematics: it rules out every window there, and the
+    windows cost no solve at all."""
     p, out = _certify(165, "t0165-ritz-box-scan", 2, tmp_path)
     assert out.text is not None and out.text.startswith("no grasp can follow segment 2"), (
         out.text, out.not_certified)
     w = next(s for s in out.check["searches"] if s["search"] == "fixed-angle windows"
              and s["segment"] == 2)
     assert w["undecided_targets"] == 0 and sum(w["ruled_out_by_limits"]) > 0, w
+    assert w["ruled_out_before_solving"] == w["ruled_out_by_limits"] and w["solves"] == 0, w
     outside = load_tool("refute_certificates")
     found = outside.refute(p, 2, 2.5, 4, 5)
     assert found["palm_clear"] > 0 and found["survivors"] == 0, found
