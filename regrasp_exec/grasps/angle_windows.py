@@ -91,9 +91,10 @@ LIMIT_LEAST_DEG = 0.1
 #: of CPU); the windows it has not proven then stay undecided.
 LIMIT_BUDGET = 3_000_000
 #: The most boxes the joint limits' proof evaluates before the inverse kinematics in one
-#: :func:`follow_windows` (:func:`_limits_first`), in chunks of :data:`FIRST_CHUNK` windows.
+#: :func:`follow_windows` (:func:`_limits_first`), :data:`FIRST_CHUNK` windows first, then
+#: twice as many at a time.
 FIRST_BUDGET = 3_000_000
-FIRST_CHUNK = 32
+FIRST_CHUNK = 8
 #: It goes on to the next chunk only while it has ruled out at least this fraction of the
 #: windows it tried (on seed 1's t0165 all of them, on t0045, whose windows the solver
 #: mostly passes, none).
@@ -293,8 +294,8 @@ def _limits_out(robot, candidates, cells, signs, step_deg, bins, poses, angles, 
 def _limits_first(robot, candidates, cells, signs, step_deg, bins, poses,
                   budget: int) -> tuple[np.ndarray, np.ndarray, int]:
     """``(out, tried, boxes)`` over the windows followed at ``step_deg``, before any inverse
-    kinematics (:func:`window_bounds.limits_before_solving`: :data:`FIRST_CHUNK` windows at a
-    time while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down
+    kinematics (:func:`window_bounds.limits_before_solving`: :data:`FIRST_CHUNK` windows, then
+    twice as many at a time, while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down
     to :data:`LIMIT_LEAST_DEG`, within the planner's inverse kinematics tolerance): ``out``
     those out of the joint limits' reach at some
     sample, ``tried`` those it settled (the proof after a failed inverse kinematics would

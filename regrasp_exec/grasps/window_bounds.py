@@ -373,9 +373,10 @@ def limits_before_solving(robot, candidates, cells, signs, angles, half: float, 
     rules out cannot be ruled out whole, nor cut into pieces: the piece holding the centre
     stays), then the whole window
     (cut as :func:`limits_out_of_window` cuts it) from the first pose that ruled its centre
-    out. ``chunk`` windows at a time, while the boxes spent stay below ``budget`` and the
-    windows ruled out are at least ``min_yield`` of those tried (where most windows are in
-    reach, the inverse kinematics decides them for less).
+    out. ``chunk`` windows first, then twice as many at a time (one batch of many costs less
+    than many small ones), while the boxes spent stay below ``budget`` and the windows ruled
+    out are at least ``min_yield`` of those tried (where most windows are in reach, the
+    inverse kinematics decides them for less).
     ``out`` (W,): ruled out; ``tried`` (W,): settled by this (ruled out, or not provable
     at any pose); the windows of the chunks not reached are neither. ``boxes``: the cost."""
     W = len(cells)
@@ -388,10 +389,12 @@ def limits_before_solving(robot, candidates, cells, signs, angles, half: float, 
     F = len(poses)
     cells, signs = np.asarray(cells, dtype=int), np.asarray(signs, dtype=float)
     angles = np.asarray(angles, dtype=float)
-    for k0 in range(0, W, chunk):
+    k0, size = 0, int(chunk)
+    while k0 < W:
         if boxes >= budget or out.sum() < min_yield * tried.sum():
             break
-        k = np.arange(k0, min(W, k0 + chunk))
+        k = np.arange(k0, min(W, k0 + size))
+        k0, size = k0 + size, 2 * size
         # the centres pose by pose, each window up to the first pose that rules it out
         at = np.full(len(k), -1)
         for f in range(F):
