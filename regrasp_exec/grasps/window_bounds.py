@@ -263,6 +263,19 @@ def _window_tcp(candidates, cells, signs, angles, poses) -> np.ndarray:
     return np.asarray(poses, dtype=float) @ M
 
 
+def _prove_grasps(chain, candidates, cells, signs, angles, poses, half_width: float,
+                  tolerance: tuple[float, float]):
+    """:func:`reach_proof.prove_unreachable` of grasps ``(cells, signs, angles)`` at object
+    poses ``poses`` (W,4,4), one each, for every angle within ``half_width`` of theirs: the
+    shoulder's slack its distance from the closing line times ``half_width``, plus
+    :data:`SLACK`, plus what the inverse kinematics' ``tolerance`` (m, rad) allows
+    (:func:`reach_proof.pose_slack`)."""
+    T = _window_tcp(candidates, cells, signs, angles, poses)
+    line = np.cross(chain.shoulder - T[:, :3, 3], T[:, :3, 1])
+    tol = pose_slack(chain, T, *tolerance)
+    return prove_unreachable(chain, T, np.linalg.norm(line, axis=1) * half_width + SLACK + tol)
+
+
 #: The rounds of :func:`limits_out_of_window`'s search of the other samples: the distances
 #: from the sample tried first, nearest first (each round one batch, only for the pieces the
 #: rounds before did not prove).
@@ -304,11 +317,8 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
 
     def prove(own, a, samples, half_width):
         nonlocal boxes
-        T = _window_tcp(candidates, cells[own], signs[own], a, poses[samples])
-        line = np.cross(chain.shoulder - T[:, :3, 3], T[:, :3, 1])
-        tol = pose_slack(chain, T, *tolerance)
-        proof = prove_unreachable(chain, T,
-                                  np.linalg.norm(line, axis=1) * half_width + SLACK + tol)
+        proof = _prove_grasps(chain, candidates, cells[own], signs[own], a, poses[samples],
+                              half_width, tolerance)
         boxes += int(proof.boxes.sum())
         return proof
 
@@ -401,9 +411,8 @@ def limits_before_solving(robot, candidates, cells, signs, angles, half: float, 
             w = np.flatnonzero(at < 0)
             if not len(w):
                 break
-            T = _window_tcp(candidates, cells[k[w]], signs[k[w]], angles[k[w]],
-                            np.broadcast_to(poses[f], (len(w), 4, 4)))
-            proof = prove_unreachable(chain, T, pose_slack(chain, T, *tolerance) + SLACK)
+            proof = _prove_grasps(chain, candidates, cells[k[w]], signs[k[w]], angles[k[w]],
+                                  poses[np.full(len(w), f)], 0.0, tolerance)
             boxes += int(proof.boxes.sum())
             if not proof.applies:
                 return out, tried, boxes
