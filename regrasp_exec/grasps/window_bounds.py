@@ -55,8 +55,8 @@ from .angle_bins import SLACK, pair_frames
 from .free_angle import TableBox, grasp_pose
 from .hand_check import hand_points
 
-__all__ = ["limits_before_solving", "limits_out_of_window", "obstacle_in_window", "palm_hulls", "palm_in_box",
-           "reach_out_of_window", "table_in_window"]
+__all__ = ["limits_before_solving", "limits_out_of_window", "obstacle_in_window", "palm_hulls",
+           "palm_in_box", "reach_out_of_window", "table_in_window"]
 
 _HULLS: dict[int, tuple] = {}  # id(robot) -> (robot, hulls): the robot kept, its id never reused
 
@@ -278,8 +278,8 @@ def _prove_grasps(chain, candidates, cells, signs, angles, poses, half_width: fl
 
 #: The rounds of :func:`limits_out_of_window`'s search of the other samples: the distances
 #: from the sample tried first, nearest first (each round one batch, only for the pieces the
-#: rounds before did not prove).
-_ROUNDS = ((1,), (2, 3), tuple(range(4, 64)))
+#: rounds before did not prove); a last round takes every distance beyond them.
+_ROUNDS = ((1,), (2, 3))
 
 
 def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, poses,
@@ -294,10 +294,10 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
     kinematics tolerates, ``tolerance`` (m, rad): :func:`reach_proof.pose_slack`). Each
     window is tried at its sample ``first[w]`` (where the inverse kinematics failed), then
     at the others (the nearest first, :data:`_ROUNDS`, each piece until one proves it); a
-    window no sample proves whole is cut into three thirds, each proven alone (at any sample), down to
-    the half width ``least_half``; it is out only when every piece is. A piece whose centre
-    angle no sample proves out leaves its window undecided at once (no piece holding that
-    angle can be proven). ``budget``: once this many boxes are spent, the windows not proven
+    window no sample proves whole is cut into three thirds, each proven alone (at any
+    sample), down to the half width ``least_half``; it is out only when every piece is. A
+    piece whose centre angle no sample proves out leaves its window undecided at once (no
+    piece holding that angle can be proven). ``budget``: once this many boxes are spent, the windows not proven
     yet are left (not out). ``boxes``: the proof's cost (boxes evaluated)."""
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
@@ -328,7 +328,8 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
         each piece only until one proves it."""
         found = np.zeros(len(own), dtype=bool)
         f0 = first[own]
-        for ds in _ROUNDS:  # one batch per round of distances from ``first``
+        last = max(max(r) for r in _ROUNDS) + 1
+        for ds in _ROUNDS + (range(last, F),):  # one batch per round of distances
             k = np.flatnonzero(~found)
             if not len(k):
                 break
@@ -381,12 +382,11 @@ def limits_before_solving(robot, candidates, cells, signs, angles, half: float, 
     has tried yet, at no known failing sample. First the centre angle of each window, pose
     by pose of ``poses`` up to the first that rules it out (a window whose centre no pose
     rules out cannot be ruled out whole, nor cut into pieces: the piece holding the centre
-    stays), then the whole window
-    (cut as :func:`limits_out_of_window` cuts it) from the first pose that ruled its centre
-    out. ``chunk`` windows first, then twice as many at a time (one batch of many costs less
-    than many small ones), while the boxes spent stay below ``budget`` and the windows ruled
-    out are at least ``min_yield`` of those tried (where most windows are in reach, the
-    inverse kinematics decides them for less).
+    stays), then the whole window (cut as :func:`limits_out_of_window` cuts it) from the
+    first pose that ruled its centre out. ``chunk`` windows first, then twice as many at a
+    time (one batch of many costs less than many small ones), while the boxes spent stay
+    below ``budget`` and the windows ruled out are at least ``min_yield`` of those tried
+    (where most windows are in reach, the inverse kinematics decides them for less).
     ``out`` (W,): ruled out; ``tried`` (W,): settled by this (ruled out, or not provable
     at any pose); the windows of the chunks not reached are neither. ``boxes``: the cost."""
     W = len(cells)
