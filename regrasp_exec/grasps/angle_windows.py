@@ -295,11 +295,11 @@ def _limits_first(robot, candidates, cells, signs, step_deg, bins, poses,
                   budget: int) -> tuple[np.ndarray, np.ndarray, int]:
     """``(out, tried, boxes)`` over the windows followed at ``step_deg``, before any inverse
     kinematics (:func:`window_bounds.limits_before_solving`: :data:`FIRST_CHUNK` windows, then
-    twice as many at a time, while they rule out :data:`FIRST_YIELD` of them, at most ``budget`` boxes, cut down
-    to :data:`LIMIT_LEAST_DEG`, within the planner's inverse kinematics tolerance): ``out``
-    those out of the joint limits' reach at some
-    sample, ``tried`` those it settled (the proof after a failed inverse kinematics would
-    not rule out the others it tried either)."""
+    twice as many at a time, while they rule out :data:`FIRST_YIELD` of them, at most
+    ``budget`` boxes, cut down to :data:`LIMIT_LEAST_DEG`, within the planner's inverse
+    kinematics tolerance): ``out`` those out of the joint limits' reach at some sample,
+    ``tried`` those it settled (the proof after a failed inverse kinematics would not rule
+    out the others it tried either)."""
     return limits_before_solving(
         robot, candidates, cells, signs, np.radians(step_deg) * np.asarray(bins),
         np.radians(step_deg) / 2, poses, np.radians(LIMIT_LEAST_DEG) / 2, budget, FIRST_CHUNK,

@@ -297,8 +297,9 @@ def limits_out_of_window(robot, candidates, cells, signs, angles, half: float, p
     window no sample proves whole is cut into three thirds, each proven alone (at any
     sample), down to the half width ``least_half``; it is out only when every piece is. A
     piece whose centre angle no sample proves out leaves its window undecided at once (no
-    piece holding that angle can be proven). ``budget``: once this many boxes are spent, the windows not proven
-    yet are left (not out). ``boxes``: the proof's cost (boxes evaluated)."""
+    piece holding that angle can be proven). ``budget``: once this many boxes are spent, the
+    windows not proven yet are left (not out). ``boxes``: the proof's cost (boxes
+    evaluated)."""
     chain = arm_chain(robot)
     cells = np.asarray(cells, dtype=int)
     W = len(cells)
